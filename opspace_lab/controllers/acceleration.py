@@ -1,0 +1,78 @@
+"""Acceleration-based control, Section 3.2: a reference joint acceleration by eq. (6), then inverse dynamics."""
+
+from __future__ import annotations
+
+from .common import Controller, acceleration_reference, grad_cost, pinv, task_jacobian
+
+
+class Hsu(Controller):
+    """Controller 3, Hsu et al. (1989), in the equivalent form of eqs. (32)-(35):
+
+        tau      = M q_r-ddot + C + g                                                   (32)
+        q_r-ddot = J^+ (x_r-ddot - J-dot q-dot) + (I - J^+ J) xi_2                       (34)
+        xi_2     = J^+-dot J (q-dot - xi_1) + xi_1-dot - K_N (I - J^+ J)(q-dot - xi_1)   (35)
+
+    with xi_1 = h = -alpha grad g. The derivative of the pseudo-inverse is taken numerically, as on the robot: a
+    backward difference over one control period (zero on the first step). xi_1-dot = -alpha K_w q-dot is exact,
+    since grad g is linear in q. (Eq. (36) prints +grad-g-dot for this term; (35) with xi_1 = -alpha grad g gives
+    -alpha grad-g-dot, which is what is implemented.)
+    """
+
+    number, name = 3, "hsu"
+    label = "Acceleration-based control (Hsu et al. 1989)"
+
+    def reset(self, q, qd):
+        super().reset(q, qd)
+        self.Jp_prev = None
+
+    def _torque(self, q, qd, t, target, dt):
+        g = self.gains
+        J, dJdq = task_jacobian(t, target.m)
+        Jp = pinv(J)  # (n, m)
+        if self.Jp_prev is None or self.Jp_prev.shape != Jp.shape:
+            self.Jp_prev = Jp
+        Jp_dot = (Jp - self.Jp_prev) / dt  # (n, m)
+        self.Jp_prev = Jp
+        xi1 = -g.alpha * grad_cost(q, g)
+        xi1_dot = -g.alpha * g.Kw * qd
+        v = qd - xi1
+        Nv = v - Jp @ (J @ v)
+        xi2 = Jp_dot @ (J @ v) + xi1_dot - g.KN * Nv  # eq. (35)
+        qdd_r = Jp @ (acceleration_reference(t, target, g) - dJdq) + xi2 - Jp @ (J @ xi2)  # eq. (34)
+        return t.M @ qdd_r + t.h  # eq. (32)
+
+
+class SimplifiedAccelerationM(Controller):
+    """Controller 4, eqs. (38)-(40): the null-space term is an acceleration, so M premultiplies it (eq. (42)):
+
+        tau = M (J^+ (x_r-ddot - J-dot q-dot) + (I - J^+ J) xi_2) + C + g,   xi_2 = -K_qd q-dot - alpha grad g
+    """
+
+    number, name = 4, "simplified_accel_m"
+    label = "Simplified acceleration control var. 1 (with M in the null space)"
+
+    def _torque(self, q, qd, t, target, dt):
+        g = self.gains
+        J, dJdq = task_jacobian(t, target.m)
+        Jp = pinv(J)
+        xi2 = -g.Kqd * qd - g.alpha * grad_cost(q, g)  # eq. (40)
+        qdd_r = Jp @ (acceleration_reference(t, target, g) - dJdq) + xi2 - Jp @ (J @ xi2)  # eq. (39)
+        return t.M @ qdd_r + t.h  # eq. (38)
+
+
+class SimplifiedAcceleration(Controller):
+    """Controller 5, eqs. (43)-(46): the null-space term is a torque, not premultiplied by M:
+
+        tau = M J^+ (x_r-ddot - J-dot q-dot) + C + g + (I - J^+ J)(-K_qd q-dot - alpha grad g)   (44)
+    """
+
+    number, name = 5, "simplified_accel"
+    label = "Simplified acceleration control var. 2 (without M in the null space)"
+
+    def _torque(self, q, qd, t, target, dt):
+        g = self.gains
+        J, dJdq = task_jacobian(t, target.m)
+        Jp = pinv(J)
+        qdd_r = Jp @ (acceleration_reference(t, target, g) - dJdq)  # eq. (45)
+        xi2 = -g.Kqd * qd - g.alpha * grad_cost(q, g)  # eq. (46)
+        return t.M @ qdd_r + t.h + xi2 - Jp @ (J @ xi2)  # eq. (43)

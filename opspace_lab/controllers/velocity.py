@@ -1,0 +1,59 @@
+"""Velocity-based control, Section 3.1: resolved motion rate control (Liegeois 1977) plus inverse dynamics."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .common import Controller, grad_cost, pinv, task_jacobian, velocity_reference
+
+
+class _VelocityBased(Controller):
+    """Shared reference joint velocity eq. (11) and its numerical derivative eq. (12)."""
+
+    def reset(self, q, qd):
+        super().reset(q, qd)
+        self.qd_r_prev = None  # the first step has q_r-ddot = 0
+        self.q_r = q.copy()
+
+    def _reference(self, q, t, target, dt):
+        """q_r-dot of eq. (11) and q_r-ddot of eq. (12)."""
+        J, _ = task_jacobian(t, target.m)
+        Jp = pinv(J)  # (n, m)
+        grad = grad_cost(q, self.gains)
+        # eq. (11): q_r-dot = J^+ x_r-dot - alpha (I - J^+ J) grad g
+        qd_r = Jp @ velocity_reference(t, target, self.gains) - self.gains.alpha * (grad - Jp @ (J @ grad))
+        # eq. (12): backward difference
+        qdd_r = np.zeros(self.n) if self.qd_r_prev is None else (qd_r - self.qd_r_prev) / dt
+        self.qd_r_prev = qd_r
+        return qd_r, qdd_r
+
+
+class VelocityIntegrated(_VelocityBased):
+    """Controller 1, eqs. (10)-(14): the reference is integrated to joint positions and servoed by computed
+    torque with joint PD (on the reference state q_r, q_r-dot):
+
+        tau = M(q_r) q_r-ddot + C(q_r, q_r-dot) + g(q_r) + K_qd (q_r-dot - q-dot) + K_qp (q_r - q)   (14)
+    """
+
+    number, name = 1, "velocity_integrated"
+    label = "Velocity-based control with joint velocity integration"
+
+    def _torque(self, q, qd, t, target, dt):
+        qd_r, qdd_r = self._reference(q, t, target, dt)
+        self.q_r = self.q_r + qd_r * dt  # eq. (13)
+        g = self.gains
+        return self.model.inverse_dynamics(self.q_r, qd_r, qdd_r) + g.Kqd * (qd_r - qd) + g.Kqp * (self.q_r - q)
+
+
+class Velocity(_VelocityBased):
+    """Controller 2, eq. (23): inverse dynamics at the measured state, no integrated joint reference:
+
+        tau = M(q) q_r-ddot + C(q, q-dot) + g(q) + K_qd (q_r-dot - q-dot)   (23)
+    """
+
+    number, name = 2, "velocity"
+    label = "Velocity-based control without joint velocity integration"
+
+    def _torque(self, q, qd, t, target, dt):
+        qd_r, qdd_r = self._reference(q, t, target, dt)
+        return t.M @ qdd_r + t.h + self.gains.Kqd * (qd_r - qd)

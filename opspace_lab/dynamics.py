@@ -1,0 +1,113 @@
+"""The controller's rigid-body model (pinocchio), eqs. (1)-(4), loaded from the plant's own MJCF.
+
+A controller never sees MuJoCo: it gets `terms(q, qd)`, the quantities of eq. (1) and of the hand's kinematics
+(eqs. (2)-(4)) evaluated on its own model, whose inertial parameters may differ from the plant's:
+
+    "exact"          the plant's own inertials (the same MJCF): the paper's ideal numerical simulation;
+    "sl_identified"  SL's identified set, verbatim (physically inconsistent, as Appendix B warns);
+    a path           any parameter file in the SL format (opspace_lab.params).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .params import LinkParams, load_params
+from .robot import Robot
+from .spatial import quat_from_matrix
+
+PARAM_SETS = ("exact", "sl_identified")
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True, eq=False)
+class RigidBodyTerms:
+    """Eq. (1) and the hand's kinematics at one state, on the controller's model (world frame, SI units)."""
+
+    M: np.ndarray  # (n, n) [kg m^2] inertia matrix
+    h: np.ndarray  # (n,) [N m] C(q, qd) + g(q)
+    g: np.ndarray  # (n,) [N m] gravity torques
+    J: np.ndarray  # (6, n) hand Jacobian, rows [linear; angular], world-aligned at the hand site, eq. (3)
+    dJdq: np.ndarray  # (6,) J-dot q-dot [m/s^2; rad/s^2], eq. (4)
+    p: np.ndarray  # (3,) [m] hand position, eq. (2)
+    quat: np.ndarray  # (4,) hand orientation, w x y z
+    twist: np.ndarray  # (6,) J q-dot = [p-dot; omega]
+
+
+class ControllerModel:
+    """A pinocchio model of the robot with a chosen inertial parameter set."""
+
+    def __init__(self, robot: Robot, params: str | Path = "exact"):
+        self.robot = robot
+        self.model = pin.buildModelFromMJCF(str(robot.mjcf_path))
+        if tuple(self.model.names[1:]) != robot.joint_names:
+            raise ValueError(f"pinocchio joint order {tuple(self.model.names[1:])} != {robot.joint_names}")
+        if params == "exact":
+            self.params_name = "exact"
+        else:
+            if params == "sl_identified":
+                path = robot.params_dir / "sl_identified.txt"
+            elif isinstance(params, (str, Path)) and (Path(params).suffix or Path(params).exists()):
+                path = Path(params)
+            else:
+                raise ValueError(f"unknown parameter set {params!r}; allowed: {', '.join(PARAM_SETS)} or a file path")
+            self.params_name = str(params)
+            self.set_link_params(load_params(path, robot.joint_names))
+        self.data = self.model.createData()
+        self.frame_id = self.model.getFrameId(robot.hand_site)
+        if self.frame_id >= self.model.nframes:
+            raise ValueError(f"{robot.mjcf_path}: no frame named {robot.hand_site!r} (the hand site)")
+        self.n = self.model.nv
+        self._zero = np.zeros(self.n)
+
+    def set_link_params(self, params: dict[str, LinkParams]) -> None:
+        """Replace each link's inertia (joint frame = pinocchio joint frame, since every joint sits at its body's
+        origin)."""
+        for name, lp in params.items():
+            jid = self.model.getJointId(name)
+            self.model.inertias[jid] = pin.Inertia(lp.m, lp.c, lp.I_c)
+
+    def link_params(self) -> dict[str, LinkParams]:
+        """The model's inertial parameters in SL form (first moments and inertia about the joint origin)."""
+        from .params import from_com
+
+        return {
+            name: from_com(self.model.inertias[j].mass, self.model.inertias[j].lever, self.model.inertias[j].inertia)
+            for j, name in enumerate(self.robot.joint_names, start=1)
+        }
+
+    def terms(self, q: np.ndarray, qd: np.ndarray) -> RigidBodyTerms:
+        """M, C + g, g, J, J-dot q-dot and the hand pose at (q, qd)."""
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q, qd, self._zero)
+        pin.updateFramePlacement(model, data, self.frame_id)
+        pin.computeJointJacobians(model, data, q)
+        J = pin.getFrameJacobian(model, data, self.frame_id, _LWA)
+        acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, _LWA)
+        M = pin.crba(model, data, q).copy()
+        h = pin.nonLinearEffects(model, data, q, qd).copy()
+        g = pin.computeGeneralizedGravity(model, data, q).copy()
+        oMf = data.oMf[self.frame_id]
+        return RigidBodyTerms(
+            M=M,
+            h=h,
+            g=g,
+            J=J,
+            dJdq=np.concatenate((acc.linear, acc.angular)),
+            p=oMf.translation.copy(),
+            quat=quat_from_matrix(oMf.rotation),
+            twist=J @ qd,
+        )
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """M(q) qdd + C(q, qd) + g(q) by Newton-Euler (RNEA), O(n)."""
+        return pin.rnea(self.model, self.data, q, qd, qdd).copy()
+
+
+def controller_model(robot: Robot, params: str | Path = "exact") -> ControllerModel:
+    """The controller's own model of `robot` with the inertial parameters `params` (see the module docstring)."""
+    return ControllerModel(robot, params)

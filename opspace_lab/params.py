@@ -1,0 +1,122 @@
+"""Inertial parameter sets of the arm: SL's file format, COM form and physical validity.
+
+SL (and the paper's Appendix B, eq. (80)) parameterise each link in its joint frame by
+
+    m, m c (first moment), I_o (inertia tensor about the JOINT ORIGIN), viscous friction,
+
+which is linear in the regressor. Rigid-body libraries want the COM form (m, c, I_c) with the parallel-axis
+theorem I_o = I_c + m (|c|^2 E - c c^T). A set is *physically valid* when m > 0 and the COM inertia is the
+inertia of some mass distribution: its second-moment matrix Sigma = tr(I_c)/2 E - I_c is positive
+semi-definite (equivalently I_c is PD and satisfies the triangle inequalities A + B >= C that MuJoCo checks).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+FIELDS = ("m", "mcx", "mcy", "mcz", "i11", "i12", "i13", "i22", "i23", "i33", "viscous")
+MIN_MASS = 1e-3  # [kg] what a zero-mass link of a regrouped estimate is given to become a body
+MIN_SIGMA_EIG = 1e-6  # [kg m^2] smallest eigenvalue of the second-moment matrix after projection
+
+
+@dataclass(frozen=True)
+class LinkParams:
+    """One link's parameters in its joint frame (the MJCF body frame of that joint)."""
+
+    m: float  # [kg]
+    mc: np.ndarray  # (3,) [kg m] first moment
+    I_o: np.ndarray  # (3, 3) [kg m^2] inertia about the joint origin
+    viscous: float = 0.0  # [N m s/rad]
+
+    @property
+    def c(self) -> np.ndarray:
+        """COM in the joint frame [m]; a massless link has its COM at the origin."""
+        return self.mc / self.m if self.m > 0 else np.zeros(3)
+
+    @property
+    def I_c(self) -> np.ndarray:
+        """Inertia about the COM, by the parallel-axis theorem: I_c = I_o - m (|c|^2 E - c c^T)."""
+        c = self.c
+        return self.I_o - self.m * (c @ c * np.eye(3) - np.outer(c, c))
+
+    def is_physically_valid(self, tol: float = 0.0) -> bool:
+        """m > 0 and Sigma = tr(I_c)/2 E - I_c is PSD (the density exists)."""
+        if not self.m > 0:
+            return False
+        return bool(np.linalg.eigvalsh(second_moment(self.I_c)).min() >= -tol)
+
+
+def second_moment(I_c: np.ndarray) -> np.ndarray:
+    """Sigma = int r r^T dm = tr(I)/2 E - I: the inverse of I = tr(Sigma) E - Sigma."""
+    return 0.5 * np.trace(I_c) * np.eye(3) - I_c
+
+
+def from_com(m: float, c: np.ndarray, I_c: np.ndarray, viscous: float = 0.0) -> LinkParams:
+    """COM form -> joint-frame form (parallel-axis theorem)."""
+    c = np.asarray(c, float)
+    I_o = np.asarray(I_c, float) + m * (c @ c * np.eye(3) - np.outer(c, c))
+    return LinkParams(float(m), m * c, I_o, float(viscous))
+
+
+def make_physically_valid(p: LinkParams) -> LinkParams:
+    """Closest valid link that keeps the mass and the COM (hence the gravity torques).
+
+    A massless link gets MIN_MASS at its joint origin; the COM inertia is projected onto the valid set by clipping
+    the eigenvalues of Sigma at MIN_SIGMA_EIG and mapping back with I = tr(Sigma) E - Sigma.
+    """
+    m = p.m if p.m > 0 else MIN_MASS
+    c = p.c
+    w, V = np.linalg.eigh(second_moment(p.I_c))
+    sigma = (V * np.maximum(w, MIN_SIGMA_EIG)) @ V.T
+    I_c = np.trace(sigma) * np.eye(3) - sigma
+    return from_com(m, c, 0.5 * (I_c + I_c.T), p.viscous)
+
+
+def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, LinkParams]:
+    """Read an SL-style parameter file: one row per joint `name m mcx mcy mcz i11 i12 i13 i22 i23 i33 viscous`.
+
+    Lines starting with '#' are comments. Every joint in `joint_names` must have exactly one row.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"parameter file {str(path)!r} does not exist; give 'exact', 'sl_identified' or a file path")
+    rows: dict[str, LinkParams] = {}
+    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        name, *vals = line.split()
+        if name not in joint_names:
+            raise ValueError(f"{path.name}:{lineno}: unknown joint {name!r}; allowed: {', '.join(joint_names)}")
+        if len(vals) != len(FIELDS):
+            raise ValueError(
+                f"{path.name}:{lineno}: joint {name} has {len(vals)} values, expected {len(FIELDS)}: {' '.join(FIELDS)}"
+            )
+        try:
+            v = np.array([float(x) for x in vals])
+        except ValueError as err:
+            raise ValueError(f"{path.name}:{lineno}: joint {name}: {err}") from None
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{path.name}:{lineno}: joint {name} has non-finite values")
+        if name in rows:
+            raise ValueError(f"{path.name}:{lineno}: joint {name} appears twice")
+        i11, i12, i13, i22, i23, i33 = v[4:10]
+        I_o = np.array([[i11, i12, i13], [i12, i22, i23], [i13, i23, i33]])
+        rows[name] = LinkParams(float(v[0]), v[1:4].copy(), I_o, float(v[10]))
+    missing = [n for n in joint_names if n not in rows]
+    if missing:
+        raise ValueError(f"{path.name}: missing rows for joints {', '.join(missing)} (every joint needs {' '.join(FIELDS)})")
+    return {n: rows[n] for n in joint_names}
+
+
+def save_params(path: str | Path, params: dict[str, LinkParams], header: str = "") -> None:
+    """Write a set in the format `load_params` reads."""
+    lines = [f"# {h}" for h in header.splitlines()] + ["# name " + " ".join(FIELDS)]
+    for name, p in params.items():
+        I = p.I_o
+        vals = [p.m, *p.mc, I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2], p.viscous]
+        lines.append(name + " " + " ".join(f"{x: .9e}" for x in vals))
+    Path(path).write_text("\n".join(lines) + "\n")

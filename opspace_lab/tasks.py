@@ -1,0 +1,139 @@
+"""The nine benchmark tasks of Section 6.1, as pure functions of time.
+
+All patterns lie in the vertical x-z plane of the base frame (x lateral, z up) and are centred on the hand
+position at the default posture. Our choices where the paper is silent (see README, "Tasks"):
+
+* figure 8: x = W/2 sin(2 phi), z = H/2 sin(phi), W = H = 0.225 m. The run begins at rest with a one-period
+  ramp of the phase rate (a minimum-jerk blend of phi-dot from 0 to 2 pi / T), so that the desired velocity and
+  acceleration start at zero; the ramp ends at the pattern's centre. Then two full cycles; RMS over those.
+* star: eight directions 45 deg apart (starting straight up, clockwise), each a minimum-jerk movement of
+  STAR_AMPLITUDE out from the centre and one back, 1 s (slow) or 0.5 s (fast) each; RMS over the whole star.
+* step: the target jumps by 5 cm in +x at t = 0.5 s (a pure step: no velocity or acceleration feed-forward);
+  RMS over the 2.5 s after the step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .target import Target
+
+FIGURE8_SIZE = 0.225  # [m] height and width (Section 6.1)
+STAR_AMPLITUDE = 0.1  # [m] length of each pointing movement (our choice; the paper gives Fig. 2 only)
+STEP_SIZE = 0.05  # [m] (Section 6.1)
+STEP_TIME = 0.5  # [s] when the step command is given
+STEP_WINDOW = 2.5  # [s] observed after the step
+FIGURE8_CYCLES = 2  # measured cycles after the ramp
+
+_X, _Z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+
+
+def min_jerk(tau: float) -> tuple[float, float, float]:
+    """Hogan's minimum-jerk profile s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and its first two derivatives in tau."""
+    tau = min(max(tau, 0.0), 1.0)
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    ds = 30.0 * tau**2 * (1.0 - tau) ** 2
+    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
+    return s, ds, dds
+
+
+def _ramped_phase(t: float, T: float) -> tuple[float, float, float]:
+    """Warped time s(t) and its derivatives: s-dot rises from 0 to 1 over [0, T] as a minimum-jerk profile."""
+    if t >= T:
+        return 0.5 * T + (t - T), 1.0, 0.0
+    tau = max(t, 0.0) / T
+    s = T * (2.5 * tau**4 - 3.0 * tau**5 + tau**6)  # integral of the minimum-jerk profile
+    sd, sdd_tau, _ = min_jerk(tau)
+    return s, sd, sdd_tau / T
+
+
+def figure8_offset(t: float, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Offset from the centre [m], velocity and acceleration of the ramped figure 8."""
+    s, sd, sdd = _ramped_phase(t, period)
+    w = 2.0 * np.pi / period
+    phi, phid, phidd = w * s, w * sd, w * sdd
+    a, b = FIGURE8_SIZE / 2.0, FIGURE8_SIZE / 2.0
+    x = a * np.sin(2 * phi)
+    xd = 2 * a * np.cos(2 * phi) * phid
+    xdd = -4 * a * np.sin(2 * phi) * phid**2 + 2 * a * np.cos(2 * phi) * phidd
+    z = b * np.sin(phi)
+    zd = b * np.cos(phi) * phid
+    zdd = -b * np.sin(phi) * phid**2 + b * np.cos(phi) * phidd
+    return x * _X + z * _Z, xd * _X + zd * _Z, xdd * _X + zdd * _Z
+
+
+def star_offset(t: float, movement: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Out-and-back minimum-jerk pointing movements in eight directions, `movement` seconds each."""
+    k = int(min(max(t, 0.0) // movement, 15))
+    tau = (t - k * movement) / movement
+    angle = np.pi / 2 - (k // 2) * np.pi / 4
+    u = np.cos(angle) * _X + np.sin(angle) * _Z
+    s, ds, dds = min_jerk(tau)
+    if k % 2 == 1:  # the movement back to the centre
+        s, ds, dds = 1.0 - s, -ds, -dds
+    return STAR_AMPLITUDE * s * u, STAR_AMPLITUDE * ds / movement * u, STAR_AMPLITUDE * dds / movement**2 * u
+
+
+def step_offset(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    z = np.zeros(3)
+    return (STEP_SIZE * _X if t >= STEP_TIME else z), z, z
+
+
+@dataclass(frozen=True)
+class Task:
+    """A benchmark task: `target(t, center, quat)` is the desired hand motion at sim time t [s]."""
+
+    name: str
+    number: int  # the paper's experiment number (Section 6.1)
+    label: str
+    duration: float  # [s]
+    window: tuple[float, float]  # [s] interval over which the RMS errors are taken
+    setting: str  # task-space gain setting, "high" or "low"
+    orientation: bool  # position + orientation (m = 6) or position only (m = 3)
+    offset: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+    def target(self, t: float, center: np.ndarray, quat: np.ndarray) -> Target:
+        dp, v, a = self.offset(t)
+        if self.orientation:
+            return Target(center + dp, v, a, quat=quat)
+        return Target(center + dp, v, a)
+
+
+def _figure8(name, number, label, period, orientation):
+    return Task(
+        name, number, label, period * (1 + FIGURE8_CYCLES), (period, period * (1 + FIGURE8_CYCLES)), "high",
+        orientation, lambda t: figure8_offset(t, period),
+    )
+
+
+def _star(name, number, label, movement, setting):
+    return Task(name, number, label, 16 * movement, (0.0, 16 * movement), setting, False,
+                lambda t: star_offset(t, movement))
+
+
+TASKS: dict[str, Task] = {
+    t.name: t
+    for t in (
+        _figure8("figure8_slow", 1, "Figure 8 (slow)", 4.0, False),
+        _figure8("figure8_fast", 2, "Figure 8 (fast)", 2.0, False),
+        _star("star_slow_high", 3, "Star (slow, high gain)", 1.0, "high"),
+        _star("star_fast_high", 4, "Star (fast, high gain)", 0.5, "high"),
+        _star("star_slow_low", 5, "Star (slow, low gain)", 1.0, "low"),
+        _star("star_fast_low", 6, "Star (fast, low gain)", 0.5, "low"),
+        _figure8("figure8_orient_slow", 7, "Figure 8 w/ orient (slow)", 4.0, True),
+        _figure8("figure8_orient_fast", 8, "Figure 8 w/ orient (fast)", 2.0, True),
+        Task("step", 9, "Step response", STEP_TIME + STEP_WINDOW, (STEP_TIME, STEP_TIME + STEP_WINDOW), "high",
+             False, step_offset),
+    )
+}
+
+
+def get_task(name: str) -> Task:
+    if isinstance(name, Task):
+        return name
+    if name not in TASKS:
+        raise ValueError(f"unknown task {name!r}; allowed: {', '.join(TASKS)}")
+    return TASKS[name]
