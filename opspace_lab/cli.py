@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 
 from .controllers import CONTROLLERS
@@ -30,7 +31,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--control-rate", type=float, default=None, help="controller rate [Hz], divides 1080")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--json", action="store_true", help="print the result as JSON")
+    run.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR",
+                     help="write a rerun recording to DIR (default ./recordings) or to a path ending in .rrd")
     run.set_defaults(func=cmd_run)
+
+    ins = sub.add_parser("inspect", help="print a recorded run's settings and summary metrics")
+    ins.add_argument("recording", help="a .rrd file written by the lab")
+    ins.set_defaults(func=cmd_inspect)
+
+    cmp = sub.add_parser("compare", help="tabulate recorded runs of one task and merge them into one recording")
+    cmp.add_argument("recordings", nargs="+", help=".rrd files written by the lab, all of the same task")
+    cmp.add_argument("-o", "--output", default=None, help="write the merged recording here (.rrd)")
+    cmp.set_defaults(func=cmd_compare)
     return parser
 
 
@@ -42,7 +54,7 @@ def cmd_run(args) -> int:
     if args.gains is not None:
         gains = paper_gains(args.controller, args.gains)
     res = run_experiment(args.task, controller=args.controller, preset=args.preset, seed=args.seed, gains=gains,
-                         params=args.params, control_rate=args.control_rate)
+                         params=args.params, control_rate=args.control_rate, record=args.record or False)
     if args.json:
         print(json.dumps(res.summary() | {"settings": res.settings}, indent=2))
         return 0
@@ -57,12 +69,37 @@ def cmd_run(args) -> int:
         if res.rms_orientation is not None:
             print(f"RMS orientation error  {res.rms_orientation:.6f} (norm of eq. (72))")
     print(f"saturated   {res.saturated} control steps")
+    if res.recording:
+        print(f"recording   {res.recording}")
     return 0
+
+
+def cmd_inspect(args) -> int:
+    from .replay import inspect_text, read_recording
+
+    print(inspect_text(read_recording(args.recording)))
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from .replay import compare
+
+    table, out = compare(args.recordings, args.output)
+    print(table)
+    if out:
+        print(f"merged recording: {out}")
+    return 0
+
+
+def _terminate(signum, frame):
+    """SIGTERM ends the command like Ctrl-C does, so that open recordings are finalised."""
+    raise SystemExit(128 + signum)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.func(args)
     except ValueError as err:

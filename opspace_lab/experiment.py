@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -11,8 +13,12 @@ from .dynamics import controller_model
 from .gains import Gains, paper_gains
 from .robot import Robot, load_robot
 from .sim import PHYSICS_RATE, Simulation
-from .spatial import orientation_error
+from .spatial import orientation_error, orientation_errors
 from .tasks import get_task
+
+# The run's log, one row per physics step: (name, width), "n" = joints. The recorder reads the same names.
+LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3), ("p_target", 3), ("quat", 4),
+              ("quat_target", 4), ("elbow", 3), ("force", 3), ("point", 3))
 
 # Divergence: the run is stopped and reported, never left spinning in NaN.
 MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics
@@ -44,7 +50,11 @@ class RunResult:
     quat_target: np.ndarray  # (N, 4) (the start orientation for position-only tasks)
     q: np.ndarray  # (N, n) [rad]
     qd: np.ndarray  # (N, n) [rad/s]
+    tau_cmd: np.ndarray  # (N, n) [N m] commanded by the controller
     tau: np.ndarray  # (N, n) [N m] applied (after the torque limits)
+    elbow: np.ndarray  # (N, 3) [m] elbow position: the null space made visible
+    push_force: np.ndarray  # (N, 3) [N] external push on the arm (zero when none)
+    push_point: np.ndarray  # (N, 3) [m] where it is applied
     window: np.ndarray  # (N,) bool, the samples the RMS errors are taken over (the task's window, or the whole
     #                     run when a shortened run ends before the window begins)
     rms_position: float  # [m] RMS of |p_d - p| over the window (Table 1); nan if diverged
@@ -53,6 +63,7 @@ class RunResult:
     diverged: bool
     message: str = ""
     settings: dict = field(default_factory=dict)
+    recording: Path | None = None  # the .rrd file, if the run was recorded
 
     @property
     def position_error(self) -> np.ndarray:
@@ -83,11 +94,13 @@ def run_experiment(
     control_rate: float | None = None,
     duration: float | None = None,
     robot: Robot | None = None,
+    record: bool | str | Path = False,
 ) -> RunResult:
     """Run `task` under `controller` (1-8 or name) from the default posture and measure its errors.
 
     gains: the paper's (Section 6.1) at the task's setting unless given. params: overrides the preset's model.
     control_rate [Hz]: the controller's rate, a divisor of the 1080 Hz physics rate (torque held in between).
+    record: False; True (a new file in ./recordings); a directory; or a path ending in .rrd.
     """
     info = controller_info(controller)
     spec = get_task(task)
@@ -106,43 +119,63 @@ def run_experiment(
 
     sim.reset(robot.q_default)
     center, quat0 = sim.hand_position(), sim.hand_quat()
+    settings = {
+        "task": spec.name, "task_label": spec.label, "controller": info.number, "controller_name": info.name,
+        "controller_label": info.label, "preset": preset, "seed": seed, "params": model.params_name,
+        "control_rate": PHYSICS_RATE / decim, "physics_rate": 1.0 / sim.dt, "duration": T,
+        "window": list(spec.window), "gains": gains.as_dict(), "versions": package_versions(),
+    }
+    recorder = _open_recorder(record, settings, robot, sim, spec, center, quat0, T) if record else None
+
     N = int(round(T / sim.dt)) + 1
-    n = robot.n
-    log = {k: np.full((N, s), np.nan) for k, s in (("p", 3), ("pt", 3), ("quat", 4), ("qt", 4), ("q", n),
-                                                    ("qd", n), ("tau", n))}
-    t_log = np.arange(N) * sim.dt
+    log = {name: np.full((N, robot.n if w == "n" else w), np.nan) for name, w in LOG_FIELDS}
+    wall = np.zeros(N)  # [s] wall clock of each row, for the recording
     saturated, diverged, message = 0, False, ""
     ctrl.reset(sim.q(), sim.qd())
-    tau = np.zeros(n)
-    k = 0
-    for k in range(N):
-        t = k * sim.dt
-        q, qd = sim.q(), sim.qd()
-        p = sim.hand_position()
-        target = spec.target(t, center, quat0)
-        if k % decim == 0:
-            try:
-                with np.errstate(all="raise"):
-                    tau = ctrl.torque(q, qd, target, sim.dt * decim)
-            except (np.linalg.LinAlgError, FloatingPointError) as err:
-                diverged, message = True, f"controller failed at t = {t:.3f} s: {err}"
-        if not diverged:
-            err_p = np.linalg.norm(target.p - p)
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(tau))):
-                diverged, message = True, f"non-finite state or torque at t = {t:.3f} s"
-            elif np.abs(qd).max() > MAX_JOINT_SPEED:
-                diverged, message = True, f"joint speed {np.abs(qd).max():.1f} rad/s > {MAX_JOINT_SPEED} at t = {t:.3f} s"
-            elif err_p > MAX_TASK_ERROR:
-                diverged, message = True, f"hand error {err_p:.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
-        log["p"][k], log["pt"][k], log["quat"][k], log["q"][k], log["qd"][k] = p, target.p, sim.hand_quat(), q, qd
-        log["qt"][k] = quat0 if target.quat is None else target.quat
-        if diverged:
-            break
-        applied, sat = sim.step(tau)
-        log["tau"][k] = applied
-        saturated += bool(sat and k % decim == 0)
+    tau = np.zeros(robot.n)
+    k, k_sent = 0, 0
+    try:
+        if recorder:
+            recorder.event(0.0, f"start: {spec.label} under controller {info.number} ({info.label}), preset {preset}")
+        for k in range(N):
+            t = k * sim.dt
+            q, qd = sim.q(), sim.qd()
+            p, quat = sim.hand_position(), sim.hand_quat()
+            target = spec.target(t, center, quat0)
+            if k % decim == 0:
+                try:
+                    with np.errstate(all="raise"):
+                        tau = ctrl.torque(q, qd, target, sim.dt * decim)
+                except (np.linalg.LinAlgError, FloatingPointError) as err:
+                    diverged, message = True, f"controller failed at t = {t:.3f} s: {err}"
+            if not diverged:
+                diverged, message = _diverged(t, q, qd, tau, target.p - p)
+            log["p"][k], log["p_target"][k], log["quat"][k], log["q"][k], log["qd"][k] = p, target.p, quat, q, qd
+            log["quat_target"][k] = quat0 if target.quat is None else target.quat
+            log["tau_cmd"][k] = tau
+            log["elbow"][k] = sim.elbow_position()
+            log["force"][k], log["point"][k] = force, point = sim.push_state()
+            if diverged:
+                if recorder:
+                    recorder.event(t, f"diverged: {message}", level="ERROR")
+                break
+            if recorder:
+                wall[k] = time.time()
+                if recorder.pose_due(t):
+                    xpos, xquat = sim.body_poses()
+                    recorder.log_pose(t, xpos, xquat, p, log["elbow"][k], (point, force) if force.any() else None)
+            log["tau"][k], sat = sim.step(tau)
+            saturated += bool(sat and k % decim == 0)
+            if recorder and recorder.due():
+                k_sent = _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k + 1)
+    except BaseException as exc:  # KeyboardInterrupt, SystemExit (SIGTERM): finalise the recording first
+        if recorder:
+            _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k)
+            recorder.event(k * sim.dt, f"interrupted: {type(exc).__name__}", level="WARN")
+            recorder.close()
+        raise
     end = k + 1
-    t_log = t_log[:end]
+    t_log = np.arange(end) * sim.dt
     log = {key: v[:end] for key, v in log.items()}
     window = (t_log >= spec.window[0] - 1e-9) & (t_log <= spec.window[1] + 1e-9)
     if not window.any():  # a run cut shorter than the task's window: measure all of it
@@ -150,22 +183,72 @@ def run_experiment(
     if diverged:
         rms_p, rms_o = float("nan"), (float("nan") if spec.orientation else None)
     else:
-        rms_p = float(np.sqrt(np.mean(np.sum((log["pt"][window] - log["p"][window]) ** 2, axis=1))))
+        rms_p = float(np.sqrt(np.mean(np.sum((log["p_target"][window] - log["p"][window]) ** 2, axis=1))))
         rms_o = None
         if spec.orientation:
-            e_o = np.array([orientation_error(a, b) for a, b in zip(log["qt"][window], log["quat"][window])])
+            e_o = orientation_errors(log["quat_target"][window], log["quat"][window])
             rms_o = float(np.sqrt(np.mean(np.sum(e_o**2, axis=1))))
-    settings = {
-        "task": spec.name, "controller": info.number, "controller_name": info.name, "preset": preset,
-        "seed": seed, "params": model.params_name, "control_rate": PHYSICS_RATE / decim if control_rate is None
-        else float(control_rate), "physics_rate": 1.0 / sim.dt, "gains": gains.as_dict(),
-    }
-    return RunResult(
+    result = RunResult(
         task=spec.name, controller=info.number, preset=preset, seed=seed, gains=gains, t=t_log, p=log["p"],
-        p_target=log["pt"], quat=log["quat"], quat_target=log["qt"], q=log["q"], qd=log["qd"], tau=log["tau"],
-        window=window, rms_position=rms_p, rms_orientation=rms_o, saturated=saturated, diverged=diverged,
-        message=message, settings=settings,
+        p_target=log["p_target"], quat=log["quat"], quat_target=log["quat_target"], q=log["q"], qd=log["qd"],
+        tau_cmd=log["tau_cmd"], tau=log["tau"], elbow=log["elbow"], push_force=log["force"],
+        push_point=log["point"], window=window, rms_position=rms_p, rms_orientation=rms_o, saturated=saturated,
+        diverged=diverged, message=message, settings=settings, recording=recorder.path if recorder else None,
     )
+    if recorder:
+        _send_rows(recorder, log, wall, sim.dt, decim, k_sent, end)
+        recorder.event(t_log[-1], "end" if not diverged else "end (diverged)")
+        recorder.close(summary=result.summary())
+    return result
+
+
+def _send_rows(recorder, log, wall, dt, decim, k0, k1) -> int:
+    """Hand the control-step rows k0 <= k < k1 of the run's log to the recorder; returns k1."""
+    rows = np.arange(k0, k1)
+    rows = rows[rows % decim == 0]
+    if len(rows):
+        recorder.send(rows * dt, wall[rows], {name: v[rows] for name, v in log.items()})
+    return k1
+
+
+def _diverged(t, q, qd, tau, err) -> tuple[bool, str]:
+    """Divergence: non-finite state or torque, joint speed or task error far beyond any sane value."""
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(tau))):
+        return True, f"non-finite state or torque at t = {t:.3f} s"
+    if np.abs(qd).max() > MAX_JOINT_SPEED:
+        return True, f"joint speed {np.abs(qd).max():.1f} rad/s > {MAX_JOINT_SPEED} at t = {t:.3f} s"
+    e = float(np.sqrt(err @ err))
+    if e > MAX_TASK_ERROR:
+        return True, f"hand error {e:.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
+    return False, ""
+
+
+def _open_recorder(record, settings, robot, sim, spec, center, quat0, T):
+    from .geometry import visual_geoms
+    from .recording import RunRecorder, default_path
+
+    if record is True:
+        path = default_path(Path.cwd() / "recordings", spec.name, settings["controller"], settings["preset"])
+    elif str(record).endswith(".rrd"):
+        path = Path(record)
+    else:
+        path = default_path(record, spec.name, settings["controller"], settings["preset"])
+    path_xyz = center + np.array([spec.offset(t)[0] for t in np.arange(0.0, T, 0.01)])
+    return RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest, bodies=sim.body_names,
+                       geoms=visual_geoms(sim.model), target_path=path_xyz, orientation=spec.orientation)
+
+
+def package_versions() -> dict:
+    """Versions of the lab and of the libraries that shape its numbers."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("opspace-lab", "mujoco", "pin", "numpy", "rerun-sdk"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
 
 
 def _decimation(control_rate, dt: float) -> int:

@@ -40,6 +40,7 @@ class Robot:
     joint_kp: np.ndarray  # (n,) [N m/rad] SL joint servo K_q,p
     joint_kd: np.ndarray  # (n,) [N m s/rad] SL joint servo K_q,d
     hand_site: str = "hand"
+    elbow_body: str = "R_EB"  # its origin is the elbow joint: the point whose motion shows the null space
 
     @property
     def n(self) -> int:

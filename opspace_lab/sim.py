@@ -5,8 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from .geometry import arm_bodies
 from .robot import Robot
-from .spatial import quat_from_matrix
+from .spatial import cross, quat_from_matrix
 
 PHYSICS_RATE = 1080.0  # [Hz] SL's motor servo and simulation rate (SL_user.h)
 
@@ -27,6 +28,15 @@ class Simulation:
         self.site_id = m.site(robot.hand_site).id
         self.tau_max = robot.torque_limits.copy()
         self.dt = float(m.opt.timestep)
+        self.body_names = arm_bodies(m)
+        self.body_ids = np.array([m.body(b).id for b in self.body_names])
+        self.elbow_id = m.body(robot.elbow_body).id
+        self._push_body = -1
+        self._push_local = np.zeros(3)
+        self._push_force = np.zeros(3)
+        self._no_push = (np.zeros(3), np.zeros(3))
+        for a in self._no_push:
+            a.setflags(write=False)
 
     @property
     def time(self) -> float:
@@ -34,6 +44,7 @@ class Simulation:
 
     def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         mujoco.mj_resetData(self.model, self.data)
+        self.clear_push()
         self.data.qpos[self.qpos_adr] = q
         self.data.qvel[self.dof_adr] = 0.0 if qd is None else qd
         mujoco.mj_forward(self.model, self.data)
@@ -50,9 +61,44 @@ class Simulation:
     def hand_quat(self) -> np.ndarray:
         return quat_from_matrix(self.data.site_xmat[self.site_id].reshape(3, 3))
 
+    def elbow_position(self) -> np.ndarray:
+        return self.data.xpos[self.elbow_id].copy()
+
+    def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (nb, 3) and orientations (nb, 4, w x y z) of the moving bodies."""
+        return self.data.xpos[self.body_ids].copy(), self.data.xquat[self.body_ids].copy()
+
+    def set_push(self, body: str, point_local: np.ndarray, force: np.ndarray) -> None:
+        """Push `body` with `force` [N] (world frame) at a point fixed on it (`point_local`, body frame [m])."""
+        self._push_body = self.model.body(body).id
+        self._push_local = np.asarray(point_local, float).copy()
+        self._push_force = np.asarray(force, float).copy()
+
+    def clear_push(self) -> None:
+        if self._push_body >= 0:
+            self.data.xfrc_applied[self._push_body] = 0.0
+        self._push_body = -1
+        self._push_force = np.zeros(3)
+
+    def push_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The applied push force [N] and its world point [m] (read-only zeros when none)."""
+        if self._push_body < 0:
+            return self._no_push
+        b = self._push_body
+        return self._push_force.copy(), self.data.xpos[b] + self.data.xmat[b].reshape(3, 3) @ self._push_local
+
+    def _apply_push(self) -> None:
+        """xfrc_applied is a world-frame wrench at the body's COM: torque = (point - COM) x force."""
+        b = self._push_body
+        _, point = self.push_state()
+        self.data.xfrc_applied[b, :3] = self._push_force
+        self.data.xfrc_applied[b, 3:] = cross(point - self.data.xipos[b], self._push_force)
+
     def step(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
         """Apply tau [N m] (clipped to the limits) for one physics step; returns (applied torque, saturated)."""
         applied = np.clip(tau, -self.tau_max, self.tau_max)
         self.data.ctrl[self.act_id] = applied
+        if self._push_body >= 0:
+            self._apply_push()
         mujoco.mj_step(self.model, self.data)
         return applied, bool(np.any(applied != tau))

@@ -9,6 +9,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (np.cross costs ~10 us in axis handling; this ~1 us)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """[v x] of eq. (73): skew(v) @ u == cross(v, u)."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
@@ -53,7 +58,7 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b (w x y z): the rotation b, then a, for world-frame composition."""
     wa, va = a[0], a[1:]
     wb, vb = b[0], b[1:]
-    return np.concatenate(([wa * wb - va @ vb], wa * vb + wb * va + np.cross(va, vb)))
+    return np.concatenate(([wa * wb - va @ vb], wa * vb + wb * va + cross(va, vb)))
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
@@ -69,7 +74,7 @@ def quat_error_eq72(quat_d: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """
     eta_d, eps_d = quat_d[0], quat_d[1:]
     eta, eps = quat[0], quat[1:]
-    return eta_d * eps - eta * eps_d + np.cross(eps_d, eps)
+    return eta_d * eps - eta * eps_d + cross(eps_d, eps)
 
 
 def orientation_error(quat_d: np.ndarray, quat: np.ndarray) -> np.ndarray:
@@ -82,3 +87,10 @@ def orientation_error(quat_d: np.ndarray, quat: np.ndarray) -> np.ndarray:
     if quat_d @ quat < 0.0:
         quat = -quat
     return quat_error_eq72(quat_d, quat)
+
+
+def orientation_errors(quat_d: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """`orientation_error` for K pairs at once: (K, 4), (K, 4) -> (K, 3)."""
+    sign = np.where(np.einsum("ij,ij->i", quat_d, quat) < 0.0, -1.0, 1.0)[:, None]
+    q = quat * sign
+    return quat_d[:, :1] * q[:, 1:] - q[:, :1] * quat_d[:, 1:] + np.cross(quat_d[:, 1:], q[:, 1:])

@@ -1,0 +1,78 @@
+"""Benchmarks that report ratios measured in one run (never wall-clock limits in tests).
+
+    python -m opspace_lab.perf        the cost of recording, as a fraction of a closed-loop step
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import recording
+from .experiment import run_experiment
+
+_RECORDER_CALLS = ("__init__", "due", "send", "pose_due", "log_pose", "event", "close")
+
+
+def recording_overhead(task: str = "figure8_slow", controller=5, repeats: int = 5) -> dict:
+    """The cost of recording a run, two ways, from interleaved plain and recorded runs of `task`:
+
+    attributed: wall time spent inside the recorder's methods, per step, over the plain run's step time (the
+                recorded runs' own loop time excludes it), medians over `repeats`;
+    difference: median recorded step time minus median plain step time, over the plain one (noisier: it also
+                sees the other load of the machine).
+    """
+    spent = [0.0]
+    originals = {name: getattr(recording.RunRecorder, name) for name in _RECORDER_CALLS}
+
+    def timed(f):
+        def g(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                spent[0] += time.perf_counter() - t0
+        return g
+
+    plain, recorded, attributed = [], [], []
+    try:
+        for name, f in originals.items():
+            setattr(recording.RunRecorder, name, timed(f))
+        with tempfile.TemporaryDirectory() as tmp:
+            for i in range(repeats):
+                t0 = time.perf_counter()
+                res = run_experiment(task, controller=controller)
+                t1 = time.perf_counter()
+                spent[0] = 0.0
+                run_experiment(task, controller=controller, record=Path(tmp) / f"r{i}.rrd")
+                t2 = time.perf_counter()
+                n = len(res.t)
+                plain.append((t1 - t0) / n)
+                recorded.append((t2 - t1) / n)
+                attributed.append(spent[0] / n)
+                size = (Path(tmp) / f"r{i}.rrd").stat().st_size
+    finally:
+        for name, f in originals.items():
+            setattr(recording.RunRecorder, name, f)
+    a, b, c = (float(np.median(x)) for x in (plain, recorded, attributed))
+    return {"task": task, "controller": controller, "steps": n, "sim_seconds": float(res.t[-1]),
+            "step_us": a * 1e6, "recorded_step_us": b * 1e6, "recorder_us": c * 1e6,
+            "attributed": c / a, "difference": (b - a) / a, "file_MB": size / 1e6}
+
+
+def main() -> None:
+    r = recording_overhead()
+    print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "
+          "medians of 5 interleaved runs")
+    print(f"closed-loop step                      {r['step_us']:7.1f} us")
+    print(f"closed-loop step, recorded            {r['recorded_step_us']:7.1f} us")
+    print(f"inside the recorder, per step         {r['recorder_us']:7.1f} us")
+    print(f"recording cost: attributed            {100 * r['attributed']:7.1f} % of a step")
+    print(f"recording cost: difference of medians {100 * r['difference']:7.1f} % of a step   (file {r['file_MB']:.1f} MB)")
+
+
+if __name__ == "__main__":
+    main()

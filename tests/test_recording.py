@@ -1,0 +1,185 @@
+"""Recordings: what is written reads back equal to the run, survives kills, and compares across runs."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import opspace_lab as osl
+from opspace_lab.cli import main
+from opspace_lab.recording import SEND_PERIOD
+from opspace_lab.replay import read_recording
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "orient.rrd"
+    res = osl.run_experiment("figure8_orient_fast", controller=5, duration=1.5, record=path)
+    return res, read_recording(path)
+
+
+def test_errors_in_the_file_equal_the_run_at_every_step(recorded):
+    res, rec = recorded
+    t, e_p = rec.series["/errors/position/norm"]
+    np.testing.assert_allclose(t, res.t, atol=1e-9)
+    np.testing.assert_allclose(e_p[:, 0], res.position_error, rtol=1e-12, atol=1e-15)
+    _, vec = rec.series["/errors/position/vector"]
+    np.testing.assert_allclose(vec, res.p_target - res.p, atol=1e-15)
+    _, e_o = rec.series["/errors/orientation/vector"]
+    np.testing.assert_allclose(e_o, res.orientation_error, atol=1e-14)
+    _, n_o = rec.series["/errors/orientation/norm"]
+    np.testing.assert_allclose(n_o[:, 0], np.linalg.norm(res.orientation_error, axis=1), atol=1e-14)
+    _, q = rec.series["/joints/q"]
+    np.testing.assert_array_equal(q, res.q)
+    _, tau = rec.series["/joints/tau"]
+    np.testing.assert_array_equal(tau, res.tau)
+    _, tau_cmd = rec.series["/joints/tau_cmd"]
+    np.testing.assert_array_equal(tau_cmd, res.tau_cmd)
+    _, post = rec.series["/nullspace/posture_error"]
+    np.testing.assert_allclose(post, res.q - osl.load_robot().q_rest, atol=1e-15)
+    assert rec.metrics()["rms_position_m"] == pytest.approx(res.rms_position, rel=1e-12)
+
+
+def test_settings_blueprint_and_3d_scene_are_stored(recorded):
+    res, rec = recorded
+    assert rec.settings == res.settings
+    assert rec.settings["gains"]["Ko"] == [1000.0] * 3 and rec.settings["versions"]["mujoco"].startswith("4.0")
+    assert rec.finalised
+    names = {name for _, name, _ in rec.views}
+    assert {"Sarcos Master Arm", "position error |p_d - p| [m]", "orientation error |e_o|, eq. (72)",
+            "joint torques [N m]", "null-space posture error q - q_rest [rad]"} <= names
+    assert ("3D", "Sarcos Master Arm", "/world") in rec.views
+    assert rec.summary["rms_position_m"] == pytest.approx(res.rms_position)
+    assert [text.split(":")[0] for _, _, text in rec.events] == ["start", "end"]
+
+
+def test_position_only_runs_get_no_orientation_plot(tmp_path):
+    res = osl.run_experiment("step", controller=3, duration=0.2, record=tmp_path / "p.rrd")
+    rec = read_recording(res.recording)
+    names = {name for _, name, _ in rec.views}
+    assert "position error |p_d - p| [m]" in names and not any("orientation" in n for n in names)
+    assert "/errors/orientation/norm" not in rec.series and rec.metrics()["rms_orientation"] is None
+
+
+def test_divergence_is_an_event_and_the_file_is_kept(tmp_path):
+    g = osl.paper_gains(5).replace(Kp=5e6, Kd=0.0)
+    res = osl.run_experiment("step", controller=5, gains=g, record=tmp_path)
+    rec = read_recording(res.recording)
+    assert res.diverged and rec.finalised and rec.metrics()["diverged"]
+    assert any(level == "ERROR" and text.startswith("diverged") for _, level, text in rec.events)
+    assert res.recording.parent == tmp_path and res.recording.name.endswith("_step_c5_ideal.rrd")
+
+
+def _start_run(path):
+    code = ("import sys; from opspace_lab.cli import main; "
+            f"sys.exit(main(['run', '--task', 'star_slow_low', '--controller', '5', '--record', {str(path)!r}]))")
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _wait_for_rows(path, proc, timeout=60.0):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        assert proc.poll() is None, proc.stderr.read().decode()
+        try:
+            if read_recording(path).series.get("/errors/position/norm", ([],))[0].size > 1000:
+                return
+        except ValueError:
+            pass
+        time.sleep(0.1)
+    raise AssertionError("no data reached the file")
+
+
+def test_sigkill_loses_at_most_a_quarter_second(tmp_path):
+    """Killed mid-run without a chance to react, the file still reads, with everything logged up to at most
+    0.25 s of wall time before the kill."""
+    path = tmp_path / "killed.rrd"
+    proc = _start_run(path)
+    _wait_for_rows(path, proc)
+    time.sleep(0.7)
+    t_kill = time.time()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(10)
+    rec = read_recording(path)
+    assert not rec.finalised
+    last = rec.wall_time.max()
+    print(f"SIGKILL: the file's last row was logged {t_kill - last:.3f} s before the kill")
+    assert t_kill - last <= 0.25, (t_kill - last, SEND_PERIOD)
+    t, e = rec.series["/errors/position/norm"]
+    assert np.all(np.diff(t) > 0) and np.all(np.isfinite(e))
+
+
+def test_sigterm_finalises_the_file(tmp_path):
+    path = tmp_path / "terminated.rrd"
+    proc = _start_run(path)
+    _wait_for_rows(path, proc)
+    t_term = time.time()
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(20) == 128 + signal.SIGTERM
+    rec = read_recording(path)
+    assert rec.finalised
+    assert rec.events[-1][2] == "interrupted: SystemExit"
+    assert t_term - rec.wall_time.max() < 0.1  # everything buffered was written on the way out
+    n = len(rec.series["/errors/position/norm"][0])
+    assert all(len(rec.series[e][0]) == n for e in ("/joints/q", "/joints/tau", "/nullspace/elbow"))
+
+
+def test_compare_merges_runs_under_runs_label(tmp_path, capsys):
+    a = osl.run_experiment("step", controller=6, duration=1.0, record=tmp_path / "a.rrd")
+    b = osl.run_experiment("step", controller=2, duration=1.0, record=tmp_path / "b.rrd")
+    out = tmp_path / "merged.rrd"
+    assert main(["compare", str(a.recording), str(b.recording), "-o", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert "| c6_ideal_s0 | 6 gauss |" in table and "| c2_ideal_s0 | 2 velocity |" in table
+    assert f"{a.rms_position:.6f}" in table
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(out))
+    merged = {}
+    for ch in reader.stream(store=reader.recordings()[0]):
+        rb = ch.to_record_batch()
+        if "Scalars:scalars" in rb.schema.names:
+            merged.setdefault(ch.entity_path, []).append(np.array(rb.column("Scalars:scalars").to_pylist()))
+    for label, res in (("c6_ideal_s0", a), ("c2_ideal_s0", b)):
+        got = np.concatenate(merged[f"/runs/{label}/errors/position/norm"])[:, 0]
+        np.testing.assert_allclose(np.sort(got), np.sort(res.position_error), rtol=1e-12)
+        q = np.concatenate(merged[f"/runs/{label}/joints/q"])
+        assert q.shape == res.q.shape
+    views = [v for v in read_views(out)]
+    assert ("TimeSeries", "position error |p_d - p| [m]", "/runs") in views
+
+
+def read_views(path):
+    from rerun.chunk import RrdReader
+
+    from opspace_lab.replay import _views
+
+    reader = RrdReader(str(path))
+    return _views(reader, reader.blueprints()[0])
+
+
+def test_compare_refuses_bad_input(tmp_path, capsys):
+    a = osl.run_experiment("step", controller=6, duration=0.3, record=tmp_path / "a.rrd")
+    c = osl.run_experiment("figure8_slow", controller=6, duration=0.3, record=tmp_path / "c.rrd")
+    assert main(["compare", str(a.recording), str(c.recording)]) == 2
+    assert "cannot compare runs of different tasks (a.rrd is step, c.rrd is figure8_slow)" in capsys.readouterr().err
+    junk = tmp_path / "junk.rrd"
+    junk.write_bytes(b"\x00not a recording" * 10)
+    assert main(["compare", str(a.recording), str(junk)]) == 2
+    assert "junk.rrd: not a readable rerun recording" in capsys.readouterr().err
+    truncated = tmp_path / "trunc.rrd"
+    truncated.write_bytes(a.recording.read_bytes()[:200])
+    assert main(["inspect", str(truncated)]) == 2
+    assert "trunc.rrd" in capsys.readouterr().err
+
+
+def test_inspect_prints_settings_and_metrics(recorded, capsys):
+    res, rec = recorded
+    assert main(["inspect", str(rec.path)]) == 0
+    out = capsys.readouterr().out
+    assert "controller  5: Simplified acceleration control var. 2" in out
+    assert f"RMS position error     {res.rms_position:.6f} m" in out
+    assert "RMS orientation error" in out
