@@ -101,4 +101,7 @@ class Simulation:
         if self._push_body >= 0:
             self._apply_push()
         mujoco.mj_step(self.model, self.data)
+        # mj_step leaves xpos / site_xpos at the state *before* integration: bring them to the new qpos, so that
+        # every reading (q, hand pose, link poses) describes the same instant.
+        mujoco.mj_kinematics(self.model, self.data)
         return applied, bool(np.any(applied != tau))

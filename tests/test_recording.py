@@ -183,3 +183,40 @@ def test_inspect_prints_settings_and_metrics(recorded, capsys):
     assert "controller  5: Simplified acceleration control var. 2" in out
     assert f"RMS position error     {res.rms_position:.6f} m" in out
     assert "RMS orientation error" in out
+
+
+def test_link_poses_in_the_file_are_the_plant_kinematics(recorded):
+    """The 3D view's link transforms equal MuJoCo's forward kinematics of the recorded joint angles."""
+    import mujoco
+    from rerun.chunk import RrdReader
+
+    res, rec = recorded
+    robot = osl.load_robot()
+    m = mujoco.MjModel.from_xml_path(str(robot.scene_path))
+    d = mujoco.MjData(m)
+    reader = RrdReader(str(rec.path))
+    found = 0
+    for ch in reader.stream(store=reader.recordings()[0]):
+        if ch.entity_path != "/world/arm/R_WAA":
+            continue
+        rb = ch.to_record_batch()
+        if "Transform3D:translation" not in rb.schema.names:
+            continue
+        t = rb.column("sim_time").cast("int64").to_numpy() * 1e-9
+        xyz = np.array(rb.column("Transform3D:translation").to_pylist())[:, 0]
+        for ti, p in zip(t, xyz):
+            k = int(round(ti * 1080))
+            d.qpos[:] = res.q[k]
+            mujoco.mj_kinematics(m, d)
+            np.testing.assert_allclose(p, d.body("R_WAA").xpos, atol=1e-6)
+            found += 1
+    assert found >= 1.5 * 60 * 0.9  # 60 Hz over the 1.5 s run
+    _, hand = rec.series["/hand/position"]
+    np.testing.assert_array_equal(hand, res.p)
+
+
+def test_record_true_writes_to_recordings_in_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = osl.run_experiment("step", controller=7, duration=0.1, record=True)
+    assert res.recording.parent == tmp_path / "recordings"
+    assert res.recording.name.endswith("_step_c7_ideal.rrd") and res.recording.name[:8].isdigit()

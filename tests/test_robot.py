@@ -80,3 +80,15 @@ def test_robot_description(robot):
         assert np.all(q >= robot.q_min) and np.all(q <= robot.q_max)
     with pytest.raises(ValueError, match="unknown robot 'puma'"):
         osl.load_robot("puma")
+
+
+def test_simulation_readings_describe_one_instant(robot):
+    """After a step, the hand pose the plant reports is the forward kinematics of the joint angles it reports."""
+    sim = osl.Simulation(robot)
+    sim.reset(robot.q_default)
+    model = osl.controller_model(robot)
+    for _ in range(50):
+        sim.step(np.full(7, 3.0))
+    t = model.terms(sim.q(), sim.qd())
+    np.testing.assert_allclose(sim.hand_position(), t.p, atol=1e-12)
+    np.testing.assert_allclose(sim.hand_quat(), t.quat, atol=1e-12)
