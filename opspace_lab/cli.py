@@ -6,9 +6,11 @@ import argparse
 import json
 import signal
 import sys
+from pathlib import Path
 
 from .controllers import CONTROLLERS
-from .experiment import PRESETS, run_experiment
+from .experiment import run_experiment
+from .plant import PRESETS
 from .tasks import TASKS
 
 
@@ -28,12 +30,43 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--preset", default="ideal", choices=list(PRESETS), help="plant/model preset")
     run.add_argument("--gains", default=None, choices=("high", "low"), help="gain setting (default: the task's)")
     run.add_argument("--params", default=None, help="controller model: exact, sl_identified or a parameter file")
-    run.add_argument("--control-rate", type=float, default=None, help="controller rate [Hz], divides 1080")
     run.add_argument("--seed", type=int, default=0)
+    _add_knobs(run)
     run.add_argument("--json", action="store_true", help="print the result as JSON")
     run.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR",
                      help="write a rerun recording to DIR (default ./recordings) or to a path ending in .rrd")
     run.set_defaults(func=cmd_run)
+
+    bench = sub.add_parser("bench", help="the 9 tasks x 8 controllers grid: Tables 1 and 2 beside the paper's")
+    _add_selection(bench)
+    bench.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (the paper averaged 3 runs)")
+    bench.add_argument("--json", default=None, metavar="PATH", help="write the rows and the paper's tables as JSON")
+    bench.add_argument("--plot", default=None, metavar="PATH", help="write a PNG like the paper's Figs. 3-6")
+    bench.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR",
+                       help="record every run to DIR (default ./recordings)")
+    bench.add_argument("--perf", action="store_true",
+                       help="instead: each controller's closed-loop step cost against a bare mj_step")
+    bench.set_defaults(func=cmd_bench)
+
+    push = sub.add_parser("push", help="the compliance push test (Extension 5) for each controller")
+    push.add_argument("--controllers", nargs="+", default=None, help="controllers (default: all 8)")
+    push.add_argument("--preset", default="ideal", choices=list(PRESETS))
+    push.add_argument("--force", type=float, default=None, help="push magnitude [N] (default 10)")
+    push.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    push.add_argument("--plot", default=None, metavar="PATH", help="write the elbow and hand traces as a PNG")
+    push.add_argument("--json", default=None, metavar="PATH", help="write the metrics as JSON")
+    _add_knobs(push)
+    push.set_defaults(func=cmd_push)
+
+    sw = sub.add_parser("sweep", help="RMS error against one knob or gain, per controller (a robustness map)")
+    sw.add_argument("--param", required=True, help="a knob (model_error, payload, control_rate, sensor_noise) or a gain")
+    sw.add_argument("--values", type=float, nargs="+", required=True)
+    _add_selection(sw, default_tasks=["figure8_slow"])
+    sw.add_argument("--seeds", type=int, nargs="+", default=[0])
+    sw.add_argument("--dask", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
+    sw.add_argument("--json", default=None, metavar="PATH")
+    sw.add_argument("--plot", default=None, metavar="PATH")
+    sw.set_defaults(func=cmd_sweep)
 
     ins = sub.add_parser("inspect", help="print a recorded run's settings and summary metrics")
     ins.add_argument("recording", help="a .rrd file written by the lab")
@@ -46,6 +79,93 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_knobs(p) -> None:
+    p.add_argument("--model-error", type=float, default=None, help="relative error of the model's inertias [0, 1]")
+    p.add_argument("--payload", type=float, default=None, help="mass at the hand, plant only [kg]")
+    p.add_argument("--control-rate", type=float, default=None, help="controller rate [Hz], a divisor of 1080")
+    p.add_argument("--sensor-noise", type=float, default=None, help="joint angle noise std [rad]")
+
+
+def _knobs(args) -> dict:
+    return {k: getattr(args, k) for k in ("model_error", "payload", "control_rate", "sensor_noise")
+            if getattr(args, k, None) is not None}
+
+
+def _add_selection(p, default_tasks=None) -> None:
+    p.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
+    p.add_argument("--tasks", nargs="+", default=default_tasks, choices=list(TASKS), help="tasks (default: all)")
+    p.add_argument("--preset", default="ideal", choices=list(PRESETS))
+    p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    _add_knobs(p)
+
+
+def _controllers(args) -> list[int]:
+    from .controllers import controller_info
+
+    return [controller_info(c).number for c in (args.controllers or CONTROLLERS)]
+
+
+def cmd_bench(args) -> int:
+    from .bench import bench_json, grid_specs, plot, report
+    from .parallel import run_all
+
+    if args.perf:
+        from .perf import profile_step, step_costs
+
+        rows = step_costs(args.preset)
+        print(f"closed-loop step (sensing + controller + mj_step), preset {args.preset}, median of 5 x 2000 steps")
+        print("| controller | step [us] | ratio to bare mj_step |\n|---|---|---|")
+        for r in rows:
+            print(f"| {r['controller'] or '-'} {r['name']} | {r['step_us']:.1f} | {r['ratio']:.1f} |")
+        print("\nprofile of controller 5 (own time):\n" + profile_step(5))
+        return 0
+    controllers = _controllers(args)
+    tasks = args.tasks or list(TASKS)
+    specs = grid_specs(args.preset, controllers, tasks, args.seeds, _knobs(args), args.record,
+                       trajectories=bool(args.plot))
+    rows = run_all(specs, workers=args.workers)
+    print(report(rows, controllers, args.preset))
+    if args.json:
+        settings = {"controllers": controllers, "tasks": tasks, "seeds": args.seeds, "knobs": _knobs(args)}
+        Path(args.json).write_text(json.dumps(bench_json(rows, args.preset, settings), indent=1))
+    if args.plot:
+        plot(rows, args.plot, args.preset)
+        print(f"figure: {args.plot}")
+    return 0
+
+
+def cmd_push(args) -> int:
+    from .push import push_plot, push_table, push_test
+
+    rows = push_test(_controllers(args), args.preset, args.force, workers=args.workers, **_knobs(args))
+    print(push_table(rows))
+    if args.json:
+        Path(args.json).write_text(json.dumps([{k: v for k, v in r.items() if k != "trace"} for r in rows], indent=1))
+    if args.plot:
+        push_plot(rows, args.plot)
+        print(f"figure: {args.plot}")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import sweep, sweep_plot
+
+    if _knobs(args):
+        raise ValueError("sweep varies one parameter: give the others through --preset, not as knobs")
+    rows = sweep(args.param, args.values, _controllers(args), args.tasks, args.seeds, args.preset, args.workers,
+                 args.dask)
+    print(f"| task | controller | {args.param} | RMS position [m] | diverged |\n|---|---|---|---|---|")
+    for r in rows:
+        rms = "-" if r["rms_position_m"] is None else f"{r['rms_position_m']:.5f}"
+        print(f"| {r['task']} | {r['controller']} | {r['value']:g} | {rms} | {r['diverged']} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    if args.plot:
+        sweep_plot(rows, args.plot)
+        print(f"figure: {args.plot}")
+    return 0
+
+
 def cmd_run(args) -> int:
     from .gains import paper_gains
     from .tasks import get_task
@@ -54,7 +174,7 @@ def cmd_run(args) -> int:
     if args.gains is not None:
         gains = paper_gains(args.controller, args.gains)
     res = run_experiment(args.task, controller=args.controller, preset=args.preset, seed=args.seed, gains=gains,
-                         params=args.params, control_rate=args.control_rate, record=args.record or False)
+                         params=args.params, record=args.record or False, **_knobs(args))
     if args.json:
         print(json.dumps(res.summary() | {"settings": res.settings}, indent=2))
         return 0

@@ -5,7 +5,10 @@ A controller never sees MuJoCo: it gets `terms(q, qd)`, the quantities of eq. (1
 
     "exact"          the plant's own inertials (the same MJCF): the paper's ideal numerical simulation;
     "sl_identified"  SL's identified set, verbatim (physically inconsistent, as Appendix B warns);
+    another name     any other set in robots/<robot>/params/ (see `param_sets(robot)`);
     a path           any parameter file in the SL format (opspace_lab.params).
+
+`model_error` > 0 replaces the set by a seeded, physically valid random variation of it (params.perturb).
 """
 
 from __future__ import annotations
@@ -16,11 +19,26 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .params import LinkParams, load_params
+from .params import LinkParams, load_params, make_physically_valid, perturb
 from .robot import Robot
 from .spatial import quat_from_matrix
 
-PARAM_SETS = ("exact", "sl_identified")
+
+
+def param_sets(robot: Robot) -> tuple[str, ...]:
+    """The named parameter sets of a robot: "exact" and every params/<name>.txt."""
+    return ("exact",) + tuple(sorted(p.stem for p in robot.params_dir.glob("*.txt")))
+
+
+def resolve_params(robot: Robot, params: str | Path) -> Path | None:
+    """The file of a named set or a path; None for "exact"."""
+    if params == "exact":
+        return None
+    if isinstance(params, str) and (robot.params_dir / f"{params}.txt").is_file():
+        return robot.params_dir / f"{params}.txt"
+    if isinstance(params, (str, Path)) and (Path(params).suffix or Path(params).exists()):
+        return Path(params)
+    raise ValueError(f"unknown parameter set {params!r}; allowed: {', '.join(param_sets(robot))} or a file path")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
@@ -41,22 +59,20 @@ class RigidBodyTerms:
 class ControllerModel:
     """A pinocchio model of the robot with a chosen inertial parameter set."""
 
-    def __init__(self, robot: Robot, params: str | Path = "exact"):
+    def __init__(self, robot: Robot, params: str | Path = "exact", model_error: float = 0.0, seed: int = 0):
         self.robot = robot
         self.model = pin.buildModelFromMJCF(str(robot.mjcf_path))
         if tuple(self.model.names[1:]) != robot.joint_names:
             raise ValueError(f"pinocchio joint order {tuple(self.model.names[1:])} != {robot.joint_names}")
-        if params == "exact":
-            self.params_name = "exact"
-        else:
-            if params == "sl_identified":
-                path = robot.params_dir / "sl_identified.txt"
-            elif isinstance(params, (str, Path)) and (Path(params).suffix or Path(params).exists()):
-                path = Path(params)
-            else:
-                raise ValueError(f"unknown parameter set {params!r}; allowed: {', '.join(PARAM_SETS)} or a file path")
-            self.params_name = str(params)
+        path = resolve_params(robot, params)
+        self.params_name = str(params)
+        if path is not None:
             self.set_link_params(load_params(path, robot.joint_names))
+        if model_error:
+            rng = np.random.default_rng([seed, 7])
+            self.set_link_params({name: perturb(make_physically_valid(lp), model_error, rng)
+                                  for name, lp in self.link_params().items()})
+            self.params_name += f" +{model_error:g} error (seed {seed})"
         self.data = self.model.createData()
         self.frame_id = self.model.getFrameId(robot.hand_site)
         if self.frame_id >= self.model.nframes:
@@ -108,6 +124,7 @@ class ControllerModel:
         return pin.rnea(self.model, self.data, q, qd, qdd).copy()
 
 
-def controller_model(robot: Robot, params: str | Path = "exact") -> ControllerModel:
+def controller_model(robot: Robot, params: str | Path = "exact", model_error: float = 0.0, seed: int = 0
+                     ) -> ControllerModel:
     """The controller's own model of `robot` with the inertial parameters `params` (see the module docstring)."""
-    return ControllerModel(robot, params)
+    return ControllerModel(robot, params, model_error, seed)

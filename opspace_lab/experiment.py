@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .controllers import controller_info, make_controller
-from .dynamics import controller_model
+from .dynamics import controller_model, resolve_params
 from .gains import Gains, paper_gains
+from .params import load_params
+from .plant import PRESETS, Actuator, Push, Sensing, get_preset
 from .robot import Robot, load_robot
 from .sim import PHYSICS_RATE, Simulation
 from .spatial import orientation_error, orientation_errors
@@ -23,17 +26,6 @@ LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3),
 # Divergence: the run is stopped and reported, never left spinning in NaN.
 MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics
 MAX_TASK_ERROR = 0.5  # [m] beyond any tracking error of a working controller
-
-
-@dataclass(frozen=True)
-class Preset:
-    """How the plant and the controller's model differ ("ideal": not at all)."""
-
-    name: str
-    params: str  # the controller model's parameter set
-
-
-PRESETS = {"ideal": Preset("ideal", params="exact")}
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,7 +43,7 @@ class RunResult:
     q: np.ndarray  # (N, n) [rad]
     qd: np.ndarray  # (N, n) [rad/s]
     tau_cmd: np.ndarray  # (N, n) [N m] commanded by the controller
-    tau: np.ndarray  # (N, n) [N m] applied (after the torque limits)
+    tau: np.ndarray  # (N, n) [N m] applied: clipped to the torque limits, then through the actuator's lag
     elbow: np.ndarray  # (N, 3) [m] elbow position: the null space made visible
     push_force: np.ndarray  # (N, 3) [N] external push on the arm (zero when none)
     push_point: np.ndarray  # (N, 3) [m] where it is applied
@@ -95,35 +87,45 @@ def run_experiment(
     duration: float | None = None,
     robot: Robot | None = None,
     record: bool | str | Path = False,
+    model_error: float | None = None,
+    payload: float | None = None,
+    sensor_noise: float | None = None,
+    push: Push | None = None,
 ) -> RunResult:
     """Run `task` under `controller` (1-8 or name) from the default posture and measure its errors.
 
+    preset: "ideal" or "sarcos" (opspace_lab.plant); the knobs model_error, payload [kg], control_rate [Hz] (a
+    divisor of the 1080 Hz physics rate; torque held in between) and sensor_noise [rad] override the preset's.
     gains: the paper's (Section 6.1) at the task's setting unless given. params: overrides the preset's model.
-    control_rate [Hz]: the controller's rate, a divisor of the 1080 Hz physics rate (torque held in between).
+    seed: the noise and model-error draws. push: a scripted push on the plant.
     record: False; True (a new file in ./recordings); a directory; or a path ending in .rrd.
     """
     info = controller_info(controller)
     spec = get_task(task)
-    if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; allowed: {', '.join(PRESETS)}")
-    pre = PRESETS[preset]
+    pre = get_preset(preset).with_knobs(model_error=model_error, payload=payload, control_rate=control_rate,
+                                        sensor_noise=sensor_noise)
     robot = robot or load_robot()
     gains = gains if gains is not None else paper_gains(info.number, spec.setting, robot)
-    model = controller_model(robot, params or pre.params)
-    ctrl = make_controller(info.number, model, gains)
-    sim = Simulation(robot)
-    decim = _decimation(control_rate, sim.dt)
+    model = controller_model(robot, params or pre.model_params, pre.model_error, seed)
+    ctrl = make_controller(info.number, model, gains, pre.derivative_cutoff)
+    sim = Simulation(robot, _param_set(robot, pre.plant_params), pre.payload, _param_set(robot, pre.plant_friction))
+    decim = _decimation(pre.control_rate, sim.dt)
     T = spec.duration if duration is None else float(duration)
     if not T > 0:
         raise ValueError(f"duration must be > 0 [s], got {duration!r}")
+    rng = np.random.default_rng(seed)
+    sensing = Sensing(pre, robot.n, sim.dt, rng)
+    actuator = Actuator(pre.actuator_tau, robot.n, sim.dt)
 
     sim.reset(robot.q_default)
+    sensing.reset(sim.q(), sim.qd())
     center, quat0 = sim.hand_position(), sim.hand_quat()
     settings = {
         "task": spec.name, "task_label": spec.label, "controller": info.number, "controller_name": info.name,
-        "controller_label": info.label, "preset": preset, "seed": seed, "params": model.params_name,
+        "controller_label": info.label, "preset": pre.name, "seed": seed, "params": model.params_name,
         "control_rate": PHYSICS_RATE / decim, "physics_rate": 1.0 / sim.dt, "duration": T,
-        "window": list(spec.window), "gains": gains.as_dict(), "versions": package_versions(),
+        "window": list(spec.window), "gains": gains.as_dict(), "plant": asdict(pre),
+        "push": asdict(push) if push else None, "versions": package_versions(),
     }
     recorder = _open_recorder(record, settings, robot, sim, spec, center, quat0, T) if record else None
 
@@ -132,6 +134,7 @@ def run_experiment(
     wall = np.zeros(N)  # [s] wall clock of each row, for the recording
     saturated, diverged, message = 0, False, ""
     ctrl.reset(sim.q(), sim.qd())
+    pending: deque = deque()  # commands computed but not yet applied (the preset's delay)
     tau = np.zeros(robot.n)
     k, k_sent = 0, 0
     try:
@@ -140,14 +143,25 @@ def run_experiment(
         for k in range(N):
             t = k * sim.dt
             q, qd = sim.q(), sim.qd()
+            q_meas, qd_meas = sensing.measure(q, qd)
             p, quat = sim.hand_position(), sim.hand_quat()
             target = spec.target(t, center, quat0)
+            if push is not None:
+                if push.active(t):
+                    sim.set_push(push.body, push.point, push.force)
+                else:
+                    sim.clear_push()
             if k % decim == 0:
                 try:
                     with np.errstate(all="raise"):
-                        tau = ctrl.torque(q, qd, target, sim.dt * decim)
+                        tau_new = ctrl.torque(q_meas, qd_meas, target, sim.dt * decim)
                 except (np.linalg.LinAlgError, FloatingPointError) as err:
-                    diverged, message = True, f"controller failed at t = {t:.3f} s: {err}"
+                    diverged, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", tau
+                if k == 0:  # the arm was being held: the delay line and the actuator start at this command
+                    pending.extend([tau_new] * pre.delay)
+                    actuator.reset(np.clip(tau_new, -sim.tau_max, sim.tau_max))
+                pending.append(tau_new)
+                tau = pending.popleft()
             if not diverged:
                 diverged, message = _diverged(t, q, qd, tau, target.p - p)
             log["p"][k], log["p_target"][k], log["quat"][k], log["q"][k], log["qd"][k] = p, target.p, quat, q, qd
@@ -164,8 +178,9 @@ def run_experiment(
                 if recorder.pose_due(t):
                     xpos, xquat = sim.body_poses()
                     recorder.log_pose(t, xpos, xquat, p, log["elbow"][k], (point, force) if force.any() else None)
-            log["tau"][k], sat = sim.step(tau)
-            saturated += bool(sat and k % decim == 0)
+            clipped = np.clip(tau, -sim.tau_max, sim.tau_max)  # the DAC's range
+            saturated += bool(k % decim == 0 and np.any(clipped != tau))
+            log["tau"][k], _ = sim.step(actuator(clipped))
             if recorder and recorder.due():
                 k_sent = _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k + 1)
     except BaseException as exc:  # KeyboardInterrupt, SystemExit (SIGTERM): finalise the recording first
@@ -202,6 +217,10 @@ def run_experiment(
     return result
 
 
+def _param_set(robot: Robot, name: str | None) -> dict | None:
+    return load_params(resolve_params(robot, name), robot.joint_names) if name else None
+
+
 def _send_rows(recorder, log, wall, dt, decim, k0, k1) -> int:
     """Hand the control-step rows k0 <= k < k1 of the run's log to the recorder; returns k1."""
     rows = np.arange(k0, k1)
@@ -234,7 +253,8 @@ def _open_recorder(record, settings, robot, sim, spec, center, quat0, T):
     else:
         path = default_path(record, spec.name, settings["controller"], settings["preset"])
     path_xyz = center + np.array([spec.offset(t)[0] for t in np.arange(0.0, T, 0.01)])
-    return RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest, bodies=sim.body_names,
+    return RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest,
+                       tau_max=robot.torque_limits, bodies=sim.body_names,
                        geoms=visual_geoms(sim.model), target_path=path_xyz, orientation=spec.orientation)
 
 
@@ -253,8 +273,6 @@ def package_versions() -> dict:
 
 def _decimation(control_rate, dt: float) -> int:
     """Physics steps per control step."""
-    if control_rate is None:
-        return 1
     rate = float(control_rate)
     if not np.isfinite(rate) or rate <= 0:
         raise ValueError(f"control_rate must be a positive number [Hz], got {control_rate!r}")

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 FIELDS = ("m", "mcx", "mcy", "mcz", "i11", "i12", "i13", "i22", "i23", "i33", "viscous")
+OPTIONAL = ("coulomb",)  # a 12th column: Coulomb friction [N m], as tanh(10 qd) * coulomb (SL's model)
 MIN_MASS = 1e-3  # [kg] what a zero-mass link of a regrouped estimate is given to become a body
 MIN_SIGMA_EIG = 1e-6  # [kg m^2] smallest eigenvalue of the second-moment matrix after projection
 
@@ -30,6 +31,7 @@ class LinkParams:
     mc: np.ndarray  # (3,) [kg m] first moment
     I_o: np.ndarray  # (3, 3) [kg m^2] inertia about the joint origin
     viscous: float = 0.0  # [N m s/rad]
+    coulomb: float = 0.0  # [N m]
 
     @property
     def c(self) -> np.ndarray:
@@ -54,11 +56,11 @@ def second_moment(I_c: np.ndarray) -> np.ndarray:
     return 0.5 * np.trace(I_c) * np.eye(3) - I_c
 
 
-def from_com(m: float, c: np.ndarray, I_c: np.ndarray, viscous: float = 0.0) -> LinkParams:
+def from_com(m: float, c: np.ndarray, I_c: np.ndarray, viscous: float = 0.0, coulomb: float = 0.0) -> LinkParams:
     """COM form -> joint-frame form (parallel-axis theorem)."""
     c = np.asarray(c, float)
     I_o = np.asarray(I_c, float) + m * (c @ c * np.eye(3) - np.outer(c, c))
-    return LinkParams(float(m), m * c, I_o, float(viscous))
+    return LinkParams(float(m), m * c, I_o, float(viscous), float(coulomb))
 
 
 def make_physically_valid(p: LinkParams) -> LinkParams:
@@ -72,7 +74,21 @@ def make_physically_valid(p: LinkParams) -> LinkParams:
     w, V = np.linalg.eigh(second_moment(p.I_c))
     sigma = (V * np.maximum(w, MIN_SIGMA_EIG)) @ V.T
     I_c = np.trace(sigma) * np.eye(3) - sigma
-    return from_com(m, c, 0.5 * (I_c + I_c.T), p.viscous)
+    return from_com(m, c, 0.5 * (I_c + I_c.T), p.viscous, p.coulomb)
+
+
+def perturb(p: LinkParams, eps: float, rng: np.random.Generator) -> LinkParams:
+    """A physically valid link whose parameters differ from a valid `p` by a relative error of size eps:
+    mass and each principal second moment scaled by (1 + eps xi) (clipped to stay positive), the COM moved by
+    eps |c| xi, xi ~ N(0, 1). Principal axes are kept, so the result is valid by construction."""
+    xi = rng.standard_normal(7)
+    m = p.m * max(1.0 + eps * xi[0], 0.05)
+    c = p.c + eps * np.linalg.norm(p.c) * xi[1:4] / np.sqrt(3.0)
+    w, V = np.linalg.eigh(second_moment(p.I_c))
+    w = np.maximum(w, MIN_SIGMA_EIG) * np.maximum(1.0 + eps * xi[4:7], 0.05)
+    sigma = (V * w) @ V.T
+    I_c = np.trace(sigma) * np.eye(3) - sigma
+    return from_com(m, c, 0.5 * (I_c + I_c.T), p.viscous, p.coulomb)
 
 
 def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, LinkParams]:
@@ -91,9 +107,10 @@ def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, Lin
         name, *vals = line.split()
         if name not in joint_names:
             raise ValueError(f"{path.name}:{lineno}: unknown joint {name!r}; allowed: {', '.join(joint_names)}")
-        if len(vals) != len(FIELDS):
+        if len(vals) not in (len(FIELDS), len(FIELDS) + len(OPTIONAL)):
             raise ValueError(
-                f"{path.name}:{lineno}: joint {name} has {len(vals)} values, expected {len(FIELDS)}: {' '.join(FIELDS)}"
+                f"{path.name}:{lineno}: joint {name} has {len(vals)} values, expected {len(FIELDS)}: "
+                f"{' '.join(FIELDS)} (and optionally {' '.join(OPTIONAL)})"
             )
         try:
             v = np.array([float(x) for x in vals])
@@ -105,7 +122,7 @@ def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, Lin
             raise ValueError(f"{path.name}:{lineno}: joint {name} appears twice")
         i11, i12, i13, i22, i23, i33 = v[4:10]
         I_o = np.array([[i11, i12, i13], [i12, i22, i23], [i13, i23, i33]])
-        rows[name] = LinkParams(float(v[0]), v[1:4].copy(), I_o, float(v[10]))
+        rows[name] = LinkParams(float(v[0]), v[1:4].copy(), I_o, float(v[10]), float(v[11]) if len(v) > 11 else 0.0)
     missing = [n for n in joint_names if n not in rows]
     if missing:
         raise ValueError(f"{path.name}: missing rows for joints {', '.join(missing)} (every joint needs {' '.join(FIELDS)})")
@@ -114,9 +131,9 @@ def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, Lin
 
 def save_params(path: str | Path, params: dict[str, LinkParams], header: str = "") -> None:
     """Write a set in the format `load_params` reads."""
-    lines = [f"# {h}" for h in header.splitlines()] + ["# name " + " ".join(FIELDS)]
+    lines = [f"# {h}" for h in header.splitlines()] + ["# name " + " ".join(FIELDS + OPTIONAL)]
     for name, p in params.items():
         I = p.I_o
-        vals = [p.m, *p.mc, I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2], p.viscous]
+        vals = [p.m, *p.mc, I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2], p.viscous, p.coulomb]
         lines.append(name + " " + " ".join(f"{x: .9e}" for x in vals))
     Path(path).write_text("\n".join(lines) + "\n")

@@ -165,7 +165,8 @@ def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
 class RunRecorder:
     """Writes one run. Use as a context manager, or call close(): the file is finalised (footer) on close."""
 
-    def __init__(self, path: str | Path, settings: dict, *, joint_names, q_rest: np.ndarray, bodies: list[str],
+    def __init__(self, path: str | Path, settings: dict, *, joint_names, q_rest: np.ndarray, tau_max: np.ndarray,
+                 bodies: list[str],
                  geoms: list[VisualGeom], target_path: np.ndarray | None = None, orientation: bool = True,
                  clock=time.monotonic):
         self.path = Path(path)
@@ -174,6 +175,7 @@ class RunRecorder:
         self.rec.save(str(self.path), default_blueprint=default_blueprint(orientation))
         self._clock = clock
         self._q_rest = np.asarray(q_rest, float)
+        self._tau_max = np.asarray(tau_max, float)
         self.bodies = list(bodies)
         self._pose_t: list[float] = []
         self._pose: list[tuple] = []
@@ -278,7 +280,7 @@ class RunRecorder:
             out += [("errors/orientation/vector", e_o), ("errors/orientation/norm", np.linalg.norm(e_o, axis=1)[:, None])]
         out += [("nullspace/posture_error", r["q"] - self._q_rest), ("nullspace/elbow", r["elbow"]),
                 ("perturbation/force", r["force"]), ("perturbation/point", r["point"]),
-                ("flags/saturated", (r["tau_cmd"] != r["tau"]).astype(float))]
+                ("flags/saturated", (np.abs(r["tau_cmd"]) > self._tau_max).astype(float))]
         return out
 
     def close(self, summary: dict | None = None) -> None:

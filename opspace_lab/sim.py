@@ -12,13 +12,39 @@ from .spatial import cross, quat_from_matrix
 PHYSICS_RATE = 1080.0  # [Hz] SL's motor servo and simulation rate (SL_user.h)
 
 
+def build_plant_model(robot: Robot, params: dict | None = None, payload: float = 0.0) -> mujoco.MjModel:
+    """The scene's MjModel, with other inertial parameters (made physically valid) and a payload at the hand."""
+    if not params and not payload:
+        return mujoco.MjModel.from_xml_path(str(robot.scene_path))
+    from .params import make_physically_valid
+
+    spec = mujoco.MjSpec.from_file(str(robot.scene_path))
+    for name, lp in (params or {}).items():
+        v = make_physically_valid(lp)
+        body = spec.body(name)
+        I = v.I_c
+        body.mass, body.ipos, body.iquat = v.m, v.c, [1.0, 0.0, 0.0, 0.0]
+        body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+    if payload:
+        site = spec.site(robot.hand_site)
+        parent = spec.body(robot.joint_names[-1])
+        cup = parent.add_body(name="payload", pos=site.pos)
+        r = 0.03  # [m] a solid sphere's inertia for the cup (its mass is what matters)
+        cup.mass, cup.explicitinertial, cup.ipos = payload, True, [0.0, 0.0, 0.0]
+        cup.inertia = [0.4 * payload * r * r] * 3
+    return spec.compile()
+
+
 class Simulation:
     """Headless physics in sim time. `step(tau)` clips to the commandable torques (the paper's watchdog counts
     saturation) and advances one physics step of 1 / PHYSICS_RATE s."""
 
-    def __init__(self, robot: Robot, xml_path=None):
+    def __init__(self, robot: Robot, params: dict | None = None, payload: float = 0.0, friction: dict | None = None):
+        """params: link parameters (opspace_lab.params) to replace the MJCF's inertials with (made physically
+        valid); payload: a point mass [kg] at the hand site (the paper's cup of water); friction: link parameters
+        whose viscous and Coulomb terms act on the joints."""
         self.robot = robot
-        self.model = mujoco.MjModel.from_xml_path(str(xml_path or robot.scene_path))
+        self.model = build_plant_model(robot, params, payload)
         self.data = mujoco.MjData(self.model)
         m = self.model
         jid = [m.joint(name).id for name in robot.joint_names]
@@ -34,6 +60,12 @@ class Simulation:
         self._push_body = -1
         self._push_local = np.zeros(3)
         self._push_force = np.zeros(3)
+        self.viscous = np.zeros(robot.n)
+        self.coulomb = np.zeros(robot.n)
+        if friction:
+            self.viscous = np.array([friction[j].viscous for j in robot.joint_names])
+            self.coulomb = np.array([friction[j].coulomb for j in robot.joint_names])
+        self._friction = bool(self.viscous.any() or self.coulomb.any())
         self._no_push = (np.zeros(3), np.zeros(3))
         for a in self._no_push:
             a.setflags(write=False)
@@ -100,6 +132,9 @@ class Simulation:
         self.data.ctrl[self.act_id] = applied
         if self._push_body >= 0:
             self._apply_push()
+        if self._friction:  # SL's friction model: viscous and tanh(10 qd) Coulomb
+            qd = self.data.qvel[self.dof_adr]
+            self.data.qfrc_applied[self.dof_adr] = -self.viscous * qd - self.coulomb * np.tanh(10.0 * qd)
         mujoco.mj_step(self.model, self.data)
         # mj_step leaves xpos / site_xpos at the state *before* integration: bring them to the new qpos, so that
         # every reading (q, hand pose, link poses) describes the same instant.

@@ -157,7 +157,7 @@ def test_controller1_integrates_its_reference(robot, exact):
     ctrl.reset(q, qd)
     target = osl.Target(t.p + np.array([0.01, 0, 0]))
     ctrl.torque(q, qd, target, 0.01)
-    np.testing.assert_allclose(ctrl.q_r, q + ctrl.qd_r_prev * 0.01)
+    np.testing.assert_allclose(ctrl.q_r, q + ctrl.qd_r * 0.01)
     assert np.linalg.norm(ctrl.q_r - q) > 1e-4
 
 

@@ -51,12 +51,16 @@ def controller_info(key) -> ControllerInfo:
     raise ValueError(f"unknown controller {key!r}; allowed: {allowed}")
 
 
-def make_controller(key, model: ControllerModel, gains: Gains | None = None) -> Controller:
-    """Build controller `key` (number or name) on `model`, with the paper's high gains unless `gains` is given."""
+def make_controller(key, model: ControllerModel, gains: Gains | None = None,
+                    derivative_cutoff: float | None = None) -> Controller:
+    """Build controller `key` (number or name) on `model`, with the paper's high gains unless `gains` is given.
+
+    derivative_cutoff [Hz]: low-pass filter on the numerical derivatives of controllers 1-3 (None: raw)."""
     from ..gains import paper_gains
 
     info = controller_info(key)
-    return info.cls(model, gains if gains is not None else paper_gains(info.number, "high", model.robot))
+    gains = gains if gains is not None else paper_gains(info.number, "high", model.robot)
+    return info.cls(model, gains, derivative_cutoff)
 
 
 __all__ = ["CONTROLLERS", "Controller", "ControllerInfo", "controller_info", "make_controller"]

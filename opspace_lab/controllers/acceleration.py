@@ -13,7 +13,8 @@ class Hsu(Controller):
         xi_2     = J^+-dot J (q-dot - xi_1) + xi_1-dot - K_N (I - J^+ J)(q-dot - xi_1)   (35)
 
     with xi_1 = h = -alpha grad g. The derivative of the pseudo-inverse is taken numerically, as on the robot: a
-    backward difference over one control period (zero on the first step). xi_1-dot = -alpha K_w q-dot is exact,
+    backward difference over one control period (zero on the first step, low-passed if the controller is given a
+    derivative_cutoff). xi_1-dot = -alpha K_w q-dot is exact,
     since grad g is linear in q. (Eq. (36) prints +grad-g-dot for this term; (35) with xi_1 = -alpha grad g gives
     -alpha grad-g-dot, which is what is implemented.)
     """
@@ -21,18 +22,13 @@ class Hsu(Controller):
     number, name = 3, "hsu"
     label = "Acceleration-based control (Hsu et al. 1989)"
 
-    def reset(self, q, qd):
-        super().reset(q, qd)
-        self.Jp_prev = None
-
     def _torque(self, q, qd, t, target, dt):
         g = self.gains
         J, dJdq = task_jacobian(t, target.m)
         Jp = pinv(J)  # (n, m)
-        if self.Jp_prev is None or self.Jp_prev.shape != Jp.shape:
-            self.Jp_prev = Jp
-        Jp_dot = (Jp - self.Jp_prev) / dt  # (n, m)
-        self.Jp_prev = Jp
+        if self.derivative.prev is not None and self.derivative.prev.shape != Jp.shape:
+            self.derivative.reset()  # the task dimension changed
+        Jp_dot = self.derivative(Jp, dt)  # (n, m), backward difference (filtered if configured)
         xi1 = -g.alpha * grad_cost(q, g)
         xi1_dot = -g.alpha * g.Kw * qd
         v = qd - xi1

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..dynamics import ControllerModel, RigidBodyTerms
+from ..filters import FilteredDerivative
 from ..gains import Gains
 from ..spatial import orientation_error
 from ..target import Target
@@ -65,7 +66,8 @@ class Controller:
     name: str = ""
     label: str = ""
 
-    def __init__(self, model: ControllerModel, gains: Gains):
+    def __init__(self, model: ControllerModel, gains: Gains, derivative_cutoff: float | None = None):
+        """derivative_cutoff [Hz]: low-pass on the numerical derivatives of controllers 1-3 (None: raw)."""
         if not isinstance(gains, Gains):
             raise ValueError(f"gains must be an opspace_lab.Gains, got {type(gains).__name__}")
         n = model.n
@@ -74,6 +76,7 @@ class Controller:
         self.model = model
         self.gains = gains
         self.n = n
+        self.derivative = FilteredDerivative(derivative_cutoff)
         self._was_reset = False
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
@@ -82,6 +85,7 @@ class Controller:
         Stateful controllers (1, 2, 3) extend this; `torque` resets on its first call if nobody did.
         """
         self._check(q, qd)
+        self.derivative.reset()
         self._was_reset = True
 
     def torque(self, q: np.ndarray, qd: np.ndarray, target: Target, dt: float) -> np.ndarray:

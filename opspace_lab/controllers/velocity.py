@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from .common import Controller, grad_cost, pinv, task_jacobian, velocity_reference
 
 
@@ -12,7 +10,6 @@ class _VelocityBased(Controller):
 
     def reset(self, q, qd):
         super().reset(q, qd)
-        self.qd_r_prev = None  # the first step has q_r-ddot = 0
         self.q_r = q.copy()
 
     def _reference(self, q, t, target, dt):
@@ -22,10 +19,8 @@ class _VelocityBased(Controller):
         grad = grad_cost(q, self.gains)
         # eq. (11): q_r-dot = J^+ x_r-dot - alpha (I - J^+ J) grad g
         qd_r = Jp @ velocity_reference(t, target, self.gains) - self.gains.alpha * (grad - Jp @ (J @ grad))
-        # eq. (12): backward difference
-        qdd_r = np.zeros(self.n) if self.qd_r_prev is None else (qd_r - self.qd_r_prev) / dt
-        self.qd_r_prev = qd_r
-        return qd_r, qdd_r
+        self.qd_r = qd_r
+        return qd_r, self.derivative(qd_r, dt)  # eq. (12): backward difference (filtered if configured)
 
 
 class VelocityIntegrated(_VelocityBased):

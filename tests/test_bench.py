@@ -1,0 +1,66 @@
+"""The bench: the paper's tables verbatim beside ours, JSON schema, determinism, and identical executors."""
+
+import json
+
+import numpy as np
+import pytest
+
+from opspace_lab.bench import PAPER_TABLE1, PAPER_TABLE2, ranks, spearman
+from opspace_lab.cli import main
+
+
+def test_spearman_and_ranks():
+    assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
+    assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    np.testing.assert_array_equal(ranks([3.0, np.inf, 1.0, 3.0]), [2.5, 4, 1, 2.5])
+
+
+def test_paper_tables_are_the_papers():
+    assert PAPER_TABLE1["figure8_slow"] == (0.0100, 0.0090, 0.0312, 0.0256, 0.0080, 0.0218, 0.0191, 0.0187)
+    assert PAPER_TABLE1["step"][0] == 0.0096 and PAPER_TABLE2["figure8_orient_fast"][2] == 0.0814
+    assert len(PAPER_TABLE1) == 9 and all(len(v) == 8 for v in PAPER_TABLE1.values())
+
+
+def test_bench_json_markdown_and_determinism(tmp_path, capsys):
+    args = ["bench", "--preset", "sarcos", "--tasks", "step", "--controllers", "2", "5", "--seeds", "0", "1",
+            "--workers", "2"]
+    assert main(args + ["--json", str(tmp_path / "a.json")]) == 0
+    md = capsys.readouterr().out
+    assert "| Step response | " in md and "(*0.0105*)" in md and "(0.0123)" in md  # the paper's, verbatim
+    assert main(args + ["--json", str(tmp_path / "b.json")]) == 0
+    a = json.loads((tmp_path / "a.json").read_text())
+    b = json.loads((tmp_path / "b.json").read_text())
+    assert a["rows"] == b["rows"]  # deterministic for given seeds
+    assert a["preset"] == "sarcos" and set(a) == {"preset", "settings", "rows", "paper"}
+    assert len(a["rows"]) == 4
+    for row in a["rows"]:
+        assert set(row) == {"task", "controller", "seed", "rms_position_m", "rms_orientation", "saturated",
+                            "diverged"}
+        assert isinstance(row["rms_position_m"], float) and row["rms_orientation"] is None
+        assert isinstance(row["saturated"], int) and isinstance(row["diverged"], bool)
+    seeds = {r["seed"]: r["rms_position_m"] for r in a["rows"] if r["controller"] == 5}
+    assert seeds[0] != seeds[1]  # the noise draws differ by seed
+    assert a["paper"]["table1"]["step"]["1"] == 0.0096
+
+
+def test_sweep_is_identical_on_a_process_pool_and_a_dask_cluster():
+    from distributed import LocalCluster
+
+    from opspace_lab.sweep import sweep
+
+    kw = dict(param="model_error", values=[0.0, 0.3], controllers=[4, 6], tasks=["step"], seeds=[0], progress=False)
+    pool = sweep(**kw, workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        on_dask = sweep(**kw, dask=cluster.scheduler_address)
+    assert pool == on_dask
+    assert [r["value"] for r in pool] == [0.0, 0.3, 0.0, 0.3]
+    assert pool[0]["rms_position_m"] != pool[1]["rms_position_m"]
+
+
+def test_sweep_of_a_gain_and_bad_parameters(capsys):
+    assert main(["sweep", "--param", "Kp", "--values", "25", "50", "--tasks", "step", "--controllers", "6",
+                 "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "| step | 6 | 25 |" in out and "| step | 6 | 50 |" in out
+    assert main(["sweep", "--param", "gravity", "--values", "1"]) == 2
+    assert "unknown sweep parameter 'gravity'" in capsys.readouterr().err
