@@ -232,7 +232,7 @@ def _send_rows(recorder, log, wall, dt, decim, k0, k1) -> int:
 
 def _diverged(t, q, qd, tau, err) -> tuple[bool, str]:
     """Divergence: non-finite state or torque, joint speed or task error far beyond any sane value."""
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(tau))):
+    if not np.isfinite(q.sum() + qd.sum() + tau.sum()):  # NaN or inf anywhere
         return True, f"non-finite state or torque at t = {t:.3f} s"
     if np.abs(qd).max() > MAX_JOINT_SPEED:
         return True, f"joint speed {np.abs(qd).max():.1f} rad/s > {MAX_JOINT_SPEED} at t = {t:.3f} s"

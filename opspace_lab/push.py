@@ -88,6 +88,7 @@ def push_plot(rows: list[dict], path) -> None:
         a.plot(tr["t"], np.array(tr["elbow"]) * 1000, label=name, lw=1.3)
         b.plot(tr["t"], np.array(tr["hand"]) * 1000, label=name, lw=1.3)
     for ax in (a, b):
+        ax.set_xlim(PUSH.start - 1.0, PUSH.start + 4.0)
         ax.axvspan(PUSH.start, PUSH.start + PUSH.duration, color="0.85", zorder=0)
         ax.grid(alpha=0.3)
     a.set_ylabel("elbow displacement [mm]")

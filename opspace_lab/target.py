@@ -14,7 +14,7 @@ def _vec(name: str, v, size: int) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if a.shape != (size,):
         raise ValueError(f"Target.{name} must have shape ({size},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a.sum()):  # one reduction: a NaN or inf anywhere makes the sum non-finite
         raise ValueError(f"Target.{name} must be finite, got {a}")
     return a
 
