@@ -3,29 +3,25 @@
 from __future__ import annotations
 
 import time
-from collections import deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .controllers import controller_info, make_controller
-from .dynamics import controller_model, resolve_params
+from .controllers import controller_info
 from .gains import Gains, paper_gains
-from .params import load_params
-from .plant import PRESETS, Actuator, Push, Sensing, get_preset
+from .plant import PRESETS, Push, get_preset
 from .robot import Robot, load_robot
-from .sim import PHYSICS_RATE, Simulation
+from .runner import Runner
+from .sim import PHYSICS_RATE
 from .spatial import orientation_error, orientation_errors
 from .tasks import get_task
+
+__all__ = ["LOG_FIELDS", "PRESETS", "RunResult", "run_experiment"]
 
 # The run's log, one row per physics step: (name, width), "n" = joints. The recorder reads the same names.
 LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3), ("p_target", 3), ("quat", 4),
               ("quat_target", 4), ("elbow", 3), ("force", 3), ("point", 3))
-
-# Divergence: the run is stopped and reported, never left spinning in NaN.
-MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics
-MAX_TASK_ERROR = 0.5  # [m] beyond any tracking error of a working controller
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,23 +102,15 @@ def run_experiment(
                                         sensor_noise=sensor_noise)
     robot = robot or load_robot()
     gains = gains if gains is not None else paper_gains(info.number, spec.setting, robot)
-    model = controller_model(robot, params or pre.model_params, pre.model_error, seed)
-    ctrl = make_controller(info.number, model, gains, pre.derivative_cutoff)
-    sim = Simulation(robot, _param_set(robot, pre.plant_params), pre.payload, _param_set(robot, pre.plant_friction))
-    decim = _decimation(pre.control_rate, sim.dt)
+    runner = Runner(robot, pre, info.number, gains, spec, params, seed, push)
+    sim, decim = runner.sim, runner.decim
     T = spec.duration if duration is None else float(duration)
     if not T > 0:
         raise ValueError(f"duration must be > 0 [s], got {duration!r}")
-    rng = np.random.default_rng(seed)
-    sensing = Sensing(pre, robot.n, sim.dt, rng)
-    actuator = Actuator(pre.actuator_tau, robot.n, sim.dt)
-
-    sim.reset(robot.q_default)
-    sensing.reset(sim.q(), sim.qd())
-    center, quat0 = sim.hand_position(), sim.hand_quat()
+    center, quat0 = runner.center, runner.quat0
     settings = {
         "task": spec.name, "task_label": spec.label, "controller": info.number, "controller_name": info.name,
-        "controller_label": info.label, "preset": pre.name, "seed": seed, "params": model.params_name,
+        "controller_label": info.label, "preset": pre.name, "seed": seed, "params": runner.model.params_name,
         "control_rate": PHYSICS_RATE / decim, "physics_rate": 1.0 / sim.dt, "duration": T,
         "window": list(spec.window), "gains": gains.as_dict(), "plant": asdict(pre),
         "push": asdict(push) if push else None, "versions": package_versions(),
@@ -133,54 +121,25 @@ def run_experiment(
     log = {name: np.full((N, robot.n if w == "n" else w), np.nan) for name, w in LOG_FIELDS}
     wall = np.zeros(N)  # [s] wall clock of each row, for the recording
     saturated, diverged, message = 0, False, ""
-    ctrl.reset(sim.q(), sim.qd())
-    pending: deque = deque()  # commands computed but not yet applied (the preset's delay)
-    tau = np.zeros(robot.n)
     k, k_sent = 0, 0
     try:
         if recorder:
             recorder.event(0.0, f"start: {spec.label} under controller {info.number} ({info.label}), preset {preset}")
         for k in range(N):
             t = k * sim.dt
-            q, qd = sim.q(), sim.qd()
-            q_meas, qd_meas = sensing.measure(q, qd)
-            p, quat = sim.hand_position(), sim.hand_quat()
-            target = spec.target(t, center, quat0)
-            if push is not None:
-                if push.active(t):
-                    sim.set_push(push.body, push.point, push.force)
-                else:
-                    sim.clear_push()
-            if k % decim == 0:
-                try:
-                    with np.errstate(all="raise"):
-                        tau_new = ctrl.torque(q_meas, qd_meas, target, sim.dt * decim)
-                except (np.linalg.LinAlgError, FloatingPointError) as err:
-                    diverged, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", tau
-                if k == 0:  # the arm was being held: the delay line and the actuator start at this command
-                    pending.extend([tau_new] * pre.delay)
-                    actuator.reset(np.clip(tau_new, -sim.tau_max, sim.tau_max))
-                pending.append(tau_new)
-                tau = pending.popleft()
-            if not diverged:
-                diverged, message = _diverged(t, q, qd, tau, target.p - p)
-            log["p"][k], log["p_target"][k], log["quat"][k], log["q"][k], log["qd"][k] = p, target.p, quat, q, qd
-            log["quat_target"][k] = quat0 if target.quat is None else target.quat
-            log["tau_cmd"][k] = tau
-            log["elbow"][k] = sim.elbow_position()
-            log["force"][k], log["point"][k] = force, point = sim.push_state()
-            if diverged:
-                if recorder:
-                    recorder.event(t, f"diverged: {message}", level="ERROR")
-                break
             if recorder:
                 wall[k] = time.time()
                 if recorder.pose_due(t):
                     xpos, xquat = sim.body_poses()
-                    recorder.log_pose(t, xpos, xquat, p, log["elbow"][k], (point, force) if force.any() else None)
-            clipped = np.clip(tau, -sim.tau_max, sim.tau_max)  # the DAC's range
-            saturated += bool(k % decim == 0 and np.any(clipped != tau))
-            log["tau"][k], _ = sim.step(actuator(clipped))
+                    force, point = sim.push_state()
+                    recorder.log_pose(t, xpos, xquat, sim.hand_position(), sim.elbow_position(),
+                                      (point, force) if force.any() else None)
+            diverged, message = runner.step(log, k)
+            if diverged:
+                if recorder:
+                    recorder.event(t, f"diverged: {message}", level="ERROR")
+                break
+            saturated += runner.saturated_now
             if recorder and recorder.due():
                 k_sent = _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k + 1)
     except BaseException as exc:  # KeyboardInterrupt, SystemExit (SIGTERM): finalise the recording first
@@ -217,10 +176,6 @@ def run_experiment(
     return result
 
 
-def _param_set(robot: Robot, name: str | None) -> dict | None:
-    return load_params(resolve_params(robot, name), robot.joint_names) if name else None
-
-
 def _send_rows(recorder, log, wall, dt, decim, k0, k1) -> int:
     """Hand the control-step rows k0 <= k < k1 of the run's log to the recorder; returns k1."""
     rows = np.arange(k0, k1)
@@ -228,18 +183,6 @@ def _send_rows(recorder, log, wall, dt, decim, k0, k1) -> int:
     if len(rows):
         recorder.send(rows * dt, wall[rows], {name: v[rows] for name, v in log.items()})
     return k1
-
-
-def _diverged(t, q, qd, tau, err) -> tuple[bool, str]:
-    """Divergence: non-finite state or torque, joint speed or task error far beyond any sane value."""
-    if not np.isfinite(q.sum() + qd.sum() + tau.sum()):  # NaN or inf anywhere
-        return True, f"non-finite state or torque at t = {t:.3f} s"
-    if np.abs(qd).max() > MAX_JOINT_SPEED:
-        return True, f"joint speed {np.abs(qd).max():.1f} rad/s > {MAX_JOINT_SPEED} at t = {t:.3f} s"
-    e = float(np.sqrt(err @ err))
-    if e > MAX_TASK_ERROR:
-        return True, f"hand error {e:.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
-    return False, ""
 
 
 def _open_recorder(record, settings, robot, sim, spec, center, quat0, T):
@@ -271,13 +214,3 @@ def package_versions() -> dict:
     return out
 
 
-def _decimation(control_rate, dt: float) -> int:
-    """Physics steps per control step."""
-    rate = float(control_rate)
-    if not np.isfinite(rate) or rate <= 0:
-        raise ValueError(f"control_rate must be a positive number [Hz], got {control_rate!r}")
-    ratio = 1.0 / (dt * rate)
-    k = int(round(ratio))
-    if k < 1 or abs(ratio - k) > 1e-6:
-        raise ValueError(f"control_rate {rate:g} Hz must divide the physics rate {1 / dt:g} Hz (e.g. 1080, 540, 360)")
-    return k

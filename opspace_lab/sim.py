@@ -112,6 +112,10 @@ class Simulation:
         self._push_body = -1
         self._push_force = np.zeros(3)
 
+    @property
+    def push_active(self) -> bool:
+        return self._push_body >= 0
+
     def push_state(self) -> tuple[np.ndarray, np.ndarray]:
         """The applied push force [N] and its world point [m] (read-only zeros when none)."""
         if self._push_body < 0:

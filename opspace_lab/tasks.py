@@ -94,6 +94,7 @@ class Task:
     setting: str  # task-space gain setting, "high" or "low"
     orientation: bool  # position + orientation (m = 6) or position only (m = 3)
     offset: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    loop: bool = False  # in the live lab, restart when done (the star); the figure 8 cycles by itself
 
     def target(self, t: float, center: np.ndarray, quat: np.ndarray) -> Target:
         dp, v, a = self.offset(t)
@@ -111,7 +112,7 @@ def _figure8(name, number, label, period, orientation):
 
 def _star(name, number, label, movement, setting):
     return Task(name, number, label, 16 * movement, (0.0, 16 * movement), setting, False,
-                lambda t: star_offset(t, movement))
+                lambda t: star_offset(t, movement), loop=True)
 
 
 TASKS: dict[str, Task] = {
@@ -131,9 +132,15 @@ TASKS: dict[str, Task] = {
 }
 
 
+# The live lab's tenth choice: hold the start pose (push the arm around and watch the null space).
+HOLD = Task("hold", 0, "Hold pose", 10.0, (0.0, 10.0), "high", False, lambda t: (np.zeros(3), np.zeros(3), np.zeros(3)))
+
+
 def get_task(name: str) -> Task:
     if isinstance(name, Task):
         return name
+    if name == "hold":
+        return HOLD
     if name not in TASKS:
-        raise ValueError(f"unknown task {name!r}; allowed: {', '.join(TASKS)}")
+        raise ValueError(f"unknown task {name!r}; allowed: {', '.join(TASKS)} (or hold)")
     return TASKS[name]

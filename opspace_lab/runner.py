@@ -1,0 +1,146 @@
+"""One closed-loop step, for batch runs and the live lab alike: the one place that advances a run's state.
+
+    measure (Sensing) -> target (task clock) -> controller (every control tick) -> delay line -> torque limits
+    -> actuator lag -> push or drag spring -> mj_step (Simulation)
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from .controllers import make_controller
+from .dynamics import controller_model, resolve_params
+from .gains import Gains
+from .params import load_params
+from .plant import Actuator, Preset, Push, Sensing
+from .robot import Robot
+from .sim import Simulation
+from .tasks import Task
+
+# Divergence: the run is stopped and reported, never left spinning in NaN.
+MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics
+MAX_TASK_ERROR = 0.5  # [m] beyond any tracking error of a working controller
+
+
+def decimation(control_rate: float, dt: float) -> int:
+    """Physics steps per control step."""
+    rate = float(control_rate)
+    if not np.isfinite(rate) or rate <= 0:
+        raise ValueError(f"control_rate must be a positive number [Hz], got {control_rate!r}")
+    ratio = 1.0 / (dt * rate)
+    k = int(round(ratio))
+    if k < 1 or abs(ratio - k) > 1e-6:
+        raise ValueError(f"control_rate {rate:g} Hz must divide the physics rate {1 / dt:g} Hz (e.g. 1080, 540, 360)")
+    return k
+
+
+def diverged(t, q, qd, tau, err) -> tuple[bool, str]:
+    """Divergence: non-finite state or torque, joint speed or task error far beyond any sane value."""
+    if not np.isfinite(q.sum() + qd.sum() + tau.sum()):  # NaN or inf anywhere
+        return True, f"non-finite state or torque at t = {t:.3f} s"
+    if np.abs(qd).max() > MAX_JOINT_SPEED:
+        return True, f"joint speed {np.abs(qd).max():.1f} rad/s > {MAX_JOINT_SPEED} at t = {t:.3f} s"
+    e = float(np.sqrt(err @ err))
+    if e > MAX_TASK_ERROR:
+        return True, f"hand error {e:.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
+    return False, ""
+
+
+def param_set(robot: Robot, name: str | None) -> dict | None:
+    return load_params(resolve_params(robot, name), robot.joint_names) if name else None
+
+
+class Runner:
+    """A run's state: plant, sensing, delay line, actuator, controller and task clock."""
+
+    def __init__(self, robot: Robot, preset: Preset, controller: int, gains: Gains, task: Task,
+                 params: str | None = None, seed: int = 0, push: Push | None = None):
+        self.robot, self.preset, self.seed, self.push = robot, preset, seed, push
+        self.sim = Simulation(robot, param_set(robot, preset.plant_params), preset.payload,
+                              param_set(robot, preset.plant_friction))
+        self.decim = decimation(preset.control_rate, self.sim.dt)
+        self.model = controller_model(robot, params or preset.model_params, preset.model_error, seed)
+        self.controller, self.gains = controller, gains
+        self.ctrl = make_controller(controller, self.model, gains, preset.derivative_cutoff)
+        self.task = task
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the default posture at rest, sim time 0, fresh sensing, actuator and delay line."""
+        sim, n = self.sim, self.robot.n
+        sim.reset(self.robot.q_default)
+        self.sensing = Sensing(self.preset, n, sim.dt, np.random.default_rng(self.seed))
+        self.sensing.reset(sim.q(), sim.qd())
+        self.actuator = Actuator(self.preset.actuator_tau, n, sim.dt)
+        self.center, self.quat0 = sim.hand_position(), sim.hand_quat()
+        self.pending: deque = deque()  # commands computed but not yet applied (the preset's delay)
+        self.tau = np.zeros(n)
+        self.k = 0
+        self.task_start = 0.0
+        self.saturated_now = False
+        self._last_meas = (sim.q(), sim.qd())
+        self.ctrl.reset(sim.q(), sim.qd())
+
+    @property
+    def t(self) -> float:
+        return self.k * self.sim.dt
+
+    def set_controller(self, number: int, gains: Gains) -> None:
+        """Switch controller (or gains) bumplessly: the new one starts from the current measured state, the delay
+        line and the actuator keep their torques."""
+        ctrl = make_controller(number, self.model, gains, self.preset.derivative_cutoff)
+        ctrl.reset(*self._last_meas)
+        self.ctrl, self.controller, self.gains = ctrl, number, gains
+
+    def set_task(self, task: Task) -> None:
+        """Start `task` now, centred where the current task is centred."""
+        self.task, self.task_start = task, self.t
+
+    def target(self, t: float):
+        tt = t - self.task_start
+        if self.task.loop:
+            tt %= self.task.duration
+        return self.task.target(tt, self.center, self.quat0)
+
+    def step(self, log: dict, row: int) -> tuple[bool, str]:
+        """One physics step; writes the row's values (experiment.LOG_FIELDS) into `log`; returns divergence."""
+        sim, k = self.sim, self.k
+        t = k * sim.dt
+        q, qd = sim.q(), sim.qd()
+        q_meas, qd_meas = self._last_meas = self.sensing.measure(q, qd)
+        p, quat = sim.hand_position(), sim.hand_quat()
+        target = self.target(t)
+        if self.push is not None:
+            if self.push.active(t):
+                sim.set_push(self.push.body, self.push.point, self.push.force)
+            elif sim.push_active:
+                sim.clear_push()
+        bad, message = False, ""
+        if k % self.decim == 0:
+            try:
+                with np.errstate(all="raise"):
+                    tau_new = self.ctrl.torque(q_meas, qd_meas, target, sim.dt * self.decim)
+            except (np.linalg.LinAlgError, FloatingPointError) as err:
+                bad, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", self.tau
+            if k == 0:  # the arm was being held: the delay line and the actuator start at this command
+                self.pending.extend([tau_new] * self.preset.delay)
+                self.actuator.reset(np.clip(tau_new, -sim.tau_max, sim.tau_max))
+            self.pending.append(tau_new)
+            self.tau = self.pending.popleft()
+        tau = self.tau
+        if not bad:
+            bad, message = diverged(t, q, qd, tau, target.p - p)
+        log["p"][row], log["p_target"][row], log["quat"][row], log["q"][row], log["qd"][row] = p, target.p, quat, q, qd
+        log["quat_target"][row] = self.quat0 if target.quat is None else target.quat
+        log["tau_cmd"][row] = tau
+        log["elbow"][row] = sim.elbow_position()
+        log["force"][row], log["point"][row] = sim.push_state()
+        if bad:
+            return True, message
+        clipped = np.clip(tau, -sim.tau_max, sim.tau_max)  # the DAC's range
+        self.saturated_now = bool(k % self.decim == 0 and np.any(clipped != tau))
+        log["tau"][row], _ = sim.step(self.actuator(clipped))
+        self.k = k + 1
+        return False, ""
