@@ -68,6 +68,13 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--plot", default=None, metavar="PATH")
     sw.set_defaults(func=cmd_sweep)
 
+    srv = sub.add_parser("serve", help="the browser lab: the arm in 3D, GUI controls, drag-to-perturb, recording")
+    srv.add_argument("--host", default="127.0.0.1", help="address to bind (0.0.0.0: every interface, with a warning)")
+    srv.add_argument("--port", type=int, default=8080, help="port (viser takes the next free one if busy)")
+    srv.add_argument("--recordings", default="recordings", metavar="DIR", help="where each run's .rrd goes")
+    srv.add_argument("--no-record", action="store_true", help="start with recording off")
+    srv.set_defaults(func=cmd_serve)
+
     ins = sub.add_parser("inspect", help="print a recorded run's settings and summary metrics")
     ins.add_argument("recording", help="a .rrd file written by the lab")
     ins.set_defaults(func=cmd_inspect)
@@ -191,6 +198,13 @@ def cmd_run(args) -> int:
     print(f"saturated   {res.saturated} control steps")
     if res.recording:
         print(f"recording   {res.recording}")
+    return 0
+
+
+def cmd_serve(args) -> int:
+    from .server.app import serve
+
+    serve(args.host, args.port, None if args.no_record else args.recordings)
     return 0
 
 

@@ -22,6 +22,7 @@ from .tasks import Task
 # Divergence: the run is stopped and reported, never left spinning in NaN.
 MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics
 MAX_TASK_ERROR = 0.5  # [m] beyond any tracking error of a working controller
+BLEND = 0.2  # [s] cross-fade of a controller switch
 
 
 def decimation(control_rate: float, dt: float) -> int:
@@ -80,6 +81,8 @@ class Runner:
         self.k = 0
         self.task_start = 0.0
         self.saturated_now = False
+        self._pushing = False
+        self._old = None  # the previous controller while a switch cross-fades
         self._last_meas = (sim.q(), sim.qd())
         self.ctrl.reset(sim.q(), sim.qd())
 
@@ -88,10 +91,14 @@ class Runner:
         return self.k * self.sim.dt
 
     def set_controller(self, number: int, gains: Gains) -> None:
-        """Switch controller (or gains) bumplessly: the new one starts from the current measured state, the delay
-        line and the actuator keep their torques."""
+        """Switch controller (or gains) bumplessly: the new one starts from the current measured state, and for
+        BLEND seconds the command cross-fades linearly from the old law to the new (the laws differ, e.g. in
+        the null-space gravity of controller 6, so a plain switch would step the torque)."""
         ctrl = make_controller(number, self.model, gains, self.preset.derivative_cutoff)
         ctrl.reset(*self._last_meas)
+        self._old = self.ctrl
+        self._blend = 0
+        self._blend_n = max(1, int(round(BLEND / (self.sim.dt * self.decim))))
         self.ctrl, self.controller, self.gains = ctrl, number, gains
 
     def set_task(self, task: Task) -> None:
@@ -113,15 +120,24 @@ class Runner:
         p, quat = sim.hand_position(), sim.hand_quat()
         target = self.target(t)
         if self.push is not None:
-            if self.push.active(t):
+            active = self.push.active(t)
+            if active and not self._pushing:
                 sim.set_push(self.push.body, self.push.point, self.push.force)
-            elif sim.push_active:
+            elif self._pushing and not active:
                 sim.clear_push()
+            self._pushing = active
         bad, message = False, ""
         if k % self.decim == 0:
             try:
                 with np.errstate(all="raise"):
                     tau_new = self.ctrl.torque(q_meas, qd_meas, target, sim.dt * self.decim)
+                    if self._old is not None:  # cross-fade after a switch
+                        self._blend += 1
+                        w = self._blend / self._blend_n
+                        tau_new = w * tau_new + (1.0 - w) * self._old.torque(q_meas, qd_meas, target,
+                                                                             sim.dt * self.decim)
+                        if self._blend >= self._blend_n:
+                            self._old = None
             except (np.linalg.LinAlgError, FloatingPointError) as err:
                 bad, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", self.tau
             if k == 0:  # the arm was being held: the delay line and the actuator start at this command

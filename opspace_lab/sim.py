@@ -66,6 +66,8 @@ class Simulation:
             self.viscous = np.array([friction[j].viscous for j in robot.joint_names])
             self.coulomb = np.array([friction[j].coulomb for j in robot.joint_names])
         self._friction = bool(self.viscous.any() or self.coulomb.any())
+        self._spring = None
+        self._jacp = np.zeros((3, self.model.nv))
         self._no_push = (np.zeros(3), np.zeros(3))
         for a in self._no_push:
             a.setflags(write=False)
@@ -102,11 +104,26 @@ class Simulation:
 
     def set_push(self, body: str, point_local: np.ndarray, force: np.ndarray) -> None:
         """Push `body` with `force` [N] (world frame) at a point fixed on it (`point_local`, body frame [m])."""
+        if self._push_body >= 0:
+            self.data.xfrc_applied[self._push_body] = 0.0
+        self._spring = None
         self._push_body = self.model.body(body).id
         self._push_local = np.asarray(point_local, float).copy()
         self._push_force = np.asarray(force, float).copy()
 
+    def set_spring(self, body: str, point_local: np.ndarray, anchor: np.ndarray, stiffness: float,
+                   damping: float, max_force: float) -> None:
+        """Drag-to-perturb: a spring-damper from a point fixed on `body` to the world point `anchor`, computed at
+        every physics step: F = k (anchor - x) - c x-dot, |F| capped at max_force [N]."""
+        self.set_push(body, point_local, np.zeros(3))
+        self._spring = (np.asarray(anchor, float).copy(), float(stiffness), float(damping), float(max_force))
+
+    def move_spring(self, anchor: np.ndarray) -> None:
+        if self._spring is not None:
+            self._spring = (np.asarray(anchor, float).copy(),) + self._spring[1:]
+
     def clear_push(self) -> None:
+        self._spring = None
         if self._push_body >= 0:
             self.data.xfrc_applied[self._push_body] = 0.0
         self._push_body = -1
@@ -127,6 +144,12 @@ class Simulation:
         """xfrc_applied is a world-frame wrench at the body's COM: torque = (point - COM) x force."""
         b = self._push_body
         _, point = self.push_state()
+        if self._spring is not None:
+            anchor, k, c, fmax = self._spring
+            mujoco.mj_jac(self.model, self.data, self._jacp, None, point, b)
+            force = k * (anchor - point) - c * (self._jacp @ self.data.qvel)
+            norm = np.sqrt(force @ force)
+            self._push_force = force * (fmax / norm) if norm > fmax else force
         self.data.xfrc_applied[b, :3] = self._push_force
         self.data.xfrc_applied[b, 3:] = cross(point - self.data.xipos[b], self._push_force)
 

@@ -1,0 +1,383 @@
+"""The live lab: the simulation thread that owns the run, in real time, fed only through its mailbox.
+
+Every GUI action is a mailbox command; `tick()` drains the mailbox once, applies the commands, then advances the
+physics. Controller, gain and task changes are bumpless (the run goes on); a change of preset, model or knob
+rebuilds the plant, and a reset or a divergence starts over at the default posture: each of those begins a new
+run, hence a new recording. Observers (the scene sync, the plots) read `snapshot()`, a copy made under a lock.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..controllers import CONTROLLERS, controller_info
+from ..experiment import LOG_FIELDS, package_versions
+from ..gains import paper_gains
+from ..plant import KNOBS, Push, get_preset
+from ..push import PUSH
+from ..robot import Robot
+from ..runner import Runner
+from ..sim import PHYSICS_RATE
+from ..spatial import orientation_error
+from ..tasks import get_task
+from .mailbox import Mailbox
+
+RING = 8192  # rows of the run's log kept for the recorder (7.6 s at 1080 Hz; sent every 0.15 s)
+MAX_CATCH_UP = 0.1  # [s] of sim time run in one tick at most; beyond it the lab falls behind and says so
+HISTORY = 10.0  # [s] of the live plots
+PLOT_RATE = 30.0  # [Hz] samples of the live plots
+TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque from one step to the next
+
+
+@dataclass
+class LabSettings:
+    """What the GUI controls. Gain overrides apply on top of the paper's gains at `setting`."""
+
+    controller: int = 5
+    task: str = "figure8_slow"
+    preset: str = "ideal"
+    params: str | None = None  # None: the preset's model
+    setting: str = "high"
+    gain_overrides: dict = field(default_factory=dict)
+    knobs: dict = field(default_factory=dict)
+    speed: float = 1.0  # real-time factor asked for (slow motion below 1)
+    drag_stiffness: float = 300.0  # [N/m]
+    drag_max_force: float = 40.0  # [N]
+
+
+@dataclass
+class Snapshot:
+    t: float
+    xpos: np.ndarray
+    xquat: np.ndarray
+    hand: np.ndarray
+    hand_quat: np.ndarray
+    target: np.ndarray
+    target_quat: np.ndarray
+    elbow: np.ndarray
+    force: np.ndarray
+    point: np.ndarray
+    trace: np.ndarray  # (K, 3) recent hand positions
+    path: np.ndarray  # (M, 3) the task's desired path
+    history: np.ndarray  # (H, 4): t, |e_p| [m], |e_o|, elbow displacement [m]
+    status: dict
+
+
+class LiveLab:
+    """Owns the live run. Thread-safe entry points: `mailbox.post(...)`, `snapshot()`, `start()`, `stop()`."""
+
+    def __init__(self, robot: Robot, recordings: str | Path | None = "recordings", clock=time.monotonic):
+        self.robot = robot
+        self.mailbox = Mailbox()
+        self.settings = LabSettings()
+        self.recordings = Path(recordings) if recordings else None
+        self.record = recordings is not None
+        self.clock = clock
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.paused = False
+        self.messages: deque = deque(maxlen=5)  # notices for the GUI
+        self.events: list[tuple[float, str]] = []  # what the current run's recording was told (tests read it)
+        self.recorder = None
+        self.recording_path: Path | None = None
+        self.drag_owner: int | None = None
+        self._snapshot: Snapshot | None = None
+        self._rtf = 1.0
+        self.runs = 0
+        self._new_run("start")
+        self._publish()
+
+    # -- runs -------------------------------------------------------------------------------------------------
+    def _gains(self, controller: int):
+        """The paper's gains at the current setting, with the GUI's overrides (Kqd_scale scales the paper's Kqd)."""
+        g = paper_gains(controller, self.settings.setting, self.robot)
+        over = dict(self.settings.gain_overrides)
+        if "Kqd_scale" in over:
+            over["Kqd"] = g.Kqd * over.pop("Kqd_scale")
+        return g.replace(**over) if over else g
+
+    def _new_run(self, reason: str) -> None:
+        """Build the plant and controller from the settings, at the default posture; a new recording."""
+        s = self.settings
+        preset = get_preset(s.preset).with_knobs(**s.knobs)
+        self._close_recorder(f"end: {reason}")  # the previous run, with its own log
+        self.runner = Runner(self.robot, preset, s.controller, self._gains(s.controller), get_task(s.task), s.params)
+        n = self.robot.n
+        self.log = {name: np.full((RING, n if w == "n" else w), np.nan) for name, w in LOG_FIELDS}
+        self.wall = np.zeros(RING)
+        self.k_sent = 0
+        self.saturated = 0
+        self.elbow0 = self.runner.sim.elbow_position()
+        self.trace: deque = deque(maxlen=int(4 * 60))
+        self.history: deque = deque(maxlen=int(HISTORY * PLOT_RATE))
+        self._next_sample = 0.0
+        self.path = self._task_path()
+        self._anchor_wall = self.clock()
+        self._anchor_sim = 0.0
+        self.drag_owner = None
+        self.runs += 1
+        self.events = []
+        if self.record:
+            self._open_recorder()
+        self._event(f"{reason}: {get_task(s.task).label} under controller {s.controller} "
+                    f"({CONTROLLERS[s.controller].label}), preset {s.preset}")
+
+    def _task_path(self) -> np.ndarray:
+        r = self.runner
+        T = r.task.duration if r.task.loop or r.task.name == "step" else max(r.task.duration, 8.0)
+        return r.center + np.array([r.task.offset(t)[0] for t in np.arange(0.0, T, 0.02)])
+
+    def _open_recorder(self) -> None:
+        from ..geometry import visual_geoms
+        from ..recording import RunRecorder, default_path
+
+        s, r = self.settings, self.runner
+        path = default_path(self.recordings, s.task, s.controller, s.preset)
+        settings = {"task": s.task, "controller": s.controller, "controller_name": CONTROLLERS[s.controller].name,
+                    "preset": s.preset, "seed": 0, "params": r.model.params_name, "window": [0.0, 1e9],
+                    "control_rate": PHYSICS_RATE / r.decim, "physics_rate": PHYSICS_RATE, "live": True,
+                    "gains": r.gains.as_dict(), "knobs": dict(s.knobs), "versions": package_versions()}
+        self.recorder = RunRecorder(path, settings, joint_names=self.robot.joint_names, q_rest=self.robot.q_rest,
+                                    tau_max=self.robot.torque_limits, bodies=r.sim.body_names,
+                                    geoms=visual_geoms(r.sim.model), target_path=self.path,
+                                    orientation=r.task.orientation)
+        self.recording_path = path
+
+    def _close_recorder(self, text: str) -> None:
+        if self.recorder is not None:
+            self._send_rows(self.runner.k)
+            self.recorder.event(self.runner.t, text)
+            self.recorder.close()
+            self.recorder = None
+
+    def _event(self, text: str, level: str = "INFO") -> None:
+        self.events.append((self.runner.t, text))
+        if self.recorder is not None:
+            self.recorder.event(self.runner.t, text, level)
+
+    def _notify(self, text: str) -> None:
+        self.messages.append(text)
+
+    def _send_rows(self, k1: int) -> None:
+        if self.recorder is None or k1 <= self.k_sent:
+            return
+        rows = np.arange(self.k_sent, k1)
+        rows = rows[rows % self.runner.decim == 0]
+        if len(rows):
+            idx = rows % RING
+            self.recorder.send(rows * self.runner.sim.dt, self.wall[idx], {n: v[idx] for n, v in self.log.items()})
+        self.k_sent = k1
+
+    # -- commands ---------------------------------------------------------------------------------------------
+    def _apply(self, cmd: tuple) -> None:
+        kind, *args = cmd
+        s, r = self.settings, self.runner
+        if kind == "controller":  # a switch starts from the paper's gains of the new controller
+            number = controller_info(args[0]).number
+            s.controller, s.gain_overrides = number, {}
+            r.set_controller(number, self._gains(number))
+            self._event(f"controller -> {number} ({CONTROLLERS[number].label})")
+        elif kind == "task":
+            task = get_task(args[0])
+            s.task, s.gain_overrides = task.name, {}
+            s.setting = task.setting if task.name != "hold" else s.setting
+            r.set_controller(s.controller, self._gains(s.controller))
+            r.set_task(task)
+            self.path = self._task_path()
+            self._event(f"task -> {task.name}")
+        elif kind == "setting":
+            if args[0] not in ("high", "low"):
+                raise ValueError(f"unknown gain setting {args[0]!r}; allowed: high, low")
+            s.setting, s.gain_overrides = args[0], {}
+            r.set_controller(s.controller, self._gains(s.controller))
+            self._event(f"gain setting -> {args[0]}")
+        elif kind == "gain":
+            name, value = args
+            trial = dict(s.gain_overrides, **{name: value})
+            old, s.gain_overrides = s.gain_overrides, trial
+            try:
+                gains = self._gains(s.controller)  # validates (Gains raises on NaN or negative values)
+            except ValueError:
+                s.gain_overrides = old
+                raise
+            r.set_controller(s.controller, gains)
+            self._event(f"gain {name} -> {value}")
+        elif kind in ("preset", "params", "knob"):
+            if kind == "preset":
+                s.preset = args[0]
+            elif kind == "params":
+                s.params = None if args[0] in (None, "preset's") else args[0]
+            else:
+                s.knobs[args[0]] = args[1]
+            self._new_run(f"{kind} -> {' '.join(map(str, args))}")
+        elif kind == "speed":
+            s.speed = float(args[0])
+            self._reanchor()
+        elif kind == "pause":
+            self.paused = bool(args[0])
+            self._reanchor()
+            self._event("paused" if self.paused else "resumed")
+        elif kind == "reset":
+            self._new_run("reset")
+        elif kind == "record":
+            on = bool(args[0])
+            if on and not self.record:
+                self.record = True
+                self._open_recorder()
+                self._event("recording on")
+            elif not on and self.record:
+                self._close_recorder("recording off")
+                self.record = False
+                self.recording_path = None
+        elif kind == "push":
+            r.push = replace(PUSH, start=r.t)
+            self._event(f"push start: {PUSH.force} N at {PUSH.body} for {PUSH.duration} s")
+        elif kind == "drag_start":
+            client, body, grab_world, pointer = args
+            sim = r.sim
+            b = sim.model.body(body).id
+            R = sim.data.xmat[b].reshape(3, 3)
+            local = R.T @ (np.asarray(grab_world) - sim.data.xpos[b])
+            c = 2.0 * np.sqrt(s.drag_stiffness * 1.0)  # damping of a critically damped 1 kg point [N s/m]
+            sim.set_spring(body, local, pointer, s.drag_stiffness, c, s.drag_max_force)
+            self.drag_owner = client
+            self._event(f"drag start: {body} by client {client}")
+        elif kind == "drag_update":
+            client, pointer = args
+            if client == self.drag_owner:
+                r.sim.move_spring(pointer)
+        elif kind in ("drag_end", "client_gone"):
+            client = args[0]
+            if client == self.drag_owner:
+                r.sim.clear_push()
+                self.drag_owner = None
+                self._event(f"drag end ({'released' if kind == 'drag_end' else 'client disconnected'})")
+        elif kind == "drag_stiffness":
+            s.drag_stiffness = float(args[0])
+        else:
+            raise ValueError(f"unknown lab command {kind!r}")
+
+    def _reanchor(self) -> None:
+        self._anchor_wall, self._anchor_sim = self.clock(), self.runner.t
+
+    # -- the loop ---------------------------------------------------------------------------------------------
+    def tick(self, steps: int | None = None) -> int:
+        """Drain the mailbox, then advance: `steps` physics steps, or as many as real time asks for."""
+        for cmd in self.mailbox.drain():
+            try:
+                self._apply(cmd)
+            except ValueError as err:  # a command the GUI let through but the lab cannot apply
+                self._notify(f"refused: {err}")
+        r = self.runner
+        if steps is None:
+            if self.paused:
+                steps = 0
+            else:
+                due = self._anchor_sim + (self.clock() - self._anchor_wall) * self.settings.speed - r.t
+                steps = int(due / r.sim.dt)
+                if steps * r.sim.dt > MAX_CATCH_UP:  # behind: run what fits, let the rest go
+                    steps = int(MAX_CATCH_UP / r.sim.dt)
+                    self._reanchor()
+        for _ in range(steps):
+            row = r.k % RING
+            self.wall[row] = time.time()
+            bad, message = r.step(self.log, row)
+            if bad:
+                self._event(f"diverged: {message}", "ERROR")
+                restored = " and the paper's gains restored" if self.settings.gain_overrides else ""
+                self.settings.gain_overrides = {}
+                self._notify(f"The arm diverged ({message}); reset to the default posture{restored}.")
+                self._new_run("reset after divergence")
+                return steps
+            self.saturated += r.saturated_now
+            if r.t >= self._next_sample:
+                self._sample(row)
+        if self.recorder is not None and self.recorder.due():
+            self._record_scene()
+            self._send_rows(r.k)
+        self._publish()
+        return steps
+
+    def _sample(self, row: int) -> None:
+        """Plot and trace samples at PLOT_RATE, and the recorder's 3D scene."""
+        r, L = self.runner, self.log
+        self._next_sample = r.t + 1.0 / PLOT_RATE
+        p = L["p"][row]
+        e_o = orientation_error(L["quat_target"][row], L["quat"][row]) if r.task.orientation else np.zeros(3)
+        self.history.append((r.t, np.linalg.norm(L["p_target"][row] - p), np.linalg.norm(e_o),
+                             np.linalg.norm(L["elbow"][row] - self.elbow0)))
+        self.trace.append(p.copy())
+        if self.recorder is not None and self.recorder.pose_due(r.t):
+            self._record_scene()
+
+    def _record_scene(self) -> None:
+        sim = self.runner.sim
+        if self.recorder.pose_due(self.runner.t):
+            xpos, xquat = sim.body_poses()
+            force, point = sim.push_state()
+            self.recorder.log_pose(self.runner.t, xpos, xquat, sim.hand_position(), sim.elbow_position(),
+                                   (point, force) if force.any() else None)
+
+    def _publish(self) -> None:
+        r = self.runner
+        sim = r.sim
+        xpos, xquat = sim.body_poses()
+        force, point = sim.push_state()
+        target = r.target(r.t)
+        now = self.clock()
+        if not hasattr(self, "_rtf_mark"):
+            self._rtf_mark = (now, r.t)
+        if now - self._rtf_mark[0] > 1.0:
+            dt_wall = now - self._rtf_mark[0]
+            self._rtf = (r.t - self._rtf_mark[1]) / dt_wall / max(self.settings.speed, 1e-9) if not self.paused else 1.0
+            self._rtf_mark = (now, r.t)
+        status = {"t": r.t, "rtf": self._rtf, "saturated": self.saturated, "paused": self.paused,
+                  "controller": self.settings.controller, "task": self.settings.task, "preset": self.settings.preset,
+                  "recording": str(self.recording_path) if self.record and self.recording_path else None,
+                  "messages": list(self.messages), "runs": self.runs, "orientation": r.task.orientation,
+                  "dragging": self.drag_owner is not None}
+        snap = Snapshot(r.t, xpos, xquat, sim.hand_position(), sim.hand_quat(), target.p,
+                        target.quat if target.quat is not None else r.quat0, sim.elbow_position(), force, point,
+                        np.array(self.trace) if self.trace else np.zeros((0, 3)), self.path,
+                        np.array(self.history) if self.history else np.zeros((0, 4)), status)
+        with self._lock:
+            self._snapshot = snap
+
+    def snapshot(self) -> Snapshot:
+        """The latest published state (a copy: observers never touch the run)."""
+        with self._lock:
+            return self._snapshot
+
+    def start(self) -> None:
+        """Run in real time in a thread of its own."""
+        self._reanchor()
+        self._thread = threading.Thread(target=self._run, name="opspace-lab-sim", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            t0 = self.clock()
+            try:
+                self.tick()
+            except Exception as err:  # never let the simulation thread die: report, start over
+                self._notify(f"simulation error ({type(err).__name__}: {err}); reset")
+                self._new_run("reset after an error")
+            spent = self.clock() - t0
+            time.sleep(max(0.0, 0.002 - spent))
+
+    def stop(self) -> None:
+        """Stop the thread and finalise the recording."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        self._close_recorder("end: server stopped")
+
+
+__all__ = ["KNOBS", "LabSettings", "LiveLab", "Snapshot", "TAU_JUMP_LIMIT"]

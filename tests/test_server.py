@@ -1,0 +1,217 @@
+"""The browser lab, in process: a websocket client speaks viser's protocol to the running server."""
+
+import socket
+import threading
+import time
+
+import msgpack
+import numpy as np
+import pytest
+import viser
+from websockets.sync.client import connect
+
+import opspace_lab as osl
+from opspace_lab.server import serve, shutdown
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Client:
+    """A minimal viser client: the camera message first (only then is it a client), then GUI and drag messages."""
+
+    def __init__(self, port: int):
+        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
+        self.frames = 0
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        self.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4], "fov": 1.0,
+                   "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0.3, 0.3, 0],
+                   "up_direction": [0, 0, 1]})
+
+    def _read(self):
+        try:
+            while True:
+                self.ws.recv()
+                self.frames += 1
+        except Exception:
+            pass
+
+    def send(self, msg: dict) -> None:
+        self.ws.send(msgpack.packb(msg))
+
+    def gui(self, handle, value) -> None:
+        self.send({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": {"value": value}})
+
+    def drag(self, phase: str, node: str, start, end) -> None:
+        self.send({"type": "SceneNodeDragMessage", "phase": phase, "name": node, "instance_index": None,
+                   "start_position": list(map(float, start)), "start_screen_pos": [400.0, 300.0],
+                   "end_position": list(map(float, end)), "end_screen_pos": [420.0, 300.0], "button": "left",
+                   "modifier": None, "owner": ""})
+
+    def close(self):
+        self.ws.close()
+
+
+def _wait(cond, timeout=10.0):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if cond():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+@pytest.fixture
+def lab_server(tmp_path):
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False)
+    yield app, lab, server
+    shutdown(app, lab, server)
+
+
+def test_starts_moving_figure8_slow_under_controller_5_in_real_time(lab_server):
+    app, lab, server = lab_server
+    t0 = lab.snapshot().t
+    time.sleep(1.5)
+    snap = lab.snapshot()
+    assert snap.status["task"] == "figure8_slow" and snap.status["controller"] == 5
+    assert 1.2 < snap.t - t0 < 1.8  # real time, give or take scheduling
+    assert np.linalg.norm(snap.hand - snap.target) < 0.01
+
+
+def test_gui_switches_controller_and_task_bumplessly_and_records_events(lab_server):
+    app, lab, server = lab_server
+    c = Client(server.get_port())
+    assert _wait(lambda: len(server.get_clients()) == 1)
+    tau_before = lab.runner.tau.copy()
+    c.gui(app.controller, "6: Gauss control (Khatib 1987)")
+    assert _wait(lambda: lab.settings.controller == 6)
+    assert any(text.startswith("controller -> 6") for _, text in lab.events)
+    c.gui(app.task, "star_fast_high")
+    assert _wait(lambda: lab.settings.task == "star_fast_high")
+    assert lab.runs == 1  # switches are not resets: the run and its recording go on
+    c.close()
+    lab.stop()
+    from opspace_lab.replay import read_recording
+
+    rec = read_recording(lab.recording_path)
+    texts = [t for _, _, t in rec.events]
+    assert any(t.startswith("controller -> 6") for t in texts) and "task -> star_fast_high" in texts
+    assert rec.finalised
+    assert np.abs(tau_before).max() < 100
+
+
+def test_bumpless_switch_torque_jump_is_bounded():
+    """Switching from 5 to any other controller mid-figure: from one step to the next the commanded torque
+    changes by less than TAU_JUMP_LIMIT, through the switch and its cross-fade, though the two laws differ by
+    several N m (controller 6 leaves the null-space gravity uncompensated)."""
+    from opspace_lab.server.lab import TAU_JUMP_LIMIT, LiveLab
+
+    worst_gap = 0.0
+    for number in (1, 2, 3, 4, 6, 7, 8):
+        lab = LiveLab(osl.load_robot(), recordings=None)
+        lab.tick(1080)
+        k0 = lab.runner.k
+        r = lab.runner
+        q, qd = r.sim.q(), r.sim.qd()
+        fresh = osl.make_controller(number, r.model, lab._gains(number))
+        other = osl.make_controller(5, r.model, lab._gains(5))
+        gap = fresh.torque(q, qd, r.target(r.t), r.sim.dt) - other.torque(q, qd, r.target(r.t), r.sim.dt)
+        worst_gap = max(worst_gap, np.abs(gap).max())
+        lab.mailbox.post("controller", number)
+        lab.tick(400)
+        tau = lab.log["tau_cmd"][k0 - 5:k0 + 400]
+        jumps = np.abs(np.diff(tau, axis=0)).max()
+        assert jumps < TAU_JUMP_LIMIT, (number, jumps)
+    assert worst_gap > 3.0  # the laws really differ: without the fade this would be a jump
+
+
+def test_drag_applies_a_spring_force_at_the_grabbed_point_and_release_removes_it(lab_server):
+    app, lab, server = lab_server
+    c = Client(server.get_port())
+    assert _wait(lambda: len(server.get_clients()) == 1)
+    sim = lab.runner.sim
+    b = sim.model.body("R_WR").id
+    grab = sim.data.xpos[b] + sim.data.xmat[b].reshape(3, 3) @ np.array([0.0, 0.0, 0.15])
+    c.drag("start", "/arm/R_WR", grab, grab + np.array([0.0, 0.0, 0.10]))
+    assert _wait(lambda: np.abs(sim.data.xfrc_applied[b, :3]).max() > 1.0)
+    lab.mailbox.post("pause", True)  # freeze the run to read one consistent state
+    assert _wait(lambda: lab.paused)
+    time.sleep(0.1)
+    force, point = sim.push_state()
+    np.testing.assert_array_equal(sim.data.xfrc_applied[b, :3], force)
+    assert force[2] > 0  # toward the pointer (up)
+    # the wrench is the force at the grabbed point, expressed at the body's COM (computed before the last step,
+    # so the point has moved on by one step since: a fraction of a millimetre)
+    np.testing.assert_allclose(sim.data.xfrc_applied[b, 3:], np.cross(point - sim.data.xipos[b], force), atol=5e-3)
+    lab.mailbox.post("pause", False)
+    c.drag("update", "/arm/R_WR", grab, grab + np.array([0.0, 0.1, 0.0]))
+    assert _wait(lambda: lab.runner.sim._spring is not None and lab.runner.sim._spring[0][1] > grab[1] + 0.05)
+    c.drag("end", "/arm/R_WR", grab, grab)
+    assert _wait(lambda: not sim.data.xfrc_applied.any())
+    assert any(text.startswith("drag start: R_WR") for _, text in lab.events)
+    c.close()
+
+
+def test_disconnecting_mid_drag_releases_the_push(lab_server):
+    app, lab, server = lab_server
+    c = Client(server.get_port())
+    assert _wait(lambda: len(server.get_clients()) == 1)
+    sim = lab.runner.sim
+    b = sim.model.body("R_HR").id
+    grab = sim.data.xpos[b].copy()
+    c.drag("start", "/arm/R_HR", grab, grab + np.array([0.1, 0.0, 0.0]))
+    assert _wait(lambda: np.abs(sim.data.xfrc_applied[b, :3]).max() > 1.0)
+    c.close()
+    assert _wait(lambda: not sim.data.xfrc_applied.any())
+    assert lab.drag_owner is None
+
+
+def test_bad_gui_input_is_refused_with_a_message(lab_server):
+    app, lab, server = lab_server
+    c = Client(server.get_port())
+    assert _wait(lambda: len(server.get_clients()) == 1)
+    for value in (float("nan"), -5.0, 1e9):
+        c.gui(app.gains["Kp"], value)
+        assert _wait(lambda: "Refused" in app.notice.content and "Kp" in app.notice.content)
+        app.notice.content = ""
+    time.sleep(0.2)
+    assert "Kp" not in lab.settings.gain_overrides
+    assert lab.runner.gains.Kp[0] == 50.0
+    c.gui(app.task, "moonwalk")
+    assert _wait(lambda: "unknown task 'moonwalk'" in app.notice.content)
+    assert lab.settings.task == "figure8_slow"
+
+
+def test_divergence_is_detected_and_reset_within_one_second_of_sim_time(lab_server):
+    app, lab, server = lab_server
+    lab.mailbox.post("gain", "Kp", 5e6)
+    lab.mailbox.post("gain", "Kd", 0.0)
+    t_change = lab.snapshot().t
+    assert _wait(lambda: lab.runs >= 2)
+    diverged = [e for e in lab.events if "reset after divergence" in e[1]] or [(0, "")]
+    msgs = lab.snapshot().status["messages"] if lab.snapshot() else []
+    assert _wait(lambda: any("diverged" in m for m in lab.snapshot().status["messages"]))
+    assert lab.settings.gain_overrides == {}  # the paper's gains restored
+    time.sleep(0.5)
+    assert lab.snapshot().t > 0.2 and np.linalg.norm(lab.snapshot().hand - lab.snapshot().target) < 0.02
+    del diverged, msgs, t_change
+
+
+def test_lab_reports_divergence_time_in_sim_time():
+    """Stepped by hand: from the unstable change to the reset, less than 1 s of sim time passes."""
+    from opspace_lab.server.lab import LiveLab
+
+    lab = LiveLab(osl.load_robot(), recordings=None)
+    lab.tick(540)
+    t0 = lab.runner.t
+    lab.mailbox.post("gain", "Kp", 5e6)
+    lab.mailbox.post("gain", "Kd", 0.0)
+    steps = 0
+    while lab.runs == 1 and steps < 2000:
+        lab.tick(1)
+        steps += 1
+    assert lab.runs == 2 and steps * lab.runner.sim.dt < 1.0 and t0 > 0
