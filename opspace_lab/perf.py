@@ -2,6 +2,7 @@
 
     opspace-lab bench --perf          each controller's closed-loop step against a bare mj_step
     python -m opspace_lab.perf        the cost of recording, as a fraction of a closed-loop step
+    python -m opspace_lab.perf live   the browser lab's real-time factor and CPU with 1 and 3 browsers
 """
 
 from __future__ import annotations
@@ -130,6 +131,45 @@ def profile_step(controller=5, steps: int = 3000, top: int = 12) -> str:
     return out.getvalue()
 
 
+def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True) -> dict:
+    """The browser lab's real-time factor and this process's CPU use with `browsers` headless Chromium pages
+    connected (Debian's /usr/bin/chromium through playwright) and recording on."""
+    import asyncio
+    import socket
+
+    from playwright.async_api import async_playwright
+
+    from .server import serve, shutdown
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False)
+
+        async def session():
+            async with async_playwright() as p:
+                b = await p.chromium.launch(executable_path="/usr/bin/chromium", args=[
+                    "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                    "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader"])
+                pages = [await b.new_page(viewport={"width": 1200, "height": 800}) for _ in range(browsers)]
+                for pg in pages:
+                    await pg.goto(f"http://127.0.0.1:{port}")
+                await asyncio.sleep(4.0)  # connected and rendering
+                c0, w0, s0 = time.process_time(), time.monotonic(), lab.snapshot().t
+                await asyncio.sleep(seconds)
+                c1, w1, s1 = time.process_time(), time.monotonic(), lab.snapshot().t
+                clients = len(server.get_clients())
+                await b.close()
+                return (s1 - s0) / (w1 - w0), (c1 - c0) / (w1 - w0), clients
+
+        try:
+            rtf, cpu, clients = asyncio.run(session())
+        finally:
+            shutdown(app, lab, server)
+    return {"browsers": browsers, "clients": clients, "rtf": rtf, "cpu_cores": cpu, "seconds": seconds}
+
+
 def main() -> None:
     r = recording_overhead()
     print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "
@@ -142,4 +182,12 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if sys.argv[1:] == ["live"]:
+        for n in (1, 3):
+            r = live_rtf(n)
+            print(f"{r['browsers']} browser(s) ({r['clients']} clients), recording on: real-time factor "
+                  f"{r['rtf']:.3f}, server process CPU {100 * r['cpu_cores']:.0f} % of one core over {r['seconds']:.0f} s")
+    else:
+        main()

@@ -215,3 +215,38 @@ def test_lab_reports_divergence_time_in_sim_time():
         lab.tick(1)
         steps += 1
     assert lab.runs == 2 and steps * lab.runner.sim.dt < 1.0 and t0 > 0
+
+
+def test_binding_beyond_loopback_warns():
+    from opspace_lab.server.app import bind_warning
+
+    assert bind_warning("127.0.0.1") is None and bind_warning("localhost") is None
+    assert "anyone" in bind_warning("0.0.0.0") and "0.0.0.0" in bind_warning("0.0.0.0")
+
+
+def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    from opspace_lab.replay import read_recording
+
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "opspace_lab.cli", "serve", "--port", str(port), "--recordings",
+                             str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if "opspace-lab serving at" in line:
+            break
+    assert f"http://localhost:{port}" in lines[-1] and "bound to 127.0.0.1" in lines[-1]
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGTERM)
+    out = proc.communicate(timeout=20)[0]
+    assert proc.returncode == 0, out
+    files = sorted(tmp_path.glob("*.rrd"))
+    assert len(files) == 1
+    rec = read_recording(files[0])
+    assert rec.finalised and rec.events[-1][2] == "end: server stopped"
+    assert rec.metrics()["samples"] > 1000  # about 2 s at 1080 Hz were recorded
+    assert rec.metrics()["rms_position_m"] < 0.005

@@ -334,14 +334,22 @@ class LabApp:
                 self.record_file.value = st["recording"] or "(not recording)"
 
 
+def bind_warning(host: str) -> str | None:
+    """The warning printed when the lab listens beyond this machine."""
+    if host in ("127.0.0.1", "localhost", "::1"):
+        return None
+    return f"WARNING: serving on {host}: anyone who can reach this machine on the network can control the arm."
+
+
 def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | None = "recordings",
           robot: Robot | None = None, block: bool = True):
     """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM."""
     import signal
 
     robot = robot or load_robot()
-    if host in ("0.0.0.0", "::"):
-        print(f"WARNING: serving on all interfaces ({host}): anyone on the network can control the arm.")
+    warning = bind_warning(host)
+    if warning:
+        print(warning, flush=True)
     lab = LiveLab(robot, recordings)
     server = viser.ViserServer(host=host, port=port, verbose=False)
     app = LabApp(lab, server)
