@@ -250,3 +250,27 @@ def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path):
     assert rec.finalised and rec.events[-1][2] == "end: server stopped"
     assert rec.metrics()["samples"] > 1000  # about 2 s at 1080 Hz were recorded
     assert rec.metrics()["rms_position_m"] < 0.005
+
+
+def test_plant_changes_start_a_new_run_and_recording(tmp_path):
+    """Preset, model and knob changes rebuild the plant: a new run at the default posture, a new file."""
+    from opspace_lab.server.lab import LiveLab
+
+    lab = LiveLab(osl.load_robot(), recordings=tmp_path)
+    lab.tick(200)
+    first = lab.recording_path
+    lab.mailbox.post("knob", "payload", 0.5)
+    lab.tick(200)
+    assert lab.runs == 2 and lab.recording_path != first
+    assert lab.runner.sim.model.body("payload").mass[0] == pytest.approx(0.5)
+    lab.mailbox.post("preset", "sarcos")
+    lab.tick(200)
+    assert lab.runs == 3 and lab.runner.preset.name == "sarcos" and lab.runner.decim == 1080 // 540
+    lab.mailbox.post("params", "exact")
+    lab.tick(10)
+    assert lab.runner.model.params_name.startswith("exact")
+    lab.mailbox.post("setting", "medium")  # refused by the lab too, with a notice; the run goes on
+    lab.tick(10)
+    assert any("unknown gain setting 'medium'" in m for m in lab.messages) and lab.runs == 4
+    lab.stop()
+    assert len(list(tmp_path.glob("*.rrd"))) == 4
