@@ -75,6 +75,18 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--no-record", action="store_true", help="start with recording off")
     srv.set_defaults(func=cmd_serve)
 
+    exp = sub.add_parser("export-scene", help="record a run's 3D scene as NAME.viser and a self-contained NAME.html")
+    exp.add_argument("--task", default="figure8_slow", choices=list(TASKS) + ["hold"])
+    exp.add_argument("--controller", default="5", help=f"controller, by number or name: {_controllers_help()}")
+    exp.add_argument("--preset", default="ideal", choices=list(PRESETS))
+    exp.add_argument("--duration", type=float, default=None, help="seconds of sim time (default: the task's)")
+    exp.add_argument("--push-at", type=float, default=None, help="apply the scripted elbow push at this time [s]")
+    exp.add_argument("-o", "--output", required=True, help="path without extension, e.g. static_scenes/figure8_c5")
+    exp.set_defaults(func=cmd_export)
+
+    ref = sub.add_parser("reference", help="print this command line's reference (the README's CLI section)")
+    ref.set_defaults(func=cmd_reference)
+
     ins = sub.add_parser("inspect", help="print a recorded run's settings and summary metrics")
     ins.add_argument("recording", help="a .rrd file written by the lab")
     ins.set_defaults(func=cmd_inspect)
@@ -205,6 +217,41 @@ def cmd_serve(args) -> int:
     from .server.app import serve
 
     serve(args.host, args.port, None if args.no_record else args.recordings)
+    return 0
+
+
+def cmd_export(args) -> int:
+    from .server.export import export_scene
+
+    viser_path, html_path = export_scene(args.task, args.controller, args.output, args.preset, args.duration,
+                                         args.push_at)
+    for p in (viser_path, html_path):
+        print(f"{p}  ({p.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+def reference_markdown() -> str:
+    """Every subcommand's help, as the README's CLI reference (fixed width, so it is reproducible)."""
+    import os
+
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"
+    try:
+        parser = build_parser()
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parts = ["```text", parser.format_help().rstrip(), "```"]
+        for name, p in sub.choices.items():
+            parts += ["", f"### `opspace-lab {name}`", "", "```text", p.format_help().rstrip(), "```"]
+        return "\n".join(parts)
+    finally:
+        if old is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = old
+
+
+def cmd_reference(args) -> int:
+    print(reference_markdown())
     return 0
 
 

@@ -72,3 +72,29 @@ def test_page_renders_the_arm_and_its_dropdown_drives_the_server(tmp_path):
     assert len(np.unique(img.reshape(-1, 3)[::7], axis=0)) > 50
     assert shown.startswith("5: Simplified acceleration control var. 2")
     assert controller_after == 6 and any(e.startswith("controller -> 6") for e in events)
+
+
+def test_an_exported_scene_plays_from_disk():
+    """Opened as a file, with no server, the exported page draws the arm on its canvas."""
+    from PIL import Image
+    from playwright.async_api import async_playwright
+
+    page_path = Path(__file__).resolve().parent.parent / "static_scenes" / "figure8_slow_c5.html"
+
+    async def session():
+        async with async_playwright() as p:
+            browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            page = await browser.new_page(viewport={"width": 1100, "height": 750})
+            errors = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            await page.goto(page_path.as_uri())
+            await page.wait_for_timeout(4000)
+            canvas = await page.locator("canvas").first.screenshot()
+            await browser.close()
+            return errors, canvas
+
+    errors, canvas = asyncio.run(session())
+    assert errors == []
+    img = np.asarray(Image.open(io.BytesIO(canvas)).convert("RGB")).astype(int)
+    background = np.median(img.reshape(-1, 3), axis=0)
+    assert (np.abs(img - background).sum(axis=2) > 40).mean() > 0.02

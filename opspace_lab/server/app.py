@@ -13,13 +13,11 @@ import viser.uplot
 
 from ..controllers import CONTROLLERS
 from ..dynamics import param_sets
-from ..geometry import visual_geoms
 from ..plant import PRESETS
 from ..robot import Robot, load_robot
-from ..spatial import quat_conj, quat_mul
 from ..tasks import TASKS
 from .lab import LiveLab
-from .meshes import body_mesh
+from .scene import ArmScene
 
 SCENE_RATE = 30.0  # [Hz]
 TASK_CHOICES = list(TASKS) + ["hold"]
@@ -42,40 +40,11 @@ class LabApp:
         self.lab, self.server, self.robot = lab, server, lab.robot
         self._stop = threading.Event()
         self._scene_thread: threading.Thread | None = None
-        self._build_scene()
+        self.scene = ArmScene(server, lab.runner.sim)
+        for body, handle in self.scene.links.items():
+            self._make_draggable(handle, body)
         self._build_gui()
         server.on_client_disconnect(lambda client: lab.mailbox.post("client_gone", client.client_id))
-
-    # -- scene ------------------------------------------------------------------------------------------------
-    def _build_scene(self) -> None:
-        sc = self.server.scene
-        self.server.initial_camera.position = (1.1, 1.9, 0.35)  # in front of the arm, facing the task plane
-        self.server.initial_camera.look_at = (0.3, 0.3, -0.1)
-        self.server.initial_camera.up_direction = (0.0, 0.0, 1.0)
-        sc.set_up_direction("+z")
-        sc.add_grid("/floor", width=3.0, height=3.0, position=(0.0, 0.0, -1.0), cell_size=0.1)
-        geoms = visual_geoms(self.lab.runner.sim.model)
-        base = [g for g in geoms if g.body == "world"]
-        v, f, c = body_mesh(base)
-        sc.add_mesh_simple("/base", v, f, color=tuple(int(x) for x in c))
-        self.links = {}
-        for body in self.lab.runner.sim.body_names:
-            v, f, c = body_mesh([g for g in geoms if g.body == body])
-            handle = sc.add_mesh_simple(f"/arm/{body}", v, f, color=tuple(int(x) for x in c))
-            self._make_draggable(handle, body)
-            self.links[body] = handle
-        self.hand = sc.add_frame("/hand", axes_length=0.07, axes_radius=0.004)
-        self.target = sc.add_icosphere("/target", radius=0.012, color=(40, 200, 80))
-        self.path = sc.add_line_segments("/path", np.zeros((1, 2, 3)), (150, 150, 150), thickness=0.003)
-        self.trace = sc.add_line_segments("/trace", np.zeros((1, 2, 3)), (235, 110, 30), thickness=0.004)
-        self.arrow = sc.add_arrows("/push", np.zeros((1, 2, 3)), (220, 30, 30), shaft_radius=0.006,
-                                   head_radius=0.016, head_length=0.03, visible=False)
-        # The paper's cup of water (Extension 4): on the hand, with a ghost at the desired orientation.
-        self.cup = sc.add_cylinder("/hand/cup", radius=0.03, height=0.07, color=(90, 150, 230),
-                                   position=(0.0, 0.0, 0.05), visible=False)
-        self.cup_goal = sc.add_frame("/cup_goal", axes_length=0.05, axes_radius=0.002, visible=False)
-        self.cup_label = sc.add_label("/cup_goal/tilt", "", visible=False)
-        self._path_version = None
 
     def _make_draggable(self, handle, body: str) -> None:
         post = self.lab.mailbox.post
@@ -293,32 +262,7 @@ class LabApp:
         snap = self.lab.snapshot()
         st = snap.status
         with self.server.atomic():
-            for i, body in enumerate(self.links):
-                h = self.links[body]
-                h.position = snap.xpos[i]
-                h.wxyz = snap.xquat[i]
-            self.hand.position, self.hand.wxyz = snap.hand, snap.hand_quat
-            self.target.position = snap.target
-            if self._path_version is not snap.path:
-                self._path_version = snap.path
-                P = snap.path
-                self.path.points = np.stack([P[:-1], P[1:]], axis=1).astype(np.float32)
-                self.path.colors = np.full((len(P) - 1, 2, 3), 150, dtype=np.uint8)
-            if frame % 2 == 0 and len(snap.trace) > 1:
-                T = snap.trace
-                self.trace.points = np.stack([T[:-1], T[1:]], axis=1).astype(np.float32)
-                self.trace.colors = np.tile(np.array([235, 110, 30], np.uint8), (len(T) - 1, 2, 1))
-            pushing = bool(snap.force.any())
-            if pushing:
-                self.arrow.points = np.array([[snap.point, snap.point + 0.01 * snap.force]], dtype=np.float32)
-            self.arrow.visible = pushing
-            orient = st["orientation"]
-            self.cup.visible = self.cup_goal.visible = self.cup_label.visible = orient
-            if orient:
-                self.cup_goal.position, self.cup_goal.wxyz = snap.hand + np.array([0, 0, 0.12]), snap.target_quat
-                err = quat_mul(snap.hand_quat, quat_conj(snap.target_quat))
-                tilt = np.degrees(2 * np.arccos(min(1.0, abs(err[0]))))
-                self.cup_label.text = f"cup tilt {tilt:.2f} deg"
+            self.scene.update(snap, trace=frame % 2 == 0)
             if frame % 6 == 0 and len(snap.history) > 1:
                 H = snap.history
                 self.plot.data = (H[:, 0], 1000 * H[:, 1], 1000 * H[:, 2], 1000 * H[:, 3])

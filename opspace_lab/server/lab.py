@@ -72,10 +72,11 @@ class Snapshot:
 class LiveLab:
     """Owns the live run. Thread-safe entry points: `mailbox.post(...)`, `snapshot()`, `start()`, `stop()`."""
 
-    def __init__(self, robot: Robot, recordings: str | Path | None = "recordings", clock=time.monotonic):
+    def __init__(self, robot: Robot, recordings: str | Path | None = "recordings", clock=time.monotonic,
+                 settings: LabSettings | None = None):
         self.robot = robot
         self.mailbox = Mailbox()
-        self.settings = LabSettings()
+        self.settings = settings or LabSettings()
         self.recordings = Path(recordings) if recordings else None
         self.record = recordings is not None
         self.clock = clock

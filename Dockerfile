@@ -1,0 +1,22 @@
+# opspace-lab: the browser lab in a small image. Build and run:
+#   docker build -t opspace-lab .
+#   docker run --rm -p 8080:8080 -v opspace-recordings:/data/recordings opspace-lab
+# then open http://localhost:8080. Recordings (.rrd) go to the volume mounted at /data/recordings.
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 MPLBACKEND=Agg
+
+# No build tools: every dependency installs from a binary wheel.
+WORKDIR /opt/opspace-lab
+COPY pyproject.toml README.md ./
+COPY opspace_lab ./opspace_lab
+COPY robots ./robots
+RUN pip install --no-cache-dir -e . \
+    && useradd --create-home --uid 1000 lab \
+    && mkdir -p /data/recordings && chown lab:lab /data/recordings
+
+USER lab
+VOLUME ["/data/recordings"]
+EXPOSE 8080
+# Inside a container the lab must listen on every interface; publish the port only where you mean to.
+ENTRYPOINT ["opspace-lab", "serve", "--host", "0.0.0.0", "--port", "8080", "--recordings", "/data/recordings"]

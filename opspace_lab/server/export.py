@@ -1,0 +1,69 @@
+"""Static scenes: a run's 3D scene recorded with viser's scene serializer, to play in a browser without Python.
+
+    opspace-lab export-scene --task figure8_slow --controller 5 -o static_scenes/figure8_slow_c5
+
+writes NAME.viser (viser's recording) and NAME.html (one self-contained file: viser's client with the scene
+inside; open it from disk). The run is the live lab's, stepped in sim time, one frame every 1 / fps seconds.
+"""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+import viser
+
+from ..controllers import controller_info
+from ..plant import get_preset
+from ..robot import Robot, load_robot
+from ..tasks import get_task
+from .lab import LabSettings, LiveLab
+from .scene import ArmScene
+
+FPS = 30.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", duration: float | None = None,
+                 push_at: float | None = None, fps: float = FPS, robot: Robot | None = None) -> tuple[Path, Path]:
+    """Record `task` under `controller` as NAME.viser and NAME.html; push_at [s]: the scripted push then."""
+    spec, info = get_task(task), controller_info(controller)
+    get_preset(preset)
+    if not (fps > 0 and fps <= 60):
+        raise ValueError(f"fps must be in (0, 60], got {fps!r}")
+    T = spec.duration if duration is None else float(duration)
+    if not T > 0:
+        raise ValueError(f"duration must be > 0 [s], got {duration!r}")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    robot = robot or load_robot()
+    lab = LiveLab(robot, recordings=None, settings=LabSettings(controller=info.number, task=spec.name, preset=preset,
+                                                               setting=spec.setting))
+    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    try:
+        recorders = (server.get_scene_serializer(), server.get_scene_serializer())  # one for each file
+        scene = ArmScene(server, lab.runner.sim)
+        steps = max(1, int(round(1.0 / (fps * lab.runner.sim.dt))))
+        pushed = False
+        frame = 0
+        while lab.runner.t < T:
+            if push_at is not None and not pushed and lab.runner.t >= push_at:
+                lab.mailbox.post("push")
+                pushed = True
+            lab.tick(steps)
+            with server.atomic():
+                scene.update(lab.snapshot(), trace=frame % 3 == 0)
+            for r in recorders:
+                r.insert_sleep(steps * lab.runner.sim.dt)
+            frame += 1
+        viser_path, html_path = out.with_suffix(".viser"), out.with_suffix(".html")
+        viser_path.write_bytes(recorders[0].serialize())
+        html_path.write_text(recorders[1].as_html())
+    finally:
+        server.stop()
+    return viser_path, html_path

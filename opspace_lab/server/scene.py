@@ -1,0 +1,72 @@
+"""The arm's 3D scene in viser: links, base, hand frame, target, desired path, hand trace, push arrow and the
+paper's cup. Shared by the live lab and the static-scene export; `update` takes a lab Snapshot."""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+
+from ..geometry import visual_geoms
+from ..sim import Simulation
+from ..spatial import quat_conj, quat_mul
+from .meshes import body_mesh
+
+
+class ArmScene:
+    def __init__(self, server: viser.ViserServer, sim: Simulation):
+        sc = self.server = server.scene
+        server.initial_camera.position = (1.1, 1.9, 0.35)  # in front of the arm, facing the task plane
+        server.initial_camera.look_at = (0.3, 0.3, -0.1)
+        server.initial_camera.up_direction = (0.0, 0.0, 1.0)
+        sc.set_up_direction("+z")
+        sc.add_grid("/floor", width=3.0, height=3.0, position=(0.0, 0.0, -1.0), cell_size=0.1)
+        geoms = visual_geoms(sim.model)
+        v, f, c = body_mesh([g for g in geoms if g.body == "world"])
+        sc.add_mesh_simple("/base", v, f, color=tuple(int(x) for x in c))
+        self.links = {}
+        for body in sim.body_names:
+            v, f, c = body_mesh([g for g in geoms if g.body == body])
+            self.links[body] = sc.add_mesh_simple(f"/arm/{body}", v, f, color=tuple(int(x) for x in c))
+        self.hand = sc.add_frame("/hand", axes_length=0.07, axes_radius=0.004)
+        self.target = sc.add_icosphere("/target", radius=0.012, color=(40, 200, 80))
+        self.path = sc.add_line_segments("/path", np.zeros((1, 2, 3)), (140, 140, 140), thickness=0.002)
+        self.trace = sc.add_line_segments("/trace", np.zeros((1, 2, 3)), (255, 90, 0), thickness=0.005)
+        self.arrow = sc.add_arrows("/push", np.zeros((1, 2, 3)), (220, 30, 30), shaft_radius=0.006,
+                                   head_radius=0.016, head_length=0.03, visible=False)
+        # The paper's cup of water (Extension 4): on the hand, with a frame at the desired orientation.
+        self.cup = sc.add_cylinder("/hand/cup", radius=0.03, height=0.07, color=(90, 150, 230),
+                                   position=(0.0, 0.0, 0.05), visible=False)
+        self.cup_goal = sc.add_frame("/cup_goal", axes_length=0.05, axes_radius=0.002, visible=False)
+        self.cup_label = sc.add_label("/cup_goal/tilt", "", visible=False)
+        self._path = None
+
+    def update(self, snap, trace: bool = True) -> None:
+        """Set every node from a lab Snapshot (call inside `server.atomic()` to send one message)."""
+        for i, h in enumerate(self.links.values()):
+            h.position = snap.xpos[i]
+            h.wxyz = snap.xquat[i]
+        self.hand.position, self.hand.wxyz = snap.hand, snap.hand_quat
+        self.target.position = snap.target
+        if self._path is not snap.path:
+            self._path = P = snap.path
+            self.path.points = np.stack([P[:-1], P[1:]], axis=1).astype(np.float32)
+            self.path.colors = np.full((len(P) - 1, 2, 3), 140, dtype=np.uint8)
+        if trace and len(snap.trace) > 1:
+            T = snap.trace
+            self.trace.points = np.stack([T[:-1], T[1:]], axis=1).astype(np.float32)
+            self.trace.colors = np.tile(np.array([255, 90, 0], np.uint8), (len(T) - 1, 2, 1))
+        pushing = bool(snap.force.any())
+        if pushing:
+            self.arrow.points = np.array([[snap.point, snap.point + 0.01 * snap.force]], dtype=np.float32)
+        self.arrow.visible = pushing
+        orient = snap.status["orientation"]
+        self.cup.visible = self.cup_goal.visible = self.cup_label.visible = orient
+        if orient:
+            self.cup_goal.position, self.cup_goal.wxyz = snap.hand + np.array([0, 0, 0.12]), snap.target_quat
+            self.cup_label.text = f"cup tilt {tilt_degrees(snap.hand_quat, snap.target_quat):.2f} deg"
+
+
+def tilt_degrees(quat: np.ndarray, quat_d: np.ndarray) -> float:
+    """The angle [deg] between the hand's orientation and the desired one (the cup's tilt)."""
+    err = quat_mul(quat, quat_conj(quat_d))
+    return float(np.degrees(2 * np.arccos(min(1.0, abs(err[0])))))

@@ -1,0 +1,53 @@
+"""Static scenes: an export plays (it parses, with the arm's nodes and one frame per 1/30 s), and the folder is
+small and indexed."""
+
+import base64
+import re
+from pathlib import Path
+
+import msgpack
+import zstandard
+
+from opspace_lab.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = ROOT / "static_scenes"
+
+
+def parse_viser(data: bytes) -> dict:
+    """viser's recording: [u64 inner size][zstd([u64 msgpack length][msgpack][binary buffers])]."""
+    size = int.from_bytes(data[:8], "little")
+    inner = zstandard.ZstdDecompressor().decompress(data[8:], max_output_size=size)
+    n = int.from_bytes(inner[:8], "little")
+    return msgpack.unpackb(inner[8:8 + n], strict_map_key=False)
+
+
+def test_export_scene_records_the_arm_frame_by_frame(tmp_path, capsys):
+    assert main(["export-scene", "--task", "star_fast_high", "--controller", "6", "--duration", "0.5",
+                 "-o", str(tmp_path / "s")]) == 0
+    scene = parse_viser((tmp_path / "s.viser").read_bytes())
+    assert abs(scene["durationSeconds"] - 0.5) < 0.04
+    msgs = scene["messages"]
+    meshes = {m["name"] for _, m in msgs if m["type"] == "MeshMessage"}
+    assert {f"/arm/{b}" for b in ("R_SFE", "R_SAA", "R_HR", "R_EB", "R_WR", "R_WFE", "R_WAA")} <= meshes
+    assert {"/path", "/trace"} <= {m["name"] for _, m in msgs if m["type"] == "LineSegmentsMessage"}
+    wrist = [t for t, m in msgs if m["type"] == "SetPositionMessage" and m.get("name") == "/arm/R_WR"]
+    assert len(wrist) >= 14 and len(set(wrist)) == len(wrist)  # one pose per frame, 30 frames a second
+    html = (tmp_path / "s.html").read_text()
+    embedded = re.search(r'__VISER_EMBED_DATA__="([A-Za-z0-9+/=]+)"', html).group(1)
+    assert parse_viser(base64.b64decode(embedded))["messages"] == msgs  # the page carries the same scene
+    assert "s.viser" in capsys.readouterr().out
+
+
+def test_static_scenes_folder_is_small_and_indexed():
+    files = [p for p in SCENES.rglob("*") if p.is_file()]
+    assert sum(p.stat().st_size for p in files) < 20e6
+    pages = sorted(p.name for p in SCENES.glob("*.html") if p.name != "index.html")
+    index = (SCENES / "index.html").read_text()
+    assert len(pages) >= 7
+    for page in pages:
+        assert f'href="{page}"' in index
+        assert (SCENES / page).with_suffix(".viser").exists()
+    for needed in ("figure8_slow_c1", "figure8_slow_c5", "figure8_slow_c6", "star_fast_high_c1", "star_fast_high_c5",
+                   "star_fast_high_c6", "push_figure8_slow_c5"):
+        assert f"{needed}.html" in pages
