@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .controllers import CONTROLLERS
-from .plant import KNOBS, get_preset
+from .plant import get_preset
 from .tasks import TASKS
 
 # Nakanishi et al. (2008), Table 1: RMS position error [m], mean of three runs on the robot; columns 1-8.
@@ -181,5 +181,5 @@ def plot(rows: list[dict], path, preset: str) -> None:
     plt.close(fig)
 
 
-__all__ = ["KNOBS", "PAPER_TABLE1", "PAPER_TABLE2", "bench_json", "grid_specs", "markdown_table", "plot", "report",
+__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "bench_json", "grid_specs", "markdown_table", "plot", "report",
            "spearman"]

@@ -71,3 +71,12 @@ def test_matrix_and_order_conversions_match_mujoco(rng):
         np.testing.assert_allclose(back, q if q[0] >= 0 else -q, atol=1e-12)
         np.testing.assert_allclose(wxyz_from_xyzw(xyzw_from_wxyz(q)), q)
         assert xyzw_from_wxyz(q)[3] == q[0]
+
+
+def test_skew_is_eq73(rng):
+    from opspace_lab.spatial import cross, skew
+
+    for _ in range(5):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        np.testing.assert_allclose(skew(a) @ b, np.cross(a, b), atol=1e-14)
+        np.testing.assert_allclose(cross(a, b), np.cross(a, b), atol=1e-14)

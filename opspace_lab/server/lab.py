@@ -19,7 +19,7 @@ import numpy as np
 from ..controllers import CONTROLLERS, controller_info
 from ..experiment import LOG_FIELDS, package_versions
 from ..gains import paper_gains
-from ..plant import KNOBS, Push, get_preset
+from ..plant import get_preset
 from ..push import PUSH
 from ..robot import Robot
 from ..runner import Runner
@@ -381,4 +381,4 @@ class LiveLab:
         self._close_recorder("end: server stopped")
 
 
-__all__ = ["KNOBS", "LabSettings", "LiveLab", "Snapshot", "TAU_JUMP_LIMIT"]
+__all__ = ["LabSettings", "LiveLab", "Snapshot", "TAU_JUMP_LIMIT"]
