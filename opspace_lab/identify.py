@@ -67,3 +67,51 @@ def ordinary_least_squares(Y: np.ndarray, tau: np.ndarray, rtol: float = 1e-10) 
     zero = np.nonzero(np.linalg.norm(Y, axis=0) <= rtol * np.linalg.norm(Y))[0]
     res = Y @ phi - tau
     return OLSResult(phi, int(rank), zero, float(np.sqrt(np.mean(res**2))))
+
+
+# -- Appendix B: the virtual parameters -------------------------------------------------------------------------
+# theta (eq. (80)): [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz, d], inertia about the joint origin.
+
+
+def theta_from_virtual(v: np.ndarray) -> np.ndarray:
+    """Eqs. (81)-(89) for one link: any 11 virtual parameters give positive mass and friction and a positive
+    semi-definite COM inertia I_c = L L^T, L = [[v5, 0, 0], [v6, v8, 0], [v7, v9, v10]] (a Cholesky factor), moved
+    to the joint origin by the parallel-axis theorem."""
+    v = np.asarray(v, float)
+    m = v[0] ** 2
+    cx, cy, cz = v[1], v[2], v[3]
+    return np.array([
+        m,  # (81)
+        m * cx, m * cy, m * cz,  # (82)
+        v[4] ** 2 + m * (cy**2 + cz**2),  # (83)
+        v[4] * v[5] - m * cx * cy,  # (84)
+        v[4] * v[6] - m * cx * cz,  # (85)
+        v[5] ** 2 + v[7] ** 2 + m * (cx**2 + cz**2),  # (86)
+        v[5] * v[6] + v[7] * v[8] - m * cy * cz,  # (87)
+        v[6] ** 2 + v[8] ** 2 + v[9] ** 2 + m * (cx**2 + cy**2),  # (88)
+        v[10] ** 2,  # (89)
+    ])
+
+
+def virtual_from_theta(theta: np.ndarray) -> np.ndarray:
+    """The inverse of eqs. (81)-(89) on a consistent link (m > 0, I_c positive definite, d >= 0)."""
+    m, mcx, mcy, mcz, ixx, ixy, ixz, iyy, iyz, izz, d = np.asarray(theta, float)
+    if not m > 0 or d < 0:
+        raise ValueError(f"no virtual parameters for mass {m} and friction {d}: need m > 0, d >= 0")
+    c = np.array([mcx, mcy, mcz]) / m
+    I_o = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    I_c = I_o - m * (c @ c * np.eye(3) - np.outer(c, c))
+    try:
+        L = np.linalg.cholesky(I_c)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"no virtual parameters: the COM inertia is not positive definite, eigenvalues "
+                         f"{np.linalg.eigvalsh(I_c)}") from None
+    return np.array([np.sqrt(m), *c, L[0, 0], L[1, 0], L[2, 0], L[1, 1], L[2, 1], L[2, 2], np.sqrt(d)])
+
+
+def theta_order_from_pinocchio(phi_link: np.ndarray) -> np.ndarray:
+    """pinocchio's order (I_xx, I_xy, I_yy, I_xz, I_yz, I_zz) -> eq. (80)'s (I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)."""
+    return np.asarray(phi_link)[[0, 1, 2, 3, 4, 5, 7, 6, 8, 9, 10]]
+
+
+theta_order_to_pinocchio = theta_order_from_pinocchio  # the swap of I_xz and I_yy is its own inverse
