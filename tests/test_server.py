@@ -190,15 +190,11 @@ def test_divergence_is_detected_and_reset_within_one_second_of_sim_time(lab_serv
     app, lab, server = lab_server
     lab.mailbox.post("gain", "Kp", 5e6)
     lab.mailbox.post("gain", "Kd", 0.0)
-    t_change = lab.snapshot().t
     assert _wait(lambda: lab.runs >= 2)
-    diverged = [e for e in lab.events if "reset after divergence" in e[1]] or [(0, "")]
-    msgs = lab.snapshot().status["messages"] if lab.snapshot() else []
     assert _wait(lambda: any("diverged" in m for m in lab.snapshot().status["messages"]))
     assert lab.settings.gain_overrides == {}  # the paper's gains restored
     time.sleep(0.5)
     assert lab.snapshot().t > 0.2 and np.linalg.norm(lab.snapshot().hand - lab.snapshot().target) < 0.02
-    del diverged, msgs, t_change
 
 
 def test_lab_reports_divergence_time_in_sim_time():

@@ -315,10 +315,11 @@ class LiveLab:
         self.history.append((r.t, np.linalg.norm(L["p_target"][row] - p), np.linalg.norm(e_o),
                              np.linalg.norm(L["elbow"][row] - self.elbow0)))
         self.trace.append(p.copy())
-        if self.recorder is not None and self.recorder.pose_due(r.t):
+        if self.recorder is not None:
             self._record_scene()
 
     def _record_scene(self) -> None:
+        """The recorder's 3D scene, when its pose rate says a sample is due."""
         sim = self.runner.sim
         if self.recorder.pose_due(self.runner.t):
             xpos, xquat = sim.body_poses()
