@@ -73,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--port", type=int, default=8080, help="port (viser takes the next free one if busy)")
     srv.add_argument("--recordings", default="recordings", metavar="DIR", help="where each run's .rrd goes")
     srv.add_argument("--no-record", action="store_true", help="start with recording off")
+    srv.add_argument("--params", nargs="+", default=[], metavar="FILE",
+                     help="parameter files (e.g. identify fit's) to offer in the GUI's model menu")
     srv.set_defaults(func=cmd_serve)
 
     exp = sub.add_parser("export-scene", help="record a run's 3D scene as NAME.viser and a self-contained NAME.html")
@@ -83,6 +85,33 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--push-at", type=float, default=None, help="apply the scripted elbow push at this time [s]")
     exp.add_argument("-o", "--output", required=True, help="path without extension, e.g. static_scenes/figure8_c5")
     exp.set_defaults(func=cmd_export)
+
+    ident = sub.add_parser("identify", help="physically consistent parameter identification (Appendix B)")
+    isub = ident.add_subparsers(dest="step", required=True)
+    col = isub.add_parser("collect", help="drive a preset's plant with exciting motion and log the readings")
+    col.add_argument("--preset", default="sarcos", choices=list(PRESETS), help="plant (and its sensing) to excite")
+    col.add_argument("--duration", type=float, default=60.0, help="robot time [s] (the paper used 40 min = 2400)")
+    col.add_argument("--seed", type=int, default=0, help="the trajectory's and the noise's draw")
+    col.add_argument("--sensor-noise", type=float, default=None, help="joint angle noise std [rad] (the preset's)")
+    col.add_argument("--payload", type=float, default=None, help="mass at the hand, plant only [kg]")
+    col.add_argument("-o", "--output", default="excitation.npz", metavar="PATH", help="where the data go (.npz)")
+    col.set_defaults(func=cmd_identify_collect)
+    fit = isub.add_parser("fit", help="OLS, the consistent NLS and the convex projection, as parameter files")
+    fit.add_argument("data", help="the .npz of `identify collect`")
+    fit.add_argument("-o", "--output", default="identified", metavar="DIR",
+                     help="folder for ols.txt, consistent.txt, projected.txt and fit.json")
+    fit.add_argument("--cutoff", default="auto", help="zero-phase low-pass [Hz] on q and tau before the "
+                     "differences, or none (default auto: none for noise-free data, else 10)")
+    fit.add_argument("--holdout", type=float, default=0.25, help="fraction of the data (at its end) held out")
+    fit.set_defaults(func=cmd_identify_fit)
+    rep = isub.add_parser("report", help="held-out torques, parameter error, min eig M(q), validity, bench subset")
+    rep.add_argument("fit", metavar="DIR", help="the folder `identify fit` wrote")
+    rep.add_argument("--tasks", nargs="+", default=["figure8_slow", "step"], choices=list(TASKS))
+    rep.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
+    rep.add_argument("--postures", type=int, default=2000, help="random postures for the min eigenvalue of M(q)")
+    rep.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    rep.add_argument("--json", default=None, metavar="PATH", help="also write the numbers as JSON")
+    rep.set_defaults(func=cmd_identify_report)
 
     ref = sub.add_parser("reference", help="print this command line's reference (the README's CLI section)")
     ref.set_defaults(func=cmd_reference)
@@ -216,7 +245,7 @@ def cmd_run(args) -> int:
 def cmd_serve(args) -> int:
     from .server.app import serve
 
-    serve(args.host, args.port, None if args.no_record else args.recordings)
+    serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params)
     return 0
 
 
@@ -230,6 +259,47 @@ def cmd_export(args) -> int:
     return 0
 
 
+def cmd_identify_collect(args) -> int:
+    from .excitation import collect, save_log
+
+    knobs = {k: getattr(args, k) for k in ("sensor_noise", "payload") if getattr(args, k) is not None}
+    log = collect(args.preset, args.duration, args.seed, **knobs)
+    path = save_log(args.output, log)
+    m = log.meta
+    print(f"{path}: {m['duration']:g} s on preset {m['preset']} at {m['physics_rate']:g} Hz "
+          f"({m['limit_contacts']} samples at a joint limit, {m['torque_saturated']} torque-saturated)")
+    return 0
+
+
+def cmd_identify_fit(args) -> int:
+    from .idreport import fit
+
+    cutoff = args.cutoff
+    if cutoff not in ("auto", "none"):
+        try:
+            cutoff = float(cutoff)
+        except ValueError:
+            raise ValueError(f"--cutoff must be a frequency [Hz], auto or none, got {args.cutoff!r}") from None
+    s = fit(args.data, args.output, None if cutoff == "none" else cutoff, args.holdout)
+    print(f"regression: {s['samples']} samples, rank {s['rank']} of {s['parameters']} parameters; "
+          f"{len(s['unidentifiable'])} not identifiable at all ({', '.join(s['unidentifiable'])}), "
+          f"{len(s['identifiable_alone'])} identifiable on their own")
+    for name, path in s["files"].items():
+        extra = f", {s['iterations'][name]} iterations" if name in s["iterations"] else ""
+        print(f"{name:10s} torque RMS {s['fit_rms'][name]:.3g} N m{extra}  -> {path}")
+    return 0
+
+
+def cmd_identify_report(args) -> int:
+    from .idreport import report, report_markdown
+
+    rep = report(args.fit, args.tasks, _controllers(args), args.postures, args.workers, progress=True)
+    print(report_markdown(rep))
+    if args.json:
+        Path(args.json).write_text(json.dumps(rep, indent=2))
+    return 0
+
+
 def reference_markdown() -> str:
     """Every subcommand's help, as the README's CLI reference (fixed width, so it is reproducible)."""
     import os
@@ -240,8 +310,12 @@ def reference_markdown() -> str:
         parser = build_parser()
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         parts = ["```text", parser.format_help().rstrip(), "```"]
-        for name, p in sub.choices.items():
-            parts += ["", f"### `opspace-lab {name}`", "", "```text", p.format_help().rstrip(), "```"]
+        todo = [(f"opspace-lab {name}", p) for name, p in sub.choices.items()]
+        while todo:
+            prog, p = todo.pop(0)
+            parts += ["", f"### `{prog}`", "", "```text", p.format_help().rstrip(), "```"]
+            nested = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+            todo[:0] = [(f"{prog} {n}", q) for a in nested for n, q in a.choices.items()]
         return "\n".join(parts)
     finally:
         if old is None:

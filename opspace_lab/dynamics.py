@@ -82,10 +82,15 @@ class ControllerModel:
 
     def set_link_params(self, params: dict[str, LinkParams]) -> None:
         """Replace each link's inertia (joint frame = pinocchio joint frame, since every joint sits at its body's
-        origin)."""
+        origin). Any set is taken, physically consistent or not (an OLS estimate need not be: that is the point of
+        Appendix B), except a massless link with a first moment, which no (m, c, I_c) form can hold."""
         for name, lp in params.items():
-            jid = self.model.getJointId(name)
-            self.model.inertias[jid] = pin.Inertia(lp.m, lp.c, lp.I_c)
+            if lp.m == 0 and np.any(lp.mc != 0):
+                raise ValueError(f"link {name}: mass 0 with first moment {lp.mc}: give it a mass (any value, if the "
+                                 "data do not determine it) so that the first moment has a centre of mass")
+            inertia = pin.Inertia.Zero()  # the attribute setters take what pin.Inertia(...) would refuse
+            inertia.mass, inertia.lever, inertia.inertia = lp.m, lp.c, lp.I_c
+            self.model.inertias[self.model.getJointId(name)] = inertia
 
     def link_params(self) -> dict[str, LinkParams]:
         """The model's inertial parameters in SL form (first moments and inertia about the joint origin)."""

@@ -4,8 +4,9 @@ Per link, 11 parameters, linear in the torques (eq. (80)): m, m c (3), the inert
 (6) and viscous friction. tau = Y(q, q-dot, q-ddot) phi, with Y from pinocchio's joint-torque regressor (its 10
 inertial columns per link) and one column q-dot_i for each joint's viscous friction.
 
-Still to come (the issue stays open): excitation, the physically consistent estimate through the virtual
-parameters of eqs. (81)-(89), the convex projection, and the report.
+Two estimators of Appendix B follow, both on the compressed regression: ordinary least squares (An et al.
+1988), and the physically consistent estimate, by nonlinear least squares on the virtual parameters of eqs.
+(81)-(89) started from OLS, and by the convex projection of OLS onto the consistent set (Ting et al. 2006).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from .dynamics import ControllerModel
-from .params import LinkParams
+from .params import MIN_MASS, LinkParams, from_com
 
 PER_LINK = 11  # eq. (80): m, mcx, mcy, mcz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz, viscous (pinocchio's inertial order)
 
@@ -32,41 +33,87 @@ def regressor(model: ControllerModel, q: np.ndarray, qd: np.ndarray, qdd: np.nda
     return Y
 
 
+def _link_phi(p: LinkParams) -> np.ndarray:
+    I = p.I_o
+    return np.array([p.m, *p.mc, I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2], p.viscous])
+
+
+def _link_params(phi_link: np.ndarray) -> LinkParams:
+    m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz, visc = phi_link
+    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return LinkParams(float(m), np.array([hx, hy, hz]), I, float(visc))
+
+
 def params_to_vector(params: dict[str, LinkParams], joint_names) -> np.ndarray:
     """The stacked phi of eq. (80) from link parameters (inertia about the joint origin, as SL stores it)."""
-    out = []
-    for name in joint_names:
-        p = params[name]
-        I = p.I_o
-        out += [p.m, *p.mc, I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2], p.viscous]
-    return np.array(out)
+    return np.concatenate([_link_phi(params[name]) for name in joint_names])
 
 
 def vector_to_params(phi: np.ndarray, joint_names) -> dict[str, LinkParams]:
-    out = {}
-    for i, name in enumerate(joint_names):
-        m, cx, cy, cz, ixx, ixy, iyy, ixz, iyz, izz, visc = phi[PER_LINK * i:PER_LINK * (i + 1)]
-        I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        out[name] = LinkParams(float(m), np.array([cx, cy, cz]), I, float(visc))
-    return out
+    return {name: _link_params(phi[PER_LINK * i:PER_LINK * (i + 1)]) for i, name in enumerate(joint_names)}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
+class Regression:
+    """The stacked regression |Y phi - tau|^2 of eq. (80), kept in compressed form: with Y = Q R (thin QR over all
+    samples), |Y phi - tau|^2 = |R phi - z|^2 + rss_perp, z = Q^T tau. Every estimator below needs only this."""
+
+    R: np.ndarray  # (P, P) upper triangular
+    z: np.ndarray  # (P,)
+    rss_perp: float  # [N^2 m^2] the part of |tau|^2 no phi can explain
+    rows: int  # number of torque values (samples x joints)
+
+    def mse(self, phi: np.ndarray) -> float:
+        """Mean squared torque residual [N^2 m^2] of phi on the data."""
+        r = self.R @ phi - self.z
+        return float((r @ r + self.rss_perp) / self.rows)
+
+    def rms(self, phi: np.ndarray) -> float:
+        return float(np.sqrt(self.mse(phi)))
+
+
+def regression(model: ControllerModel, q, qd, qdd, tau, chunk: int = 1000) -> Regression:
+    """Stack Y(q_k, q_k', q_k'') over the samples (rows of q, qd, qdd, tau), QR-compressed chunk by chunk."""
+    P = PER_LINK * model.n
+    Rz = np.zeros((0, P + 1))
+    for k0 in range(0, len(q), chunk):
+        rows = [np.hstack((regressor(model, *x), t[:, None]))
+                for *x, t in zip(q[k0:k0 + chunk], qd[k0:k0 + chunk], qdd[k0:k0 + chunk], tau[k0:k0 + chunk])]
+        Rz = np.linalg.qr(np.vstack([Rz] + rows), mode="r")
+    if Rz.shape[0] < P + 1:
+        raise ValueError(f"{len(q)} samples give {len(q) * model.n} torque values: need at least {P + 1}")
+    return Regression(Rz[:P, :P], Rz[:P, P], float(Rz[P, P] ** 2), len(q) * model.n)
+
+
+def regression_from_rows(Y: np.ndarray, tau: np.ndarray) -> Regression:
+    """The same from an explicit stacked Y (K n, P) and tau (K n,)."""
+    if Y.ndim != 2 or tau.shape != (Y.shape[0],) or Y.shape[0] <= Y.shape[1]:
+        raise ValueError(f"regressor {Y.shape} and torques {tau.shape} do not match: need (K, P), (K,), K > P")
+    Rz = np.linalg.qr(np.hstack((Y, tau[:, None])), mode="r")
+    P = Y.shape[1]
+    return Regression(Rz[:P, :P], Rz[:P, P], float(Rz[P, P] ** 2), Y.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
 class OLSResult:
     phi: np.ndarray  # (11 n,) minimum-norm least-squares estimate (An et al. 1988)
-    rank: int  # number of identifiable combinations
-    unidentifiable: np.ndarray  # indices of parameters whose regressor column is zero on the data
+    rank: int  # number of identifiable combinations (the base parameters)
+    unidentifiable: np.ndarray  # indices of parameters that no torque depends on (zero regressor column)
+    identifiable: np.ndarray  # indices of parameters the data determine on their own (not only in combinations)
     residual_rms: float  # [N m]
 
 
-def ordinary_least_squares(Y: np.ndarray, tau: np.ndarray, rtol: float = 1e-10) -> OLSResult:
-    """phi = argmin |Y phi - tau|, minimum norm; Y stacked (K n, 11 n), tau (K n,)."""
-    if Y.ndim != 2 or tau.shape != (Y.shape[0],):
-        raise ValueError(f"regressor {Y.shape} and torques {tau.shape} do not match: need (K, P) and (K,)")
-    phi, _, rank, sv = np.linalg.lstsq(Y, tau, rcond=rtol)
-    zero = np.nonzero(np.linalg.norm(Y, axis=0) <= rtol * np.linalg.norm(Y))[0]
-    res = Y @ phi - tau
-    return OLSResult(phi, int(rank), zero, float(np.sqrt(np.mean(res**2))))
+def ordinary_least_squares(reg: Regression, rtol: float = 1e-10) -> OLSResult:
+    """phi = argmin |Y phi - tau|, minimum norm, with the identifiability of each parameter: parameter j is
+    identifiable iff e_j lies in the row space of Y, i.e. has no component in its null space."""
+    U, s, Vt = np.linalg.svd(reg.R)
+    keep = s > rtol * s[0]
+    phi = Vt[keep].T @ ((U[:, keep].T @ reg.z) / s[keep])
+    null = Vt[~keep]
+    col = np.linalg.norm(reg.R, axis=0)
+    zero = np.nonzero(col <= rtol * col.max())[0]
+    alone = np.nonzero(np.linalg.norm(null, axis=0) < 1e-6)[0]
+    return OLSResult(phi, int(keep.sum()), zero, alone, reg.rms(phi))
 
 
 # -- Appendix B: the virtual parameters -------------------------------------------------------------------------
@@ -109,9 +156,228 @@ def virtual_from_theta(theta: np.ndarray) -> np.ndarray:
     return np.array([np.sqrt(m), *c, L[0, 0], L[1, 0], L[2, 0], L[1, 1], L[2, 1], L[2, 2], np.sqrt(d)])
 
 
+# pinocchio's order (I_xx, I_xy, I_yy, I_xz, I_yz, I_zz) <-> eq. (80)'s (I_xx, I_xy, I_xz, I_yy, I_yz, I_zz): the
+# swap of I_yy and I_xz is its own inverse.
+_TO_PIN = np.array([0, 1, 2, 3, 4, 5, 7, 6, 8, 9, 10])
+
+
 def theta_order_from_pinocchio(phi_link: np.ndarray) -> np.ndarray:
-    """pinocchio's order (I_xx, I_xy, I_yy, I_xz, I_yz, I_zz) -> eq. (80)'s (I_xx, I_xy, I_xz, I_yy, I_yz, I_zz)."""
-    return np.asarray(phi_link)[[0, 1, 2, 3, 4, 5, 7, 6, 8, 9, 10]]
+    return np.asarray(phi_link)[_TO_PIN]
 
 
-theta_order_to_pinocchio = theta_order_from_pinocchio  # the swap of I_xz and I_yy is its own inverse
+theta_order_to_pinocchio = theta_order_from_pinocchio
+
+
+def virtual_jacobian(v: np.ndarray) -> np.ndarray:
+    """d theta / d v (11, 11) of eqs. (81)-(89), analytic (the Gauss-Newton step needs it)."""
+    v = np.asarray(v, float)
+    a, (cx, cy, cz) = v[0], v[1:4]
+    m, dm = a * a, 2 * a
+    J = np.zeros((11, 11))
+    J[0, 0] = dm  # (81)
+    for i, c in enumerate((cx, cy, cz)):  # (82)
+        J[1 + i, 0], J[1 + i, 1 + i] = dm * c, m
+    # (83)-(88): theta = (L L^T)_ij + m (|c|^2 delta_ij - c_i c_j), rows I_xx, I_xy, I_xz, I_yy, I_yz, I_zz
+    L_index = np.array([[4, -1, -1], [5, 7, -1], [6, 8, 9]])  # which v is L[r, k] (-1: zero)
+    c = np.array([cx, cy, cz])
+    for row, (i, j) in zip(range(4, 10), ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        for k in range(3):  # (L L^T)_ij = sum_k L[i, k] L[j, k]
+            li, lj = L_index[i, k], L_index[j, k]
+            if li >= 0 and lj >= 0:
+                J[row, li] += v[lj]
+                J[row, lj] += v[li]
+        par = (c @ c) * (i == j) - c[i] * c[j]
+        J[row, 0] = dm * par
+        for k in range(3):
+            J[row, 1 + k] = m * (2 * c[k] * (i == j) - c[j] * (k == i) - c[i] * (k == j))
+    J[10, 10] = 2 * v[10]  # (89)
+    return J
+
+
+def phi_from_virtual(V: np.ndarray) -> np.ndarray:
+    """The stacked phi (pinocchio order, as the regressor) of stacked virtual parameters, eqs. (81)-(89) per link."""
+    return np.concatenate([theta_from_virtual(v)[_TO_PIN] for v in np.reshape(V, (-1, PER_LINK))])
+
+
+def virtual_from_phi(phi: np.ndarray) -> np.ndarray:
+    return np.concatenate([virtual_from_theta(p[_TO_PIN]) for p in np.reshape(phi, (-1, PER_LINK))])
+
+
+def consistent_start(phi: np.ndarray, min_friction: float = 1e-6, max_com: float = 0.5,
+                     min_eig: float = 1e-6) -> np.ndarray:
+    """A set consistent in the paper's sense near any phi (e.g. OLS), the NLS's starting point: per link the mass
+    at least params.MIN_MASS, the COM kept (within max_com [m] of the joint), the COM inertia's eigenvalues at
+    least min_eig times its largest (and 1e-9 kg m^2), the friction at least min_friction. A consistent link
+    is kept as it is."""
+    out = []
+    for p in np.reshape(phi, (-1, PER_LINK)):
+        if link_validity(p)["consistent"] and p[10] >= min_friction:
+            out.append(p)
+            continue
+        lp = _link_params(p)
+        m = max(lp.m, MIN_MASS)
+        c = lp.mc / m
+        c *= min(1.0, max_com / max(np.linalg.norm(c), 1e-300))
+        w, U = np.linalg.eigh(LinkParams(m, m * c, lp.I_o).I_c)
+        w = np.maximum(w, max(min_eig * w.max(), 1e-9))
+        out.append(_link_phi(from_com(m, c, (U * w) @ U.T, max(lp.viscous, min_friction))))
+    return np.concatenate(out)
+
+
+@dataclass(frozen=True, eq=False)
+class FitResult:
+    phi: np.ndarray  # (11 n,) the estimate, pinocchio order
+    residual_rms: float  # [N m] on the fitted data
+    iterations: int
+    converged: bool
+
+
+def nonlinear_least_squares(reg: Regression, phi_start: np.ndarray, max_iter: int = 2000) -> FitResult:
+    """The consistent estimate of Appendix B: min over virtual parameters v of |Y phi(v) - tau|^2, phi(v) by
+    eqs. (81)-(89), by Levenberg-Marquardt from the consistent set nearest phi_start (see consistent_start).
+    Every iterate is physically consistent by construction."""
+    V = virtual_from_phi(consistent_start(phi_start))
+    nl = len(V) // PER_LINK
+
+    def residual(V):
+        return reg.R @ phi_from_virtual(V) - reg.z
+
+    r = residual(V)
+    cost, mu, quiet, it = r @ r, 1e-3, 0, 0
+    for it in range(1, max_iter + 1):
+        Jv = np.zeros((len(V), len(V)))
+        for i in range(nl):
+            s = slice(PER_LINK * i, PER_LINK * (i + 1))
+            Jv[s, s] = virtual_jacobian(V[s])[_TO_PIN]
+        J = reg.R @ Jv
+        A, g = J.T @ J, J.T @ r
+        D = np.diag(A).max()  # Levenberg's damping mu D E: Marquardt's diag(A) lets the directions the data
+        while True:  # barely see take huge steps into the parametrisation's curvature, and the fit stalls
+            step = np.linalg.solve(A + mu * D * np.eye(len(V)), -g)
+            r_new = residual(V + step)
+            c_new = r_new @ r_new
+            if c_new < cost:
+                break
+            mu *= 4.0
+            if mu > 1e16:  # no step along which the cost still decreases: a minimum
+                return FitResult(phi_from_virtual(V), reg.rms(phi_from_virtual(V)), it, True)
+        gain = cost - c_new
+        V, r, cost, mu = V + step, r_new, c_new, max(mu / 3.0, 1e-12)
+        quiet = quiet + 1 if gain <= 1e-13 * (cost + reg.rss_perp) else 0
+        if quiet >= 5:
+            return FitResult(phi_from_virtual(V), reg.rms(phi_from_virtual(V)), it, True)
+    return FitResult(phi_from_virtual(V), reg.rms(phi_from_virtual(V)), it, False)
+
+
+# -- the convex projection ----------------------------------------------------------------------------------------
+# A link is consistent in the paper's sense (m > 0, I_c positive definite, d >= 0) iff d >= 0 and the linear matrix
+# inequality  [[I_o, S(h)], [S(h)^T, m E]] > 0  holds (S(h) the cross-product matrix of h = m c): its Schur
+# complement is I_o - S(h) S(h)^T / m = I_o - m (|c|^2 E - c c^T) = I_c. The constraint set is convex.
+
+_LMI_BASIS = np.zeros((10, 6, 6))  # the 6x6 matrix as sum_j phi_j B_j over a link's 10 inertial parameters
+_LMI_BASIS[0, 3:, 3:] = np.eye(3)
+for _j, (_a, _b) in enumerate(((2, 1), (0, 2), (1, 0))):  # S(h) = [[0, -hz, hy], [hz, 0, -hx], [-hy, hx, 0]]
+    _B = np.zeros((3, 3))
+    _B[_a, _b], _B[_b, _a] = 1.0, -1.0
+    _LMI_BASIS[1 + _j, :3, 3:], _LMI_BASIS[1 + _j, 3:, :3] = _B, _B.T
+for _j, (_a, _b) in enumerate(((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))):  # pinocchio's inertia order
+    _LMI_BASIS[4 + _j, _a, _b] = _LMI_BASIS[4 + _j, _b, _a] = 1.0
+
+
+def consistency_lmi(phi_link: np.ndarray) -> np.ndarray:
+    """[[I_o, S(h)], [S(h)^T, m E]] of one link (pinocchio order): positive definite iff m > 0 and I_c > 0."""
+    return np.tensordot(np.asarray(phi_link)[:10], _LMI_BASIS, axes=1)
+
+
+def _barrier(phi: np.ndarray):
+    """-sum log det LMI_i - sum log d_i, its gradient and Hessian; None outside the set."""
+    P = len(phi)
+    val, grad, hess = 0.0, np.zeros(P), np.zeros((P, P))
+    for i in range(P // PER_LINK):
+        s = PER_LINK * i
+        d = phi[s + 10]
+        try:
+            C = np.linalg.cholesky(consistency_lmi(phi[s:s + 10]))
+        except np.linalg.LinAlgError:
+            return None
+        if not d > 0:
+            return None
+        X = np.linalg.inv(C).T @ np.linalg.inv(C)  # LMI^-1
+        XB = np.einsum("ab,jbc->jac", X, _LMI_BASIS)
+        val -= 2.0 * np.log(np.diag(C)).sum() + np.log(d)
+        grad[s:s + 10] = -np.einsum("jaa->j", XB)
+        hess[s:s + 10, s:s + 10] = np.einsum("jab,kba->jk", XB, XB)
+        grad[s + 10], hess[s + 10, s + 10] = -1.0 / d, 1.0 / d**2
+    return val, grad, hess
+
+
+def convex_projection(reg: Regression, phi_ols: np.ndarray, rel_gap: float = 1e-9, ridge: float = 1e-9,
+                      rtol: float = 1e-10) -> FitResult:
+    """The projection of the OLS estimate onto the consistent set (Ting et al. 2006), in the metric the data give
+    it: min |Y phi - tau|^2 / rows + r |N^T (phi - phi_ols)|^2 subject to every link's LMI and d >= 0, where
+    |Y phi - tau|^2 = |Y (phi - phi_ols)|^2 + const and N spans the directions no torque sees: the small ridge r
+    (ridge times the mean curvature of the fit) picks one optimum among them, and bounds the barrier problem.
+    Convex, solved by a log-det barrier method: Newton with backtracking for t = 10^k, until the duality gap
+    nu / t is below rel_gap times the cost (or 1e-22 times the mean squared torque)."""
+    _, sv, Vt = np.linalg.svd(reg.R)
+    N = Vt[sv <= rtol * sv[0]].T
+    H0 = 2.0 * reg.R.T @ reg.R / reg.rows
+    r = ridge * np.trace(H0) / len(phi_ols)
+    H0 = H0 + 2.0 * r * N @ N.T
+
+    def f(phi):
+        e = N.T @ (phi - phi_ols)
+        return reg.mse(phi) + r * e @ e
+
+    phi = consistent_start(phi_ols, min_eig=1e-2)  # well inside: Newton's steps are long there
+    nu = 7 * (len(phi) // PER_LINK)  # the barrier's parameter: 6 per LMI + 1 per friction
+    floor = 1e-22 * (reg.z @ reg.z + reg.rss_perp) / reg.rows
+    t, newton = nu / f(phi), 0
+    while True:
+        for _ in range(100):
+            bv, bg, bh = _barrier(phi)
+            g = t * (2.0 * reg.R.T @ (reg.R @ phi - reg.z) / reg.rows + 2.0 * r * N @ (N.T @ (phi - phi_ols))) + bg
+            H = t * H0 + bh
+            D = 1.0 / np.sqrt(np.diag(H))  # Jacobi scaling: t H0 and the barrier's curvature span many decades
+            step = -D * np.linalg.solve(D[:, None] * H * D, D * g)
+            dec = -g @ step  # the Newton decrement, squared
+            if dec < 1e-14:
+                break
+            F0, a = t * f(phi) + bv, 1.0
+            while a > 1e-20:
+                b = _barrier(phi + a * step)
+                if b is not None and t * f(phi + a * step) + b[0] <= F0 - 0.25 * a * dec:
+                    break
+                a *= 0.5
+            if a <= 1e-20:
+                break
+            phi, newton = phi + a * step, newton + 1
+        if nu / t <= max(rel_gap * f(phi), floor):
+            return FitResult(phi, reg.rms(phi), newton, True)
+        t *= 10.0
+
+
+def link_validity(phi_link: np.ndarray) -> dict:
+    """Physical validity of one link (pinocchio order): the paper's (m > 0, I_c positive definite, d >= 0) and
+    the stronger realisability by a mass density (params.LinkParams.is_physically_valid)."""
+    m, h, d = phi_link[0], phi_link[1:4], phi_link[10]
+    lmi_min = float(np.linalg.eigvalsh(consistency_lmi(phi_link)).min())
+    ic_min = float(np.linalg.eigvalsh(_link_params(phi_link).I_c).min()) if m > 0 else float("nan")
+    return {"mass": float(m), "com_inertia_min_eig": ic_min, "friction": float(d),
+            "consistent": bool(m > 0 and ic_min > 0 and d >= 0), "lmi_min_eig": lmi_min,
+            "density": bool(m > 0 and d >= 0 and _link_params(phi_link).is_physically_valid())}
+
+
+def strictly_consistent(phi: np.ndarray, min_mass: float = MIN_MASS, min_eig: float = 1e-9) -> np.ndarray:
+    """A consistent estimate moved off the boundary of the set, where noisy data put it (a COM inertia singular
+    to rounding, a zero mass): per link the mass raised to min_mass [kg] with the first moment and I_o kept
+    (which only grows I_c), then I_c's eigenvalues raised to min_eig [kg m^2], the friction to >= 0. The torques
+    change only where the fit sat on the boundary, by about the floors times the motion."""
+    out = []
+    for p in np.reshape(phi, (-1, PER_LINK)):
+        lp = _link_params(p)
+        lp = LinkParams(max(lp.m, min_mass), lp.mc, lp.I_o, max(lp.viscous, 0.0))
+        w, U = np.linalg.eigh(lp.I_c)
+        I_o = lp.I_o + (U * (np.maximum(w, min_eig) - w)) @ U.T
+        out.append(_link_phi(LinkParams(lp.m, lp.mc, 0.5 * (I_o + I_o.T), lp.viscous)))
+    return np.concatenate(out)

@@ -90,6 +90,7 @@ class Sensing:
         self.f_q = Butterworth2(preset.filter_cutoff, n) if preset.filter_cutoff else None
         self.f_qd = Butterworth2(preset.filter_cutoff, n) if preset.filter_cutoff else None
         self.q_prev = np.zeros(n)
+        self.reading = np.zeros(n)  # the last joint angle reading, noise included (what a log of the robot holds)
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
         self.q_prev = q.copy()
@@ -99,8 +100,9 @@ class Sensing:
 
     def measure(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.ideal:
+            self.reading = q
             return q, qd
-        q_noisy = q + self.sigma * self.rng.standard_normal(self.n) if self.sigma else q
+        q_noisy = self.reading = q + self.sigma * self.rng.standard_normal(self.n) if self.sigma else q
         qd_raw = (q_noisy - self.q_prev) / self.dt  # backward difference, as SL differentiates its sensors
         self.q_prev = q_noisy
         if self.f_q is None:

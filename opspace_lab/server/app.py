@@ -36,8 +36,10 @@ def controller_number(choice: str) -> int:
 class LabApp:
     """The viser server around a LiveLab: scene, GUI, drag-to-perturb."""
 
-    def __init__(self, lab: LiveLab, server: viser.ViserServer):
+    def __init__(self, lab: LiveLab, server: viser.ViserServer, models: tuple[str, ...] = ()):
+        """models: parameter files (e.g. from `identify fit`) offered in the model menu beside the robot's sets."""
         self.lab, self.server, self.robot = lab, server, lab.robot
+        self.models = tuple(str(m) for m in models)
         self._stop = threading.Event()
         self._scene_thread: threading.Thread | None = None
         self.scene = ArmScene(server, lab.runner.sim)
@@ -80,7 +82,8 @@ class LabApp:
             self.drag_k = gui.add_slider("Drag stiffness [N/m]", 10.0, 2000.0, 10.0, lab.settings.drag_stiffness)
         with gui.add_folder("Model and plant"):
             self.preset = gui.add_dropdown("Preset", list(PRESETS), initial_value="ideal")
-            self.model = gui.add_dropdown("Controller's model", ["preset's"] + list(param_sets(self.robot)),
+            self.model = gui.add_dropdown("Controller's model",
+                                          ["preset's"] + list(param_sets(self.robot)) + list(self.models),
                                           initial_value="preset's")
             self.rate = gui.add_dropdown("Control rate [Hz]", CONTROL_RATES, initial_value="1080")
             self.knobs = {k: gui.add_number(k, 0.0, min=lo, max=hi, step=(hi - lo) / 1000)
@@ -286,17 +289,22 @@ def bind_warning(host: str) -> str | None:
 
 
 def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | None = "recordings",
-          robot: Robot | None = None, block: bool = True):
-    """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM."""
+          robot: Robot | None = None, block: bool = True, models=()):
+    """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM. models: extra
+    parameter files for the model menu (checked here, so that a bad file is an error before the server starts)."""
     import signal
 
+    from ..params import load_params
+
     robot = robot or load_robot()
+    for path in models:
+        load_params(path, robot.joint_names)
     warning = bind_warning(host)
     if warning:
         print(warning, flush=True)
     lab = LiveLab(robot, recordings)
     server = viser.ViserServer(host=host, port=port, verbose=False)
-    app = LabApp(lab, server)
+    app = LabApp(lab, server, models)
     lab.start()
     app.start()
     shown = "localhost" if host in ("127.0.0.1", "0.0.0.0", "::") else host
