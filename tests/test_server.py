@@ -270,3 +270,25 @@ def test_plant_changes_start_a_new_run_and_recording(tmp_path):
     assert any("unknown gain setting 'medium'" in m for m in lab.messages) and lab.runs == 4
     lab.stop()
     assert len(list(tmp_path.glob("*.rrd"))) == 4
+
+
+def test_serve_offers_parameter_files_in_the_model_menu_and_refuses_bad_ones(tmp_path):
+    from opspace_lab.params import save_params
+
+    robot = osl.load_robot()
+    path = tmp_path / "fitted.txt"
+    save_params(path, osl.controller_model(robot).link_params())
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, models=[str(path)])
+    try:
+        assert str(path) in app.model.options
+        client = Client(server.get_port())
+        assert _wait(lambda: client.frames > 0)
+        client.gui(app.model, str(path))
+        assert _wait(lambda: lab.runner.model.params_name == str(path))
+        client.close()
+    finally:
+        shutdown(app, lab, server)
+    bad = tmp_path / "bad.txt"
+    bad.write_text("R_SFE 1 2 3\n")
+    with pytest.raises(ValueError, match="has 3 values"):
+        serve("127.0.0.1", _free_port(), recordings=None, block=False, models=[str(bad)])
