@@ -23,7 +23,7 @@ q_{k+1} = q_k + h q'_{k+1}.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import mujoco
@@ -180,7 +180,7 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
         contact[k] = sim.data.nefc > 0
         if not np.isfinite(sim.qd()).all() or np.abs(sim.qd()).max() > MAX_JOINT_SPEED:
             raise RuntimeError(f"the excitation diverged at t = {k * sim.dt:.3f} s on preset {pre.name}")
-    meta = {"preset": pre.name, "plant": {k: v for k, v in vars(pre).items()}, "duration": duration, "seed": seed,
+    meta = {"preset": pre.name, "plant": asdict(pre), "duration": duration, "seed": seed,
             "physics_rate": 1.0 / sim.dt, "samples": N, "limit_contacts": int(contact.sum()),
             "torque_saturated": int(np.sum(np.any(np.abs(tau_log) >= sim.tau_max - 1e-12, axis=1)))}
     return ExcitationLog(sim.dt, q_log, tau_log, contact, plant_truth(sim), meta)
@@ -238,8 +238,8 @@ class Samples:
     def split(self, fraction: float) -> tuple["Samples", "Samples"]:
         """The first `fraction` of the samples in time, and the rest (held out)."""
         k = int(round(fraction * len(self.t)))
-        part = lambda sl: Samples(*(getattr(self, f)[sl] for f in ("t", "q", "qd", "qdd", "tau")))  # noqa: E731
-        return part(slice(0, k)), part(slice(k, None))
+        head = Samples(self.t[:k], self.q[:k], self.qd[:k], self.qdd[:k], self.tau[:k])
+        return head, Samples(self.t[k:], self.q[k:], self.qd[k:], self.qdd[k:], self.tau[k:])
 
 
 def derivatives(log: ExcitationLog, cutoff_hz: float | None, rate: float = DEFAULT_RATE,

@@ -1,12 +1,13 @@
-"""Parameter identification, the first part of Appendix B: the regressor of eq. (80) and ordinary least squares.
+"""Parameter identification (Appendix B): the regressor of eq. (80), OLS and the physically consistent estimates.
 
 Per link, 11 parameters, linear in the torques (eq. (80)): m, m c (3), the inertia about the joint frame's origin
 (6) and viscous friction. tau = Y(q, q-dot, q-ddot) phi, with Y from pinocchio's joint-torque regressor (its 10
 inertial columns per link) and one column q-dot_i for each joint's viscous friction.
 
-Two estimators of Appendix B follow, both on the compressed regression: ordinary least squares (An et al.
-1988), and the physically consistent estimate, by nonlinear least squares on the virtual parameters of eqs.
-(81)-(89) started from OLS, and by the convex projection of OLS onto the consistent set (Ting et al. 2006).
+The estimators all work on the QR-compressed regression: ordinary least squares (An et al. 1988), and the
+physically consistent estimate, by nonlinear least squares on the virtual parameters of eqs. (81)-(89) started
+from OLS, and by the convex projection of OLS onto the consistent set (Ting et al. 2006). Pure functions; the
+data come from opspace_lab.excitation, the files and the report from opspace_lab.idreport.
 """
 
 from __future__ import annotations

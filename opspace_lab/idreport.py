@@ -36,6 +36,7 @@ ESTIMATES = ("ols", "consistent", "projected")
 LABELS = {"ols": "OLS (An et al. 1988)", "consistent": "consistent: NLS on eqs. (81)-(89) from OLS",
           "projected": "consistent: convex projection of OLS", "truth": "plant's true parameters",
           "preset": "the preset's model"}
+FIELD = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz", "viscous")  # pinocchio's order
 DEFAULT_CUTOFF = 10.0  # [Hz] zero-phase low-pass for noisy data (below SL's 21.6 Hz sensor filter, above the motion)
 UNSEEN_MASS = 1.0  # [kg] given to a link whose mass no torque depends on, so that its first moment has a COM
 
@@ -85,9 +86,6 @@ def fit(data: str | Path, out: str | Path, cutoff: float | None | str = "auto", 
     }
     (out / "fit.json").write_text(json.dumps(summary, indent=2))
     return summary
-
-
-FIELD = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz", "viscous")  # pinocchio's order
 
 
 def representable(phi: np.ndarray, unidentifiable) -> np.ndarray:
