@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from .controllers import CONTROLLERS
+from .excitation import DEFAULT_DURATION
 from .experiment import run_experiment
 from .plant import PRESETS
 from .tasks import TASKS
@@ -90,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     isub = ident.add_subparsers(dest="step", required=True)
     col = isub.add_parser("collect", help="drive a preset's plant with exciting motion and log the readings")
     col.add_argument("--preset", default="sarcos", choices=list(PRESETS), help="plant (and its sensing) to excite")
-    col.add_argument("--duration", type=float, default=60.0, help="robot time [s] (the paper used 40 min = 2400)")
+    col.add_argument("--duration", type=float, default=DEFAULT_DURATION, help="robot time [s] (the paper used 40 min = 2400)")
     col.add_argument("--seed", type=int, default=0, help="the trajectory's and the noise's draw")
     col.add_argument("--sensor-noise", type=float, default=None, help="joint angle noise std [rad] (the preset's)")
     col.add_argument("--payload", type=float, default=None, help="mass at the hand, plant only [kg]")

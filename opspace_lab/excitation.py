@@ -32,7 +32,7 @@ import numpy as np
 from .dynamics import controller_model
 from .filters import Butterworth2
 from .params import LinkParams, from_com
-from .plant import Actuator, Preset, Sensing, get_preset
+from .plant import Actuator, DelayLine, Preset, Sensing, get_preset
 from .robot import Robot, load_robot
 from .runner import MAX_JOINT_SPEED, decimation, param_set
 from .sim import Simulation
@@ -162,7 +162,7 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
     actuator = Actuator(pre.actuator_tau, n, sim.dt)
     kp, kd = robot.joint_kp, robot.joint_kd
     q_log, tau_log, contact = np.zeros((N, n)), np.zeros((N, n)), np.zeros(N, bool)
-    pending = []
+    delay = DelayLine(pre.delay)
     tau_cmd = np.zeros(n)
     for k in range(N):
         q_true = sim.q()
@@ -172,10 +172,8 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
             q_d, qd_d, qdd_d = traj(k * sim.dt)
             tau_new = model.inverse_dynamics(q_d, qd_d, qdd_d) + kp * (q_d - q_meas) + kd * (qd_d - qd_meas)
             if k == 0:
-                pending = [tau_new] * pre.delay
                 actuator.reset(np.clip(tau_new, -sim.tau_max, sim.tau_max))
-            pending.append(tau_new)
-            tau_cmd = pending.pop(0)
+            tau_cmd = delay(tau_new)
         tau_log[k], _ = sim.step(actuator(np.clip(tau_cmd, -sim.tau_max, sim.tau_max)))
         contact[k] = sim.data.nefc > 0
         if not np.isfinite(sim.qd()).all() or np.abs(sim.qd()).max() > MAX_JOINT_SPEED:

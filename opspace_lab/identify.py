@@ -83,16 +83,20 @@ def regression(model: ControllerModel, q, qd, qdd, tau, chunk: int = 1000) -> Re
         Rz = np.linalg.qr(np.vstack([Rz] + rows), mode="r")
     if Rz.shape[0] < P + 1:
         raise ValueError(f"{len(q)} samples give {len(q) * model.n} torque values: need at least {P + 1}")
-    return Regression(Rz[:P, :P], Rz[:P, P], float(Rz[P, P] ** 2), len(q) * model.n)
+    return _compressed(Rz, len(q) * model.n)
+
+
+def _compressed(Rz: np.ndarray, rows: int) -> Regression:
+    """The Regression of the R factor of [Y tau]."""
+    P = Rz.shape[1] - 1
+    return Regression(Rz[:P, :P], Rz[:P, P], float(Rz[P, P] ** 2), rows)
 
 
 def regression_from_rows(Y: np.ndarray, tau: np.ndarray) -> Regression:
     """The same from an explicit stacked Y (K n, P) and tau (K n,)."""
     if Y.ndim != 2 or tau.shape != (Y.shape[0],) or Y.shape[0] <= Y.shape[1]:
         raise ValueError(f"regressor {Y.shape} and torques {tau.shape} do not match: need (K, P), (K,), K > P")
-    Rz = np.linalg.qr(np.hstack((Y, tau[:, None])), mode="r")
-    P = Y.shape[1]
-    return Regression(Rz[:P, :P], Rz[:P, P], float(Rz[P, P] ** 2), Y.shape[0])
+    return _compressed(np.linalg.qr(np.hstack((Y, tau[:, None])), mode="r"), Y.shape[0])
 
 
 @dataclass(frozen=True, eq=False)
@@ -334,9 +338,9 @@ def convex_projection(reg: Regression, phi_ols: np.ndarray, rel_gap: float = 1e-
     nu = 7 * (len(phi) // PER_LINK)  # the barrier's parameter: 6 per LMI + 1 per friction
     floor = 1e-22 * (reg.z @ reg.z + reg.rss_perp) / reg.rows
     t, newton = nu / f(phi), 0
+    bv, bg, bh = _barrier(phi)
     while True:
         for _ in range(100):
-            bv, bg, bh = _barrier(phi)
             g = t * (2.0 * reg.R.T @ (reg.R @ phi - reg.z) / reg.rows + 2.0 * r * N @ (N.T @ (phi - phi_ols))) + bg
             H = t * H0 + bh
             D = 1.0 / np.sqrt(np.diag(H))  # Jacobi scaling: t H0 and the barrier's curvature span many decades
@@ -352,7 +356,7 @@ def convex_projection(reg: Regression, phi_ols: np.ndarray, rel_gap: float = 1e-
                 a *= 0.5
             if a <= 1e-20:
                 break
-            phi, newton = phi + a * step, newton + 1
+            phi, newton, (bv, bg, bh) = phi + a * step, newton + 1, b
         if nu / t <= max(rel_gap * f(phi), floor):
             return FitResult(phi, reg.rms(phi), newton, True)
         t *= 10.0

@@ -12,6 +12,7 @@ numerical derivatives and actuator dynamics. A `Preset` fixes each of those effe
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -108,6 +109,23 @@ class Sensing:
         if self.f_q is None:
             return q_noisy, qd_raw
         return self.f_q(q_noisy), self.f_qd(qd_raw)
+
+
+class DelayLine:
+    """The preset's delay: the command computed at control tick k is applied from tick k + delay. Its first
+    command also fills the line (the arm was being held at it)."""
+
+    def __init__(self, delay: int):
+        self.delay = delay
+        self.pending: deque = deque()
+        self.started = False
+
+    def __call__(self, tau_new: np.ndarray) -> np.ndarray:
+        if not self.started:
+            self.pending.extend([tau_new] * self.delay)
+            self.started = True
+        self.pending.append(tau_new)
+        return self.pending.popleft()
 
 
 class Actuator:

@@ -6,15 +6,13 @@
 
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
 
 from .controllers import make_controller
 from .dynamics import controller_model, resolve_params
 from .gains import Gains
 from .params import load_params
-from .plant import Actuator, Preset, Push, Sensing
+from .plant import Actuator, DelayLine, Preset, Push, Sensing
 from .robot import Robot
 from .sim import Simulation
 from .tasks import Task
@@ -76,7 +74,7 @@ class Runner:
         self.sensing.reset(sim.q(), sim.qd())
         self.actuator = Actuator(self.preset.actuator_tau, n, sim.dt)
         self.center, self.quat0 = sim.hand_position(), sim.hand_quat()
-        self.pending: deque = deque()  # commands computed but not yet applied (the preset's delay)
+        self.delay = DelayLine(self.preset.delay)  # commands computed but not yet applied
         self.tau = np.zeros(n)
         self.k = 0
         self.task_start = 0.0
@@ -140,11 +138,9 @@ class Runner:
                             self._old = None
             except (np.linalg.LinAlgError, FloatingPointError) as err:
                 bad, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", self.tau
-            if k == 0:  # the arm was being held: the delay line and the actuator start at this command
-                self.pending.extend([tau_new] * self.preset.delay)
+            if k == 0:  # the arm was being held: the actuator starts at this command
                 self.actuator.reset(np.clip(tau_new, -sim.tau_max, sim.tau_max))
-            self.pending.append(tau_new)
-            self.tau = self.pending.popleft()
+            self.tau = self.delay(tau_new)
         tau = self.tau
         if not bad:
             bad, message = diverged(t, q, qd, tau, target.p - p)
