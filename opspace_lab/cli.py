@@ -8,11 +8,11 @@ import signal
 import sys
 from pathlib import Path
 
-from .controllers import CONTROLLERS
-from .excitation import DEFAULT_DURATION
-from .experiment import run_experiment
-from .plant import PRESETS
-from .tasks import TASKS
+from .control.catalog import CONTROLLERS
+from .control.tasks import TASKS
+from .identify.excitation import DEFAULT_DURATION
+from .plant.presets import PRESETS
+from .run.experiment import run_experiment
 
 
 def _controllers_help() -> str:
@@ -149,17 +149,17 @@ def _add_selection(p, default_tasks=None) -> None:
 
 
 def _controllers(args) -> list[int]:
-    from .controllers import controller_info
+    from .control.catalog import controller_info
 
     return [controller_info(c).number for c in (args.controllers or CONTROLLERS)]
 
 
 def cmd_bench(args) -> int:
-    from .bench import bench_json, grid_specs, plot, report
-    from .parallel import run_all
+    from .run.parallel import grid_specs, run_all
+    from .studies.bench import FIGURE_TASKS, bench_json, plot, report
 
     if args.perf:
-        from .perf import profile_step, step_costs
+        from .studies.costs import profile_step, step_costs
 
         rows = step_costs(args.preset)
         print(f"closed-loop step (sensing + controller + mj_step), preset {args.preset}, median of 5 x 2000 steps")
@@ -171,7 +171,7 @@ def cmd_bench(args) -> int:
     controllers = _controllers(args)
     tasks = args.tasks or list(TASKS)
     specs = grid_specs(args.preset, controllers, tasks, args.seeds, _knobs(args), args.record,
-                       trajectories=bool(args.plot))
+                       trajectory_tasks=FIGURE_TASKS if args.plot else ())
     rows = run_all(specs, workers=args.workers)
     print(report(rows, controllers, args.preset))
     if args.json:
@@ -184,7 +184,7 @@ def cmd_bench(args) -> int:
 
 
 def cmd_push(args) -> int:
-    from .push import push_plot, push_table, push_test
+    from .studies.push import push_plot, push_table, push_test
 
     rows = push_test(_controllers(args), args.preset, args.force, workers=args.workers, **_knobs(args))
     print(push_table(rows))
@@ -197,7 +197,7 @@ def cmd_push(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import sweep, sweep_plot
+    from .studies.sweep import sweep, sweep_plot
 
     if _knobs(args):
         raise ValueError("sweep varies one parameter: give the others through --preset, not as knobs")
@@ -216,8 +216,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .gains import paper_gains
-    from .tasks import get_task
+    from .control.gains import paper_gains
+    from .control.tasks import get_task
 
     gains = None
     if args.gains is not None:
@@ -261,7 +261,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_identify_collect(args) -> int:
-    from .excitation import collect, save_log
+    from .identify.excitation import collect, save_log
 
     knobs = {k: getattr(args, k) for k in ("sensor_noise", "payload") if getattr(args, k) is not None}
     log = collect(args.preset, args.duration, args.seed, **knobs)
@@ -273,7 +273,7 @@ def cmd_identify_collect(args) -> int:
 
 
 def cmd_identify_fit(args) -> int:
-    from .idreport import fit
+    from .identify.fit import fit
 
     cutoff = args.cutoff
     if cutoff not in ("auto", "none"):
@@ -292,7 +292,7 @@ def cmd_identify_fit(args) -> int:
 
 
 def cmd_identify_report(args) -> int:
-    from .idreport import report, report_markdown
+    from .identify.report import report, report_markdown
 
     rep = report(args.fit, args.tasks, _controllers(args), args.postures, args.workers, progress=True)
     print(report_markdown(rep))
@@ -331,14 +331,14 @@ def cmd_reference(args) -> int:
 
 
 def cmd_inspect(args) -> int:
-    from .replay import inspect_text, read_recording
+    from .record.reader import inspect_text, read_recording
 
     print(inspect_text(read_recording(args.recording)))
     return 0
 
 
 def cmd_compare(args) -> int:
-    from .replay import compare
+    from .record.reader import compare
 
     table, out = compare(args.recordings, args.output)
     print(table)

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from opspace_lab.bench import PAPER_TABLE1, PAPER_TABLE2, ranks, spearman
 from opspace_lab.cli import main
+from opspace_lab.studies.bench import PAPER_TABLE1, PAPER_TABLE2, ranks, spearman
 
 
 def test_spearman_and_ranks():
@@ -46,7 +46,7 @@ def test_bench_json_markdown_and_determinism(tmp_path, capsys):
 def test_sweep_is_identical_on_a_process_pool_and_a_dask_cluster():
     from distributed import LocalCluster
 
-    from opspace_lab.sweep import sweep
+    from opspace_lab.studies.sweep import sweep
 
     kw = dict(param="model_error", values=[0.0, 0.3], controllers=[4, 6], tasks=["step"], seeds=[0], progress=False)
     pool = sweep(**kw, workers=2)

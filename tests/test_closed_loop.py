@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab import tasks as T
+from opspace_lab.control import tasks as T
 
 
 def _second_order_step(s, e0, Kp, Kd):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.controllers.common import acceleration_reference, grad_cost, inertia_weighted_pinv, pinv
+from opspace_lab.control.law import acceleration_reference, grad_cost, inertia_weighted_pinv, pinv
+from opspace_lab.model import spatial
 from tests.conftest import random_state
 
 NUMBERS = sorted(osl.CONTROLLERS)
@@ -14,16 +15,16 @@ def _targets(t, rng):
     """A position target and a pose target near the hand, with random velocity and acceleration."""
     p = t.p + rng.normal(size=3) * 0.01
     v, a = rng.normal(size=3) * 0.1, rng.normal(size=3)
-    dq = osl.spatial.quat_from_axis_angle(rng.normal(size=3), 0.05)
-    quat = osl.spatial.quat_mul(dq, t.quat)
+    dq = spatial.quat_from_axis_angle(rng.normal(size=3), 0.05)
+    quat = spatial.quat_mul(dq, t.quat)
     return [osl.Target(p, v, a), osl.Target(p, v, a, quat=quat, omega=rng.normal(size=3) * 0.1,
                                             omegadot=rng.normal(size=3))]
 
 
-def test_registry_numbers_and_names():
+def test_registry_numbers_and_names(exact):
     assert NUMBERS == list(range(1, 9))
     for n, info in osl.CONTROLLERS.items():
-        assert info.number == n and info.cls.number == n
+        assert info.number == n and osl.make_controller(n, exact).info is info
         assert osl.controller_info(info.name) is info and osl.controller_info(str(n)) is info
         assert info.label
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.spatial import orientation_error
+from opspace_lab.model.spatial import orientation_error
 from tests.conftest import random_state
 
 

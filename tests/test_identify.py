@@ -2,18 +2,18 @@
 OLS, the virtual parameters of eqs. (81)-(89), the consistent NLS and the convex projection, and their files."""
 
 import mujoco
-import pytest
 import numpy as np
+import pytest
 
 import opspace_lab as osl
-from opspace_lab.identify import (
+from opspace_lab.identify.regression import (
     ordinary_least_squares,
     params_to_vector,
     regression_from_rows,
     regressor,
     vector_to_params,
 )
-from opspace_lab.params import make_physically_valid
+from opspace_lab.model.params import LinkParams, make_physically_valid
 from tests.conftest import random_state
 
 
@@ -37,7 +37,7 @@ def test_regressor_times_true_parameters_is_the_plants_inverse_dynamics(robot, e
     rows, visc = _plant_data(robot, rng, 30)
     params = {n: p for n, p in exact.link_params().items()}
     for i, n in enumerate(robot.joint_names):
-        params[n] = osl.params.LinkParams(params[n].m, params[n].mc, params[n].I_o, visc[i])
+        params[n] = LinkParams(params[n].m, params[n].mc, params[n].I_o, visc[i])
     phi = params_to_vector(params, robot.joint_names)
     for q, qd, qdd, tau in rows:
         np.testing.assert_allclose(regressor(exact, q, qd, qdd) @ phi, tau, atol=1e-9)
@@ -65,7 +65,7 @@ def test_ols_predicts_noise_free_torques_to_machine_precision(robot, exact, rng)
 def test_virtual_parameters_always_give_a_consistent_link(rng):
     """Property test of eqs. (81)-(89): random virtual vectors -> m > 0, d >= 0, positive semi-definite COM
     inertia, and theta is the parallel-axis image of that COM inertia."""
-    from opspace_lab.identify import theta_from_virtual
+    from opspace_lab.identify.consistent import theta_from_virtual
 
     for _ in range(500):
         v = rng.normal(size=11) * rng.choice([0.01, 0.3, 3.0])
@@ -80,14 +80,14 @@ def test_virtual_parameters_always_give_a_consistent_link(rng):
 
 
 def test_virtual_parameters_round_trip_on_valid_sets(robot, rng):
-    from opspace_lab.identify import (
-        PER_LINK,
+    from opspace_lab.identify.consistent import (
         theta_from_virtual,
         theta_order_from_pinocchio,
         theta_order_to_pinocchio,
         virtual_from_theta,
     )
-    from opspace_lab.params import load_params
+    from opspace_lab.identify.regression import PER_LINK
+    from opspace_lab.model.params import load_params
 
     sl = load_params(robot.params_dir / "sl_jan2012_constrained.txt", robot.joint_names)
     phi = params_to_vector({n: make_physically_valid(p) for n, p in sl.items()}, robot.joint_names)
@@ -104,7 +104,7 @@ def test_virtual_parameters_round_trip_on_valid_sets(robot, rng):
 
 
 def test_virtual_jacobian_matches_finite_differences(rng):
-    from opspace_lab.identify import theta_from_virtual, virtual_jacobian
+    from opspace_lab.identify.consistent import theta_from_virtual, virtual_jacobian
 
     for _ in range(20):
         v = rng.normal(size=11)
@@ -117,7 +117,7 @@ def test_virtual_jacobian_matches_finite_differences(rng):
 # -- excitation ---------------------------------------------------------------------------------------------------
 
 def test_excitation_trajectory_is_smooth_within_limits_and_its_derivatives_are_right(robot):
-    from opspace_lab.excitation import LIMIT_MARGIN, excitation_trajectory
+    from opspace_lab.identify.excitation import LIMIT_MARGIN, excitation_trajectory
 
     traj = excitation_trajectory(robot, 30.0, seed=3)
     ts = np.arange(0.0, 30.0, 0.01)
@@ -135,7 +135,7 @@ def test_excitation_trajectory_is_smooth_within_limits_and_its_derivatives_are_r
 
 
 def test_zero_phase_filter_has_no_lag():
-    from opspace_lab.excitation import zero_phase
+    from opspace_lab.identify.excitation import zero_phase
 
     t = np.arange(0, 10, 1 / 1080)
     x = np.sin(2 * np.pi * 1.0 * t)[:, None] + 0.1 * np.sin(2 * np.pi * 200 * t)[:, None]
@@ -147,8 +147,9 @@ def test_zero_phase_filter_has_no_lag():
 @pytest.fixture(scope="module")
 def ideal_fit(robot, exact):
     """Noise-free excitation data of the ideal plant with a 0.8 kg payload (so the truth is not the MJCF's)."""
-    from opspace_lab.excitation import collect, derivatives
-    from opspace_lab.identify import nonlinear_least_squares, regression
+    from opspace_lab.identify.consistent import nonlinear_least_squares
+    from opspace_lab.identify.excitation import collect, derivatives
+    from opspace_lab.identify.regression import regression
 
     log = collect("ideal", 12.0, seed=1, payload=0.8)
     fit, held = derivatives(log, None).split(0.75)
@@ -166,7 +167,7 @@ def test_noise_free_derivatives_are_exact_and_the_plant_truth_includes_the_paylo
 
 
 def test_both_estimators_predict_noise_free_torques_to_near_machine_precision(robot, ideal_fit):
-    from opspace_lab.identify import link_validity, strictly_consistent
+    from opspace_lab.identify.consistent import link_validity, strictly_consistent
 
     log, reg, hreg, ols, nls = ideal_fit
     assert ols.rank == 52 and len(ols.unidentifiable) > 0
@@ -181,7 +182,7 @@ def test_both_estimators_predict_noise_free_torques_to_near_machine_precision(ro
 def test_convex_projection_is_strictly_inside_the_set_and_fits_noise_free_data(robot, ideal_fit):
     """The barrier method's iterates stay strictly inside every link's LMI; on exact data it reaches 1e-5 N m (its
     ridge, not its gap, limits it; the NLS gets to 1e-9 on the same data)."""
-    from opspace_lab.identify import consistency_lmi, convex_projection
+    from opspace_lab.identify.consistent import consistency_lmi, convex_projection
 
     _, reg, hreg, ols, nls = ideal_fit
     proj = convex_projection(reg, ols.phi)
@@ -194,8 +195,8 @@ def test_convex_projection_is_strictly_inside_the_set_and_fits_noise_free_data(r
 @pytest.fixture(scope="module")
 def noisy_fit(tmp_path_factory):
     """The case Appendix B warns of: 5 s of excitation on the sarcos plant with 2 mrad joint noise."""
-    from opspace_lab.excitation import collect, save_log
-    from opspace_lab.idreport import fit
+    from opspace_lab.identify.excitation import collect, save_log
+    from opspace_lab.identify.fit import fit
 
     d = tmp_path_factory.mktemp("noisy")
     save_log(d / "data.npz", collect("sarcos", 5.0, seed=0, sensor_noise=2e-3))
@@ -203,9 +204,10 @@ def noisy_fit(tmp_path_factory):
 
 
 def test_with_noise_ols_goes_indefinite_where_the_consistent_estimates_stay_valid(robot, noisy_fit):
-    from opspace_lab.identify import link_validity
-    from opspace_lab.idreport import min_mass_matrix_eigenvalue
-    from opspace_lab.params import load_params
+    from opspace_lab.identify.report import min_mass_matrix_eigenvalue
+
+    from opspace_lab.identify.consistent import link_validity
+    from opspace_lab.model.params import load_params
 
     _, summary = noisy_fit
     eig = {k: min_mass_matrix_eigenvalue(robot, path, 500)[0] for k, path in summary["files"].items()}

@@ -2,7 +2,14 @@
 
 import numpy as np
 
-from opspace_lab.params import LinkParams, from_com, load_params, make_physically_valid, save_params, second_moment
+from opspace_lab.model.params import (
+    LinkParams,
+    from_com,
+    load_params,
+    make_physically_valid,
+    save_params,
+    second_moment,
+)
 
 
 def _random_valid(rng):

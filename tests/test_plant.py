@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.filters import Butterworth2, FilteredDerivative
-from opspace_lab.params import load_params
-from opspace_lab.plant import PRESETS, Actuator, Push, Sensing, get_preset
+from opspace_lab.model.filters import Butterworth2, FilteredDerivative
+from opspace_lab.model.params import load_params
+from opspace_lab.plant.actuation import Actuator
+from opspace_lab.plant.presets import PRESETS, Push, get_preset
+from opspace_lab.plant.sensing import Sensing
 from tests.conftest import random_state
 
 SARCOS_M_DIFFERENCE = (0.058, 0.126)  # README: median and max relative difference of M(q), controller vs plant
@@ -14,7 +16,7 @@ SARCOS_M_DIFFERENCE = (0.058, 0.126)  # README: median and max relative differen
 
 def _plant_terms(robot, preset):
     """The plant's M(q) as a pinocchio model of the plant's own (physically valid) inertials."""
-    from opspace_lab.params import make_physically_valid
+    from opspace_lab.model.params import make_physically_valid
 
     sim = osl.Simulation(robot, load_params(robot.params_dir / f"{preset.plant_params}.txt", robot.joint_names))
     model = osl.controller_model(robot)

@@ -11,8 +11,8 @@ import pytest
 
 import opspace_lab as osl
 from opspace_lab.cli import main
-from opspace_lab.recording import SEND_PERIOD
-from opspace_lab.replay import read_recording
+from opspace_lab.record.reader import read_recording
+from opspace_lab.record.writer import SEND_PERIOD
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +155,7 @@ def test_compare_merges_runs_under_runs_label(tmp_path, capsys):
 def read_views(path):
     from rerun.chunk import RrdReader
 
-    from opspace_lab.replay import _views
+    from opspace_lab.record.reader import _views
 
     reader = RrdReader(str(path))
     return _views(reader, reader.blueprints()[0])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.params import load_params, make_physically_valid
+from opspace_lab.model.params import load_params, make_physically_valid
 
 
 def test_scene_steps_one_second_without_warnings(robot):

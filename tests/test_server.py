@@ -95,7 +95,7 @@ def test_gui_switches_controller_and_task_bumplessly_and_records_events(lab_serv
     assert lab.runs == 1  # switches are not resets: the run and its recording go on
     c.close()
     lab.stop()
-    from opspace_lab.replay import read_recording
+    from opspace_lab.record.reader import read_recording
 
     rec = read_recording(lab.recording_path)
     texts = [t for _, _, t in rec.events]
@@ -225,7 +225,7 @@ def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path):
     import subprocess
     import sys
 
-    from opspace_lab.replay import read_recording
+    from opspace_lab.record.reader import read_recording
 
     port = _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "opspace_lab.cli", "serve", "--port", str(port), "--recordings",
@@ -273,7 +273,7 @@ def test_plant_changes_start_a_new_run_and_recording(tmp_path):
 
 
 def test_serve_offers_parameter_files_in_the_model_menu_and_refuses_bad_ones(tmp_path):
-    from opspace_lab.params import save_params
+    from opspace_lab.model.params import save_params
 
     robot = osl.load_robot()
     path = tmp_path / "fitted.txt"

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from opspace_lab.spatial import (
+from opspace_lab.model.spatial import (
     orientation_error,
     quat_conj,
     quat_error_eq72,
@@ -74,7 +74,7 @@ def test_matrix_and_order_conversions_match_mujoco(rng):
 
 
 def test_skew_is_eq73(rng):
-    from opspace_lab.spatial import cross, skew
+    from opspace_lab.model.spatial import cross, skew
 
     for _ in range(5):
         a, b = rng.normal(size=3), rng.normal(size=3)

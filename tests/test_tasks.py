@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab import tasks as T
+from opspace_lab.control import tasks as T
 
 C = np.array([0.3, 0.2, -0.1])
 Q = np.array([1.0, 0, 0, 0])

@@ -1,4 +1,9 @@
-"""The browser lab (viser): `serve()` and its parts, the LiveLab simulation thread and the LabApp GUI."""
+"""server: the browser lab (viser). `serve()` and its parts: lab (the LiveLab simulation thread, the one owner
+of the live run, fed only through mailbox), app (the LabApp GUI and serve), scene and meshes (the arm in viser),
+export (static scenes).
+May import: everything below it (model, control, plant, record, run, studies, identify) and viser. Only cli and
+perf import it.
+"""
 
 from .app import LabApp, serve, shutdown
 from .lab import LiveLab

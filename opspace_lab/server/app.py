@@ -11,11 +11,11 @@ import numpy as np
 import viser
 import viser.uplot
 
-from ..controllers import CONTROLLERS
-from ..dynamics import param_sets
-from ..plant import PRESETS
-from ..robot import Robot, load_robot
-from ..tasks import TASKS
+from ..control.catalog import CONTROLLERS
+from ..control.tasks import TASKS
+from ..model.dynamics import param_sets
+from ..model.robot import Robot, load_robot
+from ..plant.presets import PRESETS
 from .lab import LiveLab
 from .scene import ArmScene
 
@@ -224,7 +224,7 @@ class LabApp:
 
     def _sync_gain_sliders(self, number: int | None = None, setting: str | None = None) -> None:
         """Show the paper's gains of the (new) controller on the sliders; a switch starts from them."""
-        from ..gains import paper_gains
+        from ..control.gains import paper_gains
 
         number = number or self.lab.settings.controller
         g = paper_gains(number, setting or self.lab.settings.setting, self.robot)
@@ -294,7 +294,7 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
     parameter files for the model menu (checked here, so that a bad file is an error before the server starts)."""
     import signal
 
-    from ..params import load_params
+    from ..model.params import load_params
 
     robot = robot or load_robot()
     for path in models:

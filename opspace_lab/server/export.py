@@ -13,10 +13,10 @@ from pathlib import Path
 
 import viser
 
-from ..controllers import controller_info
-from ..plant import get_preset
-from ..robot import Robot, load_robot
-from ..tasks import get_task
+from ..control.catalog import controller_info
+from ..control.tasks import get_task
+from ..model.robot import Robot, load_robot
+from ..plant.presets import get_preset
 from .lab import LabSettings, LiveLab
 from .scene import ArmScene
 

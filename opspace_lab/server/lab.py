@@ -16,16 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controllers import CONTROLLERS, controller_info
-from ..experiment import LOG_FIELDS, package_versions
-from ..gains import paper_gains
-from ..plant import get_preset
-from ..push import PUSH
-from ..robot import Robot
-from ..runner import Runner
-from ..sim import PHYSICS_RATE
-from ..spatial import orientation_error
-from ..tasks import get_task
+from ..control.catalog import CONTROLLERS, controller_info
+from ..control.gains import paper_gains
+from ..control.tasks import get_task
+from ..model.robot import Robot
+from ..model.spatial import orientation_error
+from ..plant.presets import get_preset
+from ..plant.simulation import PHYSICS_RATE
+from ..run.experiment import LOG_FIELDS, package_versions
+from ..run.runner import Runner
+from ..studies.push import PUSH
 from .mailbox import Mailbox
 
 RING = 8192  # rows of the run's log kept for the recorder (7.6 s at 1080 Hz; sent every 0.15 s)
@@ -136,8 +136,8 @@ class LiveLab:
         return r.center + np.array([r.task.offset(t)[0] for t in np.arange(0.0, T, 0.02)])
 
     def _open_recorder(self) -> None:
-        from ..geometry import visual_geoms
-        from ..recording import RunRecorder, default_path
+        from ..model.geometry import visual_geoms
+        from ..record.writer import RunRecorder, default_path
 
         s, r = self.settings, self.runner
         path = default_path(self.recordings, s.task, s.controller, s.preset)

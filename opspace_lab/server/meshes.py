@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import VisualGeom
+from ..model.geometry import VisualGeom
 
 
 def _rot(quat_wxyz: np.ndarray) -> np.ndarray:

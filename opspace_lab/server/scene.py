@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from ..geometry import visual_geoms
-from ..sim import Simulation
-from ..spatial import quat_conj, quat_mul
+from ..model.geometry import visual_geoms
+from ..model.spatial import quat_conj, quat_mul
+from ..plant.simulation import Simulation
 from .meshes import body_mesh
 
 

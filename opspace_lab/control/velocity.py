@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import Controller, grad_cost, pinv, task_jacobian, velocity_reference
+from .law import Controller, grad_cost, pinv, task_jacobian, velocity_reference
 
 
 class _VelocityBased(Controller):
@@ -30,8 +30,7 @@ class VelocityIntegrated(_VelocityBased):
         tau = M(q_r) q_r-ddot + C(q_r, q_r-dot) + g(q_r) + K_qd (q_r-dot - q-dot) + K_qp (q_r - q)   (14)
     """
 
-    number, name = 1, "velocity_integrated"
-    label = "Velocity-based control with joint velocity integration"
+    number = 1
 
     def _torque(self, q, qd, t, target, dt):
         qd_r, qdd_r = self._reference(q, t, target, dt)
@@ -46,8 +45,7 @@ class Velocity(_VelocityBased):
         tau = M(q) q_r-ddot + C(q, q-dot) + g(q) + K_qd (q_r-dot - q-dot)   (23)
     """
 
-    number, name = 2, "velocity"
-    label = "Velocity-based control without joint velocity integration"
+    number = 2
 
     def _torque(self, q, qd, t, target, dt):
         qd_r, qdd_r = self._reference(q, t, target, dt)

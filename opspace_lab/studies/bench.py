@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controllers import CONTROLLERS
-from .plant import get_preset
-from .tasks import TASKS
+from ..control.catalog import CONTROLLERS
+from ..control.tasks import TASKS
 
 # Nakanishi et al. (2008), Table 1: RMS position error [m], mean of three runs on the robot; columns 1-8.
 PAPER_TABLE1 = {
@@ -26,23 +25,6 @@ PAPER_TABLE2 = {
     "figure8_orient_fast": (0.0259, 0.0299, 0.0814, 0.0428, 0.0429, 0.0455, 0.0443, 0.0393),
 }
 FIGURE_TASKS = ("figure8_slow", "star_fast_high", "star_fast_low", "step")  # the paper's Figs. 3-6
-
-
-def grid_specs(preset: str, controllers, tasks, seeds, knobs: dict | None = None, record=None,
-               trajectories: bool = False) -> list[dict]:
-    """One run_experiment spec per (task, controller, seed)."""
-    get_preset(preset).with_knobs(**(knobs or {}))  # validate once, before any run
-    specs = []
-    for task in tasks:
-        for c in controllers:
-            for seed in seeds:
-                spec = dict(task=task, controller=c, preset=preset, seed=seed, **(knobs or {}))
-                if record:
-                    spec["record"] = record
-                if trajectories and seed == seeds[0] and task in FIGURE_TASKS:
-                    spec["keep_trajectory"] = True
-                specs.append(spec)
-    return specs
 
 
 def mean_table(rows: list[dict], key: str) -> dict[str, dict[int, float]]:
@@ -181,5 +163,5 @@ def plot(rows: list[dict], path, preset: str) -> None:
     plt.close(fig)
 
 
-__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "bench_json", "grid_specs", "markdown_table", "plot", "report",
+__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "bench_json", "markdown_table", "plot", "report",
            "spearman"]

@@ -29,14 +29,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .dynamics import controller_model
-from .filters import Butterworth2
-from .params import LinkParams, from_com
-from .plant import Actuator, DelayLine, Preset, Sensing, get_preset
-from .robot import Robot, load_robot
-from .runner import MAX_JOINT_SPEED, decimation, param_set
-from .sim import Simulation
-from .tasks import min_jerk
+from ..control.tasks import min_jerk
+from ..model.dynamics import controller_model
+from ..model.filters import Butterworth2
+from ..model.params import LinkParams, from_com
+from ..model.robot import Robot, load_robot
+from ..plant.actuation import Actuator, DelayLine
+from ..plant.presets import Preset, get_preset
+from ..plant.sensing import Sensing
+from ..plant.simulation import Simulation
+from ..run.runner import MAX_JOINT_SPEED, decimation, param_set
 
 MOVE_DURATIONS = (0.5, 1.0, 2.0)  # [s] the discrete movements' speeds
 MAX_PAUSE = 0.5  # [s] rest after each movement, uniform in [0, MAX_PAUSE]
@@ -186,7 +188,7 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
 
 def save_log(path: str | Path, log: ExcitationLog) -> Path:
     """An .npz with the readings, torques, contact flags, the plant's true parameters and the metadata."""
-    from .identify import params_to_vector
+    from .regression import params_to_vector
 
     path = Path(path)
     names = tuple(log.truth)
@@ -197,7 +199,7 @@ def save_log(path: str | Path, log: ExcitationLog) -> Path:
 
 
 def load_log(path: str | Path) -> ExcitationLog:
-    from .identify import vector_to_params
+    from .regression import vector_to_params
 
     path = Path(path)
     if not path.is_file():

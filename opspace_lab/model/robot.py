@@ -12,7 +12,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
 ROBOTS = ("sarcos_master_arm",)
 
 

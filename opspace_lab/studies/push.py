@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controllers import CONTROLLERS
-from .parallel import run_all
-from .plant import Push
+from ..control.catalog import CONTROLLERS
+from ..plant.presets import Push
+from ..run.parallel import run_all
 
 # The scripted push: 10 N lateral (+x, away from the body) at the elbow joint, for 0.5 s, mid-figure.
 PUSH = Push(body="R_EB", point=(0.0, 0.0, 0.0), force=(10.0, 0.0, 0.0), start=6.0, duration=0.5)
@@ -26,7 +26,7 @@ RECOVERED = 0.1  # fraction of the peak elbow displacement
 
 def push_pair(spec: dict) -> dict:
     """Run one controller without and with the push; the metrics and (decimated) traces."""
-    from .experiment import run_experiment
+    from ..run.experiment import run_experiment
 
     spec = dict(spec)
     push = spec.pop("push")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .geometry import arm_bodies
-from .robot import Robot
-from .spatial import cross, quat_from_matrix
+from ..model.geometry import arm_bodies
+from ..model.robot import Robot
+from ..model.spatial import cross, quat_from_matrix
 
 PHYSICS_RATE = 1080.0  # [Hz] SL's motor servo and simulation rate (SL_user.h)
 
@@ -16,7 +16,7 @@ def build_plant_model(robot: Robot, params: dict | None = None, payload: float =
     """The scene's MjModel, with other inertial parameters (made physically valid) and a payload at the hand."""
     if not params and not payload:
         return mujoco.MjModel.from_xml_path(str(robot.scene_path))
-    from .params import make_physically_valid
+    from ..model.params import make_physically_valid
 
     spec = mujoco.MjSpec.from_file(str(robot.scene_path))
     for name, lp in (params or {}).items():

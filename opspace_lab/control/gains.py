@@ -14,7 +14,8 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from .robot import Robot, load_robot
+from ..model.robot import Robot, load_robot
+from .catalog import controller_info
 
 SETTINGS = ("high", "low")
 
@@ -94,8 +95,6 @@ class Gains:
 
 def paper_gains(controller, setting: str = "high", robot: Robot | None = None) -> Gains:
     """The gains of Section 6.1 for controller 1-8 (number or name) at the "high" or "low" task-space setting."""
-    from .controllers import controller_info
-
     info = controller_info(controller)
     if setting not in SETTINGS:
         raise ValueError(f"unknown gain setting {setting!r}; allowed: {', '.join(SETTINGS)}")

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controllers import CONTROLLERS
-from .parallel import GAIN_NAMES, run_all
-from .plant import KNOBS, get_preset
-from .tasks import TASKS
+from ..control.catalog import CONTROLLERS
+from ..control.tasks import TASKS
+from ..plant.presets import KNOBS, get_preset
+from ..run.parallel import GAIN_NAMES, run_all
 
 PARAMS = KNOBS + GAIN_NAMES
 

@@ -12,8 +12,7 @@ import pyarrow as pa
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from .recording import APP_ID, compare_blueprint
-
+from .writer import APP_ID, compare_blueprint
 
 
 @dataclass

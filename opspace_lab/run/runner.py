@@ -8,14 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controllers import make_controller
-from .dynamics import controller_model, resolve_params
-from .gains import Gains
-from .params import load_params
-from .plant import Actuator, DelayLine, Preset, Push, Sensing
-from .robot import Robot
-from .sim import Simulation
-from .tasks import Task
+from ..control.gains import Gains
+from ..control.registry import make_controller
+from ..control.tasks import Task
+from ..model.dynamics import controller_model, resolve_params
+from ..model.params import load_params
+from ..model.robot import Robot
+from ..plant.actuation import Actuator, DelayLine
+from ..plant.presets import Preset, Push
+from ..plant.sensing import Sensing
+from ..plant.simulation import Simulation
 
 # Divergence: the run is stopped and reported, never left spinning in NaN.
 MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics

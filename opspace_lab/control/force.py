@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import Controller, acceleration_reference, grad_cost, inertia_weighted_pinv, task_jacobian
+from .law import Controller, acceleration_reference, grad_cost, inertia_weighted_pinv, task_jacobian
 
 
 class Gauss(Controller):
@@ -14,8 +14,7 @@ class Gauss(Controller):
     at rest, tau = J^T J-bar^T g, not g (what motivates controller 7).
     """
 
-    number, name = 6, "gauss"
-    label = "Gauss control (Khatib 1987)"
+    number = 6
 
     def _torque(self, q, qd, t, target, dt):
         g = self.gains
@@ -32,8 +31,7 @@ class DynamicalDecoupling(Controller):
         tau = C + g + J^T M-bar (x_r-ddot - J-dot q-dot) + (I - J^T J-bar^T)(-K_qd q-dot - alpha grad g)
     """
 
-    number, name = 7, "dyn_decoupling"
-    label = "Dynamical decoupling control var. 1 (without M in the null space)"
+    number = 7
 
     def _torque(self, q, qd, t, target, dt):
         g = self.gains
@@ -50,8 +48,7 @@ class DynamicalDecouplingM(Controller):
         tau = M (J-bar (x_r-ddot - J-dot q-dot) + (I - J-bar J) q0-ddot) + C + g,  q0-ddot = -K_qd q-dot - alpha grad g
     """
 
-    number, name = 8, "dyn_decoupling_m"
-    label = "Dynamical decoupling control var. 2 (with M in the null space)"
+    number = 8
 
     def _torque(self, q, qd, t, target, dt):
         g = self.gains

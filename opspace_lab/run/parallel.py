@@ -14,14 +14,16 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
+from ..plant.presets import get_preset
+
 GAIN_NAMES = ("Kp", "Kd", "Ko", "Ka", "Kqp", "Kqd", "alpha", "KN")
 
 
 def run_row(spec: dict) -> dict:
     """Run one spec; returns its row (the bench JSON schema) plus `trajectory` if spec["keep_trajectory"]."""
+    from ..control.gains import paper_gains
+    from ..control.tasks import get_task
     from .experiment import run_experiment
-    from .gains import paper_gains
-    from .tasks import get_task
 
     spec = dict(spec)
     keep = spec.pop("keep_trajectory", False)
@@ -43,6 +45,24 @@ def run_row(spec: dict) -> dict:
         row["trajectory"] = {"t": res.t[::step].tolist(), "p": res.p[::step].tolist(),
                              "p_target": res.p_target[::step].tolist()}
     return row
+
+
+def grid_specs(preset: str, controllers, tasks, seeds, knobs: dict | None = None, record=None,
+               trajectory_tasks=()) -> list[dict]:
+    """One run_experiment spec per (task, controller, seed); the first seed's runs of `trajectory_tasks` keep
+    their hand trajectories (for the bench's figures)."""
+    get_preset(preset).with_knobs(**(knobs or {}))  # validate once, before any run
+    specs = []
+    for task in tasks:
+        for c in controllers:
+            for seed in seeds:
+                spec = dict(task=task, controller=c, preset=preset, seed=seed, **(knobs or {}))
+                if record:
+                    spec["record"] = record
+                if seed == seeds[0] and task in trajectory_tasks:
+                    spec["keep_trajectory"] = True
+                specs.append(spec)
+    return specs
 
 
 class Progress:

@@ -4,21 +4,21 @@ The paper's controllers, all equal in its simulator, separated on the robot beca
 numerical derivatives and actuator dynamics. A `Preset` fixes each of those effects from a documented source
 (README, "Presets"); the knobs `model_error`, `payload`, `control_rate` and `sensor_noise` change one on top.
 
-    Sensing    q + noise -> 2nd-order Butterworth (SL's SensorFilter.cf: 4 % of Nyquist); q-dot by backward
-               difference of the noisy q, filtered the same way (SL has no velocity sensors on this arm)
-    Actuator   first-order lag of the applied torque behind the (clipped) command
-    delay      the torque computed from tick k's measurements is applied from tick k + 1
+    sensing.py    q + noise -> 2nd-order Butterworth (SL's SensorFilter.cf: 4 % of Nyquist); q-dot by backward
+                  difference of the noisy q, filtered the same way (SL has no velocity sensors on this arm)
+    actuation.py  the delay (tick k's torque applied from tick k + 1) and the first-order lag of the applied
+                  torque behind the (clipped) command
+
+Also here: `Push`, a scripted force on a link of the plant.
 """
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .filters import Butterworth2
-from .sim import PHYSICS_RATE
+from .simulation import PHYSICS_RATE
 
 
 @dataclass(frozen=True)
@@ -77,72 +77,6 @@ def get_preset(name: str) -> Preset:
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; allowed: {', '.join(PRESETS)}")
     return PRESETS[name]
-
-
-class Sensing:
-    """Joint sensing at the physics rate: what the controller is told q and q-dot are."""
-
-    def __init__(self, preset: Preset, n: int, dt: float, rng: np.random.Generator):
-        self.sigma = preset.sensor_noise
-        self.dt = dt
-        self.rng = rng
-        self.n = n
-        self.ideal = self.sigma == 0.0 and preset.filter_cutoff is None
-        self.f_q = Butterworth2(preset.filter_cutoff, n) if preset.filter_cutoff else None
-        self.f_qd = Butterworth2(preset.filter_cutoff, n) if preset.filter_cutoff else None
-        self.q_prev = np.zeros(n)
-        self.reading = np.zeros(n)  # the last joint angle reading, noise included (what a log of the robot holds)
-
-    def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
-        self.q_prev = q.copy()
-        if self.f_q:
-            self.f_q.reset(q)
-            self.f_qd.reset(qd)
-
-    def measure(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self.ideal:
-            self.reading = q
-            return q, qd
-        q_noisy = self.reading = q + self.sigma * self.rng.standard_normal(self.n) if self.sigma else q
-        qd_raw = (q_noisy - self.q_prev) / self.dt  # backward difference, as SL differentiates its sensors
-        self.q_prev = q_noisy
-        if self.f_q is None:
-            return q_noisy, qd_raw
-        return self.f_q(q_noisy), self.f_qd(qd_raw)
-
-
-class DelayLine:
-    """The preset's delay: the command computed at control tick k is applied from tick k + delay. Its first
-    command also fills the line (the arm was being held at it)."""
-
-    def __init__(self, delay: int):
-        self.delay = delay
-        self.pending: deque = deque()
-        self.started = False
-
-    def __call__(self, tau_new: np.ndarray) -> np.ndarray:
-        if not self.started:
-            self.pending.extend([tau_new] * self.delay)
-            self.started = True
-        self.pending.append(tau_new)
-        return self.pending.popleft()
-
-
-class Actuator:
-    """First-order lag of the applied torque: tau' = (tau_cmd - tau) / T, discretised exactly per step."""
-
-    def __init__(self, tau_time: float, n: int, dt: float):
-        self.k = 1.0 - np.exp(-dt / tau_time) if tau_time > 0 else 1.0
-        self.tau = np.zeros(n)
-
-    def reset(self, tau: np.ndarray) -> None:
-        self.tau = np.array(tau, dtype=float)
-
-    def __call__(self, tau_cmd: np.ndarray) -> np.ndarray:
-        if self.k == 1.0:
-            return tau_cmd
-        self.tau = self.tau + self.k * (tau_cmd - self.tau)
-        return self.tau
 
 
 @dataclass(frozen=True)

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics import ControllerModel, RigidBodyTerms
-from ..filters import FilteredDerivative
-from ..gains import Gains
-from ..spatial import orientation_error
-from ..target import Target
+from ..model.dynamics import ControllerModel, RigidBodyTerms
+from ..model.filters import FilteredDerivative
+from ..model.spatial import orientation_error
+from .catalog import CONTROLLERS, ControllerInfo
+from .gains import Gains
+from .target import Target
 
 
 def pinv(J: np.ndarray) -> np.ndarray:
@@ -62,9 +63,11 @@ class Controller:
     Subclasses implement `_torque(q, qd, t, target, dt)` with `t` the model's RigidBodyTerms at (q, qd).
     """
 
-    number: int = 0
-    name: str = ""
-    label: str = ""
+    number: int = 0  # the paper's number; its name and label are in catalog.CONTROLLERS
+
+    @property
+    def info(self) -> ControllerInfo:
+        return CONTROLLERS[self.number]
 
     def __init__(self, model: ControllerModel, gains: Gains, derivative_cutoff: float | None = None):
         """derivative_cutoff [Hz]: low-pass on the numerical derivatives of controllers 1-3 (None: raw)."""

@@ -34,8 +34,8 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .geometry import VisualGeom
-from .spatial import orientation_errors, xyzw_from_wxyz
+from ..model.geometry import VisualGeom
+from ..model.spatial import orientation_errors, xyzw_from_wxyz
 
 APP_ID = "opspace_lab"
 SEND_PERIOD = 0.15  # [s] wall: buffered rows are sent and the file flushed at least this often. Each

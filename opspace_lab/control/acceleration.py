@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import Controller, acceleration_reference, grad_cost, pinv, task_jacobian
+from .law import Controller, acceleration_reference, grad_cost, pinv, task_jacobian
 
 
 class Hsu(Controller):
@@ -19,8 +19,7 @@ class Hsu(Controller):
     -alpha grad-g-dot, which is what is implemented.)
     """
 
-    number, name = 3, "hsu"
-    label = "Acceleration-based control (Hsu et al. 1989)"
+    number = 3
 
     def _torque(self, q, qd, t, target, dt):
         g = self.gains
@@ -44,8 +43,7 @@ class SimplifiedAccelerationM(Controller):
         tau = M (J^+ (x_r-ddot - J-dot q-dot) + (I - J^+ J) xi_2) + C + g,   xi_2 = -K_qd q-dot - alpha grad g
     """
 
-    number, name = 4, "simplified_accel_m"
-    label = "Simplified acceleration control var. 1 (with M in the null space)"
+    number = 4
 
     def _torque(self, q, qd, t, target, dt):
         g = self.gains
@@ -62,8 +60,7 @@ class SimplifiedAcceleration(Controller):
         tau = M J^+ (x_r-ddot - J-dot q-dot) + C + g + (I - J^+ J)(-K_qd q-dot - alpha grad g)   (44)
     """
 
-    number, name = 5, "simplified_accel"
-    label = "Simplified acceleration control var. 2 (without M in the null space)"
+    number = 5
 
     def _torque(self, q, qd, t, target, dt):
         g = self.gains

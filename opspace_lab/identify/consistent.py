@@ -1,125 +1,15 @@
-"""Parameter identification (Appendix B): the regressor of eq. (80), OLS and the physically consistent estimates.
-
-Per link, 11 parameters, linear in the torques (eq. (80)): m, m c (3), the inertia about the joint frame's origin
-(6) and viscous friction. tau = Y(q, q-dot, q-ddot) phi, with Y from pinocchio's joint-torque regressor (its 10
-inertial columns per link) and one column q-dot_i for each joint's viscous friction.
-
-The estimators all work on the QR-compressed regression: ordinary least squares (An et al. 1988), and the
-physically consistent estimate, by nonlinear least squares on the virtual parameters of eqs. (81)-(89) started
-from OLS, and by the convex projection of OLS onto the consistent set (Ting et al. 2006). Pure functions; the
-data come from opspace_lab.excitation, the files and the report from opspace_lab.idreport.
-"""
+"""Physically consistent identification (Appendix B): the virtual parameters of eqs. (81)-(89), nonlinear least
+squares on them started from OLS, and the convex projection of OLS onto the consistent set (Ting et al. 2006):
+an LMI per link solved by a log-det barrier method. Pure functions on a `regression.Regression`."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
-from .dynamics import ControllerModel
-from .params import MIN_MASS, LinkParams, from_com
-
-PER_LINK = 11  # eq. (80): m, mcx, mcy, mcz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz, viscous (pinocchio's inertial order)
-
-
-def regressor(model: ControllerModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-    """Y (n, 11 n) with tau = Y phi: pinocchio's inertial regressor, plus a viscous-friction column per joint."""
-    n = model.n
-    Y_in = pin.computeJointTorqueRegressor(model.model, model.data, q, qd, qdd)  # (n, 10 n)
-    Y = np.zeros((n, PER_LINK * n))
-    for i in range(n):
-        Y[:, PER_LINK * i:PER_LINK * i + 10] = Y_in[:, 10 * i:10 * i + 10]
-        Y[i, PER_LINK * i + 10] = qd[i]
-    return Y
-
-
-def _link_phi(p: LinkParams) -> np.ndarray:
-    I = p.I_o
-    return np.array([p.m, *p.mc, I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2], p.viscous])
-
-
-def _link_params(phi_link: np.ndarray) -> LinkParams:
-    m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz, visc = phi_link
-    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    return LinkParams(float(m), np.array([hx, hy, hz]), I, float(visc))
-
-
-def params_to_vector(params: dict[str, LinkParams], joint_names) -> np.ndarray:
-    """The stacked phi of eq. (80) from link parameters (inertia about the joint origin, as SL stores it)."""
-    return np.concatenate([_link_phi(params[name]) for name in joint_names])
-
-
-def vector_to_params(phi: np.ndarray, joint_names) -> dict[str, LinkParams]:
-    return {name: _link_params(phi[PER_LINK * i:PER_LINK * (i + 1)]) for i, name in enumerate(joint_names)}
-
-
-@dataclass(frozen=True, eq=False)
-class Regression:
-    """The stacked regression |Y phi - tau|^2 of eq. (80), kept in compressed form: with Y = Q R (thin QR over all
-    samples), |Y phi - tau|^2 = |R phi - z|^2 + rss_perp, z = Q^T tau. Every estimator below needs only this."""
-
-    R: np.ndarray  # (P, P) upper triangular
-    z: np.ndarray  # (P,)
-    rss_perp: float  # [N^2 m^2] the part of |tau|^2 no phi can explain
-    rows: int  # number of torque values (samples x joints)
-
-    def mse(self, phi: np.ndarray) -> float:
-        """Mean squared torque residual [N^2 m^2] of phi on the data."""
-        r = self.R @ phi - self.z
-        return float((r @ r + self.rss_perp) / self.rows)
-
-    def rms(self, phi: np.ndarray) -> float:
-        return float(np.sqrt(self.mse(phi)))
-
-
-def regression(model: ControllerModel, q, qd, qdd, tau, chunk: int = 1000) -> Regression:
-    """Stack Y(q_k, q_k', q_k'') over the samples (rows of q, qd, qdd, tau), QR-compressed chunk by chunk."""
-    P = PER_LINK * model.n
-    Rz = np.zeros((0, P + 1))
-    for k0 in range(0, len(q), chunk):
-        rows = [np.hstack((regressor(model, *x), t[:, None]))
-                for *x, t in zip(q[k0:k0 + chunk], qd[k0:k0 + chunk], qdd[k0:k0 + chunk], tau[k0:k0 + chunk])]
-        Rz = np.linalg.qr(np.vstack([Rz] + rows), mode="r")
-    if Rz.shape[0] < P + 1:
-        raise ValueError(f"{len(q)} samples give {len(q) * model.n} torque values: need at least {P + 1}")
-    return _compressed(Rz, len(q) * model.n)
-
-
-def _compressed(Rz: np.ndarray, rows: int) -> Regression:
-    """The Regression of the R factor of [Y tau]."""
-    P = Rz.shape[1] - 1
-    return Regression(Rz[:P, :P], Rz[:P, P], float(Rz[P, P] ** 2), rows)
-
-
-def regression_from_rows(Y: np.ndarray, tau: np.ndarray) -> Regression:
-    """The same from an explicit stacked Y (K n, P) and tau (K n,)."""
-    if Y.ndim != 2 or tau.shape != (Y.shape[0],) or Y.shape[0] <= Y.shape[1]:
-        raise ValueError(f"regressor {Y.shape} and torques {tau.shape} do not match: need (K, P), (K,), K > P")
-    return _compressed(np.linalg.qr(np.hstack((Y, tau[:, None])), mode="r"), Y.shape[0])
-
-
-@dataclass(frozen=True, eq=False)
-class OLSResult:
-    phi: np.ndarray  # (11 n,) minimum-norm least-squares estimate (An et al. 1988)
-    rank: int  # number of identifiable combinations (the base parameters)
-    unidentifiable: np.ndarray  # indices of parameters that no torque depends on (zero regressor column)
-    identifiable: np.ndarray  # indices of parameters the data determine on their own (not only in combinations)
-    residual_rms: float  # [N m]
-
-
-def ordinary_least_squares(reg: Regression, rtol: float = 1e-10) -> OLSResult:
-    """phi = argmin |Y phi - tau|, minimum norm, with the identifiability of each parameter: parameter j is
-    identifiable iff e_j lies in the row space of Y, i.e. has no component in its null space."""
-    U, s, Vt = np.linalg.svd(reg.R)
-    keep = s > rtol * s[0]
-    phi = Vt[keep].T @ ((U[:, keep].T @ reg.z) / s[keep])
-    null = Vt[~keep]
-    col = np.linalg.norm(reg.R, axis=0)
-    zero = np.nonzero(col <= rtol * col.max())[0]
-    alone = np.nonzero(np.linalg.norm(null, axis=0) < 1e-6)[0]
-    return OLSResult(phi, int(keep.sum()), zero, alone, reg.rms(phi))
-
+from ..model.params import MIN_MASS, LinkParams, from_com
+from .regression import PER_LINK, Regression, link_params, link_vector
 
 # -- Appendix B: the virtual parameters -------------------------------------------------------------------------
 # theta (eq. (80)): [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_xz, I_yy, I_yz, I_zz, d], inertia about the joint origin.
@@ -219,13 +109,13 @@ def consistent_start(phi: np.ndarray, min_friction: float = 1e-6, max_com: float
         if link_validity(p)["consistent"] and p[10] >= min_friction:
             out.append(p)
             continue
-        lp = _link_params(p)
+        lp = link_params(p)
         m = max(lp.m, MIN_MASS)
         c = lp.mc / m
         c *= min(1.0, max_com / max(np.linalg.norm(c), 1e-300))
         w, U = np.linalg.eigh(LinkParams(m, m * c, lp.I_o).I_c)
         w = np.maximum(w, max(min_eig * w.max(), 1e-9))
-        out.append(_link_phi(from_com(m, c, (U * w) @ U.T, max(lp.viscous, min_friction))))
+        out.append(link_vector(from_com(m, c, (U * w) @ U.T, max(lp.viscous, min_friction))))
     return np.concatenate(out)
 
 
@@ -365,12 +255,12 @@ def convex_projection(reg: Regression, phi_ols: np.ndarray, rel_gap: float = 1e-
 def link_validity(phi_link: np.ndarray) -> dict:
     """Physical validity of one link (pinocchio order): the paper's (m > 0, I_c positive definite, d >= 0) and
     the stronger realisability by a mass density (params.LinkParams.is_physically_valid)."""
-    m, h, d = phi_link[0], phi_link[1:4], phi_link[10]
+    m, d = phi_link[0], phi_link[10]
     lmi_min = float(np.linalg.eigvalsh(consistency_lmi(phi_link)).min())
-    ic_min = float(np.linalg.eigvalsh(_link_params(phi_link).I_c).min()) if m > 0 else float("nan")
+    ic_min = float(np.linalg.eigvalsh(link_params(phi_link).I_c).min()) if m > 0 else float("nan")
     return {"mass": float(m), "com_inertia_min_eig": ic_min, "friction": float(d),
             "consistent": bool(m > 0 and ic_min > 0 and d >= 0), "lmi_min_eig": lmi_min,
-            "density": bool(m > 0 and d >= 0 and _link_params(phi_link).is_physically_valid())}
+            "density": bool(m > 0 and d >= 0 and link_params(phi_link).is_physically_valid())}
 
 
 def strictly_consistent(phi: np.ndarray, min_mass: float = MIN_MASS, min_eig: float = 1e-9) -> np.ndarray:
@@ -380,9 +270,9 @@ def strictly_consistent(phi: np.ndarray, min_mass: float = MIN_MASS, min_eig: fl
     change only where the fit sat on the boundary, by about the floors times the motion."""
     out = []
     for p in np.reshape(phi, (-1, PER_LINK)):
-        lp = _link_params(p)
+        lp = link_params(p)
         lp = LinkParams(max(lp.m, min_mass), lp.mc, lp.I_o, max(lp.viscous, 0.0))
         w, U = np.linalg.eigh(lp.I_c)
         I_o = lp.I_o + (U * (np.maximum(w, min_eig) - w)) @ U.T
-        out.append(_link_phi(LinkParams(lp.m, lp.mc, 0.5 * (I_o + I_o.T), lp.viscous)))
+        out.append(link_vector(LinkParams(lp.m, lp.mc, 0.5 * (I_o + I_o.T), lp.viscous)))
     return np.concatenate(out)

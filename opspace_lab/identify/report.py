@@ -1,101 +1,23 @@
-"""Identification end to end (Appendix B): fit the estimates to collected data, write them as parameter files the
-lab loads, and report what each does to the model and to the controllers.
-
-    fit     OLS (An et al. 1988), the consistent NLS of eqs. (81)-(89) from OLS, and the convex projection of OLS,
-            on the first part of the data; each written as DIR/<estimate>.txt (params.save_params), with fit.json
-    report  per estimate and for the plant's truth and the preset's own model: torque RMS on the held-out part,
-            base-parameter error against the plant, min eigenvalue of M(q) over random postures within the limits,
-            validity per link, and a bench subset with the estimate as the controllers' model
-"""
+"""Identification's report (Appendix B): per estimate, for the plant's truth and for the preset's own model:
+torque RMS on the held-out part of the data, base-parameter error against the plant, min eigenvalue of M(q) over
+random postures within the limits, validity per link, and a bench subset with the estimate as the controllers'
+model."""
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 
-from .dynamics import controller_model, resolve_params
+from ..model.dynamics import controller_model, resolve_params
+from ..model.params import load_params, save_params
+from ..model.robot import Robot, load_robot
+from ..run.parallel import grid_specs, run_all
+from .consistent import link_validity
 from .excitation import derivatives, load_log
-from .identify import (
-    PER_LINK,
-    convex_projection,
-    link_validity,
-    nonlinear_least_squares,
-    ordinary_least_squares,
-    params_to_vector,
-    regression,
-    strictly_consistent,
-    vector_to_params,
-)
-from .params import load_params, save_params
-from .robot import Robot, load_robot
-
-ESTIMATES = ("ols", "consistent", "projected")
-LABELS = {"ols": "OLS (An et al. 1988)", "consistent": "consistent: NLS on eqs. (81)-(89) from OLS",
-          "projected": "consistent: convex projection of OLS", "truth": "plant's true parameters",
-          "preset": "the preset's model"}
-FIELD = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz", "viscous")  # pinocchio's order
-DEFAULT_CUTOFF = 10.0  # [Hz] zero-phase low-pass for noisy data (below SL's 21.6 Hz sensor filter, above the motion)
-UNSEEN_MASS = 1.0  # [kg] given to a link whose mass no torque depends on, so that its first moment has a COM
-
-
-def fit(data: str | Path, out: str | Path, cutoff: float | None | str = "auto", holdout: float = 0.25,
-        robot: Robot | None = None) -> dict:
-    """Fit the three estimates to the first (1 - holdout) of `data` (identify collect's .npz); write them to
-    `out`/<estimate>.txt and `out`/fit.json. cutoff [Hz]: "auto" = none for noise-free data, else DEFAULT_CUTOFF."""
-    robot = robot or load_robot()
-    log = load_log(data)
-    if not 0 < holdout < 1:
-        raise ValueError(f"holdout is the held-out fraction of the data, in (0, 1), got {holdout!r}")
-    if cutoff == "auto":
-        cutoff = None if log.meta["plant"]["sensor_noise"] == 0 else DEFAULT_CUTOFF
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    samples, _ = derivatives(log, cutoff).split(1.0 - holdout)
-    model = controller_model(robot)
-    t0 = time.perf_counter()
-    reg = regression(model, samples.q, samples.qd, samples.qdd, samples.tau)
-    ols = ordinary_least_squares(reg)
-    timings = {"regression_s": time.perf_counter() - t0}
-    results = {}
-    for name, fn in (("consistent", lambda: nonlinear_least_squares(reg, ols.phi)),
-                     ("projected", lambda: convex_projection(reg, ols.phi))):
-        t0 = time.perf_counter()
-        results[name] = fn()
-        timings[f"{name}_s"] = time.perf_counter() - t0
-    phis = {"ols": representable(ols.phi, ols.unidentifiable),
-            **{k: strictly_consistent(r.phi) for k, r in results.items()}}
-    names = robot.joint_names
-    for name, phi in phis.items():
-        save_params(out / f"{name}.txt", vector_to_params(phi, names),
-                    header=f"{LABELS[name]}, fitted by opspace-lab identify fit to {Path(data).name}\n"
-                           f"(regression over {len(samples.t)} samples, cutoff {cutoff} Hz; Coulomb not estimated)"
-                           + (f"\nmasses no torque depends on are set to {UNSEEN_MASS} kg" if name == "ols" else ""))
-    param = [f"{names[i // PER_LINK]}.{FIELD[i % PER_LINK]}" for i in range(PER_LINK * robot.n)]
-    summary = {
-        "data": str(Path(data).resolve()), "cutoff_hz": cutoff, "holdout": holdout, "samples": len(samples.t),
-        "rank": ols.rank, "parameters": len(ols.phi),
-        "unidentifiable": [param[i] for i in ols.unidentifiable],
-        "identifiable_alone": [param[i] for i in ols.identifiable],
-        "fit_rms": {k: reg.rms(phi) for k, phi in phis.items()},
-        "iterations": {k: r.iterations for k, r in results.items()},
-        "converged": {k: r.converged for k, r in results.items()}, "timings": timings,
-        "files": {name: str((out / f"{name}.txt").resolve()) for name in phis},
-    }
-    (out / "fit.json").write_text(json.dumps(summary, indent=2))
-    return summary
-
-
-def representable(phi: np.ndarray, unidentifiable) -> np.ndarray:
-    """phi with every mass that no torque depends on set to UNSEEN_MASS: the torques do not change, and the first
-    moment gets a centre of mass (pinocchio holds a link as m, c, I_c)."""
-    phi = phi.copy()
-    for i in unidentifiable:
-        if i % PER_LINK == 0:
-            phi[i] = UNSEEN_MASS
-    return phi
+from .fit import ESTIMATES, LABELS
+from .regression import PER_LINK, params_to_vector, regression
 
 
 def min_mass_matrix_eigenvalue(robot: Robot, params, postures: int = 2000, seed: int = 0) -> tuple[float, np.ndarray]:
@@ -111,9 +33,6 @@ def min_mass_matrix_eigenvalue(robot: Robot, params, postures: int = 2000, seed:
 def report(fit_dir: str | Path, tasks=("figure8_slow", "step"), controllers=tuple(range(1, 9)), postures: int = 2000,
            workers: int | None = None, robot: Robot | None = None, progress: bool = False) -> dict:
     """The numbers of the module docstring, as a dict (see report_markdown)."""
-    from .bench import grid_specs
-    from .parallel import run_all
-
     robot = robot or load_robot()
     fit_dir = Path(fit_dir)
     try:

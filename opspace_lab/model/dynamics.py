@@ -24,7 +24,6 @@ from .robot import Robot
 from .spatial import quat_from_matrix
 
 
-
 def param_sets(robot: Robot) -> tuple[str, ...]:
     """The named parameter sets of a robot: "exact" and every params/<name>.txt."""
     return ("exact",) + tuple(sorted(p.stem for p in robot.params_dir.glob("*.txt")))

@@ -8,14 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .controllers import controller_info
-from .gains import Gains, paper_gains
-from .plant import PRESETS, Push, get_preset
-from .robot import Robot, load_robot
+from ..control.catalog import controller_info
+from ..control.gains import Gains, paper_gains
+from ..control.tasks import get_task
+from ..model.robot import Robot, load_robot
+from ..model.spatial import orientation_error, orientation_errors
+from ..plant.presets import PRESETS, Push, get_preset
+from ..plant.simulation import PHYSICS_RATE
 from .runner import Runner
-from .sim import PHYSICS_RATE
-from .spatial import orientation_error, orientation_errors
-from .tasks import get_task
 
 __all__ = ["LOG_FIELDS", "PRESETS", "RunResult", "run_experiment"]
 
@@ -186,8 +186,8 @@ def _send_rows(recorder, log, wall, dt, decim, k0, k1) -> int:
 
 
 def _open_recorder(record, settings, robot, sim, spec, center, quat0, T):
-    from .geometry import visual_geoms
-    from .recording import RunRecorder, default_path
+    from ..model.geometry import visual_geoms
+    from ..record.writer import RunRecorder, default_path
 
     if record is True:
         path = default_path(Path.cwd() / "recordings", spec.name, settings["controller"], settings["preset"])

@@ -1,0 +1,8 @@
+"""run: closing the loop. The one closed-loop step shared by batch runs and the live lab, run_experiment, and
+running many experiments on a process pool or a Dask cluster.
+
+Owns: runner (sensing -> target -> controller model -> law -> delay, actuator -> mj_step, divergence checks,
+bumpless controller switches), experiment (run_experiment, RunResult, the per-step log and its recording),
+parallel (picklable run specs, grids, executors).
+May import: model, control, plant, record.
+"""

@@ -1,0 +1,130 @@
+"""What a closed-loop step costs, as ratios measured in one run (never wall-clock limits in tests): each
+controller's step against a bare mj_step, recording's share of a step, and a profile. `opspace-lab bench --perf`
+and `python -m opspace_lab.perf` report them."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..record import writer as recording
+from ..run.experiment import run_experiment
+
+_RECORDER_CALLS = ("__init__", "due", "send", "pose_due", "log_pose", "event", "close")
+
+
+def recording_overhead(task: str = "figure8_slow", controller=5, repeats: int = 5) -> dict:
+    """The cost of recording a run, two ways, from interleaved plain and recorded runs of `task`:
+
+    attributed: wall time spent inside the recorder's methods, per step, over the plain run's step time (the
+                recorded runs' own loop time excludes it), medians over `repeats`;
+    difference: median recorded step time minus median plain step time, over the plain one (noisier: it also
+                sees the other load of the machine).
+    """
+    spent = [0.0]
+    originals = {name: getattr(recording.RunRecorder, name) for name in _RECORDER_CALLS}
+
+    def timed(f):
+        def g(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                spent[0] += time.perf_counter() - t0
+        return g
+
+    plain, recorded, attributed = [], [], []
+    try:
+        for name, f in originals.items():
+            setattr(recording.RunRecorder, name, timed(f))
+        with tempfile.TemporaryDirectory() as tmp:
+            for i in range(repeats):
+                t0 = time.perf_counter()
+                res = run_experiment(task, controller=controller)
+                t1 = time.perf_counter()
+                spent[0] = 0.0
+                run_experiment(task, controller=controller, record=Path(tmp) / f"r{i}.rrd")
+                t2 = time.perf_counter()
+                n = len(res.t)
+                plain.append((t1 - t0) / n)
+                recorded.append((t2 - t1) / n)
+                attributed.append(spent[0] / n)
+                size = (Path(tmp) / f"r{i}.rrd").stat().st_size
+    finally:
+        for name, f in originals.items():
+            setattr(recording.RunRecorder, name, f)
+    a, b, c = (float(np.median(x)) for x in (plain, recorded, attributed))
+    return {"task": task, "controller": controller, "steps": n, "sim_seconds": float(res.t[-1]),
+            "step_us": a * 1e6, "recorded_step_us": b * 1e6, "recorder_us": c * 1e6,
+            "attributed": c / a, "difference": (b - a) / a, "file_MB": size / 1e6}
+
+
+def step_costs(preset: str = "ideal", steps: int = 2000, repeats: int = 5) -> list[dict]:
+    """Median wall time of one closed-loop step (sensing + controller + mj_step) per controller, beside a bare
+    mj_step on the same model, from one process; ratio = closed-loop / bare."""
+    import mujoco
+
+    from ..control.catalog import CONTROLLERS
+    from ..control.gains import paper_gains
+    from ..control.registry import make_controller
+    from ..control.tasks import get_task
+    from ..model.dynamics import controller_model
+    from ..model.robot import load_robot
+    from ..plant.presets import get_preset
+    from ..plant.sensing import Sensing
+    from ..plant.simulation import Simulation
+
+    robot = load_robot()
+    pre = get_preset(preset)
+    task = get_task("figure8_slow")
+    sim = Simulation(robot)
+    rows = []
+
+    def bare() -> float:
+        sim.reset(robot.q_default)
+        m, d = sim.model, sim.data
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(m, d)
+        return (time.perf_counter() - t0) / steps
+
+    base = float(np.median([bare() for _ in range(repeats)]))
+    rows.append({"controller": 0, "name": "bare mj_step", "step_us": base * 1e6, "ratio": 1.0})
+    for c in CONTROLLERS:
+        model = controller_model(robot, pre.model_params if pre.model_params == "exact" else "exact")
+        ctrl = make_controller(c, model, paper_gains(c, "high", robot), pre.derivative_cutoff)
+
+        def loop() -> float:
+            sim.reset(robot.q_default)
+            sensing = Sensing(pre, robot.n, sim.dt, np.random.default_rng(0))
+            sensing.reset(sim.q(), sim.qd())
+            center, quat = sim.hand_position(), sim.hand_quat()
+            ctrl.reset(sim.q(), sim.qd())
+            t0 = time.perf_counter()
+            for k in range(steps):
+                q, qd = sensing.measure(sim.q(), sim.qd())
+                tau = ctrl.torque(q, qd, task.target(k * sim.dt, center, quat), sim.dt)
+                sim.step(tau)
+            return (time.perf_counter() - t0) / steps
+
+        cost = float(np.median([loop() for _ in range(repeats)]))
+        rows.append({"controller": c, "name": CONTROLLERS[c].name, "step_us": cost * 1e6, "ratio": cost / base})
+    return rows
+
+
+def profile_step(controller=5, steps: int = 3000, top: int = 12) -> str:
+    """Where one closed-loop step's time goes (cProfile, by own time)."""
+    import cProfile
+    import io
+    import pstats
+
+    prof = cProfile.Profile()
+    prof.enable()
+    run_experiment("figure8_slow", controller=controller, duration=steps / 1080.0)
+    prof.disable()
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(top)
+    return out.getvalue()
