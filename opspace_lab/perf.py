@@ -54,24 +54,34 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True) -> d
     return {"browsers": browsers, "clients": clients, "rtf": rtf, "cpu_cores": cpu, "seconds": seconds}
 
 
-def main() -> None:
-    r = recording_overhead()
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m opspace_lab.perf", description=__doc__.split("\n\n")[0])
+    parser.add_argument("what", nargs="?", choices=("recording", "live"), default="recording",
+                        help="recording: its cost per step (default); live: the browser lab's real-time factor")
+    parser.add_argument("--repeats", type=int, default=5, help="recording: interleaved runs of each kind")
+    parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
+    parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
+    args = parser.parse_args(argv)
+    if min([args.repeats, *args.browsers]) < 1 or not args.seconds > 0:
+        parser.error("--repeats and --browsers take integers >= 1, --seconds a time > 0")
+    if args.what == "live":
+        for n in args.browsers:
+            r = live_rtf(n, args.seconds)
+            print(f"{r['browsers']} browser(s) ({r['clients']} clients), recording on: real-time factor "
+                  f"{r['rtf']:.3f}, server process CPU {100 * r['cpu_cores']:.0f} % of one core over {r['seconds']:.0f} s")
+        return 0
+    r = recording_overhead(repeats=args.repeats)
     print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "
-          "medians of 5 interleaved runs")
+          f"medians of {args.repeats} interleaved runs")
     print(f"closed-loop step                      {r['step_us']:7.1f} us")
     print(f"closed-loop step, recorded            {r['recorded_step_us']:7.1f} us")
     print(f"inside the recorder, per step         {r['recorder_us']:7.1f} us")
     print(f"recording cost: attributed            {100 * r['attributed']:7.1f} % of a step")
     print(f"recording cost: difference of medians {100 * r['difference']:7.1f} % of a step   (file {r['file_MB']:.1f} MB)")
+    return 0
 
 
 if __name__ == "__main__":
-    import sys
-
-    if sys.argv[1:] == ["live"]:
-        for n in (1, 3):
-            r = live_rtf(n)
-            print(f"{r['browsers']} browser(s) ({r['clients']} clients), recording on: real-time factor "
-                  f"{r['rtf']:.3f}, server process CPU {100 * r['cpu_cores']:.0f} % of one core over {r['seconds']:.0f} s")
-    else:
-        main()
+    raise SystemExit(main())

@@ -1,3 +1,9 @@
+import os
+import signal
+import subprocess
+import threading
+import time
+
 import numpy as np
 import pytest
 
@@ -22,3 +28,85 @@ def rng():
 def random_state(robot, rng, speed=2.0):
     """A posture uniformly within the joint limits and a joint velocity in [-speed, speed] rad/s."""
     return rng.uniform(robot.q_min, robot.q_max), rng.uniform(-speed, speed, robot.n)
+
+
+def wait_for(cond, timeout: float = 120.0, poll: float = 0.02) -> bool:
+    """Poll `cond` until it holds or `timeout` [s] passes. Generous by default: on a busy machine the condition
+    comes later, and a passing test returns as soon as it holds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(poll)
+    return bool(cond())
+
+
+def kill_group(proc: subprocess.Popen, grace: float = 10.0) -> None:
+    """SIGTERM the process group `proc` leads, give it `grace` s, then SIGKILL whatever of the group is left
+    (workers and grandchildren included)."""
+    for sig, wait in ((signal.SIGTERM, grace), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(wait)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+class Spawner:
+    """Start subprocesses each in its own process group (session); every group is killed at teardown."""
+
+    def __init__(self):
+        self.procs: list[subprocess.Popen] = []
+
+    def __call__(self, cmd, **kwargs) -> subprocess.Popen:
+        proc = subprocess.Popen(cmd, start_new_session=True, **kwargs)
+        self.procs.append(proc)
+        return proc
+
+    def run(self, cmd, timeout: float, **kwargs) -> tuple[int, str, str]:
+        """Run to completion (output captured, text); on timeout the whole group is killed and the test fails."""
+        proc = self(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            kill_group(proc, grace=2.0)
+            out, err = proc.communicate()
+            pytest.fail(f"timed out after {timeout} s: {cmd}\n{out[-2000:]}\n{err[-2000:]}")
+        kill_group(proc, grace=0.0)  # the leader is done: leave nothing of its group behind
+        return proc.returncode, out, err
+
+    def cleanup(self) -> None:
+        for proc in self.procs:
+            kill_group(proc)
+
+
+@pytest.fixture
+def spawn():
+    """`spawn(cmd, ...)` is subprocess.Popen in a new process group; `spawn.run(cmd, timeout)` runs one to the end.
+    Whatever they started is killed with its children when the test ends, passed or failed."""
+    spawner = Spawner()
+    yield spawner
+    spawner.cleanup()
+
+
+class LineReader:
+    """Collects a text pipe's lines in a thread, so that waiting for a line never blocks past its timeout."""
+
+    def __init__(self, pipe):
+        self.lines: list[str] = []
+        self._thread = threading.Thread(target=self._read, args=(pipe,), daemon=True)
+        self._thread.start()
+
+    def _read(self, pipe):
+        for line in pipe:
+            self.lines.append(line)
+
+    def wait_for(self, text: str, timeout: float = 120.0) -> str | None:
+        found = wait_for(lambda: any(text in line for line in self.lines), timeout)
+        return next((line for line in self.lines if text in line), None) if found else None
+
+    def text(self) -> str:
+        return "".join(self.lines)

@@ -22,6 +22,41 @@ if not (shutil.which(CHROMIUM) and __import__("importlib").util.find_spec("playw
     pytest.skip(f"no {CHROMIUM} or playwright here (CI installs both)", allow_module_level=True)
 
 
+TIMEOUT_MS = 180_000  # playwright's per-action limit: generous, a busy machine renders late
+
+
+def _drawn(png: bytes) -> bool:
+    """Something is drawn on a canvas screenshot: more than 2 % of its pixels differ from its background."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    background = np.median(img.reshape(-1, 3), axis=0)
+    return (np.abs(img - background).sum(axis=2) > 40).mean() > 0.02
+
+
+async def _until_drawn(page, timeout_s: float = 180.0) -> bytes:
+    """The first canvas's screenshot, once it shows a drawing (polled; never a fixed wait)."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    canvas = page.locator("canvas").first
+    await canvas.wait_for(state="visible")
+    while True:
+        png = await canvas.screenshot()
+        if _drawn(png) or loop.time() > deadline:
+            return png
+        await page.wait_for_timeout(250)
+
+
+async def _until(cond, timeout_s: float = 120.0) -> bool:
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while not cond():
+        if loop.time() > deadline:
+            return False
+        await asyncio.sleep(0.05)
+    return True
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -41,18 +76,18 @@ def test_page_renders_the_arm_and_its_dropdown_drives_the_server(tmp_path):
         async with async_playwright() as p:
             browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             page = await browser.new_page(viewport={"width": 1400, "height": 850})
+            page.set_default_timeout(TIMEOUT_MS)
             errors = []
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: errors.append(str(e)))
             await page.goto(url)
-            await page.wait_for_timeout(5000)
+            canvas = await _until_drawn(page)
             shot = await page.screenshot()
-            canvas = await page.locator("canvas").first.screenshot()
             dropdown = page.get_by_label("Controller", exact=True)
             shown = await dropdown.input_value()
             await dropdown.click()
             await page.get_by_role("option", name="6: Gauss control (Khatib 1987)").click()
-            await page.wait_for_timeout(1000)
+            await _until(lambda: lab.settings.controller == 6)
             await browser.close()
             return errors, shot, canvas, shown
 
@@ -66,9 +101,7 @@ def test_page_renders_the_arm_and_its_dropdown_drives_the_server(tmp_path):
     (ARTIFACTS / "lab.png").write_bytes(shot)
     assert errors == []
     img = np.asarray(Image.open(io.BytesIO(canvas)).convert("RGB")).astype(int)
-    background = np.median(img.reshape(-1, 3), axis=0)
-    differs = np.abs(img - background).sum(axis=2) > 40
-    assert differs.mean() > 0.02  # the arm, the pedestal and the grid are drawn, not a blank canvas
+    assert _drawn(canvas)  # the arm, the pedestal and the grid are drawn, not a blank canvas
     assert len(np.unique(img.reshape(-1, 3)[::7], axis=0)) > 50
     assert shown.startswith("5: Simplified acceleration control var. 2")
     assert controller_after == 6 and any(e.startswith("controller -> 6") for e in events)
@@ -76,7 +109,6 @@ def test_page_renders_the_arm_and_its_dropdown_drives_the_server(tmp_path):
 
 def test_an_exported_scene_plays_from_disk():
     """Opened as a file, with no server, the exported page draws the arm on its canvas."""
-    from PIL import Image
     from playwright.async_api import async_playwright
 
     page_path = Path(__file__).resolve().parent.parent / "static_scenes" / "figure8_slow_c5.html"
@@ -85,16 +117,14 @@ def test_an_exported_scene_plays_from_disk():
         async with async_playwright() as p:
             browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             page = await browser.new_page(viewport={"width": 1100, "height": 750})
+            page.set_default_timeout(TIMEOUT_MS)
             errors = []
             page.on("pageerror", lambda e: errors.append(str(e)))
             await page.goto(page_path.as_uri())
-            await page.wait_for_timeout(4000)
-            canvas = await page.locator("canvas").first.screenshot()
+            canvas = await _until_drawn(page)
             await browser.close()
             return errors, canvas
 
     errors, canvas = asyncio.run(session())
     assert errors == []
-    img = np.asarray(Image.open(io.BytesIO(canvas)).convert("RGB")).astype(int)
-    background = np.median(img.reshape(-1, 3), axis=0)
-    assert (np.abs(img - background).sum(axis=2) > 40).mean() > 0.02
+    assert _drawn(canvas)

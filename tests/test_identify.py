@@ -204,9 +204,8 @@ def noisy_fit(tmp_path_factory):
 
 
 def test_with_noise_ols_goes_indefinite_where_the_consistent_estimates_stay_valid(robot, noisy_fit):
-    from opspace_lab.identify.report import min_mass_matrix_eigenvalue
-
     from opspace_lab.identify.consistent import link_validity
+    from opspace_lab.identify.report import min_mass_matrix_eigenvalue
     from opspace_lab.model.params import load_params
 
     _, summary = noisy_fit

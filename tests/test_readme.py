@@ -3,7 +3,7 @@
 import os
 import re
 import shlex
-import signal
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from opspace_lab.cli import reference_markdown
+from tests.conftest import LineReader, kill_group
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
@@ -58,6 +59,48 @@ def test_the_readme_gives_the_commands_we_expect():
         assert any(c.startswith(needed) for c in cmds), needed
 
 
+# The smallest arguments that exercise each command: at most 2 tasks x 2 controllers x 1 seed, 2 values of a
+# sweep, 10 s of excitation, 50 postures, 1 browser for 2 s. The full grids are benchmarks (README), not tests.
+SMALL = {
+    "opspace-lab bench": {"--tasks": ["step", "figure8_slow"], "--controllers": ["2", "5"], "--seeds": ["0"]},
+    "opspace-lab push": {"--controllers": ["5", "7"]},
+    "opspace-lab sweep": {"--values": 2, "--controllers": 2, "--tasks": 1, "--seeds": ["0"]},
+    "opspace-lab identify collect": {"--duration": ["10"]},
+    "opspace-lab identify report": {"--tasks": 1, "--controllers": 2, "--postures": ["50"]},
+    "python -m opspace_lab.perf live": {"--browsers": ["1"], "--seconds": ["2"]},
+    "python -m opspace_lab.perf": {"--repeats": ["1"]},
+}
+
+
+def shrink(cmd: str) -> str:
+    """`cmd` with the SMALL arguments: a list replaces the option's values, a number keeps that many of the
+    command's own (or as many of the list's defaults). `bench --perf` and the single runs are small already."""
+    rule = next((v for k, v in SMALL.items() if cmd == k or cmd.startswith(k + " ")), None)
+    if rule is None or "--perf" in cmd.split():
+        return cmd
+    tokens = shlex.split(cmd)
+    for opt, small in rule.items():
+        if opt in tokens:
+            i = tokens.index(opt)
+            j = i + 1
+            while j < len(tokens) and not tokens[j].startswith("-"):
+                j += 1
+            values = tokens[i + 1:j] if isinstance(small, int) else small
+            tokens[i + 1:j] = values[:small] if isinstance(small, int) else values
+        elif not isinstance(small, int):
+            tokens += [opt, *small]
+    return shlex.join(tokens)
+
+
+def test_shrink_keeps_the_command_and_cuts_its_grid():
+    assert shrink("opspace-lab bench --preset sarcos --json b.json") == (
+        "opspace-lab bench --preset sarcos --json b.json --tasks step figure8_slow --controllers 2 5 --seeds 0")
+    assert shrink("opspace-lab sweep --param Kp --values 25 50 100 --tasks step --controllers 6 --dask A") == (
+        "opspace-lab sweep --param Kp --values 25 50 --tasks step --controllers 6 --dask A --seeds 0")
+    assert shrink("opspace-lab bench --perf") == "opspace-lab bench --perf"
+    assert shrink("python -m opspace_lab.perf live") == "python -m opspace_lab.perf live --browsers 1 --seconds 2"
+
+
 @pytest.fixture(scope="module")
 def dask_address():
     """The README's Dask example names tcp://127.0.0.1:8786: a local cluster stands in for it."""
@@ -67,23 +110,29 @@ def dask_address():
         yield cluster.scheduler_address
 
 
-def test_every_readme_command_runs(tmp_path, dask_address):
+def test_every_readme_command_runs(tmp_path, dask_address, spawn):
+    """Each command of the README, in its order and with the smallest arguments that exercise it, exits 0;
+    `serve` starts serving and stops on SIGTERM. Each runs in its own process group, killed with its workers on
+    a failure or a timeout."""
     env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
     (tmp_path / "static_scenes").mkdir()
     for cmd in readme_commands():
-        cmd = cmd.replace("tcp://127.0.0.1:8786", dask_address).replace("python -m", f"{shlex.quote(sys.executable)} -m")
-        if cmd.startswith("opspace-lab serve"):
-            proc = subprocess.Popen(cmd, shell=True, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, text=True, start_new_session=True)
-            line = proc.stdout.readline()
-            while line and "serving at" not in line:
-                line = proc.stdout.readline()
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.communicate(timeout=30)
-            assert "serving at" in line, cmd
+        if cmd.startswith("python -m opspace_lab.perf live") and not shutil.which("/usr/bin/chromium"):
+            if os.environ.get("OPSPACE_LAB_REQUIRE_BROWSER"):
+                raise AssertionError(f"{cmd} needs /usr/bin/chromium")
             continue
-        done = subprocess.run(cmd, shell=True, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
-        assert done.returncode == 0, f"{cmd}\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
+        cmd = shrink(cmd).replace("tcp://127.0.0.1:8786", dask_address)
+        cmd = cmd.replace("python -m", f"{shlex.quote(sys.executable)} -m")
+        if cmd.startswith("opspace-lab serve"):
+            proc = spawn(cmd, shell=True, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
+            out = LineReader(proc.stdout)
+            line = out.wait_for("serving at", timeout=300)
+            kill_group(proc)
+            assert line is not None, f"{cmd}\n{out.text()[-2000:]}"
+            continue
+        code, stdout, stderr = spawn.run(cmd, timeout=900, shell=True, cwd=tmp_path, env=env)
+        assert code == 0, f"{cmd}\n{stdout[-2000:]}\n{stderr[-2000:]}"
     assert list((tmp_path / "recordings").glob("*_step_c6_ideal.rrd"))
     assert (tmp_path / "bench.png").exists() and (tmp_path / "push.png").exists() and (tmp_path / "map.png").exists()
     assert (tmp_path / "static_scenes" / "star_fast_high_c6.html").exists()

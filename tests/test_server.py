@@ -2,7 +2,6 @@
 
 import socket
 import threading
-import time
 
 import msgpack
 import numpy as np
@@ -12,6 +11,7 @@ from websockets.sync.client import connect
 
 import opspace_lab as osl
 from opspace_lab.server import serve, shutdown
+from tests.conftest import LineReader, wait_for
 
 
 def _free_port() -> int:
@@ -56,13 +56,7 @@ class Client:
         self.ws.close()
 
 
-def _wait(cond, timeout=10.0):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
+_wait = wait_for  # conftest: poll a condition, generous timeout
 
 
 @pytest.fixture
@@ -72,13 +66,14 @@ def lab_server(tmp_path):
     shutdown(app, lab, server)
 
 
-def test_starts_moving_figure8_slow_under_controller_5_in_real_time(lab_server):
+def test_starts_moving_figure8_slow_under_controller_5(lab_server):
+    """The lab runs by itself from the start: sim time advances, and the hand tracks the figure 8 (its real-time
+    factor is a benchmark: python -m opspace_lab.perf live)."""
     app, lab, server = lab_server
     t0 = lab.snapshot().t
-    time.sleep(1.5)
+    assert _wait(lambda: lab.snapshot().t > t0 + 1.5)
     snap = lab.snapshot()
     assert snap.status["task"] == "figure8_slow" and snap.status["controller"] == 5
-    assert 1.2 < snap.t - t0 < 1.8  # real time, give or take scheduling
     assert np.linalg.norm(snap.hand - snap.target) < 0.01
 
 
@@ -139,8 +134,7 @@ def test_drag_applies_a_spring_force_at_the_grabbed_point_and_release_removes_it
     c.drag("start", "/arm/R_WR", grab, grab + np.array([0.0, 0.0, 0.10]))
     assert _wait(lambda: np.abs(sim.data.xfrc_applied[b, :3]).max() > 1.0)
     lab.mailbox.post("pause", True)  # freeze the run to read one consistent state
-    assert _wait(lambda: lab.paused)
-    time.sleep(0.1)
+    assert _wait(lambda: lab.snapshot().status["paused"])  # the paused tick is published: no step runs now
     force, point = sim.push_state()
     np.testing.assert_array_equal(sim.data.xfrc_applied[b, :3], force)
     assert force[2] > 0  # toward the pointer (up)
@@ -178,7 +172,8 @@ def test_bad_gui_input_is_refused_with_a_message(lab_server):
         c.gui(app.gains["Kp"], value)
         assert _wait(lambda: "Refused" in app.notice.content and "Kp" in app.notice.content)
         app.notice.content = ""
-    time.sleep(0.2)
+    t_refused = lab.snapshot().t
+    assert _wait(lambda: lab.snapshot().t > t_refused + 0.1)  # the lab has drained its mailbox since
     assert "Kp" not in lab.settings.gain_overrides
     assert lab.runner.gains.Kp[0] == 50.0
     c.gui(app.task, "moonwalk")
@@ -193,8 +188,8 @@ def test_divergence_is_detected_and_reset_within_one_second_of_sim_time(lab_serv
     assert _wait(lambda: lab.runs >= 2)
     assert _wait(lambda: any("diverged" in m for m in lab.snapshot().status["messages"]))
     assert lab.settings.gain_overrides == {}  # the paper's gains restored
-    time.sleep(0.5)
-    assert lab.snapshot().t > 0.2 and np.linalg.norm(lab.snapshot().hand - lab.snapshot().target) < 0.02
+    assert _wait(lambda: lab.snapshot().t > 0.5)
+    assert np.linalg.norm(lab.snapshot().hand - lab.snapshot().target) < 0.02
 
 
 def test_lab_reports_divergence_time_in_sim_time():
@@ -220,7 +215,8 @@ def test_binding_beyond_loopback_warns():
     assert "anyone" in bind_warning("0.0.0.0") and "0.0.0.0" in bind_warning("0.0.0.0")
 
 
-def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path):
+def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path, spawn):
+    """Once a second of sim time has reached the file, SIGTERM: exit 0, and the file is finalised with all of it."""
     import signal
     import subprocess
     import sys
@@ -228,23 +224,27 @@ def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path):
     from opspace_lab.record.reader import read_recording
 
     port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "opspace_lab.cli", "serve", "--port", str(port), "--recordings",
-                             str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = []
-    for line in proc.stdout:
-        lines.append(line)
-        if "opspace-lab serving at" in line:
-            break
-    assert f"http://localhost:{port}" in lines[-1] and "bound to 127.0.0.1" in lines[-1]
-    time.sleep(2.0)
+    proc = spawn([sys.executable, "-m", "opspace_lab.cli", "serve", "--port", str(port), "--recordings",
+                  str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out = LineReader(proc.stdout)
+    line = out.wait_for("opspace-lab serving at")
+    assert line and f"http://localhost:{port}" in line and "bound to 127.0.0.1" in line, out.text()
+
+    def recorded() -> int:
+        try:
+            return read_recording(next(tmp_path.glob("*.rrd"))).metrics()["samples"]
+        except (StopIteration, ValueError, KeyError):
+            return 0
+
+    assert _wait(lambda: recorded() > 1080)  # a second of sim time at 1080 Hz has been flushed to the file
+    before = recorded()
     proc.send_signal(signal.SIGTERM)
-    out = proc.communicate(timeout=20)[0]
-    assert proc.returncode == 0, out
+    assert proc.wait(120) == 0, out.text()
     files = sorted(tmp_path.glob("*.rrd"))
     assert len(files) == 1
     rec = read_recording(files[0])
     assert rec.finalised and rec.events[-1][2] == "end: server stopped"
-    assert rec.metrics()["samples"] > 1000  # about 2 s at 1080 Hz were recorded
+    assert rec.metrics()["samples"] >= before
     assert rec.metrics()["rms_position_m"] < 0.005
 
 
