@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from .law import Controller, acceleration_reference, grad_cost, pinv, task_jacobian
+from . import kernels
+from .law import Controller, task_jacobian
 
 
 class Hsu(Controller):
@@ -22,18 +23,13 @@ class Hsu(Controller):
     number = 3
 
     def _torque(self, q, qd, t, target, dt):
-        g = self.gains
         J, dJdq = task_jacobian(t, target.m)
-        Jp = pinv(J)  # (n, m)
+        Jp = kernels.pinv(J)  # (n, m)
         if self.derivative.prev is not None and self.derivative.prev.shape != Jp.shape:
             self.derivative.reset()  # the task dimension changed
         Jp_dot = self.derivative(Jp, dt)  # (n, m), backward difference (filtered if configured)
-        xi1 = -g.alpha * grad_cost(q, g)
-        xi1_dot = -g.alpha * g.Kw * qd
-        v = qd - xi1
-        Nv = v - Jp @ (J @ v)
-        xi2 = Jp_dot @ (J @ v) + xi1_dot - g.KN * Nv  # eq. (35)
-        qdd_r = Jp @ (acceleration_reference(t, target, g) - dJdq) + xi2 - Jp @ (J @ xi2)  # eq. (34)
+        qdd_r = kernels.hsu_acceleration(J, dJdq, t.p, t.twist, t.quat, target.vector(), self.gain_vector, q, qd,
+                                         Jp, Jp_dot)  # eqs. (34)-(35)
         return t.M @ qdd_r + t.h  # eq. (32)
 
 
@@ -45,13 +41,7 @@ class SimplifiedAccelerationM(Controller):
 
     number = 4
 
-    def _torque(self, q, qd, t, target, dt):
-        g = self.gains
-        J, dJdq = task_jacobian(t, target.m)
-        Jp = pinv(J)
-        xi2 = -g.Kqd * qd - g.alpha * grad_cost(q, g)  # eq. (40)
-        qdd_r = Jp @ (acceleration_reference(t, target, g) - dJdq) + xi2 - Jp @ (J @ xi2)  # eq. (39)
-        return t.M @ qdd_r + t.h  # eq. (38)
+    law = staticmethod(kernels.simplified_acceleration_m)
 
 
 class SimplifiedAcceleration(Controller):
@@ -62,10 +52,4 @@ class SimplifiedAcceleration(Controller):
 
     number = 5
 
-    def _torque(self, q, qd, t, target, dt):
-        g = self.gains
-        J, dJdq = task_jacobian(t, target.m)
-        Jp = pinv(J)
-        qdd_r = Jp @ (acceleration_reference(t, target, g) - dJdq)  # eq. (45)
-        xi2 = -g.Kqd * qd - g.alpha * grad_cost(q, g)  # eq. (46)
-        return t.M @ qdd_r + t.h + xi2 - Jp @ (J @ xi2)  # eq. (43)
+    law = staticmethod(kernels.simplified_acceleration)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from .law import Controller, acceleration_reference, grad_cost, inertia_weighted_pinv, task_jacobian
+from . import kernels
+from .law import Controller
 
 
 class Gauss(Controller):
@@ -16,13 +17,7 @@ class Gauss(Controller):
 
     number = 6
 
-    def _torque(self, q, qd, t, target, dt):
-        g = self.gains
-        J, dJdq = task_jacobian(t, target.m)
-        Jbar, Mbar = inertia_weighted_pinv(J, t.M)
-        F = Mbar @ (acceleration_reference(t, target, g) - dJdq) + Jbar.T @ t.h  # eqs. (51)-(53)
-        tau_null = -g.Kqd * qd - g.alpha * grad_cost(q, g)
-        return J.T @ F + tau_null - J.T @ (Jbar.T @ tau_null)  # eq. (55)
+    law = staticmethod(kernels.gauss)
 
 
 class DynamicalDecoupling(Controller):
@@ -33,13 +28,7 @@ class DynamicalDecoupling(Controller):
 
     number = 7
 
-    def _torque(self, q, qd, t, target, dt):
-        g = self.gains
-        J, dJdq = task_jacobian(t, target.m)
-        Jbar, Mbar = inertia_weighted_pinv(J, t.M)
-        F = Mbar @ (acceleration_reference(t, target, g) - dJdq)  # eq. (59)
-        tau_null = -g.Kqd * qd - g.alpha * grad_cost(q, g)  # eq. (60)
-        return t.h + J.T @ F + tau_null - J.T @ (Jbar.T @ tau_null)  # eq. (58)
+    law = staticmethod(kernels.dynamical_decoupling)
 
 
 class DynamicalDecouplingM(Controller):
@@ -50,10 +39,4 @@ class DynamicalDecouplingM(Controller):
 
     number = 8
 
-    def _torque(self, q, qd, t, target, dt):
-        g = self.gains
-        J, dJdq = task_jacobian(t, target.m)
-        Jbar, _ = inertia_weighted_pinv(J, t.M)
-        qdd_0 = -g.Kqd * qd - g.alpha * grad_cost(q, g)  # eq. (66)
-        qdd = Jbar @ (acceleration_reference(t, target, g) - dJdq) + qdd_0 - Jbar @ (J @ qdd_0)
-        return t.M @ qdd + t.h  # eq. (64)
+    law = staticmethod(kernels.dynamical_decoupling_m)

@@ -8,6 +8,7 @@ import numpy as np
 from ..model.dynamics import ControllerModel, RigidBodyTerms
 from ..model.filters import FilteredDerivative
 from ..model.spatial import orientation_error
+from . import kernels
 from .catalog import CONTROLLERS, ControllerInfo
 from .gains import Gains
 from .target import Target
@@ -64,6 +65,9 @@ class Controller:
     """
 
     number: int = 0  # the paper's number; its name and label are in catalog.CONTROLLERS
+    # A compiled law of control.kernels, law(M, h, J, dJdq, p, twist, quat, target, gains, q, qd) -> tau, for the
+    # laws that are one function of the model's terms; the stateful ones (1-3) override _torque instead.
+    law = None
 
     @property
     def info(self) -> ControllerInfo:
@@ -78,6 +82,7 @@ class Controller:
             raise ValueError(f"gains.q_rest must have shape ({n},) for this robot, got {gains.q_rest.shape}")
         self.model = model
         self.gains = gains
+        self.gain_vector = kernels.gain_vector(gains)  # packed once: the compiled laws' form
         self.n = n
         self.derivative = FilteredDerivative(derivative_cutoff)
         self._was_reset = False
@@ -106,4 +111,5 @@ class Controller:
                 raise ValueError(f"{name} must be a numpy array of shape ({self.n},), got {np.shape(v)}")
 
     def _torque(self, q, qd, t: RigidBodyTerms, target: Target, dt: float) -> np.ndarray:
-        raise NotImplementedError
+        m = target.m
+        return self.law(t.M, t.h, t.J[:m], t.dJdq[:m], t.p, t.twist, t.quat, target.vector(), self.gain_vector, q, qd)

@@ -8,6 +8,7 @@ import numpy as np
 
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
+_ZERO6, _ZERO10 = np.zeros(6), np.zeros(10)
 
 
 def _vec(name: str, v, size: int) -> np.ndarray:
@@ -47,6 +48,34 @@ class Target:
         s(self, "quat", quat / norm)
         s(self, "omega", _ZERO3 if self.omega is None else _vec("omega", self.omega, 3))
         s(self, "omegadot", _ZERO3 if self.omegadot is None else _vec("omegadot", self.omegadot, 3))
+
+    @classmethod
+    def of_task(cls, p: np.ndarray, v: np.ndarray, a: np.ndarray, quat: np.ndarray | None = None) -> "Target":
+        """A Target from a task's own (finite, well-shaped) arrays, without the checks of the constructor: the
+        per-step path of the nine tasks. `quat` must be a unit quaternion (the task's start orientation);
+        orientation targets are fixed (omega = omega-dot = 0), as in the paper's tasks 7-8."""
+        t = object.__new__(cls)
+        s = object.__setattr__
+        vector = np.concatenate((p, v, a, _ZERO10 if quat is None else quat, _ZERO6))
+        s(t, "_vector", vector)  # the packed form the compiled laws take (control.kernels)
+        s(t, "p", vector[0:3])
+        s(t, "v", vector[3:6])
+        s(t, "a", vector[6:9])
+        s(t, "quat", None if quat is None else vector[9:13])
+        s(t, "omega", None if quat is None else vector[13:16])
+        s(t, "omegadot", None if quat is None else vector[16:19])
+        return t
+
+    def vector(self) -> np.ndarray:
+        """(19,): p, v, a, quat (zeros for a position task), omega, omegadot, as control.kernels takes them."""
+        vector = self.__dict__.get("_vector")
+        if vector is None:
+            vector = np.zeros(19)
+            vector[0:3], vector[3:6], vector[6:9] = self.p, self.v, self.a
+            if self.quat is not None:
+                vector[9:13], vector[13:16], vector[16:19] = self.quat, self.omega, self.omegadot
+            object.__setattr__(self, "_vector", vector)
+        return vector
 
     @property
     def m(self) -> int:

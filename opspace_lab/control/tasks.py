@@ -14,6 +14,7 @@ position at the default posture. Our choices where the paper is silent (see READ
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -28,7 +29,6 @@ STEP_TIME = 0.5  # [s] when the step command is given
 STEP_WINDOW = 2.5  # [s] observed after the step
 FIGURE8_CYCLES = 2  # measured cycles after the ramp
 
-_X, _Z = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
 
 
 def min_jerk(tau: float) -> tuple[float, float, float]:
@@ -50,36 +50,46 @@ def _ramped_phase(t: float, T: float) -> tuple[float, float, float]:
     return s, sd, sdd_tau / T
 
 
+def _in_plane(x: float, z: float) -> np.ndarray:
+    """The point (x, 0, z) of the task plane."""
+    return np.array((x, 0.0, z))
+
+
 def figure8_offset(t: float, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offset from the centre [m], velocity and acceleration of the ramped figure 8."""
     s, sd, sdd = _ramped_phase(t, period)
-    w = 2.0 * np.pi / period
+    w = 2.0 * math.pi / period
     phi, phid, phidd = w * s, w * sd, w * sdd
     a, b = FIGURE8_SIZE / 2.0, FIGURE8_SIZE / 2.0
-    x = a * np.sin(2 * phi)
-    xd = 2 * a * np.cos(2 * phi) * phid
-    xdd = -4 * a * np.sin(2 * phi) * phid**2 + 2 * a * np.cos(2 * phi) * phidd
-    z = b * np.sin(phi)
-    zd = b * np.cos(phi) * phid
-    zdd = -b * np.sin(phi) * phid**2 + b * np.cos(phi) * phidd
-    return x * _X + z * _Z, xd * _X + zd * _Z, xdd * _X + zdd * _Z
+    s1, c1, s2, c2 = math.sin(phi), math.cos(phi), math.sin(2 * phi), math.cos(2 * phi)
+    x = a * s2
+    xd = 2 * a * c2 * phid
+    xdd = -4 * a * s2 * phid**2 + 2 * a * c2 * phidd
+    z = b * s1
+    zd = b * c1 * phid
+    zdd = -b * s1 * phid**2 + b * c1 * phidd
+    return _in_plane(x, z), _in_plane(xd, zd), _in_plane(xdd, zdd)
 
 
 def star_offset(t: float, movement: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Out-and-back minimum-jerk pointing movements in eight directions, `movement` seconds each."""
     k = int(min(max(t, 0.0) // movement, 15))
     tau = (t - k * movement) / movement
-    angle = np.pi / 2 - (k // 2) * np.pi / 4
-    u = np.cos(angle) * _X + np.sin(angle) * _Z
+    angle = math.pi / 2 - (k // 2) * math.pi / 4
+    ux, uz = math.cos(angle), math.sin(angle)
     s, ds, dds = min_jerk(tau)
     if k % 2 == 1:  # the movement back to the centre
         s, ds, dds = 1.0 - s, -ds, -dds
-    return STAR_AMPLITUDE * s * u, STAR_AMPLITUDE * ds / movement * u, STAR_AMPLITUDE * dds / movement**2 * u
+    p, v, a = STAR_AMPLITUDE * s, STAR_AMPLITUDE * ds / movement, STAR_AMPLITUDE * dds / movement**2
+    return _in_plane(p * ux, p * uz), _in_plane(v * ux, v * uz), _in_plane(a * ux, a * uz)
+
+
+_STEP = _in_plane(STEP_SIZE, 0.0)
 
 
 def step_offset(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     z = np.zeros(3)
-    return (STEP_SIZE * _X if t >= STEP_TIME else z), z, z
+    return (_STEP.copy() if t >= STEP_TIME else z), z, np.zeros(3)
 
 
 @dataclass(frozen=True)
@@ -97,10 +107,9 @@ class Task:
     loop: bool = False  # in the live lab, restart when done (the star); the figure 8 cycles by itself
 
     def target(self, t: float, center: np.ndarray, quat: np.ndarray) -> Target:
+        """quat: the hand's start orientation (a unit quaternion, w x y z), held by the orientation tasks."""
         dp, v, a = self.offset(t)
-        if self.orientation:
-            return Target(center + dp, v, a, quat=quat)
-        return Target(center + dp, v, a)
+        return Target.of_task(center + dp, v, a, quat if self.orientation else None)
 
 
 def _figure8(name, number, label, period, orientation):

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from .law import Controller, grad_cost, pinv, task_jacobian, velocity_reference
+from . import kernels
+from .law import Controller, task_jacobian
 
 
 class _VelocityBased(Controller):
@@ -15,10 +16,8 @@ class _VelocityBased(Controller):
     def _reference(self, q, t, target, dt):
         """q_r-dot of eq. (11) and q_r-ddot of eq. (12)."""
         J, _ = task_jacobian(t, target.m)
-        Jp = pinv(J)  # (n, m)
-        grad = grad_cost(q, self.gains)
         # eq. (11): q_r-dot = J^+ x_r-dot - alpha (I - J^+ J) grad g
-        qd_r = Jp @ velocity_reference(t, target, self.gains) - self.gains.alpha * (grad - Jp @ (J @ grad))
+        qd_r = kernels.velocity_reference_joint(J, t.p, t.quat, target.vector(), self.gain_vector, q)
         self.qd_r = qd_r
         return qd_r, self.derivative(qd_r, dt)  # eq. (12): backward difference (filtered if configured)
 

@@ -13,15 +13,14 @@ A controller never sees MuJoCo: it gets `terms(q, qd)`, the quantities of eq. (1
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 
 from .params import LinkParams, load_params, make_physically_valid, perturb
 from .robot import Robot
-from .spatial import quat_from_matrix
 
 
 def param_sets(robot: Robot) -> tuple[str, ...]:
@@ -41,18 +40,25 @@ def resolve_params(robot: Robot, params: str | Path) -> Path | None:
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-@dataclass(frozen=True, eq=False)
 class RigidBodyTerms:
-    """Eq. (1) and the hand's kinematics at one state, on the controller's model (world frame, SI units)."""
+    """Eq. (1) and the hand's kinematics at one state, on the controller's model (world frame, SI units).
 
-    M: np.ndarray  # (n, n) [kg m^2] inertia matrix
-    h: np.ndarray  # (n,) [N m] C(q, qd) + g(q)
-    g: np.ndarray  # (n,) [N m] gravity torques
-    J: np.ndarray  # (6, n) hand Jacobian, rows [linear; angular], world-aligned at the hand site, eq. (3)
-    dJdq: np.ndarray  # (6,) J-dot q-dot [m/s^2; rad/s^2], eq. (4)
-    p: np.ndarray  # (3,) [m] hand position, eq. (2)
-    quat: np.ndarray  # (4,) hand orientation, w x y z
-    twist: np.ndarray  # (6,) J q-dot = [p-dot; omega]
+    M (n, n) [kg m^2] inertia matrix; h (n,) [N m] C(q, qd) + g(q); J (6, n) hand Jacobian, rows [linear; angular],
+    world-aligned at the hand site, eq. (3); dJdq (6,) J-dot q-dot [m/s^2; rad/s^2], eq. (4); p (3,) [m] hand
+    position, eq. (2); quat (4,) hand orientation, w x y z; twist (6,) J q-dot = [p-dot; omega]. g (n,) [N m], the
+    gravity torques, is computed when first read (no law needs it every step)."""
+
+    __slots__ = ("M", "h", "J", "dJdq", "p", "quat", "twist", "_g", "_gravity")
+
+    def __init__(self, M, h, J, dJdq, p, quat, twist, g=None, gravity=None):
+        self.M, self.h, self.J, self.dJdq, self.p, self.quat, self.twist = M, h, J, dJdq, p, quat, twist
+        self._g, self._gravity = g, gravity
+
+    @property
+    def g(self) -> np.ndarray:
+        if self._g is None:
+            self._g = self._gravity()
+        return self._g
 
 
 class ControllerModel:
@@ -77,7 +83,8 @@ class ControllerModel:
         if self.frame_id >= self.model.nframes:
             raise ValueError(f"{robot.mjcf_path}: no frame named {robot.hand_site!r} (the hand site)")
         self.n = self.model.nv
-        self._zero = np.zeros(self.n)
+        self._upper = np.triu(np.ones((self.n, self.n), dtype=bool))
+        self._gravity_data = self.model.createData()  # g(q) on demand leaves the step's data untouched
 
     def set_link_params(self, params: dict[str, LinkParams]) -> None:
         """Replace each link's inertia (joint frame = pinocchio joint frame, since every joint sits at its body's
@@ -101,27 +108,24 @@ class ControllerModel:
         }
 
     def terms(self, q: np.ndarray, qd: np.ndarray) -> RigidBodyTerms:
-        """M, C + g, g, J, J-dot q-dot and the hand pose at (q, qd)."""
-        model, data = self.model, self.data
-        pin.forwardKinematics(model, data, q, qd, self._zero)
-        pin.updateFramePlacement(model, data, self.frame_id)
-        pin.computeJointJacobians(model, data, q)
-        J = pin.getFrameJacobian(model, data, self.frame_id, _LWA)
-        acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, _LWA)
-        M = pin.crba(model, data, q).copy()
-        h = pin.nonLinearEffects(model, data, q, qd).copy()
-        g = pin.computeGeneralizedGravity(model, data, q).copy()
-        oMf = data.oMf[self.frame_id]
-        return RigidBodyTerms(
-            M=M,
-            h=h,
-            g=g,
-            J=J,
-            dJdq=np.concatenate((acc.linear, acc.angular)),
-            p=oMf.translation.copy(),
-            quat=quat_from_matrix(oMf.rotation),
-            twist=J @ qd,
-        )
+        """M, C + g, J, J-dot q-dot and the hand pose at (q, qd), from one pinocchio pass (computeAllTerms:
+        forward kinematics with q-dot and zero q-ddot, the joint Jacobians, CRBA and RNEA) and the hand frame's
+        placement, Jacobian and classical acceleration. g(q) is computed only where it is read."""
+        model, data, fid = self.model, self.data, self.frame_id
+        pin.computeAllTerms(model, data, q, qd)
+        pin.updateFramePlacement(model, data, fid)
+        J = pin.getFrameJacobian(model, data, fid, _LWA)
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
+        M = np.where(self._upper, data.M, data.M.T)  # CRBA fills the upper triangle
+        oMf = data.oMf[fid].homogeneous
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, oMf[:3, :3].ravel())
+        if quat[0] < 0.0:  # the lab's sign convention (spatial.quat_from_matrix): w >= 0
+            quat = -quat
+        dJdq = np.empty(6)
+        dJdq[:3], dJdq[3:] = acc.linear, acc.angular
+        return RigidBodyTerms(M, data.nle.copy(), J, dJdq, oMf[:3, 3].copy(), quat, J @ qd,
+                              gravity=lambda: pin.computeGeneralizedGravity(model, self._gravity_data, q).copy())
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """M(q) qdd + C(q, qd) + g(q) by Newton-Euler (RNEA), O(n)."""
