@@ -162,11 +162,12 @@ def cmd_bench(args) -> int:
         from .studies.costs import profile_step, step_costs
 
         rows = step_costs(args.preset)
-        print(f"closed-loop step (sensing + controller + mj_step), preset {args.preset}, median of 5 x 2000 steps")
+        print(f"closed-loop step (Runner.step: sensing, target, model, law, delay, actuator, mj_step, log row), "
+              f"preset {args.preset}, figure8_slow, medians of 5 x 2000 steps, interleaved with the bare mj_step")
         print("| controller | step [us] | ratio to bare mj_step |\n|---|---|---|")
         for r in rows:
             print(f"| {r['controller'] or '-'} {r['name']} | {r['step_us']:.1f} | {r['ratio']:.1f} |")
-        print("\nprofile of controller 5 (own time):\n" + profile_step(5))
+        print(f"\nprofile of controller 5, preset {args.preset} (own time):\n" + profile_step(5, preset=args.preset))
         return 0
     controllers = _controllers(args)
     tasks = args.tasks or list(TASKS)

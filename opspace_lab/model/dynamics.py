@@ -15,12 +15,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pinocchio as pin
 
 from .params import LinkParams, load_params, make_physically_valid, perturb
 from .robot import Robot
+from .spatial import quat_from_matrix
 
 
 def param_sets(robot: Robot) -> tuple[str, ...]:
@@ -118,14 +118,9 @@ class ControllerModel:
         acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
         M = np.where(self._upper, data.M, data.M.T)  # CRBA fills the upper triangle
         oMf = data.oMf[fid].homogeneous
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, oMf[:3, :3].ravel())
-        if quat[0] < 0.0:  # the lab's sign convention (spatial.quat_from_matrix): w >= 0
-            quat = -quat
-        dJdq = np.empty(6)
-        dJdq[:3], dJdq[3:] = acc.linear, acc.angular
-        return RigidBodyTerms(M, data.nle.copy(), J, dJdq, oMf[:3, 3].copy(), quat, J @ qd,
-                              gravity=lambda: pin.computeGeneralizedGravity(model, self._gravity_data, q).copy())
+        q = q.copy()  # for g(q), if it is read
+        return RigidBodyTerms(M, data.nle.copy(), J, acc.vector, oMf[:3, 3].copy(), quat_from_matrix(oMf[:3, :3]),
+                              J.dot(qd), gravity=lambda: pin.computeGeneralizedGravity(model, self._gravity_data, q).copy())
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """M(q) qdd + C(q, qd) + g(q) by Newton-Euler (RNEA), O(n)."""

@@ -6,6 +6,7 @@ Angular velocities are expressed in world coordinates (the paper's footnote 3).
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 
@@ -30,21 +31,10 @@ def xyzw_from_wxyz(q: np.ndarray) -> np.ndarray:
 
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> unit quaternion (w x y z) with w >= 0 (Shepperd's method, numerically safe)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
-    else:
-        i = int(np.argmax([R[0, 0], R[1, 1], R[2, 2]]))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = np.empty(4)
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q /= np.linalg.norm(q)
+    """Rotation matrix (3, 3), or its 9 entries row by row -> unit quaternion (w x y z) with w >= 0 (MuJoCo's
+    mju_mat2Quat, a numerically safe Shepperd-type method, then the lab's sign)."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ravel(R))
     return q if q[0] >= 0.0 else -q
 
 

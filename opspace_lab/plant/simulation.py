@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from ..model.geometry import arm_bodies
 from ..model.robot import Robot
@@ -35,6 +36,28 @@ def build_plant_model(robot: Robot, params: dict | None = None, payload: float =
     return spec.compile()
 
 
+@njit(cache=True, nogil=True)
+def clip_torque(tau: np.ndarray, tau_max: np.ndarray) -> tuple[np.ndarray, bool]:
+    """tau clipped to [-tau_max, tau_max] (the DAC's range), and whether any joint was clipped."""
+    out = np.empty_like(tau)
+    saturated = False
+    for i in range(tau.shape[0]):
+        v = tau[i]
+        if v > tau_max[i]:
+            v, saturated = tau_max[i], True
+        elif v < -tau_max[i]:
+            v, saturated = -tau_max[i], True
+        out[i] = v
+    return out, saturated
+
+
+def _as_slice(index: np.ndarray):
+    """A slice for a run of consecutive indices, else the index array itself."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 class Simulation:
     """Headless physics in sim time. `step(tau)` clips to the commandable torques (the paper's watchdog counts
     saturation) and advances one physics step of 1 / PHYSICS_RATE s."""
@@ -51,6 +74,8 @@ class Simulation:
         self.qpos_adr = np.array([m.jnt_qposadr[j] for j in jid])
         self.dof_adr = np.array([m.jnt_dofadr[j] for j in jid])
         self.act_id = np.array([m.actuator(name).id for name in robot.joint_names])
+        # the same indices as slices where they are contiguous (a slice reads faster than an index array)
+        self._qpos, self._dof, self._act = (_as_slice(a) for a in (self.qpos_adr, self.dof_adr, self.act_id))
         self.site_id = m.site(robot.hand_site).id
         self.tau_max = robot.torque_limits.copy()
         self.dt = float(m.opt.timestep)
@@ -84,16 +109,16 @@ class Simulation:
         mujoco.mj_forward(self.model, self.data)
 
     def q(self) -> np.ndarray:
-        return self.data.qpos[self.qpos_adr].copy()
+        return self.data.qpos[self._qpos].copy()
 
     def qd(self) -> np.ndarray:
-        return self.data.qvel[self.dof_adr].copy()
+        return self.data.qvel[self._dof].copy()
 
     def hand_position(self) -> np.ndarray:
         return self.data.site_xpos[self.site_id].copy()
 
     def hand_quat(self) -> np.ndarray:
-        return quat_from_matrix(self.data.site_xmat[self.site_id].reshape(3, 3))
+        return quat_from_matrix(self.data.site_xmat[self.site_id])
 
     def elbow_position(self) -> np.ndarray:
         return self.data.xpos[self.elbow_id].copy()
@@ -155,15 +180,15 @@ class Simulation:
 
     def step(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
         """Apply tau [N m] (clipped to the limits) for one physics step; returns (applied torque, saturated)."""
-        applied = np.clip(tau, -self.tau_max, self.tau_max)
-        self.data.ctrl[self.act_id] = applied
+        applied, saturated = clip_torque(tau, self.tau_max)
+        self.data.ctrl[self._act] = applied
         if self._push_body >= 0:
             self._apply_push()
         if self._friction:  # SL's friction model: viscous and tanh(10 qd) Coulomb
-            qd = self.data.qvel[self.dof_adr]
-            self.data.qfrc_applied[self.dof_adr] = -self.viscous * qd - self.coulomb * np.tanh(10.0 * qd)
+            qd = self.data.qvel[self._dof]
+            self.data.qfrc_applied[self._dof] = -self.viscous * qd - self.coulomb * np.tanh(10.0 * qd)
         mujoco.mj_step(self.model, self.data)
         # mj_step leaves xpos / site_xpos at the state *before* integration: bring them to the new qpos, so that
         # every reading (q, hand pose, link poses) describes the same instant.
         mujoco.mj_kinematics(self.model, self.data)
-        return applied, bool(np.any(applied != tau))
+        return applied, saturated

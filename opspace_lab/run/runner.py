@@ -6,7 +6,10 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from ..control.gains import Gains
 from ..control.registry import make_controller
@@ -17,7 +20,7 @@ from ..model.robot import Robot
 from ..plant.actuation import Actuator, DelayLine
 from ..plant.presets import Preset, Push
 from ..plant.sensing import Sensing
-from ..plant.simulation import Simulation
+from ..plant.simulation import Simulation, clip_torque
 
 # Divergence: the run is stopped and reported, never left spinning in NaN.
 MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics
@@ -37,16 +40,34 @@ def decimation(control_rate: float, dt: float) -> int:
     return k
 
 
-def diverged(t, q, qd, tau, err) -> tuple[bool, str]:
+@njit(cache=True, nogil=True)
+def _divergence(q, qd, tau, p_target, p) -> int:
+    """0: fine; 1: a non-finite state or torque; 2: a joint speed beyond MAX_JOINT_SPEED; 3: a hand error beyond
+    MAX_TASK_ERROR."""
+    s = 0.0
+    for i in range(q.shape[0]):
+        s += q[i] + qd[i] + tau[i]
+    if not np.isfinite(s):  # NaN or inf anywhere
+        return 1
+    for i in range(qd.shape[0]):
+        if abs(qd[i]) > MAX_JOINT_SPEED:
+            return 2
+    e2 = 0.0
+    for i in range(3):
+        e2 += (p_target[i] - p[i]) ** 2
+    return 3 if np.sqrt(e2) > MAX_TASK_ERROR else 0
+
+
+def diverged(t, q, qd, tau, p_target, p) -> tuple[bool, str]:
     """Divergence: non-finite state or torque, joint speed or task error far beyond any sane value."""
-    if not np.isfinite(q.sum() + qd.sum() + tau.sum()):  # NaN or inf anywhere
+    code = _divergence(q, qd, tau, p_target, p)
+    if code == 0:
+        return False, ""
+    if code == 1:
         return True, f"non-finite state or torque at t = {t:.3f} s"
-    if np.abs(qd).max() > MAX_JOINT_SPEED:
+    if code == 2:
         return True, f"joint speed {np.abs(qd).max():.1f} rad/s > {MAX_JOINT_SPEED} at t = {t:.3f} s"
-    e = float(np.sqrt(err @ err))
-    if e > MAX_TASK_ERROR:
-        return True, f"hand error {e:.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
-    return False, ""
+    return True, f"hand error {np.linalg.norm(p_target - p):.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
 
 
 def param_set(robot: Robot, name: str | None) -> dict | None:
@@ -129,15 +150,15 @@ class Runner:
         bad, message = False, ""
         if k % self.decim == 0:
             try:
-                with np.errstate(all="raise"):
-                    tau_new = self.ctrl.torque(q_meas, qd_meas, target, sim.dt * self.decim)
-                    if self._old is not None:  # cross-fade after a switch
-                        self._blend += 1
-                        w = self._blend / self._blend_n
-                        tau_new = w * tau_new + (1.0 - w) * self._old.torque(q_meas, qd_meas, target,
-                                                                             sim.dt * self.decim)
-                        if self._blend >= self._blend_n:
-                            self._old = None
+                tau_new = self.ctrl.torque(q_meas, qd_meas, target, sim.dt * self.decim)
+                if self._old is not None:  # cross-fade after a switch
+                    self._blend += 1
+                    w = self._blend / self._blend_n
+                    tau_new = w * tau_new + (1.0 - w) * self._old.torque(q_meas, qd_meas, target, sim.dt * self.decim)
+                    if self._blend >= self._blend_n:
+                        self._old = None
+                if not math.isfinite(tau_new.sum()):
+                    raise FloatingPointError("non-finite torque")
             except (np.linalg.LinAlgError, FloatingPointError) as err:
                 bad, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", self.tau
             if k == 0:  # the arm was being held: the actuator starts at this command
@@ -145,7 +166,7 @@ class Runner:
             self.tau = self.delay(tau_new)
         tau = self.tau
         if not bad:
-            bad, message = diverged(t, q, qd, tau, target.p - p)
+            bad, message = diverged(t, q, qd, tau, target.p, p)
         log["p"][row], log["p_target"][row], log["quat"][row], log["q"][row], log["qd"][row] = p, target.p, quat, q, qd
         log["quat_target"][row] = self.quat0 if target.quat is None else target.quat
         log["tau_cmd"][row] = tau
@@ -153,8 +174,8 @@ class Runner:
         log["force"][row], log["point"][row] = sim.push_state()
         if bad:
             return True, message
-        clipped = np.clip(tau, -sim.tau_max, sim.tau_max)  # the DAC's range
-        self.saturated_now = bool(k % self.decim == 0 and np.any(clipped != tau))
+        clipped, saturated = clip_torque(tau, sim.tau_max)  # the DAC's range
+        self.saturated_now = saturated and k % self.decim == 0
         log["tau"][row], _ = sim.step(self.actuator(clipped))
         self.k = k + 1
         return False, ""

@@ -62,26 +62,27 @@ def recording_overhead(task: str = "figure8_slow", controller=5, repeats: int = 
             "attributed": c / a, "difference": (b - a) / a, "file_MB": size / 1e6}
 
 
-def step_costs(preset: str = "ideal", steps: int = 2000, repeats: int = 5) -> list[dict]:
-    """Median wall time of one closed-loop step (sensing + controller + mj_step) per controller, beside a bare
-    mj_step on the same model, from one process; ratio = closed-loop / bare."""
+def step_costs(preset: str = "ideal", steps: int = 2000, repeats: int = 5, task: str = "figure8_slow") -> list[dict]:
+    """Median wall time of one closed-loop step per controller (Runner.step: sensing, target, controller model,
+    law, delay, torque limits, actuator, mj_step and the step's log row), beside a bare mj_step on the same plant
+    model. Measured interleaved in one process: each repeat times the bare step and then every controller, so
+    that a change in the machine's load falls on all of them alike. ratio = closed-loop / bare."""
     import mujoco
 
     from ..control.catalog import CONTROLLERS
     from ..control.gains import paper_gains
-    from ..control.registry import make_controller
     from ..control.tasks import get_task
-    from ..model.dynamics import controller_model
     from ..model.robot import load_robot
     from ..plant.presets import get_preset
-    from ..plant.sensing import Sensing
-    from ..plant.simulation import Simulation
+    from ..run.experiment import LOG_FIELDS
+    from ..run.runner import Runner
 
     robot = load_robot()
     pre = get_preset(preset)
-    task = get_task("figure8_slow")
-    sim = Simulation(robot)
-    rows = []
+    spec = get_task(task)
+    runners = {c: Runner(robot, pre, c, paper_gains(c, spec.setting, robot), spec) for c in CONTROLLERS}
+    log = {name: np.zeros((steps, robot.n if size == "n" else size)) for name, size in LOG_FIELDS}
+    sim = runners[1].sim  # the bare step runs on a plant of the same preset
 
     def bare() -> float:
         sim.reset(robot.q_default)
@@ -91,31 +92,30 @@ def step_costs(preset: str = "ideal", steps: int = 2000, repeats: int = 5) -> li
             mujoco.mj_step(m, d)
         return (time.perf_counter() - t0) / steps
 
-    base = float(np.median([bare() for _ in range(repeats)]))
-    rows.append({"controller": 0, "name": "bare mj_step", "step_us": base * 1e6, "ratio": 1.0})
+    def closed_loop(runner) -> float:
+        runner.reset()
+        step = runner.step
+        t0 = time.perf_counter()
+        for k in range(steps):
+            step(log, k)
+        return (time.perf_counter() - t0) / steps
+
+    for r in runners.values():  # compile and warm up
+        closed_loop(r)
+    times = {c: [] for c in (0, *CONTROLLERS)}
+    for _ in range(repeats):
+        times[0].append(bare())
+        for c, r in runners.items():
+            times[c].append(closed_loop(r))
+    base = float(np.median(times[0]))
+    rows = [{"controller": 0, "name": "bare mj_step", "step_us": base * 1e6, "ratio": 1.0}]
     for c in CONTROLLERS:
-        model = controller_model(robot, pre.model_params if pre.model_params == "exact" else "exact")
-        ctrl = make_controller(c, model, paper_gains(c, "high", robot), pre.derivative_cutoff)
-
-        def loop() -> float:
-            sim.reset(robot.q_default)
-            sensing = Sensing(pre, robot.n, sim.dt, np.random.default_rng(0))
-            sensing.reset(sim.q(), sim.qd())
-            center, quat = sim.hand_position(), sim.hand_quat()
-            ctrl.reset(sim.q(), sim.qd())
-            t0 = time.perf_counter()
-            for k in range(steps):
-                q, qd = sensing.measure(sim.q(), sim.qd())
-                tau = ctrl.torque(q, qd, task.target(k * sim.dt, center, quat), sim.dt)
-                sim.step(tau)
-            return (time.perf_counter() - t0) / steps
-
-        cost = float(np.median([loop() for _ in range(repeats)]))
+        cost = float(np.median(times[c]))
         rows.append({"controller": c, "name": CONTROLLERS[c].name, "step_us": cost * 1e6, "ratio": cost / base})
     return rows
 
 
-def profile_step(controller=5, steps: int = 3000, top: int = 12) -> str:
+def profile_step(controller=5, steps: int = 3000, top: int = 12, preset: str = "ideal") -> str:
     """Where one closed-loop step's time goes (cProfile, by own time)."""
     import cProfile
     import io
@@ -123,7 +123,7 @@ def profile_step(controller=5, steps: int = 3000, top: int = 12) -> str:
 
     prof = cProfile.Profile()
     prof.enable()
-    run_experiment("figure8_slow", controller=controller, duration=steps / 1080.0)
+    run_experiment("figure8_slow", controller=controller, preset=preset, duration=steps / 1080.0)
     prof.disable()
     out = io.StringIO()
     pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(top)
