@@ -1,5 +1,7 @@
 """The nine benchmark tasks of Section 6.1, as pure functions of time.
 
+The patterns are compiled (numba) scalar functions of time: they run once per physics step.
+
 All patterns lie in the vertical x-z plane of the base frame (x lateral, z up) and are centred on the hand
 position at the default posture. Our choices where the paper is silent (see README, "Tasks"):
 
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from .target import Target
 
@@ -31,6 +34,7 @@ FIGURE8_CYCLES = 2  # measured cycles after the ramp
 
 
 
+@njit(cache=True, nogil=True)
 def min_jerk(tau: float) -> tuple[float, float, float]:
     """Hogan's minimum-jerk profile s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and its first two derivatives in tau."""
     tau = min(max(tau, 0.0), 1.0)
@@ -40,6 +44,7 @@ def min_jerk(tau: float) -> tuple[float, float, float]:
     return s, ds, dds
 
 
+@njit(cache=True, nogil=True)
 def _ramped_phase(t: float, T: float) -> tuple[float, float, float]:
     """Warped time s(t) and its derivatives: s-dot rises from 0 to 1 over [0, T] as a minimum-jerk profile."""
     if t >= T:
@@ -50,11 +55,13 @@ def _ramped_phase(t: float, T: float) -> tuple[float, float, float]:
     return s, sd, sdd_tau / T
 
 
+@njit(cache=True, nogil=True)
 def _in_plane(x: float, z: float) -> np.ndarray:
     """The point (x, 0, z) of the task plane."""
     return np.array((x, 0.0, z))
 
 
+@njit(cache=True, nogil=True)
 def figure8_offset(t: float, period: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offset from the centre [m], velocity and acceleration of the ramped figure 8."""
     s, sd, sdd = _ramped_phase(t, period)
@@ -71,6 +78,7 @@ def figure8_offset(t: float, period: float) -> tuple[np.ndarray, np.ndarray, np.
     return _in_plane(x, z), _in_plane(xd, zd), _in_plane(xdd, zdd)
 
 
+@njit(cache=True, nogil=True)
 def star_offset(t: float, movement: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Out-and-back minimum-jerk pointing movements in eight directions, `movement` seconds each."""
     k = int(min(max(t, 0.0) // movement, 15))
@@ -84,12 +92,9 @@ def star_offset(t: float, movement: float) -> tuple[np.ndarray, np.ndarray, np.n
     return _in_plane(p * ux, p * uz), _in_plane(v * ux, v * uz), _in_plane(a * ux, a * uz)
 
 
-_STEP = _in_plane(STEP_SIZE, 0.0)
-
-
+@njit(cache=True, nogil=True)
 def step_offset(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    z = np.zeros(3)
-    return (_STEP.copy() if t >= STEP_TIME else z), z, np.zeros(3)
+    return _in_plane(STEP_SIZE if t >= STEP_TIME else 0.0, 0.0), np.zeros(3), np.zeros(3)
 
 
 @dataclass(frozen=True)

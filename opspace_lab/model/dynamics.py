@@ -17,10 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .params import LinkParams, load_params, make_physically_valid, perturb
 from .robot import Robot
-from .spatial import quat_from_matrix
+from .spatial import quat_from_rotation
 
 
 def param_sets(robot: Robot) -> tuple[str, ...]:
@@ -61,6 +62,22 @@ class RigidBodyTerms:
         return self._g
 
 
+@njit(cache=True, nogil=True)
+def _unpack(M_upper, H, J, qd):
+    """From one pinocchio pass: M (CRBA fills its upper triangle), the hand position and orientation (w x y z,
+    w >= 0) from its placement H (4, 4), and the twist J q-dot."""
+    n = M_upper.shape[0]
+    M = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = M_upper[i, j] if j >= i else M_upper[j, i]
+    twist = np.zeros(J.shape[0])
+    for i in range(J.shape[0]):
+        for j in range(n):
+            twist[i] += J[i, j] * qd[j]
+    return M, H[:3, 3].copy(), quat_from_rotation(H[:3, :3]), twist
+
+
 class ControllerModel:
     """A pinocchio model of the robot with a chosen inertial parameter set."""
 
@@ -83,7 +100,6 @@ class ControllerModel:
         if self.frame_id >= self.model.nframes:
             raise ValueError(f"{robot.mjcf_path}: no frame named {robot.hand_site!r} (the hand site)")
         self.n = self.model.nv
-        self._upper = np.triu(np.ones((self.n, self.n), dtype=bool))
         self._gravity_data = self.model.createData()  # g(q) on demand leaves the step's data untouched
 
     def set_link_params(self, params: dict[str, LinkParams]) -> None:
@@ -116,11 +132,10 @@ class ControllerModel:
         pin.updateFramePlacement(model, data, fid)
         J = pin.getFrameJacobian(model, data, fid, _LWA)
         acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
-        M = np.where(self._upper, data.M, data.M.T)  # CRBA fills the upper triangle
-        oMf = data.oMf[fid].homogeneous
+        M, p, quat, twist = _unpack(data.M, data.oMf[fid].homogeneous, J, qd)
         q = q.copy()  # for g(q), if it is read
-        return RigidBodyTerms(M, data.nle.copy(), J, acc.vector, oMf[:3, 3].copy(), quat_from_matrix(oMf[:3, :3]),
-                              J.dot(qd), gravity=lambda: pin.computeGeneralizedGravity(model, self._gravity_data, q).copy())
+        return RigidBodyTerms(M, data.nle.copy(), J, acc.vector, p, quat, twist,
+                              gravity=lambda: pin.computeGeneralizedGravity(model, self._gravity_data, q).copy())
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """M(q) qdd + C(q, qd) + g(q) by Newton-Euler (RNEA), O(n)."""

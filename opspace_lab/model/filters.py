@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
 class Butterworth2:
@@ -27,11 +28,19 @@ class Butterworth2:
         self.y[:] = value
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        b, a = self.b, self.a
-        y = b[0] * x + b[1] * self.x[0] + b[2] * self.x[1] - a[0] * self.y[0] - a[1] * self.y[1]
-        self.x[1], self.x[0] = self.x[0], x
-        self.y[1], self.y[0] = self.y[0], y
-        return y
+        return _biquad(self.b, self.a, self.x, self.y, np.ascontiguousarray(x, dtype=float))
+
+
+@njit(cache=True, nogil=True)
+def _biquad(b, a, xh, yh, x):
+    """One step of y_k = b0 x_k + b1 x_k-1 + b2 x_k-2 - a1 y_k-1 - a2 y_k-2 per channel; shifts the histories
+    xh, yh (2, n) in place."""
+    y = np.empty_like(x)
+    for i in range(x.shape[0]):
+        y[i] = b[0] * x[i] + b[1] * xh[0, i] + b[2] * xh[1, i] - a[0] * yh[0, i] - a[1] * yh[1, i]
+        xh[1, i], xh[0, i] = xh[0, i], x[i]
+        yh[1, i], yh[0, i] = yh[0, i], y[i]
+    return y
 
 
 class FilteredDerivative:

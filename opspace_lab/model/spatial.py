@@ -6,8 +6,8 @@ Angular velocities are expressed in world coordinates (the paper's footnote 3).
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
+from numba import njit
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -30,12 +30,34 @@ def xyzw_from_wxyz(q: np.ndarray) -> np.ndarray:
     return np.array([q[1], q[2], q[3], q[0]])
 
 
-def quat_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3), or its 9 entries row by row -> unit quaternion (w x y z) with w >= 0 (MuJoCo's
-    mju_mat2Quat, a numerically safe Shepperd-type method, then the lab's sign)."""
+@njit(cache=True, nogil=True)
+def quat_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) -> unit quaternion (w x y z) with w >= 0 (Shepperd's method: the largest of the
+    four squared components is taken first, numerically safe)."""
     q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ravel(R))
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q[0], q[1], q[2], q[3] = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+    else:
+        i = 0
+        if R[1, 1] > R[i, i]:
+            i = 1
+        if R[2, 2] > R[i, i]:
+            i = 2
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
+        q[0] = (R[k, j] - R[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (R[j, i] + R[i, j]) / s
+        q[1 + k] = (R[k, i] + R[i, k]) / s
+    q /= np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
     return q if q[0] >= 0.0 else -q
+
+
+def quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3), or its 9 entries row by row (MuJoCo's xmat) -> unit quaternion (w x y z), w >= 0."""
+    return quat_from_rotation(np.reshape(R, (3, 3)))
 
 
 def quat_from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:

@@ -51,6 +51,15 @@ def clip_torque(tau: np.ndarray, tau_max: np.ndarray) -> tuple[np.ndarray, bool]
     return out, saturated
 
 
+@njit(cache=True, nogil=True)
+def joint_friction(qd: np.ndarray, viscous: np.ndarray, coulomb: np.ndarray) -> np.ndarray:
+    """SL's joint friction [N m]: viscous and tanh(10 q-dot) Coulomb, -d q-dot - c tanh(10 q-dot)."""
+    out = np.empty_like(qd)
+    for i in range(qd.shape[0]):
+        out[i] = -viscous[i] * qd[i] - coulomb[i] * np.tanh(10.0 * qd[i])
+    return out
+
+
 def _as_slice(index: np.ndarray):
     """A slice for a run of consecutive indices, else the index array itself."""
     if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
@@ -185,8 +194,7 @@ class Simulation:
         if self._push_body >= 0:
             self._apply_push()
         if self._friction:  # SL's friction model: viscous and tanh(10 qd) Coulomb
-            qd = self.data.qvel[self._dof]
-            self.data.qfrc_applied[self._dof] = -self.viscous * qd - self.coulomb * np.tanh(10.0 * qd)
+            self.data.qfrc_applied[self._dof] = joint_friction(self.data.qvel[self._dof], self.viscous, self.coulomb)
         mujoco.mj_step(self.model, self.data)
         # mj_step leaves xpos / site_xpos at the state *before* integration: bring them to the new qpos, so that
         # every reading (q, hand pose, link poses) describes the same instant.

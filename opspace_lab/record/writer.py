@@ -209,7 +209,7 @@ class RunRecorder:
         return self._clock() - self._last_send > SEND_PERIOD
 
     def send(self, t: np.ndarray, wall: np.ndarray, rows: dict[str, np.ndarray]) -> None:
-        """Send control-step rows (K,) of the run's log (names as in experiment.LOG_FIELDS), with what is
+        """Send control-step rows (K,) of the run's log (names as in run.runner.LOG_FIELDS), with what is
         buffered of the 3D scene, and flush the file."""
         series = [_scalars(e, v) for e, v in self._series(rows)]
         self.rec.send_record_batch(arrow_batch(t, series, wall=wall))

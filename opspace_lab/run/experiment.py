@@ -15,13 +15,10 @@ from ..model.robot import Robot, load_robot
 from ..model.spatial import orientation_error, orientation_errors
 from ..plant.presets import PRESETS, Push, get_preset
 from ..plant.simulation import PHYSICS_RATE
-from .runner import Runner
+from .runner import LOG_FIELDS, Runner, StepLog
 
 __all__ = ["LOG_FIELDS", "PRESETS", "RunResult", "run_experiment"]
 
-# The run's log, one row per physics step: (name, width), "n" = joints. The recorder reads the same names.
-LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3), ("p_target", 3), ("quat", 4),
-              ("quat_target", 4), ("elbow", 3), ("force", 3), ("point", 3))
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,7 +115,7 @@ def run_experiment(
     recorder = _open_recorder(record, settings, robot, sim, spec, center, quat0, T) if record else None
 
     N = int(round(T / sim.dt)) + 1
-    log = {name: np.full((N, robot.n if w == "n" else w), np.nan) for name, w in LOG_FIELDS}
+    log = StepLog(N, robot.n)
     wall = np.zeros(N)  # [s] wall clock of each row, for the recording
     saturated, diverged, message = 0, False, ""
     k, k_sent = 0, 0

@@ -28,6 +28,26 @@ MAX_TASK_ERROR = 0.5  # [m] beyond any tracking error of a working controller
 BLEND = 0.2  # [s] cross-fade of a controller switch
 
 
+# The run's log, one row per physics step: (name, width), "n" = joints. The recorder reads the same names.
+LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3), ("p_target", 3), ("quat", 4),
+              ("quat_target", 4), ("elbow", 3), ("force", 3), ("point", 3))
+_WRITTEN_FIRST = tuple(name for name, _ in LOG_FIELDS if name != "tau")  # a step's row, in one write; then tau
+
+
+class StepLog(dict):
+    """The per-step log: name -> (rows, width) array, as LOG_FIELDS. The arrays are column views of one buffer
+    `rows` (rows, total width), so that a step writes its row in one assignment."""
+
+    def __init__(self, rows: int, n: int, fill: float = np.nan):
+        widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}
+        self.rows = np.full((rows, sum(widths.values())), fill)
+        start = 0
+        for name in (*_WRITTEN_FIRST, "tau"):
+            super().__setitem__(name, self.rows[:, start:start + widths[name]])
+            start += widths[name]
+        self.first = start - widths["tau"]  # the columns of _WRITTEN_FIRST
+
+
 def decimation(control_rate: float, dt: float) -> int:
     """Physics steps per control step."""
     rate = float(control_rate)
@@ -132,8 +152,8 @@ class Runner:
             tt %= self.task.duration
         return self.task.target(tt, self.center, self.quat0)
 
-    def step(self, log: dict, row: int) -> tuple[bool, str]:
-        """One physics step; writes the row's values (experiment.LOG_FIELDS) into `log`; returns divergence."""
+    def step(self, log: StepLog, row: int) -> tuple[bool, str]:
+        """One physics step; writes the row's values (LOG_FIELDS) into `log`; returns divergence."""
         sim, k = self.sim, self.k
         t = k * sim.dt
         q, qd = sim.q(), sim.qd()
@@ -167,11 +187,9 @@ class Runner:
         tau = self.tau
         if not bad:
             bad, message = diverged(t, q, qd, tau, target.p, p)
-        log["p"][row], log["p_target"][row], log["quat"][row], log["q"][row], log["qd"][row] = p, target.p, quat, q, qd
-        log["quat_target"][row] = self.quat0 if target.quat is None else target.quat
-        log["tau_cmd"][row] = tau
-        log["elbow"][row] = sim.elbow_position()
-        log["force"][row], log["point"][row] = sim.push_state()
+        force, point = sim.push_state()
+        log.rows[row, :log.first] = np.concatenate((q, qd, tau, p, target.p, quat, self.quat0 if target.quat is None
+                                                    else target.quat, sim.elbow_position(), force, point))
         if bad:
             return True, message
         clipped, saturated = clip_torque(tau, sim.tau_max)  # the DAC's range

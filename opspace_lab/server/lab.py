@@ -23,8 +23,8 @@ from ..model.robot import Robot
 from ..model.spatial import orientation_error
 from ..plant.presets import get_preset
 from ..plant.simulation import PHYSICS_RATE
-from ..run.experiment import LOG_FIELDS, package_versions
-from ..run.runner import Runner
+from ..run.experiment import package_versions
+from ..run.runner import Runner, StepLog
 from ..studies.push import PUSH
 from .mailbox import Mailbox
 
@@ -111,7 +111,7 @@ class LiveLab:
         self._close_recorder(f"end: {reason}")  # the previous run, with its own log
         self.runner = Runner(self.robot, preset, s.controller, self._gains(s.controller), get_task(s.task), s.params)
         n = self.robot.n
-        self.log = {name: np.full((RING, n if w == "n" else w), np.nan) for name, w in LOG_FIELDS}
+        self.log = StepLog(RING, n)
         self.wall = np.zeros(RING)
         self.k_sent = 0
         self.saturated = 0

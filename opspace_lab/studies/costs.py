@@ -74,14 +74,13 @@ def step_costs(preset: str = "ideal", steps: int = 2000, repeats: int = 5, task:
     from ..control.tasks import get_task
     from ..model.robot import load_robot
     from ..plant.presets import get_preset
-    from ..run.experiment import LOG_FIELDS
-    from ..run.runner import Runner
+    from ..run.runner import Runner, StepLog
 
     robot = load_robot()
     pre = get_preset(preset)
     spec = get_task(task)
     runners = {c: Runner(robot, pre, c, paper_gains(c, spec.setting, robot), spec) for c in CONTROLLERS}
-    log = {name: np.zeros((steps, robot.n if size == "n" else size)) for name, size in LOG_FIELDS}
+    log = StepLog(steps, robot.n)
     sim = runners[1].sim  # the bare step runs on a plant of the same preset
 
     def bare() -> float:
