@@ -32,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gains", default=None, choices=("high", "low"), help="gain setting (default: the task's)")
     run.add_argument("--params", default=None, help="controller model: exact, sl_identified or a parameter file")
     run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--duration", type=float, default=None,
+                     help="seconds of sim time (default: the task's; beyond it the star repeats, the figure 8 "
+                          "goes on cycling and the step holds)")
     _add_knobs(run)
     run.add_argument("--json", action="store_true", help="print the result as JSON")
     run.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR",
@@ -224,7 +227,7 @@ def cmd_run(args) -> int:
     if args.gains is not None:
         gains = paper_gains(args.controller, args.gains)
     res = run_experiment(args.task, controller=args.controller, preset=args.preset, seed=args.seed, gains=gains,
-                         params=args.params, record=args.record or False, **_knobs(args))
+                         params=args.params, record=args.record or False, duration=args.duration, **_knobs(args))
     if args.json:
         print(json.dumps(res.summary() | {"settings": res.settings}, indent=2))
         return 0
@@ -348,15 +351,42 @@ def cmd_compare(args) -> int:
     return 0
 
 
+_pending_signal = [0]
+
+
+def _inside_numba(frame) -> bool:
+    while frame is not None:
+        if frame.f_globals.get("__name__", "").startswith("numba."):
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _terminate(signum, frame):
-    """SIGTERM ends the command like Ctrl-C does, so that open recordings are finalised."""
+    """SIGTERM (SystemExit) and Ctrl-C (KeyboardInterrupt) end the command so that open recordings are
+    finalised. Never inside numba's own Python callbacks (a compiled kernel boxing the array it returns): an
+    exception raised there surfaces as numba's SystemError, so the signal is handled again 2 ms later."""
+    if _inside_numba(frame):
+        _pending_signal[0] = signum
+        signal.setitimer(signal.ITIMER_REAL, 0.002)
+        return
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
     raise SystemExit(128 + signum)
+
+
+def _retry(_alarm, frame):
+    if _pending_signal[0]:
+        _terminate(_pending_signal[0], frame)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGALRM, _retry)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _terminate)
     try:
         return args.func(args)
     except ValueError as err:

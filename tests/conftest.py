@@ -81,6 +81,9 @@ class Spawner:
     def cleanup(self) -> None:
         for proc in self.procs:
             kill_group(proc)
+            for pipe in (proc.stdin, proc.stdout, proc.stderr):
+                if pipe is not None:
+                    pipe.close()
 
 
 @pytest.fixture

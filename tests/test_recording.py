@@ -77,7 +77,8 @@ def test_divergence_is_an_event_and_the_file_is_kept(tmp_path):
 
 def _start_run(path, spawn):
     code = ("import sys; from opspace_lab.cli import main; "
-            f"sys.exit(main(['run', '--task', 'star_slow_low', '--controller', '5', '--record', {str(path)!r}]))")
+            f"sys.exit(main(['run', '--task', 'star_slow_low', '--controller', '5', '--duration', '600', "
+            f"'--record', {str(path)!r}]))")  # 10 minutes of sim time: still running when the signal comes
     return spawn([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
@@ -122,7 +123,7 @@ def test_sigterm_finalises_the_file(tmp_path, spawn):
     proc = _start_run(path, spawn)
     seen = _wait_for_rows(path, proc, 1000)
     proc.send_signal(signal.SIGTERM)
-    assert proc.wait(60) == 128 + signal.SIGTERM
+    assert proc.wait(60) == 128 + signal.SIGTERM, proc.stderr.read().decode()
     rec = read_recording(path)
     assert rec.finalised
     t_end, _, text = rec.events[-1]
