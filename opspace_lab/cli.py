@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from pathlib import Path
@@ -17,6 +18,26 @@ from .run.experiment import run_experiment
 
 def _controllers_help() -> str:
     return "; ".join(f"{i.number} = {i.name}" for i in CONTROLLERS.values())
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} must be at least 1")
+    return v
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not 1 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"port {v} is out of range; allowed: 1 to 65535")
+    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     push.add_argument("--controllers", nargs="+", default=None, help="controllers (default: all 8)")
     push.add_argument("--preset", default="ideal", choices=list(PRESETS))
     push.add_argument("--force", type=float, default=None, help="push magnitude [N] (default 10)")
-    push.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    push.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
     push.add_argument("--plot", default=None, metavar="PATH", help="write the elbow and hand traces as a PNG")
     push.add_argument("--json", default=None, metavar="PATH", help="write the metrics as JSON")
     _add_knobs(push)
@@ -74,11 +95,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     srv = sub.add_parser("serve", help="the browser lab: the arm in 3D, GUI controls, drag-to-perturb, recording")
     srv.add_argument("--host", default="127.0.0.1", help="address to bind (0.0.0.0: every interface, with a warning)")
-    srv.add_argument("--port", type=int, default=8080, help="port (viser takes the next free one if busy)")
+    srv.add_argument("--port", type=_port, default=8080, help="port, 1-65535 (viser takes the next free one if busy)")
     srv.add_argument("--recordings", default="recordings", metavar="DIR", help="where each run's .rrd goes")
     srv.add_argument("--no-record", action="store_true", help="start with recording off")
     srv.add_argument("--params", nargs="+", default=[], metavar="FILE",
                      help="parameter files (e.g. identify fit's) to offer in the GUI's model menu")
+    srv.add_argument("--allow-inconsistent", action="store_true",
+                     help="offer physically inconsistent parameter files too (e.g. OLS estimates, Appendix B)")
+    srv.add_argument("--token", default=os.environ.get("OPSPACE_LAB_TOKEN"),
+                     help="instructor token: only a browser that enters it drives the lab, every other one watches "
+                          "(default: $OPSPACE_LAB_TOKEN; none: every browser drives)")
+    srv.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                     help="also accept the websocket from pages of ORIGIN (scheme://host:port); repeatable")
     srv.set_defaults(func=cmd_serve)
 
     exp = sub.add_parser("export-scene", help="record a run's 3D scene as NAME.viser and a self-contained NAME.html")
@@ -113,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--tasks", nargs="+", default=["figure8_slow", "step"], choices=list(TASKS))
     rep.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
     rep.add_argument("--postures", type=int, default=2000, help="random postures for the min eigenvalue of M(q)")
-    rep.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    rep.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
     rep.add_argument("--json", default=None, metavar="PATH", help="also write the numbers as JSON")
     rep.set_defaults(func=cmd_identify_report)
 
@@ -147,7 +175,7 @@ def _add_selection(p, default_tasks=None) -> None:
     p.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
     p.add_argument("--tasks", nargs="+", default=default_tasks, choices=list(TASKS), help="tasks (default: all)")
     p.add_argument("--preset", default="ideal", choices=list(PRESETS))
-    p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    p.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
     _add_knobs(p)
 
 
@@ -250,7 +278,8 @@ def cmd_run(args) -> int:
 def cmd_serve(args) -> int:
     from .server.app import serve
 
-    serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params)
+    serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=args.token,
+          allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent)
     return 0
 
 

@@ -7,6 +7,7 @@ import msgpack
 import numpy as np
 import pytest
 import viser
+import zstandard
 from websockets.sync.client import connect
 
 import opspace_lab as osl
@@ -20,12 +21,23 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def decode(frame: bytes) -> list[dict]:
+    """A server frame: [u64 inner length][u64 zstd length][zstd(msgpack)], whose "messages" are dicts."""
+    n, z = int.from_bytes(frame[:8], "little"), int.from_bytes(frame[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(frame[16:16 + z], max_output_size=n)
+    return msgpack.unpackb(inner, strict_map_key=False).get("messages", [])
+
+
 class Client:
     """A minimal viser client: the camera message first (only then is it a client), then GUI and drag messages."""
 
-    def __init__(self, port: int):
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
+    def __init__(self, port: int, keep: bool = False, headers: dict | None = None):
+        """keep: decode and keep every message the server sends (GuiUpdateMessage and the rest)."""
+        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
+                          additional_headers=headers)
         self.frames = 0
+        self.keep = keep
+        self.received: list[dict] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         self.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4], "fov": 1.0,
@@ -35,10 +47,18 @@ class Client:
     def _read(self):
         try:
             while True:
-                self.ws.recv()
+                frame = self.ws.recv()
                 self.frames += 1
+                if self.keep:
+                    self.received.extend(decode(frame))
         except Exception:
             pass
+
+    def gui_values(self, handle) -> list:
+        """The values the server has sent this client for `handle` (GuiUpdateMessages), in order."""
+        uuid = handle._impl.uuid
+        return [m["updates"]["value"] for m in list(self.received)
+                if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == uuid and "value" in m.get("updates", {})]
 
     def send(self, msg: dict) -> None:
         self.ws.send(msgpack.packb(msg))
@@ -164,21 +184,34 @@ def test_disconnecting_mid_drag_releases_the_push(lab_server):
     assert lab.drag_owner is None
 
 
-def test_bad_gui_input_is_refused_with_a_message(lab_server):
+def test_bad_gui_input_is_refused_reverted_and_announced_once(lab_server):
+    """Every refused value leaves the lab as it was, is sent back to the client as the current value, and shows
+    one notice, which the next accepted change clears."""
     app, lab, server = lab_server
-    c = Client(server.get_port())
+    c = Client(server.get_port(), keep=True)
     assert _wait(lambda: len(server.get_clients()) == 1)
-    for value in (float("nan"), -5.0, 1e9):
-        c.gui(app.gains["Kp"], value)
-        assert _wait(lambda: "Refused" in app.notice.content and "Kp" in app.notice.content)
-        app.notice.content = ""
+    kp = app.gains["Kp"]
+    assert _wait(lambda: c.gui_values(kp) == [50.0])  # the start's sync of the sliders has arrived
+    for value in (float("nan"), -5.0, 1e9, "75", True, [1, 2]):
+        app._accepted()  # clear the previous notice
+        n = len(c.gui_values(kp))
+        c.gui(kp, value)
+        assert _wait(lambda: len(c.gui_values(kp)) > n and "Kp" in app.notice.content), value  # the revert too
+        assert c.gui_values(kp)[-1] == 50.0 and kp.value == 50.0
+        assert app.notice.content.startswith("**Refused:**")
+    c.gui(app.task, "moonwalk")
+    assert _wait(lambda: "Task = 'moonwalk'" in app.notice.content)
+    assert app.notice.content.count("Refused") == 1
+    c.gui(app.model, "/etc/hostname")  # a path from a browser is never opened
+    assert _wait(lambda: "Controller's model = '/etc/hostname'" in app.notice.content)
     t_refused = lab.snapshot().t
     assert _wait(lambda: lab.snapshot().t > t_refused + 0.1)  # the lab has drained its mailbox since
-    assert "Kp" not in lab.settings.gain_overrides
-    assert lab.runner.gains.Kp[0] == 50.0
-    c.gui(app.task, "moonwalk")
-    assert _wait(lambda: "unknown task 'moonwalk'" in app.notice.content)
-    assert lab.settings.task == "figure8_slow"
+    assert "Kp" not in lab.settings.gain_overrides and lab.runner.gains.Kp[0] == 50.0
+    assert lab.settings.task == "figure8_slow" and lab.settings.params is None and app.model.value == "preset's"
+    c.gui(kp, 60.0)  # accepted: applied, and the notice is cleared
+    assert _wait(lambda: lab.runner.gains.Kp[0] == 60.0)
+    assert app.notice.content == ""
+    c.close()
 
 
 def test_divergence_is_detected_and_reset_within_one_second_of_sim_time(lab_server):
@@ -250,9 +283,17 @@ def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path, spa
 
 def test_plant_changes_start_a_new_run_and_recording(tmp_path):
     """Preset, model and knob changes rebuild the plant: a new run at the default posture, a new file."""
-    from opspace_lab.server.lab import LiveLab
+    from opspace_lab.server.lab import REBUILD_INTERVAL, LiveLab
 
-    lab = LiveLab(osl.load_robot(), recordings=tmp_path)
+    clock = [0.0]
+    lab = LiveLab(osl.load_robot(), recordings=tmp_path, clock=lambda: clock[0])
+    real_tick = lab.tick
+
+    def tick(steps):  # each tick a rebuild interval later: these rebuilds are not a burst
+        clock[0] += REBUILD_INTERVAL
+        return real_tick(steps)
+
+    lab.tick = tick
     lab.tick(200)
     first = lab.recording_path
     lab.mailbox.post("knob", "payload", 0.5)

@@ -91,6 +91,9 @@ def perturb(p: LinkParams, eps: float, rng: np.random.Generator) -> LinkParams:
     return from_com(m, c, 0.5 * (I_c + I_c.T), p.viscous, p.coulomb)
 
 
+MAX_FILE_BYTES = 100_000  # a parameter file is 7 rows of numbers
+
+
 def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, LinkParams]:
     """Read an SL-style parameter file: one row per joint `name m mcx mcy mcz i11 i12 i13 i22 i23 i33 viscous`.
 
@@ -99,8 +102,15 @@ def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, Lin
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"parameter file {str(path)!r} does not exist; give 'exact', 'sl_identified' or a file path")
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise ValueError(f"parameter file {str(path)!r} is {path.stat().st_size / 1e6:.1f} MB; a parameter set is "
+                         f"a few hundred bytes (at most {MAX_FILE_BYTES // 1000} kB taken)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (UnicodeDecodeError, OSError) as err:
+        raise ValueError(f"parameter file {str(path)!r} is not a readable text file ({type(err).__name__})") from None
     rows: dict[str, LinkParams] = {}
-    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+    for lineno, line in enumerate(text.splitlines(), 1):
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
@@ -127,6 +137,23 @@ def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, Lin
     if missing:
         raise ValueError(f"{path.name}: missing rows for joints {', '.join(missing)} (every joint needs {' '.join(FIELDS)})")
     return {n: rows[n] for n in joint_names}
+
+
+def physical_problems(params: dict[str, LinkParams]) -> list[str]:
+    """What makes a set physically inconsistent in the paper's sense (Appendix B): per link, a mass that is not
+    positive, a COM inertia I_c that is not positive definite, or negative viscous friction. Empty: consistent."""
+    problems = []
+    for name, lp in params.items():
+        if not lp.m > 0:
+            problems.append(f"link {name}: mass {lp.m:g} kg is not positive")
+            continue
+        eig = np.linalg.eigvalsh(0.5 * (lp.I_c + lp.I_c.T)).min()
+        if not eig > 0:
+            problems.append(f"link {name}: inertia about the COM is not positive definite (smallest eigenvalue "
+                            f"{eig:.3g} kg m^2)")
+        if lp.viscous < 0:
+            problems.append(f"link {name}: viscous friction {lp.viscous:g} N m s/rad is negative")
+    return problems
 
 
 def save_params(path: str | Path, params: dict[str, LinkParams], header: str = "") -> None:

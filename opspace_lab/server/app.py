@@ -3,6 +3,8 @@ lab's mailbox; a scene thread mirrors the lab's snapshots into the browser at SC
 
 from __future__ import annotations
 
+import ipaddress
+import socket
 import threading
 import time
 from pathlib import Path
@@ -11,22 +13,15 @@ import numpy as np
 import viser
 import viser.uplot
 
-from ..control.catalog import CONTROLLERS
-from ..control.tasks import TASKS
 from ..model.dynamics import param_sets
 from ..model.robot import Robot, load_robot
-from ..plant.presets import PRESETS
+from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, KNOBS, Control, with_options
+from .gate import Gate
 from .lab import LiveLab
 from .scene import ArmScene
 
 SCENE_RATE = 30.0  # [Hz]
-TASK_CHOICES = list(TASKS) + ["hold"]
-CONTROL_RATES = ("1080", "540", "360", "270", "216", "180", "120")
-CONTROLLER_CHOICES = [f"{i.number}: {i.label}" for i in CONTROLLERS.values()]
-# The sliders: name -> (min, max, step). A value outside is refused with a notice (a client can send anything).
-GAIN_RANGES = {"Kp": (0.0, 200.0, 0.5), "Kd": (0.0, 50.0, 0.1), "Ko": (0.0, 2000.0, 5.0), "Ka": (0.0, 100.0, 0.5),
-               "alpha": (0.0, 50.0, 0.1)}
-KNOB_RANGES = {"model_error": (0.0, 1.0), "payload": (0.0, 5.0), "sensor_noise": (0.0, 0.01)}
+NOTICE_LIFETIME = 10.0  # [s] a refusal notice stays this long, or until the next accepted change
 
 
 def controller_number(choice: str) -> int:
@@ -34,19 +29,47 @@ def controller_number(choice: str) -> int:
 
 
 class LabApp:
-    """The viser server around a LiveLab: scene, GUI, drag-to-perturb."""
+    """The viser server around a LiveLab: scene, GUI (built from controls.CONTROLS), drag-to-perturb, and the
+    gate every incoming message passes."""
 
-    def __init__(self, lab: LiveLab, server: viser.ViserServer, models: tuple[str, ...] = ()):
-        """models: parameter files (e.g. from `identify fit`) offered in the model menu beside the robot's sets."""
+    def __init__(self, lab: LiveLab, server: viser.ViserServer, models: tuple[str, ...] = (), token: str | None = None,
+                 allow_origins=()):
+        """models: parameter files (e.g. from `identify fit`) offered in the model menu beside the robot's sets;
+        token: the instructor token (None: every browser drives); allow_origins: other origins whose pages may
+        connect."""
         self.lab, self.server, self.robot = lab, server, lab.robot
         self.models = tuple(str(m) for m in models)
         self._stop = threading.Event()
         self._scene_thread: threading.Thread | None = None
+        self._notice_time = 0.0
+        self.token_fields: dict[int, object] = {}  # client id -> that browser's own "Instructor token" field
         self.scene = ArmScene(server, lab.runner.sim)
         for body, handle in self.scene.links.items():
             self._make_draggable(handle, body)
         self._build_gui()
-        server.on_client_disconnect(lambda client: lab.mailbox.post("client_gone", client.client_id))
+        self.gate = Gate(server, {h._impl.uuid: (c, h) for c, h in self._handles}, {h.name for h in self.scene.links.values()},
+                         self._refuse, token, allow_origins)
+        server.on_client_connect(self._client_connected)
+        server.on_client_disconnect(self._client_gone)
+
+    def _client_connected(self, client) -> None:
+        if not self.gate.origin_allowed(client.client_id):
+            return
+        if self.gate.token is None:
+            return
+        field = client.gui.add_text("Instructor token", "", hint="enter the token to drive the lab")
+        self.token_fields[client.client_id] = field
+
+        @field.on_update
+        def _(event) -> None:
+            if self.gate.present_token(client.client_id, field.value):
+                field.disabled = True
+                field.value = "accepted: this browser drives the lab"
+
+    def _client_gone(self, client) -> None:
+        self.gate.forget(client.client_id)
+        self.token_fields.pop(client.client_id, None)
+        self.lab.mailbox.post("client_gone", client.client_id)
 
     def _make_draggable(self, handle, body: str) -> None:
         post = self.lab.mailbox.post
@@ -62,35 +85,29 @@ class LabApp:
 
     # -- GUI --------------------------------------------------------------------------------------------------
     def _build_gui(self) -> None:
-        gui, post, lab = self.server.gui, self.lab.mailbox.post, self.lab
+        gui, lab = self.server.gui, self.lab
         gui.configure_theme(control_width="large")
         gui.add_markdown("**opspace-lab**: Nakanishi et al. (IJRR 2008) on the Sarcos Master Arm. "
                          "Drag any link to push the arm.")
         self.status = gui.add_markdown("starting ...")
         self.notice = gui.add_markdown("")
-        with gui.add_folder("Run"):
-            self.controller = gui.add_dropdown("Controller", CONTROLLER_CHOICES,
-                                               initial_value=CONTROLLER_CHOICES[lab.settings.controller - 1])
-            self.task = gui.add_dropdown("Task", TASK_CHOICES, initial_value=lab.settings.task)
-            self.setting = gui.add_dropdown("Gain setting", ["high", "low"], initial_value="high")
-            self.speed = gui.add_slider("Speed (x real time)", 0.1, 1.0, 0.05, 1.0)
-            row = self.run_buttons = gui.add_button_group("Sim", ["Pause", "Resume", "Reset"])
-            self.push = gui.add_button("Push the elbow (10 N, 0.5 s)")
-        with gui.add_folder("Gains"):
-            self.gains = {name: gui.add_slider(name, lo, hi, step, 0.0) for name, (lo, hi, step) in GAIN_RANGES.items()}
-            self.kqd_scale = gui.add_slider("Kqd x (null-space damping)", 0.0, 5.0, 0.05, 1.0)
-            self.drag_k = gui.add_slider("Drag stiffness [N/m]", 10.0, 2000.0, 10.0, lab.settings.drag_stiffness)
-        with gui.add_folder("Model and plant"):
-            self.preset = gui.add_dropdown("Preset", list(PRESETS), initial_value="ideal")
-            self.model = gui.add_dropdown("Controller's model",
-                                          ["preset's"] + list(param_sets(self.robot)) + list(self.models),
-                                          initial_value="preset's")
-            self.rate = gui.add_dropdown("Control rate [Hz]", CONTROL_RATES, initial_value="1080")
-            self.knobs = {k: gui.add_number(k, 0.0, min=lo, max=hi, step=(hi - lo) / 1000)
-                          for k, (lo, hi) in KNOB_RANGES.items()}
-        with gui.add_folder("Recording"):
-            self.record = gui.add_checkbox("Record (rerun .rrd)", lab.record)
-            self.record_file = gui.add_text("File", str(lab.recording_path or ""), disabled=True)
+        initial = {"controller": CONTROLLER_CHOICES[lab.settings.controller - 1], "task": lab.settings.task,
+                   "drag_k": lab.settings.drag_stiffness, "record": lab.record}
+        models = ("preset's", *param_sets(self.robot), *self.models)
+        self._handles = []
+        folders: dict[str, list[Control]] = {}
+        for c in CONTROLS:
+            folders.setdefault(c.folder, []).append(with_options(c, models) if c.key == "model" else c)
+        for folder, controls in folders.items():
+            with gui.add_folder(folder):
+                for c in controls:
+                    handle = self._add(c, initial.get(c.key, c.initial))
+                    setattr(self, c.key, handle)
+                    self._handles.append((c, handle))
+                    if c.key == "record":
+                        self.record_file = gui.add_text("File", str(lab.recording_path or ""), disabled=True)
+        self.gains = {name: getattr(self, name) for name in GAINS}
+        self.knobs = {name: getattr(self, name) for name in KNOBS}
         self.plot = gui.add_uplot(
             data=(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)),
             series=(viser.uplot.Series(label="t [s]"),
@@ -100,127 +117,79 @@ class LabApp:
             scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
             title="errors and elbow displacement", aspect=1.6)
         self._sync_gain_sliders()
+        for c, handle in self._handles:
+            self._on_accept(c, handle)
 
-        @self.controller.on_update
-        def _(event) -> None:
-            try:
-                number = controller_number(self.controller.value)
-            except ValueError:
-                return self._refuse(f"unknown controller {self.controller.value!r}")
-            if number not in CONTROLLERS:
-                return self._refuse(f"unknown controller {number}")
-            post("controller", number)
-            self._sync_gain_sliders(number)
+    def _add(self, c: Control, value):
+        gui = self.server.gui
+        if c.kind == "dropdown":
+            return gui.add_dropdown(c.label, c.options, initial_value=value)
+        if c.kind == "slider":
+            return gui.add_slider(c.label, c.lo, c.hi, c.step, value)
+        if c.kind == "number":
+            return gui.add_number(c.label, value, min=c.lo, max=c.hi, step=c.step)
+        if c.kind == "checkbox":
+            return gui.add_checkbox(c.label, bool(value))
+        if c.kind == "buttons":
+            return gui.add_button_group(c.label, c.options)
+        return gui.add_button(c.label)
 
-        @self.task.on_update
-        def _(event) -> None:
-            if self.task.value not in TASK_CHOICES:
-                return self._refuse(f"unknown task {self.task.value!r}; allowed: {', '.join(TASK_CHOICES)}")
-            post("task", self.task.value)
-            self._sync_gain_sliders()
+    def _on_accept(self, c: Control, handle) -> None:
+        """What an accepted value does: one mailbox command (the gate has checked the value already)."""
+        post, key = self.lab.mailbox.post, c.key
 
-        @self.setting.on_update
-        def _(event) -> None:
-            if self.setting.value not in ("high", "low"):
-                return self._refuse(f"unknown gain setting {self.setting.value!r}")
-            post("setting", self.setting.value)
-            self._sync_gain_sliders(setting=self.setting.value)
+        def act(value) -> None:
+            if key == "controller":
+                post("controller", controller_number(value))
+                self._sync_gain_sliders(controller_number(value))
+            elif key in ("task", "setting", "preset"):
+                post(key, value)
+                self._sync_gain_sliders(setting=value if key == "setting" else None)
+            elif key == "speed":
+                post("speed", value)
+            elif key == "run_buttons":
+                post("reset") if value == "Reset" else post("pause", value == "Pause")
+            elif key == "push":
+                post("push")
+            elif key in GAINS:
+                post("gain", key, value)
+            elif key == "kqd_scale":
+                post("gain", "Kqd_scale", value)
+            elif key == "drag_k":
+                post("drag_stiffness", value)
+            elif key == "model":
+                post("params", value)
+            elif key == "rate":
+                post("knob", "control_rate", float(value))
+            elif key in KNOBS:
+                post("knob", key, value)
+            elif key == "record":
+                post("record", bool(value))
 
-        @self.speed.on_update
-        def _(event) -> None:
-            v = self._number(self.speed, 0.1, 1.0, "speed")
-            if v is not None:
-                post("speed", v)
-
-        @row.on_click
-        def _(event) -> None:
-            if row.value == "Reset":
-                post("reset")
-            else:
-                post("pause", row.value == "Pause")
-
-        @self.push.on_click
-        def _(event) -> None:
-            post("push")
-
-        for name, handle in self.gains.items():
-            self._on_gain(name, handle)
-
-        @self.kqd_scale.on_update
-        def _(event) -> None:
-            v = self._number(self.kqd_scale, 0.0, 5.0, "Kqd x")
-            if v is not None and not self._syncing:
-                post("gain", "Kqd_scale", v)
-
-        @self.drag_k.on_update
-        def _(event) -> None:
-            v = self._number(self.drag_k, 10.0, 2000.0, "drag stiffness")
-            if v is not None:
-                post("drag_stiffness", v)
-
-        @self.preset.on_update
-        def _(event) -> None:
-            if self.preset.value not in PRESETS:
-                return self._refuse(f"unknown preset {self.preset.value!r}")
-            post("preset", self.preset.value)
-
-        @self.model.on_update
-        def _(event) -> None:
-            post("params", self.model.value)
-
-        @self.rate.on_update
-        def _(event) -> None:
-            if self.rate.value not in CONTROL_RATES:
-                return self._refuse(f"control rate {self.rate.value!r} Hz; allowed: {', '.join(CONTROL_RATES)}")
-            post("knob", "control_rate", float(self.rate.value))
-
-        for name, handle in self.knobs.items():
-            self._on_knob(name, handle)
-
-        @self.record.on_update
-        def _(event) -> None:
-            post("record", bool(self.record.value))
+        if c.kind in ("button", "buttons"):
+            @handle.on_click
+            def _(event) -> None:
+                self._accepted()
+                act(handle.value)
+        else:
+            @handle.on_update
+            def _(event) -> None:
+                if self._syncing:
+                    return
+                self._accepted()
+                act(handle.value)
 
     _syncing = False
 
-    def _on_gain(self, name, handle) -> None:
-        lo, hi, _ = GAIN_RANGES[name]
-
-        @handle.on_update
-        def _(event) -> None:
-            v = self._number(handle, lo, hi, name)
-            if v is not None and not self._syncing:
-                self.lab.mailbox.post("gain", name, v)
-
-    def _on_knob(self, name, handle) -> None:
-        lo, hi = KNOB_RANGES[name]
-
-        @handle.on_update
-        def _(event) -> None:
-            v = self._number(handle, lo, hi, name)
-            if v is not None:
-                self.lab.mailbox.post("knob", name, v)
-
-    def _number(self, handle, lo: float, hi: float, name: str):
-        """The handle's value if it is a finite number in [lo, hi]; otherwise refused with a notice and reverted."""
-        try:
-            v = float(handle.value)
-        except (TypeError, ValueError):
-            v = float("nan")
-        if not np.isfinite(v) or not lo <= v <= hi:
-            self._refuse(f"{name} = {handle.value!r} refused: allowed {lo:g} to {hi:g}")
-            last = getattr(handle, "_lab_last", None)
-            if last is not None:
-                self._syncing = True
-                handle.value = last
-                self._syncing = False
-            return None
-        handle._lab_last = v
-        return v
-
     def _refuse(self, text: str) -> None:
+        """One notice per refusal (the latest), cleared by the next accepted change or after NOTICE_LIFETIME."""
         self.notice.content = f"**Refused:** {text}"
-        self.lab.messages.append(f"refused: {text}")
+        self._notice_time = time.monotonic()
+
+    def _accepted(self) -> None:
+        if self._notice_time:
+            self.notice.content = ""
+            self._notice_time = 0.0
 
     def _sync_gain_sliders(self, number: int | None = None, setting: str | None = None) -> None:
         """Show the paper's gains of the (new) controller on the sliders; a switch starts from them."""
@@ -232,9 +201,8 @@ class LabApp:
         try:
             for name, handle in self.gains.items():
                 v = float(np.atleast_1d(getattr(g, name))[0])
-                lo, hi, _ = GAIN_RANGES[name]
-                handle.value = min(max(v, lo), hi)
-                handle._lab_last = handle.value
+                c = BY_KEY[name]
+                handle.value = min(max(v, c.lo), c.hi)
             self.kqd_scale.value = 1.0
         finally:
             self._syncing = False
@@ -257,6 +225,8 @@ class LabApp:
                 self.update_scene(frame)
             except Exception as err:  # a glitch in drawing must never stop the lab
                 self.notice.content = f"scene update failed: {type(err).__name__}: {err}"
+            if self._notice_time and time.monotonic() - self._notice_time > NOTICE_LIFETIME:
+                self._accepted()
             frame += 1
             self._stop.wait(max(0.0, 1.0 / SCENE_RATE - (time.monotonic() - t0)))
 
@@ -279,36 +249,117 @@ class LabApp:
                     f"{', paused' if st['paused'] else ''}{', dragging' if st['dragging'] else ''}.{warn}"
                     + (f"  \n{msgs}" if msgs else ""))
                 self.record_file.value = st["recording"] or "(not recording)"
+                if self.record.value != self.lab.record:  # the lab stopped recording (e.g. the disk is full)
+                    self._syncing = True
+                    try:
+                        self.record.value = self.lab.record
+                    finally:
+                        self._syncing = False
 
 
-def bind_warning(host: str) -> str | None:
+def is_loopback(host: str) -> bool:
+    """localhost, all of 127.0.0.0/8 and ::1."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def url(host: str, port: int) -> str:
+    """http://host:port, with an IPv6 address in brackets."""
+    h = host.strip("[]")
+    return f"http://[{h}]:{port}" if ":" in h else f"http://{h}:{port}"
+
+
+def network_addresses() -> list[str]:
+    """This machine's non-loopback IPv4 addresses (what another machine on the network would open)."""
+    try:
+        found = socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)
+    except OSError:
+        return []
+    return sorted({a[4][0] for a in found if not ipaddress.ip_address(a[4][0]).is_loopback})
+
+
+def bind_warning(host: str, token: str | None = None) -> str | None:
     """The warning printed when the lab listens beyond this machine."""
-    if host in ("127.0.0.1", "localhost", "::1"):
+    if is_loopback(host):
         return None
-    return f"WARNING: serving on {host}: anyone who can reach this machine on the network can control the arm."
+    if token:
+        return (f"WARNING: serving on {host}: anyone who can reach this machine on the network can watch; only a "
+                "browser that enters the instructor token drives the arm.")
+    return (f"WARNING: serving on {host} without an instructor token: anyone who can reach this machine on the "
+            "network can drive the arm (serve --token T, or OPSPACE_LAB_TOKEN, lets only the instructor drive).")
+
+
+def check_port(port) -> int:
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ValueError(f"port {port!r} is not a TCP port; allowed: 1 to 65535")
+    return port
+
+
+def check_recordings(path: str | Path) -> Path:
+    """The recordings folder, created if need be; an error naming it if it cannot be written."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".opspace-lab-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ValueError(f"recordings folder {str(path)!r} cannot be written ({err.strerror or err})") from None
+    return path
+
+
+def check_models(paths, robot: Robot, allow_inconsistent: bool = False) -> tuple[str, ...]:
+    """Parameter files for the model menu, read and checked here, so that a bad one is an error naming the file
+    before the server starts. A physically inconsistent set (Appendix B) is refused unless allow_inconsistent
+    (OLS estimates are, and showing what they do to the controllers is a lesson)."""
+    from ..model.params import load_params, physical_problems
+
+    for path in paths:
+        problems = physical_problems(load_params(path, robot.joint_names))
+        if problems and not allow_inconsistent:
+            raise ValueError(f"parameter file {str(path)!r} is physically inconsistent: {'; '.join(problems[:3])}"
+                             + (f" (and {len(problems) - 3} more)" if len(problems) > 3 else "")
+                             + "; pass --allow-inconsistent to offer it anyway")
+    return tuple(str(p) for p in paths)
 
 
 def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | None = "recordings",
-          robot: Robot | None = None, block: bool = True, models=()):
+          robot: Robot | None = None, block: bool = True, models=(), token: str | None = None, allow_origins=(),
+          allow_inconsistent: bool = False):
     """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM. models: extra
-    parameter files for the model menu (checked here, so that a bad file is an error before the server starts)."""
+    parameter files for the model menu; token: the instructor token (None: every browser drives); allow_origins:
+    other origins (scheme://host:port) whose pages may open the lab's websocket."""
     import signal
 
-    from ..model.params import load_params
-
     robot = robot or load_robot()
-    for path in models:
-        load_params(path, robot.joint_names)
-    warning = bind_warning(host)
+    check_port(port)
+    if recordings is not None:
+        check_recordings(recordings)
+    models = check_models(models, robot, allow_inconsistent)
+    warning = bind_warning(host, token)
     if warning:
         print(warning, flush=True)
     lab = LiveLab(robot, recordings)
     server = viser.ViserServer(host=host, port=port, verbose=False)
-    app = LabApp(lab, server, models)
+    app = LabApp(lab, server, models, token=token, allow_origins=allow_origins)
     lab.start()
     app.start()
-    shown = "localhost" if host in ("127.0.0.1", "0.0.0.0", "::") else host
-    print(f"opspace-lab serving at http://{shown}:{server.get_port()}  (bound to {host}; Ctrl-C to stop)", flush=True)
+    bound = server.get_port()
+    if host in ("0.0.0.0", "localhost") or (is_loopback(host) and ":" not in host):
+        shown = "localhost"
+    else:
+        shown = "::1" if host == "::" else host
+    print(f"opspace-lab serving at {url(shown, bound)}  (bound to {host}; Ctrl-C to stop)", flush=True)
+    others = [] if is_loopback(host) else (network_addresses() if host in ("0.0.0.0", "::") else [host])
+    for address in others:
+        print(f"  on the network: {url(address, bound)}", flush=True)
+    if token:
+        print("  viewers: open the URL and watch; the instructor: open the same URL and enter the token in the "
+              "panel's 'Instructor token' field to drive", flush=True)
     if not block:
         return app, lab, server
     done = threading.Event()

@@ -8,8 +8,10 @@ run, hence a new recording. Observers (the scene sync, the plots) read `snapshot
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -33,6 +35,30 @@ MAX_CATCH_UP = 0.1  # [s] of sim time run in one tick at most; beyond it the lab
 HISTORY = 10.0  # [s] of the live plots
 PLOT_RATE = 30.0  # [Hz] samples of the live plots
 TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque from one step to the next
+REBUILD_INTERVAL = 0.5  # [s] of wall time between two rebuilds (reset, plant change, recording on or off) at most;
+                        # a burst is coalesced into its last command, applied when the interval has passed
+REBUILDS = ("reset", "preset", "params", "knob", "record")
+MAX_DRAG_REACH = 5.0  # [m] from the base: a drag point or pointer beyond it is refused
+
+
+def _coalesce_key(cmd: tuple):
+    """Commands of one key within a tick: only the last counts (slider floods, pointer moves)."""
+    kind = cmd[0]
+    if kind in ("gain", "knob"):
+        return (kind, cmd[1])
+    if kind == "drag_update":
+        return (kind, cmd[1])
+    if kind in ("speed", "drag_stiffness", "pause"):
+        return (kind,)
+    return None
+
+
+def _finite_point(v) -> bool:
+    a = np.asarray(v, dtype=float)
+    return a.shape == (3,) and bool(np.all(np.isfinite(a))) and float(np.abs(a).max()) <= MAX_DRAG_REACH
+
+
+log = logging.getLogger("opspace_lab.server")
 
 
 @dataclass
@@ -92,6 +118,8 @@ class LiveLab:
         self._snapshot: Snapshot | None = None
         self._rtf = 1.0
         self.runs = 0
+        self._last_rebuild = -1e9
+        self._pending: dict = {}  # rebuild kind -> its latest command, waiting for REBUILD_INTERVAL
         self._new_run("start")
         self._publish()
 
@@ -125,6 +153,8 @@ class LiveLab:
         self.drag_owner = None
         self.runs += 1
         self.events = []
+        self._rtf_mark = (self.clock(), 0.0)
+        self._last_rebuild = self.clock()
         if self.record:
             self._open_recorder()
         self._event(f"{reason}: {get_task(s.task).label} under controller {s.controller} "
@@ -145,23 +175,47 @@ class LiveLab:
                     "preset": s.preset, "seed": 0, "params": r.model.params_name, "window": [0.0, 1e9],
                     "control_rate": PHYSICS_RATE / r.decim, "physics_rate": PHYSICS_RATE, "live": True,
                     "gains": r.gains.as_dict(), "knobs": dict(s.knobs), "versions": package_versions()}
-        self.recorder = RunRecorder(path, settings, joint_names=self.robot.joint_names, q_rest=self.robot.q_rest,
-                                    tau_max=self.robot.torque_limits, bodies=r.sim.body_names,
-                                    geoms=visual_geoms(r.sim.model), target_path=self.path,
-                                    orientation=r.task.orientation)
+        try:
+            self.recorder = RunRecorder(path, settings, joint_names=self.robot.joint_names, q_rest=self.robot.q_rest,
+                                        tau_max=self.robot.torque_limits, bodies=r.sim.body_names,
+                                        geoms=visual_geoms(r.sim.model), target_path=self.path,
+                                        orientation=r.task.orientation)
+        except Exception as err:
+            self.recorder = None
+            return self._recording_failed(err)
         self.recording_path = path
+
+    def _recording_failed(self, err: Exception) -> None:
+        """A recorder that raised (disk full, folder gone): recording stops with a notice, the run goes on;
+        what was written stays as it is."""
+        log.error("recording stopped: %s\n%s", err, traceback.format_exc())
+        self._notify(f"Recording stopped ({type(err).__name__}: {err}); the simulation goes on. "
+                     "Switch recording on again to retry.")
+        rec, self.recorder, self.record = self.recorder, None, False
+        self.recording_path = None
+        if rec is not None:
+            try:
+                rec.close()
+            except Exception:
+                pass
 
     def _close_recorder(self, text: str) -> None:
         if self.recorder is not None:
-            self._send_rows(self.runner.k)
-            self.recorder.event(self.runner.t, text)
-            self.recorder.close()
+            try:
+                self._send_rows(self.runner.k)
+                self.recorder.event(self.runner.t, text)
+                self.recorder.close()
+            except Exception as err:
+                return self._recording_failed(err)
             self.recorder = None
 
     def _event(self, text: str, level: str = "INFO") -> None:
         self.events.append((self.runner.t, text))
         if self.recorder is not None:
-            self.recorder.event(self.runner.t, text, level)
+            try:
+                self.recorder.event(self.runner.t, text, level)
+            except Exception as err:
+                self._recording_failed(err)
 
     def _notify(self, text: str) -> None:
         self.messages.append(text)
@@ -173,7 +227,10 @@ class LiveLab:
         rows = rows[rows % self.runner.decim == 0]
         if len(rows):
             idx = rows % RING
-            self.recorder.send(rows * self.runner.sim.dt, self.wall[idx], {n: v[idx] for n, v in self.log.items()})
+            try:
+                self.recorder.send(rows * self.runner.sim.dt, self.wall[idx], {n: v[idx] for n, v in self.log.items()})
+            except Exception as err:
+                self._recording_failed(err)
         self.k_sent = k1
 
     # -- commands ---------------------------------------------------------------------------------------------
@@ -243,6 +300,10 @@ class LiveLab:
         elif kind == "drag_start":
             client, body, grab_world, pointer = args
             sim = r.sim
+            if body not in sim.body_names:
+                raise ValueError(f"drag on {body!r}: not one of the arm's links ({', '.join(sim.body_names)})")
+            if not (_finite_point(grab_world) and _finite_point(pointer)):
+                raise ValueError(f"drag positions must be finite and within {MAX_DRAG_REACH:g} m of the base")
             b = sim.model.body(body).id
             R = sim.data.xmat[b].reshape(3, 3)
             local = R.T @ (np.asarray(grab_world) - sim.data.xpos[b])
@@ -253,6 +314,8 @@ class LiveLab:
         elif kind == "drag_update":
             client, pointer = args
             if client == self.drag_owner:
+                if not _finite_point(pointer):
+                    raise ValueError(f"drag pointer must be finite and within {MAX_DRAG_REACH:g} m of the base")
                 r.sim.move_spring(pointer)
         elif kind in ("drag_end", "client_gone"):
             client = args[0]
@@ -265,13 +328,42 @@ class LiveLab:
         else:
             raise ValueError(f"unknown lab command {kind!r}")
 
+    def _due_commands(self) -> list[tuple]:
+        """The mailbox's commands for this tick: floods coalesced to their last value (_coalesce_key), and
+        rebuilds (REBUILDS) at most one per REBUILD_INTERVAL, a burst kept as its last command per kind until
+        the interval has passed."""
+        cmds = self.mailbox.drain()
+        last = {}
+        for i, cmd in enumerate(cmds):
+            key = _coalesce_key(cmd)
+            if key is not None:
+                last[key] = i
+        due = []
+        for i, cmd in enumerate(cmds):
+            key = _coalesce_key(cmd)
+            if key is not None and last[key] != i:
+                continue
+            if cmd[0] in REBUILDS:
+                rebuild_key = cmd[:2] if cmd[0] == "knob" else cmd[0]
+                self._pending.pop(rebuild_key, None)  # keeps the pending commands in their order of arrival
+                self._pending[rebuild_key] = cmd
+                continue
+            due.append(cmd)
+        if self._pending and self.clock() - self._last_rebuild >= REBUILD_INTERVAL:
+            pending, self._pending = list(self._pending.values()), {}
+            if any(c[0] == "record" for c in pending):  # a toggle is not a rebuild of the plant: it goes first
+                pending.sort(key=lambda c: c[0] != "record")
+            due.extend(pending)
+            self._last_rebuild = self.clock()
+        return due
+
     def _reanchor(self) -> None:
         self._anchor_wall, self._anchor_sim = self.clock(), self.runner.t
 
     # -- the loop ---------------------------------------------------------------------------------------------
     def tick(self, steps: int | None = None) -> int:
         """Drain the mailbox, then advance: `steps` physics steps, or as many as real time asks for."""
-        for cmd in self.mailbox.drain():
+        for cmd in self._due_commands():
             try:
                 self._apply(cmd)
             except ValueError as err:  # a command the GUI let through but the lab cannot apply
@@ -302,7 +394,8 @@ class LiveLab:
                 self._sample(row)
         if self.recorder is not None and self.recorder.due():
             self._record_scene()
-            self._send_rows(r.k)
+            if self.recorder is not None:
+                self._send_rows(r.k)
         self._publish()
         return steps
 
@@ -324,8 +417,11 @@ class LiveLab:
         if self.recorder.pose_due(self.runner.t):
             xpos, xquat = sim.body_poses()
             force, point = sim.push_state()
-            self.recorder.log_pose(self.runner.t, xpos, xquat, sim.hand_position(), sim.elbow_position(),
-                                   (point, force) if force.any() else None)
+            try:
+                self.recorder.log_pose(self.runner.t, xpos, xquat, sim.hand_position(), sim.elbow_position(),
+                                       (point, force) if force.any() else None)
+            except Exception as err:
+                self._recording_failed(err)
 
     def _publish(self) -> None:
         r = self.runner
@@ -334,11 +430,10 @@ class LiveLab:
         force, point = sim.push_state()
         target = r.target(r.t)
         now = self.clock()
-        if not hasattr(self, "_rtf_mark"):
-            self._rtf_mark = (now, r.t)
         if now - self._rtf_mark[0] > 1.0:
             dt_wall = now - self._rtf_mark[0]
-            self._rtf = (r.t - self._rtf_mark[1]) / dt_wall / max(self.settings.speed, 1e-9) if not self.paused else 1.0
+            self._rtf = max(0.0, (r.t - self._rtf_mark[1]) / dt_wall / max(self.settings.speed, 1e-9)) \
+                if not self.paused else 1.0
             self._rtf_mark = (now, r.t)
         status = {"t": r.t, "rtf": self._rtf, "saturated": self.saturated, "paused": self.paused,
                   "controller": self.settings.controller, "task": self.settings.task, "preset": self.settings.preset,
@@ -369,10 +464,25 @@ class LiveLab:
             try:
                 self.tick()
             except Exception as err:  # never let the simulation thread die: report, start over
-                self._notify(f"simulation error ({type(err).__name__}: {err}); reset")
-                self._new_run("reset after an error")
+                self.recover(err)
             spent = self.clock() - t0
             time.sleep(max(0.0, 0.002 - spent))
+
+    def recover(self, err: Exception) -> None:
+        """After an exception in a tick: log it with its traceback, say so on the page, and start over at the
+        lab's defaults (the paper's controller 5 on the slow figure 8, ideal preset). If even that fails, start
+        over without recording."""
+        log.error("simulation error, the lab resets to its defaults: %s\n%s", err, traceback.format_exc())
+        self._notify(f"Simulation error ({type(err).__name__}: {err}); the lab was reset to its defaults.")
+        keep = self.settings
+        self.settings = LabSettings(drag_stiffness=keep.drag_stiffness, drag_max_force=keep.drag_max_force)
+        self.paused, self._pending = False, {}
+        try:
+            self._new_run("reset after an error")
+        except Exception as err2:
+            log.error("reset after an error failed (%s); starting over without recording", err2)
+            self.recorder, self.record, self.recording_path = None, False, None
+            self._new_run("reset after an error")
 
     def stop(self) -> None:
         """Stop the thread and finalise the recording."""

@@ -1,0 +1,124 @@
+"""The one door from the network into the lab: every message a browser sends passes here before viser acts on it.
+
+    origin  a websocket opened from a page of another origin (a browser's Origin header that names neither this
+            server's own host nor one given with --allow-origin) is closed, its messages dropped
+    driver  with an instructor token set, only clients that presented it may change controls or drag; the others
+            watch (their changes are refused and reverted)
+    values  a GUI update of one of the lab's controls must pass controls.check; a drag must name one of the arm's
+            links and carry finite positions within reach
+A refused GUI value is never applied: the sending client's display is set back to the current value. Each refusal
+is reported once through `on_refuse`.
+"""
+
+from __future__ import annotations
+
+import hmac
+import math
+from urllib.parse import urlsplit
+
+from viser import _messages
+
+from .controls import Control, check
+
+MAX_REACH = 5.0  # [m] from the base: no drag point or pointer of the 1.2 m arm lies beyond it
+
+
+def _finite_point(v) -> bool:
+    try:
+        return len(v) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) and abs(x) <= MAX_REACH
+                                   for x in v)
+    except TypeError:
+        return False
+
+
+class Gate:
+    def __init__(self, server, controls: dict[str, tuple[Control, object]], draggable: set[str], on_refuse,
+                 token: str | None = None, allow_origins=()):
+        """controls: uuid -> (Control, handle); draggable: the scene node names of the arm's links."""
+        self.server, self.controls, self.draggable, self.on_refuse = server, controls, draggable, on_refuse
+        self.token = token or None
+        self.allow_origins = {o.rstrip("/").lower() for o in allow_origins}
+        self.drivers: set[int] = set()
+        ws = server._websock_server  # viser's websocket server (viser 1.1.x): its dispatch is wrapped here
+        self._ws = ws
+        self._dispatch = ws._handle_incoming_message
+        ws._handle_incoming_message = self._handle
+
+    # -- who may connect and drive --------------------------------------------------------------------------------
+    def origin_allowed(self, client_id: int) -> bool:
+        """No Origin header (not a browser, e.g. a script on this machine) or this server's own origin, or one
+        given with --allow-origin."""
+        conn = self._ws._live_connections.get(client_id)
+        if conn is None or conn.request is None:
+            return True
+        origin = conn.request.headers.get("Origin")
+        if origin is None:
+            return True
+        if origin.rstrip("/").lower() in self.allow_origins:
+            return True
+        host = conn.request.headers.get("Host", "")
+        return urlsplit(origin).netloc.lower() == host.lower()
+
+    def present_token(self, client_id: int, token: str) -> bool:
+        ok = self.token is not None and hmac.compare_digest(str(token).encode(), self.token.encode())
+        if ok:
+            self.drivers.add(client_id)
+        return ok
+
+    def may_drive(self, client_id: int) -> bool:
+        return self.token is None or client_id in self.drivers
+
+    def forget(self, client_id: int) -> None:
+        self.drivers.discard(client_id)
+
+    # -- the door -----------------------------------------------------------------------------------------------
+    async def _handle(self, client_id, message) -> None:
+        if not self.origin_allowed(client_id):
+            conn = self._ws._live_connections.get(client_id)
+            if conn is not None:
+                await conn.close(1008, "origin not allowed")
+            return
+        if isinstance(message, _messages.GuiUpdateMessage) and message.uuid in self.controls:
+            if not self._gui_update(client_id, message):
+                return
+        elif isinstance(message, _messages.SceneNodeDragMessage):
+            if not self._drag(client_id, message):
+                return
+        await self._dispatch(client_id, message)
+
+    def _gui_update(self, client_id, message) -> bool:
+        control, handle = self.controls[message.uuid]
+        if set(message.updates) != {"value"}:
+            self._revert(handle)
+            self.on_refuse(f"{control.label}: only its value can be set")
+            return False
+        if not self.may_drive(client_id):
+            self._revert(handle)
+            self.on_refuse(f"{control.label}: this browser watches; only the instructor drives the lab")
+            return False
+        ok, _, reason = check(control, message.updates["value"])
+        if not ok:
+            self._revert(handle)
+            self.on_refuse(reason)
+        return ok
+
+    def _drag(self, client_id, message) -> bool:
+        if message.name not in self.draggable:
+            return False  # not one of the arm's links: nothing of the lab's
+        if not self.may_drive(client_id):
+            self.on_refuse("drag: this browser watches; only the instructor drives the lab")
+            return False
+        if message.phase not in ("start", "update", "end"):
+            return False
+        if message.phase != "end" and not (_finite_point(message.start_position)
+                                           and _finite_point(message.end_position)):
+            self.on_refuse(f"drag refused: positions must be finite and within {MAX_REACH:g} m of the base")
+            return False
+        return True
+
+    def _revert(self, handle) -> None:
+        """Send the handle's current value again (the setter skips an unchanged value, so queue it directly)."""
+        impl = handle._impl
+        if impl.is_button:
+            return
+        impl.gui_api._websock_interface.queue_message(_messages.GuiUpdateMessage(impl.uuid, {"value": impl.value}))
