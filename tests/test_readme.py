@@ -62,12 +62,14 @@ def test_the_readme_gives_the_commands_we_expect():
 # The smallest arguments that exercise each command: at most 2 tasks x 2 controllers x 1 seed, 2 values of a
 # sweep, 10 s of excitation, 50 postures, 1 browser for 2 s. The full grids are benchmarks (README), not tests.
 SMALL = {
+    "opspace-lab serve": {"--host": ["127.0.0.1"]},  # the lecture example binds every interface; here, loopback
     "opspace-lab bench": {"--tasks": ["step", "figure8_slow"], "--controllers": ["2", "5"], "--seeds": ["0"]},
     "opspace-lab push": {"--controllers": ["5", "7"]},
     "opspace-lab sweep": {"--values": 2, "--controllers": 2, "--tasks": 1, "--seeds": ["0"]},
     "opspace-lab identify collect": {"--duration": ["10"]},
     "opspace-lab identify report": {"--tasks": 1, "--controllers": 2, "--postures": ["50"]},
     "python -m opspace_lab.perf live": {"--browsers": ["1"], "--seconds": ["2"]},
+    "python -m opspace_lab.perf load": {"--clients": ["3"], "--seconds": ["2"]},
     "python -m opspace_lab.perf": {"--repeats": ["1"]},
 }
 
