@@ -187,6 +187,45 @@ def test_with_a_token_only_the_instructor_drives(tmp_path):
         shutdown(app, lab, server)
 
 
+def test_the_instructor_url_drives_without_typing_the_token(spawn):
+    from opspace_lab.server.app import instructor_url
+    from tests.conftest import LineReader
+
+    port = _free_port()
+    proc = spawn([sys.executable, "-m", "opspace_lab", "serve", "--port", str(port), "--no-record", "--token", "a b/c"],
+                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out = LineReader(proc.stdout)
+    assert out.wait_for("instructor (drives):"), out.text()
+    assert instructor_url("localhost", port, "a b/c") in out.text()
+    assert instructor_url("localhost", port, "a b/c").endswith(f"?websocket=ws://localhost:{port}/drive/a%20b%2Fc")
+
+
+def test_a_websocket_on_the_drive_path_with_the_token_drives():
+    import viser
+    from websockets.sync.client import connect
+
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, token="s3cret")
+    try:
+        port = server.get_port()
+        c = Client(port)
+        c.ws.close()
+        for path, drives in (("/drive/wrong", False), ("/drive/s3cret", True)):
+            c.ws = connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[f"viser-v{viser.__version__}"])
+            c.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4], "fov": 1.0,
+                    "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0.3, 0.3, 0],
+                    "up_direction": [0, 0, 1]})
+            value = 70.0 if drives else 60.0
+            c.gui(app.gains["Kp"], value)
+            if drives:
+                assert wait_for(lambda: lab.runner.gains.Kp[0] == 70.0)
+            else:
+                assert wait_for(lambda: "only the instructor drives" in app.notice.content)
+                assert lab.runner.gains.Kp[0] == 50.0
+            c.ws.close()
+    finally:
+        shutdown(app, lab, server)
+
+
 def test_a_page_of_another_origin_is_turned_away(lab_server):
     app, lab, server = lab_server
     port = server.get_port()

@@ -8,6 +8,7 @@ import socket
 import threading
 import time
 from pathlib import Path
+from urllib.parse import quote
 
 import numpy as np
 import viser
@@ -16,7 +17,7 @@ import viser.uplot
 from ..model.dynamics import param_sets
 from ..model.robot import Robot, load_robot
 from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, KNOBS, Control, with_options
-from .gate import Gate
+from .gate import DRIVE_PATH, Gate
 from .lab import LiveLab
 from .scene import ArmScene
 
@@ -273,6 +274,12 @@ def url(host: str, port: int) -> str:
     return f"http://[{h}]:{port}" if ":" in h else f"http://{h}:{port}"
 
 
+def instructor_url(host: str, port: int, token: str) -> str:
+    """The page whose websocket presents the token (viser's ?websocket= parameter names the socket to open)."""
+    ws = url(host, port).replace("http://", "ws://", 1) + DRIVE_PATH + quote(token, safe="")
+    return f"{url(host, port)}/?websocket={ws}"
+
+
 def network_addresses() -> list[str]:
     """This machine's non-loopback IPv4 addresses (what another machine on the network would open)."""
     try:
@@ -358,8 +365,10 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
     for address in others:
         print(f"  on the network: {url(address, bound)}", flush=True)
     if token:
-        print("  viewers: open the URL and watch; the instructor: open the same URL and enter the token in the "
-              "panel's 'Instructor token' field to drive", flush=True)
+        for address in [shown, *others]:
+            print(f"  instructor (drives): {instructor_url(address, bound, token)}", flush=True)
+        print("  viewers (watch): the URLs above; a viewer becomes the instructor by entering the token in its "
+              "panel's 'Instructor token' field", flush=True)
     if not block:
         return app, lab, server
     done = threading.Event()

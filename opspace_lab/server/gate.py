@@ -2,7 +2,8 @@
 
     origin  a websocket opened from a page of another origin (a browser's Origin header that names neither this
             server's own host nor one given with --allow-origin) is closed, its messages dropped
-    driver  with an instructor token set, only clients that presented it may change controls or drag; the others
+    driver  with an instructor token set, only clients that presented it (in their panel's token field, or by
+            opening the instructor URL, whose websocket path carries it) may change controls or drag; the others
             watch (their changes are refused and reverted)
     values  a GUI update of one of the lab's controls must pass controls.check; a drag must name one of the arm's
             links and carry finite positions within reach
@@ -14,12 +15,13 @@ from __future__ import annotations
 
 import hmac
 import math
-from urllib.parse import urlsplit
+from urllib.parse import unquote, urlsplit
 
 from viser import _messages
 
 from .controls import Control, check
 
+DRIVE_PATH = "/drive/"  # the instructor's websocket path, followed by the token
 MAX_REACH = 5.0  # [m] from the base: no drag point or pointer of the 1.2 m arm lies beyond it
 
 
@@ -66,7 +68,15 @@ class Gate:
         return ok
 
     def may_drive(self, client_id: int) -> bool:
-        return self.token is None or client_id in self.drivers
+        """No token set, or this client presented it: in its panel field, or in its websocket's path
+        (DRIVE_PATH + token: the instructor URL's ?websocket= points the viser client there)."""
+        if self.token is None or client_id in self.drivers:
+            return True
+        conn = self._ws._live_connections.get(client_id)
+        path = unquote(getattr(getattr(conn, "request", None), "path", "") or "")
+        if path.startswith(DRIVE_PATH) and self.present_token(client_id, path[len(DRIVE_PATH):]):
+            return True
+        return False
 
     def forget(self, client_id: int) -> None:
         self.drivers.discard(client_id)
