@@ -3,6 +3,7 @@ they track and the nine benchmark tasks as pure t -> Target functions.
 
 Owns: catalog (the eight by number and name), law (the shared math: references of eqs. (11)-(13), (32), (79),
 pseudo-inverses, the cost gradient of eq. (9)), velocity / acceleration / force (one module per family),
-registry (make_controller), gains, target, tasks.
+kernels (the laws' per-step arithmetic, compiled with numba), registry (make_controller), gains, target,
+tasks.
 May import: model. Never plant, record, run or above: a law sees only its own model and the measured state.
 """

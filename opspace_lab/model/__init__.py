@@ -5,5 +5,5 @@ sets: reading, writing, physical validity, perturbation), dynamics (the controll
 M, C + g, J, J-dot q-dot and the hand pose in one pass), spatial (quaternions and eq. (72): the only place
 quaternion order converts), geometry (the visual shapes and link names), filters (SL's discrete-time
 Butterworth filter and filtered numerical derivatives, shared by the plant's sensing and controllers 1-3).
-May import: numpy, mujoco, pinocchio. Nothing else of the lab.
+May import: numpy, mujoco, pinocchio, numba (per-step kernels). Nothing else of the lab.
 """

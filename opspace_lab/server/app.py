@@ -148,8 +148,10 @@ class LabApp:
                 self._sync_gain_sliders(setting=value if key == "setting" else None)
             elif key == "speed":
                 post("speed", value)
+            elif key == "run_buttons" and value == "Reset":
+                post("reset")
             elif key == "run_buttons":
-                post("reset") if value == "Reset" else post("pause", value == "Pause")
+                post("pause", value == "Pause")
             elif key == "push":
                 post("push")
             elif key in GAINS:
