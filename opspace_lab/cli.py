@@ -12,7 +12,7 @@ from pathlib import Path
 from .control.catalog import CONTROLLERS
 from .control.tasks import TASKS
 from .identify.excitation import DEFAULT_DURATION
-from .plant.presets import PRESETS
+from .plant.presets import KNOBS, PRESETS
 from .run.experiment import run_experiment
 
 
@@ -164,11 +164,17 @@ def _add_knobs(p) -> None:
     p.add_argument("--payload", type=float, default=None, help="mass at the hand, plant only [kg]")
     p.add_argument("--control-rate", type=float, default=None, help="controller rate [Hz], a divisor of 1080")
     p.add_argument("--sensor-noise", type=float, default=None, help="joint angle noise std [rad]")
+    p.add_argument("--torque-bias", type=float, nargs="+", default=None, metavar="TAU",
+                   help="constant joint torque error of the plant [N m]: one value for every joint, or one per joint")
+    p.add_argument("--coulomb", type=float, default=None, help="scale on the plant's Coulomb friction (1: the preset's)")
+    p.add_argument("--actuator-lag", type=float, default=None, help="first-order lag of the plant's actuators [s]")
 
 
 def _knobs(args) -> dict:
-    return {k: getattr(args, k) for k in ("model_error", "payload", "control_rate", "sensor_noise")
-            if getattr(args, k, None) is not None}
+    knobs = {k: getattr(args, k) for k in KNOBS if getattr(args, k, None) is not None}
+    if "torque_bias" in knobs and len(knobs["torque_bias"]) == 1:
+        knobs["torque_bias"] = knobs["torque_bias"][0]
+    return knobs
 
 
 def _add_selection(p, default_tasks=None) -> None:
@@ -269,7 +275,8 @@ def cmd_run(args) -> int:
         print(f"RMS position error     {res.rms_position:.6f} m")
         if res.rms_orientation is not None:
             print(f"RMS orientation error  {res.rms_orientation:.6f} (norm of eq. (72))")
-    print(f"saturated   {res.saturated} control steps")
+    print(f"saturated   {res.saturated} of {res.control_steps} control steps"
+          + ("  INVALID: over 5 % at a torque limit (the paper's watchdog)" if res.invalid else ""))
     if res.recording:
         print(f"recording   {res.recording}")
     return 0

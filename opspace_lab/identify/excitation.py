@@ -152,7 +152,8 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
         raise ValueError(f"duration must be a number of seconds >= {MIN_DURATION}, got {duration!r}")
     robot = robot or load_robot()
     pre = get_preset(preset).with_knobs(**knobs)
-    sim = Simulation(robot, param_set(robot, pre.plant_params), pre.payload, param_set(robot, pre.plant_friction))
+    sim = Simulation(robot, param_set(robot, pre.plant_params), pre.payload, param_set(robot, pre.plant_friction),
+                     pre.plant_bias(robot.n), pre.coulomb_scale)
     model = controller_model(robot, pre.model_params, pre.model_error, seed)
     traj = excitation_trajectory(robot, duration, seed)
     decim = decimation(pre.control_rate, sim.dt)

@@ -37,22 +37,51 @@ class Preset:
     control_rate: float = PHYSICS_RATE  # [Hz]
     model_error: float = 0.0  # relative error of the controller model's inertial parameters (seeded)
     payload: float = 0.0  # [kg] a point mass at the hand, in the plant only
+    torque_bias: tuple = ()  # [N m] a constant joint torque on the plant, per joint (empty: none)
+    coulomb_scale: float = 1.0  # a scale on the plant's Coulomb friction (of plant_friction)
 
     def with_knobs(self, **knobs) -> "Preset":
-        """This preset with some knobs set (None = keep). Unknown knobs are an error."""
+        """This preset with some knobs set (None = keep). Unknown knobs are an error.
+
+        model_error [0, 1], payload [kg], control_rate [Hz] > 0, sensor_noise [rad], actuator_lag [s] (the
+        actuator's first-order lag) and coulomb (a scale on the plant's Coulomb friction) take a finite number
+        >= 0; torque_bias [N m] one finite number for every joint or one per joint, of either sign: a constant
+        torque error of the plant's actuators (a hydraulic force loop's offset, seal friction, hose torque)."""
         unknown = set(knobs) - set(KNOBS)
         if unknown:
             raise ValueError(f"unknown knob(s) {sorted(unknown)}; allowed: {', '.join(KNOBS)}")
-        changes = {k: float(v) for k, v in knobs.items() if v is not None}
-        for k, v in changes.items():
+        changes = {}
+        for k, v in knobs.items():
+            if v is None:
+                continue
+            if k == "torque_bias":
+                bias = np.atleast_1d(np.asarray(v, dtype=float))
+                if bias.ndim != 1 or not np.all(np.isfinite(bias)):
+                    raise ValueError(f"knob torque_bias must be one finite number or one per joint [N m], got {v!r}")
+                changes["torque_bias"] = tuple(float(b) for b in bias)
+                continue
+            v = float(v)
             if not np.isfinite(v) or v < 0 or (k == "control_rate" and v == 0):
                 raise ValueError(f"knob {k} must be a finite number {'> 0' if k == 'control_rate' else '>= 0'}, got {v}")
-        if changes.get("model_error", 0) > 1:
-            raise ValueError(f"knob model_error is a relative error in [0, 1], got {changes['model_error']}")
+            if k == "model_error" and v > 1:
+                raise ValueError(f"knob model_error is a relative error in [0, 1], got {v}")
+            changes[_FIELD.get(k, k)] = v
         return replace(self, **changes)
 
+    def plant_bias(self, n: int) -> np.ndarray:
+        """torque_bias as (n,) [N m]."""
+        bias = np.asarray(self.torque_bias, dtype=float)
+        if bias.size == 0:
+            return np.zeros(n)
+        if bias.size == 1:
+            return np.full(n, float(bias[0]))
+        if bias.shape != (n,):
+            raise ValueError(f"knob torque_bias has {bias.size} values; give one, or one per joint ({n})")
+        return bias
 
-KNOBS = ("model_error", "payload", "control_rate", "sensor_noise")
+
+KNOBS = ("model_error", "payload", "control_rate", "sensor_noise", "torque_bias", "coulomb", "actuator_lag")
+_FIELD = {"coulomb": "coulomb_scale", "actuator_lag": "actuator_tau"}  # knob -> the Preset field it sets
 
 PRESETS = {
     "ideal": Preset("ideal", model_params="exact"),

@@ -71,10 +71,13 @@ class Simulation:
     """Headless physics in sim time. `step(tau)` clips to the commandable torques (the paper's watchdog counts
     saturation) and advances one physics step of 1 / PHYSICS_RATE s."""
 
-    def __init__(self, robot: Robot, params: dict | None = None, payload: float = 0.0, friction: dict | None = None):
+    def __init__(self, robot: Robot, params: dict | None = None, payload: float = 0.0, friction: dict | None = None,
+                 torque_bias: np.ndarray | None = None, coulomb_scale: float = 1.0):
         """params: link parameters (opspace_lab.params) to replace the MJCF's inertials with (made physically
         valid); payload: a point mass [kg] at the hand site (the paper's cup of water); friction: link parameters
-        whose viscous and Coulomb terms act on the joints."""
+        whose viscous and Coulomb terms act on the joints, the Coulomb terms scaled by coulomb_scale;
+        torque_bias (n,) [N m]: a constant joint torque added to what the actuators apply (a torque error of the
+        plant that no controller knows of)."""
         self.robot = robot
         self.model = build_plant_model(robot, params, payload)
         self.data = mujoco.MjData(self.model)
@@ -98,8 +101,11 @@ class Simulation:
         self.coulomb = np.zeros(robot.n)
         if friction:
             self.viscous = np.array([friction[j].viscous for j in robot.joint_names])
-            self.coulomb = np.array([friction[j].coulomb for j in robot.joint_names])
-        self._friction = bool(self.viscous.any() or self.coulomb.any())
+            self.coulomb = coulomb_scale * np.array([friction[j].coulomb for j in robot.joint_names])
+        self.torque_bias = np.zeros(robot.n) if torque_bias is None else np.asarray(torque_bias, dtype=float)
+        if self.torque_bias.shape != (robot.n,) or not np.all(np.isfinite(self.torque_bias)):
+            raise ValueError(f"torque_bias must be {robot.n} finite values [N m], got {torque_bias!r}")
+        self._passive = bool(self.viscous.any() or self.coulomb.any() or self.torque_bias.any())
         self._spring = None
         self._jacp = np.zeros((3, self.model.nv))
         self._no_push = (np.zeros(3), np.zeros(3))
@@ -193,8 +199,9 @@ class Simulation:
         self.data.ctrl[self._act] = applied
         if self._push_body >= 0:
             self._apply_push()
-        if self._friction:  # SL's friction model: viscous and tanh(10 qd) Coulomb
-            self.data.qfrc_applied[self._dof] = joint_friction(self.data.qvel[self._dof], self.viscous, self.coulomb)
+        if self._passive:  # SL's friction model (viscous and tanh(10 qd) Coulomb) and the plant's torque bias
+            self.data.qfrc_applied[self._dof] = joint_friction(self.data.qvel[self._dof], self.viscous,
+                                                               self.coulomb) + self.torque_bias
         mujoco.mj_step(self.model, self.data)
         # mj_step leaves xpos / site_xpos at the state *before* integration: bring them to the new qpos, so that
         # every reading (q, hand pose, link poses) describes the same instant.

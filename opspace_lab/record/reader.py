@@ -51,6 +51,7 @@ class Recording:
         sat_t, sat = self.series.get("/flags/saturated", (np.zeros(0), np.zeros((0, 1))))
         out["saturated"] = int(np.count_nonzero(sat.any(axis=1))) if len(sat_t) else 0
         out["diverged"] = any(text.startswith("diverged") for _, _, text in self.events)
+        out["invalid"] = any(text.startswith("invalid") for _, _, text in self.events)  # the run's watchdog said so
         return out
 
 
@@ -138,7 +139,8 @@ def inspect_text(rec: Recording) -> str:
     ]
     if m["rms_orientation"] is not None:
         lines.append(f"RMS orientation error  {m['rms_orientation']:.6f} (norm of eq. (72))")
-    lines.append(f"saturated   {m['saturated']} control steps;  diverged: {m['diverged']}")
+    lines.append(f"saturated   {m['saturated']} control steps;  diverged: {m['diverged']};  invalid: {m['invalid']}"
+                 + ("  (the watchdog: over 5 % of the control steps at a torque limit)" if m["invalid"] else ""))
     lines.append(f"events      {len(rec.events)}: " + "; ".join(t for _, _, t in rec.events[:6]))
     return "\n".join(lines)
 

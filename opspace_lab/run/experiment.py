@@ -17,7 +17,12 @@ from ..plant.presets import PRESETS, Push, get_preset
 from ..plant.simulation import PHYSICS_RATE
 from .runner import LOG_FIELDS, Runner, StepLog
 
-__all__ = ["LOG_FIELDS", "PRESETS", "RunResult", "run_experiment"]
+__all__ = ["LOG_FIELDS", "PRESETS", "RunResult", "WATCHDOG_SHARE", "run_experiment"]
+
+# Section 6: "none of the actuators reached its torque ... limits ... our control systems has specialized
+# watchdogs to report any form of saturation effects". A run that spends more than this share of its control steps
+# at a torque limit did not run the law the table names (it ran a saturated one): it is reported `invalid`.
+WATCHDOG_SHARE = 0.05
 
 
 
@@ -47,6 +52,8 @@ class RunResult:
     saturated: int  # control steps with at least one joint torque-limited
     diverged: bool
     message: str = ""
+    control_steps: int = 0  # control steps run
+    invalid: bool = False  # the watchdog: more than WATCHDOG_SHARE of the control steps at a torque limit
     settings: dict = field(default_factory=dict)
     recording: Path | None = None  # the .rrd file, if the run was recorded
 
@@ -65,7 +72,7 @@ class RunResult:
             "task": self.task, "controller": self.controller, "preset": self.preset, "seed": self.seed,
             "rms_position_m": None if np.isnan(self.rms_position) else self.rms_position,
             "rms_orientation": self.rms_orientation, "saturated": self.saturated, "diverged": self.diverged,
-            "message": self.message,
+            "invalid": self.invalid, "control_steps": self.control_steps, "message": self.message,
         }
 
 
@@ -84,11 +91,16 @@ def run_experiment(
     payload: float | None = None,
     sensor_noise: float | None = None,
     push: Push | None = None,
+    torque_bias=None,
+    coulomb: float | None = None,
+    actuator_lag: float | None = None,
 ) -> RunResult:
     """Run `task` under `controller` (1-8 or name) from the default posture and measure its errors.
 
     preset: "ideal" or "sarcos" (opspace_lab.plant); the knobs model_error, payload [kg], control_rate [Hz] (a
-    divisor of the 1080 Hz physics rate; torque held in between) and sensor_noise [rad] override the preset's.
+    divisor of the 1080 Hz physics rate; torque held in between), sensor_noise [rad], and the plant's torque
+    errors torque_bias [N m] (one value or one per joint), coulomb (a scale on its Coulomb friction) and
+    actuator_lag [s] override the preset's (Preset.with_knobs).
     gains: the paper's (Section 6.1) at the task's setting unless given. params: overrides the preset's model.
     seed: the noise and model-error draws. push: a scripted push on the plant.
     record: False; True (a new file in ./recordings); a directory; or a path ending in .rrd.
@@ -96,7 +108,8 @@ def run_experiment(
     info = controller_info(controller)
     spec = get_task(task)
     pre = get_preset(preset).with_knobs(model_error=model_error, payload=payload, control_rate=control_rate,
-                                        sensor_noise=sensor_noise)
+                                        sensor_noise=sensor_noise, torque_bias=torque_bias, coulomb=coulomb,
+                                        actuator_lag=actuator_lag)
     robot = robot or load_robot()
     gains = gains if gains is not None else paper_gains(info.number, spec.setting, robot)
     runner = Runner(robot, pre, info.number, gains, spec, params, seed, push)
@@ -151,6 +164,8 @@ def run_experiment(
     window = (t_log >= spec.window[0] - 1e-9) & (t_log <= spec.window[1] + 1e-9)
     if not window.any():  # a run cut shorter than the task's window: measure all of it
         window[:] = True
+    control_steps = (end + decim - 1) // decim
+    invalid = not diverged and saturated > WATCHDOG_SHARE * control_steps
     if diverged:
         rms_p, rms_o = float("nan"), (float("nan") if spec.orientation else None)
     else:
@@ -165,9 +180,13 @@ def run_experiment(
         tau_cmd=log["tau_cmd"], tau=log["tau"], elbow=log["elbow"], push_force=log["force"],
         push_point=log["point"], window=window, rms_position=rms_p, rms_orientation=rms_o, saturated=saturated,
         diverged=diverged, message=message, settings=settings, recording=recorder.path if recorder else None,
+        control_steps=control_steps, invalid=invalid,
     )
     if recorder:
         _send_rows(recorder, log, wall, sim.dt, decim, k_sent, end)
+        if invalid:
+            recorder.event(t_log[-1], f"invalid: {100 * saturated / control_steps:.1f} % of the control steps at a "
+                                      f"torque limit (the watchdog allows {100 * WATCHDOG_SHARE:g} %)", level="WARN")
         recorder.event(t_log[-1], "end" if not diverged else "end (diverged)")
         recorder.close(summary=result.summary())
     return result

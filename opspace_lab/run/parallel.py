@@ -38,7 +38,7 @@ def run_row(spec: dict) -> dict:
         "rms_position_m": None if np.isnan(res.rms_position) else res.rms_position,
         "rms_orientation": None if res.rms_orientation is None or np.isnan(res.rms_orientation)
         else res.rms_orientation,
-        "saturated": res.saturated, "diverged": res.diverged, **label,
+        "saturated": res.saturated, "diverged": res.diverged, "invalid": res.invalid, **label,
     }
     if keep:
         step = max(1, int(round(len(res.t) / (res.t[-1] * 100.0 + 1))))  # ~100 Hz

@@ -101,7 +101,8 @@ class Runner:
                  params: str | None = None, seed: int = 0, push: Push | None = None):
         self.robot, self.preset, self.seed, self.push = robot, preset, seed, push
         self.sim = Simulation(robot, param_set(robot, preset.plant_params), preset.payload,
-                              param_set(robot, preset.plant_friction))
+                              param_set(robot, preset.plant_friction),
+                              preset.plant_bias(robot.n), preset.coulomb_scale)
         self.decim = decimation(preset.control_rate, self.sim.dt)
         self.model = controller_model(robot, params or preset.model_params, preset.model_error, seed)
         self.controller, self.gains = controller, gains

@@ -59,13 +59,22 @@ def spearman(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def _mark(values: list[float]) -> list[str]:
-    """Format values, best in bold and second in italics (as the paper's tables)."""
-    finite = sorted(set(v for v in values if np.isfinite(v)))
+def invalid_cells(rows: list[dict]) -> set[tuple[str, int]]:
+    """(task, controller) where any seed's run was invalid (the watchdog: experiment.WATCHDOG_SHARE)."""
+    return {(r["task"], r["controller"]) for r in rows if r.get("invalid")}
+
+
+def _mark(values: list[float], invalid=None) -> list[str]:
+    """Format values, best in bold and second in italics (as the paper's tables), among the valid ones; an
+    invalid cell (the watchdog) is marked "inv." and ranks with the others but wins no mark."""
+    invalid = invalid or [False] * len(values)
+    finite = sorted(set(v for v, bad in zip(values, invalid) if np.isfinite(v) and not bad))
     out = []
-    for v in values:
+    for v, bad in zip(values, invalid):
         s = "div." if not np.isfinite(v) else (f"{v:.4f}" if v >= 1e-3 else f"{v:.1e}")
-        if finite and v == finite[0]:
+        if bad:
+            s += " inv."
+        elif finite and v == finite[0]:
             s = f"**{s}**"
         elif len(finite) > 1 and v == finite[1]:
             s = f"*{s}*"
@@ -73,13 +82,14 @@ def _mark(values: list[float]) -> list[str]:
     return out
 
 
-def markdown_table(measured: dict, paper: dict, title: str, controllers) -> str:
-    """Rows: tasks; cells: measured (paper); marks on each by its own ranking; last column: Spearman rho."""
+def markdown_table(measured: dict, paper: dict, title: str, controllers, invalid=frozenset()) -> str:
+    """Rows: tasks; cells: measured (paper); marks on each by its own ranking; last column: Spearman rho.
+    invalid: (task, controller) cells the watchdog flagged."""
     head = "| " + title + " | " + " | ".join(f"({c}) {CONTROLLERS[c].name}" for c in controllers) + " | rho |"
     lines = [head, "|" + "---|" * (len(controllers) + 2)]
     for task, row in measured.items():
         vals = [row[c] for c in controllers]
-        ours = _mark(vals)
+        ours = _mark(vals, [(task, c) in invalid for c in controllers])
         ref = [paper[task][c - 1] for c in controllers] if task in paper else None
         # the paper's marks are its own, over all eight controllers
         theirs = [_mark(list(paper[task]))[c - 1] for c in controllers] if ref else ["-"] * len(controllers)
@@ -92,14 +102,15 @@ def markdown_table(measured: dict, paper: dict, title: str, controllers) -> str:
 def report(rows: list[dict], controllers, preset: str) -> str:
     t1 = mean_table(rows, "rms_position_m")
     text = [f"## Table 1: RMS position error [m], preset `{preset}` (paper's value in parentheses)", "",
-            markdown_table(t1, PAPER_TABLE1, "task", controllers)]
+            markdown_table(t1, PAPER_TABLE1, "task", controllers, invalid_cells(rows))]
     orient = [r for r in rows if r["task"] in PAPER_TABLE2]
     if orient:
         t2 = mean_table(orient, "rms_orientation")
         text += ["", f"## Table 2: RMS orientation error |e_o| (eq. (72)), preset `{preset}`", "",
-                 markdown_table(t2, PAPER_TABLE2, "task", controllers)]
+                 markdown_table(t2, PAPER_TABLE2, "task", controllers, invalid_cells(rows))]
     text += ["", "Bold: best, italics: second (measured, and the paper's in parentheses). rho: Spearman rank "
-             "correlation between the paper's and the measured ordering of the controllers; div.: diverged."]
+             "correlation between the paper's and the measured ordering of the controllers; div.: diverged; inv.: "
+             "invalid, more than 5 % of the control steps at a torque limit (the paper's watchdog)."]
     return "\n".join(text)
 
 
@@ -107,7 +118,7 @@ def bench_json(rows: list[dict], preset: str, settings: dict) -> dict:
     return {
         "preset": preset, "settings": settings,
         "rows": [{k: r[k] for k in ("task", "controller", "seed", "rms_position_m", "rms_orientation",
-                                    "saturated", "diverged")} for r in rows],
+                                    "saturated", "diverged", "invalid")} for r in rows],
         "paper": {"table1": {t: dict(zip(range(1, 9), v)) for t, v in PAPER_TABLE1.items()},
                   "table2": {t: dict(zip(range(1, 9), v)) for t, v in PAPER_TABLE2.items()}},
     }

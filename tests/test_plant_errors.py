@@ -1,0 +1,84 @@
+"""The plant's torque errors (torque_bias, coulomb, actuator_lag) and the watchdog that marks a saturated run
+invalid: each knob reaches the plant and only the plant, and its effect has the size its mechanism predicts."""
+
+import numpy as np
+import pytest
+
+import opspace_lab as osl
+from opspace_lab.cli import main
+from opspace_lab.plant.presets import get_preset
+from opspace_lab.record.reader import read_recording
+from opspace_lab.run.experiment import WATCHDOG_SHARE
+from opspace_lab.studies.bench import report
+
+
+def test_knobs_are_checked_and_set_the_plant():
+    pre = get_preset("sarcos").with_knobs(torque_bias=[0, 0, 0, 0, 0.2, 0.2, 0.2], coulomb=2.0, actuator_lag=0.003)
+    assert pre.torque_bias == (0, 0, 0, 0, 0.2, 0.2, 0.2) and pre.coulomb_scale == 2.0 and pre.actuator_tau == 0.003
+    np.testing.assert_array_equal(get_preset("ideal").with_knobs(torque_bias=-0.1).plant_bias(7), np.full(7, -0.1))
+    for bad in ({"torque_bias": float("nan")}, {"coulomb": -1.0}, {"actuator_lag": float("inf")}):
+        with pytest.raises(ValueError, match=list(bad)[0]):
+            get_preset("ideal").with_knobs(**bad)
+    with pytest.raises(ValueError, match="one per joint"):
+        get_preset("ideal").with_knobs(torque_bias=[0.1, 0.2]).plant_bias(7)
+
+
+def test_a_wrist_torque_bias_leaves_the_steady_hand_offset_that_the_task_space_loop_predicts(exact):
+    """Controllers 4, 7 and 8 resist a plant torque error d only through their task-space gains: with the exact
+    model, e'' + Kd e' + Kp e = -J M^-1 d, so at rest the hand is off by J M^-1 d / Kp (the mechanism the issue
+    describes). Controller 5's torque null space holds the wrist more directly, and controller 1's integrated
+    joint reference takes the bias up entirely."""
+    d = np.zeros(7)
+    d[4:] = 0.2  # [N m] on the three wrist joints
+    for c in (4, 7, 8):
+        r = osl.run_experiment("step", controller=c, duration=6.0, torque_bias=d)
+        t = exact.terms(r.q[-1], np.zeros(7))
+        predicted = (t.J @ np.linalg.solve(t.M, d))[:3] / osl.paper_gains(c).Kp[0]
+        np.testing.assert_allclose(r.p_target[-1] - r.p[-1], -predicted, atol=1e-5)  # 10 um of ~22 mm
+        assert np.linalg.norm(predicted) > 0.01
+    five = osl.run_experiment("step", controller=5, duration=6.0, torque_bias=d)
+    one = osl.run_experiment("step", controller=1, duration=6.0, torque_bias=d)
+    assert np.linalg.norm(five.p_target[-1] - five.p[-1]) < 0.3 * np.linalg.norm(predicted)
+    assert np.linalg.norm(one.p_target[-1] - one.p[-1]) < 1e-4
+
+
+def test_coulomb_scale_reaches_the_plant_friction():
+    from opspace_lab.run.runner import Runner
+
+    robot = osl.load_robot()
+    base = get_preset("sarcos")
+    a = Runner(robot, base, 5, osl.paper_gains(5), osl.get_task("step"))
+    b = Runner(robot, base.with_knobs(coulomb=3.0), 5, osl.paper_gains(5), osl.get_task("step"))
+    assert np.any(a.sim.coulomb > 0)
+    np.testing.assert_allclose(b.sim.coulomb, 3.0 * a.sim.coulomb)
+    assert a.model.params_name == b.model.params_name  # the controller's model is untouched
+
+
+def test_actuator_lag_knob_sets_the_actuator():
+    slow = osl.run_experiment("step", controller=5, duration=1.0, actuator_lag=0.01)
+    fast = osl.run_experiment("step", controller=5, duration=1.0)
+    k = int(0.52 * 1080)  # 20 ms after the step: the lagged torque lags the command
+    assert np.abs(slow.tau[k] - slow.tau_cmd[k]).max() > np.abs(fast.tau[k] - fast.tau_cmd[k]).max() + 1e-3
+
+
+def test_the_watchdog_marks_a_saturated_run_invalid_in_the_result_the_table_and_the_recording(tmp_path):
+    # Hsu et al.'s controller with a 10 ms actuator lag on the sarcos plant: a torque-saturated limit cycle
+    res = osl.run_experiment("step", controller=3, preset="sarcos", actuator_lag=0.01, record=tmp_path)
+    assert res.saturated > WATCHDOG_SHARE * res.control_steps and res.invalid and not res.diverged
+    assert "invalid" in read_recording(res.recording).metrics() and read_recording(res.recording).metrics()["invalid"]
+    ok = osl.run_experiment("step", controller=5)
+    assert not ok.invalid and ok.saturated <= WATCHDOG_SHARE * ok.control_steps
+    rows = [{"task": "step", "controller": 5, "seed": 0, "rms_position_m": res.rms_position, "rms_orientation": None,
+             "saturated": res.saturated, "diverged": False, "invalid": True},
+            {"task": "step", "controller": 6, "seed": 0, "rms_position_m": ok.rms_position, "rms_orientation": None,
+             "saturated": 0, "diverged": False, "invalid": False}]
+    table = report(rows, [5, 6], "ideal")
+    assert " inv." in table and "inv.: invalid" in table
+
+
+def test_cli_takes_the_torque_knobs(capsys):
+    assert main(["run", "--task", "step", "--controller", "2", "--torque-bias", "0.1", "--coulomb", "2",
+                 "--actuator-lag", "0.002", "--json"]) == 0
+    out = capsys.readouterr().out
+    assert '"invalid": false' in out
+    assert main(["run", "--task", "step", "--torque-bias", "nan"]) == 2
