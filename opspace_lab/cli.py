@@ -93,6 +93,22 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--plot", default=None, metavar="PATH")
     sw.set_defaults(func=cmd_sweep)
 
+    eff = sub.add_parser("effects", help="what separates the controllers: one plant or model effect at a time, "
+                                         "all controllers, RMS against the effect's level")
+    eff.add_argument("--effects", nargs="+", default=None, metavar="EFFECT",
+                     help="model_error, torque_bias, coulomb, actuator_lag, sensor_noise (default: all, each at its "
+                          "default levels)")
+    eff.add_argument("--levels", type=float, nargs="+", default=None, help="levels, for a single --effects")
+    eff.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
+    eff.add_argument("--tasks", nargs="+", default=["figure8_slow"], choices=list(TASKS))
+    eff.add_argument("--preset", default="sarcos", choices=list(PRESETS), help="the base every effect is added to")
+    eff.add_argument("--seeds", type=int, nargs="+", default=[0])
+    eff.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
+    eff.add_argument("--dask", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
+    eff.add_argument("--json", default=None, metavar="PATH")
+    eff.add_argument("--plot", default=None, metavar="PATH")
+    eff.set_defaults(func=cmd_effects)
+
     srv = sub.add_parser("serve", help="the browser lab: the arm in 3D, GUI controls, drag-to-perturb, recording")
     srv.add_argument("--host", default="127.0.0.1", help="address to bind (0.0.0.0: every interface, with a warning)")
     srv.add_argument("--port", type=_port, default=8080, help="port, 1-65535 (viser takes the next free one if busy)")
@@ -249,6 +265,26 @@ def cmd_sweep(args) -> int:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     if args.plot:
         sweep_plot(rows, args.plot)
+        print(f"figure: {args.plot}")
+    return 0
+
+
+def cmd_effects(args) -> int:
+    from .studies.effects import EFFECTS, effects, effects_plot, effects_table
+
+    names = args.effects or list(EFFECTS)
+    unknown = [e for e in names if e not in EFFECTS]
+    if unknown:
+        raise ValueError(f"unknown effect(s) {', '.join(unknown)}; allowed: {', '.join(EFFECTS)}")
+    if args.levels is not None and len(names) != 1:
+        raise ValueError("--levels goes with a single --effects")
+    chosen = {e: tuple(args.levels) if args.levels is not None else EFFECTS[e] for e in names}
+    result = effects(chosen, _controllers(args), args.tasks, args.seeds, args.preset, args.workers, args.dask)
+    print(effects_table(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1))
+    if args.plot:
+        effects_plot(result, args.plot)
         print(f"figure: {args.plot}")
     return 0
 

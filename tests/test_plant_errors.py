@@ -82,3 +82,32 @@ def test_cli_takes_the_torque_knobs(capsys):
     out = capsys.readouterr().out
     assert '"invalid": false' in out
     assert main(["run", "--task", "step", "--torque-bias", "nan"]) == 2
+
+
+def test_the_effects_prediction_on_the_plant_equals_the_controller_models_on_the_ideal_plant(exact):
+    """studies.effects.predicted_offset uses MuJoCo's M and hand Jacobian of the preset's plant; on the ideal
+    plant it must equal the same closed form on pinocchio's exact model."""
+    from opspace_lab.studies.effects import WRIST, predicted_offset
+
+    robot = osl.load_robot()
+    t = exact.terms(robot.q_default, np.zeros(7))
+    d = np.zeros(7)
+    d[list(WRIST)] = 0.2
+    expected = np.linalg.norm((t.J @ np.linalg.solve(t.M, d))[:3]) / osl.paper_gains(7).Kp[0]
+    assert predicted_offset(0.2, 7, "ideal", robot) == pytest.approx(expected, rel=1e-9)
+
+
+def test_effects_command_writes_json_and_a_figure_and_measures_the_offset(tmp_path, capsys):
+    """A small effects study: the wrist bias raises controller 7's error to about its predicted offset and leaves
+    controller 1's; the JSON holds every run and the predictions, the figure is drawn."""
+    import json
+
+    assert main(["effects", "--effects", "torque_bias", "--levels", "0", "0.2", "--controllers", "1", "7",
+                 "--preset", "ideal", "--workers", "1", "--json", str(tmp_path / "e.json"),
+                 "--plot", str(tmp_path / "e.png")]) == 0
+    out = json.loads((tmp_path / "e.json").read_text())
+    rms = {(r["controller"], r["level"]): r["rms_position_m"] for r in out["rows"]}
+    pred = out["predicted_offset_m"]["7"]["0.2"]
+    assert rms[(7, 0.2)] > 0.5 * pred and rms[(7, 0.2)] > 10 * rms[(7, 0.0)]
+    assert abs(rms[(1, 0.2)] - rms[(1, 0.0)]) < 0.1 * pred
+    assert (tmp_path / "e.png").stat().st_size > 10_000 and "torque_bias" in capsys.readouterr().out
