@@ -109,6 +109,15 @@ def build_parser() -> argparse.ArgumentParser:
     eff.add_argument("--plot", default=None, metavar="PATH")
     eff.set_defaults(func=cmd_effects)
 
+    fit = sub.add_parser("fit-preset", help="reproduce sarcos_fit: a wrist torque bias fitted to Table 1 on "
+                                            "figure8_slow, and its result on the eight held-out tasks")
+    fit.add_argument("--levels", type=float, nargs="+", default=None, help="biases to try [N m] (default 0-0.5)")
+    fit.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
+    fit.add_argument("--no-held-out", action="store_true", help="only the search")
+    fit.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
+    fit.add_argument("--json", default=None, metavar="PATH")
+    fit.set_defaults(func=cmd_fit_preset)
+
     srv = sub.add_parser("serve", help="the browser lab: the arm in 3D, GUI controls, drag-to-perturb, recording")
     srv.add_argument("--host", default="127.0.0.1", help="address to bind (0.0.0.0: every interface, with a warning)")
     srv.add_argument("--port", type=_port, default=8080, help="port, 1-65535 (viser takes the next free one if busy)")
@@ -286,6 +295,18 @@ def cmd_effects(args) -> int:
     if args.plot:
         effects_plot(result, args.plot)
         print(f"figure: {args.plot}")
+    return 0
+
+
+def cmd_fit_preset(args) -> int:
+    from .studies.fit_preset import LEVELS, fit_report, held_out, search
+
+    controllers = _controllers(args)
+    found = search(tuple(args.levels) if args.levels else LEVELS, controllers, args.workers)
+    held = None if args.no_held_out else held_out(controllers, args.workers)
+    print(fit_report(found, held))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"search": found, "held_out": held}, indent=1))
     return 0
 
 

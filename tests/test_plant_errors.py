@@ -111,3 +111,26 @@ def test_effects_command_writes_json_and_a_figure_and_measures_the_offset(tmp_pa
     assert rms[(7, 0.2)] > 0.5 * pred and rms[(7, 0.2)] > 10 * rms[(7, 0.0)]
     assert abs(rms[(1, 0.2)] - rms[(1, 0.0)]) < 0.1 * pred
     assert (tmp_path / "e.png").stat().st_size > 10_000 and "torque_bias" in capsys.readouterr().out
+
+
+def test_sarcos_fit_is_sarcos_plus_the_fitted_wrist_bias_only():
+    from dataclasses import fields
+
+    from opspace_lab.plant.presets import PRESETS, SARCOS_FIT_WRIST_BIAS
+
+    fit, src = PRESETS["sarcos_fit"], PRESETS["sarcos"]
+    differ = {f.name for f in fields(fit) if getattr(fit, f.name) != getattr(src, f.name)}
+    assert differ == {"name", "torque_bias"}
+    assert fit.torque_bias == (0.0, 0.0, 0.0, 0.0) + (SARCOS_FIT_WRIST_BIAS,) * 3 and src.torque_bias == ()
+
+
+def test_the_fit_loss_and_the_stored_value_is_the_searchs_choice_among_its_neighbours():
+    from opspace_lab.plant.presets import SARCOS_FIT_WRIST_BIAS
+    from opspace_lab.studies.bench import PAPER_TABLE1
+    from opspace_lab.studies.fit_preset import FIT_TASK, LEVELS, loss, search
+
+    assert loss({c: PAPER_TABLE1[FIT_TASK][c - 1] for c in range(1, 9)}) == 0.0
+    assert loss({1: None, 2: 0.01}) == float("inf")
+    i = LEVELS.index(SARCOS_FIT_WRIST_BIAS)
+    found = search(LEVELS[i - 1:i + 2], workers=2, progress=False)
+    assert found["chosen"] == SARCOS_FIT_WRIST_BIAS

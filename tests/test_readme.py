@@ -65,6 +65,7 @@ SMALL = {
     "opspace-lab serve": {"--host": ["127.0.0.1"]},  # the lecture example binds every interface; here, loopback
     "opspace-lab bench": {"--tasks": ["step", "figure8_slow"], "--controllers": ["2", "5"], "--seeds": ["0"]},
     "opspace-lab push": {"--controllers": ["5", "7"]},
+    "opspace-lab fit-preset": {"--levels": ["0.1", "0.15"], "--controllers": ["1", "7"], "--no-held-out": []},
     "opspace-lab effects": {"--effects": ["torque_bias"], "--levels": ["0", "0.1"], "--controllers": ["1", "7"]},
     "opspace-lab sweep": {"--values": 2, "--controllers": 2, "--tasks": 1, "--seeds": ["0"]},
     "opspace-lab identify collect": {"--duration": ["10"]},

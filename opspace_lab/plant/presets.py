@@ -100,6 +100,15 @@ PRESETS = {
 }
 
 
+# FITTED, not sourced: the size of a constant torque error on the three wrist joints (R_WR, R_WFE, R_WAA), chosen
+# by `opspace-lab fit-preset` (studies.fit_preset) to match the paper's Table 1 on ONE task, figure8_slow; the
+# other eight tasks are held out, and README ("What separates the controllers") gives their rho and our / paper
+# ratio. No measurement of the Sarcos force loops' offsets is published.
+SARCOS_FIT_WRIST_BIAS = 0.15  # [N m]
+PRESETS["sarcos_fit"] = replace(PRESETS["sarcos"], name="sarcos_fit",
+                                torque_bias=(0.0, 0.0, 0.0, 0.0) + (SARCOS_FIT_WRIST_BIAS,) * 3)
+
+
 def get_preset(name: str) -> Preset:
     if isinstance(name, Preset):
         return name

@@ -1,0 +1,105 @@
+"""The fitted preset `sarcos_fit`, reproduced: `sarcos` plus a constant torque error on the three wrist joints,
+its size FITTED to the paper's Table 1 on ONE task, figure8_slow; the other eight tasks are held out.
+
+    search      b over LEVELS [N m] (the same b on each wrist joint), all eight controllers on figure8_slow, seed 0;
+                the loss is the mean over controllers of log(ours / paper)^2 (size and ordering together; a
+                diverged run counts as infinitely far), and the b with the least loss is chosen
+    held out    with the chosen b: the eight other tasks, all controllers, seed 0: per task the Spearman rho of
+                ours against the paper's ordering, per controller the mean of ours / paper
+
+`opspace-lab fit-preset` runs both and says whether the search still picks the value stored in
+plant.presets.SARCOS_FIT_WRIST_BIAS. This is a fit, not a source: `sarcos` stays the sourced preset.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..control.catalog import CONTROLLERS
+from ..control.tasks import TASKS
+from ..plant.presets import SARCOS_FIT_WRIST_BIAS
+from ..run.parallel import run_all
+from .bench import PAPER_TABLE1, spearman
+from .effects import knob_value
+
+FIT_TASK = "figure8_slow"
+LEVELS = tuple(round(0.05 * k, 2) for k in range(11))  # [N m] 0 ... 0.5
+
+
+def loss(rms: dict[int, float | None], task: str = FIT_TASK) -> float:
+    """Mean over controllers of log(ours / paper)^2; inf if any diverged."""
+    terms = []
+    for c, v in rms.items():
+        if v is None or not math.isfinite(v) or v <= 0:
+            return math.inf
+        terms.append(math.log(v / PAPER_TABLE1[task][c - 1]) ** 2)
+    return float(np.mean(terms))
+
+
+def _rms(rows, key="rms_position_m") -> dict:
+    return {r["controller"]: (None if r["diverged"] else r[key]) for r in rows}
+
+
+def search(levels=LEVELS, controllers=tuple(CONTROLLERS), workers: int | None = None, progress: bool = True) -> dict:
+    """The loss of each level on FIT_TASK, and the chosen level."""
+    specs = [dict(task=FIT_TASK, controller=c, preset="sarcos", seed=0, torque_bias=knob_value("torque_bias", b),
+                  label={"level": float(b)}) for b in levels for c in controllers]
+    rows = run_all(specs, workers=workers, progress=progress)
+    table = []
+    for b in levels:
+        sel = [r for r in rows if r["level"] == float(b)]
+        rms = _rms(sel)
+        table.append({"level": float(b), "loss": loss(rms), "rms_position_m": rms,
+                      "rho": spearman([rms[c] if rms[c] is not None else math.inf for c in controllers],
+                                      [PAPER_TABLE1[FIT_TASK][c - 1] for c in controllers])})
+    best = min(table, key=lambda r: r["loss"])
+    return {"task": FIT_TASK, "levels": [float(b) for b in levels], "table": table, "chosen": best["level"],
+            "stored": SARCOS_FIT_WRIST_BIAS}
+
+
+def held_out(controllers=tuple(CONTROLLERS), workers: int | None = None, progress: bool = True) -> dict:
+    """`sarcos_fit` on the eight tasks it was not fitted to: rho per task, ours / paper per controller."""
+    tasks = [t for t in TASKS if t != FIT_TASK]
+    specs = [dict(task=t, controller=c, preset="sarcos_fit", seed=0) for t in tasks for c in controllers]
+    rows = run_all(specs, workers=workers, progress=progress)
+    per_task, ratios = {}, {c: [] for c in controllers}
+    for t in tasks:
+        rms = _rms([r for r in rows if r["task"] == t])
+        vals = [rms[c] if rms[c] is not None else math.inf for c in controllers]
+        per_task[t] = {"rho": spearman(vals, [PAPER_TABLE1[t][c - 1] for c in controllers]), "rms_position_m": rms,
+                       "invalid": [r["controller"] for r in rows if r["task"] == t and r.get("invalid")]}
+        for c in controllers:
+            if rms[c] is not None:
+                ratios[c].append(rms[c] / PAPER_TABLE1[t][c - 1])
+    return {"tasks": tasks, "per_task": per_task,
+            "mean_rho": float(np.nanmean([v["rho"] for v in per_task.values()])),
+            "ratio_ours_over_paper": {c: (float(np.mean(v)) if v else None) for c, v in ratios.items()},
+            "diverged": {t: [c for c, v in d["rms_position_m"].items() if v is None] for t, d in per_task.items()}}
+
+
+def fit_report(found: dict, held: dict | None) -> str:
+    lines = [f"sarcos + b [N m] on each wrist joint, fitted on {found['task']} to the paper's Table 1 "
+             "(loss: mean over controllers of log(ours / paper)^2)", "",
+             "| b [N m] | loss | rho | " + " | ".join(f"({c}) [mm]" for c in CONTROLLERS) + " |",
+             "|---|---|---|" + "---|" * len(CONTROLLERS)]
+    for r in found["table"]:
+        cells = ["div." if v is None else f"{1000 * v:.1f}" for v in r["rms_position_m"].values()]
+        lines.append(f"| {r['level']:g} | {r['loss']:.3f} | {r['rho']:+.2f} | " + " | ".join(cells) + " |")
+    same = "the same as" if abs(found["chosen"] - found["stored"]) < 1e-12 else "DIFFERENT from"
+    lines += ["", f"chosen b = {found['chosen']:g} N m, {same} the stored SARCOS_FIT_WRIST_BIAS = "
+                  f"{found['stored']:g} N m"]
+    if held:
+        lines += ["", "Held out (`sarcos_fit`, the eight other tasks, seed 0):", "",
+                  "| task | rho | diverged | invalid |", "|---|---|---|---|"]
+        for t, d in held["per_task"].items():
+            lines.append(f"| {t} | {d['rho']:+.2f} | {d.get('diverged', held['diverged'][t]) or '-'} | "
+                         f"{d['invalid'] or '-'} |")
+        lines += ["", f"mean rho over the held-out tasks {held['mean_rho']:+.2f}; ours / paper per controller: "
+                  + ", ".join(f"({c}) {v:.2f}" if v is not None else f"({c}) -"
+                              for c, v in held["ratio_ours_over_paper"].items())]
+    return "\n".join(lines)
+
+
+__all__ = ["FIT_TASK", "LEVELS", "fit_report", "held_out", "loss", "search"]
