@@ -96,8 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     eff = sub.add_parser("effects", help="what separates the controllers: one plant or model effect at a time, "
                                          "all controllers, RMS against the effect's level")
     eff.add_argument("--effects", nargs="+", default=None, metavar="EFFECT",
-                     help="model_error, torque_bias, coulomb, actuator_lag, sensor_noise (default: all, each at its "
-                          "default levels)")
+                     help="model_error, torque_bias, coulomb, actuator_lag, sensor_noise, and the diagnostics "
+                          "mass_matrix_error, gravity_error (default: all, each at its default levels)")
     eff.add_argument("--levels", type=float, nargs="+", default=None, help="levels, for a single --effects")
     eff.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
     eff.add_argument("--tasks", nargs="+", default=["figure8_slow"], choices=list(TASKS))
@@ -193,6 +193,10 @@ def _add_knobs(p) -> None:
                    help="constant joint torque error of the plant [N m]: one value for every joint, or one per joint")
     p.add_argument("--coulomb", type=float, default=None, help="scale on the plant's Coulomb friction (1: the preset's)")
     p.add_argument("--actuator-lag", type=float, default=None, help="first-order lag of the plant's actuators [s]")
+    p.add_argument("--mass-matrix-error", type=float, default=None,
+                   help="diagnostic: relative error of only the M the controller sees [0, 1]")
+    p.add_argument("--gravity-error", type=float, default=None,
+                   help="diagnostic: relative error of only the g the controller sees [0, 1]")
 
 
 def _knobs(args) -> dict:
@@ -332,6 +336,8 @@ def cmd_run(args) -> int:
         print(f"RMS position error     {res.rms_position:.6f} m")
         if res.rms_orientation is not None:
             print(f"RMS orientation error  {res.rms_orientation:.6f} (norm of eq. (72))")
+    print(f"model vs plant  M(q) {100 * res.model_error_M:.2f} %, g(q) {100 * res.model_error_g:.2f} % "
+          "(relative, mean over the run)")
     print(f"saturated   {res.saturated} of {res.control_steps} control steps"
           + ("  INVALID: over 5 % at a torque limit (the paper's watchdog)" if res.invalid else ""))
     if res.recording:

@@ -134,3 +134,35 @@ def test_the_fit_loss_and_the_stored_value_is_the_searchs_choice_among_its_neigh
     i = LEVELS.index(SARCOS_FIT_WRIST_BIAS)
     found = search(LEVELS[i - 1:i + 2], workers=2, progress=False)
     assert found["chosen"] == SARCOS_FIT_WRIST_BIAS
+
+
+@pytest.mark.parametrize("controller", range(1, 9))
+def test_model_error_is_continuous_at_zero(controller):
+    """A model error of 1e-6 of the named set itself (sarcos: SL's raw identification) changes the RMS by less
+    than 1e-6 m, and the reported model-vs-plant errors of M and g by almost nothing."""
+    a = osl.run_experiment("figure8_slow", controller=controller, preset="sarcos")
+    b = osl.run_experiment("figure8_slow", controller=controller, preset="sarcos", model_error=1e-6)
+    assert a.diverged == b.diverged
+    if not a.diverged:
+        assert abs(a.rms_position - b.rms_position) < 1e-6
+    assert abs(a.model_error_M - b.model_error_M) < 1e-5 and abs(a.model_error_g - b.model_error_g) < 1e-5
+    assert 0.03 < a.model_error_M < 0.2 and 0.01 < a.model_error_g < 0.1  # SL's two identifications differ
+
+
+def test_the_diagnostic_knobs_perturb_only_the_m_or_only_the_g_the_controller_sees(robot, exact):
+    rng = np.random.default_rng(3)
+    only_M = osl.controller_model(robot, "exact", mass_matrix_error=0.2)
+    only_g = osl.controller_model(robot, "exact", gravity_error=0.2)
+    for _ in range(5):
+        q, qd = rng.uniform(robot.q_min, robot.q_max), rng.normal(size=7)
+        t0, tM, tg = exact.terms(q, qd), only_M.terms(q, qd), only_g.terms(q, qd)
+        assert np.abs(tM.M - t0.M).max() > 1e-3 and np.allclose(tM.h, t0.h)
+        assert np.allclose(tg.M, t0.M) and np.abs(tg.g - t0.g).max() > 1e-3
+        np.testing.assert_allclose(tg.h - tg.g, t0.h - t0.g, atol=1e-12)  # C(q, qd) untouched
+        qdd = rng.normal(size=7)
+        np.testing.assert_allclose(only_M.inverse_dynamics(q, qd, qdd), tM.M @ qdd + tM.h, atol=1e-9)
+        np.testing.assert_allclose(only_g.inverse_dynamics(q, qd, qdd), tg.M @ qdd + tg.h, atol=1e-9)
+    with pytest.raises(ValueError, match="set one"):
+        osl.controller_model(robot, "exact", mass_matrix_error=0.1, gravity_error=0.1)
+    r = osl.run_experiment("step", controller=7, gravity_error=0.2)
+    assert r.model_error_M < 1e-12 < r.model_error_g

@@ -8,7 +8,9 @@ A controller never sees MuJoCo: it gets `terms(q, qd)`, the quantities of eq. (1
     another name     any other set in robots/<robot>/params/ (see `param_sets(robot)`);
     a path           any parameter file in the SL format (opspace_lab.params).
 
-`model_error` > 0 replaces the set by a seeded, physically valid random variation of it (params.perturb).
+`model_error` > 0 perturbs the set itself, seeded, in its linear parameters (params.perturb: a valid set stays
+valid; continuous at 0). `mass_matrix_error` and `gravity_error` are diagnostics: they perturb only the M, or only
+the g, that the controller sees (from a perturbed copy of the model); no real model error produces either alone.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .params import LinkParams, load_params, make_physically_valid, perturb
+from .params import LinkParams, load_params, perturb
 from .robot import Robot
 from .spatial import quat_from_rotation
 
@@ -81,7 +83,8 @@ def _unpack(M_upper, H, J, qd):
 class ControllerModel:
     """A pinocchio model of the robot with a chosen inertial parameter set."""
 
-    def __init__(self, robot: Robot, params: str | Path = "exact", model_error: float = 0.0, seed: int = 0):
+    def __init__(self, robot: Robot, params: str | Path = "exact", model_error: float = 0.0, seed: int = 0,
+                 mass_matrix_error: float = 0.0, gravity_error: float = 0.0):
         self.robot = robot
         self.model = pin.buildModelFromMJCF(str(robot.mjcf_path))
         if tuple(self.model.names[1:]) != robot.joint_names:
@@ -92,9 +95,26 @@ class ControllerModel:
             self.set_link_params(load_params(path, robot.joint_names))
         if model_error:
             rng = np.random.default_rng([seed, 7])
-            self.set_link_params({name: perturb(make_physically_valid(lp), model_error, rng)
-                                  for name, lp in self.link_params().items()})
+            self.set_link_params({name: perturb(lp, model_error, rng) for name, lp in self.link_params().items()})
             self.params_name += f" +{model_error:g} error (seed {seed})"
+        self._diag = None  # the diagnostics: a perturbed copy whose M or g replaces the model's own
+        if mass_matrix_error or gravity_error:
+            rng = np.random.default_rng([seed, 8])
+            nominal = self.link_params()
+            self._diag_M = mass_matrix_error > 0
+            self._diag_g = gravity_error > 0
+            self._diag = pin.buildModelFromMJCF(str(robot.mjcf_path))
+            for name, lp in nominal.items():
+                e = mass_matrix_error if self._diag_M else gravity_error
+                q = perturb(lp, e, rng)
+                inertia = pin.Inertia.Zero()
+                inertia.mass, inertia.lever, inertia.inertia = q.m, q.c, q.I_c
+                self._diag.inertias[self._diag.getJointId(name)] = inertia
+            self._diag_data = self._diag.createData()
+            if self._diag_M and self._diag_g:
+                raise ValueError("mass_matrix_error and gravity_error are diagnostics of one term each: set one")
+            self.params_name += (f" (diagnostic: only M perturbed by {mass_matrix_error:g})" if self._diag_M
+                                 else f" (diagnostic: only g perturbed by {gravity_error:g})")
         self.data = self.model.createData()
         self.frame_id = self.model.getFrameId(robot.hand_site)
         if self.frame_id >= self.model.nframes:
@@ -133,16 +153,41 @@ class ControllerModel:
         J = pin.getFrameJacobian(model, data, fid, _LWA)
         acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
         M, p, quat, twist = _unpack(data.M, data.oMf[fid].homogeneous, J, qd)
+        h = data.nle.copy()
         q = q.copy()  # for g(q), if it is read
-        return RigidBodyTerms(M, data.nle.copy(), J, acc.vector, p, quat, twist,
-                              gravity=lambda: pin.computeGeneralizedGravity(model, self._gravity_data, q).copy())
+        if self._diag is not None:
+            M, h = self._diagnostic(q, M, h)
+        return RigidBodyTerms(M, h, J, acc.vector, p, quat, twist,
+                              gravity=lambda: self.gravity(q))
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """g(q) [N m] as the controller sees it."""
+        if self._diag is not None and self._diag_g:
+            return pin.computeGeneralizedGravity(self._diag, self._diag_data, q).copy()
+        return pin.computeGeneralizedGravity(self.model, self._gravity_data, q).copy()
+
+    def _diagnostic(self, q, M, h):
+        """Only M (mass_matrix_error) or only g (gravity_error) from the perturbed copy."""
+        if self._diag_M:
+            Mu = pin.crba(self._diag, self._diag_data, q)
+            return np.triu(Mu) + np.triu(Mu, 1).T, h
+        g0 = pin.computeGeneralizedGravity(self.model, self._gravity_data, q).copy()
+        return M, h - g0 + pin.computeGeneralizedGravity(self._diag, self._diag_data, q)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """M(q) qdd + C(q, qd) + g(q) by Newton-Euler (RNEA), O(n)."""
-        return pin.rnea(self.model, self.data, q, qd, qdd).copy()
+        """M(q) qdd + C(q, qd) + g(q) by Newton-Euler (RNEA), O(n); with a diagnostic, its M or its g."""
+        tau = pin.rnea(self.model, self.data, q, qd, qdd).copy()
+        if self._diag is None:
+            return tau
+        if self._diag_M:  # M_diag qdd + C + g = RNEA + (M_diag - M) qdd
+            Md = pin.crba(self._diag, self._diag_data, q)
+            Mn = pin.crba(self.model, self._gravity_data, q)
+            return tau + (np.triu(Md) + np.triu(Md, 1).T - np.triu(Mn) - np.triu(Mn, 1).T) @ qdd
+        return tau - pin.computeGeneralizedGravity(self.model, self._gravity_data, q) \
+            + pin.computeGeneralizedGravity(self._diag, self._diag_data, q)
 
 
-def controller_model(robot: Robot, params: str | Path = "exact", model_error: float = 0.0, seed: int = 0
-                     ) -> ControllerModel:
+def controller_model(robot: Robot, params: str | Path = "exact", model_error: float = 0.0, seed: int = 0,
+                     mass_matrix_error: float = 0.0, gravity_error: float = 0.0) -> ControllerModel:
     """The controller's own model of `robot` with the inertial parameters `params` (see the module docstring)."""
-    return ControllerModel(robot, params, model_error, seed)
+    return ControllerModel(robot, params, model_error, seed, mass_matrix_error, gravity_error)

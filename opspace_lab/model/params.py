@@ -77,18 +77,28 @@ def make_physically_valid(p: LinkParams) -> LinkParams:
     return from_com(m, c, 0.5 * (I_c + I_c.T), p.viscous, p.coulomb)
 
 
-def perturb(p: LinkParams, eps: float, rng: np.random.Generator) -> LinkParams:
-    """A physically valid link whose parameters differ from a valid `p` by a relative error of size eps:
-    mass and each principal second moment scaled by (1 + eps xi) (clipped to stay positive), the COM moved by
-    eps |c| xi, xi ~ N(0, 1). Principal axes are kept, so the result is valid by construction."""
-    xi = rng.standard_normal(7)
-    m = p.m * max(1.0 + eps * xi[0], 0.05)
-    c = p.c + eps * np.linalg.norm(p.c) * xi[1:4] / np.sqrt(3.0)
-    w, V = np.linalg.eigh(second_moment(p.I_c))
-    w = np.maximum(w, MIN_SIGMA_EIG) * np.maximum(1.0 + eps * xi[4:7], 0.05)
-    sigma = (V * w) @ V.T
-    I_c = np.trace(sigma) * np.eye(3) - sigma
-    return from_com(m, c, 0.5 * (I_c + I_c.T), p.viscous, p.coulomb)
+def perturb(p: LinkParams, eps: float, rng: np.random.Generator, tries: int = 20) -> LinkParams:
+    """The link with a relative error of size eps in its linear parameters (m, m c, I_o about the joint origin,
+    the identified quantities of eq. (80)): m (1 + eps xi), m c + eps |m c| / sqrt(3) xi, each entry of I_o
+    scaled by (1 + eps xi) (symmetrically), xi ~ N(0, 1); friction unchanged. Continuous at eps = 0.
+
+    A physically valid p stays valid: a draw that is not is drawn again (at most `tries` times), and then the
+    error is halved until it is (near eps = 0 every draw is valid, so this changes nothing there). A set that is
+    not valid to begin with (SL's raw identification) is perturbed as it is: the error is the knob's, not a
+    projection's."""
+    valid = p.is_physically_valid()
+    for attempt in range(tries + 30):
+        scale = eps if attempt < tries else eps * 0.5 ** (attempt - tries + 1)
+        xi = rng.standard_normal(10)
+        m = p.m * (1.0 + scale * xi[0])
+        mc = p.mc + scale * np.linalg.norm(p.mc) / np.sqrt(3.0) * xi[1:4]
+        E = np.zeros((3, 3))
+        E[np.triu_indices(3)] = xi[4:10]
+        E = E + np.triu(E, 1).T
+        out = LinkParams(float(m), mc, p.I_o * (1.0 + scale * E), p.viscous, p.coulomb)
+        if not valid or out.is_physically_valid():
+            return out
+    return p
 
 
 MAX_FILE_BYTES = 100_000  # a parameter file is 7 rows of numbers

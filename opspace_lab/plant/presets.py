@@ -38,6 +38,8 @@ class Preset:
     model_error: float = 0.0  # relative error of the controller model's inertial parameters (seeded)
     payload: float = 0.0  # [kg] a point mass at the hand, in the plant only
     torque_bias: tuple = ()  # [N m] a constant joint torque on the plant, per joint (empty: none)
+    mass_matrix_error: float = 0.0  # diagnostic: a relative error of only the M the controller sees
+    gravity_error: float = 0.0  # diagnostic: a relative error of only the g the controller sees
     coulomb_scale: float = 1.0  # a scale on the plant's Coulomb friction (of plant_friction)
 
     def with_knobs(self, **knobs) -> "Preset":
@@ -46,7 +48,9 @@ class Preset:
         model_error [0, 1], payload [kg], control_rate [Hz] > 0, sensor_noise [rad], actuator_lag [s] (the
         actuator's first-order lag) and coulomb (a scale on the plant's Coulomb friction) take a finite number
         >= 0; torque_bias [N m] one finite number for every joint or one per joint, of either sign: a constant
-        torque error of the plant's actuators (a hydraulic force loop's offset, seal friction, hose torque)."""
+        torque error of the plant's actuators (a hydraulic force loop's offset, seal friction, hose torque).
+        mass_matrix_error and gravity_error [0, 1] are diagnostics that perturb only the M, or only the g, the
+        controller sees: no real model error produces either alone."""
         unknown = set(knobs) - set(KNOBS)
         if unknown:
             raise ValueError(f"unknown knob(s) {sorted(unknown)}; allowed: {', '.join(KNOBS)}")
@@ -63,8 +67,8 @@ class Preset:
             v = float(v)
             if not np.isfinite(v) or v < 0 or (k == "control_rate" and v == 0):
                 raise ValueError(f"knob {k} must be a finite number {'> 0' if k == 'control_rate' else '>= 0'}, got {v}")
-            if k == "model_error" and v > 1:
-                raise ValueError(f"knob model_error is a relative error in [0, 1], got {v}")
+            if k in ("model_error", "mass_matrix_error", "gravity_error") and v > 1:
+                raise ValueError(f"knob {k} is a relative error in [0, 1], got {v}")
             changes[_FIELD.get(k, k)] = v
         return replace(self, **changes)
 
@@ -80,7 +84,8 @@ class Preset:
         return bias
 
 
-KNOBS = ("model_error", "payload", "control_rate", "sensor_noise", "torque_bias", "coulomb", "actuator_lag")
+KNOBS = ("model_error", "payload", "control_rate", "sensor_noise", "torque_bias", "coulomb", "actuator_lag",
+         "mass_matrix_error", "gravity_error")
 _FIELD = {"coulomb": "coulomb_scale", "actuator_lag": "actuator_tau"}  # knob -> the Preset field it sets
 
 PRESETS = {

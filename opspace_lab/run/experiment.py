@@ -53,6 +53,8 @@ class RunResult:
     diverged: bool
     message: str = ""
     control_steps: int = 0  # control steps run
+    model_error_M: float = float("nan")  # mean over the run of |M_model - M_plant|_F / |M_plant|_F at its states
+    model_error_g: float = float("nan")  # mean over the run of |g_model - g_plant| / |g_plant|
     invalid: bool = False  # the watchdog: more than WATCHDOG_SHARE of the control steps at a torque limit
     settings: dict = field(default_factory=dict)
     recording: Path | None = None  # the .rrd file, if the run was recorded
@@ -73,6 +75,7 @@ class RunResult:
             "rms_position_m": None if np.isnan(self.rms_position) else self.rms_position,
             "rms_orientation": self.rms_orientation, "saturated": self.saturated, "diverged": self.diverged,
             "invalid": self.invalid, "control_steps": self.control_steps, "message": self.message,
+            "model_error_M": self.model_error_M, "model_error_g": self.model_error_g,
         }
 
 
@@ -94,6 +97,8 @@ def run_experiment(
     torque_bias=None,
     coulomb: float | None = None,
     actuator_lag: float | None = None,
+    mass_matrix_error: float | None = None,
+    gravity_error: float | None = None,
 ) -> RunResult:
     """Run `task` under `controller` (1-8 or name) from the default posture and measure its errors.
 
@@ -109,7 +114,8 @@ def run_experiment(
     spec = get_task(task)
     pre = get_preset(preset).with_knobs(model_error=model_error, payload=payload, control_rate=control_rate,
                                         sensor_noise=sensor_noise, torque_bias=torque_bias, coulomb=coulomb,
-                                        actuator_lag=actuator_lag)
+                                        actuator_lag=actuator_lag, mass_matrix_error=mass_matrix_error,
+                                        gravity_error=gravity_error)
     robot = robot or load_robot()
     gains = gains if gains is not None else paper_gains(info.number, spec.setting, robot)
     runner = Runner(robot, pre, info.number, gains, spec, params, seed, push)
@@ -165,6 +171,7 @@ def run_experiment(
     if not window.any():  # a run cut shorter than the task's window: measure all of it
         window[:] = True
     control_steps = (end + decim - 1) // decim
+    err_M, err_g = model_vs_plant(runner, log["q"][np.linspace(0, end - 1, min(end, MODEL_SAMPLES)).astype(int)])
     invalid = not diverged and saturated > WATCHDOG_SHARE * control_steps
     if diverged:
         rms_p, rms_o = float("nan"), (float("nan") if spec.orientation else None)
@@ -180,7 +187,7 @@ def run_experiment(
         tau_cmd=log["tau_cmd"], tau=log["tau"], elbow=log["elbow"], push_force=log["force"],
         push_point=log["point"], window=window, rms_position=rms_p, rms_orientation=rms_o, saturated=saturated,
         diverged=diverged, message=message, settings=settings, recording=recorder.path if recorder else None,
-        control_steps=control_steps, invalid=invalid,
+        control_steps=control_steps, invalid=invalid, model_error_M=err_M, model_error_g=err_g,
     )
     if recorder:
         _send_rows(recorder, log, wall, sim.dt, decim, k_sent, end)
@@ -190,6 +197,34 @@ def run_experiment(
         recorder.event(t_log[-1], "end" if not diverged else "end (diverged)")
         recorder.close(summary=result.summary())
     return result
+
+
+MODEL_SAMPLES = 20  # states of a run at which the model's M and g are compared with the plant's
+
+
+def model_vs_plant(runner, qs: np.ndarray) -> tuple[float, float]:
+    """How far the controller's model is from the plant at the run's states: the means of |dM|_F / |M|_F and
+    |dg| / |g|, the plant's M and g from MuJoCo itself (a copy of its data at q, at rest)."""
+    import mujoco
+
+    sim, model = runner.sim, runner.model
+    m = sim.model
+    d = mujoco.MjData(m)
+    M = np.zeros((m.nv, m.nv))
+    idx = sim.dof_adr
+    errs_M, errs_g = [], []
+    for q in qs:
+        if not np.all(np.isfinite(q)):
+            continue
+        d.qpos[sim.qpos_adr] = q
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        mujoco.mj_fullM(m, d, M)
+        M_p, g_p = M[np.ix_(idx, idx)], d.qfrc_bias[idx]
+        t = model.terms(q, np.zeros(len(q)))
+        errs_M.append(np.linalg.norm(t.M - M_p) / np.linalg.norm(M_p))
+        errs_g.append(np.linalg.norm(t.h - g_p) / max(np.linalg.norm(g_p), 1e-12))
+    return (float(np.mean(errs_M)), float(np.mean(errs_g))) if errs_M else (float("nan"), float("nan"))
 
 
 def _send_rows(recorder, log, wall, dt, decim, k0, k1) -> int:

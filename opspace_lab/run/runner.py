@@ -104,7 +104,8 @@ class Runner:
                               param_set(robot, preset.plant_friction),
                               preset.plant_bias(robot.n), preset.coulomb_scale)
         self.decim = decimation(preset.control_rate, self.sim.dt)
-        self.model = controller_model(robot, params or preset.model_params, preset.model_error, seed)
+        self.model = controller_model(robot, params or preset.model_params, preset.model_error, seed,
+                                      preset.mass_matrix_error, preset.gravity_error)
         self.controller, self.gains = controller, gains
         self.ctrl = make_controller(controller, self.model, gains, preset.derivative_cutoff)
         self.task = task

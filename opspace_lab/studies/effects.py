@@ -7,6 +7,8 @@ preset (`opspace-lab effects`). The effects are the knobs by which a simulated a
     coulomb        a scale on the plant's Coulomb friction (the preset's, from SL's identified set)
     actuator_lag   the first-order lag of the plant's actuators [s]
     sensor_noise   the joint angle noise [rad]
+    mass_matrix_error, gravity_error   diagnostics: only the M, or only the g, the controller sees is perturbed
+                   (no real model error does either alone; they show which term a controller depends on)
 
 For torque_bias the mechanism has a closed form: a controller that resists a plant torque error d only through
 its task-space gains (3, 4, 6, 7, 8) settles with the hand off by |J M^-1 d| / Kp (e'' + Kd e' + Kp e = -J M^-1 d,
@@ -34,9 +36,12 @@ EFFECTS: dict[str, tuple[float, ...]] = {
     "coulomb": (0.0, 1.0, 2.0, 4.0),
     "actuator_lag": (0.0, 0.001, 0.003, 0.01),
     "sensor_noise": (0.0, 1.8e-4, 5e-4, 1e-3),
+    "mass_matrix_error": (0.0, 0.1, 0.2, 0.4),
+    "gravity_error": (0.0, 0.1, 0.2, 0.4),
 }
 UNITS = {"model_error": "relative", "torque_bias": "N m on each wrist joint", "coulomb": "x the preset's",
-         "actuator_lag": "s", "sensor_noise": "rad"}
+         "actuator_lag": "s", "sensor_noise": "rad", "mass_matrix_error": "relative, diagnostic",
+         "gravity_error": "relative, diagnostic"}
 TASK_SPACE_ONLY = (3, 4, 6, 7, 8)  # the controllers the closed form describes
 
 
