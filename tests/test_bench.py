@@ -34,7 +34,7 @@ def test_bench_json_markdown_and_determinism(tmp_path, capsys):
     assert a["preset"] == "sarcos" and set(a) == {"preset", "settings", "rows", "paper"}
     assert len(a["rows"]) == 4
     for row in a["rows"]:
-        assert set(row) == {"task", "controller", "seed", "rms_position_m", "rms_orientation", "saturated",
+        assert set(row) == {"task", "controller", "seed", "rms_position_m", "rms_orientation", "saturated", "invalid",
                             "diverged"}
         assert isinstance(row["rms_position_m"], float) and row["rms_orientation"] is None
         assert isinstance(row["saturated"], int) and isinstance(row["diverged"], bool)

@@ -128,7 +128,7 @@ def run_experiment(
         "task": spec.name, "task_label": spec.label, "controller": info.number, "controller_name": info.name,
         "controller_label": info.label, "preset": pre.name, "seed": seed, "params": runner.model.params_name,
         "control_rate": PHYSICS_RATE / decim, "physics_rate": 1.0 / sim.dt, "duration": T,
-        "window": list(spec.window), "gains": gains.as_dict(), "plant": asdict(pre),
+        "window": list(spec.window), "gains": gains.as_dict(), "plant": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(pre).items()},
         "push": asdict(push) if push else None, "versions": package_versions(),
     }
     recorder = _open_recorder(record, settings, robot, sim, spec, center, quat0, T) if record else None
