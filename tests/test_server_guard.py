@@ -276,6 +276,9 @@ def test_fuzz_every_message_kind_for_a_bounded_time(lab_server):
         else:
             c.send({"type": "GuiUpdateMessage", "uuid": "no-such-uuid", "updates": {"value": 1}})
     c.drag("end", "/arm/R_EB", grab, grab)
+    c.gui(app.run_buttons, "Resume")  # the fuzz may have left it paused or in slow motion, as a class might
+    c.gui(app.speed, 1.0)
+    assert wait_for(lambda: not lab.paused and lab.settings.speed == 1.0)
     assert lab._thread.is_alive() and _advancing(lab, 0.5)
     assert np.all(np.isfinite(lab.runner.sim.q())) and np.all(np.isfinite(lab.runner.sim.data.xfrc_applied))
     c.close()
