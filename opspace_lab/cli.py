@@ -52,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--preset", default="ideal", choices=list(PRESETS), help="plant/model preset")
     run.add_argument("--gains", default=None, choices=("high", "low"), help="gain setting (default: the task's)")
     run.add_argument("--params", default=None, help="controller model: exact, sl_identified or a parameter file")
+    run.add_argument("--allow-inconsistent", action="store_true",
+                     help="take a physically inconsistent parameter file (e.g. an OLS estimate, Appendix B)")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--duration", type=float, default=None,
                      help="seconds of sim time (default: the task's; beyond it the star repeats, the figure 8 "
@@ -314,6 +316,23 @@ def cmd_fit_preset(args) -> int:
     return 0
 
 
+def _check_param_file(params: str) -> None:
+    """A parameter FILE given on the command line must be physically consistent (the named sets of robots/ are
+    what they are: SL's raw identification is the sarcos preset's model on purpose)."""
+    from .model.dynamics import param_sets
+    from .model.params import load_params, physical_problems
+    from .model.robot import load_robot
+
+    robot = load_robot()
+    if params in param_sets(robot):
+        return
+    problems = physical_problems(load_params(params, robot.joint_names))
+    if problems:
+        raise ValueError(f"parameter file {params!r} is physically inconsistent: {'; '.join(problems[:3])}"
+                         + (f" (and {len(problems) - 3} more)" if len(problems) > 3 else "")
+                         + "; pass --allow-inconsistent to run with it anyway")
+
+
 def cmd_run(args) -> int:
     from .control.gains import paper_gains
     from .control.tasks import get_task
@@ -321,6 +340,8 @@ def cmd_run(args) -> int:
     gains = None
     if args.gains is not None:
         gains = paper_gains(args.controller, args.gains)
+    if args.params is not None and not args.allow_inconsistent:
+        _check_param_file(args.params)
     res = run_experiment(args.task, controller=args.controller, preset=args.preset, seed=args.seed, gains=gains,
                          params=args.params, record=args.record or False, duration=args.duration, **_knobs(args))
     if args.json:

@@ -346,6 +346,11 @@ def test_a_physically_inconsistent_parameter_file_is_named_and_needs_a_flag(tmp_
     with pytest.raises(ValueError, match=r"link R_SFE: mass -2 kg is not positive.*--allow-inconsistent"):
         check_models([str(path)], robot)
     assert check_models([str(path)], robot, allow_inconsistent=True) == (str(path),)
+    from opspace_lab.cli import main
+
+    assert main(["run", "--task", "step", "--params", str(path)]) == 2  # named, with the flag to pass
+    assert main(["run", "--task", "step", "--params", str(path), "--allow-inconsistent", "--json"]) == 0
+    assert main(["run", "--task", "step", "--preset", "sarcos", "--params", "sl_identified", "--json"]) == 0
 
 
 def test_cli_serve_prints_a_bracketed_ipv6_url(spawn, tmp_path):
