@@ -287,6 +287,20 @@ def test_fuzz_every_message_kind_for_a_bounded_time(lab_server):
         assert _scan_recording(path) == {}, path
 
 
+def test_a_setting_that_diverges_again_after_its_reset_restores_the_defaults():
+    """Sensor noise of 10 mrad without a filter makes the ideal plant diverge within a fraction of a second; the
+    divergence reset keeps the knob, so the lab would reset forever: the second divergence restores the defaults."""
+    lab = LiveLab(osl.load_robot(), recordings=None)
+    lab.settings.knobs = {"sensor_noise": 0.01}
+    lab._new_run("knob -> sensor_noise 0.01")
+    runs = lab.runs
+    for _ in range(40):
+        lab.tick(108)
+    assert lab.settings.knobs == {} and lab.runs <= runs + 3
+    assert any("diverged again right after a reset" in m for m in lab.messages)
+    assert lab.runner.t > 1.0  # and the arm moves on
+
+
 def test_the_status_line_never_shows_a_negative_real_time_factor():
     clock = [0.0]
     lab = LiveLab(osl.load_robot(), recordings=None, clock=lambda: clock[0])

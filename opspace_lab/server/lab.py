@@ -38,6 +38,7 @@ TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque 
 REBUILD_INTERVAL = 0.5  # [s] of wall time between two rebuilds (reset, plant change, recording on or off) at most;
                         # a burst is coalesced into its last command, applied when the interval has passed
 REBUILDS = ("reset", "preset", "params", "knob", "record")
+DIVERGE_AGAIN = 2.0  # [s] of sim time: a run that diverges this soon after a divergence reset restores the defaults
 MAX_DRAG_REACH = 5.0  # [m] from the base: a drag point or pointer beyond it is refused
 
 
@@ -152,6 +153,7 @@ class LiveLab:
         self._anchor_sim = 0.0
         self.drag_owner = None
         self.runs += 1
+        self._after_divergence = reason == "reset after divergence"
         self.events = []
         self._rtf_mark = (self.clock(), 0.0)
         self._last_rebuild = self.clock()
@@ -384,9 +386,15 @@ class LiveLab:
             bad, message = r.step(self.log, row)
             if bad:
                 self._event(f"diverged: {message}", "ERROR")
-                restored = " and the paper's gains restored" if self.settings.gain_overrides else ""
-                self.settings.gain_overrides = {}
-                self._notify(f"The arm diverged ({message}); reset to the default posture{restored}.")
+                if self._after_divergence and r.t < DIVERGE_AGAIN:  # the gains were not it: the plant or model is
+                    keep = self.settings
+                    self.settings = LabSettings(drag_stiffness=keep.drag_stiffness, drag_max_force=keep.drag_max_force)
+                    self._notify(f"The arm diverged again right after a reset ({message}); the lab's defaults were "
+                                 "restored (preset, model, knobs, controller and task).")
+                else:
+                    restored = " and the paper's gains restored" if self.settings.gain_overrides else ""
+                    self.settings.gain_overrides = {}
+                    self._notify(f"The arm diverged ({message}); reset to the default posture{restored}.")
                 self._new_run("reset after divergence")
                 return steps
             self.saturated += r.saturated_now
