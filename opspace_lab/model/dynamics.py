@@ -80,6 +80,17 @@ def _unpack(M_upper, H, J, qd):
     return M, H[:3, 3].copy(), quat_from_rotation(H[:3, :3]), twist
 
 
+def _set_inertias(model, params: dict[str, LinkParams]) -> None:
+    """Each link's (m, c, I_c) into a pinocchio model's joint inertias."""
+    for name, lp in params.items():
+        if lp.m == 0 and np.any(lp.mc != 0):
+            raise ValueError(f"link {name}: mass 0 with first moment {lp.mc}: give it a mass (any value, if the "
+                             "data do not determine it) so that the first moment has a centre of mass")
+        inertia = pin.Inertia.Zero()  # the attribute setters take what pin.Inertia(...) would refuse
+        inertia.mass, inertia.lever, inertia.inertia = lp.m, lp.c, lp.I_c
+        model.inertias[model.getJointId(name)] = inertia
+
+
 class ControllerModel:
     """A pinocchio model of the robot with a chosen inertial parameter set."""
 
@@ -99,20 +110,14 @@ class ControllerModel:
             self.params_name += f" +{model_error:g} error (seed {seed})"
         self._diag = None  # the diagnostics: a perturbed copy whose M or g replaces the model's own
         if mass_matrix_error or gravity_error:
-            rng = np.random.default_rng([seed, 8])
-            nominal = self.link_params()
-            self._diag_M = mass_matrix_error > 0
-            self._diag_g = gravity_error > 0
-            self._diag = pin.buildModelFromMJCF(str(robot.mjcf_path))
-            for name, lp in nominal.items():
-                e = mass_matrix_error if self._diag_M else gravity_error
-                q = perturb(lp, e, rng)
-                inertia = pin.Inertia.Zero()
-                inertia.mass, inertia.lever, inertia.inertia = q.m, q.c, q.I_c
-                self._diag.inertias[self._diag.getJointId(name)] = inertia
-            self._diag_data = self._diag.createData()
-            if self._diag_M and self._diag_g:
+            if mass_matrix_error and gravity_error:
                 raise ValueError("mass_matrix_error and gravity_error are diagnostics of one term each: set one")
+            self._diag_M, self._diag_g = mass_matrix_error > 0, gravity_error > 0
+            rng = np.random.default_rng([seed, 8])
+            e = mass_matrix_error or gravity_error
+            self._diag = pin.buildModelFromMJCF(str(robot.mjcf_path))
+            _set_inertias(self._diag, {name: perturb(lp, e, rng) for name, lp in self.link_params().items()})
+            self._diag_data = self._diag.createData()
             self.params_name += (f" (diagnostic: only M perturbed by {mass_matrix_error:g})" if self._diag_M
                                  else f" (diagnostic: only g perturbed by {gravity_error:g})")
         self.data = self.model.createData()
@@ -126,13 +131,7 @@ class ControllerModel:
         """Replace each link's inertia (joint frame = pinocchio joint frame, since every joint sits at its body's
         origin). Any set is taken, physically consistent or not (an OLS estimate need not be: that is the point of
         Appendix B), except a massless link with a first moment, which no (m, c, I_c) form can hold."""
-        for name, lp in params.items():
-            if lp.m == 0 and np.any(lp.mc != 0):
-                raise ValueError(f"link {name}: mass 0 with first moment {lp.mc}: give it a mass (any value, if the "
-                                 "data do not determine it) so that the first moment has a centre of mass")
-            inertia = pin.Inertia.Zero()  # the attribute setters take what pin.Inertia(...) would refuse
-            inertia.mass, inertia.lever, inertia.inertia = lp.m, lp.c, lp.I_c
-            self.model.inertias[self.model.getJointId(name)] = inertia
+        _set_inertias(self.model, params)
 
     def link_params(self) -> dict[str, LinkParams]:
         """The model's inertial parameters in SL form (first moments and inertia about the joint origin)."""

@@ -14,23 +14,14 @@ is reported once through `on_refuse`.
 from __future__ import annotations
 
 import hmac
-import math
 from urllib.parse import unquote, urlsplit
 
 from viser import _messages
 
 from .controls import Control, check
+from .lab import MAX_DRAG_REACH, drag_point_ok
 
 DRIVE_PATH = "/drive/"  # the instructor's websocket path, followed by the token
-MAX_REACH = 5.0  # [m] from the base: no drag point or pointer of the 1.2 m arm lies beyond it
-
-
-def _finite_point(v) -> bool:
-    try:
-        return len(v) == 3 and all(isinstance(x, (int, float)) and math.isfinite(x) and abs(x) <= MAX_REACH
-                                   for x in v)
-    except TypeError:
-        return False
 
 
 class Gate:
@@ -120,9 +111,9 @@ class Gate:
             return False
         if message.phase not in ("start", "update", "end"):
             return False
-        if message.phase != "end" and not (_finite_point(message.start_position)
-                                           and _finite_point(message.end_position)):
-            self.on_refuse(f"drag refused: positions must be finite and within {MAX_REACH:g} m of the base")
+        if message.phase != "end" and not (drag_point_ok(message.start_position)
+                                           and drag_point_ok(message.end_position)):
+            self.on_refuse(f"drag refused: positions must be finite and within {MAX_DRAG_REACH:g} m of the base")
             return False
         return True
 

@@ -54,9 +54,14 @@ def _coalesce_key(cmd: tuple):
     return None
 
 
-def _finite_point(v) -> bool:
-    a = np.asarray(v, dtype=float)
-    return a.shape == (3,) and bool(np.all(np.isfinite(a))) and float(np.abs(a).max()) <= MAX_DRAG_REACH
+def drag_point_ok(v) -> bool:
+    """A drag point or pointer: three finite numbers (no strings, no bools) within MAX_DRAG_REACH of the base."""
+    try:
+        a = np.asarray(v)
+    except (TypeError, ValueError):
+        return False
+    return (a.shape == (3,) and a.dtype.kind in "iuf" and bool(np.all(np.isfinite(a)))
+            and float(np.abs(a).max()) <= MAX_DRAG_REACH)
 
 
 log = logging.getLogger("opspace_lab.server")
@@ -304,7 +309,7 @@ class LiveLab:
             sim = r.sim
             if body not in sim.body_names:
                 raise ValueError(f"drag on {body!r}: not one of the arm's links ({', '.join(sim.body_names)})")
-            if not (_finite_point(grab_world) and _finite_point(pointer)):
+            if not (drag_point_ok(grab_world) and drag_point_ok(pointer)):
                 raise ValueError(f"drag positions must be finite and within {MAX_DRAG_REACH:g} m of the base")
             b = sim.model.body(body).id
             R = sim.data.xmat[b].reshape(3, 3)
@@ -316,7 +321,7 @@ class LiveLab:
         elif kind == "drag_update":
             client, pointer = args
             if client == self.drag_owner:
-                if not _finite_point(pointer):
+                if not drag_point_ok(pointer):
                     raise ValueError(f"drag pointer must be finite and within {MAX_DRAG_REACH:g} m of the base")
                 r.sim.move_spring(pointer)
         elif kind in ("drag_end", "client_gone"):
@@ -387,8 +392,7 @@ class LiveLab:
             if bad:
                 self._event(f"diverged: {message}", "ERROR")
                 if self._after_divergence and r.t < DIVERGE_AGAIN:  # the gains were not it: the plant or model is
-                    keep = self.settings
-                    self.settings = LabSettings(drag_stiffness=keep.drag_stiffness, drag_max_force=keep.drag_max_force)
+                    self._restore_defaults()
                     self._notify(f"The arm diverged again right after a reset ({message}); the lab's defaults were "
                                  "restored (preset, model, knobs, controller and task).")
                 else:
@@ -476,14 +480,18 @@ class LiveLab:
             spent = self.clock() - t0
             time.sleep(max(0.0, 0.002 - spent))
 
+    def _restore_defaults(self) -> None:
+        """The lab's default settings (controller 5, figure8_slow, ideal); the drag's stiffness is kept."""
+        keep = self.settings
+        self.settings = LabSettings(drag_stiffness=keep.drag_stiffness, drag_max_force=keep.drag_max_force)
+
     def recover(self, err: Exception) -> None:
         """After an exception in a tick: log it with its traceback, say so on the page, and start over at the
         lab's defaults (the paper's controller 5 on the slow figure 8, ideal preset). If even that fails, start
         over without recording."""
         log.error("simulation error, the lab resets to its defaults: %s\n%s", err, traceback.format_exc())
         self._notify(f"Simulation error ({type(err).__name__}: {err}); the lab was reset to its defaults.")
-        keep = self.settings
-        self.settings = LabSettings(drag_stiffness=keep.drag_stiffness, drag_max_force=keep.drag_max_force)
+        self._restore_defaults()
         self.paused, self._pending = False, {}
         try:
             self._new_run("reset after an error")

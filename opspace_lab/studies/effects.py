@@ -71,11 +71,9 @@ def effect_specs(effects: dict[str, tuple[float, ...]], controllers, tasks, seed
     return specs
 
 
-def predicted_offset(level: float, controller, preset: str = "sarcos", robot: Robot | None = None,
-                     setting: str = "high") -> float:
-    """|J M^-1 d| / Kp [m] at the default posture, with the plant's own M and hand Jacobian (MuJoCo's, of the
-    preset's plant), d = level on each wrist joint: the steady hand offset of a controller that resists d only
-    through its task-space gains (TASK_SPACE_ONLY)."""
+def wrist_response(preset: str = "sarcos", robot: Robot | None = None) -> float:
+    """|J M^-1 d| [m/s^2] at the default posture for d = 1 N m on each wrist joint, with the plant's own M and hand
+    Jacobian (MuJoCo's, of the preset's plant)."""
     import mujoco
 
     robot = robot or load_robot()
@@ -88,9 +86,18 @@ def predicted_offset(level: float, controller, preset: str = "sarcos", robot: Ro
     jacp = np.zeros((3, m.nv))
     mujoco.mj_jacSite(m, d, jacp, None, sim.site_id)
     idx = sim.dof_adr
-    tau = np.asarray(knob_value("torque_bias", level, robot.n))
-    offset = jacp[:, idx] @ np.linalg.solve(M[np.ix_(idx, idx)], tau)
-    return float(np.linalg.norm(offset) / paper_gains(controller, setting, robot).Kp[0])
+    tau = np.asarray(knob_value("torque_bias", 1.0, robot.n))
+    return float(np.linalg.norm(jacp[:, idx] @ np.linalg.solve(M[np.ix_(idx, idx)], tau)))
+
+
+def predicted_offset(level: float, controller, preset: str = "sarcos", robot: Robot | None = None,
+                     setting: str = "high", response: float | None = None) -> float:
+    """|J M^-1 d| / Kp [m] at the default posture, d = level on each wrist joint (linear in it; `response` is
+    wrist_response(preset), computed here if not given): the steady hand offset of a controller that resists d
+    only through its task-space gains (TASK_SPACE_ONLY)."""
+    robot = robot or load_robot()
+    response = wrist_response(preset, robot) if response is None else response
+    return abs(level) * response / paper_gains(controller, setting, robot).Kp[0]
 
 
 def effects(effects: dict[str, tuple[float, ...]] | None = None, controllers=tuple(CONTROLLERS), tasks=("figure8_slow",),
@@ -105,7 +112,9 @@ def effects(effects: dict[str, tuple[float, ...]] | None = None, controllers=tup
            "units": {k: UNITS[k] for k in effects}, "rows": rows, "predicted_offset_m": {}}
     if "torque_bias" in effects:
         robot = load_robot()
-        out["predicted_offset_m"] = {c: {lv: predicted_offset(lv, c, preset, robot, TASKS[tasks[0]].setting)
+        response = wrist_response(preset, robot)
+        out["predicted_offset_m"] = {c: {lv: predicted_offset(lv, c, preset, robot, TASKS[tasks[0]].setting,
+                                                              response)
                                          for lv in effects["torque_bias"]} for c in controllers
                                      if c in TASK_SPACE_ONLY}
     return out
