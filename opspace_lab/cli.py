@@ -13,6 +13,7 @@ from .control.catalog import CONTROLLERS
 from .control.tasks import TASKS
 from .identify.excitation import DEFAULT_DURATION
 from .plant.presets import KNOBS, PRESETS
+from .record.writer import MAX_RECORDING_GB
 from .run.experiment import run_experiment
 
 
@@ -47,9 +48,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run one benchmark task under one controller and print its errors")
-    run.add_argument("--task", default="figure8_slow", choices=list(TASKS), help="benchmark task (Section 6.1)")
-    run.add_argument("--controller", default="5", help=f"controller, by number or name: {_controllers_help()}")
-    run.add_argument("--preset", default="ideal", choices=list(PRESETS), help="plant/model preset")
+    run.add_argument("--task", default=None, choices=list(TASKS),
+                     help="benchmark task (Section 6.1; default figure8_slow, or the recording's with --from)")
+    run.add_argument("--controller", default=None,
+                     help=f"controller, by number or name (default 5, or the recording's): {_controllers_help()}")
+    run.add_argument("--preset", default=None, choices=list(PRESETS),
+                     help="plant/model preset (default ideal, or the recording's with --from / --replay-push)")
+    run.add_argument("--from", dest="fork", default=None, metavar="REC.rrd@T",
+                     help="fork: start from the recorded state at sim time T of REC (joints, velocities, the "
+                          "task's phase) under any controller, to the recording's end unless --duration; under "
+                          "REC's own controller with REC's gains at its start")
+    run.add_argument("--replay-push", default=None, metavar="REC.rrd",
+                     help="apply the pushes and drags recorded in REC (link, point, force over sim time) to a "
+                          "run from REC's first state, so that one push is repeated under each controller")
     run.add_argument("--gains", default=None, choices=("high", "low"), help="gain setting (default: the task's)")
     run.add_argument("--params", default=None, help="controller model: exact, sl_identified or a parameter file")
     run.add_argument("--allow-inconsistent", action="store_true",
@@ -123,8 +134,12 @@ def build_parser() -> argparse.ArgumentParser:
     srv = sub.add_parser("serve", help="the browser lab: the arm in 3D, GUI controls, drag-to-perturb, recording")
     srv.add_argument("--host", default="127.0.0.1", help="address to bind (0.0.0.0: every interface, with a warning)")
     srv.add_argument("--port", type=_port, default=8080, help="port, 1-65535 (viser takes the next free one if busy)")
-    srv.add_argument("--recordings", default="recordings", metavar="DIR", help="where each run's .rrd goes")
+    srv.add_argument("--recordings", default="recordings", metavar="DIR",
+                     help="where the session's folder of segment .rrd files and index.json goes")
     srv.add_argument("--no-record", action="store_true", help="start with recording off")
+    srv.add_argument("--max-recording-gb", type=float, default=MAX_RECORDING_GB, metavar="GB",
+                     help="disk budget of the session's recordings; when reached, recording stops with a notice "
+                          "and nothing written is deleted (an hour of session is at most about 0.85 GB)")
     srv.add_argument("--params", nargs="+", default=[], metavar="FILE",
                      help="parameter files (e.g. identify fit's) to offer in the GUI's model menu")
     srv.add_argument("--allow-inconsistent", action="store_true",
@@ -180,8 +195,12 @@ def build_parser() -> argparse.ArgumentParser:
     ins.set_defaults(func=cmd_inspect)
 
     cmp = sub.add_parser("compare", help="tabulate recorded runs of one task and merge them into one recording")
-    cmp.add_argument("recordings", nargs="+", help=".rrd files written by the lab, all of the same task")
-    cmp.add_argument("-o", "--output", default=None, help="write the merged recording here (.rrd)")
+    cmp.add_argument("recordings", nargs="+",
+                     help=".rrd files written by the lab, or session folders (all their segments of one task)")
+    cmp.add_argument("--task", default=None, choices=list(TASKS),
+                     help="the task to take from session folders that hold several")
+    cmp.add_argument("-o", "--output", default=None,
+                     help="write the merged recording here (.rrd; never one of the inputs); open it with rerun")
     cmp.set_defaults(func=cmd_compare)
     return parser
 
@@ -334,16 +353,34 @@ def _check_param_file(params: str) -> None:
 
 
 def cmd_run(args) -> int:
-    from .control.gains import paper_gains
+    from .control.catalog import controller_info
+    from .control.gains import Gains, paper_gains
     from .control.tasks import get_task
+    from .run.experiment import fork_start, push_replay
 
+    if args.fork and args.replay_push:
+        raise ValueError("--from and --replay-push start a run in two different ways: give one")
+    start = replay = origin = None
+    if args.fork:
+        start, origin = fork_start(args.fork, args.task)
+    elif args.replay_push:
+        replay, start, origin = push_replay(args.replay_push)
+    task = args.task or (origin["task"] if origin else "figure8_slow")
+    if replay is not None and task != origin["task"]:
+        raise ValueError(f"--replay-push replays {origin['task']}'s pushes on the same task, not {task}")
+    preset = args.preset or (origin["preset"] if origin else "ideal")
+    controller = args.controller or (origin["controller"] if origin else 5)
+    knobs = _knobs(args) or {k: v for k, v in (origin or {}).get("knobs", {}).items() if k in KNOBS}
     gains = None
     if args.gains is not None:
-        gains = paper_gains(args.controller, args.gains)
+        gains = paper_gains(controller, args.gains)
+    elif origin and controller_info(controller).number == origin["controller"] and origin.get("gains"):
+        gains = Gains(**origin["gains"])  # the same controller goes on with the gains it was recorded with
     if args.params is not None and not args.allow_inconsistent:
         _check_param_file(args.params)
-    res = run_experiment(args.task, controller=args.controller, preset=args.preset, seed=args.seed, gains=gains,
-                         params=args.params, record=args.record or False, duration=args.duration, **_knobs(args))
+    res = run_experiment(task, controller=controller, preset=preset, seed=args.seed, gains=gains,
+                         params=args.params, record=args.record or False, duration=args.duration, start=start,
+                         replay=replay, **knobs)
     if args.json:
         print(json.dumps(res.summary() | {"settings": res.settings}, indent=2))
         return 0
@@ -370,7 +407,8 @@ def cmd_serve(args) -> int:
     from .server.app import serve
 
     serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=args.token,
-          allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent)
+          allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent,
+          max_recording_gb=args.max_recording_gb)
     return 0
 
 
@@ -462,9 +500,9 @@ def cmd_inspect(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .record.reader import compare
+    from .record.compare import compare
 
-    table, out = compare(args.recordings, args.output)
+    table, out = compare(args.recordings, args.output, args.task)
     print(table)
     if out:
         print(f"merged recording: {out}")

@@ -12,7 +12,7 @@ import pytest
 import opspace_lab as osl
 from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording
-from opspace_lab.record.writer import SEND_PERIOD
+from opspace_lab.record.writer import SEND_PERIOD, SERIES_RATE
 from tests.conftest import wait_for
 
 
@@ -20,7 +20,7 @@ from tests.conftest import wait_for
 def recorded(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "orient.rrd"
     res = osl.run_experiment("figure8_orient_fast", controller=5, duration=1.5, record=path)
-    return res, read_recording(path)
+    return res, read_recording(path, entities=("/**",))
 
 
 def test_errors_in_the_file_equal_the_run_at_every_step(recorded):
@@ -34,20 +34,25 @@ def test_errors_in_the_file_equal_the_run_at_every_step(recorded):
     np.testing.assert_allclose(e_o, res.orientation_error, atol=1e-14)
     _, n_o = rec.series["/errors/orientation/norm"]
     np.testing.assert_allclose(n_o[:, 0], np.linalg.norm(res.orientation_error, axis=1), atol=1e-14)
-    _, q = rec.series["/joints/q"]
-    np.testing.assert_array_equal(q, res.q)
+    every = int(round(1080 / SERIES_RATE))  # the joints, hand and null space at the series rate, the errors at all
+    t_q, q = rec.series["/joints/q"]
+    np.testing.assert_allclose(t_q, res.t[::every], atol=1e-9)
+    np.testing.assert_array_equal(q, res.q[::every])
     _, tau = rec.series["/joints/tau"]
-    np.testing.assert_array_equal(tau, res.tau)
+    np.testing.assert_array_equal(tau, res.tau[::every])
     _, tau_cmd = rec.series["/joints/tau_cmd"]
-    np.testing.assert_array_equal(tau_cmd, res.tau_cmd)
+    np.testing.assert_array_equal(tau_cmd, res.tau_cmd[::every])
     _, post = rec.series["/nullspace/posture_error"]
-    np.testing.assert_allclose(post, res.q - osl.load_robot().q_rest, atol=1e-15)
+    np.testing.assert_allclose(post, res.q[::every] - osl.load_robot().q_rest, atol=1e-15)
     assert rec.metrics()["rms_position_m"] == pytest.approx(res.rms_position, rel=1e-12)
+    assert rec.settings["series_rates"]["errors"] == 1080 and rec.settings["series_rates"]["joints, hand, nullspace"] \
+        == pytest.approx(1080 / every)
 
 
 def test_settings_blueprint_and_3d_scene_are_stored(recorded):
     res, rec = recorded
-    assert rec.settings == res.settings
+    assert {k: v for k, v in rec.settings.items() if k not in ("bodies", "orientation", "series_rates")} \
+        == res.settings
     assert rec.settings["gains"]["Ko"] == [1000.0] * 3 and rec.settings["versions"]["mujoco"].startswith("4.0")
     assert rec.finalised
     names = {name for _, name, _ in rec.views}
@@ -130,33 +135,49 @@ def test_sigterm_finalises_the_file(tmp_path, spawn):
     assert text == "interrupted: SystemExit"
     t = rec.series["/errors/position/norm"][0]
     assert len(t) >= seen and t_end - t.max() <= 2 / 540 + 1e-9  # the last row is within a control step or two
-    n = len(rec.series["/errors/position/norm"][0])
+    rec = read_recording(path, entities=("/errors/position/norm", "/joints/q", "/joints/tau", "/nullspace/elbow"))
+    n = -(-len(rec.series["/errors/position/norm"][0]) // int(round(1080 / SERIES_RATE)))
     assert all(len(rec.series[e][0]) == n for e in ("/joints/q", "/joints/tau", "/nullspace/elbow"))
 
 
-def test_compare_merges_runs_under_runs_label(tmp_path, capsys):
+def _merged_series(path):
+    """entity -> (t, values) and entity -> its SeriesLines (names, colors) of a merged file."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    series, styles = {}, {}
+    for ch in reader.stream(store=reader.recordings()[0]):
+        rb = ch.to_record_batch()
+        names = rb.schema.names
+        if "Scalars:scalars" in names:
+            t = rb.column("sim_time").cast("int64").to_numpy() * 1e-9
+            v = np.array(rb.column("Scalars:scalars").to_pylist())[:, 0]
+            series.setdefault(ch.entity_path, []).append((t, v))
+        if "SeriesLines:names" in names:
+            styles[ch.entity_path] = (rb.column("SeriesLines:names").to_pylist()[0][0],
+                                      rb.column("SeriesLines:colors").to_pylist()[0][0])
+    return {e: (np.concatenate([a for a, _ in x]), np.concatenate([b for _, b in x])) for e, x in series.items()}, \
+        styles
+
+
+def test_compare_overlays_labelled_runs_in_mm_each_in_its_colour(tmp_path, capsys):
     a = osl.run_experiment("step", controller=6, duration=1.0, record=tmp_path / "a.rrd")
     b = osl.run_experiment("step", controller=2, duration=1.0, record=tmp_path / "b.rrd")
     out = tmp_path / "merged.rrd"
     assert main(["compare", str(a.recording), str(b.recording), "-o", str(out)]) == 0
     table = capsys.readouterr().out
-    assert "| c6_ideal_s0 | 6 gauss |" in table and "| c2_ideal_s0 | 2 velocity |" in table
-    assert f"{a.rms_position:.6f}" in table
-    from rerun.chunk import RrdReader
-
-    reader = RrdReader(str(out))
-    merged = {}
-    for ch in reader.stream(store=reader.recordings()[0]):
-        rb = ch.to_record_batch()
-        if "Scalars:scalars" in rb.schema.names:
-            merged.setdefault(ch.entity_path, []).append(np.array(rb.column("Scalars:scalars").to_pylist()))
-    for label, res in (("c6_ideal_s0", a), ("c2_ideal_s0", b)):
-        got = np.concatenate(merged[f"/runs/{label}/errors/position/norm"])[:, 0]
-        np.testing.assert_allclose(np.sort(got), np.sort(res.position_error), rtol=1e-12)
-        q = np.concatenate(merged[f"/runs/{label}/joints/q"])
-        assert q.shape == res.q.shape
-    views = [v for v in read_views(out)]
-    assert ("TimeSeries", "position error |p_d - p| [m]", "/runs") in views
+    assert "| run00 | c6 gauss · ideal · seed 0 |" in table and "| run01 | c2 velocity · ideal · seed 0 |" in table
+    assert f"{1e3 * a.rms_position:.3f}" in table
+    series, styles = _merged_series(out)
+    for key, res in (("run00", a), ("run01", b)):
+        t, mm = series[f"/position_error/{key}"]
+        np.testing.assert_allclose(t, res.t, atol=1e-9)
+        np.testing.assert_allclose(mm, 1e3 * res.position_error, rtol=1e-12)  # in mm
+    assert styles["/position_error/run00"][0] == "c6 gauss · ideal · seed 0"
+    assert styles["/position_error/run00"][1] != styles["/position_error/run01"][1]  # distinct colours
+    views = read_views(out)
+    assert ("TimeSeries", "hand position error |p_d - p| [mm]", "/position_error") in views
+    assert any(kind == "3D" and origin == "/traces" for kind, _, origin in views)
 
 
 def read_views(path):
@@ -177,6 +198,22 @@ def test_compare_refuses_bad_input(tmp_path, capsys):
     junk.write_bytes(b"\x00not a recording" * 10)
     assert main(["compare", str(a.recording), str(junk)]) == 2
     assert "junk.rrd: not a readable rerun recording" in capsys.readouterr().err
+    foreign = tmp_path / "foreign.rrd"
+    import rerun as rr
+
+    other = rr.RecordingStream("someone_else", recording_id="x")
+    other.save(str(foreign))
+    other.log("points", rr.Points3D([[0, 0, 0]]))
+    other.disconnect()
+    assert main(["inspect", str(foreign)]) == 2
+    assert "foreign.rrd: a rerun file, but not an opspace-lab recording" in capsys.readouterr().err
+    assert main(["compare", str(a.recording), str(foreign), "-o", str(tmp_path / "m.rrd")]) == 2
+    assert "not an opspace-lab recording" in capsys.readouterr().err
+    before = a.recording.read_bytes()
+    assert main(["compare", str(a.recording), str(tmp_path / "a2.rrd"), "-o", str(a.recording)]) == 2
+    assert main(["compare", str(a.recording), str(tmp_path / "a.rrd"), "-o", str(tmp_path / "." / "a.rrd")]) == 2
+    assert "is one of the inputs: compare never overwrites" in capsys.readouterr().err
+    assert a.recording.read_bytes() == before
     truncated = tmp_path / "trunc.rrd"
     truncated.write_bytes(a.recording.read_bytes()[:200])
     assert main(["inspect", str(truncated)]) == 2
@@ -219,7 +256,7 @@ def test_link_poses_in_the_file_are_the_plant_kinematics(recorded):
             found += 1
     assert found >= 1.5 * 60 * 0.9  # 60 Hz over the 1.5 s run
     _, hand = rec.series["/hand/position"]
-    np.testing.assert_array_equal(hand, res.p)
+    np.testing.assert_array_equal(hand, res.p[::int(round(1080 / SERIES_RATE))])
 
 
 def test_record_true_writes_to_recordings_in_the_working_directory(tmp_path, monkeypatch):

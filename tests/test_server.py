@@ -1,5 +1,6 @@
 """The browser lab, in process: a websocket client speaks viser's protocol to the running server."""
 
+import json
 import socket
 import threading
 
@@ -103,19 +104,27 @@ def test_gui_switches_controller_and_task_bumplessly_and_records_events(lab_serv
     assert _wait(lambda: len(server.get_clients()) == 1)
     tau_before = lab.runner.tau.copy()
     c.gui(app.controller, "6: Gauss control (Khatib 1987)")
-    assert _wait(lambda: lab.settings.controller == 6)
-    assert any(text.startswith("controller -> 6") for _, text in lab.events)
+    assert _wait(lambda: any(text.startswith("controller -> 6") for _, text in lab.events))
     c.gui(app.task, "star_fast_high")
-    assert _wait(lambda: lab.settings.task == "star_fast_high")
-    assert lab.runs == 1  # switches are not resets: the run and its recording go on
+    assert _wait(lambda: any(text == "task -> star_fast_high" for _, text in lab.events))
+    assert lab.runs == 1  # switches are not resets: the run goes on, each in a segment of its own
     c.close()
     lab.stop()
     from opspace_lab.record.reader import read_recording
 
-    rec = read_recording(lab.recording_path)
-    texts = [t for _, _, t in rec.events]
-    assert any(t.startswith("controller -> 6") for t in texts) and "task -> star_fast_high" in texts
-    assert rec.finalised
+    index = json.loads((lab.session_dir / "index.json").read_text())["segments"]
+    assert [(g["task"], g["controller"], g["started_by"]) for g in index] == [
+        ("figure8_slow", 5, "start"), ("figure8_slow", 6, "controller -> 6"),
+        ("star_fast_high", 6, "task -> star_fast_high")]
+    assert [g["file"] for g in index] == ["001_figure8_slow_c5.rrd", "002_figure8_slow_c6.rrd",
+                                          "003_star_fast_high_c6.rrd"]
+    for a, b in zip(index, index[1:]):  # bumpless: the next segment starts at the next control step
+        assert b["t_start"] == pytest.approx(a["t_end"] + 1 / 1080, abs=1e-9)
+    second = read_recording(lab.session_dir / index[1]["file"])
+    assert any(t.startswith("controller -> 6") for _, _, t in second.events) and second.finalised
+    assert second.settings["controller"] == 6 and second.settings["t_origin"] == pytest.approx(index[1]["t_start"])
+    third = read_recording(lab.session_dir / index[2]["file"])
+    assert "task -> star_fast_high" in [t for _, _, t in third.events] and third.settings["task"] == "star_fast_high"
     assert np.abs(tau_before).max() < 100
 
 
@@ -265,7 +274,7 @@ def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path, spa
 
     def recorded() -> int:
         try:
-            return read_recording(next(tmp_path.glob("*.rrd"))).metrics()["samples"]
+            return read_recording(next(tmp_path.glob("*/*.rrd"))).metrics()["samples"]
         except (StopIteration, ValueError, KeyError):
             return 0
 
@@ -273,7 +282,7 @@ def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path, spa
     before = recorded()
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(120) == 0, out.text()
-    files = sorted(tmp_path.glob("*.rrd"))
+    files = sorted(tmp_path.glob("*/*.rrd"))
     assert len(files) == 1
     rec = read_recording(files[0])
     assert rec.finalised and rec.events[-1][2] == "end: server stopped"
@@ -310,7 +319,7 @@ def test_plant_changes_start_a_new_run_and_recording(tmp_path):
     lab.tick(10)
     assert any("unknown gain setting 'medium'" in m for m in lab.messages) and lab.runs == 4
     lab.stop()
-    assert len(list(tmp_path.glob("*.rrd"))) == 4
+    assert len(list(tmp_path.glob("*/*.rrd"))) == 4
 
 
 def test_serve_offers_parameter_files_in_the_model_menu_and_refuses_bad_ones(tmp_path):

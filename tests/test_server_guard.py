@@ -116,7 +116,7 @@ def test_record_toggles_are_rate_limited(tmp_path):
     clock[0] += REBUILD_INTERVAL
     lab.tick(1)
     lab.stop()
-    assert len(list(tmp_path.glob("*.rrd"))) <= 3  # the start's, at most one toggle per interval
+    assert len(list(tmp_path.glob("*/*.rrd"))) <= 3  # the start's, at most one toggle per interval
 
 
 def test_a_slider_flood_coalesces_to_its_last_value():
@@ -283,7 +283,7 @@ def test_fuzz_every_message_kind_for_a_bounded_time(lab_server):
     assert np.all(np.isfinite(lab.runner.sim.q())) and np.all(np.isfinite(lab.runner.sim.data.xfrc_applied))
     c.close()
     lab.stop()
-    for path in {lab.recording_path, *lab.recordings.glob("*.rrd")} - {None}:
+    for path in {lab.recording_path, *lab.recordings.glob("*/*.rrd")} - {None}:
         assert _scan_recording(path) == {}, path
 
 

@@ -135,3 +135,33 @@ class Push:
 
     def active(self, t: float) -> bool:
         return self.start <= t < self.start + self.duration
+
+
+@dataclass(frozen=True, eq=False)
+class PushReplay:
+    """The pushes and drags of a recording, applied again as forces: each recorded row (sim time t [s], link,
+    point in the link's frame [m], world force [N]) holds for one control period `dt` [s]; between rows, and at
+    a row whose link is None (the end of a push), nothing pushes. A drag's force is replayed as recorded, not
+    its spring: the same force at the same point of the same link, whatever the arm does under it."""
+
+    t: np.ndarray  # (K,)
+    link: tuple  # (K,) body names, None where nothing pushed
+    local: np.ndarray  # (K, 3)
+    force: np.ndarray  # (K, 3)
+    dt: float
+    source: str = ""  # the recording it came from
+
+    def at(self, t: float):
+        """(link, local point, force) acting at sim time t, or None."""
+        i = int(np.searchsorted(self.t, t + 1e-9, side="right")) - 1
+        if i < 0 or self.link[i] is None or t - self.t[i] > self.dt - 1e-9:
+            return None
+        return self.link[i], self.local[i], self.force[i]
+
+    def apply(self, sim, t: float) -> None:
+        a = self.at(t)
+        if a is None:
+            if sim.push_active:
+                sim.clear_push()
+        else:
+            sim.set_push(*a)

@@ -93,6 +93,7 @@ class Simulation:
         self.dt = float(m.opt.timestep)
         self.body_names = arm_bodies(m)
         self.body_ids = np.array([m.body(b).id for b in self.body_names])
+        self._link_index = {int(b): i for i, b in enumerate(self.body_ids)}  # MuJoCo body id -> body_names index
         self.elbow_id = m.body(robot.elbow_body).id
         self._push_body = -1
         self._push_local = np.zeros(3)
@@ -107,6 +108,7 @@ class Simulation:
             raise ValueError(f"torque_bias must be {robot.n} finite values [N m], got {torque_bias!r}")
         self._passive = bool(self.viscous.any() or self.coulomb.any() or self.torque_bias.any())
         self._spring = None
+        self._fresh = False  # the push force of the coming step is computed (perturbation() before step())
         self._jacp = np.zeros((3, self.model.nv))
         self._no_push = (np.zeros(3), np.zeros(3))
         for a in self._no_push:
@@ -147,6 +149,7 @@ class Simulation:
         if self._push_body >= 0:
             self.data.xfrc_applied[self._push_body] = 0.0
         self._spring = None
+        self._fresh = False
         self._push_body = self.model.body(body).id
         self._push_local = np.asarray(point_local, float).copy()
         self._push_force = np.asarray(force, float).copy()
@@ -161,6 +164,7 @@ class Simulation:
     def move_spring(self, anchor: np.ndarray) -> None:
         if self._spring is not None:
             self._spring = (np.asarray(anchor, float).copy(),) + self._spring[1:]
+            self._fresh = False
 
     def clear_push(self) -> None:
         self._spring = None
@@ -174,22 +178,41 @@ class Simulation:
         return self._push_body >= 0
 
     def push_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """The applied push force [N] and its world point [m] (read-only zeros when none)."""
+        """The push force [N] of the last or coming step and its world point [m] (read-only zeros when none)."""
         if self._push_body < 0:
             return self._no_push
         b = self._push_body
         return self._push_force.copy(), self.data.xpos[b] + self.data.xmat[b].reshape(3, 3) @ self._push_local
 
-    def _apply_push(self) -> None:
-        """xfrc_applied is a world-frame wrench at the body's COM: torque = (point - COM) x force."""
-        b = self._push_body
-        _, point = self.push_state()
-        if self._spring is not None:
+    def perturbation(self) -> np.ndarray:
+        """What the coming step applies, as one row (10,): force [N] (world), its world point [m], the link (index
+        into body_names, -1 for none) and the point in the link's frame [m]. A drag spring's force is computed
+        here from the present state, so the row is exactly the force the step applies (what a replay needs)."""
+        row = np.zeros(10)
+        row[6] = -1.0
+        if self._push_body >= 0:
+            self._update_push()
+            row[0:3], row[3:6] = self.push_state()
+            row[6] = self._link_index.get(self._push_body, -1)
+            row[7:10] = self._push_local
+        return row
+
+    def _update_push(self) -> None:
+        """The drag spring's force from the present state (a fixed push keeps its force)."""
+        if self._spring is not None and not self._fresh:
+            _, point = self.push_state()
             anchor, k, c, fmax = self._spring
-            mujoco.mj_jac(self.model, self.data, self._jacp, None, point, b)
+            mujoco.mj_jac(self.model, self.data, self._jacp, None, point, self._push_body)
             force = k * (anchor - point) - c * (self._jacp @ self.data.qvel)
             norm = np.sqrt(force @ force)
             self._push_force = force * (fmax / norm) if norm > fmax else force
+        self._fresh = True
+
+    def _apply_push(self) -> None:
+        """xfrc_applied is a world-frame wrench at the body's COM: torque = (point - COM) x force."""
+        b = self._push_body
+        self._update_push()
+        _, point = self.push_state()
         self.data.xfrc_applied[b, :3] = self._push_force
         self.data.xfrc_applied[b, 3:] = cross(point - self.data.xipos[b], self._push_force)
 
@@ -203,6 +226,7 @@ class Simulation:
             self.data.qfrc_applied[self._dof] = joint_friction(self.data.qvel[self._dof], self.viscous,
                                                                self.coulomb) + self.torque_bias
         mujoco.mj_step(self.model, self.data)
+        self._fresh = False
         # mj_step leaves xpos / site_xpos at the state *before* integration: bring them to the new qpos, so that
         # every reading (q, hand pose, link poses) describes the same instant.
         mujoco.mj_kinematics(self.model, self.data)

@@ -1,4 +1,5 @@
-"""Reading recordings back: a run's settings, series, events and metrics; `inspect` and `compare`."""
+"""Reading recordings back, column-wise and only what is asked for: a run's settings, series, events and
+metrics; `inspect` (RMS over the run and over each interval between its events). Comparing is in compare.py."""
 
 from __future__ import annotations
 
@@ -9,15 +10,15 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import rerun as rr
 from rerun.chunk import RrdReader
 
-from .writer import APP_ID, compare_blueprint
+# What `inspect` and the metrics need: the full-rate error norms, the sparse saturation rows, events, settings.
+METRICS = ("/errors/position/norm", "/errors/orientation/norm", "/flags/saturated")
 
 
 @dataclass
 class Recording:
-    """What one .rrd holds, as numpy arrays (times in seconds of sim time)."""
+    """What one .rrd holds of the entities read, as numpy arrays (times in seconds of sim time)."""
 
     path: Path
     settings: dict
@@ -32,83 +33,156 @@ class Recording:
     @property
     def label(self) -> str:
         s = self.settings
-        return f"c{s['controller']}_{s['preset']}_s{s['seed']}"
+        name = s.get("segment")
+        return name if name else f"c{s['controller']}_{s['preset']}_s{s['seed']}"
 
-    def metrics(self) -> dict:
-        """RMS errors recomputed from the recorded errors over the task's window (Tables 1 and 2)."""
+    @property
+    def t_origin(self) -> float:
+        """Where this run's clock starts for a comparison: 0 for a batch run and its forks, a live segment's
+        start (so that segments overlay from their starts)."""
+        return float(self.settings.get("t_origin", 0.0))
+
+    def metrics(self, lo: float | None = None, hi: float | None = None) -> dict:
+        """RMS errors recomputed from the recorded errors over the task's window (Tables 1 and 2), or over
+        [lo, hi] of sim time."""
         t, e = self.series.get("/errors/position/norm", (np.zeros(0), np.zeros((0, 1))))
-        lo, hi = self.settings.get("window", [0.0, np.inf])
+        w_lo, w_hi = self.settings.get("window", [0.0, np.inf])
+        lo, hi = (w_lo if lo is None else lo), (w_hi if hi is None else hi)
         w = (t >= lo - 1e-9) & (t <= hi + 1e-9)
-        if not w.any():
+        if not w.any() and (lo, hi) == (w_lo, w_hi):
             w = np.ones_like(t, dtype=bool)
-        out = {"samples": int(len(t)), "sim_time_s": float(t[-1]) if len(t) else 0.0,
-               "rms_position_m": float(np.sqrt(np.mean(e[w, 0] ** 2))) if len(t) else float("nan"),
+        out = {"samples": int(np.count_nonzero(w)), "sim_time_s": float(t[-1]) if len(t) else 0.0,
+               "rms_position_m": float(np.sqrt(np.mean(e[w, 0] ** 2))) if w.any() else float("nan"),
                "rms_orientation": None}
         if "/errors/orientation/norm" in self.series:
             t_o, e_o = self.series["/errors/orientation/norm"]
             w_o = (t_o >= lo - 1e-9) & (t_o <= hi + 1e-9)
-            out["rms_orientation"] = float(np.sqrt(np.mean(e_o[w_o if w_o.any() else slice(None), 0] ** 2)))
-        sat_t, sat = self.series.get("/flags/saturated", (np.zeros(0), np.zeros((0, 1))))
-        out["saturated"] = int(np.count_nonzero(sat.any(axis=1))) if len(sat_t) else 0
+            if not w_o.any() and not w.any():
+                w_o[:] = True
+            out["rms_orientation"] = float(np.sqrt(np.mean(e_o[w_o, 0] ** 2))) if w_o.any() else float("nan")
+        sat_t, _ = self.series.get("/flags/saturated", (np.zeros(0), np.zeros((0, 1))))
+        out["saturated"] = int(np.count_nonzero((sat_t >= lo - 1e-9) & (sat_t <= hi + 1e-9)))  # sparse rows
         out["diverged"] = any(text.startswith("diverged") for _, _, text in self.events)
         out["invalid"] = any(text.startswith("invalid") for _, _, text in self.events)  # the run's watchdog said so
         return out
+
+    def intervals(self) -> list[tuple[float, float, str]]:
+        """The run split at its events (gain edits, drags, pushes...): (start, end, the event that opened it)."""
+        t = self.series.get("/errors/position/norm", (np.zeros(1),))[0]
+        if not len(t):
+            return []
+        t0, t1 = float(t[0]), float(t[-1])
+        marks = [(ti, text) for ti, _, text in self.events if t0 < ti < t1 and not text.startswith("end")]
+        starts = [(t0, "start")] + marks
+        return [(a, starts[i + 1][0] if i + 1 < len(starts) else t1, text) for i, (a, text) in enumerate(starts)]
 
 
 def _ns_to_s(col: pa.Array) -> np.ndarray:
     return col.cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9
 
 
-def read_recording(path: str | Path) -> Recording:
-    """Read a lab recording; ValueError if the file is not a readable rerun file or not the lab's."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
+def _values(col: pa.Array, rows: int) -> np.ndarray:
+    """A list column of equal-width rows as a (rows, width) float array, without Python objects."""
+    flat = col.flatten()
+    while pa.types.is_list(flat.type) or pa.types.is_fixed_size_list(flat.type):
+        flat = flat.flatten()
+    return flat.to_numpy(zero_copy_only=False).astype(float, copy=False).reshape(rows, -1)
+
+
+def _open(path: Path) -> tuple[RrdReader, list, bool]:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             reader = RrdReader(str(path))
+            stores = reader.recordings()
         # rerun warns when a file has no footer: the writer never closed it (killed, or still writing)
         finalised = not any("no footer" in str(w.message) for w in caught)
-        stores = reader.recordings()
-        chunks = list(reader.stream(store=stores[0])) if stores else []
-        views = [v for bp in reader.blueprints() for v in _views(reader, bp)]
     except Exception as err:  # the reader's own errors vary with the damage
         raise ValueError(f"{path}: not a readable rerun recording ({err})") from None
     if not stores:
         raise ValueError(f"{path}: not a readable rerun recording (it holds no recording)")
+    return reader, stores, finalised
+
+
+def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views: bool = True) -> Recording:
+    """Read a lab recording: its settings, events and the named entities (entity-path filter expressions), chunk
+    by chunk, so that memory holds only what was asked for. ValueError if the file is not a readable rerun file
+    or not the lab's."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    reader, stores, finalised = _open(path)
     parts: dict[str, list] = {}
     wall: list[np.ndarray] = []
     events: list[tuple[float, str, str]] = []
     props: dict[str, dict] = {}
-    for ch in chunks:
-        batch = ch.to_record_batch()
-        names = batch.schema.names
-        entity = ch.entity_path
-        if entity.startswith("/__properties/"):
-            props[entity.rsplit("/", 1)[1]] = {n: batch.column(n).to_pylist()[0][0] for n in names
-                                               if not n.startswith("rerun.")}
-        elif "Scalars:scalars" in names and "sim_time" in names:
-            t = _ns_to_s(batch.column("sim_time"))
-            v = np.array(batch.column("Scalars:scalars").to_pylist(), dtype=float)
-            parts.setdefault(entity, []).append((t, v.reshape(len(t), -1)))
-            if "wall_time" in names and entity == "/errors/position/norm":
-                wall.append(_ns_to_s(batch.column("wall_time")))
-        elif "TextLog:text" in names:
-            t = _ns_to_s(batch.column("sim_time"))
-            for ti, lv, tx in zip(t, batch.column("TextLog:level").to_pylist(), batch.column("TextLog:text").to_pylist()):
-                events.append((float(ti), lv[0] if lv else "", tx[0]))
+    content = list(entities) + ["/events", "/__properties/**"]
+    try:
+        for ch in reader.stream(store=stores[0]).filter(content=content):
+            batch = ch.to_record_batch()
+            names = batch.schema.names
+            entity = ch.entity_path
+            if entity.startswith("/__properties/"):
+                props[entity.rsplit("/", 1)[1]] = {n: batch.column(n).to_pylist()[0][0] for n in names
+                                                   if not n.startswith("rerun.")}
+            elif "Scalars:scalars" in names and "sim_time" in names:
+                t = _ns_to_s(batch.column("sim_time"))
+                parts.setdefault(entity, []).append((t, _values(batch.column("Scalars:scalars"), len(t))))
+                if "wall_time" in names and entity == "/errors/position/norm":
+                    wall.append(_ns_to_s(batch.column("wall_time")))
+            elif "TextLog:text" in names:
+                t = _ns_to_s(batch.column("sim_time"))
+                levels = batch.column("TextLog:level").to_pylist()
+                for ti, lv, tx in zip(t, levels, batch.column("TextLog:text").to_pylist()):
+                    events.append((float(ti), lv[0] if lv else "", tx[0]))
+            elif "LineStrips3D:strips" in names and "sim_time" not in names:  # a static path
+                parts.setdefault(entity, []).append((np.zeros(1), np.asarray(
+                    batch.column("LineStrips3D:strips").to_pylist()[0][0], float)))
+        blueprint_views = [v for bp in reader.blueprints() for v in _views(reader, bp)] if views else []
+    except Exception as err:
+        raise ValueError(f"{path}: not a readable rerun recording ({err})") from None
     if "settings" not in props or "json" not in props["settings"]:
-        raise ValueError(f"{path}: a rerun file, but not an opspace-lab run (no settings property)")
+        raise ValueError(f"{path}: a rerun file, but not an opspace-lab recording (no settings property); "
+                         "inspect and compare read the files that `opspace-lab run --record` and `serve` write")
     series = {}
     for entity, lst in parts.items():
         t = np.concatenate([a for a, _ in lst])
         v = np.concatenate([b for _, b in lst])
         order = np.argsort(t, kind="stable")
         series[entity] = (t[order], v[order])
+        parts[entity] = []
     events.sort(key=lambda e: e[0])
     return Recording(path, json.loads(props["settings"]["json"]), props.get("summary", {}), series,
-                     np.sort(np.concatenate(wall)) if wall else np.zeros(0), events, views, finalised)
+                     np.sort(np.concatenate(wall)) if wall else np.zeros(0), events, blueprint_views, finalised)
+
+
+def state_at(rec: Recording, t: float) -> dict:
+    """The recorded state to fork from at sim time t: the last joints row at or before t (they are kept at the
+    series rate), its joint velocities, and the task's start (its phase is t - task_start). Needs a recording
+    read with "/joints/q" and "/joints/qd"."""
+    tq, q = rec.series.get("/joints/q", (np.zeros(0), None))
+    tqd, qd = rec.series.get("/joints/qd", (np.zeros(0), None))
+    if not len(tq):
+        raise ValueError(f"{rec.path}: no joint positions recorded")
+    lo, hi = float(tq[0]), float(tq[-1])
+    if not lo - 1e-9 <= t <= hi + 1e-9:
+        raise ValueError(f"fork time {t:g} s is outside the recording's {lo:.3f}-{hi:.3f} s of sim time")
+    i = int(np.searchsorted(tq, t + 1e-9, side="right")) - 1
+    j = int(np.argmin(np.abs(tqd - tq[i])))
+    return {"q": q[i], "qd": qd[j], "t": float(tq[i]), "task_start": float(rec.settings.get("task_start", 0.0))}
+
+
+def recorded_pushes(rec: Recording) -> dict:
+    """The pushes and drags of a recording: sim times (K,), link names (None where a push ended), points in the
+    link frames (K, 3), world forces (K, 3) and the control period. Needs "/perturbation/**" read."""
+    bodies = rec.settings.get("bodies")
+    if "/perturbation/link" not in rec.series or not bodies:
+        return {"t": np.zeros(0), "link": (), "local": np.zeros((0, 3)), "force": np.zeros((0, 3)),
+                "dt": 1.0 / float(rec.settings.get("control_rate", 1080.0))}
+    t, link = rec.series["/perturbation/link"]
+    names = tuple(bodies[int(i)] if i >= 0 else None for i in link[:, 0])
+    return {"t": t, "link": names, "local": rec.series["/perturbation/local"][1],
+            "force": rec.series["/perturbation/force"][1], "dt": 1.0 / float(rec.settings["control_rate"])}
 
 
 def _views(reader: RrdReader, store) -> list[tuple[str, str, str]]:
@@ -127,10 +201,11 @@ def inspect_text(rec: Recording) -> str:
     s, m = rec.settings, rec.metrics()
     g = s.get("gains", {})
     lines = [
-        f"recording   {rec.path}",
+        f"recording   {rec.path}" + (f"   (segment {s['segment']} of a live session)" if s.get("segment") else ""),
         f"task        {s['task']} ({s.get('task_label', '')})",
         f"controller  {s['controller']}: {s.get('controller_label', s.get('controller_name', ''))}",
-        f"preset      {s['preset']}   model: {s.get('params')}   seed: {s['seed']}",
+        f"preset      {s['preset']}   model: {s.get('params')}   seed: {s['seed']}"
+        + (f"   knobs: {s['knobs']}" if s.get("knobs") else ""),
         f"rates       control {s.get('control_rate')} Hz, physics {s.get('physics_rate'):.0f} Hz",
         "gains       " + ", ".join(f"{k}={_fmt(g[k])}" for k in ("Kp", "Kd", "Ko", "Ka", "alpha") if k in g),
         f"samples     {m['samples']} over {m['sim_time_s']:.3f} s of sim time"
@@ -141,7 +216,20 @@ def inspect_text(rec: Recording) -> str:
         lines.append(f"RMS orientation error  {m['rms_orientation']:.6f} (norm of eq. (72))")
     lines.append(f"saturated   {m['saturated']} control steps;  diverged: {m['diverged']};  invalid: {m['invalid']}"
                  + ("  (the watchdog: over 5 % of the control steps at a torque limit)" if m["invalid"] else ""))
-    lines.append(f"events      {len(rec.events)}: " + "; ".join(t for _, _, t in rec.events[:6]))
+    if s.get("forked_from"):
+        lines.append(f"forked from {s['forked_from']}")
+    if s.get("replayed_from"):
+        lines.append(f"pushes from {s['replayed_from']}")
+    lines.append(f"events      {len(rec.events)}")
+    spans = rec.intervals()
+    if len(spans) > 1 or rec.events:
+        orient = m["rms_orientation"] is not None
+        lines.append("intervals   between the events (sim time [s], RMS position [mm]"
+                     + (", RMS orientation" if orient else "") + "):")
+        for a, b, text in spans:
+            mi = rec.metrics(a, b)
+            o = f"  {mi['rms_orientation']:.5f}" if orient and mi["rms_orientation"] is not None else ""
+            lines.append(f"  {a:9.3f} - {b:9.3f}  {1e3 * mi['rms_position_m']:8.3f}{o}   after: {text}")
     return "\n".join(lines)
 
 
@@ -151,48 +239,3 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def compare(paths: list[str | Path], out: str | Path | None = None) -> tuple[str, Path | None]:
-    """Read runs of one task, tabulate their settings and RMS errors, and (if `out`) write one recording with
-    each run under /runs/<label>/ and a blueprint overlaying their errors and hand traces."""
-    if len(paths) < 1:
-        raise ValueError("compare needs at least one recording")
-    recs = [read_recording(p) for p in paths]
-    tasks = {r.settings["task"] for r in recs}
-    if len(tasks) > 1:
-        which = ", ".join(f"{r.path.name} is {r.settings['task']}" for r in recs)
-        raise ValueError(f"cannot compare runs of different tasks ({which}): their errors are not comparable")
-    labels: list[str] = []
-    for r in recs:
-        label = r.label
-        k = 2
-        while label in labels:
-            label, k = f"{r.label}_{k}", k + 1
-        labels.append(label)
-    rows = ["| run | controller | preset | model | seed | RMS position [m] | RMS orientation | saturated | diverged |",
-            "|---|---|---|---|---|---|---|---|---|"]
-    for label, r in zip(labels, recs):
-        s, m = r.settings, r.metrics()
-        o = "-" if m["rms_orientation"] is None else f"{m['rms_orientation']:.6f}"
-        rows.append(f"| {label} | {s['controller']} {s.get('controller_name', '')} | {s['preset']} | {s.get('params')} "
-                    f"| {s['seed']} | {m['rms_position_m']:.6f} | {o} | {m['saturated']} | {m['diverged']} |")
-    table = f"task: {recs[0].settings['task']}\n" + "\n".join(rows)
-    if out is None:
-        return table, None
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    orientation = any("/errors/orientation/norm" in r.series for r in recs)
-    merged = rr.RecordingStream(APP_ID, recording_id=f"compare_{out.stem}")
-    merged.save(str(out), default_blueprint=compare_blueprint(labels, orientation))
-    merged.send_property("compare", rr.AnyValues(inputs=json.dumps([str(r.path) for r in recs]),
-                                                  labels=json.dumps(labels), task=recs[0].settings["task"]))
-    for label, r in zip(labels, recs):
-        reader = RrdReader(str(r.path))
-        for ch in reader.stream(store=reader.recordings()[0]):
-            if ch.entity_path.startswith("/__properties"):
-                continue
-            merged.send_chunks(ch.with_entity_path(f"/runs/{label}{ch.entity_path}"))
-        merged.log(f"runs/{label}/settings", rr.TextDocument(json.dumps(r.settings, indent=2),
-                                                              media_type="text/plain"), static=True)
-    merged.flush()
-    merged.disconnect()
-    return table, out

@@ -3,21 +3,28 @@
 One explicit `rr.RecordingStream` per run (never the global stream), timeline `sim_time`, plus `wall_time`, the
 wall clock at which each row was logged (what a reader uses to see how fresh a killed run's file is). The run
 loop keeps every row in its own log anyway; every SEND_PERIOD of wall time it hands the new rows to the recorder,
-which sends them as one Arrow batch (one chunk per entity) and flushes the file, so a killed process loses at
-most that much. The 3D scene (link poses, hand trace) is buffered at POSE_RATE and sent with the same batches.
+which sends them as Arrow batches (one chunk per entity) and flushes the file, so a killed process loses at most
+that much. The 3D scene (link poses, hand trace) is buffered at POSE_RATE and sent with the same batches.
+
+Rates, so that an hour of live session stays under 1 GB (about 0.8 GB at 1080 Hz on an orientation task):
+the errors at every control step; joints, hand, null space at SERIES_RATE; link poses at POSE_RATE; pushes and
+torque saturation at every control step where they happen (sparse rows). The file's settings say the rates.
 
 Entity layout (all vectors in world coordinates, SI units):
 
-    /joints/{q, qd, tau_cmd, tau}          (n,) per control step
-    /hand/{position, target}               (3,)
-    /errors/position/{vector, norm}        p_d - p and |p_d - p| [m]
-    /errors/orientation/{vector, norm}     e_o of eq. (72) and its norm (orientation tasks only)
-    /nullspace/{posture_error, elbow}      q - q_rest [rad], elbow position [m]
-    /perturbation/{force, point}           applied push [N] and its point [m]
-    /flags/saturated                       (n,) 1 where the joint's torque was clipped
+    /errors/position/{vector, norm}        p_d - p and |p_d - p| [m]             every control step (norm: wall_time)
+    /errors/orientation/{vector, norm}     e_o of eq. (72) and its norm          every control step, orientation tasks
+    /joints/{q, qd, tau_cmd, tau}          (n,)                                  SERIES_RATE
+    /hand/{position, target}               (3,)                                  SERIES_RATE
+    /nullspace/{posture_error, elbow}      q - q_rest [rad], elbow position [m]  SERIES_RATE
+    /perturbation/{force, point, local, link}  push or drag force [N], its world point [m], the point in the link's
+                                           frame [m], the link (index into the settings' `bodies`; -1 ends a push)
+                                                                                 every control step while pushed
+    /flags/saturated                       (n,) 1 where the joint's torque was clipped   steps with a clipped torque
     /world/arm/<body>, /world/base         link poses (POSE_RATE) with their visual geoms (static)
-    /world/{target_path, hand_trace, hand, elbow, push}
-    /events                                text log: start, switches, pushes, divergence, reset, end
+    /world/{target_path, hand_trace, hand, elbow, push}   the trace: a short strip every 1 / TRACE_RATE s, shown
+                                           for the last TRACE_WINDOW s by the blueprint's visible time range
+    /events                                text log: start, switches, gain edits, drags, pushes, divergence, end
     /__properties/settings                 the run's full settings (`json`) and its key fields
 """
 
@@ -25,7 +32,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections import deque
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -33,6 +39,7 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun import bindings
 
 from ..model.geometry import VisualGeom
 from ..model.spatial import orientation_errors, xyzw_from_wxyz
@@ -41,9 +48,13 @@ APP_ID = "opspace_lab"
 SEND_PERIOD = 0.15  # [s] wall: buffered rows are sent and the file flushed at least this often. Each
 #                    send_columns call costs ~0.2 ms whatever its length, so batches are made as long as the
 #                    0.25 s loss bound allows: a killed run loses at most SEND_PERIOD plus one send.
+SERIES_RATE = 120.0  # [Hz] sim time, joints, hand and null-space series (the errors keep the control rate)
 POSE_RATE = 60.0  # [Hz] sim time, link poses and 3D markers
-TRACE_RATE = 10.0  # [Hz] sim time, hand-trace line updates
+TRACE_RATE = 10.0  # [Hz] sim time, hand-trace strips
 TRACE_WINDOW = 8.0  # [s] of hand trace drawn behind the hand
+MAX_RECORDING_GB = 5.0  # the default disk budget of a live session's recordings (an hour: at most about 0.85 GB)
+TRACE_COLOR = (230, 90, 30)
+PATH_COLOR = (120, 120, 120)
 
 JOINT_SERIES = ("joints/q", "joints/qd", "joints/tau_cmd", "joints/tau", "nullspace/posture_error", "flags/saturated")
 
@@ -61,8 +72,31 @@ def default_path(directory: str | Path, task: str, controller: int, preset: str)
     return path
 
 
-def default_blueprint(orientation: bool = True) -> rrb.Blueprint:
-    """The layout a recording opens with: the arm in 3D beside the error, torque and null-space plots."""
+def arm_eye(center) -> rrb.EyeControls3D:
+    """A camera that frames the whole arm (shoulder at about 0.3 m height, hand 0.36 m out) and the task around
+    `center`, from the front right and above, z up."""
+    c = np.asarray(center, float)
+    look = 0.5 * (c + np.array([0.28, 0.0, 0.28]))  # between the shoulder and the task
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=look + np.array([1.1, 1.1, 0.55]),
+                             look_target=look, eye_up=[0.0, 0.0, 1.0])
+
+
+def plane_eye(center, span: float = 0.25) -> rrb.EyeControls3D:
+    """A camera square onto the task plane (x-z, through `center`, seen from the hand's side, +y), at a distance
+    that fits a task `span` [m] wide."""
+    c = np.asarray(center, float)
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=c + np.array([0.0, 2.4 * span, 0.0]),
+                             look_target=c, eye_up=[0.0, 0.0, 1.0])
+
+
+def trace_window() -> rrb.VisibleTimeRange:
+    return rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-TRACE_WINDOW),
+                                end=rrb.TimeRangeBoundary.cursor_relative())
+
+
+def default_blueprint(orientation: bool = True, center=(0.404, 0.363, 0.011)) -> rrb.Blueprint:
+    """The layout a recording opens with: the whole arm and the task in 3D beside the error, torque and
+    null-space plots."""
     plots = [rrb.TimeSeriesView(origin="/errors/position/norm", name="position error |p_d - p| [m]")]
     if orientation:
         plots.append(rrb.TimeSeriesView(origin="/errors/orientation/norm", name="orientation error |e_o|, eq. (72)"))
@@ -70,10 +104,11 @@ def default_blueprint(orientation: bool = True) -> rrb.Blueprint:
         rrb.TimeSeriesView(origin="/joints/tau", name="joint torques [N m]"),
         rrb.TimeSeriesView(origin="/nullspace/posture_error", name="null-space posture error q - q_rest [rad]"),
     ]
+    arm = rrb.Spatial3DView(origin="/world", name="Sarcos Master Arm", eye_controls=arm_eye(center),
+                            time_ranges=trace_window())
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(origin="/world", name="Sarcos Master Arm"),
-                         rrb.TextLogView(origin="/events", name="events"), row_shares=[4, 1]),
+            rrb.Vertical(arm, rrb.TextLogView(origin="/events", name="events"), row_shares=[4, 1]),
             rrb.Vertical(*plots),
             column_shares=[3, 2],
         ),
@@ -81,19 +116,11 @@ def default_blueprint(orientation: bool = True) -> rrb.Blueprint:
     )
 
 
-def compare_blueprint(labels: list[str], orientation: bool) -> rrb.Blueprint:
-    """Several runs overlaid: their errors in the same plots (time-aligned on sim_time), traces in one 3D view."""
-    pos = rrb.TimeSeriesView(origin="/runs", name="position error |p_d - p| [m]",
-                             contents=[f"/runs/{lb}/errors/position/norm" for lb in labels])
-    views = [pos]
-    if orientation:
-        views.append(rrb.TimeSeriesView(origin="/runs", name="orientation error |e_o|, eq. (72)",
-                                        contents=[f"/runs/{lb}/errors/orientation/norm" for lb in labels]))
-    traces = rrb.Spatial3DView(
-        origin="/runs", name="hand traces",
-        contents=[f"/runs/{labels[0]}/world/target_path"] + [f"/runs/{lb}/world/hand_trace" for lb in labels],
-    )
-    return rrb.Blueprint(rrb.Horizontal(traces, rrb.Vertical(*views), column_shares=[1, 1]), collapse_panels=True)
+def release_streams() -> None:
+    """Free the OS threads of closed recording streams: rerun keeps two threads (its batcher and its sink) per
+    stream until a sweep destroys the orphaned ones (what `rr.init` does), so a process that records many runs
+    sweeps after each."""
+    bindings.flush_and_cleanup_orphaned_recordings()
 
 
 def _ns(t: np.ndarray) -> np.ndarray:
@@ -163,31 +190,44 @@ def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 class RunRecorder:
-    """Writes one run. Use as a context manager, or call close(): the file is finalised (footer) on close."""
+    """Writes one run (or one segment of a live session). Use as a context manager, or call close(): the file is
+    finalised (footer) on close, and close() returns the segment's summary (rows, sim times, RMS errors)."""
 
     def __init__(self, path: str | Path, settings: dict, *, joint_names, q_rest: np.ndarray, tau_max: np.ndarray,
-                 bodies: list[str],
-                 geoms: list[VisualGeom], target_path: np.ndarray | None = None, orientation: bool = True,
-                 clock=time.monotonic):
+                 bodies: list[str], geoms: list[VisualGeom], target_path: np.ndarray | None = None,
+                 orientation: bool = True, control_rate: float = 1080.0, clock=time.monotonic):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.every = max(1, int(round(control_rate / SERIES_RATE)))  # control rows per SERIES_RATE row
+        self.bodies = list(bodies)
+        settings = dict(settings, bodies=self.bodies, orientation=orientation, series_rates={
+            "errors": control_rate, "joints, hand, nullspace": control_rate / self.every, "world": POSE_RATE,
+            "perturbation, flags": "every control step where a push acts or a torque is clipped"})
+        center = settings.get("task_center")
+        if center is None and target_path is not None:
+            center = target_path.mean(axis=0)
         self.rec = rr.RecordingStream(APP_ID, recording_id=self.path.stem, send_properties=True)
-        self.rec.save(str(self.path), default_blueprint=default_blueprint(orientation))
+        self.rec.save(str(self.path), default_blueprint=default_blueprint(orientation, *(
+            [center] if center is not None else [])))
         self._clock = clock
         self._q_rest = np.asarray(q_rest, float)
         self._tau_max = np.asarray(tau_max, float)
-        self.bodies = list(bodies)
         self._pose_t: list[float] = []
         self._pose: list[tuple] = []
-        self._trace: deque = deque()  # the hand's last TRACE_WINDOW seconds, at POSE_RATE
-        self._trace_t: deque = deque()
-        self._strips_t: list[float] = []  # snapshots of the trace, sent with the next batch
+        self._trace_t: list[float] = []  # hand positions since the last strip
+        self._trace: list[np.ndarray] = []
+        self._strips_t: list[float] = []  # strips waiting for the next batch
         self._strips: list[np.ndarray] = []
         self._next_pose = 0.0
         self._next_trace = 0.0
+        self._rows = 0  # control rows received
+        self._pushed = False  # whether the last row received had a push acting
+        self._sum_ep2 = self._sum_eo2 = 0.0
+        self._t0 = self._t1 = None
         self._last_send = clock()
         self.closed = False
         self.orientation = orientation
+        self.settings = settings
         self._send_settings(settings)
         names = list(joint_names)
         for entity in JOINT_SERIES:
@@ -196,8 +236,8 @@ class RunRecorder:
             _log_geoms(self.rec, "world/base" if body == "world" else f"world/arm/{body}",
                        [g for g in geoms if g.body == body])
         if target_path is not None:
-            self.rec.log("world/target_path", rr.LineStrips3D([target_path], colors=[[150, 150, 150]],
-                                                              radii=[0.002]), static=True)
+            self.rec.log("world/target_path", rr.LineStrips3D([target_path], colors=[PATH_COLOR],
+                                                              radii=[rr.Radius.ui_points(1.5)]), static=True)
 
     def _send_settings(self, settings: dict) -> None:
         flat = {k: v for k, v in settings.items() if isinstance(v, (str, int, float, bool)) and v is not None}
@@ -211,8 +251,43 @@ class RunRecorder:
     def send(self, t: np.ndarray, wall: np.ndarray, rows: dict[str, np.ndarray]) -> None:
         """Send control-step rows (K,) of the run's log (names as in run.runner.LOG_FIELDS), with what is
         buffered of the 3D scene, and flush the file."""
-        series = [_scalars(e, v) for e, v in self._series(rows)]
-        self.rec.send_record_batch(arrow_batch(t, series, wall=wall))
+        t = np.asarray(t, float)
+        K = len(t)
+        if K == 0:
+            return
+        e_p = rows["p_target"] - rows["p"]
+        n_p = np.sqrt(np.sum(e_p**2, axis=1))
+        self._sum_ep2 += float(np.sum(n_p**2))
+        self._t0 = float(t[0]) if self._t0 is None else self._t0
+        self._t1 = float(t[-1])
+        full = [_scalars("errors/position/vector", e_p)]
+        if self.orientation:
+            e_o = orientation_errors(rows["quat_target"], rows["quat"])  # eq. (72)
+            n_o = np.sqrt(np.sum(e_o**2, axis=1))
+            self._sum_eo2 += float(np.sum(n_o**2))
+            full += [_scalars("errors/orientation/vector", e_o), _scalars("errors/orientation/norm", n_o[:, None])]
+        self.rec.send_record_batch(arrow_batch(t, [_scalars("errors/position/norm", n_p[:, None])], wall=wall))
+        self.rec.send_record_batch(arrow_batch(t, full))
+        dec = np.nonzero((self._rows + np.arange(K)) % self.every == 0)[0]
+        self._rows += K
+        if len(dec):
+            r = {k: v[dec] for k, v in rows.items() if k in ("q", "qd", "tau_cmd", "tau", "p", "p_target", "elbow")}
+            self.rec.send_record_batch(arrow_batch(t[dec], [_scalars(e, v) for e, v in (
+                ("joints/q", r["q"]), ("joints/qd", r["qd"]), ("joints/tau_cmd", r["tau_cmd"]),
+                ("joints/tau", r["tau"]), ("hand/position", r["p"]), ("hand/target", r["p_target"]),
+                ("nullspace/posture_error", r["q"] - self._q_rest), ("nullspace/elbow", r["elbow"]))]))
+        pushed = rows["link"][:, 0] >= 0
+        ends = ~pushed & np.concatenate(([self._pushed], pushed[:-1]))  # the first row after a push: link -1
+        keep = np.nonzero(pushed | ends)[0]
+        self._pushed = bool(pushed[-1])
+        if len(keep):
+            self.rec.send_record_batch(arrow_batch(t[keep], [_scalars(f"perturbation/{k}", rows[k][keep])
+                                                             for k in ("force", "point", "local", "link")]))
+        sat = np.abs(rows["tau_cmd"]) > self._tau_max
+        clipped = np.nonzero(sat.any(axis=1))[0]
+        if len(clipped):
+            self.rec.send_record_batch(arrow_batch(t[clipped], [_scalars("flags/saturated",
+                                                                         sat[clipped].astype(float))]))
         self._send_scene()
 
     def pose_due(self, t: float) -> bool:
@@ -226,14 +301,12 @@ class RunRecorder:
         self._pose_t.append(t)
         self._pose.append((xpos, xquat, hand, elbow))
         self._trace.append(hand)
-        self._trace_t.append(t)
-        while self._trace_t[0] < t - TRACE_WINDOW:
-            self._trace_t.popleft()
-            self._trace.popleft()
-        if t >= self._next_trace - 1e-12:
+        if t >= self._next_trace - 1e-12:  # a strip from the last strip's end to here
             self._next_trace = t + 1.0 / TRACE_RATE
-            self._strips_t.append(t)
-            self._strips.append(np.array(self._trace))
+            if len(self._trace) > 1:
+                self._strips_t.append(t)
+                self._strips.append(np.array(self._trace))
+            self._trace = [hand]
         if push is not None:
             self.rec.set_time("sim_time", duration=t)
             point, force = push
@@ -261,39 +334,39 @@ class RunRecorder:
             self.rec.send_record_batch(arrow_batch(np.array(self._pose_t), cols))
             self._pose_t, self._pose = [], []
         if self._strips_t:
-            strips = rr.LineStrips3D.columns(strips=self._strips, colors=[[230, 90, 30]] * len(self._strips),
-                                             radii=[0.003] * len(self._strips))
+            n = len(self._strips)
+            strips = rr.LineStrips3D.columns(strips=self._strips, colors=[TRACE_COLOR] * n,
+                                             radii=[rr.Radius.ui_points(2.0)] * n)
             self.rec.send_columns("world/hand_trace", indexes=[rr.TimeColumn("sim_time", duration=self._strips_t)],
-                                  columns=strips.partition(lengths=[1] * len(self._strips)))
+                                  columns=strips.partition(lengths=[1] * n))
             self._strips_t, self._strips = [], []
         self.rec.flush()
         self._last_send = self._clock()
 
-    def _series(self, r: dict[str, np.ndarray]):
-        """(entity, (K, width) values) of a batch of rows: the layout in the module docstring."""
-        e_p = r["p_target"] - r["p"]
-        out = [("joints/q", r["q"]), ("joints/qd", r["qd"]), ("joints/tau_cmd", r["tau_cmd"]), ("joints/tau", r["tau"]),
-               ("hand/position", r["p"]), ("hand/target", r["p_target"]), ("errors/position/vector", e_p),
-               ("errors/position/norm", np.linalg.norm(e_p, axis=1)[:, None])]
-        if self.orientation:
-            e_o = orientation_errors(r["quat_target"], r["quat"])  # eq. (72)
-            out += [("errors/orientation/vector", e_o), ("errors/orientation/norm", np.linalg.norm(e_o, axis=1)[:, None])]
-        out += [("nullspace/posture_error", r["q"] - self._q_rest), ("nullspace/elbow", r["elbow"]),
-                ("perturbation/force", r["force"]), ("perturbation/point", r["point"]),
-                ("flags/saturated", (np.abs(r["tau_cmd"]) > self._tau_max).astype(float))]
-        return out
+    def summary(self) -> dict:
+        """What the index of a session says of this segment: rows, sim times, RMS errors over it."""
+        n = self._rows
+        return {"rows": n, "t_start": self._t0, "t_end": self._t1,
+                "rms_position_m": float(np.sqrt(self._sum_ep2 / n)) if n else None,
+                "rms_orientation": float(np.sqrt(self._sum_eo2 / n)) if n and self.orientation else None}
 
-    def close(self, summary: dict | None = None) -> None:
-        """Send what is buffered, store the summary, write the footer. Safe to call twice."""
+    def close(self, summary: dict | None = None) -> dict:
+        """Send what is buffered, store the summary, write the footer, release the stream's threads. Safe to
+        call twice; returns summary()."""
         if self.closed:
-            return
+            return self.summary()
         self.closed = True
-        self._send_scene()
-        if summary is not None:
-            clean = {k: v for k, v in summary.items() if isinstance(v, (str, int, float, bool))}
-            self.rec.send_property("summary", rr.AnyValues(**clean))
-        self.rec.flush()
-        self.rec.disconnect()
+        try:
+            self._send_scene()
+            if summary is not None:
+                clean = {k: v for k, v in summary.items() if isinstance(v, (str, int, float, bool))}
+                self.rec.send_property("summary", rr.AnyValues(**clean))
+            self.rec.flush()
+        finally:
+            self.rec.disconnect()
+            del self.rec
+            release_streams()
+        return self.summary()
 
     def __enter__(self):
         return self

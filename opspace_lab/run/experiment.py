@@ -13,7 +13,7 @@ from ..control.gains import Gains, paper_gains
 from ..control.tasks import get_task
 from ..model.robot import Robot, load_robot
 from ..model.spatial import orientation_error, orientation_errors
-from ..plant.presets import PRESETS, Push, get_preset
+from ..plant.presets import PRESETS, Push, PushReplay, get_preset
 from ..plant.simulation import PHYSICS_RATE
 from .runner import LOG_FIELDS, Runner, StepLog
 
@@ -99,6 +99,8 @@ def run_experiment(
     actuator_lag: float | None = None,
     mass_matrix_error: float | None = None,
     gravity_error: float | None = None,
+    start: dict | None = None,
+    replay: PushReplay | None = None,
 ) -> RunResult:
     """Run `task` under `controller` (1-8 or name) from the default posture and measure its errors.
 
@@ -109,29 +111,44 @@ def run_experiment(
     gains: the paper's (Section 6.1) at the task's setting unless given. params: overrides the preset's model.
     seed: the noise and model-error draws. push: a scripted push on the plant.
     record: False; True (a new file in ./recordings); a directory; or a path ending in .rrd.
+    start: a recorded state to start from (`fork_start`): q, qd, t, task_start, and its origin "from", t_origin;
+    the run then goes from t for `duration` seconds (default: to start["t_end"]). replay: pushes and drags to
+    apply again (`push_replay`).
     """
     info = controller_info(controller)
     spec = get_task(task)
-    pre = get_preset(preset).with_knobs(model_error=model_error, payload=payload, control_rate=control_rate,
-                                        sensor_noise=sensor_noise, torque_bias=torque_bias, coulomb=coulomb,
-                                        actuator_lag=actuator_lag, mass_matrix_error=mass_matrix_error,
-                                        gravity_error=gravity_error)
+    knobs = {k: v for k, v in dict(
+        model_error=model_error, payload=payload, control_rate=control_rate, sensor_noise=sensor_noise,
+        torque_bias=torque_bias, coulomb=coulomb, actuator_lag=actuator_lag, mass_matrix_error=mass_matrix_error,
+        gravity_error=gravity_error).items() if v is not None}
+    pre = get_preset(preset).with_knobs(**knobs)
     robot = robot or load_robot()
     gains = gains if gains is not None else paper_gains(info.number, spec.setting, robot)
-    runner = Runner(robot, pre, info.number, gains, spec, params, seed, push)
+    runner = Runner(robot, pre, info.number, gains, spec, params, seed, push, replay)
     sim, decim = runner.sim, runner.decim
-    T = spec.duration if duration is None else float(duration)
+    t_start = 0.0
+    if start is not None:
+        runner.start_at(start["q"], start["qd"], start["t"], start["task_start"])
+        t_start = runner.t
+        T = (start["t_end"] - t_start) if duration is None else float(duration)
+    else:
+        T = spec.duration if duration is None else float(duration)
     if not T > 0:
         raise ValueError(f"duration must be > 0 [s], got {duration!r}")
+    k0 = runner.k
     center, quat0 = runner.center, runner.quat0
     settings = {
         "task": spec.name, "task_label": spec.label, "controller": info.number, "controller_name": info.name,
         "controller_label": info.label, "preset": pre.name, "seed": seed, "params": runner.model.params_name,
         "control_rate": PHYSICS_RATE / decim, "physics_rate": 1.0 / sim.dt, "duration": T,
-        "window": list(spec.window), "gains": gains.as_dict(), "plant": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(pre).items()},
-        "push": asdict(push) if push else None, "versions": package_versions(),
+        "window": list(start.get("window", spec.window) if start else spec.window), "gains": gains.as_dict(), "plant": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(pre).items()},
+        "push": asdict(push) if push else None, "versions": package_versions(), "knobs": _plain(knobs),
+        "task_center": center.tolist(), "task_quat0": quat0.tolist(), "task_start": runner.task_start,
+        "t_origin": 0.0 if start is None else start.get("t_origin", 0.0),
+        "forked_from": None if start is None else start.get("from"),
+        "replayed_from": None if replay is None else replay.source,
     }
-    recorder = _open_recorder(record, settings, robot, sim, spec, center, quat0, T) if record else None
+    recorder = _open_recorder(record, settings, robot, sim, spec, center, T + t_start) if record else None
 
     N = int(round(T / sim.dt)) + 1
     log = StepLog(N, robot.n)
@@ -140,9 +157,10 @@ def run_experiment(
     k, k_sent = 0, 0
     try:
         if recorder:
-            recorder.event(0.0, f"start: {spec.label} under controller {info.number} ({info.label}), preset {preset}")
+            recorder.event(t_start, f"start: {spec.label} under controller {info.number} ({info.label}), preset "
+                                    f"{preset}" + (f", forked from {start['from']}" if start and start.get("from") else ""))
         for k in range(N):
-            t = k * sim.dt
+            t = (k0 + k) * sim.dt
             if recorder:
                 wall[k] = time.time()
                 if recorder.pose_due(t):
@@ -157,17 +175,18 @@ def run_experiment(
                 break
             saturated += runner.saturated_now
             if recorder and recorder.due():
-                k_sent = _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k + 1)
+                k_sent = _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k + 1, k0)
     except BaseException as exc:  # KeyboardInterrupt, SystemExit (SIGTERM): finalise the recording first
         if recorder:
-            _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k)
-            recorder.event(k * sim.dt, f"interrupted: {type(exc).__name__}", level="WARN")
+            _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k, k0)
+            recorder.event((k0 + k) * sim.dt, f"interrupted: {type(exc).__name__}", level="WARN")
             recorder.close()
         raise
     end = k + 1
-    t_log = np.arange(end) * sim.dt
+    t_log = (k0 + np.arange(end)) * sim.dt
     log = {key: v[:end] for key, v in log.items()}
-    window = (t_log >= spec.window[0] - 1e-9) & (t_log <= spec.window[1] + 1e-9)
+    lo, hi = settings["window"]
+    window = (t_log >= lo - 1e-9) & (t_log <= hi + 1e-9)
     if not window.any():  # a run cut shorter than the task's window: measure all of it
         window[:] = True
     control_steps = (end + decim - 1) // decim
@@ -190,13 +209,55 @@ def run_experiment(
         control_steps=control_steps, invalid=invalid, model_error_M=err_M, model_error_g=err_g,
     )
     if recorder:
-        _send_rows(recorder, log, wall, sim.dt, decim, k_sent, end)
+        _send_rows(recorder, log, wall, sim.dt, decim, k_sent, end, k0)
         if invalid:
             recorder.event(t_log[-1], f"invalid: {100 * saturated / control_steps:.1f} % of the control steps at a "
                                       f"torque limit (the watchdog allows {100 * WATCHDOG_SHARE:g} %)", level="WARN")
         recorder.event(t_log[-1], "end" if not diverged else "end (diverged)")
         recorder.close(summary=result.summary())
     return result
+
+
+def fork_start(spec: str, task: str | None = None) -> tuple[dict, dict]:
+    """`REC.rrd@T` -> (start, the recording's settings): the state at sim time T of REC (joints at the series
+    rate: the last row at or before T), to continue under any controller. The task stays REC's (its phase goes
+    on) unless another is named, which then starts at T."""
+    from ..record.reader import read_recording, state_at
+
+    path, sep, at = str(spec).rpartition("@")
+    if not sep or not path:
+        raise ValueError(f"--from {spec!r}: expected REC.rrd@T, a recording and a sim time [s]")
+    try:
+        t = float(at)
+    except ValueError:
+        raise ValueError(f"--from {spec!r}: the time after @ must be a number of seconds, got {at!r}") from None
+    rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position/norm"), views=False)
+    start = state_at(rec, t)
+    s = rec.settings
+    t_end = float(rec.series["/errors/position/norm"][0][-1])
+    if task is not None and task != s["task"]:
+        start["task_start"] = start["t"]
+    start.update({"from": f"{Path(path).name}@{start['t']:.6f}", "t_origin": rec.t_origin, "t_end": t_end,
+                  "window": s.get("window", [0.0, 1e9])})
+    return start, s
+
+
+def push_replay(path: str | Path) -> tuple[PushReplay, dict, dict]:
+    """The pushes and drags of recording `path` -> (replay, start, its settings): the replay starts from the
+    recording's first state, so that the same forces meet the same arm."""
+    from ..record.reader import read_recording, recorded_pushes, state_at
+
+    rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position/norm", "/perturbation/**"),
+                         views=False)
+    p = recorded_pushes(rec)
+    if not len(p["t"]):
+        raise ValueError(f"{path}: no pushes or drags recorded to replay")
+    t = rec.series["/errors/position/norm"][0]
+    start = state_at(rec, float(t[0]))
+    start.update({"t_origin": rec.t_origin, "t_end": float(t[-1]),
+                  "window": rec.settings.get("window", [0.0, 1e9])})
+    replay = PushReplay(p["t"], p["link"], p["local"], p["force"], p["dt"], source=Path(path).name)
+    return replay, start, rec.settings
 
 
 MODEL_SAMPLES = 20  # states of a run at which the model's M and g are compared with the plant's
@@ -227,16 +288,20 @@ def model_vs_plant(runner, qs: np.ndarray) -> tuple[float, float]:
     return (float(np.mean(errs_M)), float(np.mean(errs_g))) if errs_M else (float("nan"), float("nan"))
 
 
-def _send_rows(recorder, log, wall, dt, decim, k0, k1) -> int:
-    """Hand the control-step rows k0 <= k < k1 of the run's log to the recorder; returns k1."""
-    rows = np.arange(k0, k1)
-    rows = rows[rows % decim == 0]
+def _send_rows(recorder, log, wall, dt, decim, r0, r1, k0=0) -> int:
+    """Hand the control-step rows r0 <= r < r1 of the run's log (step k0 + r) to the recorder; returns r1."""
+    rows = np.arange(r0, r1)
+    rows = rows[(k0 + rows) % decim == 0]
     if len(rows):
-        recorder.send(rows * dt, wall[rows], {name: v[rows] for name, v in log.items()})
-    return k1
+        recorder.send((k0 + rows) * dt, wall[rows], {name: v[rows] for name, v in log.items()})
+    return r1
 
 
-def _open_recorder(record, settings, robot, sim, spec, center, quat0, T):
+def _plain(d: dict) -> dict:
+    return {k: (np.asarray(v).tolist() if isinstance(v, (np.ndarray, tuple, list)) else v) for k, v in d.items()}
+
+
+def _open_recorder(record, settings, robot, sim, spec, center, T):
     from ..model.geometry import visual_geoms
     from ..record.writer import RunRecorder, default_path
 
@@ -249,7 +314,8 @@ def _open_recorder(record, settings, robot, sim, spec, center, quat0, T):
     path_xyz = center + np.array([spec.offset(t)[0] for t in np.arange(0.0, T, 0.01)])
     return RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest,
                        tau_max=robot.torque_limits, bodies=sim.body_names,
-                       geoms=visual_geoms(sim.model), target_path=path_xyz, orientation=spec.orientation)
+                       geoms=visual_geoms(sim.model), target_path=path_xyz, orientation=spec.orientation,
+                       control_rate=settings["control_rate"])
 
 
 def package_versions() -> dict:

@@ -18,7 +18,7 @@ from ..model.dynamics import controller_model, resolve_params
 from ..model.params import load_params
 from ..model.robot import Robot
 from ..plant.actuation import Actuator, DelayLine
-from ..plant.presets import Preset, Push
+from ..plant.presets import Preset, Push, PushReplay
 from ..plant.sensing import Sensing
 from ..plant.simulation import Simulation, clip_torque
 
@@ -30,7 +30,8 @@ BLEND = 0.2  # [s] cross-fade of a controller switch
 
 # The run's log, one row per physics step: (name, width), "n" = joints. The recorder reads the same names.
 LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3), ("p_target", 3), ("quat", 4),
-              ("quat_target", 4), ("elbow", 3), ("force", 3), ("point", 3))
+              ("quat_target", 4), ("elbow", 3), ("force", 3), ("point", 3), ("link", 1), ("local", 3))
+# force, point, link, local: the perturbation the step applies (Simulation.perturbation), link -1 for none
 _WRITTEN_FIRST = tuple(name for name, _ in LOG_FIELDS if name != "tau")  # a step's row, in one write; then tau
 
 
@@ -98,8 +99,9 @@ class Runner:
     """A run's state: plant, sensing, delay line, actuator, controller and task clock."""
 
     def __init__(self, robot: Robot, preset: Preset, controller: int, gains: Gains, task: Task,
-                 params: str | None = None, seed: int = 0, push: Push | None = None):
-        self.robot, self.preset, self.seed, self.push = robot, preset, seed, push
+                 params: str | None = None, seed: int = 0, push: Push | None = None,
+                 replay: PushReplay | None = None):
+        self.robot, self.preset, self.seed, self.push, self.replay = robot, preset, seed, push, replay
         self.sim = Simulation(robot, param_set(robot, preset.plant_params), preset.payload,
                               param_set(robot, preset.plant_friction),
                               preset.plant_bias(robot.n), preset.coulomb_scale)
@@ -126,6 +128,18 @@ class Runner:
         self.saturated_now = False
         self._pushing = False
         self._old = None  # the previous controller while a switch cross-fades
+        self._last_meas = (sim.q(), sim.qd())
+        self.ctrl.reset(sim.q(), sim.qd())
+
+    def start_at(self, q: np.ndarray, qd: np.ndarray, t: float, task_start: float = 0.0) -> None:
+        """Start from a recorded state (a fork): joint positions and velocities at sim time t, the task begun at
+        task_start (its phase is t - task_start); sensing, actuator and controller start afresh from it."""
+        self.reset()
+        sim = self.sim
+        sim.reset(np.asarray(q, float), np.asarray(qd, float))
+        self.k = int(round(t / sim.dt))
+        self.task_start = float(task_start)
+        self.sensing.reset(sim.q(), sim.qd())
         self._last_meas = (sim.q(), sim.qd())
         self.ctrl.reset(sim.q(), sim.qd())
 
@@ -169,6 +183,8 @@ class Runner:
             elif self._pushing and not active:
                 sim.clear_push()
             self._pushing = active
+        if self.replay is not None:
+            self.replay.apply(sim, t)
         bad, message = False, ""
         if k % self.decim == 0:
             try:
@@ -189,9 +205,8 @@ class Runner:
         tau = self.tau
         if not bad:
             bad, message = diverged(t, q, qd, tau, target.p, p)
-        force, point = sim.push_state()
         log.rows[row, :log.first] = np.concatenate((q, qd, tau, p, target.p, quat, self.quat0 if target.quat is None
-                                                    else target.quat, sim.elbow_position(), force, point))
+                                                    else target.quat, sim.elbow_position(), sim.perturbation()))
         if bad:
             return True, message
         clipped, saturated = clip_torque(tau, sim.tau_max)  # the DAC's range

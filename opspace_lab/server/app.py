@@ -4,6 +4,7 @@ lab's mailbox; a scene thread mirrors the lab's snapshots into the browser at SC
 from __future__ import annotations
 
 import ipaddress
+import math
 import socket
 import threading
 import time
@@ -16,6 +17,7 @@ import viser.uplot
 
 from ..model.dynamics import param_sets
 from ..model.robot import Robot, load_robot
+from ..record.writer import MAX_RECORDING_GB
 from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, KNOBS, Control, with_options
 from .gate import DRIVE_PATH, Gate
 from .lab import LiveLab
@@ -338,10 +340,11 @@ def check_models(paths, robot: Robot, allow_inconsistent: bool = False) -> tuple
 
 def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | None = "recordings",
           robot: Robot | None = None, block: bool = True, models=(), token: str | None = None, allow_origins=(),
-          allow_inconsistent: bool = False):
+          allow_inconsistent: bool = False, max_recording_gb: float = MAX_RECORDING_GB):
     """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM. models: extra
     parameter files for the model menu; token: the instructor token (None: every browser drives); allow_origins:
-    other origins (scheme://host:port) whose pages may open the lab's websocket."""
+    other origins (scheme://host:port) whose pages may open the lab's websocket; max_recording_gb: the disk
+    budget of the session's recordings."""
     import signal
 
     robot = robot or load_robot()
@@ -352,7 +355,9 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
     warning = bind_warning(host, token)
     if warning:
         print(warning, flush=True)
-    lab = LiveLab(robot, recordings)
+    if not (isinstance(max_recording_gb, (int, float)) and max_recording_gb > 0 and math.isfinite(max_recording_gb)):
+        raise ValueError(f"--max-recording-gb must be a positive number of GB, got {max_recording_gb!r}")
+    lab = LiveLab(robot, recordings, max_recording_gb=max_recording_gb)
     server = viser.ViserServer(host=host, port=port, verbose=False)
     app = LabApp(lab, server, models, token=token, allow_origins=allow_origins)
     lab.start()
@@ -387,5 +392,5 @@ def shutdown(app: LabApp, lab: LiveLab, server: viser.ViserServer) -> None:
     app.stop()
     lab.stop()
     server.stop()
-    if lab.recording_path:
-        print(f"last recording: {lab.recording_path}")
+    if lab.session_dir is not None:
+        print(f"recordings of this session: {lab.session_dir} ({len(lab.segments)} segments, index.json)")

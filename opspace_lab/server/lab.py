@@ -1,19 +1,28 @@
 """The live lab: the simulation thread that owns the run, in real time, fed only through its mailbox.
 
 Every GUI action is a mailbox command; `tick()` drains the mailbox once, applies the commands, then advances the
-physics. Controller, gain and task changes are bumpless (the run goes on); a change of preset, model or knob
-rebuilds the plant, and a reset or a divergence starts over at the default posture: each of those begins a new
-run, hence a new recording. Observers (the scene sync, the plots) read `snapshot()`, a copy made under a lock.
+physics. Controller, gain-setting and task changes are bumpless (the run goes on); a change of preset, model or
+knob rebuilds the plant, and a reset or a divergence starts over at the default posture. Observers (the scene
+sync, the plots) read `snapshot()`, a copy made under a lock.
+
+Recording: one session folder per lab (`<recordings>/<UTC start>/`), one segment file `NNN_<task>_c<k>.rrd` from
+each change of controller, task, gain setting, preset, model or knob, or reset, to the next; the physics goes on
+through a bumpless change and the new segment starts from the current state. Gain edits, drags and pushes are
+events inside a segment. `index.json` lists the segments (times, settings, RMS errors), rewritten at each change;
+the session's files are held under a disk budget, beyond which recording stops (nothing written is deleted).
 """
 
 from __future__ import annotations
 
+import json
 import logging
+import os
 import threading
 import time
 import traceback
 from collections import deque
 from dataclasses import dataclass, field, replace
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +34,7 @@ from ..model.robot import Robot
 from ..model.spatial import orientation_error
 from ..plant.presets import get_preset
 from ..plant.simulation import PHYSICS_RATE
+from ..record.writer import MAX_RECORDING_GB
 from ..run.experiment import package_versions
 from ..run.runner import Runner, StepLog
 from ..studies.push import PUSH
@@ -105,12 +115,18 @@ class LiveLab:
     """Owns the live run. Thread-safe entry points: `mailbox.post(...)`, `snapshot()`, `start()`, `stop()`."""
 
     def __init__(self, robot: Robot, recordings: str | Path | None = "recordings", clock=time.monotonic,
-                 settings: LabSettings | None = None):
+                 settings: LabSettings | None = None, max_recording_gb: float = MAX_RECORDING_GB):
         self.robot = robot
         self.mailbox = Mailbox()
         self.settings = settings or LabSettings()
         self.recordings = Path(recordings) if recordings else None
         self.record = recordings is not None
+        self.session = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        self.session_dir: Path | None = None  # made at the first segment
+        self.segments: list[dict] = []  # the session index's entries
+        self.max_recording_bytes = float(max_recording_gb) * 1e9
+        self._written = 0  # bytes of the session's closed segments
+        self._over_budget = False
         self.clock = clock
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -163,7 +179,7 @@ class LiveLab:
         self._rtf_mark = (self.clock(), 0.0)
         self._last_rebuild = self.clock()
         if self.record:
-            self._open_recorder()
+            self._open_recorder(reason)
         self._event(f"{reason}: {get_task(s.task).label} under controller {s.controller} "
                     f"({CONTROLLERS[s.controller].label}), preset {s.preset}")
 
@@ -172,25 +188,77 @@ class LiveLab:
         T = r.task.duration if r.task.loop or r.task.name == "step" else max(r.task.duration, 8.0)
         return r.center + np.array([r.task.offset(t)[0] for t in np.arange(0.0, T, 0.02)])
 
-    def _open_recorder(self) -> None:
+    def _open_recorder(self, reason: str = "start") -> None:
+        """A new segment file from the current state (sim time, posture, task phase)."""
         from ..model.geometry import visual_geoms
-        from ..record.writer import RunRecorder, default_path
+        from ..record.writer import RunRecorder
 
         s, r = self.settings, self.runner
-        path = default_path(self.recordings, s.task, s.controller, s.preset)
-        settings = {"task": s.task, "controller": s.controller, "controller_name": CONTROLLERS[s.controller].name,
-                    "preset": s.preset, "seed": 0, "params": r.model.params_name, "window": [0.0, 1e9],
-                    "control_rate": PHYSICS_RATE / r.decim, "physics_rate": PHYSICS_RATE, "live": True,
-                    "gains": r.gains.as_dict(), "knobs": dict(s.knobs), "versions": package_versions()}
+        if self._over_budget:
+            self.record = False
+            return self._notify(self._budget_text())
+        number = len(self.segments) + 1
+        self.session_dir = self.recordings / self.session
+        path = self.session_dir / f"{number:03d}_{s.task}_c{s.controller}.rrd"
+        segment = f"{self.session}/{number:03d}"
+        settings = {"task": s.task, "task_label": r.task.label, "controller": s.controller,
+                    "controller_name": CONTROLLERS[s.controller].name,
+                    "controller_label": CONTROLLERS[s.controller].label, "preset": s.preset, "seed": 0,
+                    "params": r.model.params_name, "window": [r.t, 1e9], "setting": s.setting,
+                    "gain_overrides": dict(s.gain_overrides), "control_rate": PHYSICS_RATE / r.decim,
+                    "physics_rate": PHYSICS_RATE, "live": True, "segment": segment, "started_by": reason,
+                    "t_origin": r.t, "task_start": r.task_start, "task_center": r.center.tolist(),
+                    "task_quat0": r.quat0.tolist(), "gains": r.gains.as_dict(), "knobs": dict(s.knobs),
+                    "versions": package_versions()}
         try:
             self.recorder = RunRecorder(path, settings, joint_names=self.robot.joint_names, q_rest=self.robot.q_rest,
                                         tau_max=self.robot.torque_limits, bodies=r.sim.body_names,
                                         geoms=visual_geoms(r.sim.model), target_path=self.path,
-                                        orientation=r.task.orientation)
+                                        orientation=r.task.orientation, control_rate=PHYSICS_RATE / r.decim)
         except Exception as err:
             self.recorder = None
             return self._recording_failed(err)
         self.recording_path = path
+        self.k_sent = r.k
+        self.segments.append({"file": path.name, "number": number, "task": s.task, "controller": s.controller,
+                              "controller_name": CONTROLLERS[s.controller].name, "preset": s.preset,
+                              "params": r.model.params_name, "setting": s.setting,
+                              "gain_overrides": dict(s.gain_overrides), "knobs": dict(s.knobs),
+                              "started_by": reason, "t_start": r.t, "t_end": None,
+                              "wall_start": datetime.now(timezone.utc).isoformat(), "wall_end": None,
+                              "rms_position_m": None, "rms_orientation": None, "events": 0, "bytes": 0,
+                              "open": True})
+        self._write_index()
+
+    def _write_index(self) -> None:
+        """The session's index.json, replaced atomically (a reader never sees half a file)."""
+        if self.session_dir is None:
+            return
+        doc = {"session": self.session, "segments": self.segments,
+               "budget_gb": self.max_recording_bytes / 1e9, "bytes": self._written + self._current_bytes()}
+        tmp = self.session_dir / "index.json.tmp"
+        try:
+            tmp.write_text(json.dumps(doc, indent=1))
+            os.replace(tmp, self.session_dir / "index.json")
+        except OSError as err:  # a full disk: the segments' own settings still say what they hold
+            log.error("session index not written: %s", err)
+
+    def _current_bytes(self) -> int:
+        try:
+            return self.recording_path.stat().st_size if self.recorder is not None and self.recording_path else 0
+        except OSError:
+            return 0
+
+    def _budget_text(self) -> str:
+        return (f"Recording stopped: this session's recordings reached their budget of "
+                f"{self.max_recording_bytes / 1e9:g} GB (serve --max-recording-gb); nothing written was deleted.")
+
+    def _roll_segment(self, reason: str) -> None:
+        """End the current segment and start the next from the current state (a bumpless change)."""
+        if self.recorder is not None:
+            self._close_recorder(f"end: {reason}")
+            if self.record:
+                self._open_recorder(reason)
 
     def _recording_failed(self, err: Exception) -> None:
         """A recorder that raised (disk full, folder gone): recording stops with a notice, the run goes on;
@@ -205,19 +273,40 @@ class LiveLab:
                 rec.close()
             except Exception:
                 pass
+            self._segment_closed(rec, "recording failed")
+
+    def _segment_closed(self, rec, text: str) -> None:
+        if self.segments and self.segments[-1]["open"]:
+            seg = self.segments[-1]
+            summary = rec.summary()
+            try:
+                size = rec.path.stat().st_size
+            except OSError:
+                size = 0
+            self._written += size
+            seg.update(open=False, t_end=summary["t_end"], wall_end=datetime.now(timezone.utc).isoformat(),
+                       rms_position_m=summary["rms_position_m"], rms_orientation=summary["rms_orientation"],
+                       rows=summary["rows"], bytes=size, ended_by=text, events=seg["events"])
+            self._write_index()
 
     def _close_recorder(self, text: str) -> None:
         if self.recorder is not None:
+            rec = self.recorder
             try:
                 self._send_rows(self.runner.k)
-                self.recorder.event(self.runner.t, text)
-                self.recorder.close()
+                if self.recorder is None:  # sending failed
+                    return
+                rec.event(self.runner.t, text)
+                rec.close()
             except Exception as err:
                 return self._recording_failed(err)
             self.recorder = None
+            self._segment_closed(rec, text)
 
     def _event(self, text: str, level: str = "INFO") -> None:
         self.events.append((self.runner.t, text))
+        if self.recorder is not None and self.segments:
+            self.segments[-1]["events"] += 1
         if self.recorder is not None:
             try:
                 self.recorder.event(self.runner.t, text, level)
@@ -239,6 +328,12 @@ class LiveLab:
             except Exception as err:
                 self._recording_failed(err)
         self.k_sent = k1
+        if self.recorder is not None and self._written + self._current_bytes() >= self.max_recording_bytes:
+            self._over_budget = True
+            self._close_recorder("end: the session's recording budget is reached")
+            self.record, self.recording_path = False, None
+            log.warning(self._budget_text())
+            self._notify(self._budget_text())
 
     # -- commands ---------------------------------------------------------------------------------------------
     def _apply(self, cmd: tuple) -> None:
@@ -248,6 +343,7 @@ class LiveLab:
             number = controller_info(args[0]).number
             s.controller, s.gain_overrides = number, {}
             r.set_controller(number, self._gains(number))
+            self._roll_segment(f"controller -> {number}")
             self._event(f"controller -> {number} ({CONTROLLERS[number].label})")
         elif kind == "task":
             task = get_task(args[0])
@@ -256,12 +352,14 @@ class LiveLab:
             r.set_controller(s.controller, self._gains(s.controller))
             r.set_task(task)
             self.path = self._task_path()
+            self._roll_segment(f"task -> {task.name}")
             self._event(f"task -> {task.name}")
         elif kind == "setting":
             if args[0] not in ("high", "low"):
                 raise ValueError(f"unknown gain setting {args[0]!r}; allowed: high, low")
             s.setting, s.gain_overrides = args[0], {}
             r.set_controller(s.controller, self._gains(s.controller))
+            self._roll_segment(f"gain setting -> {args[0]}")
             self._event(f"gain setting -> {args[0]}")
         elif kind == "gain":
             name, value = args
@@ -295,7 +393,7 @@ class LiveLab:
             on = bool(args[0])
             if on and not self.record:
                 self.record = True
-                self._open_recorder()
+                self._open_recorder("recording on")
                 self._event("recording on")
             elif not on and self.record:
                 self._close_recorder("recording off")
@@ -317,7 +415,8 @@ class LiveLab:
             c = 2.0 * np.sqrt(s.drag_stiffness * 1.0)  # damping of a critically damped 1 kg point [N s/m]
             sim.set_spring(body, local, pointer, s.drag_stiffness, c, s.drag_max_force)
             self.drag_owner = client
-            self._event(f"drag start: {body} by client {client}")
+            self._event(f"drag start: {body} at ({local[0]:.3f}, {local[1]:.3f}, {local[2]:.3f}) m in its frame, "
+                        f"by client {client}")
         elif kind == "drag_update":
             client, pointer = args
             if client == self.drag_owner:

@@ -1,0 +1,158 @@
+"""Comparing recorded runs: a table of their settings and RMS errors, and one merged recording that rerun's own
+viewer opens with each run's errors [mm] as a labelled line of its own colour and the hand traces framed on the
+task plane. Inputs are files or session folders (all segments of one task); they are read one at a time and
+only the entities the comparison draws, so memory holds one run's error series at a time."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from .reader import METRICS, Recording, read_recording
+from .writer import APP_ID, PATH_COLOR, plane_eye, release_streams
+
+# Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
+PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+           (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+TRACE_POINTS = 20000  # the most points of one run's hand trace in the merged file
+
+
+def gather(inputs: list[str | Path], task: str | None = None) -> list[Path]:
+    """The .rrd files named, with each folder's segments in their order; a folder of several tasks needs `task`."""
+    files: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            segs = sorted(p.glob("*.rrd"))
+            if not segs:
+                raise ValueError(f"{p}: a folder with no .rrd recordings")
+            tasks = {f: read_recording(f, entities=(), views=False).settings["task"] for f in segs}
+            names = sorted(set(tasks.values()))
+            if task is None and len(names) > 1:
+                raise ValueError(f"{p}: its segments are of several tasks ({', '.join(names)}); choose one with "
+                                 "--task")
+            files += [f for f in segs if task is None or tasks[f] == task]
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise ValueError(f"{p}: no such file or folder")
+    if not files:
+        raise ValueError(f"no recordings of task {task!r} in {', '.join(map(str, inputs))}")
+    return files
+
+
+def run_label(rec: Recording) -> str:
+    """What a line in the comparison is called: controller number and short name, preset, and what tells
+    this run from the others (segment, seed, gain setting, knobs, fork)."""
+    s = rec.settings
+    parts = [f"c{s['controller']} {s.get('controller_name', '')}".strip(), s["preset"]]
+    if s.get("segment"):
+        parts.append(f"seg {s['segment']}")
+    else:
+        parts.append(f"seed {s['seed']}")
+    if s.get("setting"):
+        parts.append(f"{s['setting']} gains")
+    if s.get("knobs"):
+        parts.append(", ".join(f"{k}={v}" for k, v in s["knobs"].items()))
+    if s.get("forked_from"):
+        parts.append("fork")
+    if s.get("replayed_from"):
+        parts.append("push replay")
+    return " · ".join(parts)
+
+
+def compare_blueprint(keys: list[str], orientation: bool, center) -> rrb.Blueprint:
+    """The merged file's layout: the traces square onto the task plane beside one error plot per quantity."""
+    plots = [rrb.TimeSeriesView(origin="/position_error", name="hand position error |p_d - p| [mm]")]
+    if orientation:
+        plots.append(rrb.TimeSeriesView(origin="/orientation_error",
+                                        name="orientation error [deg] (2 asin |e_o|, eq. (72))"))
+    traces = rrb.Spatial3DView(origin="/traces", name="hand traces on the task plane (grey: desired)",
+                               eye_controls=plane_eye(center), line_grid=rrb.LineGrid3D(visible=False))
+    table = rrb.TextDocumentView(origin="/table", name="runs")
+    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(traces, table, row_shares=[3, 1]), rrb.Vertical(*plots),
+                                        column_shares=[1, 1]), collapse_panels=True)
+
+
+def compare(inputs: list[str | Path], out: str | Path | None = None, task: str | None = None
+            ) -> tuple[str, Path | None]:
+    """Tabulate recorded runs of one task and (if `out`) write one recording overlaying them, each run's clock
+    started at its origin (0 for batch runs and their forks, a segment's start for live segments)."""
+    if len(inputs) < 1:
+        raise ValueError("compare needs at least one recording or session folder")
+    files = gather(inputs, task)
+    if out is not None:
+        out = Path(out)
+        if out.suffix != ".rrd":
+            raise ValueError(f"-o {out}: the merged recording must be a .rrd file")
+        if any(f.resolve() == out.resolve() for f in files):
+            raise ValueError(f"-o {out} is one of the inputs: compare never overwrites a recording it reads")
+    heads = [read_recording(f, entities=(), views=False) for f in files]
+    tasks = {r.settings["task"] for r in heads}
+    if len(tasks) > 1:
+        which = ", ".join(f"{r.path.name} is {r.settings['task']}" for r in heads)
+        raise ValueError(f"cannot compare runs of different tasks ({which}): their errors are not comparable")
+    orientation = any(r.settings.get("orientation", False) for r in heads)
+    merged = None
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        center = heads[0].settings.get("task_center") or [0.404, 0.363, 0.011]
+        keys = [f"run{i:02d}" for i in range(len(files))]
+        merged = rr.RecordingStream(APP_ID, recording_id=f"compare_{out.stem}")
+        merged.save(str(out), default_blueprint=compare_blueprint(keys, orientation, center))
+    rows = ["| run | label | controller | preset | model | from [s] | to [s] | RMS position [mm] | RMS orientation "
+            "| saturated | diverged | invalid |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    labels = []
+    try:
+        for i, f in enumerate(files):
+            key, color = f"run{i:02d}", PALETTE[i % len(PALETTE)]
+            entities = METRICS + ("/hand/position",) + (("/world/target_path",) if i == 0 else ())
+            rec = read_recording(f, entities=entities, views=False)
+            label = run_label(rec)
+            labels.append(label)
+            s, m = rec.settings, rec.metrics()
+            t = rec.series.get("/errors/position/norm", (np.zeros(1),))[0]
+            o = "-" if m["rms_orientation"] is None else f"{m['rms_orientation']:.6f}"
+            rows.append(f"| {key} | {label} | {s['controller']} {s.get('controller_name', '')} | {s['preset']} "
+                        f"| {s.get('params')} | {t[0]:.3f} | {t[-1]:.3f} | {1e3 * m['rms_position_m']:.3f} | {o} "
+                        f"| {m['saturated']} | {m['diverged']} | {m['invalid']} |")
+            if merged is not None:
+                _send_run(merged, rec, key, label, color, i == 0)
+            del rec
+    finally:
+        table = f"task: {heads[0].settings['task']}\n" + "\n".join(rows)
+        if merged is not None:
+            merged.log("table", rr.TextDocument(table, media_type="text/markdown"), static=True)
+            merged.send_property("compare", rr.AnyValues(inputs=json.dumps([str(f) for f in files]),
+                                                          labels=json.dumps(labels), task=heads[0].settings["task"]))
+            merged.flush()
+            merged.disconnect()
+            del merged
+            release_streams()
+    return table, out
+
+
+def _send_run(merged: rr.RecordingStream, rec: Recording, key: str, label: str, color, first: bool) -> None:
+    """One run's lines: errors in mm (and degrees) on its own clock, its hand trace, in its colour."""
+    t0 = rec.t_origin
+    for entity, name, scale in (("/errors/position/norm", "position_error", 1e3),
+                                ("/errors/orientation/norm", "orientation_error", None)):
+        if entity not in rec.series:
+            continue
+        t, v = rec.series[entity]
+        y = v[:, 0] * scale if scale else np.degrees(2.0 * np.arcsin(np.clip(v[:, 0], 0.0, 1.0)))
+        merged.log(f"{name}/{key}", rr.SeriesLines(names=[label], colors=[color], widths=[2.0]), static=True)
+        merged.send_columns(f"{name}/{key}", indexes=[rr.TimeColumn("sim_time", duration=t - t0)],
+                            columns=rr.Scalars.columns(scalars=y))
+    if "/hand/position" in rec.series:
+        p = rec.series["/hand/position"][1]
+        p = p[np.linspace(0, len(p) - 1, min(len(p), TRACE_POINTS)).astype(int)]
+        merged.log(f"traces/{key}", rr.LineStrips3D([p], colors=[color], radii=[rr.Radius.ui_points(1.5)],
+                                                    labels=[label], show_labels=False), static=True)
+    if first and "/world/target_path" in rec.series:
+        merged.log("traces/desired", rr.LineStrips3D([rec.series["/world/target_path"][1]], colors=[PATH_COLOR],
+                                                     radii=[rr.Radius.ui_points(1.0)]), static=True)
