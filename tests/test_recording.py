@@ -89,7 +89,7 @@ def _start_run(path, spawn):
 
 def _rows(path) -> int:
     try:
-        return read_recording(path).series.get("/errors/position/norm", ([],))[0].size
+        return len(read_recording(path).series.get("/errors/position/norm", ([],))[0])
     except ValueError:  # not written yet, or caught mid-write
         return 0
 
@@ -264,3 +264,19 @@ def test_record_true_writes_to_recordings_in_the_working_directory(tmp_path, mon
     res = osl.run_experiment("step", controller=7, duration=0.1, record=True)
     assert res.recording.parent == tmp_path / "recordings"
     assert res.recording.name.endswith("_step_c7_ideal.rrd") and res.recording.name[:8].isdigit()
+
+
+def test_a_torn_file_reads_up_to_its_last_whole_message_and_is_left_as_it_is(recorded, tmp_path, capsys):
+    """What a disk that fills mid-write leaves: a file cut inside a message. It reads, without its tail."""
+    _, rec = recorded
+    data = rec.path.read_bytes()
+    torn = tmp_path / "torn.rrd"
+    torn.write_bytes(data[: int(0.7 * len(data))])
+    back = read_recording(torn)
+    assert back.extra["torn"] and not back.finalised
+    t = back.series["/errors/position/norm"][0]
+    full = rec.series["/errors/position/norm"][0]
+    assert 0 < len(t) <= len(full) and np.array_equal(t, full[: len(t)])
+    assert rec.summary and not back.summary  # the tail (the summary written at close) is what was lost
+    assert torn.read_bytes() == data[: int(0.7 * len(data))]  # never changed
+    assert main(["inspect", str(torn)]) == 0 and "(torn: its last write was cut off" in capsys.readouterr().out

@@ -13,7 +13,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .reader import METRICS, Recording, read_recording
-from .writer import APP_ID, PATH_COLOR, plane_eye, release_streams
+from .writer import PATH_COLOR, open_stream, plane_eye, release_streams
 
 # Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
@@ -102,8 +102,7 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
         out.parent.mkdir(parents=True, exist_ok=True)
         center = heads[0].settings.get("task_center") or [0.404, 0.363, 0.011]
         keys = [f"run{i:02d}" for i in range(len(files))]
-        merged = rr.RecordingStream(APP_ID, recording_id=f"compare_{out.stem}")
-        merged.save(str(out), default_blueprint=compare_blueprint(keys, orientation, center))
+        merged = open_stream(out, f"compare_{out.stem}", compare_blueprint(keys, orientation, center))
     rows = ["| run | label | controller | preset | model | from [s] | to [s] | RMS position [mm] | RMS orientation "
             "| saturated | diverged | invalid |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     labels = []

@@ -4,6 +4,10 @@ metrics; `inspect` (RMS over the run and over each interval between its events).
 from __future__ import annotations
 
 import json
+import os
+import re
+import shutil
+import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,19 +93,41 @@ def _values(col: pa.Array, rows: int) -> np.ndarray:
     return flat.to_numpy(zero_copy_only=False).astype(float, copy=False).reshape(rows, -1)
 
 
-def _open(path: Path) -> tuple[RrdReader, list, bool]:
+FRAME_HEADER = 16  # bytes before each message of an .rrd (its kind and length, two u64)
+_TORN = re.compile(r"Message payload \(start (\d+), length \d+\) exceeds file size")
+
+
+def _open(path: Path) -> tuple[RrdReader, list, bool, Path | None]:
+    """(reader, recording stores, finalised, the temporary copy read instead of a torn file). A file whose last
+    message was cut off (a disk that filled while it was written) is read up to its last whole message, from a
+    copy of that prefix in the system's temporary folder: the recording itself is never changed."""
+    copy = None
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            reader = RrdReader(str(path))
-            stores = reader.recordings()
+            try:
+                reader = RrdReader(str(path))
+                stores = reader.recordings()
+            except Exception as err:
+                torn = _TORN.search(str(err))
+                if not torn:
+                    raise
+                fd, name = tempfile.mkstemp(suffix=".rrd")
+                copy = Path(name)
+                with open(path, "rb") as src, os.fdopen(fd, "wb") as dst:
+                    shutil.copyfileobj(src, dst)
+                    dst.truncate(int(torn.group(1)) - FRAME_HEADER)
+                reader = RrdReader(str(copy))
+                stores = reader.recordings()
         # rerun warns when a file has no footer: the writer never closed it (killed, or still writing)
-        finalised = not any("no footer" in str(w.message) for w in caught)
+        finalised = copy is None and not any("no footer" in str(w.message) for w in caught)
     except Exception as err:  # the reader's own errors vary with the damage
+        if copy is not None:
+            copy.unlink(missing_ok=True)
         raise ValueError(f"{path}: not a readable rerun recording ({err})") from None
     if not stores:
         raise ValueError(f"{path}: not a readable rerun recording (it holds no recording)")
-    return reader, stores, finalised
+    return reader, stores, finalised, copy
 
 
 def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views: bool = True) -> Recording:
@@ -111,7 +137,7 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
-    reader, stores, finalised = _open(path)
+    reader, stores, finalised, copy = _open(path)
     parts: dict[str, list] = {}
     wall: list[np.ndarray] = []
     events: list[tuple[float, str, str]] = []
@@ -141,6 +167,10 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
         blueprint_views = [v for bp in reader.blueprints() for v in _views(reader, bp)] if views else []
     except Exception as err:
         raise ValueError(f"{path}: not a readable rerun recording ({err})") from None
+    finally:
+        del reader
+        if copy is not None:
+            copy.unlink(missing_ok=True)
     if "settings" not in props or "json" not in props["settings"]:
         raise ValueError(f"{path}: a rerun file, but not an opspace-lab recording (no settings property); "
                          "inspect and compare read the files that `opspace-lab run --record` and `serve` write")
@@ -153,7 +183,8 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
         parts[entity] = []
     events.sort(key=lambda e: e[0])
     return Recording(path, json.loads(props["settings"]["json"]), props.get("summary", {}), series,
-                     np.sort(np.concatenate(wall)) if wall else np.zeros(0), events, blueprint_views, finalised)
+                     np.sort(np.concatenate(wall)) if wall else np.zeros(0), events, blueprint_views, finalised,
+                     {"torn": copy is not None})
 
 
 def state_at(rec: Recording, t: float) -> dict:
@@ -209,7 +240,9 @@ def inspect_text(rec: Recording) -> str:
         f"rates       control {s.get('control_rate')} Hz, physics {s.get('physics_rate'):.0f} Hz",
         "gains       " + ", ".join(f"{k}={_fmt(g[k])}" for k in ("Kp", "Kd", "Ko", "Ka", "alpha") if k in g),
         f"samples     {m['samples']} over {m['sim_time_s']:.3f} s of sim time"
-        + ("" if rec.finalised else "   (not finalised: the run was killed; data up to its last flush)"),
+        + ("   (torn: its last write was cut off, e.g. by a full disk; read up to its last whole message)"
+           if rec.extra.get("torn") else "" if rec.finalised
+           else "   (not finalised: the run was killed; data up to its last flush)"),
         f"RMS position error     {m['rms_position_m']:.6f} m",
     ]
     if m["rms_orientation"] is not None:

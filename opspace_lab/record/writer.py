@@ -40,6 +40,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 from rerun import bindings
+from rerun.recording_stream import RecordingStream
 
 from ..model.geometry import VisualGeom
 from ..model.spatial import orientation_errors, xyzw_from_wxyz
@@ -77,7 +78,7 @@ def arm_eye(center) -> rrb.EyeControls3D:
     `center`, from the front right and above, z up."""
     c = np.asarray(center, float)
     look = 0.5 * (c + np.array([0.28, 0.0, 0.28]))  # between the shoulder and the task
-    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=look + np.array([1.1, 1.1, 0.55]),
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=look + np.array([0.95, 0.95, 0.5]),
                              look_target=look, eye_up=[0.0, 0.0, 1.0])
 
 
@@ -85,7 +86,7 @@ def plane_eye(center, span: float = 0.25) -> rrb.EyeControls3D:
     """A camera square onto the task plane (x-z, through `center`, seen from the hand's side, +y), at a distance
     that fits a task `span` [m] wide."""
     c = np.asarray(center, float)
-    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=c + np.array([0.0, 2.4 * span, 0.0]),
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=c + np.array([0.0, 1.6 * span, 0.0]),
                              look_target=c, eye_up=[0.0, 0.0, 1.0])
 
 
@@ -114,6 +115,26 @@ def default_blueprint(orientation: bool = True, center=(0.404, 0.363, 0.011)) ->
         ),
         collapse_panels=True,
     )
+
+
+def open_stream(path: str | Path, recording_id: str, blueprint: rrb.Blueprint) -> rr.RecordingStream:
+    """A recording stream saving to `path` with `blueprint` as the file's default layout.
+
+    What `rec.save(path, default_blueprint=...)` does, except that the blueprint's own stream is disconnected
+    once its content is taken: save() leaves it open, and each open stream holds two OS threads (its batcher
+    and its sink) for the life of the process (measured with rerun-sdk 0.41: 20 recorded runs, 2 -> 42
+    threads). With release_streams() after close, a process that records many runs keeps a flat thread count.
+    """
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=True)
+    bp = RecordingStream._from_native(bindings.new_blueprint(application_id=APP_ID, make_default=False,
+                                                             make_thread_default=False, default_enabled=True))
+    bp.set_time("blueprint", sequence=0)
+    blueprint.to_blueprint()._log_to_stream(bp)
+    memory = bp.memory_recording()
+    bindings.save(path=str(path), default_blueprint=memory.storage, recording=rec.to_native(), write_footer=True)
+    bp.disconnect()
+    del memory, bp
+    return rec
 
 
 def release_streams() -> None:
@@ -206,8 +227,7 @@ class RunRecorder:
         center = settings.get("task_center")
         if center is None and target_path is not None:
             center = target_path.mean(axis=0)
-        self.rec = rr.RecordingStream(APP_ID, recording_id=self.path.stem, send_properties=True)
-        self.rec.save(str(self.path), default_blueprint=default_blueprint(orientation, *(
+        self.rec = open_stream(self.path, self.path.stem, default_blueprint(orientation, *(
             [center] if center is not None else [])))
         self._clock = clock
         self._q_rest = np.asarray(q_rest, float)
@@ -232,12 +252,16 @@ class RunRecorder:
         names = list(joint_names)
         for entity in JOINT_SERIES:
             self.rec.log(entity, rr.SeriesLines(names=names), static=True)
+        self.rec.log("errors/position/norm", rr.SeriesLines(names=["|p_d - p|"]), static=True)
+        if orientation:
+            self.rec.log("errors/orientation/norm", rr.SeriesLines(names=["|e_o|"]), static=True)
         for body in {g.body for g in geoms}:
             _log_geoms(self.rec, "world/base" if body == "world" else f"world/arm/{body}",
                        [g for g in geoms if g.body == body])
         if target_path is not None:
             self.rec.log("world/target_path", rr.LineStrips3D([target_path], colors=[PATH_COLOR],
                                                               radii=[rr.Radius.ui_points(1.5)]), static=True)
+        self.rec.flush()  # settings and statics first in the file: a file cut short still says what it holds
 
     def _send_settings(self, settings: dict) -> None:
         flat = {k: v for k, v in settings.items() if isinstance(v, (str, int, float, bool)) and v is not None}

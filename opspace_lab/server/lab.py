@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import threading
 import time
 import traceback
@@ -48,6 +49,8 @@ TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque 
 REBUILD_INTERVAL = 0.5  # [s] of wall time between two rebuilds (reset, plant change, recording on or off) at most;
                         # a burst is coalesced into its last command, applied when the interval has passed
 REBUILDS = ("reset", "preset", "params", "knob", "record")
+MIN_FREE_BYTES = 1e6  # recording stops while this much is still free on its disk: room for the last send and the
+#                      footer, so that the file closes whole (a write cut off by a full disk leaves a torn frame)
 DIVERGE_AGAIN = 2.0  # [s] of sim time: a run that diverges this soon after a divergence reset restores the defaults
 MAX_DRAG_REACH = 5.0  # [m] from the base: a drag point or pointer beyond it is refused
 
@@ -214,7 +217,8 @@ class LiveLab:
             self.recorder = RunRecorder(path, settings, joint_names=self.robot.joint_names, q_rest=self.robot.q_rest,
                                         tau_max=self.robot.torque_limits, bodies=r.sim.body_names,
                                         geoms=visual_geoms(r.sim.model), target_path=self.path,
-                                        orientation=r.task.orientation, control_rate=PHYSICS_RATE / r.decim)
+                                        orientation=r.task.orientation, control_rate=PHYSICS_RATE / r.decim,
+                                        clock=self.clock)
         except Exception as err:
             self.recorder = None
             return self._recording_failed(err)
@@ -328,12 +332,28 @@ class LiveLab:
             except Exception as err:
                 self._recording_failed(err)
         self.k_sent = k1
-        if self.recorder is not None and self._written + self._current_bytes() >= self.max_recording_bytes:
+        if self.recorder is None:
+            return
+        if self._written + self._current_bytes() >= self.max_recording_bytes:
             self._over_budget = True
-            self._close_recorder("end: the session's recording budget is reached")
-            self.record, self.recording_path = False, None
-            log.warning(self._budget_text())
-            self._notify(self._budget_text())
+            self._stop_recording("end: the session's recording budget is reached", self._budget_text())
+        elif self._free_bytes() < MIN_FREE_BYTES:  # stop while the file can still be closed whole
+            self._stop_recording("end: the disk is almost full",
+                                 f"Recording stopped: less than {MIN_FREE_BYTES / 1e6:g} MB free on the disk of "
+                                 f"{self.session_dir}; what was recorded is kept and readable. Free some space and "
+                                 "switch recording on again.")
+
+    def _stop_recording(self, text: str, notice: str) -> None:
+        self._close_recorder(text)
+        self.record, self.recording_path = False, None
+        log.warning(notice)
+        self._notify(notice)
+
+    def _free_bytes(self) -> float:
+        try:
+            return shutil.disk_usage(self.session_dir).free
+        except OSError:
+            return float("inf")  # cannot tell: the recorder's own errors will say
 
     # -- commands ---------------------------------------------------------------------------------------------
     def _apply(self, cmd: tuple) -> None:

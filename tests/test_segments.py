@@ -1,0 +1,263 @@
+"""Live sessions recorded for comparison: one segment file per setting, a session index, events inside segments,
+a disk budget, faults (a full disk), no leaked threads; forks and push replays of recordings."""
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import opspace_lab as osl
+from opspace_lab.cli import main
+from opspace_lab.record.reader import read_recording
+from opspace_lab.record.writer import SERIES_RATE
+from opspace_lab.server.lab import REBUILD_INTERVAL, LiveLab
+from tests.conftest import LineReader, wait_for
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def _lab(tmp_path, **kw):
+    clock = Clock()
+    lab = LiveLab(osl.load_robot(), recordings=tmp_path, clock=clock, **kw)
+    return lab, clock
+
+
+def _run(lab, clock, seconds: float) -> None:
+    """Advance the lab by `seconds` of sim time in ticks of 50 ms (each a rebuild interval later)."""
+    for _ in range(int(round(seconds / 0.05))):
+        clock.t += REBUILD_INTERVAL
+        lab.tick(54)
+
+
+def _drag(lab, clock, body="R_EB", lift=(0.0, 0.0, 0.08), seconds=0.6):
+    sim = lab.runner.sim
+    grab = sim.data.xpos[sim.model.body(body).id].copy()
+    lab.mailbox.post("drag_start", 7, body, grab, grab + np.asarray(lift))
+    _run(lab, clock, seconds / 2)
+    lab.mailbox.post("drag_update", 7, grab + np.asarray(lift) + np.array([0.04, 0.0, 0.0]))
+    _run(lab, clock, seconds / 2)
+    lab.mailbox.post("drag_end", 7)
+
+
+def test_each_setting_is_a_segment_and_the_index_lists_them(tmp_path):
+    """A new segment at every change of controller, task, gain setting, knob and at reset; gain edits and drags
+    are events inside one. The index's RMS equals the file's, the segments tile sim time, and inspect splits a
+    segment at its events."""
+    lab, clock = _lab(tmp_path)
+    _run(lab, clock, 0.5)
+    lab.mailbox.post("gain", "Kp", 80.0)
+    _run(lab, clock, 0.3)
+    _drag(lab, clock)
+    _run(lab, clock, 0.3)
+    for cmd in (("controller", 1), ("setting", "low"), ("task", "star_slow_high"), ("knob", "payload", 0.3),
+                ("reset",)):
+        lab.mailbox.post(*cmd)
+        _run(lab, clock, 0.4)
+    lab.stop()
+    index = json.loads((lab.session_dir / "index.json").read_text())
+    segs = index["segments"]
+    assert [g["started_by"] for g in segs] == ["start", "controller -> 1", "gain setting -> low",
+                                              "task -> star_slow_high", "knob -> payload 0.3", "reset"]
+    assert [g["file"] for g in segs] == ["001_figure8_slow_c5.rrd", "002_figure8_slow_c1.rrd",
+                                         "003_figure8_slow_c1.rrd", "004_star_slow_high_c1.rrd",
+                                         "005_star_slow_high_c1.rrd", "006_star_slow_high_c1.rrd"]
+    assert sorted(p.name for p in lab.session_dir.iterdir()) == sorted([g["file"] for g in segs] + ["index.json"])
+    assert lab.session_dir.parent == tmp_path and not any(g["open"] for g in segs)
+    for a, b in zip(segs[:3], segs[1:4]):  # bumpless changes: the physics goes on into the next segment
+        assert b["t_start"] == pytest.approx(a["t_end"] + 1 / 1080, abs=1e-9)
+    assert segs[4]["t_start"] == 0.0 and segs[5]["t_start"] == 0.0  # a plant rebuild and a reset start over
+    first = read_recording(lab.session_dir / segs[0]["file"], entities=("/errors/position/norm",
+                                                                        "/perturbation/**"))
+    assert first.metrics()["rms_position_m"] == pytest.approx(segs[0]["rms_position_m"], rel=1e-9)
+    texts = [t for _, _, t in first.events]
+    assert "gain Kp -> 80.0" in texts and any(t.startswith("drag start: R_EB") for t in texts)
+    assert "drag end (released)" in texts and texts[-1] == "end: controller -> 1"
+    force_t, force = first.series["/perturbation/force"]
+    assert np.linalg.norm(force, axis=1).max() > 1.0  # the drag's force, at every control step it acted
+    spans = first.intervals()
+    assert [text.split(":")[0] for _, _, text in spans] == ["start", "gain Kp -> 80.0", "drag start",
+                                                             "drag end (released)"]
+    t, e = first.series["/errors/position/norm"]
+    a, b, _ = spans[2]  # the drag's interval: its RMS from the raw series
+    w = (t >= a - 1e-9) & (t <= b + 1e-9)
+    assert first.metrics(a, b)["rms_position_m"] == pytest.approx(np.sqrt(np.mean(e[w, 0] ** 2)), rel=1e-12)
+    assert first.metrics(a, b)["rms_position_m"] > 2 * first.metrics(*spans[1][:2])["rms_position_m"]
+    second = read_recording(lab.session_dir / segs[1]["file"])
+    assert second.settings["controller"] == 1 and second.settings["t_origin"] == pytest.approx(segs[1]["t_start"])
+
+
+def test_inspect_reports_rms_per_interval_between_events(tmp_path, capsys):
+    lab, clock = _lab(tmp_path)
+    _run(lab, clock, 0.4)
+    _drag(lab, clock)
+    _run(lab, clock, 0.3)
+    lab.stop()
+    path = lab.session_dir / "001_figure8_slow_c5.rrd"
+    rec = read_recording(path)
+    assert main(["inspect", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "segment " in out and "intervals   between the events" in out
+    for a, b, text in rec.intervals():
+        assert f"{a:9.3f} - {b:9.3f}  {1e3 * rec.metrics(a, b)['rms_position_m']:8.3f}" in out
+        assert text in out
+
+
+def test_the_disk_budget_stops_recording_with_a_notice_and_keeps_the_files(tmp_path):
+    lab, clock = _lab(tmp_path, max_recording_gb=0.0006)  # 600 kB: about two seconds of session
+    wait_ok = wait_for(lambda: (_run(lab, clock, 0.5), not lab.record)[1], timeout=300)
+    assert wait_ok, "recording never stopped at the budget"
+    assert any("reached their budget of 0.0006 GB" in m for m in lab.messages)
+    files = sorted(lab.session_dir.glob("*.rrd"))
+    assert files and sum(f.stat().st_size for f in files) < 1.25 * 0.0006e9  # the last send and the footer beyond it
+    for f in files:
+        assert read_recording(f).finalised
+    t = lab.runner.t
+    _run(lab, clock, 0.3)
+    assert lab.runner.t > t  # the simulation goes on
+    lab.mailbox.post("record", True)
+    _run(lab, clock, 0.3)
+    assert not lab.record and sorted(lab.session_dir.glob("*.rrd")) == files  # refused: the budget is spent
+    lab.stop()
+
+
+def test_twenty_recorded_runs_leave_no_threads_behind(tmp_path):
+    counts = []
+    for i in range(20):
+        osl.run_experiment("step", controller=5, duration=0.05, record=tmp_path / f"r{i}.rrd")
+        counts.append(len(os.listdir("/proc/self/task")))
+    assert counts[-1] <= counts[0] + 2, counts
+
+
+def _tmpfs(path: Path, size: str) -> bool:
+    path.mkdir(parents=True, exist_ok=True)
+    if not shutil.which("mount") or os.geteuid() != 0:
+        return False
+    return subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
+                          capture_output=True).returncode == 0
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    disk = tmp_path / f"disk_{uuid.uuid4().hex[:6]}"
+    if not _tmpfs(disk, "3m"):
+        pytest.skip("cannot mount a tmpfs here (needs root and CAP_SYS_ADMIN); the budget test covers the stop")
+    yield disk
+    subprocess.run(["umount", "-l", str(disk)], capture_output=True)
+
+
+def test_a_full_disk_stops_recording_with_a_notice_and_the_simulation_goes_on(small_disk):
+    lab, clock = _lab(small_disk)
+    assert wait_for(lambda: (_run(lab, clock, 0.5), not lab.record)[1], timeout=300), "the disk never filled"
+    assert any(m.startswith("Recording stopped") for m in lab.messages), list(lab.messages)
+    t = lab.runner.t
+    _run(lab, clock, 0.5)
+    assert lab.runner.t > t and np.all(np.isfinite(lab.runner.sim.q()))
+    lab.mailbox.post("reset")  # a reset still works
+    _run(lab, clock, 0.2)
+    assert lab.runs == 2
+    lab.stop()
+    files = sorted(lab.session_dir.glob("*.rrd"))
+    rows = [len(read_recording(f).series.get("/errors/position/norm", ([],))[0]) for f in files]
+    assert rows[0] > 1000, rows  # what was written before the disk filled reads back
+
+
+def test_serve_on_a_full_disk_exits_0_on_sigterm(small_disk, spawn):
+    import signal
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    proc = spawn([sys.executable, "-m", "opspace_lab.cli", "serve", "--port", str(port), "--recordings",
+                  str(small_disk)],
+                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out = LineReader(proc.stdout)
+    assert out.wait_for("opspace-lab serving at", timeout=180), out.text()
+    assert out.wait_for("Recording stopped", timeout=300), out.text()  # the log line
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(120) == 0, out.text()
+    for f in small_disk.glob("*/*.rrd"):
+        read_recording(f)  # readable, whatever it holds
+
+
+def test_a_fork_under_its_own_controller_reproduces_the_run_after_T(tmp_path, capsys):
+    src = tmp_path / "a.rrd"
+    assert main(["run", "--task", "figure8_slow", "--controller", "5", "--duration", "3", "--record", str(src)]) == 0
+    fork = tmp_path / "f.rrd"
+    assert main(["run", "--from", f"{src}@1.23", "--record", str(fork)]) == 0  # its controller, preset and task
+    a = read_recording(src, entities=("/hand/position", "/errors/position/norm"))
+    f = read_recording(fork, entities=("/hand/position", "/errors/position/norm"))
+    assert f.settings["forked_from"].startswith("a.rrd@1.225") and f.settings["controller"] == 5
+    ta, pa = a.series["/hand/position"]
+    tf, pf = f.series["/hand/position"]
+    assert tf[0] == pytest.approx(np.floor(1.23 * SERIES_RATE) / SERIES_RATE)  # the last joints row before T
+    i = int(np.searchsorted(ta, tf[0] - 1e-9))
+    n = min(len(ta) - i, len(tf))
+    assert n >= int(1.7 * SERIES_RATE)  # to the recording's end, 3 s
+    np.testing.assert_allclose(ta[i:i + n], tf[:n], atol=1e-9)  # aligned on sim time
+    assert np.abs(pa[i:i + n] - pf[:n]).max() < 1e-3
+    other = tmp_path / "f3.rrd"  # under another controller it goes its own way from the same state
+    assert main(["run", "--from", f"{src}@1.23", "--controller", "3", "--preset", "sarcos", "--record",
+                 str(other)]) == 0
+    assert read_recording(other).settings["controller"] == 3
+    capsys.readouterr()
+    assert main(["run", "--from", f"{src}@99", "--controller", "3"]) == 2
+    assert "fork time 99 s is outside the recording's 0.000-3.000 s" in capsys.readouterr().err
+    assert main(["run", "--from", f"{src}", "--controller", "3"]) == 2
+    assert "expected REC.rrd@T" in capsys.readouterr().err
+
+
+def test_a_push_given_by_hand_replays_under_the_same_controller_within_1_mm(tmp_path):
+    lab, clock = _lab(tmp_path)
+    _run(lab, clock, 0.3)
+    _drag(lab, clock, seconds=0.8)
+    _run(lab, clock, 0.5)
+    lab.stop()
+    seg = lab.session_dir / "001_figure8_slow_c5.rrd"
+    out = tmp_path / "replay.rrd"
+    assert main(["run", "--replay-push", str(seg), "--record", str(out)]) == 0
+    entities = ("/hand/position", "/nullspace/elbow", "/perturbation/**")
+    a, r = read_recording(seg, entities=entities), read_recording(out, entities=entities)
+    assert r.settings["replayed_from"] == seg.name
+    for e in ("/hand/position", "/nullspace/elbow"):
+        (ta, pa), (tr, pr) = a.series[e], r.series[e]
+        n = min(len(ta), len(tr))
+        assert n >= 0.95 * len(ta)
+        np.testing.assert_allclose(ta[:n], tr[:n], atol=1e-9)
+        assert np.abs(pa[:n] - pr[:n]).max() < 1e-3, e
+    fa, fr = a.series["/perturbation/force"][1], r.series["/perturbation/force"][1]
+    assert np.linalg.norm(fa, axis=1).max() > 1.0 and np.abs(fa - fr).max() < 1e-9
+    other = tmp_path / "replay_c1.rrd"  # the same push under controller 1
+    assert main(["run", "--replay-push", str(seg), "--controller", "1", "--record", str(other)]) == 0
+    o = read_recording(other, entities=entities)
+    assert np.abs(o.series["/perturbation/force"][1] - fa).max() < 1e-9  # the same force, another arm under it
+
+
+def test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_reads(small_disk):
+    """Another program takes the last bytes while a segment is written: the write fails, recording stops with a
+    notice, the run goes on, and the torn file reads back up to its last whole message."""
+    lab, clock = _lab(small_disk)
+    _run(lab, clock, 1.0)
+    free = shutil.disk_usage(small_disk).free
+    with open(small_disk / "filler", "wb") as f:  # leave about one send's room
+        f.write(b"\0" * max(0, free - 20_000))
+    assert wait_for(lambda: (_run(lab, clock, 0.2), not lab.record)[1], timeout=300), "recording never stopped"
+    assert any(m.startswith("Recording stopped") for m in lab.messages), list(lab.messages)
+    t = lab.runner.t
+    _run(lab, clock, 0.5)
+    assert lab.runner.t > t
+    lab.stop()
+    rec = read_recording(lab.session_dir / "001_figure8_slow_c5.rrd")
+    assert len(rec.series["/errors/position/norm"][0]) >= 1000  # the first second at least

@@ -1,0 +1,93 @@
+"""Recordings as a user sees them: rerun's own web viewer (`rerun --serve-web`, the installed rerun-sdk's
+command) on a merged comparison, in Debian's Chromium. Needs /usr/bin/chromium (CI installs it)."""
+
+import io
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import opspace_lab as osl
+from opspace_lab.record.compare import PALETTE, compare
+
+CHROMIUM = "/usr/bin/chromium"
+RERUN = Path(sys.executable).with_name("rerun")
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+
+if not (shutil.which(CHROMIUM) and __import__("importlib").util.find_spec("playwright")):
+    if os.environ.get("OPSPACE_LAB_REQUIRE_BROWSER"):
+        raise RuntimeError(f"the viewer tests need {CHROMIUM} and playwright")
+    pytest.skip(f"no {CHROMIUM} or playwright here (CI installs both)", allow_module_level=True)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _colour_pixels(png: bytes, colour, box) -> int:
+    """Pixels within a small distance of `colour` inside box (x0, y0, x1, y1) of the screenshot."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    x0, y0, x1, y1 = box
+    region = img[y0:y1, x0:x1]
+    return int((np.abs(region - np.array(colour)).sum(axis=2) < 60).sum())
+
+
+@pytest.fixture
+def viewer(spawn):
+    """rerun's web viewer serving one file: (open(file) -> url)."""
+    def open_file(path):
+        web, grpc = _free_port(), _free_port()
+        proc = spawn([str(RERUN), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web), "--port",
+                      str(grpc), str(path)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                urllib.request.urlopen(f"http://127.0.0.1:{web}", timeout=2)
+                break
+            except OSError:
+                assert proc.poll() is None and time.monotonic() < deadline, "rerun --serve-web did not start"
+                time.sleep(0.2)
+        return f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"
+    return open_file
+
+
+def test_compare_in_rerun_web_viewer_shows_one_distinct_line_per_run(tmp_path, viewer):
+    from playwright.sync_api import sync_playwright
+
+    runs = [osl.run_experiment("figure8_slow", controller=c, preset=p, duration=4.0, record=tmp_path / f"c{c}.rrd")
+            for c, p in ((1, "ideal"), (5, "ideal"), (3, "sarcos"))]
+    out = tmp_path / "merged.rrd"
+    compare([r.recording for r in runs], out)
+    url = viewer(out)
+    W, H = 1600, 900
+    plot = (W // 2 + 40, 60, W - 20, H - 160)  # the error plot: the right half, below its title, above the time bar
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+            "--disable-background-networking", "--no-first-run"])
+        try:
+            page = browser.new_page(viewport={"width": W, "height": H})
+            page.goto(url)
+            deadline = time.monotonic() + 240
+            while True:  # until every run's colour draws a line in the plot (a busy machine renders late)
+                png = page.screenshot()
+                counts = [_colour_pixels(png, PALETTE[i], plot) for i in range(len(runs))]
+                if min(counts) > 400 or time.monotonic() > deadline:
+                    break
+                page.wait_for_timeout(1000)
+        finally:
+            browser.close()
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / "compare_in_rerun_viewer.png").write_bytes(png)
+    assert min(counts) > 400, f"pixels of each run's colour in the error plot: {counts}"
