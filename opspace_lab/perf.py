@@ -3,6 +3,9 @@
     python -m opspace_lab.perf        the cost of recording, as a fraction of a closed-loop step
     python -m opspace_lab.perf live   the browser lab's real-time factor and CPU with 1 and 3 browsers
     python -m opspace_lab.perf load   the same with 25 websocket clients changing a gain 5 times a second each
+    python -m opspace_lab.perf soak   a 10-minute live session with recording on: RSS, threads, disk per minute
+    python -m opspace_lab.perf recordings   200 recorded runs in one process: threads and RSS
+    python -m opspace_lab.perf readers      inspect and compare on an hour of live session: peak RSS and time
 
 (`opspace-lab bench --perf` gives each controller's closed-loop step against a bare mj_step.) This module sits at
 the command line's level: it drives the server as well as the studies.
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+from pathlib import Path
 
 from .studies.costs import recording_overhead
 
@@ -122,13 +126,150 @@ def load(clients: int = 25, seconds: float = 15.0, record: bool = True) -> dict:
             "rss_start_MB": rss0, "rss_end_MB": rss1, "seconds": seconds}
 
 
+def _threads() -> int:
+    import os
+
+    return len(os.listdir("/proc/self/task"))
+
+
+def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float = 10.0) -> dict:
+    """A live session with recording on for `minutes`: the lab serving (no browser), its controller switched
+    every `switch_every` s (a new segment each time). RSS and threads sampled every `sample_every` s; the growth
+    is the slope of a least-squares line through the samples after the first minute (warm-up)."""
+    import socket
+
+    import numpy as np
+
+    from .server import serve, shutdown
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        app, lab, server = serve("127.0.0.1", port, recordings=tmp, block=False)
+        samples = []  # (minutes, RSS MB, threads, bytes on disk)
+        t0 = time.monotonic()
+        next_switch, k = switch_every, 0
+        try:
+            while (now := time.monotonic() - t0) < 60.0 * minutes:
+                if now >= next_switch:
+                    k += 1
+                    lab.mailbox.post("controller", (1, 5, 2, 6)[k % 4])
+                    next_switch += switch_every
+                disk = sum(f.stat().st_size for f in __import__("pathlib").Path(tmp).rglob("*.rrd"))
+                samples.append((now / 60.0, _rss_mb(), _threads(), disk))
+                time.sleep(sample_every)
+            sim_t = lab.snapshot().t
+        finally:
+            shutdown(app, lab, server)
+        segments = len(lab.segments)
+    a = np.array(samples)
+    late = a[a[:, 0] >= 1.0] if (a[:, 0] >= 1.0).sum() >= 3 else a
+    slope = float(np.polyfit(late[:, 0], late[:, 1], 1)[0])
+    disk_rate = float(np.polyfit(a[:, 0], a[:, 3], 1)[0])  # bytes per minute
+    return {"minutes": minutes, "sim_minutes": sim_t / 60.0, "segments": segments, "rss_MB": (a[0, 1], a[-1, 1]),
+            "rss_MB_per_min": slope, "threads": (int(a[0, 2]), int(a[:, 2].max()), int(a[-1, 2])),
+            "disk_GB_per_hour": disk_rate * 60 / 1e9}
+
+
+def many_recordings(runs: int = 200) -> dict:
+    """`runs` short recorded runs in one process: its threads and RSS after the first, the 20th and the last."""
+    import os
+
+    from .run.experiment import run_experiment
+
+    marks = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(runs):
+            run_experiment("step", controller=5, duration=0.2, record=os.path.join(tmp, f"r{i}.rrd"))
+            if i + 1 in (1, 20, runs):
+                marks[i + 1] = (_threads(), _rss_mb())
+    return {"runs": runs, "marks": marks}
+
+
+def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict:
+    """Write the recording one `minutes`-long live segment makes (an orientation task, the lab's series and
+    rates, 3D scene included) from synthetic rows, as fast as the recorder takes them: what the reader
+    benchmarks read. Returns its size."""
+    import numpy as np
+
+    from .model.geometry import visual_geoms
+    from .model.robot import load_robot
+    from .plant.simulation import Simulation
+    from .record.writer import POSE_RATE, RunRecorder
+    from .run.runner import LOG_FIELDS
+
+    robot = load_robot()
+    sim = Simulation(robot)
+    sim.reset(robot.q_default)
+    n = robot.n
+    settings = {"task": "figure8_orient_slow", "controller": 5, "controller_name": "simplified_accel", "preset": "ideal",
+                "seed": 0, "params": "exact", "window": [0.0, 1e9], "control_rate": control_rate,
+                "physics_rate": 1080.0, "live": True, "segment": "synthetic/001", "t_origin": 0.0, "gains": {}}
+    rec = RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest, tau_max=robot.torque_limits,
+                      bodies=sim.body_names, geoms=visual_geoms(sim.model), orientation=True,
+                      control_rate=control_rate, clock=lambda: 1e9)
+    rng = np.random.default_rng(0)
+    block = int(10 * control_rate)  # 10 s of rows a send
+    widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}
+    xpos, xquat = sim.body_poses()
+    t_end = 60.0 * minutes
+    for b in range(int(round(t_end * control_rate / block))):
+        t = (b * block + np.arange(block)) / control_rate
+        rows = {name: rng.normal(0.0, 0.01, (block, w)) for name, w in widths.items()}
+        rows["p_target"] = np.c_[0.4 + 0.1 * np.sin(t), np.full(block, 0.36), 0.1 * np.sin(2 * t)]
+        rows["p"] = rows["p_target"] + rng.normal(0, 1e-3, (block, 3))
+        rows["quat"] = rows["quat_target"] = np.tile([1.0, 0, 0, 0], (block, 1))
+        rows["quat"][:, 1] = 1e-3 * np.sin(t)
+        rows["link"] = np.full((block, 1), -1.0)
+        for tp in np.arange(t[0], t[-1], 1.0 / POSE_RATE):
+            rec.log_pose(float(tp), xpos, xquat, rows["p"][0], rows["elbow"][0])
+        rec.send(t, 1.7e9 + t, rows)
+    rec.close()
+    return {"path": str(path), "bytes": Path(path).stat().st_size, "minutes": minutes}
+
+
+def _child_peak(cmd: list[str]) -> tuple[float, float, int]:
+    """(wall seconds, peak RSS MB, exit code) of a command run to its end."""
+    import os
+    import subprocess
+
+    t0 = time.monotonic()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    _, status, usage = os.wait4(proc.pid, 0)
+    return time.monotonic() - t0, usage.ru_maxrss / 1024.0, os.waitstatus_to_exitcode(status)
+
+
+def readers(minutes: float = 60.0) -> dict:
+    """`opspace-lab inspect` and `compare` (one and two inputs) on the file `minutes` of live session writes."""
+    import sys
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "hour.rrd"
+        t0 = time.monotonic()
+        info = hour_file(path, minutes)
+        write_s = time.monotonic() - t0
+        exe = [sys.executable, "-m", "opspace_lab.cli"]
+        out = {"file_GB": info["bytes"] / 1e9, "minutes": minutes, "write_s": write_s}
+        out["inspect"] = _child_peak(exe + ["inspect", str(path)])
+        out["compare"] = _child_peak(exe + ["compare", str(path), "-o", str(Path(tmp) / "merged.rrd")])
+        out["merged_GB"] = (Path(tmp) / "merged.rrd").stat().st_size / 1e9
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m opspace_lab.perf", description=__doc__.split("\n\n")[0])
-    parser.add_argument("what", nargs="?", choices=("recording", "live", "load"), default="recording",
+    parser.add_argument("what", nargs="?", choices=("recording", "live", "load", "soak", "recordings", "readers"),
+                        default="recording",
                         help="recording: its cost per step (default); live: the browser lab's real-time factor with "
-                             "browsers; load: the same with many websocket clients")
+                             "browsers; load: the same with many websocket clients; soak: a live session's memory, "
+                             "threads and disk; recordings: threads over many recorded runs; readers: inspect and "
+                             "compare on an hour of session")
+    parser.add_argument("--minutes", type=float, default=None,
+                        help="soak: the session's length (default 10); readers: the file's (default 60)")
+    parser.add_argument("--runs", type=int, default=200, help="recordings: recorded runs")
     parser.add_argument("--clients", type=int, default=25, help="load: websocket clients")
     parser.add_argument("--repeats", type=int, default=5, help="recording: interleaved runs of each kind")
     parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
@@ -136,6 +277,27 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if min([args.repeats, args.clients, *args.browsers]) < 1 or not args.seconds > 0:
         parser.error("--repeats, --clients and --browsers take integers >= 1, --seconds a time > 0")
+    if args.what == "soak":
+        r = soak(args.minutes or 10.0)
+        print(f"live session, recording on, {r['minutes']:g} min ({r['sim_minutes']:.1f} min of sim time, "
+              f"{r['segments']} segments): RSS {r['rss_MB'][0]:.0f} -> {r['rss_MB'][1]:.0f} MB, growth "
+              f"{r['rss_MB_per_min']:+.2f} MB/min after the first minute; threads {r['threads'][0]} at start, "
+              f"{r['threads'][1]} at most, {r['threads'][2]} at the end; disk {r['disk_GB_per_hour']:.2f} GB per hour")
+        return 0
+    if args.what == "recordings":
+        r = many_recordings(args.runs)
+        print(f"{r['runs']} recorded runs in one process: " + ", ".join(
+            f"after {k}: {th} threads, RSS {mb:.0f} MB" for k, (th, mb) in r["marks"].items()))
+        return 0
+    if args.what == "readers":
+        r = readers(args.minutes or 60.0)
+        print(f"{r['minutes']:g} min of live session (orientation task, 1080 Hz): {r['file_GB']:.3f} GB, written "
+              f"in {r['write_s']:.0f} s")
+        for name in ("inspect", "compare"):
+            wall, peak, code = r[name]
+            print(f"opspace-lab {name:8s} {wall:6.1f} s, peak RSS {peak:6.0f} MB (exit {code})")
+        print(f"merged file {r['merged_GB']:.3f} GB")
+        return 0
     if args.what == "load":
         r = load(args.clients, args.seconds)
         print(f"{r['clients']} websocket clients (camera + a gain change every 0.2 s each), recording on: real-time "

@@ -112,7 +112,7 @@ def test_sigkill_keeps_everything_flushed_before_the_kill(tmp_path, spawn):
     t_kill = time.time()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(60)
-    rec = read_recording(path)
+    rec = read_recording(path, wall=True)
     assert not rec.finalised
     print(f"SIGKILL: the file's last row was logged {t_kill - rec.wall_time.max():.3f} s before the kill "
           f"(SEND_PERIOD {SEND_PERIOD} s)")

@@ -18,7 +18,8 @@ from .writer import PATH_COLOR, open_stream, plane_eye, release_streams
 # Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
-TRACE_POINTS = 20000  # the most points of one run's hand trace in the merged file
+TRACE_POINTS = 20000
+SEND_ROWS = 200_000  # rows of a series per send to the merged file  # the most points of one run's hand trace in the merged file
 
 
 def gather(inputs: list[str | Path], task: str | None = None) -> list[Path]:
@@ -143,10 +144,13 @@ def _send_run(merged: rr.RecordingStream, rec: Recording, key: str, label: str, 
         if entity not in rec.series:
             continue
         t, v = rec.series[entity]
-        y = v[:, 0] * scale if scale else np.degrees(2.0 * np.arcsin(np.clip(v[:, 0], 0.0, 1.0)))
         merged.log(f"{name}/{key}", rr.SeriesLines(names=[label], colors=[color], widths=[2.0]), static=True)
-        merged.send_columns(f"{name}/{key}", indexes=[rr.TimeColumn("sim_time", duration=t - t0)],
-                            columns=rr.Scalars.columns(scalars=y))
+        for a in range(0, len(t), SEND_ROWS):  # in slices, flushed as they go: memory holds one slice
+            x = v[a:a + SEND_ROWS, 0]
+            y = x * scale if scale else np.degrees(2.0 * np.arcsin(np.clip(x, 0.0, 1.0)))
+            merged.send_columns(f"{name}/{key}", indexes=[rr.TimeColumn("sim_time", duration=t[a:a + SEND_ROWS] - t0)],
+                                columns=rr.Scalars.columns(scalars=y))
+            merged.flush()
     if "/hand/position" in rec.series:
         p = rec.series["/hand/position"][1]
         p = p[np.linspace(0, len(p) - 1, min(len(p), TRACE_POINTS)).astype(int)]

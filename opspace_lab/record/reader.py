@@ -48,24 +48,24 @@ class Recording:
 
     def metrics(self, lo: float | None = None, hi: float | None = None) -> dict:
         """RMS errors recomputed from the recorded errors over the task's window (Tables 1 and 2), or over
-        [lo, hi] of sim time."""
-        t, e = self.series.get("/errors/position/norm", (np.zeros(0), np.zeros((0, 1))))
+        [lo, hi] of sim time (the series are sorted in time: a window is a slice, no copy)."""
         w_lo, w_hi = self.settings.get("window", [0.0, np.inf])
         lo, hi = (w_lo if lo is None else lo), (w_hi if hi is None else hi)
-        w = (t >= lo - 1e-9) & (t <= hi + 1e-9)
-        if not w.any() and (lo, hi) == (w_lo, w_hi):
-            w = np.ones_like(t, dtype=bool)
-        out = {"samples": int(np.count_nonzero(w)), "sim_time_s": float(t[-1]) if len(t) else 0.0,
-               "rms_position_m": float(np.sqrt(np.mean(e[w, 0] ** 2))) if w.any() else float("nan"),
-               "rms_orientation": None}
+        t, e = self.series.get("/errors/position/norm", (np.zeros(0), np.zeros((0, 1))))
+        a, b = _span(t, lo, hi)
+        if a == b and (lo, hi) == (w_lo, w_hi):  # a run cut shorter than its window: all of it
+            a, b = 0, len(t)
+        out = {"samples": b - a, "sim_time_s": float(t[-1]) if len(t) else 0.0,
+               "rms_position_m": _rms(e[a:b, 0]), "rms_orientation": None}
         if "/errors/orientation/norm" in self.series:
             t_o, e_o = self.series["/errors/orientation/norm"]
-            w_o = (t_o >= lo - 1e-9) & (t_o <= hi + 1e-9)
-            if not w_o.any() and not w.any():
-                w_o[:] = True
-            out["rms_orientation"] = float(np.sqrt(np.mean(e_o[w_o, 0] ** 2))) if w_o.any() else float("nan")
+            a, b = _span(t_o, lo, hi)
+            if a == b and (lo, hi) == (w_lo, w_hi):
+                a, b = 0, len(t_o)
+            out["rms_orientation"] = _rms(e_o[a:b, 0])
         sat_t, _ = self.series.get("/flags/saturated", (np.zeros(0), np.zeros((0, 1))))
-        out["saturated"] = int(np.count_nonzero((sat_t >= lo - 1e-9) & (sat_t <= hi + 1e-9)))  # sparse rows
+        a, b = _span(sat_t, lo, hi)
+        out["saturated"] = b - a  # sparse rows: one per control step with a clipped torque
         out["diverged"] = any(text.startswith("diverged") for _, _, text in self.events)
         out["invalid"] = any(text.startswith("invalid") for _, _, text in self.events)  # the run's watchdog said so
         return out
@@ -81,8 +81,17 @@ class Recording:
         return [(a, starts[i + 1][0] if i + 1 < len(starts) else t1, text) for i, (a, text) in enumerate(starts)]
 
 
+def _span(t: np.ndarray, lo: float, hi: float) -> tuple[int, int]:
+    """The index range of a sorted time array within [lo, hi] (1 ns of slack)."""
+    return int(np.searchsorted(t, lo - 1e-9, "left")), int(np.searchsorted(t, hi + 1e-9, "right"))
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.dot(x, x) / len(x))) if len(x) else float("nan")
+
+
 def _ns_to_s(col: pa.Array) -> np.ndarray:
-    return col.cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9
+    return col.cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9  # a new array (the product)
 
 
 def _values(col: pa.Array, rows: int) -> np.ndarray:
@@ -90,7 +99,8 @@ def _values(col: pa.Array, rows: int) -> np.ndarray:
     flat = col.flatten()
     while pa.types.is_list(flat.type) or pa.types.is_fixed_size_list(flat.type):
         flat = flat.flatten()
-    return flat.to_numpy(zero_copy_only=False).astype(float, copy=False).reshape(rows, -1)
+    # a copy: a zero-copy view would keep the chunk's whole Arrow memory alive for as long as the series
+    return np.array(flat.to_numpy(zero_copy_only=False), dtype=float).reshape(rows, -1)
 
 
 FRAME_HEADER = 16  # bytes before each message of an .rrd (its kind and length, two u64)
@@ -130,40 +140,24 @@ def _open(path: Path) -> tuple[RrdReader, list, bool, Path | None]:
     return reader, stores, finalised, copy
 
 
-def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views: bool = True) -> Recording:
+def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views: bool = True,
+                   wall: bool = False) -> Recording:
     """Read a lab recording: its settings, events and the named entities (entity-path filter expressions), chunk
-    by chunk, so that memory holds only what was asked for. ValueError if the file is not a readable rerun file
-    or not the lab's."""
+    by chunk, so that memory holds only what was asked for (and each series once: chunks come in time order, so
+    they are joined without sorting copies where they are). `wall`: also the wall clock of the position-error
+    rows. ValueError if the file is not a readable rerun file or not the lab's."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
     reader, stores, finalised, copy = _open(path)
-    parts: dict[str, list] = {}
-    wall: list[np.ndarray] = []
-    events: list[tuple[float, str, str]] = []
-    props: dict[str, dict] = {}
     content = list(entities) + ["/events", "/__properties/**"]
     try:
-        for ch in reader.stream(store=stores[0]).filter(content=content):
-            batch = ch.to_record_batch()
-            names = batch.schema.names
-            entity = ch.entity_path
-            if entity.startswith("/__properties/"):
-                props[entity.rsplit("/", 1)[1]] = {n: batch.column(n).to_pylist()[0][0] for n in names
-                                                   if not n.startswith("rerun.")}
-            elif "Scalars:scalars" in names and "sim_time" in names:
-                t = _ns_to_s(batch.column("sim_time"))
-                parts.setdefault(entity, []).append((t, _values(batch.column("Scalars:scalars"), len(t))))
-                if "wall_time" in names and entity == "/errors/position/norm":
-                    wall.append(_ns_to_s(batch.column("wall_time")))
-            elif "TextLog:text" in names:
-                t = _ns_to_s(batch.column("sim_time"))
-                levels = batch.column("TextLog:level").to_pylist()
-                for ti, lv, tx in zip(t, levels, batch.column("TextLog:text").to_pylist()):
-                    events.append((float(ti), lv[0] if lv else "", tx[0]))
-            elif "LineStrips3D:strips" in names and "sim_time" not in names:  # a static path
-                parts.setdefault(entity, []).append((np.zeros(1), np.asarray(
-                    batch.column("LineStrips3D:strips").to_pylist()[0][0], float)))
+        # two passes: count each series' rows, then fill arrays of that size chunk by chunk (no per-chunk arrays
+        # kept, so the memory a series takes is the series, about 16 bytes a row and column)
+        rows: dict[str, int] = {}
+        for ch in reader.stream(store=stores[0]).filter(content=content, has_timeline="sim_time"):
+            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
+        series, walls, events, props = _fill(reader, stores[0], content, rows, wall)
         blueprint_views = [v for bp in reader.blueprints() for v in _views(reader, bp)] if views else []
     except Exception as err:
         raise ValueError(f"{path}: not a readable rerun recording ({err})") from None
@@ -174,17 +168,58 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
     if "settings" not in props or "json" not in props["settings"]:
         raise ValueError(f"{path}: a rerun file, but not an opspace-lab recording (no settings property); "
                          "inspect and compare read the files that `opspace-lab run --record` and `serve` write")
-    series = {}
-    for entity, lst in parts.items():
-        t = np.concatenate([a for a, _ in lst])
-        v = np.concatenate([b for _, b in lst])
-        order = np.argsort(t, kind="stable")
-        series[entity] = (t[order], v[order])
-        parts[entity] = []
     events.sort(key=lambda e: e[0])
-    return Recording(path, json.loads(props["settings"]["json"]), props.get("summary", {}), series,
-                     np.sort(np.concatenate(wall)) if wall else np.zeros(0), events, blueprint_views, finalised,
-                     {"torn": copy is not None})
+    return Recording(path, json.loads(props["settings"]["json"]), props.get("summary", {}), series, walls, events,
+                     blueprint_views, finalised, {"torn": copy is not None})
+
+
+def _fill(reader, store, content, rows: dict[str, int], wall: bool):
+    """The second pass: scalar series into preallocated arrays; events, properties and static paths as found."""
+    t_of: dict[str, np.ndarray] = {}
+    v_of: dict[str, np.ndarray] = {}
+    at: dict[str, int] = {}
+    walls = np.zeros(rows.get("/errors/position/norm", 0) if wall else 0)
+    events: list[tuple[float, str, str]] = []
+    props: dict[str, dict] = {}
+    statics: dict[str, tuple] = {}
+    for ch in reader.stream(store=store).filter(content=content):
+        batch = ch.to_record_batch()
+        names = batch.schema.names
+        entity = ch.entity_path
+        if entity.startswith("/__properties/"):
+            props[entity.rsplit("/", 1)[1]] = {n: batch.column(n).to_pylist()[0][0] for n in names
+                                               if not n.startswith("rerun.")}
+        elif "Scalars:scalars" in names and "sim_time" in names:
+            k = batch.num_rows
+            v = _values(batch.column("Scalars:scalars"), k)
+            if entity not in t_of:
+                t_of[entity], v_of[entity], at[entity] = np.empty(rows[entity]), np.empty((rows[entity], v.shape[1])), 0
+            i = at[entity]
+            t_of[entity][i:i + k] = _ns_to_s(batch.column("sim_time"))
+            v_of[entity][i:i + k] = v
+            if wall and "wall_time" in names and entity == "/errors/position/norm":
+                walls[i:i + k] = _ns_to_s(batch.column("wall_time"))
+            at[entity] = i + k
+        elif "TextLog:text" in names:
+            t = _ns_to_s(batch.column("sim_time"))
+            levels = batch.column("TextLog:level").to_pylist()
+            for ti, lv, tx in zip(t, levels, batch.column("TextLog:text").to_pylist()):
+                events.append((float(ti), lv[0] if lv else "", tx[0]))
+        elif "LineStrips3D:strips" in names and "sim_time" not in names:  # a static path
+            statics[entity] = (np.zeros(1), np.asarray(batch.column("LineStrips3D:strips").to_pylist()[0][0], float))
+        del batch, ch
+    series = dict(statics)
+    shared = None
+    for entity in t_of:
+        t, v = t_of[entity][:at[entity]], v_of[entity][:at[entity]]
+        if len(t) > 1 and not np.all(t[1:] >= t[:-1]):
+            order = np.argsort(t, kind="stable")
+            t, v = t[order], v[order]
+        if shared is not None and len(shared) == len(t) and np.array_equal(shared, t):
+            t = shared  # the error series share their rows: one time array for them
+        shared = t if entity.startswith("/errors/") else shared
+        series[entity] = (t, v)
+    return series, (np.sort(walls) if len(walls) else walls), events, props
 
 
 def state_at(rec: Recording, t: float) -> dict:
