@@ -4,17 +4,29 @@ Comparison", as an interactive lab on the simulated 7-DOF Sarcos Master Arm.
 The parts, imported one way (a test checks it): model <- control, plant, record <- run <- studies, identify
 <- server <- cli, perf. Each subpackage's docstring says what it owns and what it may import."""
 
-from .control.catalog import CONTROLLERS, ControllerInfo, controller_info
-from .control.gains import Gains, paper_gains
-from .control.law import Controller
-from .control.registry import make_controller
-from .control.target import Target
-from .control.tasks import TASKS, Task, get_task
-from .model.dynamics import ControllerModel, RigidBodyTerms, controller_model
-from .model.robot import Robot, load_robot
-from .model.spatial import orientation_error, quat_error_eq72
-from .plant.simulation import PHYSICS_RATE, Simulation
-from .run.experiment import PRESETS, RunResult, run_experiment
+from importlib import import_module
+
+# The public names, imported on first use (PEP 562): `opspace-lab inspect` and `compare` read recordings without
+# loading pinocchio, MuJoCo and numba (about 135 MB of a process's memory).
+_WHERE = {
+    "CONTROLLERS": "control.catalog", "ControllerInfo": "control.catalog", "controller_info": "control.catalog",
+    "Gains": "control.gains", "paper_gains": "control.gains", "Controller": "control.law",
+    "make_controller": "control.registry", "Target": "control.target", "TASKS": "control.tasks",
+    "Task": "control.tasks", "get_task": "control.tasks", "ControllerModel": "model.dynamics",
+    "RigidBodyTerms": "model.dynamics", "controller_model": "model.dynamics", "Robot": "model.robot",
+    "load_robot": "model.robot", "orientation_error": "model.spatial", "quat_error_eq72": "model.spatial",
+    "PHYSICS_RATE": "plant.simulation", "Simulation": "plant.simulation", "PRESETS": "run.experiment",
+    "RunResult": "run.experiment", "run_experiment": "run.experiment",
+}
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(import_module(f".{_WHERE[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __version__ = "0.1.0"
 

@@ -9,12 +9,10 @@ import signal
 import sys
 from pathlib import Path
 
-from .control.catalog import CONTROLLERS
-from .control.tasks import TASKS
-from .identify.excitation import DEFAULT_DURATION
-from .plant.presets import KNOBS, PRESETS
-from .record.writer import MAX_RECORDING_GB
-from .run.experiment import run_experiment
+from .control.catalog import CONTROLLERS  # a table of names: light
+
+# The lab's models (pinocchio, MuJoCo, numba) are imported where a command needs them, so that `inspect` and
+# `compare`, which only read files, start without them (about 135 MB less).
 
 
 def _controllers_help() -> str:
@@ -42,6 +40,11 @@ def _port(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .control.tasks import TASKS
+    from .identify.excitation import DEFAULT_DURATION
+    from .plant.presets import PRESETS
+    from .record.writer import MAX_RECORDING_GB
+
     parser = argparse.ArgumentParser(
         prog="opspace-lab",
         description="Operational space control lab (Nakanishi et al., IJRR 2008) on the simulated Sarcos Master Arm.",
@@ -190,6 +193,15 @@ def build_parser() -> argparse.ArgumentParser:
     ref = sub.add_parser("reference", help="print this command line's reference (the README's CLI section)")
     ref.set_defaults(func=cmd_reference)
 
+    _add_recording_commands(sub)
+    return parser
+
+
+RECORDING_COMMANDS = ("inspect", "compare")
+
+
+def _add_recording_commands(sub) -> None:
+    """inspect and compare: they read recordings only, and parse without the lab's models (see main)."""
     ins = sub.add_parser("inspect", help="print a recorded run's settings and summary metrics")
     ins.add_argument("recording", help="a .rrd file written by the lab")
     ins.set_defaults(func=cmd_inspect)
@@ -197,12 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     cmp = sub.add_parser("compare", help="tabulate recorded runs of one task and merge them into one recording")
     cmp.add_argument("recordings", nargs="+",
                      help=".rrd files written by the lab, or session folders (all their segments of one task)")
-    cmp.add_argument("--task", default=None, choices=list(TASKS),
-                     help="the task to take from session folders that hold several")
+    cmp.add_argument("--task", default=None, help="the task to take from session folders that hold several")
     cmp.add_argument("-o", "--output", default=None,
                      help="write the merged recording here (.rrd; never one of the inputs); open it with rerun")
     cmp.set_defaults(func=cmd_compare)
-    return parser
 
 
 def _add_knobs(p) -> None:
@@ -221,6 +231,8 @@ def _add_knobs(p) -> None:
 
 
 def _knobs(args) -> dict:
+    from .plant.presets import KNOBS
+
     knobs = {k: getattr(args, k) for k in KNOBS if getattr(args, k, None) is not None}
     if "torque_bias" in knobs and len(knobs["torque_bias"]) == 1:
         knobs["torque_bias"] = knobs["torque_bias"][0]
@@ -228,6 +240,9 @@ def _knobs(args) -> dict:
 
 
 def _add_selection(p, default_tasks=None) -> None:
+    from .control.tasks import TASKS
+    from .plant.presets import PRESETS
+
     p.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
     p.add_argument("--tasks", nargs="+", default=default_tasks, choices=list(TASKS), help="tasks (default: all)")
     p.add_argument("--preset", default="ideal", choices=list(PRESETS))
@@ -242,6 +257,7 @@ def _controllers(args) -> list[int]:
 
 
 def cmd_bench(args) -> int:
+    from .control.tasks import TASKS
     from .run.parallel import grid_specs, run_all
     from .studies.bench import FIGURE_TASKS, bench_json, plot, report
 
@@ -356,7 +372,8 @@ def cmd_run(args) -> int:
     from .control.catalog import controller_info
     from .control.gains import Gains, paper_gains
     from .control.tasks import get_task
-    from .run.experiment import fork_start, push_replay
+    from .plant.presets import KNOBS
+    from .run.experiment import fork_start, push_replay, run_experiment
 
     if args.fork and args.replay_push:
         raise ValueError("--from and --replay-push start a run in two different ways: give one")
@@ -495,7 +512,7 @@ def cmd_reference(args) -> int:
 def cmd_inspect(args) -> int:
     from .record.reader import inspect_text, read_recording
 
-    print(inspect_text(read_recording(args.recording)))
+    print(inspect_text(read_recording(args.recording, norms_only=True)))
     return 0
 
 
@@ -539,7 +556,12 @@ def _retry(_alarm, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in RECORDING_COMMANDS:  # a light parser: reading a recording needs no pinocchio or MuJoCo
+        parser = argparse.ArgumentParser(prog="opspace-lab")
+        _add_recording_commands(parser.add_subparsers(dest="command", required=True))
+    else:
+        parser = build_parser()
     args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _terminate)
     signal.signal(signal.SIGALRM, _retry)

@@ -132,9 +132,10 @@ def _threads() -> int:
     return len(os.listdir("/proc/self/task"))
 
 
-def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float = 10.0) -> dict:
-    """A live session with recording on for `minutes`: the lab serving (no browser), its controller switched
-    every `switch_every` s (a new segment each time). RSS and threads sampled every `sample_every` s; the growth
+def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float = 10.0,
+         task: str = "figure8_orient_slow") -> dict:
+    """A live session with recording on for `minutes`: the lab serving (no browser) on `task` (an orientation
+    task records the most), its controller switched every `switch_every` s (a new segment each time). RSS and threads sampled every `sample_every` s; the growth
     is the slope of a least-squares line through the samples after the first minute (warm-up)."""
     import socket
 
@@ -147,6 +148,7 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
         port = s.getsockname()[1]
     with tempfile.TemporaryDirectory() as tmp:
         app, lab, server = serve("127.0.0.1", port, recordings=tmp, block=False)
+        lab.mailbox.post("task", task)
         samples = []  # (minutes, RSS MB, threads, bytes on disk)
         t0 = time.monotonic()
         next_switch, k = switch_every, 0
@@ -167,7 +169,7 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
     late = a[a[:, 0] >= 1.0] if (a[:, 0] >= 1.0).sum() >= 3 else a
     slope = float(np.polyfit(late[:, 0], late[:, 1], 1)[0])
     disk_rate = float(np.polyfit(a[:, 0], a[:, 3], 1)[0])  # bytes per minute
-    return {"minutes": minutes, "sim_minutes": sim_t / 60.0, "segments": segments, "rss_MB": (a[0, 1], a[-1, 1]),
+    return {"minutes": minutes, "task": task, "sim_minutes": sim_t / 60.0, "segments": segments, "rss_MB": (a[0, 1], a[-1, 1]),
             "rss_MB_per_min": slope, "threads": (int(a[0, 2]), int(a[:, 2].max()), int(a[-1, 2])),
             "disk_GB_per_hour": disk_rate * 60 / 1e9}
 
@@ -241,16 +243,18 @@ def _child_peak(cmd: list[str]) -> tuple[float, float, int]:
 
 
 def readers(minutes: float = 60.0) -> dict:
-    """`opspace-lab inspect` and `compare` (one and two inputs) on the file `minutes` of live session writes."""
+    """`opspace-lab inspect` and `compare` on the file `minutes` of live session write (one segment)."""
+    import subprocess
     import sys
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "hour.rrd"
-        t0 = time.monotonic()
-        info = hour_file(path, minutes)
+        t0 = time.monotonic()  # written in a child: this process stays small, and a child's peak RSS is its own
+        subprocess.run([sys.executable, "-c", f"from opspace_lab.perf import hour_file; hour_file({str(path)!r}, "
+                        f"{minutes!r})"], check=True)
         write_s = time.monotonic() - t0
         exe = [sys.executable, "-m", "opspace_lab.cli"]
-        out = {"file_GB": info["bytes"] / 1e9, "minutes": minutes, "write_s": write_s}
+        out = {"file_GB": path.stat().st_size / 1e9, "minutes": minutes, "write_s": write_s}
         out["inspect"] = _child_peak(exe + ["inspect", str(path)])
         out["compare"] = _child_peak(exe + ["compare", str(path), "-o", str(Path(tmp) / "merged.rrd")])
         out["merged_GB"] = (Path(tmp) / "merged.rrd").stat().st_size / 1e9
@@ -279,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--repeats, --clients and --browsers take integers >= 1, --seconds a time > 0")
     if args.what == "soak":
         r = soak(args.minutes or 10.0)
-        print(f"live session, recording on, {r['minutes']:g} min ({r['sim_minutes']:.1f} min of sim time, "
+        print(f"live session on {r['task']}, recording on, {r['minutes']:g} min ({r['sim_minutes']:.1f} min of sim time, "
               f"{r['segments']} segments): RSS {r['rss_MB'][0]:.0f} -> {r['rss_MB'][1]:.0f} MB, growth "
               f"{r['rss_MB_per_min']:+.2f} MB/min after the first minute; threads {r['threads'][0]} at start, "
               f"{r['threads'][1]} at most, {r['threads'][2]} at the end; disk {r['disk_GB_per_hour']:.2f} GB per hour")

@@ -25,15 +25,13 @@ def recorded(tmp_path_factory):
 
 def test_errors_in_the_file_equal_the_run_at_every_step(recorded):
     res, rec = recorded
-    t, e_p = rec.series["/errors/position/norm"]
+    t, e_p = rec.series["/errors/position"]  # x, y, z, norm at every control step
     np.testing.assert_allclose(t, res.t, atol=1e-9)
-    np.testing.assert_allclose(e_p[:, 0], res.position_error, rtol=1e-12, atol=1e-15)
-    _, vec = rec.series["/errors/position/vector"]
-    np.testing.assert_allclose(vec, res.p_target - res.p, atol=1e-15)
-    _, e_o = rec.series["/errors/orientation/vector"]
-    np.testing.assert_allclose(e_o, res.orientation_error, atol=1e-14)
-    _, n_o = rec.series["/errors/orientation/norm"]
-    np.testing.assert_allclose(n_o[:, 0], np.linalg.norm(res.orientation_error, axis=1), atol=1e-14)
+    np.testing.assert_allclose(e_p[:, 3], res.position_error, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(e_p[:, :3], res.p_target - res.p, atol=1e-15)
+    _, e_o = rec.series["/errors/orientation"]
+    np.testing.assert_allclose(e_o[:, :3], res.orientation_error, atol=1e-14)
+    np.testing.assert_allclose(e_o[:, 3], np.linalg.norm(res.orientation_error, axis=1), atol=1e-14)
     every = int(round(1080 / SERIES_RATE))  # the joints, hand and null space at the series rate, the errors at all
     t_q, q = rec.series["/joints/q"]
     np.testing.assert_allclose(t_q, res.t[::every], atol=1e-9)
@@ -56,7 +54,7 @@ def test_settings_blueprint_and_3d_scene_are_stored(recorded):
     assert rec.settings["gains"]["Ko"] == [1000.0] * 3 and rec.settings["versions"]["mujoco"].startswith("4.0")
     assert rec.finalised
     names = {name for _, name, _ in rec.views}
-    assert {"Sarcos Master Arm", "position error |p_d - p| [m]", "orientation error |e_o|, eq. (72)",
+    assert {"Sarcos Master Arm", "position error p_d - p and |p_d - p| [m]", "orientation error e_o, |e_o|, eq. (72)",
             "joint torques [N m]", "null-space posture error q - q_rest [rad]"} <= names
     assert ("3D", "Sarcos Master Arm", "/world") in rec.views
     assert rec.summary["rms_position_m"] == pytest.approx(res.rms_position)
@@ -67,8 +65,8 @@ def test_position_only_runs_get_no_orientation_plot(tmp_path):
     res = osl.run_experiment("step", controller=3, duration=0.2, record=tmp_path / "p.rrd")
     rec = read_recording(res.recording)
     names = {name for _, name, _ in rec.views}
-    assert "position error |p_d - p| [m]" in names and not any("orientation" in n for n in names)
-    assert "/errors/orientation/norm" not in rec.series and rec.metrics()["rms_orientation"] is None
+    assert "position error p_d - p and |p_d - p| [m]" in names and not any("orientation" in n for n in names)
+    assert "/errors/orientation" not in rec.series and rec.metrics()["rms_orientation"] is None
 
 
 def test_divergence_is_an_event_and_the_file_is_kept(tmp_path):
@@ -89,7 +87,7 @@ def _start_run(path, spawn):
 
 def _rows(path) -> int:
     try:
-        return len(read_recording(path).series.get("/errors/position/norm", ([],))[0])
+        return len(read_recording(path).series.get("/errors/position", ([],))[0])
     except ValueError:  # not written yet, or caught mid-write
         return 0
 
@@ -116,7 +114,7 @@ def test_sigkill_keeps_everything_flushed_before_the_kill(tmp_path, spawn):
     assert not rec.finalised
     print(f"SIGKILL: the file's last row was logged {t_kill - rec.wall_time.max():.3f} s before the kill "
           f"(SEND_PERIOD {SEND_PERIOD} s)")
-    t, e = rec.series["/errors/position/norm"]
+    t, e = rec.series["/errors/position"]
     assert len(t) >= seen
     assert np.all(np.diff(t) > 0) and np.all(np.isfinite(e))
 
@@ -133,10 +131,10 @@ def test_sigterm_finalises_the_file(tmp_path, spawn):
     assert rec.finalised
     t_end, _, text = rec.events[-1]
     assert text == "interrupted: SystemExit"
-    t = rec.series["/errors/position/norm"][0]
+    t = rec.series["/errors/position"][0]
     assert len(t) >= seen and t_end - t.max() <= 2 / 540 + 1e-9  # the last row is within a control step or two
-    rec = read_recording(path, entities=("/errors/position/norm", "/joints/q", "/joints/tau", "/nullspace/elbow"))
-    n = -(-len(rec.series["/errors/position/norm"][0]) // int(round(1080 / SERIES_RATE)))
+    rec = read_recording(path, entities=("/errors/position", "/joints/q", "/joints/tau", "/nullspace/elbow"))
+    n = -(-len(rec.series["/errors/position"][0]) // int(round(1080 / SERIES_RATE)))
     assert all(len(rec.series[e][0]) == n for e in ("/joints/q", "/joints/tau", "/nullspace/elbow"))
 
 
@@ -274,8 +272,8 @@ def test_a_torn_file_reads_up_to_its_last_whole_message_and_is_left_as_it_is(rec
     torn.write_bytes(data[: int(0.7 * len(data))])
     back = read_recording(torn)
     assert back.extra["torn"] and not back.finalised
-    t = back.series["/errors/position/norm"][0]
-    full = rec.series["/errors/position/norm"][0]
+    t = back.series["/errors/position"][0]
+    full = rec.series["/errors/position"][0]
     assert 0 < len(t) <= len(full) and np.array_equal(t, full[: len(t)])
     assert rec.summary and not back.summary  # the tail (the summary written at close) is what was lost
     assert torn.read_bytes() == data[: int(0.7 * len(data))]  # never changed

@@ -79,7 +79,7 @@ def test_each_setting_is_a_segment_and_the_index_lists_them(tmp_path):
     for a, b in zip(segs[:3], segs[1:4]):  # bumpless changes: the physics goes on into the next segment
         assert b["t_start"] == pytest.approx(a["t_end"] + 1 / 1080, abs=1e-9)
     assert segs[4]["t_start"] == 0.0 and segs[5]["t_start"] == 0.0  # a plant rebuild and a reset start over
-    first = read_recording(lab.session_dir / segs[0]["file"], entities=("/errors/position/norm",
+    first = read_recording(lab.session_dir / segs[0]["file"], entities=("/errors/position",
                                                                         "/perturbation/**"))
     assert first.metrics()["rms_position_m"] == pytest.approx(segs[0]["rms_position_m"], rel=1e-9)
     texts = [t for _, _, t in first.events]
@@ -90,10 +90,10 @@ def test_each_setting_is_a_segment_and_the_index_lists_them(tmp_path):
     spans = first.intervals()
     assert [text.split(":")[0] for _, _, text in spans] == ["start", "gain Kp -> 80.0", "drag start",
                                                              "drag end (released)"]
-    t, e = first.series["/errors/position/norm"]
+    t, e = first.series["/errors/position"]
     a, b, _ = spans[2]  # the drag's interval: its RMS from the raw series
     w = (t >= a - 1e-9) & (t <= b + 1e-9)
-    assert first.metrics(a, b)["rms_position_m"] == pytest.approx(np.sqrt(np.mean(e[w, 0] ** 2)), rel=1e-12)
+    assert first.metrics(a, b)["rms_position_m"] == pytest.approx(np.sqrt(np.mean(e[w, 3] ** 2)), rel=1e-12)
     assert first.metrics(a, b)["rms_position_m"] > 2 * first.metrics(*spans[1][:2])["rms_position_m"]
     second = read_recording(lab.session_dir / segs[1]["file"])
     assert second.settings["controller"] == 1 and second.settings["t_origin"] == pytest.approx(segs[1]["t_start"])
@@ -170,7 +170,7 @@ def test_a_full_disk_stops_recording_with_a_notice_and_the_simulation_goes_on(sm
     assert lab.runs == 2
     lab.stop()
     files = sorted(lab.session_dir.glob("*.rrd"))
-    rows = [len(read_recording(f).series.get("/errors/position/norm", ([],))[0]) for f in files]
+    rows = [len(read_recording(f).series.get("/errors/position", ([],))[0]) for f in files]
     assert rows[0] > 1000, rows  # what was written before the disk filled reads back
 
 
@@ -197,9 +197,10 @@ def test_a_fork_under_its_own_controller_reproduces_the_run_after_T(tmp_path, ca
     assert main(["run", "--task", "figure8_slow", "--controller", "5", "--duration", "3", "--record", str(src)]) == 0
     fork = tmp_path / "f.rrd"
     assert main(["run", "--from", f"{src}@1.23", "--record", str(fork)]) == 0  # its controller, preset and task
-    a = read_recording(src, entities=("/hand/position", "/errors/position/norm"))
-    f = read_recording(fork, entities=("/hand/position", "/errors/position/norm"))
-    assert f.settings["forked_from"].startswith("a.rrd@1.225") and f.settings["controller"] == 5
+    a = read_recording(src, entities=("/hand/position", "/errors/position"))
+    f = read_recording(fork, entities=("/hand/position", "/errors/position"))
+    assert f.settings["forked_from"] == f"a.rrd@{np.floor(1.23 * SERIES_RATE) / SERIES_RATE:.6f}"
+    assert f.settings["controller"] == 5
     ta, pa = a.series["/hand/position"]
     tf, pf = f.series["/hand/position"]
     assert tf[0] == pytest.approx(np.floor(1.23 * SERIES_RATE) / SERIES_RATE)  # the last joints row before T
@@ -260,4 +261,28 @@ def test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_rea
     assert lab.runner.t > t
     lab.stop()
     rec = read_recording(lab.session_dir / "001_figure8_slow_c5.rrd")
-    assert len(rec.series["/errors/position/norm"][0]) >= 1000  # the first second at least
+    assert len(rec.series["/errors/position"][0]) >= 1000  # the first second at least
+
+
+def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
+    lab, clock = _lab(tmp_path)
+    _run(lab, clock, 0.4)
+    lab.mailbox.post("controller", 6)
+    _run(lab, clock, 0.4)
+    lab.mailbox.post("task", "star_slow_high")
+    _run(lab, clock, 0.3)
+    lab.stop()
+    assert main(["compare", str(lab.session_dir)]) == 2
+    assert "several tasks (figure8_slow, star_slow_high); choose one with --task" in capsys.readouterr().err
+    out = tmp_path / "m.rrd"
+    assert main(["compare", str(lab.session_dir), "--task", "figure8_slow", "-o", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert "c5 simplified_accel · ideal · seg " in table and "c6 gauss · ideal · seg " in table
+    assert "star" not in table.split("\n", 1)[1]
+    from tests.test_recording import _merged_series
+
+    series, styles = _merged_series(out)
+    t0, _ = series["/position_error/run00"]
+    t1, _ = series["/position_error/run01"]
+    assert t0[0] == 0.0 and t1[0] == 0.0  # each segment on its own clock: they overlay from their starts
+    assert styles["/position_error/run01"][0].startswith("c6 gauss")

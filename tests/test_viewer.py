@@ -91,3 +91,40 @@ def test_compare_in_rerun_web_viewer_shows_one_distinct_line_per_run(tmp_path, v
     ARTIFACTS.mkdir(exist_ok=True)
     (ARTIFACTS / "compare_in_rerun_viewer.png").write_bytes(png)
     assert min(counts) > 400, f"pixels of each run's colour in the error plot: {counts}"
+
+
+def test_a_single_run_opens_with_the_arm_and_its_trace_in_view(tmp_path, viewer):
+    """The default blueprint's camera frames the arm and the task: the hand's trace (its colour) is drawn in the
+    3D view, and the pedestal (dark grey) does not fill it."""
+    from playwright.sync_api import sync_playwright
+
+    from opspace_lab.record.writer import TRACE_COLOR
+
+    res = osl.run_experiment("figure8_slow", controller=5, duration=4.0, record=tmp_path / "one.rrd")
+    url = viewer(res.recording)
+    W, H = 1600, 900
+    view = (10, 60, int(0.58 * W), int(0.75 * H))  # the 3D view: the left 3/5, above the events
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+            "--disable-background-networking", "--no-first-run"])
+        try:
+            page = browser.new_page(viewport={"width": W, "height": H})
+            page.goto(url)
+            deadline = time.monotonic() + 240
+            while True:
+                png = page.screenshot()
+                trace = _colour_pixels(png, TRACE_COLOR, view)
+                if trace > 150 or time.monotonic() > deadline:
+                    break
+                page.wait_for_timeout(1000)
+        finally:
+            browser.close()
+    (ARTIFACTS / "single_run_in_rerun_viewer.png").write_bytes(png)
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    x0, y0, x1, y1 = view
+    dark = (img[y0:y1, x0:x1].sum(axis=2) < 3 * 90).mean()
+    assert trace > 150, f"trace pixels in the 3D view: {trace}"
+    assert dark < 0.3, f"{100 * dark:.0f} % of the 3D view is dark: the pedestal fills it"

@@ -12,7 +12,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .reader import METRICS, Recording, read_recording
+from .reader import METRICS, NORM, Recording, read_recording
 from .writer import PATH_COLOR, open_stream, plane_eye, release_streams
 
 # Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
@@ -111,11 +111,11 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
         for i, f in enumerate(files):
             key, color = f"run{i:02d}", PALETTE[i % len(PALETTE)]
             entities = METRICS + ("/hand/position",) + (("/world/target_path",) if i == 0 else ())
-            rec = read_recording(f, entities=entities, views=False)
+            rec = read_recording(f, entities=entities, views=False, norms_only=True)
             label = run_label(rec)
             labels.append(label)
             s, m = rec.settings, rec.metrics()
-            t = rec.series.get("/errors/position/norm", (np.zeros(1),))[0]
+            t = rec.series.get("/errors/position", (np.zeros(1),))[0]
             o = "-" if m["rms_orientation"] is None else f"{m['rms_orientation']:.6f}"
             rows.append(f"| {key} | {label} | {s['controller']} {s.get('controller_name', '')} | {s['preset']} "
                         f"| {s.get('params')} | {t[0]:.3f} | {t[-1]:.3f} | {1e3 * m['rms_position_m']:.3f} | {o} "
@@ -139,14 +139,14 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
 def _send_run(merged: rr.RecordingStream, rec: Recording, key: str, label: str, color, first: bool) -> None:
     """One run's lines: errors in mm (and degrees) on its own clock, its hand trace, in its colour."""
     t0 = rec.t_origin
-    for entity, name, scale in (("/errors/position/norm", "position_error", 1e3),
-                                ("/errors/orientation/norm", "orientation_error", None)):
+    for entity, name, scale in (("/errors/position", "position_error", 1e3),
+                                ("/errors/orientation", "orientation_error", None)):
         if entity not in rec.series:
             continue
         t, v = rec.series[entity]
         merged.log(f"{name}/{key}", rr.SeriesLines(names=[label], colors=[color], widths=[2.0]), static=True)
         for a in range(0, len(t), SEND_ROWS):  # in slices, flushed as they go: memory holds one slice
-            x = v[a:a + SEND_ROWS, 0]
+            x = v[a:a + SEND_ROWS, NORM]
             y = x * scale if scale else np.degrees(2.0 * np.arcsin(np.clip(x, 0.0, 1.0)))
             merged.send_columns(f"{name}/{key}", indexes=[rr.TimeColumn("sim_time", duration=t[a:a + SEND_ROWS] - t0)],
                                 columns=rr.Scalars.columns(scalars=y))

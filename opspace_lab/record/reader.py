@@ -17,7 +17,8 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 # What `inspect` and the metrics need: the full-rate error norms, the sparse saturation rows, events, settings.
-METRICS = ("/errors/position/norm", "/errors/orientation/norm", "/flags/saturated")
+METRICS = ("/errors/position", "/errors/orientation", "/flags/saturated")
+NORM = -1  # the column of an error series that holds its norm: (x, y, z, norm), or (norm,) read with norms_only
 
 
 @dataclass
@@ -51,18 +52,18 @@ class Recording:
         [lo, hi] of sim time (the series are sorted in time: a window is a slice, no copy)."""
         w_lo, w_hi = self.settings.get("window", [0.0, np.inf])
         lo, hi = (w_lo if lo is None else lo), (w_hi if hi is None else hi)
-        t, e = self.series.get("/errors/position/norm", (np.zeros(0), np.zeros((0, 1))))
+        t, e = self.series.get("/errors/position", (np.zeros(0), np.zeros((0, 4))))
         a, b = _span(t, lo, hi)
         if a == b and (lo, hi) == (w_lo, w_hi):  # a run cut shorter than its window: all of it
             a, b = 0, len(t)
         out = {"samples": b - a, "sim_time_s": float(t[-1]) if len(t) else 0.0,
-               "rms_position_m": _rms(e[a:b, 0]), "rms_orientation": None}
-        if "/errors/orientation/norm" in self.series:
-            t_o, e_o = self.series["/errors/orientation/norm"]
+               "rms_position_m": _rms(e[a:b, NORM]), "rms_orientation": None}
+        if "/errors/orientation" in self.series:
+            t_o, e_o = self.series["/errors/orientation"]
             a, b = _span(t_o, lo, hi)
             if a == b and (lo, hi) == (w_lo, w_hi):
                 a, b = 0, len(t_o)
-            out["rms_orientation"] = _rms(e_o[a:b, 0])
+            out["rms_orientation"] = _rms(e_o[a:b, NORM])
         sat_t, _ = self.series.get("/flags/saturated", (np.zeros(0), np.zeros((0, 1))))
         a, b = _span(sat_t, lo, hi)
         out["saturated"] = b - a  # sparse rows: one per control step with a clipped torque
@@ -72,7 +73,7 @@ class Recording:
 
     def intervals(self) -> list[tuple[float, float, str]]:
         """The run split at its events (gain edits, drags, pushes...): (start, end, the event that opened it)."""
-        t = self.series.get("/errors/position/norm", (np.zeros(1),))[0]
+        t = self.series.get("/errors/position", (np.zeros(1),))[0]
         if not len(t):
             return []
         t0, t1 = float(t[0]), float(t[-1])
@@ -141,11 +142,12 @@ def _open(path: Path) -> tuple[RrdReader, list, bool, Path | None]:
 
 
 def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views: bool = True,
-                   wall: bool = False) -> Recording:
+                   wall: bool = False, norms_only: bool = False) -> Recording:
     """Read a lab recording: its settings, events and the named entities (entity-path filter expressions), chunk
     by chunk, so that memory holds only what was asked for (and each series once: chunks come in time order, so
     they are joined without sorting copies where they are). `wall`: also the wall clock of the position-error
-    rows. ValueError if the file is not a readable rerun file or not the lab's."""
+    rows. norms_only: of the error series keep only their norms (what the RMS errors need: a quarter of the
+    memory). ValueError if the file is not a readable rerun file or not the lab's."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
@@ -154,10 +156,8 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
     try:
         # two passes: count each series' rows, then fill arrays of that size chunk by chunk (no per-chunk arrays
         # kept, so the memory a series takes is the series, about 16 bytes a row and column)
-        rows: dict[str, int] = {}
-        for ch in reader.stream(store=stores[0]).filter(content=content, has_timeline="sim_time"):
-            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
-        series, walls, events, props = _fill(reader, stores[0], content, rows, wall)
+        rows = _row_counts(reader, stores[0], content)
+        series, walls, events, props = _fill(reader, stores[0], content, rows, wall, norms_only)
         blueprint_views = [v for bp in reader.blueprints() for v in _views(reader, bp)] if views else []
     except Exception as err:
         raise ValueError(f"{path}: not a readable rerun recording ({err})") from None
@@ -173,12 +173,31 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
                      blueprint_views, finalised, {"torn": copy is not None})
 
 
-def _fill(reader, store, content, rows: dict[str, int], wall: bool):
+def _row_counts(reader, store, content) -> dict[str, int]:
+    """Rows of each entity's temporal chunks: from the file's footer (its chunk manifest, read in milliseconds),
+    or, for a file without one (killed, torn), from a pass over its chunks."""
+    rows: dict[str, int] = {}
+    try:
+        manifest = reader.store(store=store)._chunk_index().to_arrow()  # rerun-sdk 0.41's manifest, as Arrow
+        for entity, static, n in zip(manifest.column("chunk_entity_path").to_pylist(),
+                                     manifest.column("chunk_is_static").to_pylist(),
+                                     manifest.column("chunk_num_rows").to_pylist()):
+            if not static:
+                rows[entity] = rows.get(entity, 0) + n
+        return rows
+    except Exception:  # no footer: count by streaming
+        rows = {}
+    for ch in reader.stream(store=store).filter(content=content, has_timeline="sim_time"):
+        rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
+    return rows
+
+
+def _fill(reader, store, content, rows: dict[str, int], wall: bool, norms_only: bool = False):
     """The second pass: scalar series into preallocated arrays; events, properties and static paths as found."""
     t_of: dict[str, np.ndarray] = {}
     v_of: dict[str, np.ndarray] = {}
     at: dict[str, int] = {}
-    walls = np.zeros(rows.get("/errors/position/norm", 0) if wall else 0)
+    walls = np.zeros(rows.get("/errors/position", 0) if wall else 0)
     events: list[tuple[float, str, str]] = []
     props: dict[str, dict] = {}
     statics: dict[str, tuple] = {}
@@ -192,12 +211,14 @@ def _fill(reader, store, content, rows: dict[str, int], wall: bool):
         elif "Scalars:scalars" in names and "sim_time" in names:
             k = batch.num_rows
             v = _values(batch.column("Scalars:scalars"), k)
+            if norms_only and entity.startswith("/errors/"):
+                v = v[:, NORM:]
             if entity not in t_of:
                 t_of[entity], v_of[entity], at[entity] = np.empty(rows[entity]), np.empty((rows[entity], v.shape[1])), 0
             i = at[entity]
             t_of[entity][i:i + k] = _ns_to_s(batch.column("sim_time"))
             v_of[entity][i:i + k] = v
-            if wall and "wall_time" in names and entity == "/errors/position/norm":
+            if wall and "wall_time" in names and entity == "/errors/position":
                 walls[i:i + k] = _ns_to_s(batch.column("wall_time"))
             at[entity] = i + k
         elif "TextLog:text" in names:

@@ -6,14 +6,15 @@ loop keeps every row in its own log anyway; every SEND_PERIOD of wall time it ha
 which sends them as Arrow batches (one chunk per entity) and flushes the file, so a killed process loses at most
 that much. The 3D scene (link poses, hand trace) is buffered at POSE_RATE and sent with the same batches.
 
-Rates, so that an hour of live session stays under 1 GB (about 0.8 GB at 1080 Hz on an orientation task):
-the errors at every control step; joints, hand, null space at SERIES_RATE; link poses at POSE_RATE; pushes and
-torque saturation at every control step where they happen (sparse rows). The file's settings say the rates.
+Rates, so that an hour of live session stays under 1 GB: the errors at every control step, sent every
+SEND_PERIOD; joints, hand and null space at SERIES_RATE, link poses at POSE_RATE, pushes and torque saturation
+at every control step where they happen (sparse rows), all sent every SCENE_PERIOD (each chunk costs about 1 kB
+of framing, so the slow series go in fewer, longer chunks). The file's settings say the rates.
 
 Entity layout (all vectors in world coordinates, SI units):
 
-    /errors/position/{vector, norm}        p_d - p and |p_d - p| [m]             every control step (norm: wall_time)
-    /errors/orientation/{vector, norm}     e_o of eq. (72) and its norm          every control step, orientation tasks
+    /errors/position                       (4,) p_d - p [m] and its norm |p_d - p|   every control step, wall_time
+    /errors/orientation                    (4,) e_o of eq. (72) and its norm |e_o|   every control step, orientation tasks
     /joints/{q, qd, tau_cmd, tau}          (n,)                                  SERIES_RATE
     /hand/{position, target}               (3,)                                  SERIES_RATE
     /nullspace/{posture_error, elbow}      q - q_rest [rad], elbow position [m]  SERIES_RATE
@@ -34,6 +35,7 @@ import json
 import time
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -42,14 +44,16 @@ import rerun.blueprint as rrb
 from rerun import bindings
 from rerun.recording_stream import RecordingStream
 
-from ..model.geometry import VisualGeom
-from ..model.spatial import orientation_errors, xyzw_from_wxyz
+if TYPE_CHECKING:
+    from ..model.geometry import VisualGeom
 
 APP_ID = "opspace_lab"
-SEND_PERIOD = 0.15  # [s] wall: buffered rows are sent and the file flushed at least this often. Each
-#                    send_columns call costs ~0.2 ms whatever its length, so batches are made as long as the
-#                    0.25 s loss bound allows: a killed run loses at most SEND_PERIOD plus one send.
-SERIES_RATE = 120.0  # [Hz] sim time, joints, hand and null-space series (the errors keep the control rate)
+SEND_PERIOD = 0.15  # [s] wall: the errors are sent and the file flushed at least this often. Each send costs
+#                    ~0.2 ms whatever its length, so batches are made as long as the 0.25 s loss bound allows:
+#                    a killed run loses at most SEND_PERIOD of errors plus one send.
+SCENE_PERIOD = 1.0  # [s] wall: the slower series (joints, hand, null space, pushes, saturation, 3D scene) are
+#                    sent this often: a killed run loses at most this much of them
+SERIES_RATE = 60.0  # [Hz] sim time, joints, hand and null-space series (the errors keep the control rate)
 POSE_RATE = 60.0  # [Hz] sim time, link poses and 3D markers
 TRACE_RATE = 10.0  # [Hz] sim time, hand-trace strips
 TRACE_WINDOW = 8.0  # [s] of hand trace drawn behind the hand
@@ -78,7 +82,7 @@ def arm_eye(center) -> rrb.EyeControls3D:
     `center`, from the front right and above, z up."""
     c = np.asarray(center, float)
     look = 0.5 * (c + np.array([0.28, 0.0, 0.28]))  # between the shoulder and the task
-    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=look + np.array([0.95, 0.95, 0.5]),
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=look + np.array([0.8, 0.8, 0.4]),
                              look_target=look, eye_up=[0.0, 0.0, 1.0])
 
 
@@ -98,9 +102,9 @@ def trace_window() -> rrb.VisibleTimeRange:
 def default_blueprint(orientation: bool = True, center=(0.404, 0.363, 0.011)) -> rrb.Blueprint:
     """The layout a recording opens with: the whole arm and the task in 3D beside the error, torque and
     null-space plots."""
-    plots = [rrb.TimeSeriesView(origin="/errors/position/norm", name="position error |p_d - p| [m]")]
+    plots = [rrb.TimeSeriesView(origin="/errors/position", name="position error p_d - p and |p_d - p| [m]")]
     if orientation:
-        plots.append(rrb.TimeSeriesView(origin="/errors/orientation/norm", name="orientation error |e_o|, eq. (72)"))
+        plots.append(rrb.TimeSeriesView(origin="/errors/orientation", name="orientation error e_o, |e_o|, eq. (72)"))
     plots += [
         rrb.TimeSeriesView(origin="/joints/tau", name="joint torques [N m]"),
         rrb.TimeSeriesView(origin="/nullspace/posture_error", name="null-space posture error q - q_rest [rad]"),
@@ -186,6 +190,8 @@ def _scalars(entity: str, values: np.ndarray):
 
 
 def _log_geoms(rec: rr.RecordingStream, path: str, geoms: list[VisualGeom]) -> None:
+    from ..model.spatial import xyzw_from_wxyz  # imported where a run is written (the readers need no numba)
+
     for i, g in enumerate(geoms):
         color = (np.asarray(g.rgba) * 255).astype(np.uint8)
         quat = [xyzw_from_wxyz(g.quat)]
@@ -244,7 +250,8 @@ class RunRecorder:
         self._pushed = False  # whether the last row received had a push acting
         self._sum_ep2 = self._sum_eo2 = 0.0
         self._t0 = self._t1 = None
-        self._last_send = clock()
+        self._last_send = self._last_scene = clock()
+        self._slow: list[tuple] = []  # the slower series' batches, sent every SCENE_PERIOD
         self.closed = False
         self.orientation = orientation
         self.settings = settings
@@ -252,9 +259,11 @@ class RunRecorder:
         names = list(joint_names)
         for entity in JOINT_SERIES:
             self.rec.log(entity, rr.SeriesLines(names=names), static=True)
-        self.rec.log("errors/position/norm", rr.SeriesLines(names=["|p_d - p|"]), static=True)
+        self.rec.log("errors/position", rr.SeriesLines(names=["x", "y", "z", "|p_d - p|"],
+                                                        widths=[1.0, 1.0, 1.0, 2.5]), static=True)
         if orientation:
-            self.rec.log("errors/orientation/norm", rr.SeriesLines(names=["|e_o|"]), static=True)
+            self.rec.log("errors/orientation", rr.SeriesLines(names=["x", "y", "z", "|e_o|"],
+                                                               widths=[1.0, 1.0, 1.0, 2.5]), static=True)
         for body in {g.body for g in geoms}:
             _log_geoms(self.rec, "world/base" if body == "world" else f"world/arm/{body}",
                        [g for g in geoms if g.body == body])
@@ -273,30 +282,30 @@ class RunRecorder:
         return self._clock() - self._last_send > SEND_PERIOD
 
     def send(self, t: np.ndarray, wall: np.ndarray, rows: dict[str, np.ndarray]) -> None:
-        """Send control-step rows (K,) of the run's log (names as in run.runner.LOG_FIELDS), with what is
-        buffered of the 3D scene, and flush the file."""
+        """Send control-step rows (K,) of the run's log (names as in run.runner.LOG_FIELDS): the errors now,
+        the rest with the 3D scene every SCENE_PERIOD; flush the file."""
         t = np.asarray(t, float)
         K = len(t)
         if K == 0:
             return
         e_p = rows["p_target"] - rows["p"]
         n_p = np.sqrt(np.sum(e_p**2, axis=1))
-        self._sum_ep2 += float(np.sum(n_p**2))
+        self._sum_ep2 += float(np.dot(n_p, n_p))
         self._t0 = float(t[0]) if self._t0 is None else self._t0
         self._t1 = float(t[-1])
-        full = [_scalars("errors/position/vector", e_p)]
+        self.rec.send_record_batch(arrow_batch(t, [_scalars("errors/position", np.c_[e_p, n_p])], wall=wall))
         if self.orientation:
+            from ..model.spatial import orientation_errors
+
             e_o = orientation_errors(rows["quat_target"], rows["quat"])  # eq. (72)
             n_o = np.sqrt(np.sum(e_o**2, axis=1))
-            self._sum_eo2 += float(np.sum(n_o**2))
-            full += [_scalars("errors/orientation/vector", e_o), _scalars("errors/orientation/norm", n_o[:, None])]
-        self.rec.send_record_batch(arrow_batch(t, [_scalars("errors/position/norm", n_p[:, None])], wall=wall))
-        self.rec.send_record_batch(arrow_batch(t, full))
+            self._sum_eo2 += float(np.dot(n_o, n_o))
+            self.rec.send_record_batch(arrow_batch(t, [_scalars("errors/orientation", np.c_[e_o, n_o])]))
         dec = np.nonzero((self._rows + np.arange(K)) % self.every == 0)[0]
         self._rows += K
         if len(dec):
             r = {k: v[dec] for k, v in rows.items() if k in ("q", "qd", "tau_cmd", "tau", "p", "p_target", "elbow")}
-            self.rec.send_record_batch(arrow_batch(t[dec], [_scalars(e, v) for e, v in (
+            self._slow.append((t[dec], [(e, v) for e, v in (
                 ("joints/q", r["q"]), ("joints/qd", r["qd"]), ("joints/tau_cmd", r["tau_cmd"]),
                 ("joints/tau", r["tau"]), ("hand/position", r["p"]), ("hand/target", r["p_target"]),
                 ("nullspace/posture_error", r["q"] - self._q_rest), ("nullspace/elbow", r["elbow"]))]))
@@ -305,14 +314,17 @@ class RunRecorder:
         keep = np.nonzero(pushed | ends)[0]
         self._pushed = bool(pushed[-1])
         if len(keep):
-            self.rec.send_record_batch(arrow_batch(t[keep], [_scalars(f"perturbation/{k}", rows[k][keep])
-                                                             for k in ("force", "point", "local", "link")]))
+            self._slow.append((t[keep], [(f"perturbation/{k}", rows[k][keep]) for k in ("force", "point", "local",
+                                                                                        "link")]))
         sat = np.abs(rows["tau_cmd"]) > self._tau_max
         clipped = np.nonzero(sat.any(axis=1))[0]
         if len(clipped):
-            self.rec.send_record_batch(arrow_batch(t[clipped], [_scalars("flags/saturated",
-                                                                         sat[clipped].astype(float))]))
-        self._send_scene()
+            self._slow.append((t[clipped], [("flags/saturated", sat[clipped].astype(float))]))
+        if self._clock() - self._last_scene > SCENE_PERIOD:
+            self._send_scene()
+        else:
+            self.rec.flush()
+        self._last_send = self._clock()
 
     def pose_due(self, t: float) -> bool:
         return t >= self._next_pose - 1e-12
@@ -343,6 +355,16 @@ class RunRecorder:
 
     # -- sending ------------------------------------------------------------------------------------------
     def _send_scene(self) -> None:
+        """The slower series, joined per entity into one batch each, and the 3D scene; flush the file."""
+        groups: dict[tuple, list] = {}
+        for t, cols in self._slow:  # batches of the same entities join into one chunk each
+            groups.setdefault(tuple(e for e, _ in cols), []).append((t, cols))
+        for batches in groups.values():
+            t = np.concatenate([b[0] for b in batches])
+            cols = [_scalars(e, np.concatenate([b[1][i][1] for b in batches])) for i, (e, _) in
+                    enumerate(batches[0][1])]
+            self.rec.send_record_batch(arrow_batch(t, cols))
+        self._slow = []
         if self._pose_t:
             xpos = np.array([p[0] for p in self._pose])  # (K, nb, 3)
             xquat = np.array([p[1] for p in self._pose])[:, :, [1, 2, 3, 0]]  # (K, nb, 4) x y z w for rerun
@@ -360,12 +382,12 @@ class RunRecorder:
         if self._strips_t:
             n = len(self._strips)
             strips = rr.LineStrips3D.columns(strips=self._strips, colors=[TRACE_COLOR] * n,
-                                             radii=[rr.Radius.ui_points(2.0)] * n)
+                                             radii=[rr.Radius.ui_points(3.0)] * n)
             self.rec.send_columns("world/hand_trace", indexes=[rr.TimeColumn("sim_time", duration=self._strips_t)],
                                   columns=strips.partition(lengths=[1] * n))
             self._strips_t, self._strips = [], []
         self.rec.flush()
-        self._last_send = self._clock()
+        self._last_send = self._last_scene = self._clock()
 
     def summary(self) -> dict:
         """What the index of a session says of this segment: rows, sim times, RMS errors over it."""

@@ -231,10 +231,10 @@ def fork_start(spec: str, task: str | None = None) -> tuple[dict, dict]:
         t = float(at)
     except ValueError:
         raise ValueError(f"--from {spec!r}: the time after @ must be a number of seconds, got {at!r}") from None
-    rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position/norm"), views=False)
+    rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position"), views=False)
     start = state_at(rec, t)
     s = rec.settings
-    t_end = float(rec.series["/errors/position/norm"][0][-1])
+    t_end = float(rec.series["/errors/position"][0][-1])
     if task is not None and task != s["task"]:
         start["task_start"] = start["t"]
     start.update({"from": f"{Path(path).name}@{start['t']:.6f}", "t_origin": rec.t_origin, "t_end": t_end,
@@ -247,12 +247,12 @@ def push_replay(path: str | Path) -> tuple[PushReplay, dict, dict]:
     recording's first state, so that the same forces meet the same arm."""
     from ..record.reader import read_recording, recorded_pushes, state_at
 
-    rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position/norm", "/perturbation/**"),
+    rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position", "/perturbation/**"),
                          views=False)
     p = recorded_pushes(rec)
     if not len(p["t"]):
         raise ValueError(f"{path}: no pushes or drags recorded to replay")
-    t = rec.series["/errors/position/norm"][0]
+    t = rec.series["/errors/position"][0]
     start = state_at(rec, float(t[0]))
     start.update({"t_origin": rec.t_origin, "t_end": float(t[-1]),
                   "window": rec.settings.get("window", [0.0, 1e9])})
