@@ -278,3 +278,15 @@ def test_a_torn_file_reads_up_to_its_last_whole_message_and_is_left_as_it_is(rec
     assert rec.summary and not back.summary  # the tail (the summary written at close) is what was lost
     assert torn.read_bytes() == data[: int(0.7 * len(data))]  # never changed
     assert main(["inspect", str(torn)]) == 0 and "(torn: its last write was cut off" in capsys.readouterr().out
+
+
+def test_inspect_and_compare_start_without_the_lab_models(recorded, tmp_path):
+    """Reading a recording needs neither pinocchio, MuJoCo nor numba (their memory is most of a reader's)."""
+    _, rec = recorded
+    code = ("import sys; from opspace_lab.cli import main; "
+            f"assert main(['inspect', {str(rec.path)!r}]) == 0; "
+            f"assert main(['compare', {str(rec.path)!r}, '-o', {str(tmp_path / 'm.rrd')!r}]) == 0; "
+            "print(sorted(m for m in ('pinocchio', 'mujoco', 'numba') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]"

@@ -57,7 +57,7 @@ SERIES_RATE = 60.0  # [Hz] sim time, joints, hand and null-space series (the err
 POSE_RATE = 60.0  # [Hz] sim time, link poses and 3D markers
 TRACE_RATE = 10.0  # [Hz] sim time, hand-trace strips
 TRACE_WINDOW = 8.0  # [s] of hand trace drawn behind the hand
-MAX_RECORDING_GB = 5.0  # the default disk budget of a live session's recordings (an hour: at most about 0.85 GB)
+MAX_RECORDING_GB = 5.0  # the default disk budget of a live session's recordings (an hour: about 0.66 GB)
 TRACE_COLOR = (230, 90, 30)
 PATH_COLOR = (120, 120, 120)
 
