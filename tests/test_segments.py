@@ -286,3 +286,22 @@ def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
     t1, _ = series["/position_error/run01"]
     assert t0[0] == 0.0 and t1[0] == 0.0  # each segment on its own clock: they overlay from their starts
     assert styles["/position_error/run01"][0].startswith("c6 gauss")
+
+
+def test_two_sessions_started_in_the_same_second_keep_their_own_folders(tmp_path, monkeypatch):
+    from opspace_lab.server import lab as lab_module
+
+    made = []
+    real = lab_module._new_folder
+    monkeypatch.setattr(lab_module, "_new_folder", lambda parent, name: made.append(name) or real(parent, "same"))
+    a, ca = _lab(tmp_path)
+    b, cb = _lab(tmp_path)  # both servers ask for the folder "same"
+    _run(a, ca, 0.2)
+    _run(b, cb, 0.2)
+    a.stop()
+    b.stop()
+    assert len(made) == 2 and (a.session_dir.name, b.session_dir.name) == ("same", "same_2")
+    for lab in (a, b):
+        assert [p.name for p in sorted(lab.session_dir.glob("*.rrd"))] == ["001_figure8_slow_c5.rrd"]
+        assert read_recording(lab.session_dir / "001_figure8_slow_c5.rrd").settings["segment"] == (
+            lab.session_dir.name + "/001")

@@ -80,6 +80,19 @@ def drag_point_ok(v) -> bool:
 log = logging.getLogger("opspace_lab.server")
 
 
+def _new_folder(parent: Path, name: str) -> Path:
+    """parent/name, or parent/name_2, _3, ... if taken: made here, so that no two sessions share one."""
+    parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 1000):
+        path = parent / (name if k == 1 else f"{name}_{k}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise OSError(f"no free session folder name for {name} in {parent}")
+
+
 @dataclass
 class LabSettings:
     """What the GUI controls. Gain overrides apply on top of the paper's gains at `setting`."""
@@ -201,7 +214,12 @@ class LiveLab:
             self.record = False
             return self._notify(self._budget_text())
         number = len(self.segments) + 1
-        self.session_dir = self.recordings / self.session
+        if self.session_dir is None:  # the session's own folder: never one that another server started
+            try:
+                self.session_dir = _new_folder(self.recordings, self.session)
+            except OSError as err:
+                return self._recording_failed(err)
+            self.session = self.session_dir.name
         path = self.session_dir / f"{number:03d}_{s.task}_c{s.controller}.rrd"
         segment = f"{self.session}/{number:03d}"
         settings = {"task": s.task, "task_label": r.task.label, "controller": s.controller,
