@@ -59,8 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="plant/model preset (default ideal, or the recording's with --from / --replay-push)")
     run.add_argument("--from", dest="fork", default=None, metavar="REC.rrd@T",
                      help="fork: start from the recorded state at sim time T of REC (joints, velocities, the "
-                          "task's phase) under any controller, to the recording's end unless --duration; under "
-                          "REC's own controller with REC's gains at its start")
+                          "task's phase) under any controller, to the recording's end unless --duration, with the "
+                          "pushes REC received after T; under REC's own controller with REC's gains at its start")
     run.add_argument("--replay-push", default=None, metavar="REC.rrd",
                      help="apply the pushes and drags recorded in REC (link, point, force over sim time) to a "
                           "run from REC's first state, so that one push is repeated under each controller")
@@ -203,7 +203,7 @@ RECORDING_COMMANDS = ("inspect", "compare")
 def _add_recording_commands(sub) -> None:
     """inspect and compare: they read recordings only, and parse without the lab's models (see main)."""
     ins = sub.add_parser("inspect", help="print a recorded run's settings and summary metrics")
-    ins.add_argument("recording", help="a .rrd file written by the lab")
+    ins.add_argument("recording", help="a .rrd file written by the lab, or a live session's folder (its index)")
     ins.set_defaults(func=cmd_inspect)
 
     cmp = sub.add_parser("compare", help="tabulate recorded runs of one task and merge them into one recording")
@@ -379,11 +379,11 @@ def cmd_run(args) -> int:
         raise ValueError("--from and --replay-push start a run in two different ways: give one")
     start = replay = origin = None
     if args.fork:
-        start, origin = fork_start(args.fork, args.task)
+        start, origin, replay = fork_start(args.fork, args.task)
     elif args.replay_push:
         replay, start, origin = push_replay(args.replay_push)
     task = args.task or (origin["task"] if origin else "figure8_slow")
-    if replay is not None and task != origin["task"]:
+    if args.replay_push and task != origin["task"]:
         raise ValueError(f"--replay-push replays {origin['task']}'s pushes on the same task, not {task}")
     preset = args.preset or (origin["preset"] if origin else "ideal")
     controller = args.controller or (origin["controller"] if origin else 5)
@@ -405,6 +405,10 @@ def cmd_run(args) -> int:
     print(f"task        {res.task} ({get_task(res.task).label})")
     print(f"controller  {info.number}: {info.label}")
     print(f"preset      {res.preset} (controller model: {res.settings['params']})")
+    if res.settings.get("forked_from"):
+        print(f"forked from {res.settings['forked_from']} (its state and task phase)")
+    if res.settings.get("replayed_from"):
+        print(f"pushes of   {res.settings['replayed_from']} applied again")
     if res.diverged:
         print(f"DIVERGED    {res.message}")
     else:
@@ -512,7 +516,12 @@ def cmd_reference(args) -> int:
 def cmd_inspect(args) -> int:
     from .record.reader import inspect_text, read_recording
 
-    print(inspect_text(read_recording(args.recording, norms_only=True)))
+    if Path(args.recording).is_dir():
+        from .record.reader import session_text
+
+        print(session_text(args.recording))
+    else:
+        print(inspect_text(read_recording(args.recording, norms_only=True)))
     return 0
 
 

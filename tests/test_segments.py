@@ -305,3 +305,39 @@ def test_two_sessions_started_in_the_same_second_keep_their_own_folders(tmp_path
         assert [p.name for p in sorted(lab.session_dir.glob("*.rrd"))] == ["001_figure8_slow_c5.rrd"]
         assert read_recording(lab.session_dir / "001_figure8_slow_c5.rrd").settings["segment"] == (
             lab.session_dir.name + "/001")
+
+
+def test_inspect_on_a_session_folder_lists_its_segments(tmp_path, capsys):
+    lab, clock = _lab(tmp_path)
+    _run(lab, clock, 0.3)
+    lab.mailbox.post("controller", 2)
+    _run(lab, clock, 0.3)
+    lab.stop()
+    assert main(["inspect", str(lab.session_dir)]) == 0
+    out = capsys.readouterr().out
+    index = json.loads((lab.session_dir / "index.json").read_text())["segments"]
+    for g in index:
+        assert f"| {g['file']} | figure8_slow | {g['controller']} " in out
+        assert f"{1e3 * g['rms_position_m']:.3f}" in out
+        assert g["events"] == len(read_recording(lab.session_dir / g["file"]).events)  # the index counts them all
+
+
+def test_a_fork_goes_on_receiving_the_pushes_its_original_received_after_T(tmp_path, capsys):
+    from dataclasses import replace
+
+    from opspace_lab.studies.push import PUSH
+
+    src = tmp_path / "pushed.rrd"
+    osl.run_experiment("figure8_slow", 5, duration=5.0, push=replace(PUSH, start=3.0), record=src)
+    texts = [t for _, _, t in read_recording(src).events]
+    assert any(t.startswith("push start:") for t in texts) and "push end" in texts  # the push is an event
+    fork = tmp_path / "f.rrd"
+    assert main(["run", "--from", f"{src}@2.0", "--record", str(fork)]) == 0
+    assert "forked from pushed.rrd@2.000000" in capsys.readouterr().out
+    a = read_recording(src, entities=("/hand/position",))
+    f = read_recording(fork, entities=("/hand/position",))
+    (ta, pa), (tf, pf) = a.series["/hand/position"], f.series["/hand/position"]
+    i = int(np.searchsorted(ta, tf[0] - 1e-9))
+    n = min(len(ta) - i, len(tf))
+    assert np.abs(pa[i:i + n] - pf[:n]).max() < 1e-3  # the push at 3 s included: the same trajectory
+    assert f.settings["replayed_from"] == "pushed.rrd"

@@ -71,7 +71,7 @@ def test_compare_in_rerun_web_viewer_shows_one_distinct_line_per_run(tmp_path, v
     compare([r.recording for r in runs], out)
     url = viewer(out)
     W, H = 1600, 900
-    plot = (W // 2 + 40, 60, W - 20, H - 160)  # the error plot: the right half, below its title, above the time bar
+    plot = (int(0.42 * W), 60, W - 20, int(0.7 * H))  # the error plot: the right 3/5 above the runs table
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=[
             "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",

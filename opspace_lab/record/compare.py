@@ -13,7 +13,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .reader import METRICS, NORM, Recording, read_recording
-from .writer import PATH_COLOR, open_stream, plane_eye, release_streams
+from .writer import open_stream, plane_eye, release_streams
 
 # Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
@@ -60,23 +60,26 @@ def run_label(rec: Recording) -> str:
     if s.get("knobs"):
         parts.append(", ".join(f"{k}={v}" for k, v in s["knobs"].items()))
     if s.get("forked_from"):
-        parts.append("fork")
-    if s.get("replayed_from"):
-        parts.append("push replay")
+        parts.append(f"fork of {s['forked_from']}")
+    elif s.get("replayed_from"):
+        parts.append(f"pushes of {s['replayed_from']}")
     return " · ".join(parts)
 
 
 def compare_blueprint(keys: list[str], orientation: bool, center) -> rrb.Blueprint:
-    """The merged file's layout: the traces square onto the task plane beside one error plot per quantity."""
-    plots = [rrb.TimeSeriesView(origin="/position_error", name="hand position error |p_d - p| [mm]")]
+    """The merged file's layout: the traces square onto the task plane beside one error plot per quantity (the
+    legend at the top right, off the start-up transients), the runs' table across the bottom."""
+    legend = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
+    plots = [rrb.TimeSeriesView(origin="/position_error", name="hand position error |p_d - p| [mm]",
+                                plot_legend=legend)]
     if orientation:
-        plots.append(rrb.TimeSeriesView(origin="/orientation_error",
+        plots.append(rrb.TimeSeriesView(origin="/orientation_error", plot_legend=legend,
                                         name="orientation error [deg] (2 asin |e_o|, eq. (72))"))
-    traces = rrb.Spatial3DView(origin="/traces", name="hand traces on the task plane (grey: desired)",
+    traces = rrb.Spatial3DView(origin="/traces", name="hand traces on the task plane (grey band: desired)",
                                eye_controls=plane_eye(center), line_grid=rrb.LineGrid3D(visible=False))
     table = rrb.TextDocumentView(origin="/table", name="runs")
-    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(traces, table, row_shares=[3, 1]), rrb.Vertical(*plots),
-                                        column_shares=[1, 1]), collapse_panels=True)
+    return rrb.Blueprint(rrb.Vertical(rrb.Horizontal(traces, rrb.Vertical(*plots), column_shares=[2, 3]), table,
+                                      row_shares=[3, 1]), collapse_panels=True)
 
 
 def compare(inputs: list[str | Path], out: str | Path | None = None, task: str | None = None
@@ -157,5 +160,5 @@ def _send_run(merged: rr.RecordingStream, rec: Recording, key: str, label: str, 
         merged.log(f"traces/{key}", rr.LineStrips3D([p], colors=[color], radii=[rr.Radius.ui_points(1.5)],
                                                     labels=[label], show_labels=False), static=True)
     if first and "/world/target_path" in rec.series:
-        merged.log("traces/desired", rr.LineStrips3D([rec.series["/world/target_path"][1]], colors=[PATH_COLOR],
-                                                     radii=[rr.Radius.ui_points(1.0)]), static=True)
+        merged.log("traces/desired", rr.LineStrips3D([rec.series["/world/target_path"][1]], colors=[(200, 200, 200)],
+                                                     radii=[rr.Radius.ui_points(4.0)]), static=True)

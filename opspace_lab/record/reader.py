@@ -299,10 +299,12 @@ def inspect_text(rec: Recording) -> str:
         + ("   (torn: its last write was cut off, e.g. by a full disk; read up to its last whole message)"
            if rec.extra.get("torn") else "" if rec.finalised
            else "   (not finalised: the run was killed; data up to its last flush)"),
-        f"RMS position error     {m['rms_position_m']:.6f} m",
+        f"RMS position error     {m['rms_position_m']:.6f} m  ({1e3 * m['rms_position_m']:.3f} mm)" + _window(s),
     ]
     if m["rms_orientation"] is not None:
-        lines.append(f"RMS orientation error  {m['rms_orientation']:.6f} (norm of eq. (72))")
+        deg = np.degrees(2.0 * np.arcsin(min(1.0, m["rms_orientation"])))
+        lines.append(f"RMS orientation error  {m['rms_orientation']:.6f} (|e_o| of eq. (72), no unit: about "
+                     f"{deg:.3f} deg)")
     lines.append(f"saturated   {m['saturated']} control steps;  diverged: {m['diverged']};  invalid: {m['invalid']}"
                  + ("  (the watchdog: over 5 % of the control steps at a torque limit)" if m["invalid"] else ""))
     if s.get("forked_from"):
@@ -319,6 +321,41 @@ def inspect_text(rec: Recording) -> str:
             mi = rec.metrics(a, b)
             o = f"  {mi['rms_orientation']:.5f}" if orient and mi["rms_orientation"] is not None else ""
             lines.append(f"  {a:9.3f} - {b:9.3f}  {1e3 * mi['rms_position_m']:8.3f}{o}   after: {text}")
+    return "\n".join(lines)
+
+
+def _window(s: dict) -> str:
+    lo, hi = s.get("window", [0.0, 1e9])
+    if s.get("live"):
+        return "  over the segment"
+    return f"  over the task's window {lo:g}-{hi:g} s (Tables 1 and 2)"
+
+
+def session_text(folder: str | Path) -> str:
+    """A live session's folder: its segments, from index.json (or from the files' own settings without one)."""
+    folder = Path(folder)
+    index = folder / "index.json"
+    if index.is_file():
+        segs = json.loads(index.read_text())["segments"]
+    else:
+        segs = []
+        for f in sorted(folder.glob("*.rrd")):
+            rec = read_recording(f, views=False, norms_only=True)
+            t = rec.series.get("/errors/position", (np.zeros(1),))[0]
+            segs.append({"file": f.name, "task": rec.settings["task"], "controller": rec.settings["controller"],
+                         "controller_name": rec.settings.get("controller_name", ""), "preset": rec.settings["preset"],
+                         "t_start": float(t[0]), "t_end": float(t[-1]),
+                         "rms_position_m": rec.metrics()["rms_position_m"], "started_by": "?"})
+    if not segs:
+        raise ValueError(f"{folder}: a folder with no segments (.rrd files or index.json)")
+    lines = [f"session     {folder}  ({len(segs)} segments" + ("" if index.is_file() else ", no index.json") + ")",
+             "| segment | task | controller | preset | from [s] | to [s] | RMS position [mm] | started by |",
+             "|---|---|---|---|---|---|---|---|"]
+    for g in segs:
+        rms = g.get("rms_position_m")
+        lines.append(f"| {g['file']} | {g['task']} | {g['controller']} {g.get('controller_name', '')} | {g['preset']} "
+                     f"| {g['t_start'] or 0:.3f} | {(g['t_end'] or 0):.3f} | "
+                     f"{'-' if rms is None else f'{1e3 * rms:.3f}'} | {g.get('started_by', '')} |")
     return "\n".join(lines)
 
 

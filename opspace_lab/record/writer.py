@@ -59,6 +59,9 @@ TRACE_RATE = 10.0  # [Hz] sim time, hand-trace strips
 TRACE_WINDOW = 8.0  # [s] of hand trace drawn behind the hand
 MAX_RECORDING_GB = 5.0  # the default disk budget of a live session's recordings (an hour: about 0.66 GB)
 TRACE_COLOR = (230, 90, 30)
+AXIS_COLORS = [(214, 39, 40), (44, 160, 44), (31, 119, 180), (20, 20, 20)]  # x, y, z red green blue; the norm black
+JOINT_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+                (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]  # one distinct colour a joint
 PATH_COLOR = (120, 120, 120)
 
 JOINT_SERIES = ("joints/q", "joints/qd", "joints/tau_cmd", "joints/tau", "nullspace/posture_error", "flags/saturated")
@@ -102,12 +105,16 @@ def trace_window() -> rrb.VisibleTimeRange:
 def default_blueprint(orientation: bool = True, center=(0.404, 0.363, 0.011)) -> rrb.Blueprint:
     """The layout a recording opens with: the whole arm and the task in 3D beside the error, torque and
     null-space plots."""
-    plots = [rrb.TimeSeriesView(origin="/errors/position", name="position error p_d - p and |p_d - p| [m]")]
+    legend = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
+    plots = [rrb.TimeSeriesView(origin="/errors/position", name="position error p_d - p and |p_d - p| [m]",
+                                plot_legend=legend)]
     if orientation:
-        plots.append(rrb.TimeSeriesView(origin="/errors/orientation", name="orientation error e_o, |e_o|, eq. (72)"))
+        plots.append(rrb.TimeSeriesView(origin="/errors/orientation", name="orientation error e_o, |e_o|, eq. (72)",
+                                        plot_legend=legend))
     plots += [
-        rrb.TimeSeriesView(origin="/joints/tau", name="joint torques [N m]"),
-        rrb.TimeSeriesView(origin="/nullspace/posture_error", name="null-space posture error q - q_rest [rad]"),
+        rrb.TimeSeriesView(origin="/joints/tau", name="joint torques [N m]", plot_legend=legend),
+        rrb.TimeSeriesView(origin="/nullspace/posture_error", name="null-space posture error q - q_rest [rad]",
+                           plot_legend=legend),
     ]
     arm = rrb.Spatial3DView(origin="/world", name="Sarcos Master Arm", eye_controls=arm_eye(center),
                             time_ranges=trace_window())
@@ -258,11 +265,11 @@ class RunRecorder:
         self._send_settings(settings)
         names = list(joint_names)
         for entity in JOINT_SERIES:
-            self.rec.log(entity, rr.SeriesLines(names=names), static=True)
-        self.rec.log("errors/position", rr.SeriesLines(names=["x", "y", "z", "|p_d - p|"],
+            self.rec.log(entity, rr.SeriesLines(names=names, colors=JOINT_COLORS[:len(names)]), static=True)
+        self.rec.log("errors/position", rr.SeriesLines(names=["x", "y", "z", "|p_d - p|"], colors=AXIS_COLORS,
                                                         widths=[1.0, 1.0, 1.0, 2.5]), static=True)
         if orientation:
-            self.rec.log("errors/orientation", rr.SeriesLines(names=["x", "y", "z", "|e_o|"],
+            self.rec.log("errors/orientation", rr.SeriesLines(names=["x", "y", "z", "|e_o|"], colors=AXIS_COLORS,
                                                                widths=[1.0, 1.0, 1.0, 2.5]), static=True)
         for body in {g.body for g in geoms}:
             _log_geoms(self.rec, "world/base" if body == "world" else f"world/arm/{body}",

@@ -168,7 +168,10 @@ def run_experiment(
                     force, point = sim.push_state()
                     recorder.log_pose(t, xpos, xquat, sim.hand_position(), sim.elbow_position(),
                                       (point, force) if force.any() else None)
+            pushed = runner.sim.push_active
             diverged, message = runner.step(log, k)
+            if recorder and runner.sim.push_active != pushed:  # a scripted or replayed push began or ended
+                recorder.event(t, _push_event(runner.sim) if runner.sim.push_active else "push end")
             if diverged:
                 if recorder:
                     recorder.event(t, f"diverged: {message}", level="ERROR")
@@ -218,11 +221,12 @@ def run_experiment(
     return result
 
 
-def fork_start(spec: str, task: str | None = None) -> tuple[dict, dict]:
-    """`REC.rrd@T` -> (start, the recording's settings): the state at sim time T of REC (joints at the series
-    rate: the last row at or before T), to continue under any controller. The task stays REC's (its phase goes
-    on) unless another is named, which then starts at T."""
-    from ..record.reader import read_recording, state_at
+def fork_start(spec: str, task: str | None = None) -> tuple[dict, dict, PushReplay | None]:
+    """`REC.rrd@T` -> (start, the recording's settings, its pushes after T): the state at sim time T of REC
+    (joints at the series rate: the last row at or before T), to continue under any controller, with the pushes
+    and drags REC received after T applied again (None if none). The task stays REC's (its phase goes on) unless
+    another is named, which then starts at T."""
+    from ..record.reader import read_recording, recorded_pushes, state_at
 
     path, sep, at = str(spec).rpartition("@")
     if not sep or not path:
@@ -231,7 +235,8 @@ def fork_start(spec: str, task: str | None = None) -> tuple[dict, dict]:
         t = float(at)
     except ValueError:
         raise ValueError(f"--from {spec!r}: the time after @ must be a number of seconds, got {at!r}") from None
-    rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position"), views=False)
+    rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position", "/perturbation/**"),
+                         views=False, norms_only=True)
     start = state_at(rec, t)
     s = rec.settings
     t_end = float(rec.series["/errors/position"][0][-1])
@@ -239,7 +244,13 @@ def fork_start(spec: str, task: str | None = None) -> tuple[dict, dict]:
         start["task_start"] = start["t"]
     start.update({"from": f"{Path(path).name}@{start['t']:.6f}", "t_origin": rec.t_origin, "t_end": t_end,
                   "window": s.get("window", [0.0, 1e9])})
-    return start, s
+    p = recorded_pushes(rec)
+    later = p["t"] >= start["t"] - 1e-9
+    replay = None
+    if later.any():  # the pushes the recording goes on to receive after T, applied again
+        replay = PushReplay(p["t"][later], tuple(np.array(p["link"], dtype=object)[later]), p["local"][later],
+                            p["force"][later], p["dt"], source=Path(path).name)
+    return start, s, replay
 
 
 def push_replay(path: str | Path) -> tuple[PushReplay, dict, dict]:
@@ -248,7 +259,7 @@ def push_replay(path: str | Path) -> tuple[PushReplay, dict, dict]:
     from ..record.reader import read_recording, recorded_pushes, state_at
 
     rec = read_recording(path, entities=("/joints/q", "/joints/qd", "/errors/position", "/perturbation/**"),
-                         views=False)
+                         views=False, norms_only=True)
     p = recorded_pushes(rec)
     if not len(p["t"]):
         raise ValueError(f"{path}: no pushes or drags recorded to replay")
@@ -295,6 +306,13 @@ def _send_rows(recorder, log, wall, dt, decim, r0, r1, k0=0) -> int:
     if len(rows):
         recorder.send((k0 + rows) * dt, wall[rows], {name: v[rows] for name, v in log.items()})
     return r1
+
+
+def _push_event(sim) -> str:
+    row = sim.perturbation()
+    body = sim.body_names[int(row[6])] if row[6] >= 0 else "?"
+    return (f"push start: {np.linalg.norm(row[:3]):.1f} N at {body} "
+            f"({row[7]:.3f}, {row[8]:.3f}, {row[9]:.3f}) m in its frame")
 
 
 def _plain(d: dict) -> dict:

@@ -319,6 +319,8 @@ class LiveLab:
                 if self.recorder is None:  # sending failed
                     return
                 rec.event(self.runner.t, text)
+                if self.segments:
+                    self.segments[-1]["events"] += 1  # the end event: the index counts what the file holds
                 rec.close()
             except Exception as err:
                 return self._recording_failed(err)
