@@ -259,9 +259,14 @@ def test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_rea
     t = lab.runner.t
     _run(lab, clock, 0.5)
     assert lab.runner.t > t
+    (small_disk / "filler").unlink()  # space again: recording can be switched on, and nothing waits on the old file
+    lab.mailbox.post("record", True)
+    _run(lab, clock, 1.0)
+    assert lab.record and lab.recording_path.name.startswith("002_")
     lab.stop()
     rec = read_recording(lab.session_dir / "001_figure8_slow_c5.rrd")
     assert len(rec.series["/errors/position"][0]) >= 1000  # the first second at least
+    assert read_recording(lab.session_dir / lab.segments[-1]["file"]).finalised
 
 
 def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):

@@ -53,6 +53,8 @@ SEND_PERIOD = 0.15  # [s] wall: the errors are sent and the file flushed at leas
 #                    a killed run loses at most SEND_PERIOD of errors plus one send.
 SCENE_PERIOD = 1.0  # [s] wall: the slower series (joints, hand, null space, pushes, saturation, 3D scene) are
 #                    sent this often: a killed run loses at most this much of them
+FLUSH_TIMEOUT = 10.0  # [s] the longest a flush may wait on the file: a disk that fails (full, gone) can wedge
+#                     rerun's file writer, and a flush without a limit would then block the run forever
 SERIES_RATE = 60.0  # [Hz] sim time, joints, hand and null-space series (the errors keep the control rate)
 POSE_RATE = 60.0  # [Hz] sim time, link poses and 3D markers
 TRACE_RATE = 10.0  # [Hz] sim time, hand-trace strips
@@ -146,6 +148,9 @@ def open_stream(path: str | Path, recording_id: str, blueprint: rrb.Blueprint) -
     bp.disconnect()
     del memory, bp
     return rec
+
+
+_FAILED_STREAMS: list = []  # streams whose file failed (disk full, gone): kept referenced, so no sweep waits on them
 
 
 def release_streams() -> None:
@@ -260,6 +265,7 @@ class RunRecorder:
         self._last_send = self._last_scene = clock()
         self._slow: list[tuple] = []  # the slower series' batches, sent every SCENE_PERIOD
         self.closed = False
+        self.failed = False
         self.orientation = orientation
         self.settings = settings
         self._send_settings(settings)
@@ -277,7 +283,7 @@ class RunRecorder:
         if target_path is not None:
             self.rec.log("world/target_path", rr.LineStrips3D([target_path], colors=[PATH_COLOR],
                                                               radii=[rr.Radius.ui_points(1.5)]), static=True)
-        self.rec.flush()  # settings and statics first in the file: a file cut short still says what it holds
+        self._flush()  # settings and statics first in the file: a file cut short still says what it holds
 
     def _send_settings(self, settings: dict) -> None:
         flat = {k: v for k, v in settings.items() if isinstance(v, (str, int, float, bool)) and v is not None}
@@ -330,7 +336,7 @@ class RunRecorder:
         if self._clock() - self._last_scene > SCENE_PERIOD:
             self._send_scene()
         else:
-            self.rec.flush()
+            self._flush()
         self._last_send = self._clock()
 
     def pose_due(self, t: float) -> bool:
@@ -393,8 +399,15 @@ class RunRecorder:
             self.rec.send_columns("world/hand_trace", indexes=[rr.TimeColumn("sim_time", duration=self._strips_t)],
                                   columns=strips.partition(lengths=[1] * n))
             self._strips_t, self._strips = [], []
-        self.rec.flush()
+        self._flush()
         self._last_send = self._last_scene = self._clock()
+
+    def _flush(self) -> None:
+        try:
+            self.rec.flush(timeout_sec=FLUSH_TIMEOUT)
+        except Exception:
+            self.failed = True  # the file's writer is gone: close() will not wait on it again
+            raise
 
     def summary(self) -> dict:
         """What the index of a session says of this segment: rows, sim times, RMS errors over it."""
@@ -405,20 +418,27 @@ class RunRecorder:
 
     def close(self, summary: dict | None = None) -> dict:
         """Send what is buffered, store the summary, write the footer, release the stream's threads. Safe to
-        call twice; returns summary()."""
+        call twice; returns summary(). After a failed write the stream is set aside without waiting on it
+        (its two threads are then left: waiting on a wedged writer would block the run)."""
         if self.closed:
             return self.summary()
         self.closed = True
+        rec = self.rec
         try:
-            self._send_scene()
-            if summary is not None:
-                clean = {k: v for k, v in summary.items() if isinstance(v, (str, int, float, bool))}
-                self.rec.send_property("summary", rr.AnyValues(**clean))
-            self.rec.flush()
+            if not self.failed:
+                self._send_scene()
+                if summary is not None:
+                    clean = {k: v for k, v in summary.items() if isinstance(v, (str, int, float, bool))}
+                    rec.send_property("summary", rr.AnyValues(**clean))
+                self._flush()
         finally:
-            self.rec.disconnect()
             del self.rec
-            release_streams()
+            if self.failed:  # held, never flushed again: the sweep in release_streams flushes what it frees
+                _FAILED_STREAMS.append(rec)
+            else:
+                rec.disconnect()
+                del rec
+                release_streams()
         return self.summary()
 
     def __enter__(self):
