@@ -134,10 +134,16 @@ def test_the_disk_budget_stops_recording_with_a_notice_and_keeps_the_files(tmp_p
 
 
 def test_twenty_recorded_runs_leave_no_threads_behind(tmp_path):
-    counts = []
-    for i in range(20):
-        osl.run_experiment("step", controller=5, duration=0.05, record=tmp_path / f"r{i}.rrd")
-        counts.append(len(os.listdir("/proc/self/task")))
+    """In a process of its own (a stream that failed earlier in a process turns the sweep off there)."""
+    code = ("import os, sys, opspace_lab as osl\n"
+            "counts = []\n"
+            "for i in range(20):\n"
+            f"    osl.run_experiment('step', controller=5, duration=0.05, record={str(tmp_path)!r} + f'/r{{i}}.rrd')\n"
+            "    counts.append(len(os.listdir('/proc/self/task')))\n"
+            "print(counts)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    counts = json.loads(out.stdout.strip().splitlines()[-1])
     assert counts[-1] <= counts[0] + 2, counts
 
 

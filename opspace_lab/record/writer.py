@@ -150,14 +150,17 @@ def open_stream(path: str | Path, recording_id: str, blueprint: rrb.Blueprint) -
     return rec
 
 
-_FAILED_STREAMS: list = []  # streams whose file failed (disk full, gone): kept referenced, so no sweep waits on them
+_FAILED_STREAMS: list = []  # streams whose file failed (disk full, gone), set aside, never waited on
 
 
 def release_streams() -> None:
     """Free the OS threads of closed recording streams: rerun keeps two threads (its batcher and its sink) per
     stream until a sweep destroys the orphaned ones (what `rr.init` does), so a process that records many runs
-    sweeps after each."""
-    bindings.flush_and_cleanup_orphaned_recordings()
+    sweeps after each. The sweep flushes every stream without a time limit, so once a file has failed (its
+    writer may be wedged) the process stops sweeping: two threads per later recording are the price of never
+    hanging on a dead disk."""
+    if not _FAILED_STREAMS:
+        bindings.flush_and_cleanup_orphaned_recordings()
 
 
 def _ns(t: np.ndarray) -> np.ndarray:
