@@ -352,3 +352,22 @@ def test_a_fork_goes_on_receiving_the_pushes_its_original_received_after_T(tmp_p
     n = min(len(ta) - i, len(tf))
     assert np.abs(pa[i:i + n] - pf[:n]).max() < 1e-3  # the push at 3 s included: the same trajectory
     assert f.settings["replayed_from"] == "pushed.rrd"
+
+
+def test_serve_exits_0_on_sigterm_after_another_program_filled_its_disk(small_disk, spawn):
+    import signal
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    proc = spawn([sys.executable, "-m", "opspace_lab.cli", "serve", "--port", str(port), "--recordings",
+                  str(small_disk)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    out = LineReader(proc.stdout)
+    assert out.wait_for("opspace-lab serving at", timeout=180), out.text()
+    assert wait_for(lambda: any(f.stat().st_size > 100_000 for f in small_disk.glob("*/*.rrd")), timeout=180)
+    free = shutil.disk_usage(small_disk).free
+    with open(small_disk / "filler", "wb") as f:
+        f.write(b"\0" * max(0, free - 20_000))
+    assert out.wait_for("Recording stopped", timeout=300), out.text()
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(120) == 0, out.text()

@@ -436,8 +436,9 @@ class RunRecorder:
                 self._flush()
         finally:
             del self.rec
-            if self.failed:  # held, never flushed again: the sweep in release_streams flushes what it frees
+            if self.failed:  # set aside, never flushed again (nor at exit: rerun's exit handler flushes all)
                 _FAILED_STREAMS.append(rec)
+                rr.unregister_shutdown()
             else:
                 rec.disconnect()
                 del rec
