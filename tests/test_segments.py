@@ -215,6 +215,13 @@ def test_a_fork_under_its_own_controller_reproduces_the_run_after_T(tmp_path, ca
     assert n >= int(1.7 * SERIES_RATE)  # to the recording's end, 3 s
     np.testing.assert_allclose(ta[i:i + n], tf[:n], atol=1e-9)  # aligned on sim time
     assert np.abs(pa[i:i + n] - pf[:n]).max() < 1e-3
+    merged = tmp_path / "m.rrd"  # compare lays the fork on its original: the same sim time axis
+    assert main(["compare", str(src), str(fork), "-o", str(merged)]) == 0
+    from tests.test_recording import _merged_series
+
+    series, _ = _merged_series(merged)
+    assert series["/position_error/run00"][0][0] == 0.0
+    assert series["/position_error/run01"][0][0] == pytest.approx(tf[0], abs=1e-9)
     other = tmp_path / "f3.rrd"  # under another controller it goes its own way from the same state
     assert main(["run", "--from", f"{src}@1.23", "--controller", "3", "--preset", "sarcos", "--record",
                  str(other)]) == 0
