@@ -111,6 +111,8 @@ class Simulation:
         self._fresh = False  # the push force of the coming step is computed (perturbation() before step())
         self._jacp = np.zeros((3, self.model.nv))
         self._no_push = (np.zeros(3), np.zeros(3))
+        self._no_perturbation = np.r_[np.zeros(6), -1.0, np.zeros(3)]
+        self._no_perturbation.setflags(write=False)
         for a in self._no_push:
             a.setflags(write=False)
 
@@ -188,13 +190,13 @@ class Simulation:
         """What the coming step applies, as one row (10,): force [N] (world), its world point [m], the link (index
         into body_names, -1 for none) and the point in the link's frame [m]. A drag spring's force is computed
         here from the present state, so the row is exactly the force the step applies (what a replay needs)."""
-        row = np.zeros(10)
-        row[6] = -1.0
-        if self._push_body >= 0:
-            self._update_push()
-            row[0:3], row[3:6] = self.push_state()
-            row[6] = self._link_index.get(self._push_body, -1)
-            row[7:10] = self._push_local
+        if self._push_body < 0:
+            return self._no_perturbation  # read-only: the caller copies it into its log
+        self._update_push()
+        row = np.empty(10)
+        row[0:3], row[3:6] = self.push_state()
+        row[6] = self._link_index.get(self._push_body, -1)
+        row[7:10] = self._push_local
         return row
 
     def _update_push(self) -> None:

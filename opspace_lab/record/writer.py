@@ -255,8 +255,7 @@ class RunRecorder:
         self._tau_max = np.asarray(tau_max, float)
         self._pose_t: list[float] = []
         self._pose: list[tuple] = []
-        self._trace_t: list[float] = []  # hand positions since the last strip
-        self._trace: list[np.ndarray] = []
+        self._trace: list[np.ndarray] = []  # hand positions since the last strip
         self._strips_t: list[float] = []  # strips waiting for the next batch
         self._strips: list[np.ndarray] = []
         self._next_pose = 0.0
@@ -271,13 +270,23 @@ class RunRecorder:
         self.failed = False
         self.orientation = orientation
         self.settings = settings
+        try:
+            self._write_statics(settings, joint_names, geoms, target_path)
+        except Exception:  # e.g. a full disk at the first write: set the stream aside as close() would
+            self.failed = self.closed = True
+            _FAILED_STREAMS.append(self.rec)
+            rr.unregister_shutdown()
+            raise
+
+    def _write_statics(self, settings, joint_names, geoms, target_path) -> None:
+        """Settings, series styles, the arm's shapes and the desired path, flushed first."""
         self._send_settings(settings)
         names = list(joint_names)
         for entity in JOINT_SERIES:
             self.rec.log(entity, rr.SeriesLines(names=names, colors=JOINT_COLORS[:len(names)]), static=True)
         self.rec.log("errors/position", rr.SeriesLines(names=["x", "y", "z", "|p_d - p|"], colors=AXIS_COLORS,
                                                         widths=[1.0, 1.0, 1.0, 2.5]), static=True)
-        if orientation:
+        if self.orientation:
             self.rec.log("errors/orientation", rr.SeriesLines(names=["x", "y", "z", "|e_o|"], colors=AXIS_COLORS,
                                                                widths=[1.0, 1.0, 1.0, 2.5]), static=True)
         for body in {g.body for g in geoms}:
