@@ -443,6 +443,9 @@ class RunRecorder:
                     clean = {k: v for k, v in summary.items() if isinstance(v, (str, int, float, bool))}
                     rec.send_property("summary", rr.AnyValues(**clean))
                 self._flush()
+        except Exception:
+            self.failed = True  # whatever failed, the stream is not waited on again
+            raise
         finally:
             del self.rec
             if self.failed:  # set aside, never flushed again (nor at exit: rerun's exit handler flushes all)
