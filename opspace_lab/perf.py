@@ -135,8 +135,9 @@ def _threads() -> int:
 def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float = 10.0,
          task: str = "figure8_orient_slow") -> dict:
     """A live session with recording on for `minutes`: the lab serving (no browser) on `task` (an orientation
-    task records the most), its controller switched every `switch_every` s (a new segment each time). RSS and threads sampled every `sample_every` s; the growth
-    is the slope of a least-squares line through the samples after the first minute (warm-up)."""
+    task records the most), its controller switched every `switch_every` s (a new segment each time). RSS and
+    threads sampled every `sample_every` s; the growth is the slope of a least-squares line through the samples
+    after the first minute (warm-up)."""
     import socket
 
     import numpy as np
@@ -169,7 +170,8 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
     late = a[a[:, 0] >= 1.0] if (a[:, 0] >= 1.0).sum() >= 3 else a
     slope = float(np.polyfit(late[:, 0], late[:, 1], 1)[0])
     disk_rate = float(np.polyfit(a[:, 0], a[:, 3], 1)[0])  # bytes per minute
-    return {"minutes": minutes, "task": task, "sim_minutes": sim_t / 60.0, "segments": segments, "rss_MB": (a[0, 1], a[-1, 1]),
+    return {"minutes": minutes, "task": task, "sim_minutes": sim_t / 60.0, "segments": segments,
+            "rss_MB": (a[0, 1], a[-1, 1]),
             "rss_MB_per_min": slope, "threads": (int(a[0, 2]), int(a[:, 2].max()), int(a[-1, 2])),
             "disk_GB_per_hour": disk_rate * 60 / 1e9}
 
@@ -205,8 +207,8 @@ def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict
     sim = Simulation(robot)
     sim.reset(robot.q_default)
     n = robot.n
-    settings = {"task": "figure8_orient_slow", "controller": 5, "controller_name": "simplified_accel", "preset": "ideal",
-                "seed": 0, "params": "exact", "window": [0.0, 1e9], "control_rate": control_rate,
+    settings = {"task": "figure8_orient_slow", "controller": 5, "controller_name": "simplified_accel",
+                "preset": "ideal", "seed": 0, "params": "exact", "window": [0.0, 1e9], "control_rate": control_rate,
                 "physics_rate": 1080.0, "live": True, "segment": "synthetic/001", "t_origin": 0.0, "gains": {}}
     rec = RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest, tau_max=robot.torque_limits,
                       bodies=sim.body_names, geoms=visual_geoms(sim.model), orientation=True,
@@ -283,7 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--repeats, --clients and --browsers take integers >= 1, --seconds a time > 0")
     if args.what == "soak":
         r = soak(args.minutes or 10.0)
-        print(f"live session on {r['task']}, recording on, {r['minutes']:g} min ({r['sim_minutes']:.1f} min of sim time, "
+        print(f"live session on {r['task']}, recording on, {r['minutes']:g} min "
+              f"({r['sim_minutes']:.1f} min of sim time, "
               f"{r['segments']} segments): RSS {r['rss_MB'][0]:.0f} -> {r['rss_MB'][1]:.0f} MB, growth "
               f"{r['rss_MB_per_min']:+.2f} MB/min after the first minute; threads {r['threads'][0]} at start, "
               f"{r['threads'][1]} at most, {r['threads'][2]} at the end; disk {r['disk_GB_per_hour']:.2f} GB per hour")

@@ -1,6 +1,7 @@
 """record: rerun recordings, written and read back; a sink that knows arrays and the robot, not runs.
 
-Owns: writer (one RecordingStream per run, Arrow-batched columns, the 3D scene, events, blueprints), reader
-(reading a .rrd column-wise, inspect, compare).
+Owns: writer (one RecordingStream per run or live segment, Arrow-batched columns at their rates, the 3D scene,
+events, blueprints, streams released), reader (reading only the named entities of a .rrd column-wise, torn files,
+inspect, session folders, fork states, recorded pushes), compare (labelled overlays for rerun's viewer).
 May import: model (geometry, spatial) and rerun / pyarrow. Never control, plant, run or above.
 """

@@ -18,8 +18,8 @@ from .writer import open_stream, plane_eye, release_streams
 # Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
-TRACE_POINTS = 20000
-SEND_ROWS = 200_000  # rows of a series per send to the merged file  # the most points of one run's hand trace in the merged file
+TRACE_POINTS = 20000  # the most points of one run's hand trace in the merged file
+SEND_ROWS = 200_000  # rows of a series per send to the merged file
 
 
 def gather(inputs: list[str | Path], task: str | None = None) -> list[Path]:

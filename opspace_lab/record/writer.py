@@ -13,8 +13,8 @@ of framing, so the slow series go in fewer, longer chunks). The file's settings 
 
 Entity layout (all vectors in world coordinates, SI units):
 
-    /errors/position                       (4,) p_d - p [m] and its norm |p_d - p|   every control step, wall_time
-    /errors/orientation                    (4,) e_o of eq. (72) and its norm |e_o|   every control step, orientation tasks
+    /errors/position                       (4,) p_d - p [m] and |p_d - p|      every control step, wall_time
+    /errors/orientation                    (4,) e_o of eq. (72) and |e_o|      every control step (orientation tasks)
     /joints/{q, qd, tau_cmd, tau}          (n,)                                  SERIES_RATE
     /hand/{position, target}               (3,)                                  SERIES_RATE
     /nullspace/{posture_error, elbow}      q - q_rest [rad], elbow position [m]  SERIES_RATE

@@ -2,7 +2,8 @@
 running many experiments on a process pool or a Dask cluster.
 
 Owns: runner (sensing -> target -> controller model -> law -> delay, actuator -> mj_step, divergence checks,
-bumpless controller switches), experiment (run_experiment, RunResult, the per-step log and its recording),
+bumpless controller switches, starting from a recorded state), experiment (run_experiment, RunResult, the per-step
+log and its recording; fork_start and push_replay: runs from a recorded state or with a recording's pushes),
 parallel (picklable run specs, grids, executors).
 May import: model, control, plant, record.
 """

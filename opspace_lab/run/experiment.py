@@ -157,8 +157,9 @@ def run_experiment(
     k, k_sent = 0, 0
     try:
         if recorder:
+            origin = f", forked from {start['from']}" if start and start.get("from") else ""
             recorder.event(t_start, f"start: {spec.label} under controller {info.number} ({info.label}), preset "
-                                    f"{preset}" + (f", forked from {start['from']}" if start and start.get("from") else ""))
+                                    f"{preset}{origin}")
         for k in range(N):
             t = (k0 + k) * sim.dt
             if recorder:
