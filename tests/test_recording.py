@@ -290,3 +290,26 @@ def test_inspect_and_compare_start_without_the_lab_models(recorded, tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_a_recording_of_the_earlier_layout_still_reads(tmp_path, capsys):
+    """Files written before segments kept each error's norm under .../norm: inspect and compare read them."""
+    import json
+
+    import rerun as rr
+
+    path = tmp_path / "old.rrd"
+    rec = rr.RecordingStream("opspace_lab", recording_id="old")
+    rec.save(str(path))
+    settings = {"task": "step", "controller": 5, "preset": "ideal", "seed": 0, "window": [0.0, 1e9],
+                "control_rate": 1080.0, "physics_rate": 1080.0}
+    rec.send_property("settings", rr.AnyValues(json=json.dumps(settings)))
+    t = np.arange(100) / 1080.0
+    e = 1e-3 * (1 + np.sin(t))
+    rec.send_columns("errors/position/norm", indexes=[rr.TimeColumn("sim_time", duration=t)],
+                     columns=rr.Scalars.columns(scalars=e))
+    rec.flush()
+    rec.disconnect()
+    back = read_recording(path)
+    assert back.metrics()["rms_position_m"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-12)
+    assert main(["inspect", str(path)]) == 0 and "100 control steps" in capsys.readouterr().out

@@ -18,6 +18,8 @@ from rerun.chunk import RrdReader
 
 # What `inspect` and the metrics need: the full-rate error norms, the sparse saturation rows, events, settings.
 METRICS = ("/errors/position", "/errors/orientation", "/flags/saturated")
+# The layout before segments (opspace-lab 0.1 of the first round) kept each error's norm apart: read as the norm
+OLD_NORMS = {"/errors/position": "/errors/position/norm", "/errors/orientation": "/errors/orientation/norm"}
 NORM = -1  # the column of an error series that holds its norm: (x, y, z, norm), or (norm,) read with norms_only
 
 
@@ -152,7 +154,7 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
     reader, stores, finalised, copy = _open(path)
-    content = list(entities) + ["/events", "/__properties/**"]
+    content = list(entities) + [OLD_NORMS[e] for e in entities if e in OLD_NORMS] + ["/events", "/__properties/**"]
     try:
         # two passes: count each series' rows, then fill arrays of that size chunk by chunk (no per-chunk arrays
         # kept, so the memory a series takes is the series, about 16 bytes a row and column)
@@ -168,6 +170,9 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
     if "settings" not in props or "json" not in props["settings"]:
         raise ValueError(f"{path}: a rerun file, but not an opspace-lab recording (no settings property); "
                          "inspect and compare read the files that `opspace-lab run --record` and `serve` write")
+    for entity, old in OLD_NORMS.items():  # a recording of the earlier layout: its norms are the error series
+        if entity not in series and old in series:
+            series[entity] = series.pop(old)
     events.sort(key=lambda e: e[0])
     return Recording(path, json.loads(props["settings"]["json"]), props.get("summary", {}), series, walls, events,
                      blueprint_views, finalised, {"torn": copy is not None})
@@ -197,7 +202,7 @@ def _fill(reader, store, content, rows: dict[str, int], wall: bool, norms_only: 
     t_of: dict[str, np.ndarray] = {}
     v_of: dict[str, np.ndarray] = {}
     at: dict[str, int] = {}
-    walls = np.zeros(rows.get("/errors/position", 0) if wall else 0)
+    walls = np.zeros((rows.get("/errors/position", 0) or rows.get(OLD_NORMS["/errors/position"], 0)) if wall else 0)
     events: list[tuple[float, str, str]] = []
     props: dict[str, dict] = {}
     statics: dict[str, tuple] = {}
@@ -218,7 +223,7 @@ def _fill(reader, store, content, rows: dict[str, int], wall: bool, norms_only: 
             i = at[entity]
             t_of[entity][i:i + k] = _ns_to_s(batch.column("sim_time"))
             v_of[entity][i:i + k] = v
-            if wall and "wall_time" in names and entity == "/errors/position":
+            if wall and "wall_time" in names and entity in ("/errors/position", OLD_NORMS["/errors/position"]):
                 walls[i:i + k] = _ns_to_s(batch.column("wall_time"))
             at[entity] = i + k
         elif "TextLog:text" in names:
@@ -295,7 +300,8 @@ def inspect_text(rec: Recording) -> str:
         + (f"   knobs: {s['knobs']}" if s.get("knobs") else ""),
         f"rates       control {s.get('control_rate')} Hz, physics {s.get('physics_rate'):.0f} Hz",
         "gains       " + ", ".join(f"{k}={_fmt(g[k])}" for k in ("Kp", "Kd", "Ko", "Ka", "alpha") if k in g),
-        f"samples     {m['samples']} over {m['sim_time_s']:.3f} s of sim time"
+        f"samples     {len(rec.series.get('/errors/position', ([],))[0])} control steps to {m['sim_time_s']:.3f} s of "
+        f"sim time, {m['samples']} in the RMS window"
         + ("   (torn: its last write was cut off, e.g. by a full disk; read up to its last whole message)"
            if rec.extra.get("torn") else "" if rec.finalised
            else "   (not finalised: the run was killed; data up to its last flush)"),
