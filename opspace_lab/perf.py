@@ -192,15 +192,15 @@ def many_recordings(runs: int = 200) -> dict:
 
 
 def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict:
-    """Write the recording one `minutes`-long live segment makes (an orientation task, the lab's series and
-    rates, 3D scene included) from synthetic rows, as fast as the recorder takes them: what the reader
-    benchmarks read. Returns its size."""
+    """Write the recording one `minutes`-long live segment makes (an orientation task, the lab's series, rates
+    and sends: SEND_PERIOD of rows at a time on a clock that runs at real time, the 3D scene included) from
+    synthetic rows, as fast as the recorder takes them: what the reader benchmarks read. Returns its size."""
     import numpy as np
 
     from .model.geometry import visual_geoms
     from .model.robot import load_robot
     from .plant.simulation import Simulation
-    from .record.writer import POSE_RATE, RunRecorder
+    from .record.writer import POSE_RATE, SEND_PERIOD, RunRecorder
     from .run.runner import LOG_FIELDS
 
     robot = load_robot()
@@ -210,11 +210,12 @@ def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict
     settings = {"task": "figure8_orient_slow", "controller": 5, "controller_name": "simplified_accel",
                 "preset": "ideal", "seed": 0, "params": "exact", "window": [0.0, 1e9], "control_rate": control_rate,
                 "physics_rate": 1080.0, "live": True, "segment": "synthetic/001", "t_origin": 0.0, "gains": {}}
+    now = [0.0]
     rec = RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest, tau_max=robot.torque_limits,
                       bodies=sim.body_names, geoms=visual_geoms(sim.model), orientation=True,
-                      control_rate=control_rate, clock=lambda: 1e9)
+                      control_rate=control_rate, clock=lambda: now[0])
     rng = np.random.default_rng(0)
-    block = int(10 * control_rate)  # 10 s of rows a send
+    block = int(round(SEND_PERIOD * control_rate))  # the rows of one send, as the live lab sends them
     widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}
     xpos, xquat = sim.body_poses()
     t_end = 60.0 * minutes
@@ -228,6 +229,7 @@ def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict
         rows["link"] = np.full((block, 1), -1.0)
         for tp in np.arange(t[0], t[-1], 1.0 / POSE_RATE):
             rec.log_pose(float(tp), xpos, xquat, rows["p"][0], rows["elbow"][0])
+        now[0] = float(t[-1])  # the recorder's clock: sim time, at real time
         rec.send(t, 1.7e9 + t, rows)
     rec.close()
     return {"path": str(path), "bytes": Path(path).stat().st_size, "minutes": minutes}

@@ -157,8 +157,8 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
     content = list(entities) + [OLD_NORMS[e] for e in entities if e in OLD_NORMS] + ["/events", "/__properties/**"]
     try:
         # two passes: count each series' rows, then fill arrays of that size chunk by chunk (no per-chunk arrays
-        # kept, so the memory a series takes is the series, about 16 bytes a row and column)
-        rows = _row_counts(reader, stores[0], content)
+        # kept, so the memory a series takes is the series, 8 bytes a row and column and 8 for its time)
+        rows = _row_counts(reader, stores[0], [c for c in content if c not in ("/events", "/__properties/**")])
         series, walls, events, props = _fill(reader, stores[0], content, rows, wall, norms_only)
         blueprint_views = [v for bp in reader.blueprints() for v in _views(reader, bp)] if views else []
     except Exception as err:
@@ -178,22 +178,13 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
                      blueprint_views, finalised, {"torn": copy is not None})
 
 
-def _row_counts(reader, store, content) -> dict[str, int]:
-    """Rows of each entity's temporal chunks: from the file's footer (its chunk manifest, read in milliseconds),
-    or, for a file without one (killed, torn), from a pass over its chunks."""
+def _row_counts(reader, store, entities) -> dict[str, int]:
+    """Rows of each named entity's temporal chunks, from a pass over them (the footer's manifest would be quicker,
+    but holds a row and some 80 columns per chunk: 270 MB for an hour of live session)."""
     rows: dict[str, int] = {}
-    try:
-        manifest = reader.store(store=store)._chunk_index().to_arrow()  # rerun-sdk 0.41's manifest, as Arrow
-        for entity, static, n in zip(manifest.column("chunk_entity_path").to_pylist(),
-                                     manifest.column("chunk_is_static").to_pylist(),
-                                     manifest.column("chunk_num_rows").to_pylist()):
-            if not static:
-                rows[entity] = rows.get(entity, 0) + n
-        return rows
-    except Exception:  # no footer: count by streaming
-        rows = {}
-    for ch in reader.stream(store=store).filter(content=content, has_timeline="sim_time"):
-        rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
+    if entities:
+        for ch in reader.stream(store=store).filter(content=list(entities), has_timeline="sim_time"):
+            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
     return rows
 
 
