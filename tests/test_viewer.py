@@ -43,6 +43,31 @@ def _colour_pixels(png: bytes, colour, box) -> int:
     return int((np.abs(region - np.array(colour)).sum(axis=2) < 60).sum())
 
 
+W, H = 1600, 900  # the browser window
+
+
+def _screenshot_until(url: str, shown, timeout_s: float = 240.0) -> bytes:
+    """Screenshots of rerun's web viewer at `url` in Chromium, once a second, until `shown(png)` holds or the
+    timeout passes (a busy machine renders late); the last one."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+            "--disable-background-networking", "--no-first-run"])
+        try:
+            page = browser.new_page(viewport={"width": W, "height": H})
+            page.goto(url)
+            deadline = time.monotonic() + timeout_s
+            while True:
+                png = page.screenshot()
+                if shown(png) or time.monotonic() > deadline:
+                    return png
+                page.wait_for_timeout(1000)
+        finally:
+            browser.close()
+
+
 @pytest.fixture
 def viewer(spawn):
     """rerun's web viewer serving one file: (open(file) -> url)."""
@@ -63,31 +88,18 @@ def viewer(spawn):
 
 
 def test_compare_in_rerun_web_viewer_shows_one_distinct_line_per_run(tmp_path, viewer):
-    from playwright.sync_api import sync_playwright
-
     runs = [osl.run_experiment("figure8_slow", controller=c, preset=p, duration=4.0, record=tmp_path / f"c{c}.rrd")
             for c, p in ((1, "ideal"), (5, "ideal"), (3, "sarcos"))]
     out = tmp_path / "merged.rrd"
     compare([r.recording for r in runs], out)
     url = viewer(out)
-    W, H = 1600, 900
     plot = (int(0.42 * W), 60, W - 20, int(0.7 * H))  # the error plot: the right 3/5 above the runs table
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-            "--disable-background-networking", "--no-first-run"])
-        try:
-            page = browser.new_page(viewport={"width": W, "height": H})
-            page.goto(url)
-            deadline = time.monotonic() + 240
-            while True:  # until every run's colour draws a line in the plot (a busy machine renders late)
-                png = page.screenshot()
-                counts = [_colour_pixels(png, PALETTE[i], plot) for i in range(len(runs))]
-                if min(counts) > 400 or time.monotonic() > deadline:
-                    break
-                page.wait_for_timeout(1000)
-        finally:
-            browser.close()
+
+    def counts(png):
+        return [_colour_pixels(png, PALETTE[i], plot) for i in range(len(runs))]
+
+    png = _screenshot_until(url, lambda png: min(counts(png)) > 400)  # every run's colour draws a line
+    counts = counts(png)
     ARTIFACTS.mkdir(exist_ok=True)
     (ARTIFACTS / "compare_in_rerun_viewer.png").write_bytes(png)
     assert min(counts) > 400, f"pixels of each run's colour in the error plot: {counts}"
@@ -96,30 +108,14 @@ def test_compare_in_rerun_web_viewer_shows_one_distinct_line_per_run(tmp_path, v
 def test_a_single_run_opens_with_the_arm_and_its_trace_in_view(tmp_path, viewer):
     """The default blueprint's camera frames the arm and the task: the hand's trace (its colour) is drawn in the
     3D view, and the pedestal (dark grey) does not fill it."""
-    from playwright.sync_api import sync_playwright
-
     from opspace_lab.record.writer import TRACE_COLOR
 
     res = osl.run_experiment("figure8_slow", controller=5, duration=4.0, record=tmp_path / "one.rrd")
     url = viewer(res.recording)
-    W, H = 1600, 900
     view = (10, 60, int(0.58 * W), int(0.75 * H))  # the 3D view: the left 3/5, above the events
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-            "--disable-background-networking", "--no-first-run"])
-        try:
-            page = browser.new_page(viewport={"width": W, "height": H})
-            page.goto(url)
-            deadline = time.monotonic() + 240
-            while True:
-                png = page.screenshot()
-                trace = _colour_pixels(png, TRACE_COLOR, view)
-                if trace > 150 or time.monotonic() > deadline:
-                    break
-                page.wait_for_timeout(1000)
-        finally:
-            browser.close()
+    png = _screenshot_until(url, lambda png: _colour_pixels(png, TRACE_COLOR, view) > 150)
+    trace = _colour_pixels(png, TRACE_COLOR, view)
+    ARTIFACTS.mkdir(exist_ok=True)
     (ARTIFACTS / "single_run_in_rerun_viewer.png").write_bytes(png)
     from PIL import Image
 
