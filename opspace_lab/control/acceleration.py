@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from . import kernels
-from .law import Controller, task_jacobian
+from .law import Controller
 
 
 class Hsu(Controller):
@@ -22,15 +22,13 @@ class Hsu(Controller):
 
     number = 3
 
-    def _torque(self, q, qd, t, target, dt):
-        J, dJdq = task_jacobian(t, target.m)
-        Jp = kernels.pinv(J)  # (n, m)
-        if self.derivative.prev is not None and self.derivative.prev.shape != Jp.shape:
-            self.derivative.reset()  # the task dimension changed
-        Jp_dot = self.derivative(Jp, dt)  # (n, m), backward difference (filtered if configured)
-        qdd_r = kernels.hsu_acceleration(J, dJdq, t.p, t.twist, t.quat, target.vector(), self.gain_vector, q, qd,
-                                         Jp, Jp_dot)  # eqs. (34)-(35)
-        return t.M @ qdd_r + t.h  # eq. (32)
+    def command(self, q, qd, x_d, m, dt):
+        if not self._was_reset:
+            self.reset(q, qd)
+        model = self.model
+        model.update(q, qd)
+        mem, conf = self.derivative.buffers(self.n * m, dt)  # J^+ (n, m): a new task dimension restarts it
+        return kernels.hsu_on_pass(*model.raw, x_d, m, self.gain_vector, q, qd, dt, mem, conf)  # eqs. (32)-(35)
 
 
 class SimplifiedAccelerationM(Controller):
@@ -41,8 +39,6 @@ class SimplifiedAccelerationM(Controller):
 
     number = 4
 
-    law = staticmethod(kernels.simplified_acceleration_m)
-
 
 class SimplifiedAcceleration(Controller):
     """Controller 5, eqs. (43)-(46): the null-space term is a torque, not premultiplied by M:
@@ -51,5 +47,3 @@ class SimplifiedAcceleration(Controller):
     """
 
     number = 5
-
-    law = staticmethod(kernels.simplified_acceleration)

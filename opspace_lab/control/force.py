@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from . import kernels
 from .law import Controller
 
 
@@ -17,8 +16,6 @@ class Gauss(Controller):
 
     number = 6
 
-    law = staticmethod(kernels.gauss)
-
 
 class DynamicalDecoupling(Controller):
     """Controller 7, eqs. (58)-(60): C and g compensated in joint space, torque null space:
@@ -28,8 +25,6 @@ class DynamicalDecoupling(Controller):
 
     number = 7
 
-    law = staticmethod(kernels.dynamical_decoupling)
-
 
 class DynamicalDecouplingM(Controller):
     """Controller 8, eqs. (63)-(66): the null-space command is an acceleration premultiplied by M:
@@ -38,5 +33,3 @@ class DynamicalDecouplingM(Controller):
     """
 
     number = 8
-
-    law = staticmethod(kernels.dynamical_decoupling_m)

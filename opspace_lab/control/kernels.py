@@ -18,6 +18,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..model.dynamics import hand_kinematics, hand_terms
+from ..model.filters import derivative_step
+
 _OPT = dict(cache=True, nogil=True)
 
 
@@ -257,3 +260,73 @@ def hsu_acceleration(J, dJdq, p, twist, quat, target, gains, q, qd, Jp, Jp_dot):
     xi2 = matvec(Jp_dot, matvec(J, v)) - alpha * Kw * qd - KN * null_project(Jp, J, v)  # eq. (35)
     xr = acceleration_reference(p, twist, quat, target, gains, m)
     return matvec(Jp, xr - dJdq) + null_project(Jp, J, xi2)  # eq. (34)
+
+
+# -- a law on one pinocchio pass: the per-step entry of each controller (one compiled call) ---------------------
+@njit(**_OPT)
+def law_on_pass(number, M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, target, m, gains, q,
+                qd):
+    """tau of controller `number` (4-8), from the model's pass (ControllerModel.raw) unpacked by hand_terms."""
+    M, h, J6, dJdq6, p, quat, twist = hand_terms(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame,
+                                                 p_frame, qd)
+    J, dJdq = J6[:m], dJdq6[:m]
+    if number == 4:
+        return simplified_acceleration_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    if number == 5:
+        return simplified_acceleration(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    if number == 6:
+        return gauss(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    if number == 7:
+        return dynamical_decoupling(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    return dynamical_decoupling_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+
+
+@njit(**_OPT)
+def integrated_reference(J_world, R_joint, p_joint, R_frame, p_frame, target, m, gains, q, dt, q_r, mem, conf):
+    """Controller 1's reference: q_r-dot of eq. (11), q_r-ddot of eq. (12) (derivative_step) and the integration
+    of eq. (13), q_r += q_r-dot dt, in place. Returns (q_r-dot, q_r-ddot)."""
+    J6, p, quat = hand_kinematics(J_world, R_joint, p_joint, R_frame, p_frame)
+    qd_r = velocity_reference_joint(J6[:m], p, quat, target, gains, q)
+    qdd_r = derivative_step(qd_r, dt, mem, conf)
+    for i in range(q_r.shape[0]):
+        q_r[i] += qd_r[i] * dt
+    return qd_r, qdd_r
+
+
+@njit(**_OPT)
+def joint_pd(tau_id, q_r, qd_r, q, qd, gains):
+    """Eq. (14)'s servo on top of the inverse dynamics at the reference: + K_qd (q_r-dot - q-dot) + K_qp (q_r - q)."""
+    n = q.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = tau_id[i] + gains[15 + n + i] * (qd_r[i] - qd[i]) + gains[15 + i] * (q_r[i] - q[i])
+    return out
+
+
+@njit(**_OPT)
+def velocity_on_pass(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, target, m, gains, q, qd,
+                     dt, mem, conf):
+    """Controller 2, eq. (23): tau = M q_r-ddot + C + g + K_qd (q_r-dot - q-dot), q_r-dot of eq. (11) and q_r-ddot
+    its numerical derivative (eq. (12), derivative_step)."""
+    n = q.shape[0]
+    M, h, J6, _, p, quat, _ = hand_terms(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, qd)
+    qd_r = velocity_reference_joint(J6[:m], p, quat, target, gains, q)
+    qdd_r = derivative_step(qd_r, dt, mem, conf)
+    tau = matvec(M, qdd_r) + h
+    for i in range(n):
+        tau[i] += gains[15 + n + i] * (qd_r[i] - qd[i])
+    return tau
+
+
+@njit(**_OPT)
+def hsu_on_pass(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, target, m, gains, q, qd, dt,
+                mem, conf):
+    """Controller 3, eq. (32): tau = M q_r-ddot + C + g, q_r-ddot of eqs. (34)-(35) (hsu_acceleration), with J^+-dot
+    the numerical derivative of J^+ (derivative_step over its n m entries)."""
+    M, h, J6, dJdq6, p, quat, twist = hand_terms(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame,
+                                                 p_frame, qd)
+    J, dJdq = J6[:m], dJdq6[:m]
+    Jp = pinv(J)
+    Jp_dot = derivative_step(Jp.ravel(), dt, mem, conf).reshape(Jp.shape)
+    qdd_r = hsu_acceleration(J, dJdq, p, twist, quat, target, gains, q, qd, Jp, Jp_dot)
+    return matvec(M, qdd_r) + h

@@ -61,13 +61,12 @@ def acceleration_reference(t: RigidBodyTerms, target: Target, gains: Gains) -> n
 class Controller:
     """Base of the eight: `reset(q, qd)` then `torque(q, qd, target, dt)` once per control step.
 
-    Subclasses implement `_torque(q, qd, t, target, dt)` with `t` the model's RigidBodyTerms at (q, qd).
+    `torque` checks its arguments and calls `command(q, qd, x_d, m, dt)`, the per-step entry the runner calls
+    directly: x_d the packed target (Target.vector()), m its dimension. A command is one pinocchio pass
+    (ControllerModel.update) and one compiled call (control.kernels) on it.
     """
 
     number: int = 0  # the paper's number; its name and label are in catalog.CONTROLLERS
-    # A compiled law of control.kernels, law(M, h, J, dJdq, p, twist, quat, target, gains, q, qd) -> tau, for the
-    # laws that are one function of the model's terms; the stateful ones (1-3) override _torque instead.
-    law = None
 
     @property
     def info(self) -> ControllerInfo:
@@ -90,7 +89,7 @@ class Controller:
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Start from the measured state (bumpless: internal references begin where the arm is).
 
-        Stateful controllers (1, 2, 3) extend this; `torque` resets on its first call if nobody did.
+        Stateful controllers (1, 2, 3) extend this; `command` resets on its first call if nobody did.
         """
         self._check(q, qd)
         self.derivative.reset()
@@ -101,15 +100,18 @@ class Controller:
         self._check(q, qd)
         if not dt > 0:
             raise ValueError(f"dt must be > 0 [s], got {dt!r}")
-        if not self._was_reset:
-            self.reset(q, qd)
-        return self._torque(q, qd, self.model.terms(q, qd), target, dt)
+        return self.command(q, qd, target.vector(), target.m, dt)
 
     def _check(self, q, qd) -> None:
         for name, v in (("q", q), ("qd", qd)):
             if not isinstance(v, np.ndarray) or v.shape != (self.n,):
                 raise ValueError(f"{name} must be a numpy array of shape ({self.n},), got {np.shape(v)}")
 
-    def _torque(self, q, qd, t: RigidBodyTerms, target: Target, dt: float) -> np.ndarray:
-        m = target.m
-        return self.law(t.M, t.h, t.J[:m], t.dJdq[:m], t.p, t.twist, t.quat, target.vector(), self.gain_vector, q, qd)
+    def command(self, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, m: int, dt: float) -> np.ndarray:
+        """tau [N m] from the measured state (arrays of shape (n,)) and the packed target x_d (19,) of dimension m,
+        without checks: the laws 4-8, one function of the model's terms each (kernels.law_on_pass)."""
+        if not self._was_reset:
+            self.reset(q, qd)
+        model = self.model
+        model.update(q, qd)
+        return kernels.law_on_pass(self.number, *model.raw, x_d, m, self.gain_vector, q, qd)

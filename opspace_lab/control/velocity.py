@@ -3,49 +3,48 @@
 from __future__ import annotations
 
 from . import kernels
-from .law import Controller, task_jacobian
+from .law import Controller
 
 
-class _VelocityBased(Controller):
-    """Shared reference joint velocity eq. (11) and its numerical derivative eq. (12)."""
-
-    def reset(self, q, qd):
-        super().reset(q, qd)
-        self.q_r = q.copy()
-
-    def _reference(self, q, t, target, dt):
-        """q_r-dot of eq. (11) and q_r-ddot of eq. (12)."""
-        J, _ = task_jacobian(t, target.m)
-        # eq. (11): q_r-dot = J^+ x_r-dot - alpha (I - J^+ J) grad g
-        qd_r = kernels.velocity_reference_joint(J, t.p, t.quat, target.vector(), self.gain_vector, q)
-        self.qd_r = qd_r
-        return qd_r, self.derivative(qd_r, dt)  # eq. (12): backward difference (filtered if configured)
-
-
-class VelocityIntegrated(_VelocityBased):
-    """Controller 1, eqs. (10)-(14): the reference is integrated to joint positions and servoed by computed
-    torque with joint PD (on the reference state q_r, q_r-dot):
+class VelocityIntegrated(Controller):
+    """Controller 1, eqs. (10)-(14): the reference joint velocity eq. (11), its numerical derivative eq. (12), and
+    its integral eq. (13) to joint positions, servoed by computed torque with joint PD (on the reference state
+    q_r, q_r-dot):
 
         tau = M(q_r) q_r-ddot + C(q_r, q_r-dot) + g(q_r) + K_qd (q_r-dot - q-dot) + K_qp (q_r - q)   (14)
     """
 
     number = 1
 
-    def _torque(self, q, qd, t, target, dt):
-        qd_r, qdd_r = self._reference(q, t, target, dt)
-        self.q_r = self.q_r + qd_r * dt  # eq. (13)
-        g = self.gains
-        return self.model.inverse_dynamics(self.q_r, qd_r, qdd_r) + g.Kqd * (qd_r - qd) + g.Kqp * (self.q_r - q)
+    def reset(self, q, qd):
+        super().reset(q, qd)
+        self.q_r = q.copy()
+
+    def command(self, q, qd, x_d, m, dt):
+        if not self._was_reset:
+            self.reset(q, qd)
+        model, gains = self.model, self.gain_vector
+        model.update_kinematics(q)  # J and the hand pose at the measured q: all that eq. (11) needs
+        mem, conf = self.derivative.buffers(self.n, dt)
+        qd_r, qdd_r = kernels.integrated_reference(*model.kinematics, x_d, m, gains, q, dt, self.q_r, mem, conf)
+        self.qd_r = qd_r
+        return kernels.joint_pd(model.inverse_dynamics(self.q_r, qd_r, qdd_r), self.q_r, qd_r, q, qd, gains)
 
 
-class Velocity(_VelocityBased):
+class Velocity(Controller):
     """Controller 2, eq. (23): inverse dynamics at the measured state, no integrated joint reference:
 
         tau = M(q) q_r-ddot + C(q, q-dot) + g(q) + K_qd (q_r-dot - q-dot)   (23)
+
+    with q_r-dot of eq. (11) and q_r-ddot its numerical derivative, eq. (12).
     """
 
     number = 2
 
-    def _torque(self, q, qd, t, target, dt):
-        qd_r, qdd_r = self._reference(q, t, target, dt)
-        return t.M @ qdd_r + t.h + self.gains.Kqd * (qd_r - qd)
+    def command(self, q, qd, x_d, m, dt):
+        if not self._was_reset:
+            self.reset(q, qd)
+        model = self.model
+        model.update(q, qd)
+        mem, conf = self.derivative.buffers(self.n, dt)
+        return kernels.velocity_on_pass(*model.raw, x_d, m, self.gain_vector, q, qd, dt, mem, conf)

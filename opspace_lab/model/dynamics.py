@@ -40,7 +40,6 @@ def resolve_params(robot: Robot, params: str | Path) -> Path | None:
     if isinstance(params, (str, Path)) and (Path(params).suffix or Path(params).exists()):
         return Path(params)
     raise ValueError(f"unknown parameter set {params!r}; allowed: {', '.join(param_sets(robot))} or a file path")
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class RigidBodyTerms:
@@ -65,19 +64,57 @@ class RigidBodyTerms:
 
 
 @njit(cache=True, nogil=True)
-def _unpack(M_upper, H, J, qd):
-    """From one pinocchio pass: M (CRBA fills its upper triangle), the hand position and orientation (w x y z,
-    w >= 0) from its placement H (4, 4), and the twist J q-dot."""
+def hand_kinematics(J_world, R_joint, p_joint, R_frame, p_frame):
+    """The hand's pose and Jacobian from pinocchio's joint placements and world-frame joint Jacobians:
+    p = p_joint + R_joint p_frame, R = R_joint R_frame (eq. (2); quaternion w x y z, w >= 0), and J (6, n) at the
+    hand, world-aligned (eq. (3)): a column [v_O; omega] of J_world is the twist at the world origin, so the hand
+    point moves at v_O + omega x p."""
+    n = J_world.shape[1]
+    p = np.empty(3)
+    R = np.empty((3, 3))
+    for i in range(3):
+        p[i] = p_joint[i] + R_joint[i, 0] * p_frame[0] + R_joint[i, 1] * p_frame[1] + R_joint[i, 2] * p_frame[2]
+        for j in range(3):
+            R[i, j] = R_joint[i, 0] * R_frame[0, j] + R_joint[i, 1] * R_frame[1, j] + R_joint[i, 2] * R_frame[2, j]
+    J = np.empty((6, n))
+    for j in range(n):
+        wx, wy, wz = J_world[3, j], J_world[4, j], J_world[5, j]
+        J[0, j] = J_world[0, j] + wy * p[2] - wz * p[1]
+        J[1, j] = J_world[1, j] + wz * p[0] - wx * p[2]
+        J[2, j] = J_world[2, j] + wx * p[1] - wy * p[0]
+        J[3, j], J[4, j], J[5, j] = wx, wy, wz
+    return J, p, quat_from_rotation(R)
+
+
+@njit(cache=True, nogil=True)
+def hand_terms(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, qd):
+    """Eq. (1) and eqs. (2)-(4) at the hand, from one pinocchio pass (computeAllTerms), as RigidBodyTerms holds
+    them: M (CRBA fills its upper triangle), h = C + g (RNEA's nle), J, p, quat (hand_kinematics), the twist
+    J q-dot and J-dot q-dot, the hand's classical acceleration at zero q-ddot: with the world-origin spatial
+    acceleration [a_O; alpha] = J_world-dot q-dot and velocity [v_O; omega] = J_world q-dot,
+    J-dot q-dot = [a_O + alpha x p + omega x p-dot; alpha] (eq. (4))."""
     n = M_upper.shape[0]
     M = np.empty((n, n))
     for i in range(n):
         for j in range(n):
             M[i, j] = M_upper[i, j] if j >= i else M_upper[j, i]
-    twist = np.zeros(J.shape[0])
-    for i in range(J.shape[0]):
+    J, p, quat = hand_kinematics(J_world, R_joint, p_joint, R_frame, p_frame)
+    twist = np.zeros(6)
+    acc = np.zeros(6)  # [a_O; alpha]
+    omega = np.zeros(3)
+    for i in range(6):
         for j in range(n):
             twist[i] += J[i, j] * qd[j]
-    return M, H[:3, 3].copy(), quat_from_rotation(H[:3, :3]), twist
+            acc[i] += dJ_world[i, j] * qd[j]
+    for i in range(3):
+        omega[i] = twist[3 + i]
+    a, al, w, v = acc[:3], acc[3:], omega, twist[:3]
+    dJdq = np.empty(6)
+    dJdq[0] = a[0] + al[1] * p[2] - al[2] * p[1] + w[1] * v[2] - w[2] * v[1]
+    dJdq[1] = a[1] + al[2] * p[0] - al[0] * p[2] + w[2] * v[0] - w[0] * v[2]
+    dJdq[2] = a[2] + al[0] * p[1] - al[1] * p[0] + w[0] * v[1] - w[1] * v[0]
+    dJdq[3:] = al
+    return M, nle.copy(), J, dJdq, p, quat, twist
 
 
 def _set_inertias(model, params: dict[str, LinkParams]) -> None:
@@ -126,6 +163,13 @@ class ControllerModel:
             raise ValueError(f"{robot.mjcf_path}: no frame named {robot.hand_site!r} (the hand site)")
         self.n = self.model.nv
         self._gravity_data = self.model.createData()  # g(q) on demand leaves the step's data untouched
+        frame = self.model.frames[self.frame_id]
+        joint = self.data.oMi[frame.parentJoint]
+        # views of pinocchio's data (its buffers stay in place: each pass overwrites them) and the hand frame's
+        # fixed placement on its joint: the arguments of hand_terms and hand_kinematics
+        self.raw = (self.data.M, self.data.nle, self.data.J, self.data.dJ, joint.rotation, joint.translation,
+                    frame.placement.rotation.copy(), frame.placement.translation.copy())
+        self.kinematics = (self.data.J, joint.rotation, joint.translation) + self.raw[6:]
 
     def set_link_params(self, params: dict[str, LinkParams]) -> None:
         """Replace each link's inertia (joint frame = pinocchio joint frame, since every joint sits at its body's
@@ -142,22 +186,25 @@ class ControllerModel:
             for j, name in enumerate(self.robot.joint_names, start=1)
         }
 
-    def terms(self, q: np.ndarray, qd: np.ndarray) -> RigidBodyTerms:
-        """M, C + g, J, J-dot q-dot and the hand pose at (q, qd), from one pinocchio pass (computeAllTerms:
-        forward kinematics with q-dot and zero q-ddot, the joint Jacobians, CRBA and RNEA) and the hand frame's
-        placement, Jacobian and classical acceleration. g(q) is computed only where it is read."""
-        model, data, fid = self.model, self.data, self.frame_id
-        pin.computeAllTerms(model, data, q, qd)
-        pin.updateFramePlacement(model, data, fid)
-        J = pin.getFrameJacobian(model, data, fid, _LWA)
-        acc = pin.getFrameClassicalAcceleration(model, data, fid, _LWA)
-        M, p, quat, twist = _unpack(data.M, data.oMf[fid].homogeneous, J, qd)
-        h = data.nle.copy()
-        q = q.copy()  # for g(q), if it is read
+    def update(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """One pinocchio pass at (q, qd): computeAllTerms (forward kinematics with q-dot and zero q-ddot, the
+        joint Jacobians and their time variation, CRBA and RNEA), a diagnostic's M or g written over it in place.
+        `raw` then holds, as views of pinocchio's data, what hand_terms reads."""
+        pin.computeAllTerms(self.model, self.data, q, qd)
         if self._diag is not None:
-            M, h = self._diagnostic(q, M, h)
-        return RigidBodyTerms(M, h, J, acc.vector, p, quat, twist,
-                              gravity=lambda: self.gravity(q))
+            self._diagnostic(q)
+
+    def update_kinematics(self, q: np.ndarray) -> None:
+        """Joint placements and Jacobians only (what hand_kinematics reads): controller 1's pass."""
+        pin.computeJointJacobians(self.model, self.data, q)
+
+    def terms(self, q: np.ndarray, qd: np.ndarray) -> RigidBodyTerms:
+        """M, C + g, J, J-dot q-dot and the hand pose at (q, qd), from one pinocchio pass (update). g(q) is
+        computed only where it is read."""
+        self.update(q, qd)
+        M, h, J, dJdq, p, quat, twist = hand_terms(*self.raw, qd)
+        q = q.copy()  # for g(q), if it is read
+        return RigidBodyTerms(M, h, J, dJdq, p, quat, twist, gravity=lambda: self.gravity(q))
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """g(q) [N m] as the controller sees it."""
@@ -165,13 +212,13 @@ class ControllerModel:
             return pin.computeGeneralizedGravity(self._diag, self._diag_data, q).copy()
         return pin.computeGeneralizedGravity(self.model, self._gravity_data, q).copy()
 
-    def _diagnostic(self, q, M, h):
-        """Only M (mass_matrix_error) or only g (gravity_error) from the perturbed copy."""
+    def _diagnostic(self, q) -> None:
+        """Only M (mass_matrix_error) or only g (gravity_error) from the perturbed copy, over the pass's own."""
         if self._diag_M:
-            Mu = pin.crba(self._diag, self._diag_data, q)
-            return np.triu(Mu) + np.triu(Mu, 1).T, h
+            self.data.M[:] = pin.crba(self._diag, self._diag_data, q)
+            return
         g0 = pin.computeGeneralizedGravity(self.model, self._gravity_data, q).copy()
-        return M, h - g0 + pin.computeGeneralizedGravity(self._diag, self._diag_data, q)
+        self.data.nle[:] = self.data.nle - g0 + pin.computeGeneralizedGravity(self._diag, self._diag_data, q)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """M(q) qdd + C(q, qd) + g(q) by Newton-Euler (RNEA), O(n); with a diagnostic, its M or its g."""

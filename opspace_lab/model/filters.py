@@ -6,6 +6,17 @@ import numpy as np
 from numba import njit
 
 
+def butterworth2(cutoff: float) -> tuple[np.ndarray, np.ndarray]:
+    """The coefficients b (3,) and a (a1, a2) of a second-order Butterworth low-pass at `cutoff` (a fraction of the
+    Nyquist rate), by the bilinear transform with pre-warping."""
+    if not 0 < cutoff < 1:
+        raise ValueError(f"filter cutoff must be in (0, 1) of the Nyquist rate, got {cutoff}")
+    K = np.tan(np.pi * cutoff / 2.0)
+    norm = 1.0 + np.sqrt(2.0) * K + K * K
+    return (np.array([K * K, 2 * K * K, K * K]) / norm,
+            np.array([2.0 * (K * K - 1.0), 1.0 - np.sqrt(2.0) * K + K * K]) / norm)
+
+
 class Butterworth2:
     """Second-order Butterworth low-pass per channel, by the bilinear transform with pre-warping.
 
@@ -13,12 +24,7 @@ class Butterworth2:
     """
 
     def __init__(self, cutoff: float, n: int):
-        if not 0 < cutoff < 1:
-            raise ValueError(f"filter cutoff must be in (0, 1) of the Nyquist rate, got {cutoff}")
-        K = np.tan(np.pi * cutoff / 2.0)
-        norm = 1.0 + np.sqrt(2.0) * K + K * K
-        self.b = np.array([K * K, 2 * K * K, K * K]) / norm
-        self.a = np.array([2.0 * (K * K - 1.0), 1.0 - np.sqrt(2.0) * K + K * K]) / norm
+        self.b, self.a = butterworth2(cutoff)
         self.x = np.zeros((2, n))
         self.y = np.zeros((2, n))
 
@@ -48,7 +54,9 @@ class FilteredDerivative:
 
     What a real controller does with a numerical derivative of noisy signals (the paper's eq. (12), the J^+-dot
     of Hsu et al.'s controller): SL filters its accelerations at 2 % of the 1080 Hz servo's Nyquist rate.
-    Zero on the first call after a reset.
+    Zero on the first call after a reset, and after a change of dt or of x's size (a new task dimension).
+
+    Its state is two arrays, for the compiled laws (derivative_step): `buffers(size, dt)` gives them.
     """
 
     def __init__(self, cutoff_hz: float | None):
@@ -58,22 +66,37 @@ class FilteredDerivative:
         self.reset()
 
     def reset(self) -> None:
-        self.prev = None
-        self.filter = None
-        self.dt = None
+        self.mem = None
+        self._key = None
+
+    def buffers(self, size: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(mem, conf) of derivative_step for x of `size` values sampled every dt [s]."""
+        if self._key != (size, dt):
+            conf = np.zeros(7)
+            if self.cutoff_hz is not None:
+                nyquist = 0.5 / dt
+                conf[0:3], conf[3:5] = butterworth2(min(self.cutoff_hz / nyquist, 0.99))
+                conf[5] = 1.0
+            self.mem, self.conf, self._key = np.zeros((5, size)), conf, (size, dt)
+        return self.mem, self.conf
 
     def __call__(self, x: np.ndarray, dt: float) -> np.ndarray:
-        if self.prev is None:
-            self.prev = x
-            d = np.zeros_like(x)
-        else:
-            d = (x - self.prev) / dt
-            self.prev = x
-        if self.cutoff_hz is None:
-            return d
-        if self.filter is None or self.dt != dt:
-            nyquist = 0.5 / dt
-            self.filter = Butterworth2(min(self.cutoff_hz / nyquist, 0.99), x.size)
-            self.filter.reset(d.ravel())
-            self.dt = dt
-        return self.filter(d.ravel()).reshape(x.shape)
+        mem, conf = self.buffers(x.size, dt)
+        return derivative_step(np.ascontiguousarray(x, dtype=float).ravel(), dt, mem, conf).reshape(x.shape)
+
+
+@njit(cache=True, nogil=True)
+def derivative_step(x, dt, mem, conf):
+    """One sample of FilteredDerivative: x (size,) flat; mem (5, size): x_prev, the filter's input history (2 rows)
+    and output history (2 rows); conf (7,): b0 b1 b2 a1 a2 (butterworth2), filtered (1 or 0), started (1 or 0,
+    set here). The first sample gives 0 and starts the filter at rest."""
+    if conf[6] == 0.0:
+        d = np.zeros_like(x)
+        mem[:] = 0.0
+        conf[6] = 1.0
+    else:
+        d = (x - mem[0]) / dt
+    mem[0] = x
+    if conf[5] == 0.0:
+        return d
+    return _biquad(conf[0:3], conf[3:5], mem[1:3], mem[3:5], d)
