@@ -56,7 +56,7 @@ class Target:
         orientation targets are fixed (omega = omega-dot = 0), as in the paper's tasks 7-8."""
         t = object.__new__(cls)
         s = object.__setattr__
-        vector = np.concatenate((p, v, a, _ZERO10 if quat is None else quat, _ZERO6))
+        vector = np.concatenate((p, v, a, _ZERO10) if quat is None else (p, v, a, quat, _ZERO6))
         s(t, "_vector", vector)  # the packed form the compiled laws take (control.kernels)
         s(t, "p", vector[0:3])
         s(t, "v", vector[3:6])

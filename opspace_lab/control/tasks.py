@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -97,6 +96,34 @@ def step_offset(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return _in_plane(STEP_SIZE if t >= STEP_TIME else 0.0, 0.0), np.zeros(3), np.zeros(3)
 
 
+HOLD_PATTERN, FIGURE8, STAR, STEP = 0, 1, 2, 3  # Task.pattern
+
+
+@njit(cache=True, nogil=True)
+def pattern_offset(pattern: int, param: float, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The offset, velocity and acceleration of a pattern at task time t; param: the figure 8's period or the
+    star's movement time [s]."""
+    if pattern == FIGURE8:
+        return figure8_offset(t, param)
+    if pattern == STAR:
+        return star_offset(t, param)
+    if pattern == STEP:
+        return step_offset(t)
+    return np.zeros(3), np.zeros(3), np.zeros(3)
+
+
+@njit(cache=True, nogil=True)
+def target_vector(pattern: int, param: float, t: float, center, quat, orientation: bool, out) -> None:
+    """The packed target (Target.vector(), 19 values) of a task at task time t into `out`: center + offset, its
+    velocity and acceleration, and for an orientation task the held start orientation quat (omega = 0)."""
+    dp, v, a = pattern_offset(pattern, param, t)
+    out[:] = 0.0
+    for i in range(3):
+        out[i], out[3 + i], out[6 + i] = center[i] + dp[i], v[i], a[i]
+    if orientation:
+        out[9:13] = quat
+
+
 @dataclass(frozen=True)
 class Task:
     """A benchmark task: `target(t, center, quat)` is the desired hand motion at sim time t [s]."""
@@ -108,25 +135,39 @@ class Task:
     window: tuple[float, float]  # [s] interval over which the RMS errors are taken
     setting: str  # task-space gain setting, "high" or "low"
     orientation: bool  # position + orientation (m = 6) or position only (m = 3)
-    offset: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    pattern: int  # HOLD_PATTERN, FIGURE8, STAR or STEP
+    param: float = 0.0  # the figure 8's period or the star's movement time [s]
     loop: bool = False  # in the live lab, restart when done (the star); the figure 8 cycles by itself
+
+    @property
+    def m(self) -> int:
+        """Task dimension: 3 (position) or 6 (position and orientation)."""
+        return 6 if self.orientation else 3
+
+    def offset(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Offset from the centre [m], velocity and acceleration at task time t [s]."""
+        return pattern_offset(self.pattern, self.param, t)
 
     def target(self, t: float, center: np.ndarray, quat: np.ndarray) -> Target:
         """quat: the hand's start orientation (a unit quaternion, w x y z), held by the orientation tasks."""
         dp, v, a = self.offset(t)
         return Target.of_task(center + dp, v, a, quat if self.orientation else None)
 
+    def vector_into(self, out: np.ndarray, t: float, center: np.ndarray, quat: np.ndarray) -> None:
+        """target(t, center, quat).vector() written into out (19,): the runner's per-step form."""
+        target_vector(self.pattern, self.param, t, center, quat, self.orientation, out)
+
 
 def _figure8(name, number, label, period, orientation):
     return Task(
         name, number, label, period * (1 + FIGURE8_CYCLES), (period, period * (1 + FIGURE8_CYCLES)), "high",
-        orientation, lambda t: figure8_offset(t, period),
+        orientation, FIGURE8, period,
     )
 
 
 def _star(name, number, label, movement, setting):
-    return Task(name, number, label, 16 * movement, (0.0, 16 * movement), setting, False,
-                lambda t: star_offset(t, movement), loop=True)
+    return Task(name, number, label, 16 * movement, (0.0, 16 * movement), setting, False, STAR, movement,
+                loop=True)
 
 
 TASKS: dict[str, Task] = {
@@ -141,13 +182,13 @@ TASKS: dict[str, Task] = {
         _figure8("figure8_orient_slow", 7, "Figure 8 w/ orient (slow)", 4.0, True),
         _figure8("figure8_orient_fast", 8, "Figure 8 w/ orient (fast)", 2.0, True),
         Task("step", 9, "Step response", STEP_TIME + STEP_WINDOW, (STEP_TIME, STEP_TIME + STEP_WINDOW), "high",
-             False, step_offset),
+             False, STEP),
     )
 }
 
 
 # The live lab's tenth choice: hold the start pose (push the arm around and watch the null space).
-HOLD = Task("hold", 0, "Hold pose", 10.0, (0.0, 10.0), "high", False, lambda t: (np.zeros(3), np.zeros(3), np.zeros(3)))
+HOLD = Task("hold", 0, "Hold pose", 10.0, (0.0, 10.0), "high", False, HOLD_PATTERN)
 
 
 def get_task(name: str) -> Task:

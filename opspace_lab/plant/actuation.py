@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from numba import njit
 
 
 class DelayLine:
@@ -35,7 +36,15 @@ class Actuator:
         self.tau = np.array(tau, dtype=float)
 
     def __call__(self, tau_cmd: np.ndarray) -> np.ndarray:
+        """The applied torque after this step's lag (a buffer the next call overwrites)."""
         if self.k == 1.0:
             return tau_cmd
-        self.tau = self.tau + self.k * (tau_cmd - self.tau)
-        return self.tau
+        return _lag(self.tau, self.k, tau_cmd)
+
+
+@njit(cache=True, nogil=True)
+def _lag(tau, k, tau_cmd):
+    """tau += k (tau_cmd - tau), in place."""
+    for i in range(tau.shape[0]):
+        tau[i] = tau[i] + k * (tau_cmd[i] - tau[i])
+    return tau

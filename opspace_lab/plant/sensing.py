@@ -4,13 +4,20 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-from ..model.filters import Butterworth2
+from ..model.filters import _biquad, butterworth2
 from .presets import Preset
+
+NOISE_BLOCK = 1080  # rows of joint noise drawn at once (the same stream as one draw per step)
 
 
 class Sensing:
-    """Joint sensing at the physics rate: what the controller is told q and q-dot are."""
+    """Joint sensing at the physics rate: what the controller is told q and q-dot are.
+
+    q + noise -> second-order Butterworth (SL's SensorFilter.cf); q-dot is the backward difference of the noisy
+    q, filtered the same way (the arm has no velocity sensors). Without noise and filter the readings are exact.
+    `measure` returns buffers that the next call overwrites."""
 
     def __init__(self, preset: Preset, n: int, dt: float, rng: np.random.Generator):
         self.sigma = preset.sensor_noise
@@ -18,24 +25,55 @@ class Sensing:
         self.rng = rng
         self.n = n
         self.ideal = self.sigma == 0.0 and preset.filter_cutoff is None
-        self.f_q = Butterworth2(preset.filter_cutoff, n) if preset.filter_cutoff else None
-        self.f_qd = Butterworth2(preset.filter_cutoff, n) if preset.filter_cutoff else None
-        self.q_prev = np.zeros(n)
-        self.reading = np.zeros(n)  # the last joint angle reading, noise included (what a log of the robot holds)
+        # conf: sigma, dt, ideal, filtered, b0 b1 b2 a1 a2 (the filter's coefficients)
+        self.conf = np.zeros(9)
+        self.conf[0:4] = self.sigma, dt, self.ideal, preset.filter_cutoff is not None
+        if preset.filter_cutoff:
+            self.conf[4:7], self.conf[7:9] = butterworth2(preset.filter_cutoff)
+        # mem: the previous noisy q, then the q filter's input and output histories, then the q-dot filter's
+        self.mem = np.zeros((9, n))
+        self.out = np.zeros((3, n))  # q, q-dot as measured, and the raw joint angle reading (noise included)
+        self._noise = np.zeros((0, n))
+        self._row = 0
+
+    @property
+    def reading(self) -> np.ndarray:
+        """The last joint angle reading, noise included (what a log of the robot holds)."""
+        return self.out[2]
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
-        self.q_prev = q.copy()
-        if self.f_q:
-            self.f_q.reset(q)
-            self.f_qd.reset(qd)
+        """Start at rest at (q, qd): no start-up transient of the filters."""
+        self.mem[0] = q
+        self.mem[1:5] = q
+        self.mem[5:9] = qd
 
     def measure(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self.ideal:
-            self.reading = q
-            return q, qd
-        q_noisy = self.reading = q + self.sigma * self.rng.standard_normal(self.n) if self.sigma else q
-        qd_raw = (q_noisy - self.q_prev) / self.dt  # backward difference, as SL differentiates its sensors
-        self.q_prev = q_noisy
-        if self.f_q is None:
-            return q_noisy, qd_raw
-        return self.f_q(q_noisy), self.f_qd(qd_raw)
+        noise = self._noise
+        if self.sigma:
+            if self._row == len(noise):
+                noise = self._noise = self.rng.standard_normal((NOISE_BLOCK, self.n))
+                self._row = 0
+            row = noise[self._row]
+            self._row += 1
+        else:
+            row = self.mem[0]  # unread
+        sense(q, qd, row, self.mem, self.conf, self.out)
+        return self.out[0], self.out[1]
+
+
+@njit(cache=True, nogil=True)
+def sense(q, qd, noise, mem, conf, out):
+    """One reading (Sensing): out[0], out[1] the measured q, q-dot; out[2] the noisy angle reading."""
+    sigma, dt, ideal, filtered = conf[0], conf[1], conf[2], conf[3]
+    if ideal:
+        out[0], out[1], out[2] = q, qd, q
+        return
+    for i in range(q.shape[0]):
+        out[2, i] = q[i] + sigma * noise[i] if sigma != 0.0 else q[i]
+        out[1, i] = (out[2, i] - mem[0, i]) / dt  # backward difference, as SL differentiates its sensors
+    mem[0] = out[2]
+    if not filtered:
+        out[0] = out[2]
+        return
+    out[0] = _biquad(conf[4:7], conf[7:9], mem[1:3], mem[3:5], out[2])
+    out[1] = _biquad(conf[4:7], conf[7:9], mem[5:7], mem[7:9], out[1])

@@ -60,11 +60,27 @@ def joint_friction(qd: np.ndarray, viscous: np.ndarray, coulomb: np.ndarray) -> 
     return out
 
 
-def _as_slice(index: np.ndarray):
-    """A slice for a run of consecutive indices, else the index array itself."""
+@njit(cache=True, nogil=True)
+def actuate(tau, tau_max, ctrl, qvel, viscous, coulomb, bias, qfrc, passive):
+    """What a step applies: tau clipped to the DAC's range into ctrl, and the passive joint torques (SL's
+    friction model and the plant's torque bias) into qfrc when `passive`. Returns (applied, saturated)."""
+    applied, saturated = clip_torque(tau, tau_max)
+    ctrl[:] = applied
+    if passive:
+        qfrc[:] = joint_friction(qvel, viscous, coulomb) + bias
+    return applied, saturated
+
+
+def _as_slice(index: np.ndarray, what: str, path) -> slice:
+    """The slice of a run of consecutive indices (MuJoCo numbers a chain's joints in order)."""
     if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
         return slice(int(index[0]), int(index[0]) + len(index))
-    return index
+    raise ValueError(f"{path}: the arm's {what} must be consecutive in the model, got {index.tolist()}")
+
+
+def _read_only(view: np.ndarray) -> np.ndarray:
+    view.setflags(write=False)
+    return view
 
 
 class Simulation:
@@ -86,8 +102,8 @@ class Simulation:
         self.qpos_adr = np.array([m.jnt_qposadr[j] for j in jid])
         self.dof_adr = np.array([m.jnt_dofadr[j] for j in jid])
         self.act_id = np.array([m.actuator(name).id for name in robot.joint_names])
-        # the same indices as slices where they are contiguous (a slice reads faster than an index array)
-        self._qpos, self._dof, self._act = (_as_slice(a) for a in (self.qpos_adr, self.dof_adr, self.act_id))
+        self._qpos, self._dof, self._act = (_as_slice(a, what, robot.mjcf_path) for a, what in (
+            (self.qpos_adr, "joint positions"), (self.dof_adr, "joint velocities"), (self.act_id, "actuators")))
         self.site_id = m.site(robot.hand_site).id
         self.tau_max = robot.torque_limits.copy()
         self.dt = float(m.opt.timestep)
@@ -115,6 +131,13 @@ class Simulation:
         self._no_perturbation.setflags(write=False)
         for a in self._no_push:
             a.setflags(write=False)
+        d = self.data
+        # Live read-only views of the state (MjData's buffers stay in place): what the runner's step reads. They
+        # change with every step; copy what must outlast one (q(), qd(), hand_position(), ...).
+        self.q_now, self.qd_now = _read_only(d.qpos[self._qpos]), _read_only(d.qvel[self._dof])
+        self.hand_xpos, self.hand_xmat = _read_only(d.site_xpos[self.site_id]), _read_only(d.site_xmat[self.site_id])
+        self.elbow_xpos = _read_only(d.xpos[self.elbow_id])
+        self._ctrl, self._qvel, self._qfrc = d.ctrl[self._act], d.qvel[self._dof], d.qfrc_applied[self._dof]
 
     @property
     def time(self) -> float:
@@ -220,13 +243,10 @@ class Simulation:
 
     def step(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
         """Apply tau [N m] (clipped to the limits) for one physics step; returns (applied torque, saturated)."""
-        applied, saturated = clip_torque(tau, self.tau_max)
-        self.data.ctrl[self._act] = applied
+        applied, saturated = actuate(tau, self.tau_max, self._ctrl, self._qvel, self.viscous, self.coulomb,
+                                     self.torque_bias, self._qfrc, self._passive)
         if self._push_body >= 0:
             self._apply_push()
-        if self._passive:  # SL's friction model (viscous and tanh(10 qd) Coulomb) and the plant's torque bias
-            self.data.qfrc_applied[self._dof] = joint_friction(self.data.qvel[self._dof], self.viscous,
-                                                               self.coulomb) + self.torque_bias
         mujoco.mj_step(self.model, self.data)
         self._fresh = False
         # mj_step leaves xpos / site_xpos at the state *before* integration: bring them to the new qpos, so that

@@ -13,10 +13,12 @@ from numba import njit
 
 from ..control.gains import Gains
 from ..control.registry import make_controller
+from ..control.target import Target
 from ..control.tasks import Task
 from ..model.dynamics import controller_model, resolve_params
 from ..model.params import load_params
 from ..model.robot import Robot
+from ..model.spatial import quat_from_rotation
 from ..plant.actuation import Actuator, DelayLine
 from ..plant.presets import Preset, Push, PushReplay
 from ..plant.sensing import Sensing
@@ -47,6 +49,8 @@ class StepLog(dict):
             super().__setitem__(name, self.rows[:, start:start + widths[name]])
             start += widths[name]
         self.first = start - widths["tau"]  # the columns of _WRITTEN_FIRST
+        if self.first != 3 * n + 27:
+            raise AssertionError("_log_row writes the columns of LOG_FIELDS: keep the two in step")
 
 
 def decimation(control_rate: float, dt: float) -> int:
@@ -79,16 +83,34 @@ def _divergence(q, qd, tau, p_target, p) -> int:
     return 3 if np.sqrt(e2) > MAX_TASK_ERROR else 0
 
 
+def _divergence_message(code: int, t: float, qd, p_target, p) -> str:
+    if code == 1:
+        return f"non-finite state or torque at t = {t:.3f} s"
+    if code == 2:
+        return f"joint speed {np.abs(qd).max():.1f} rad/s > {MAX_JOINT_SPEED} at t = {t:.3f} s"
+    return f"hand error {np.linalg.norm(p_target - p):.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
+
+
 def diverged(t, q, qd, tau, p_target, p) -> tuple[bool, str]:
     """Divergence: non-finite state or torque, joint speed or task error far beyond any sane value."""
     code = _divergence(q, qd, tau, p_target, p)
-    if code == 0:
-        return False, ""
-    if code == 1:
-        return True, f"non-finite state or torque at t = {t:.3f} s"
-    if code == 2:
-        return True, f"joint speed {np.abs(qd).max():.1f} rad/s > {MAX_JOINT_SPEED} at t = {t:.3f} s"
-    return True, f"hand error {np.linalg.norm(p_target - p):.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
+    return (False, "") if code == 0 else (True, _divergence_message(code, t, qd, p_target, p))
+
+
+@njit(cache=True, nogil=True)
+def _log_row(rows, row, q, qd, tau, hand_xpos, hand_xmat, x_d, orientation, quat0, elbow, perturbation) -> int:
+    """The step's row of LOG_FIELDS before the applied torque (q, qd, tau_cmd, p, p_target, quat, quat_target,
+    elbow, force, point, link, local) into rows[row]; returns the divergence code (_divergence)."""
+    n = q.shape[0]
+    r = rows[row]
+    r[0:n], r[n:2 * n], r[2 * n:3 * n] = q, qd, tau
+    c = 3 * n
+    r[c:c + 3], r[c + 3:c + 6] = hand_xpos, x_d[0:3]
+    r[c + 6:c + 10] = quat_from_rotation(hand_xmat.reshape(3, 3))
+    r[c + 10:c + 14] = x_d[9:13] if orientation else quat0
+    r[c + 14:c + 17] = elbow
+    r[c + 17:c + 27] = perturbation
+    return _divergence(q, qd, tau, x_d[0:3], hand_xpos)
 
 
 def param_set(robot: Robot, name: str | None) -> dict | None:
@@ -111,6 +133,8 @@ class Runner:
         self.controller, self.gains = controller, gains
         self.ctrl = make_controller(controller, self.model, gains, preset.derivative_cutoff)
         self.task = task
+        self.dt_control = self.sim.dt * self.decim
+        self.x_d = np.zeros(19)  # the packed target of the present step (Task.vector_into)
         self.reset()
 
     def reset(self) -> None:
@@ -162,20 +186,22 @@ class Runner:
         """Start `task` now, centred where the current task is centred."""
         self.task, self.task_start = task, self.t
 
-    def target(self, t: float):
+    def _phase(self, t: float) -> float:
+        """Task time at sim time t."""
         tt = t - self.task_start
-        if self.task.loop:
-            tt %= self.task.duration
-        return self.task.target(tt, self.center, self.quat0)
+        return tt % self.task.duration if self.task.loop else tt
+
+    def target(self, t: float) -> Target:
+        return self.task.target(self._phase(t), self.center, self.quat0)
 
     def step(self, log: StepLog, row: int) -> tuple[bool, str]:
         """One physics step; writes the row's values (LOG_FIELDS) into `log`; returns divergence."""
-        sim, k = self.sim, self.k
+        sim, k, task = self.sim, self.k, self.task
         t = k * sim.dt
-        q, qd = sim.q(), sim.qd()
+        q, qd = sim.q_now, sim.qd_now  # this instant's state (live views)
         q_meas, qd_meas = self._last_meas = self.sensing.measure(q, qd)
-        p, quat = sim.hand_position(), sim.hand_quat()
-        target = self.target(t)
+        x_d = self.x_d
+        task.vector_into(x_d, self._phase(t), self.center, self.quat0)
         if self.push is not None:
             active = self.push.active(t)
             if active and not self._pushing:
@@ -186,13 +212,15 @@ class Runner:
         if self.replay is not None:
             self.replay.apply(sim, t)
         bad, message = False, ""
-        if k % self.decim == 0:
+        tick = k % self.decim == 0
+        if tick:
             try:
-                tau_new = self.ctrl.torque(q_meas, qd_meas, target, sim.dt * self.decim)
+                tau_new = self.ctrl.command(q_meas, qd_meas, x_d, task.m, self.dt_control)
                 if self._old is not None:  # cross-fade after a switch
                     self._blend += 1
                     w = self._blend / self._blend_n
-                    tau_new = w * tau_new + (1.0 - w) * self._old.torque(q_meas, qd_meas, target, sim.dt * self.decim)
+                    tau_new = w * tau_new + (1.0 - w) * self._old.command(q_meas, qd_meas, x_d, task.m,
+                                                                          self.dt_control)
                     if self._blend >= self._blend_n:
                         self._old = None
                 if not math.isfinite(tau_new.sum()):
@@ -203,14 +231,14 @@ class Runner:
                 self.actuator.reset(np.clip(tau_new, -sim.tau_max, sim.tau_max))
             self.tau = self.delay(tau_new)
         tau = self.tau
-        if not bad:
-            bad, message = diverged(t, q, qd, tau, target.p, p)
-        log.rows[row, :log.first] = np.concatenate((q, qd, tau, p, target.p, quat, self.quat0 if target.quat is None
-                                                    else target.quat, sim.elbow_position(), sim.perturbation()))
+        code = _log_row(log.rows, row, q, qd, tau, sim.hand_xpos, sim.hand_xmat, x_d, task.orientation, self.quat0,
+                        sim.elbow_xpos, sim.perturbation())
         if bad:
             return True, message
+        if code:
+            return True, _divergence_message(code, t, qd, x_d[0:3], sim.hand_xpos)
         clipped, saturated = clip_torque(tau, sim.tau_max)  # the DAC's range
-        self.saturated_now = saturated and k % self.decim == 0
+        self.saturated_now = saturated and tick
         log["tau"][row], _ = sim.step(self.actuator(clipped))
         self.k = k + 1
         return False, ""
