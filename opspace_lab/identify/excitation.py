@@ -162,7 +162,7 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
     sim.reset(traj.q0)
     sensing = Sensing(pre, n, sim.dt, np.random.default_rng([seed, 81]))
     sensing.reset(sim.q(), sim.qd())
-    actuator = Actuator(pre.actuator_tau, n, sim.dt)
+    actuator = Actuator(pre.actuator_tau, n, sim.dt, sim.tau_max)
     kp, kd = robot.joint_kp, robot.joint_kd
     q_log, tau_log, contact = np.zeros((N, n)), np.zeros((N, n)), np.zeros(N, bool)
     delay = DelayLine(pre.delay)
@@ -175,9 +175,9 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
             q_d, qd_d, qdd_d = traj(k * sim.dt)
             tau_new = model.inverse_dynamics(q_d, qd_d, qdd_d) + kp * (q_d - q_meas) + kd * (qd_d - qd_meas)
             if k == 0:
-                actuator.reset(np.clip(tau_new, -sim.tau_max, sim.tau_max))
+                actuator.reset(tau_new)
             tau_cmd = delay(tau_new)
-        tau_log[k], _ = sim.step(actuator(np.clip(tau_cmd, -sim.tau_max, sim.tau_max)))
+        tau_log[k], _ = sim.step(actuator(tau_cmd))
         contact[k] = sim.data.nefc > 0
         if not np.isfinite(sim.qd()).all() or np.abs(sim.qd()).max() > MAX_JOINT_SPEED:
             raise RuntimeError(f"the excitation diverged at t = {k * sim.dt:.3f} s on preset {pre.name}")

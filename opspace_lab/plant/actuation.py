@@ -26,25 +26,35 @@ class DelayLine:
 
 
 class Actuator:
-    """First-order lag of the applied torque: tau' = (tau_cmd - tau) / T, discretised exactly per step."""
+    """The command clipped to the DAC's range (tau_max), then the first-order lag of the applied torque behind it:
+    tau' = (tau_cmd - tau) / T, discretised exactly per step."""
 
-    def __init__(self, tau_time: float, n: int, dt: float):
+    def __init__(self, tau_time: float, n: int, dt: float, tau_max: np.ndarray | None = None):
+        """tau_max (n,) [N m]: the DAC's range (None: unlimited)."""
         self.k = 1.0 - np.exp(-dt / tau_time) if tau_time > 0 else 1.0
+        self.tau_max = np.full(n, np.inf) if tau_max is None else np.asarray(tau_max, dtype=float)
         self.tau = np.zeros(n)
+        self.saturated = False  # whether the last command was clipped
 
     def reset(self, tau: np.ndarray) -> None:
-        self.tau = np.array(tau, dtype=float)
+        """Start at the torque tau (clipped)."""
+        self.tau = np.clip(tau, -self.tau_max, self.tau_max)
 
     def __call__(self, tau_cmd: np.ndarray) -> np.ndarray:
-        """The applied torque after this step's lag (a buffer the next call overwrites)."""
-        if self.k == 1.0:
-            return tau_cmd
-        return _lag(self.tau, self.k, tau_cmd)
+        """The applied torque after this step (a buffer the next call overwrites)."""
+        self.saturated = _clip_lag(self.tau, self.k, tau_cmd, self.tau_max)
+        return self.tau
 
 
 @njit(cache=True, nogil=True)
-def _lag(tau, k, tau_cmd):
-    """tau += k (tau_cmd - tau), in place."""
+def _clip_lag(tau, k, tau_cmd, tau_max) -> bool:
+    """tau += k (clip(tau_cmd) - tau), in place; whether the command was clipped."""
+    saturated = False
     for i in range(tau.shape[0]):
-        tau[i] = tau[i] + k * (tau_cmd[i] - tau[i])
-    return tau
+        c = tau_cmd[i]
+        if c > tau_max[i]:
+            c, saturated = tau_max[i], True
+        elif c < -tau_max[i]:
+            c, saturated = -tau_max[i], True
+        tau[i] = c if k == 1.0 else tau[i] + k * (c - tau[i])
+    return saturated

@@ -17,7 +17,7 @@ class Sensing:
 
     q + noise -> second-order Butterworth (SL's SensorFilter.cf); q-dot is the backward difference of the noisy
     q, filtered the same way (the arm has no velocity sensors). Without noise and filter the readings are exact.
-    `measure` returns buffers that the next call overwrites."""
+    `measure` returns buffers that the next call overwrites (without noise and filter: its own arguments)."""
 
     def __init__(self, preset: Preset, n: int, dt: float, rng: np.random.Generator):
         self.sigma = preset.sensor_noise
@@ -25,14 +25,15 @@ class Sensing:
         self.rng = rng
         self.n = n
         self.ideal = self.sigma == 0.0 and preset.filter_cutoff is None
-        # conf: sigma, dt, ideal, filtered, b0 b1 b2 a1 a2 (the filter's coefficients)
-        self.conf = np.zeros(9)
-        self.conf[0:4] = self.sigma, dt, self.ideal, preset.filter_cutoff is not None
+        # conf: sigma, dt, filtered, b0 b1 b2 a1 a2 (the filter's coefficients)
+        self.conf = np.zeros(8)
+        self.conf[0:3] = self.sigma, dt, preset.filter_cutoff is not None
         if preset.filter_cutoff:
-            self.conf[4:7], self.conf[7:9] = butterworth2(preset.filter_cutoff)
+            self.conf[3:6], self.conf[6:8] = butterworth2(preset.filter_cutoff)
         # mem: the previous noisy q, then the q filter's input and output histories, then the q-dot filter's
         self.mem = np.zeros((9, n))
         self.out = np.zeros((3, n))  # q, q-dot as measured, and the raw joint angle reading (noise included)
+        self._measured = (self.out[0], self.out[1])
         self._noise = np.zeros((0, n))
         self._row = 0
 
@@ -48,6 +49,9 @@ class Sensing:
         self.mem[5:9] = qd
 
     def measure(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.ideal:  # exact readings: q and qd themselves
+            self.out[2] = q
+            return q, qd
         noise = self._noise
         if self.sigma:
             if self._row == len(noise):
@@ -58,16 +62,13 @@ class Sensing:
         else:
             row = self.mem[0]  # unread
         sense(q, qd, row, self.mem, self.conf, self.out)
-        return self.out[0], self.out[1]
+        return self._measured
 
 
 @njit(cache=True, nogil=True)
 def sense(q, qd, noise, mem, conf, out):
     """One reading (Sensing): out[0], out[1] the measured q, q-dot; out[2] the noisy angle reading."""
-    sigma, dt, ideal, filtered = conf[0], conf[1], conf[2], conf[3]
-    if ideal:
-        out[0], out[1], out[2] = q, qd, q
-        return
+    sigma, dt, filtered = conf[0], conf[1], conf[2]
     for i in range(q.shape[0]):
         out[2, i] = q[i] + sigma * noise[i] if sigma != 0.0 else q[i]
         out[1, i] = (out[2, i] - mem[0, i]) / dt  # backward difference, as SL differentiates its sensors
@@ -75,5 +76,5 @@ def sense(q, qd, noise, mem, conf, out):
     if not filtered:
         out[0] = out[2]
         return
-    out[0] = _biquad(conf[4:7], conf[7:9], mem[1:3], mem[3:5], out[2])
-    out[1] = _biquad(conf[4:7], conf[7:9], mem[5:7], mem[7:9], out[1])
+    out[0] = _biquad(conf[3:6], conf[6:8], mem[1:3], mem[3:5], out[2])
+    out[1] = _biquad(conf[3:6], conf[6:8], mem[5:7], mem[7:9], out[1])

@@ -247,9 +247,10 @@ class Simulation:
                                      self.torque_bias, self._qfrc, self._passive)
         if self._push_body >= 0:
             self._apply_push()
-        mujoco.mj_step(self.model, self.data)
+        # mj_step in its two halves, shifted: mj_step2 (actuation, acceleration, integration) of this state, whose
+        # position and velocity stages mj_step1 computed at the end of the previous step (or mj_forward at a reset),
+        # then mj_step1 of the new state, so that every reading (q, hand pose, link poses) describes one instant.
+        mujoco.mj_step2(self.model, self.data)
         self._fresh = False
-        # mj_step leaves xpos / site_xpos at the state *before* integration: bring them to the new qpos, so that
-        # every reading (q, hand pose, link poses) describes the same instant.
-        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_step1(self.model, self.data)
         return applied, saturated

@@ -6,8 +6,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -22,7 +20,7 @@ from ..model.spatial import quat_from_rotation
 from ..plant.actuation import Actuator, DelayLine
 from ..plant.presets import Preset, Push, PushReplay
 from ..plant.sensing import Sensing
-from ..plant.simulation import Simulation, clip_torque
+from ..plant.simulation import Simulation
 
 # Divergence: the run is stopped and reported, never left spinning in NaN.
 MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics
@@ -81,6 +79,14 @@ def _divergence(q, qd, tau, p_target, p) -> int:
     for i in range(3):
         e2 += (p_target[i] - p[i]) ** 2
     return 3 if np.sqrt(e2) > MAX_TASK_ERROR else 0
+
+
+@njit(cache=True, nogil=True)
+def finite(x) -> bool:
+    s = 0.0
+    for v in x:
+        s += v
+    return np.isfinite(s)  # a NaN or inf anywhere makes the sum non-finite
 
 
 def _divergence_message(code: int, t: float, qd, p_target, p) -> str:
@@ -143,7 +149,7 @@ class Runner:
         sim.reset(self.robot.q_default)
         self.sensing = Sensing(self.preset, n, sim.dt, np.random.default_rng(self.seed))
         self.sensing.reset(sim.q(), sim.qd())
-        self.actuator = Actuator(self.preset.actuator_tau, n, sim.dt)
+        self.actuator = Actuator(self.preset.actuator_tau, n, sim.dt, sim.tau_max)
         self.center, self.quat0 = sim.hand_position(), sim.hand_quat()
         self.delay = DelayLine(self.preset.delay)  # commands computed but not yet applied
         self.tau = np.zeros(n)
@@ -223,12 +229,12 @@ class Runner:
                                                                           self.dt_control)
                     if self._blend >= self._blend_n:
                         self._old = None
-                if not math.isfinite(tau_new.sum()):
+                if not finite(tau_new):
                     raise FloatingPointError("non-finite torque")
             except (np.linalg.LinAlgError, FloatingPointError) as err:
                 bad, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", self.tau
             if k == 0:  # the arm was being held: the actuator starts at this command
-                self.actuator.reset(np.clip(tau_new, -sim.tau_max, sim.tau_max))
+                self.actuator.reset(tau_new)
             self.tau = self.delay(tau_new)
         tau = self.tau
         code = _log_row(log.rows, row, q, qd, tau, sim.hand_xpos, sim.hand_xmat, x_d, task.orientation, self.quat0,
@@ -237,8 +243,8 @@ class Runner:
             return True, message
         if code:
             return True, _divergence_message(code, t, qd, x_d[0:3], sim.hand_xpos)
-        clipped, saturated = clip_torque(tau, sim.tau_max)  # the DAC's range
-        self.saturated_now = saturated and tick
-        log["tau"][row], _ = sim.step(self.actuator(clipped))
+        actuator = self.actuator
+        log["tau"][row], _ = sim.step(actuator(tau))
+        self.saturated_now = actuator.saturated and tick  # the command was clipped to the DAC's range
         self.k = k + 1
         return False, ""
