@@ -264,6 +264,17 @@ def hsu_acceleration(J, dJdq, p, twist, quat, target, gains, q, qd, Jp, Jp_dot):
 
 # -- a law on one pinocchio pass: the per-step entry of each controller (one compiled call) ---------------------
 @njit(**_OPT)
+def checked(tau):
+    """tau, or FloatingPointError if any entry is NaN or inf (the runner reports it and stops the run)."""
+    s = 0.0
+    for v in tau:
+        s += v
+    if not np.isfinite(s):  # a NaN or inf anywhere makes the sum non-finite
+        raise FloatingPointError("non-finite torque")
+    return tau
+
+
+@njit(**_OPT)
 def law_on_pass(number, M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, target, m, gains, q,
                 qd):
     """tau of controller `number` (4-8), from the model's pass (ControllerModel.raw) unpacked by hand_terms."""
@@ -271,14 +282,14 @@ def law_on_pass(number, M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_fra
                                                  p_frame, qd)
     J, dJdq = J6[:m], dJdq6[:m]
     if number == 4:
-        return simplified_acceleration_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+        return checked(simplified_acceleration_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd))
     if number == 5:
-        return simplified_acceleration(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+        return checked(simplified_acceleration(M, h, J, dJdq, p, twist, quat, target, gains, q, qd))
     if number == 6:
-        return gauss(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+        return checked(gauss(M, h, J, dJdq, p, twist, quat, target, gains, q, qd))
     if number == 7:
         return dynamical_decoupling(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
-    return dynamical_decoupling_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    return checked(dynamical_decoupling_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd))
 
 
 @njit(**_OPT)
@@ -300,7 +311,7 @@ def joint_pd(tau_id, q_r, qd_r, q, qd, gains):
     out = np.empty(n)
     for i in range(n):
         out[i] = tau_id[i] + gains[15 + n + i] * (qd_r[i] - qd[i]) + gains[15 + i] * (q_r[i] - q[i])
-    return out
+    return checked(out)
 
 
 @njit(**_OPT)
@@ -315,7 +326,7 @@ def velocity_on_pass(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame,
     tau = matvec(M, qdd_r) + h
     for i in range(n):
         tau[i] += gains[15 + n + i] * (qd_r[i] - qd[i])
-    return tau
+    return checked(tau)
 
 
 @njit(**_OPT)
@@ -329,4 +340,4 @@ def hsu_on_pass(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_fr
     Jp = pinv(J)
     Jp_dot = derivative_step(Jp.ravel(), dt, mem, conf).reshape(Jp.shape)
     qdd_r = hsu_acceleration(J, dJdq, p, twist, quat, target, gains, q, qd, Jp, Jp_dot)
-    return matvec(M, qdd_r) + h
+    return checked(matvec(M, qdd_r) + h)

@@ -177,7 +177,8 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
             if k == 0:
                 actuator.reset(tau_new)
             tau_cmd = delay(tau_new)
-        tau_log[k], _ = sim.step(actuator(tau_cmd))
+        tau_log[k] = actuator(tau_cmd)  # clipped to the limits: what the step applies
+        sim.step(tau_log[k])
         contact[k] = sim.data.nefc > 0
         if not np.isfinite(sim.qd()).all() or np.abs(sim.qd()).max() > MAX_JOINT_SPEED:
             raise RuntimeError(f"the excitation diverged at t = {k * sim.dt:.3f} s on preset {pre.name}")

@@ -61,14 +61,21 @@ def joint_friction(qd: np.ndarray, viscous: np.ndarray, coulomb: np.ndarray) -> 
 
 
 @njit(cache=True, nogil=True)
-def actuate(tau, tau_max, ctrl, qvel, viscous, coulomb, bias, qfrc, passive):
-    """What a step applies: tau clipped to the DAC's range into ctrl, and the passive joint torques (SL's
-    friction model and the plant's torque bias) into qfrc when `passive`. Returns (applied, saturated)."""
-    applied, saturated = clip_torque(tau, tau_max)
-    ctrl[:] = applied
-    if passive:
-        qfrc[:] = joint_friction(qvel, viscous, coulomb) + bias
-    return applied, saturated
+def actuate(tau, tau_max, ctrl, qvel, viscous, coulomb, bias, qfrc, passive) -> bool:
+    """What a step applies, written in place: tau clipped to the DAC's range into ctrl, and the passive joint
+    torques (SL's friction model, -d q-dot - c tanh(10 q-dot), and the plant's torque bias) into qfrc when
+    `passive`. Returns whether tau was clipped."""
+    saturated = False
+    for i in range(tau.shape[0]):
+        v = tau[i]
+        if v > tau_max[i]:
+            v, saturated = tau_max[i], True
+        elif v < -tau_max[i]:
+            v, saturated = -tau_max[i], True
+        ctrl[i] = v
+        if passive:
+            qfrc[i] = -viscous[i] * qvel[i] - coulomb[i] * np.tanh(10.0 * qvel[i]) + bias[i]
+    return saturated
 
 
 def _as_slice(index: np.ndarray, what: str, path) -> slice:
@@ -138,6 +145,7 @@ class Simulation:
         self.hand_xpos, self.hand_xmat = _read_only(d.site_xpos[self.site_id]), _read_only(d.site_xmat[self.site_id])
         self.elbow_xpos = _read_only(d.xpos[self.elbow_id])
         self._ctrl, self._qvel, self._qfrc = d.ctrl[self._act], d.qvel[self._dof], d.qfrc_applied[self._dof]
+        self.applied = _read_only(d.ctrl[self._act])  # the torque of the last step [N m], as clipped
 
     @property
     def time(self) -> float:
@@ -241,9 +249,10 @@ class Simulation:
         self.data.xfrc_applied[b, :3] = self._push_force
         self.data.xfrc_applied[b, 3:] = cross(point - self.data.xipos[b], self._push_force)
 
-    def step(self, tau: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Apply tau [N m] (clipped to the limits) for one physics step; returns (applied torque, saturated)."""
-        applied, saturated = actuate(tau, self.tau_max, self._ctrl, self._qvel, self.viscous, self.coulomb,
+    def step(self, tau: np.ndarray) -> bool:
+        """Apply tau [N m] (clipped to the limits: `applied`) for one physics step; returns whether it was
+        clipped."""
+        saturated = actuate(tau, self.tau_max, self._ctrl, self._qvel, self.viscous, self.coulomb,
                                      self.torque_bias, self._qfrc, self._passive)
         if self._push_body >= 0:
             self._apply_push()
@@ -253,4 +262,4 @@ class Simulation:
         mujoco.mj_step2(self.model, self.data)
         self._fresh = False
         mujoco.mj_step1(self.model, self.data)
-        return applied, saturated
+        return saturated

@@ -32,23 +32,21 @@ BLEND = 0.2  # [s] cross-fade of a controller switch
 LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3), ("p_target", 3), ("quat", 4),
               ("quat_target", 4), ("elbow", 3), ("force", 3), ("point", 3), ("link", 1), ("local", 3))
 # force, point, link, local: the perturbation the step applies (Simulation.perturbation), link -1 for none
-_WRITTEN_FIRST = tuple(name for name, _ in LOG_FIELDS if name != "tau")  # a step's row, in one write; then tau
 
 
 class StepLog(dict):
     """The per-step log: name -> (rows, width) array, as LOG_FIELDS. The arrays are column views of one buffer
-    `rows` (rows, total width), so that a step writes its row in one assignment."""
+    `rows` (rows, total width), so that a step writes its row in one call (_log_row)."""
 
     def __init__(self, rows: int, n: int, fill: float = np.nan):
         widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}
         self.rows = np.full((rows, sum(widths.values())), fill)
+        if self.rows.shape[1] != 4 * n + 27:
+            raise AssertionError("_log_row writes the columns of LOG_FIELDS: keep the two in step")
         start = 0
-        for name in (*_WRITTEN_FIRST, "tau"):
+        for name, _ in LOG_FIELDS:
             super().__setitem__(name, self.rows[:, start:start + widths[name]])
             start += widths[name]
-        self.first = start - widths["tau"]  # the columns of _WRITTEN_FIRST
-        if self.first != 3 * n + 27:
-            raise AssertionError("_log_row writes the columns of LOG_FIELDS: keep the two in step")
 
 
 def decimation(control_rate: float, dt: float) -> int:
@@ -81,14 +79,6 @@ def _divergence(q, qd, tau, p_target, p) -> int:
     return 3 if np.sqrt(e2) > MAX_TASK_ERROR else 0
 
 
-@njit(cache=True, nogil=True)
-def finite(x) -> bool:
-    s = 0.0
-    for v in x:
-        s += v
-    return np.isfinite(s)  # a NaN or inf anywhere makes the sum non-finite
-
-
 def _divergence_message(code: int, t: float, qd, p_target, p) -> str:
     if code == 1:
         return f"non-finite state or torque at t = {t:.3f} s"
@@ -104,13 +94,14 @@ def diverged(t, q, qd, tau, p_target, p) -> tuple[bool, str]:
 
 
 @njit(cache=True, nogil=True)
-def _log_row(rows, row, q, qd, tau, hand_xpos, hand_xmat, x_d, orientation, quat0, elbow, perturbation) -> int:
-    """The step's row of LOG_FIELDS before the applied torque (q, qd, tau_cmd, p, p_target, quat, quat_target,
-    elbow, force, point, link, local) into rows[row]; returns the divergence code (_divergence)."""
+def _log_row(rows, row, q, qd, tau, applied, hand_xpos, hand_xmat, x_d, orientation, quat0, elbow,
+             perturbation) -> int:
+    """The step's row of LOG_FIELDS (q, qd, tau_cmd, tau, p, p_target, quat, quat_target, elbow, force, point,
+    link, local) into rows[row]; returns the divergence code (_divergence) of the state and the command."""
     n = q.shape[0]
     r = rows[row]
-    r[0:n], r[n:2 * n], r[2 * n:3 * n] = q, qd, tau
-    c = 3 * n
+    r[0:n], r[n:2 * n], r[2 * n:3 * n], r[3 * n:4 * n] = q, qd, tau, applied
+    c = 4 * n
     r[c:c + 3], r[c + 3:c + 6] = hand_xpos, x_d[0:3]
     r[c + 6:c + 10] = quat_from_rotation(hand_xmat.reshape(3, 3))
     r[c + 10:c + 14] = x_d[9:13] if orientation else quat0
@@ -229,22 +220,21 @@ class Runner:
                                                                           self.dt_control)
                     if self._blend >= self._blend_n:
                         self._old = None
-                if not finite(tau_new):
-                    raise FloatingPointError("non-finite torque")
             except (np.linalg.LinAlgError, FloatingPointError) as err:
                 bad, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", self.tau
             if k == 0:  # the arm was being held: the actuator starts at this command
                 self.actuator.reset(tau_new)
             self.tau = self.delay(tau_new)
         tau = self.tau
-        code = _log_row(log.rows, row, q, qd, tau, sim.hand_xpos, sim.hand_xmat, x_d, task.orientation, self.quat0,
-                        sim.elbow_xpos, sim.perturbation())
+        actuator = self.actuator
+        applied = actuator(tau)  # clipped to the DAC's range, then lagged: what the step applies
+        code = _log_row(log.rows, row, q, qd, tau, applied, sim.hand_xpos, sim.hand_xmat, x_d, task.orientation,
+                        self.quat0, sim.elbow_xpos, sim.perturbation())
         if bad:
             return True, message
         if code:
             return True, _divergence_message(code, t, qd, x_d[0:3], sim.hand_xpos)
-        actuator = self.actuator
-        log["tau"][row], _ = sim.step(actuator(tau))
-        self.saturated_now = actuator.saturated and tick  # the command was clipped to the DAC's range
+        sim.step(applied)
+        self.saturated_now = actuator.saturated and tick  # the command was clipped
         self.k = k + 1
         return False, ""
