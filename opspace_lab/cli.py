@@ -262,15 +262,18 @@ def cmd_bench(args) -> int:
     from .studies.bench import FIGURE_TASKS, bench_json, plot, report
 
     if args.perf:
-        from .studies.costs import profile_step, step_costs
+        from .studies.costs import step_costs, step_stages
 
         rows = step_costs(args.preset)
         print(f"closed-loop step (Runner.step: sensing, target, model, law, delay, actuator, mj_step, log row), "
-              f"preset {args.preset}, figure8_slow, medians of 5 x 2000 steps, interleaved with the bare mj_step")
+              f"preset {args.preset}, figure8_slow, medians of 15 x 1000 steps, interleaved with the bare mj_step")
         print("| controller | step [us] | ratio to bare mj_step |\n|---|---|---|")
         for r in rows:
             print(f"| {r['controller'] or '-'} {r['name']} | {r['step_us']:.1f} | {r['ratio']:.1f} |")
-        print(f"\nprofile of controller 5, preset {args.preset} (own time):\n" + profile_step(5, preset=args.preset))
+        print(f"\nwhere a control step of controller 5 goes (preset {args.preset}, each stage timed alone):")
+        print("| stage | us |\n|---|---|")
+        for name, us in step_stages(5, preset=args.preset):
+            print(f"| {name} | {us:.2f} |")
         return 0
     controllers = _controllers(args)
     tasks = args.tasks or list(TASKS)

@@ -7,6 +7,8 @@ from collections import deque
 import numpy as np
 from numba import njit
 
+from .simulation import clip
+
 
 class DelayLine:
     """The preset's delay: the command computed at control tick k is applied from tick k + delay. Its first
@@ -51,10 +53,7 @@ def _clip_lag(tau, k, tau_cmd, tau_max) -> bool:
     """tau += k (clip(tau_cmd) - tau), in place; whether the command was clipped."""
     saturated = False
     for i in range(tau.shape[0]):
-        c = tau_cmd[i]
-        if c > tau_max[i]:
-            c, saturated = tau_max[i], True
-        elif c < -tau_max[i]:
-            c, saturated = -tau_max[i], True
+        c, clipped = clip(tau_cmd[i], tau_max[i])
+        saturated |= clipped
         tau[i] = c if k == 1.0 else tau[i] + k * (c - tau[i])
     return saturated

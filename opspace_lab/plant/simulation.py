@@ -37,27 +37,13 @@ def build_plant_model(robot: Robot, params: dict | None = None, payload: float =
 
 
 @njit(cache=True, nogil=True)
-def clip_torque(tau: np.ndarray, tau_max: np.ndarray) -> tuple[np.ndarray, bool]:
-    """tau clipped to [-tau_max, tau_max] (the DAC's range), and whether any joint was clipped."""
-    out = np.empty_like(tau)
-    saturated = False
-    for i in range(tau.shape[0]):
-        v = tau[i]
-        if v > tau_max[i]:
-            v, saturated = tau_max[i], True
-        elif v < -tau_max[i]:
-            v, saturated = -tau_max[i], True
-        out[i] = v
-    return out, saturated
-
-
-@njit(cache=True, nogil=True)
-def joint_friction(qd: np.ndarray, viscous: np.ndarray, coulomb: np.ndarray) -> np.ndarray:
-    """SL's joint friction [N m]: viscous and tanh(10 q-dot) Coulomb, -d q-dot - c tanh(10 q-dot)."""
-    out = np.empty_like(qd)
-    for i in range(qd.shape[0]):
-        out[i] = -viscous[i] * qd[i] - coulomb[i] * np.tanh(10.0 * qd[i])
-    return out
+def clip(v: float, limit: float) -> tuple[float, bool]:
+    """v clipped to [-limit, limit] (the DAC's range), and whether it was clipped."""
+    if v > limit:
+        return limit, True
+    if v < -limit:
+        return -limit, True
+    return v, False
 
 
 @njit(cache=True, nogil=True)
@@ -67,12 +53,8 @@ def actuate(tau, tau_max, ctrl, qvel, viscous, coulomb, bias, qfrc, passive) -> 
     `passive`. Returns whether tau was clipped."""
     saturated = False
     for i in range(tau.shape[0]):
-        v = tau[i]
-        if v > tau_max[i]:
-            v, saturated = tau_max[i], True
-        elif v < -tau_max[i]:
-            v, saturated = -tau_max[i], True
-        ctrl[i] = v
+        ctrl[i], c = clip(tau[i], tau_max[i])
+        saturated |= c
         if passive:
             qfrc[i] = -viscous[i] * qvel[i] - coulomb[i] * np.tanh(10.0 * qvel[i]) + bias[i]
     return saturated
@@ -134,16 +116,16 @@ class Simulation:
         self._fresh = False  # the push force of the coming step is computed (perturbation() before step())
         self._jacp = np.zeros((3, self.model.nv))
         self._no_push = (np.zeros(3), np.zeros(3))
-        self._no_perturbation = np.r_[np.zeros(6), -1.0, np.zeros(3)]
-        self._no_perturbation.setflags(write=False)
+        self._no_perturbation = np.r_[np.zeros(6), -1.0, np.zeros(3)]  # the caller copies it (never writes it)
         for a in self._no_push:
             a.setflags(write=False)
         d = self.data
-        # Live read-only views of the state (MjData's buffers stay in place): what the runner's step reads. They
-        # change with every step; copy what must outlast one (q(), qd(), hand_position(), ...).
-        self.q_now, self.qd_now = _read_only(d.qpos[self._qpos]), _read_only(d.qvel[self._dof])
-        self.hand_xpos, self.hand_xmat = _read_only(d.site_xpos[self.site_id]), _read_only(d.site_xmat[self.site_id])
-        self.elbow_xpos = _read_only(d.xpos[self.elbow_id])
+        # Live views of the state (MjData's buffers stay in place): what the runner's step reads, never writes.
+        # They change with every step; copy what must outlast one (q(), qd(), hand_position(), ...). Not flagged
+        # read-only: numba takes a read-only array at twice the cost, and these cross into it at every step.
+        self.q_now, self.qd_now = d.qpos[self._qpos], d.qvel[self._dof]
+        self.hand_xpos, self.hand_xmat = d.site_xpos[self.site_id], d.site_xmat[self.site_id]
+        self.elbow_xpos = d.xpos[self.elbow_id]
         self._ctrl, self._qvel, self._qfrc = d.ctrl[self._act], d.qvel[self._dof], d.qfrc_applied[self._dof]
         self.applied = _read_only(d.ctrl[self._act])  # the torque of the last step [N m], as clipped
 
@@ -222,7 +204,7 @@ class Simulation:
         into body_names, -1 for none) and the point in the link's frame [m]. A drag spring's force is computed
         here from the present state, so the row is exactly the force the step applies (what a replay needs)."""
         if self._push_body < 0:
-            return self._no_perturbation  # read-only: the caller copies it into its log
+            return self._no_perturbation  # shared: the caller copies it into its log
         self._update_push()
         row = np.empty(10)
         row[0:3], row[3:6] = self.push_state()

@@ -62,7 +62,7 @@ def recording_overhead(task: str = "figure8_slow", controller=5, repeats: int = 
             "attributed": c / a, "difference": (b - a) / a, "file_MB": size / 1e6}
 
 
-def step_costs(preset: str = "ideal", steps: int = 2000, repeats: int = 5, task: str = "figure8_slow") -> list[dict]:
+def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task: str = "figure8_slow") -> list[dict]:
     """Median wall time of one closed-loop step per controller (Runner.step: sensing, target, controller model,
     law, delay, torque limits, actuator, mj_step and the step's log row), beside a bare mj_step on the same plant
     model. Measured interleaved in one process: each repeat times the bare step and then every controller, so
@@ -114,16 +114,59 @@ def step_costs(preset: str = "ideal", steps: int = 2000, repeats: int = 5, task:
     return rows
 
 
-def profile_step(controller=5, steps: int = 3000, top: int = 12, preset: str = "ideal") -> str:
-    """Where one closed-loop step's time goes (cProfile, by own time)."""
-    import cProfile
-    import io
-    import pstats
+def step_stages(controller=5, preset: str = "ideal", task: str = "figure8_slow", number: int = 20000,
+                repeats: int = 5) -> list[tuple[str, float]]:
+    """Where one control step's time goes: each stage of Runner.step timed alone [us] (best of `repeats` hot loops
+    of `number` calls, on a runner 1000 steps into `task`), then the whole step, and the difference: the Python
+    around the calls plus what the stages cost each other in the caches when they run in turn."""
+    import timeit
 
-    prof = cProfile.Profile()
-    prof.enable()
-    run_experiment("figure8_slow", controller=controller, preset=preset, duration=steps / 1080.0)
-    prof.disable()
-    out = io.StringIO()
-    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(top)
-    return out.getvalue()
+    import mujoco
+
+    from ..control.gains import paper_gains
+    from ..control.tasks import get_task
+    from ..model.robot import load_robot
+    from ..plant.presets import get_preset
+    from ..plant.simulation import actuate
+    from ..run.runner import Runner, StepLog, _log_row
+
+    robot, spec = load_robot(), get_task(task)
+    r = Runner(robot, get_preset(preset), controller, paper_gains(controller, spec.setting, robot), spec)
+    log = StepLog(1001, robot.n)
+    for k in range(1000):
+        r.step(log, k)
+    sim, ctrl, model, x_d = r.sim, r.ctrl, r.model, r.x_d
+    q, qd = sim.q_now, sim.qd_now
+    q_meas, qd_meas = (a.copy() for a in r.sensing.measure(q, qd))
+    tau = r.tau.copy()
+
+    def whole():
+        r.k = 1000
+        r.step(log, 1000)
+
+    calls = {
+        "sensing (Sensing.measure)": lambda: r.sensing.measure(q, qd),
+        "task target (Task.vector_into)": lambda: spec.vector_into(x_d, 1.0, r.center, r.quat0),
+        "pinocchio pass (ControllerModel.update)": lambda: model.update(q_meas, qd_meas),
+        "controller (pass + compiled law: Controller.command)": lambda: ctrl.command(q_meas, qd_meas, x_d, spec.m,
+                                                                                      r.dt_control),
+        "delay line": lambda: r.delay(tau),
+        "actuator (clip, lag)": lambda: r.actuator(tau),
+        "log row and divergence check": lambda: _log_row(log.rows, 0, q, qd, tau, tau, sim.hand_xpos, sim.hand_xmat,
+                                                         x_d, spec.orientation, r.quat0, sim.elbow_xpos,
+                                                         sim.perturbation()),
+        "torque and friction into MjData (actuate)": lambda: actuate(tau, sim.tau_max, sim._ctrl, sim._qvel,
+                                                                     sim.viscous, sim.coulomb, sim.torque_bias,
+                                                                     sim._qfrc, sim._passive),
+        "mj_step2 + mj_step1": lambda: (mujoco.mj_step2(sim.model, sim.data), mujoco.mj_step1(sim.model, sim.data)),
+        "Runner.step, whole": whole,
+    }
+    us = {name: min(timeit.repeat(f, number=number, repeat=repeats)) / number * 1e6 for name, f in calls.items()}
+    law = us["controller (pass + compiled law: Controller.command)"] - us["pinocchio pass (ControllerModel.update)"]
+    parts = [name for name in calls if name not in ("Runner.step, whole",
+                                                    "controller (pass + compiled law: Controller.command)")]
+    rows = [(name, us[name]) for name in parts[:3]] + [("compiled law (command - pass)", law)] + \
+        [(name, us[name]) for name in parts[3:]]
+    total = sum(v for _, v in rows)
+    return rows + [("sum of the stages", total), ("Runner.step, whole", us["Runner.step, whole"]),
+                   ("difference (Python around the calls, caches)", us["Runner.step, whole"] - total)]
