@@ -137,7 +137,7 @@ def test_a_raising_controller_resets_the_lab_and_the_thread_keeps_running(lab_se
     def broken(*args, **kwargs):
         raise RuntimeError("injected fault")
 
-    lab.runner.ctrl.torque = broken
+    lab.runner.ctrl.command = broken  # the per-step entry the runner calls
     assert wait_for(lambda: lab.runs > runs)
     assert wait_for(lambda: any("Simulation error (RuntimeError: injected fault)" in m
                                 for m in lab.snapshot().status["messages"]))
