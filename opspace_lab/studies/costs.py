@@ -117,8 +117,8 @@ def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task
 def step_stages(controller=5, preset: str = "ideal", task: str = "figure8_slow", number: int = 20000,
                 repeats: int = 5) -> list[tuple[str, float]]:
     """Where one control step's time goes: each stage of Runner.step timed alone [us] (best of `repeats` hot loops
-    of `number` calls, on a runner 1000 steps into `task`), then the whole step, and the difference: the Python
-    around the calls plus what the stages cost each other in the caches when they run in turn."""
+    of `number` calls, on a runner 1000 steps into `task`; each stage carries its own Python call), their sum, and
+    the whole step at a control tick."""
     import timeit
 
     import mujoco
@@ -167,6 +167,4 @@ def step_stages(controller=5, preset: str = "ideal", task: str = "figure8_slow",
                                                     "controller (pass + compiled law: Controller.command)")]
     rows = [(name, us[name]) for name in parts[:3]] + [("compiled law (command - pass)", law)] + \
         [(name, us[name]) for name in parts[3:]]
-    total = sum(v for _, v in rows)
-    return rows + [("sum of the stages", total), ("Runner.step, whole", us["Runner.step, whole"]),
-                   ("difference (Python around the calls, caches)", us["Runner.step, whole"] - total)]
+    return rows + [("sum of the stages", sum(v for _, v in rows)), ("Runner.step, whole", us["Runner.step, whole"])]
