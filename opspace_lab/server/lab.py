@@ -30,7 +30,7 @@ import numpy as np
 
 from ..control.catalog import CONTROLLERS, controller_info
 from ..control.gains import paper_gains
-from ..control.tasks import get_task
+from ..control.tasks import FIGURE8, get_task
 from ..model.robot import Robot
 from ..model.spatial import orientation_error
 from ..plant.presets import get_preset
@@ -51,8 +51,19 @@ REBUILD_INTERVAL = 0.5  # [s] of wall time between two rebuilds (reset, plant ch
 REBUILDS = ("reset", "preset", "params", "knob", "record")
 MIN_FREE_BYTES = 1e6  # recording stops while this much is still free on its disk: room for the last send and the
 #                      footer, so that the file closes whole (a write cut off by a full disk leaves a torn frame)
+SCORE_ROWS = 108  # log rows between two updates of the leaderboard (0.1 s)
 DIVERGE_AGAIN = 2.0  # [s] of sim time: a run that diverges this soon after a divergence reset restores the defaults
 MAX_DRAG_REACH = 5.0  # [m] from the base: a drag point or pointer beyond it is refused
+
+
+def task_cycle(task) -> tuple[float, float] | None:
+    """(start, length) [s] of task time of a task's cycles, over which the live leaderboard takes its RMS: from the
+    start of the task's window, a figure 8's period (after its ramp), a star's sixteen movements, the step's
+    window (one cycle); None for holding the pose."""
+    if task.name == "hold":
+        return None
+    lo, hi = task.window
+    return lo, task.param if task.pattern == FIGURE8 else hi - lo
 
 
 def _coalesce_key(cmd: tuple):
@@ -93,6 +104,50 @@ def _new_folder(parent: Path, name: str) -> Path:
     raise OSError(f"no free session folder name for {name} in {parent}")
 
 
+class Session:
+    """One server's recordings: its folder (`<recordings>/<UTC start>/`, made at the first segment), the segments
+    of every arm in the order they began (the index's entries), index.json, and the disk budget they share."""
+
+    def __init__(self, recordings: Path | None, max_recording_gb: float = MAX_RECORDING_GB):
+        self.recordings = recordings
+        self.name = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        self.dir: Path | None = None
+        self.segments: list[dict] = []
+        self.max_bytes = float(max_recording_gb) * 1e9
+        self.written = 0  # bytes of the closed segments
+        self.over_budget = False
+        self.open_files: dict[int, Path] = {}  # id(recording arm) -> its open segment's file
+
+    def folder(self) -> Path:
+        """The session's own folder, made now if need be: never one that another server started."""
+        if self.dir is None:
+            self.dir = _new_folder(self.recordings, self.name)
+            self.name = self.dir.name
+        return self.dir
+
+    def open_bytes(self) -> int:
+        total = 0
+        for path in self.open_files.values():
+            try:
+                total += path.stat().st_size
+            except OSError:
+                pass
+        return total
+
+    def write_index(self) -> None:
+        """index.json, replaced atomically (a reader never sees half a file)."""
+        if self.dir is None:
+            return
+        doc = {"session": self.name, "segments": self.segments, "budget_gb": self.max_bytes / 1e9,
+               "bytes": self.written + self.open_bytes()}
+        tmp = self.dir / "index.json.tmp"
+        try:
+            tmp.write_text(json.dumps(doc, indent=1))
+            os.replace(tmp, self.dir / "index.json")
+        except OSError as err:  # a full disk: the segments' own settings still say what they hold
+            log.error("session index not written: %s", err)
+
+
 @dataclass
 class LabSettings:
     """What the GUI controls. Gain overrides apply on top of the paper's gains at `setting`."""
@@ -131,18 +186,19 @@ class LiveLab:
     """Owns the live run. Thread-safe entry points: `mailbox.post(...)`, `snapshot()`, `start()`, `stop()`."""
 
     def __init__(self, robot: Robot, recordings: str | Path | None = "recordings", clock=time.monotonic,
-                 settings: LabSettings | None = None, max_recording_gb: float = MAX_RECORDING_GB):
+                 settings: LabSettings | None = None, max_recording_gb: float = MAX_RECORDING_GB,
+                 session: Session | None = None, arm: int | None = None):
+        """session: the recordings' session, shared by the arms of a side-by-side lab (None: its own); arm: this
+        lab's index among them (None: a lab on its own)."""
         self.robot = robot
         self.mailbox = Mailbox()
         self.settings = settings or LabSettings()
         self.recordings = Path(recordings) if recordings else None
         self.record = recordings is not None
-        self.session = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-        self.session_dir: Path | None = None  # made at the first segment
-        self.segments: list[dict] = []  # the session index's entries
-        self.max_recording_bytes = float(max_recording_gb) * 1e9
-        self._written = 0  # bytes of the session's closed segments
-        self._over_budget = False
+        self.rec = session or Session(self.recordings, max_recording_gb)
+        self.arm = arm
+        self._segment: dict | None = None  # this lab's open segment in the session's index
+        self.last_cycle_rms: float | None = None  # [m] RMS position error over the last whole task cycle
         self.clock = clock
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -161,6 +217,18 @@ class LiveLab:
         self._new_run("start")
         self._publish()
 
+    @property
+    def session(self) -> str:
+        return self.rec.name
+
+    @property
+    def session_dir(self) -> Path | None:
+        return self.rec.dir
+
+    @property
+    def segments(self) -> list[dict]:
+        return self.rec.segments
+
     # -- runs -------------------------------------------------------------------------------------------------
     def _gains(self, controller: int):
         """The paper's gains at the current setting, with the GUI's overrides (Kqd_scale scales the paper's Kqd)."""
@@ -170,12 +238,16 @@ class LiveLab:
             over["Kqd"] = g.Kqd * over.pop("Kqd_scale")
         return g.replace(**over) if over else g
 
-    def _new_run(self, reason: str) -> None:
-        """Build the plant and controller from the settings, at the default posture; a new recording."""
+    def _new_run(self, reason: str, at: tuple[float, float] | None = None) -> None:
+        """Build the plant and controller from the settings, at the default posture; a new recording. at: (sim
+        time, task start) to begin at instead of 0 (an arm of a side-by-side lab restarting on the shared clock)."""
         s = self.settings
         preset = get_preset(s.preset).with_knobs(**s.knobs)
         self._close_recorder(f"end: {reason}")  # the previous run, with its own log
         self.runner = Runner(self.robot, preset, s.controller, self._gains(s.controller), get_task(s.task), s.params)
+        if at is not None:
+            q0 = self.robot.q_default
+            self.runner.start_at(q0, np.zeros_like(q0), *at)
         n = self.robot.n
         self.log = StepLog(RING, n)
         self.wall = np.zeros(RING)
@@ -187,8 +259,10 @@ class LiveLab:
         self._next_sample = 0.0
         self.path = self._task_path()
         self._anchor_wall = self.clock()
-        self._anchor_sim = 0.0
+        self._anchor_sim = self.runner.t
         self.drag_owner = None
+        self._cycle = (self.runner.task, -1, 0.0, 0, self.runner.k)  # task, cycle, sum |e_p|^2, rows, next k
+        self.last_cycle_rms = None
         self.runs += 1
         self._after_divergence = reason == "reset after divergence"
         self.events = []
@@ -210,17 +284,16 @@ class LiveLab:
         from ..record.writer import RunRecorder
 
         s, r = self.settings, self.runner
-        if self._over_budget:
+        if self.rec.over_budget:
             self.record = False
             return self._notify(self._budget_text())
         number = len(self.segments) + 1
-        if self.session_dir is None:  # the session's own folder: never one that another server started
-            try:
-                self.session_dir = _new_folder(self.recordings, self.session)
-            except OSError as err:
-                return self._recording_failed(err)
-            self.session = self.session_dir.name
-        path = self.session_dir / f"{number:03d}_{s.task}_c{s.controller}.rrd"
+        try:
+            folder = self.rec.folder()
+        except OSError as err:
+            return self._recording_failed(err)
+        arm = "" if self.arm is None else f"a{self.arm + 1}_"
+        path = folder / f"{number:03d}_{arm}{s.task}_c{s.controller}.rrd"
         segment = f"{self.session}/{number:03d}"
         settings = {"task": s.task, "task_label": r.task.label, "controller": s.controller,
                     "controller_name": CONTROLLERS[s.controller].name,
@@ -231,6 +304,8 @@ class LiveLab:
                     "t_origin": r.t, "task_start": r.task_start, "task_center": r.center.tolist(),
                     "task_quat0": r.quat0.tolist(), "gains": r.gains.as_dict(), "knobs": dict(s.knobs),
                     "versions": package_versions()}
+        if self.arm is not None:
+            settings["arm"] = self.arm + 1
         try:
             self.recorder = RunRecorder(path, settings, joint_names=self.robot.joint_names, q_rest=self.robot.q_rest,
                                         tau_max=self.robot.torque_limits, bodies=r.sim.body_names,
@@ -241,39 +316,24 @@ class LiveLab:
             self.recorder = None
             return self._recording_failed(err)
         self.recording_path = path
+        self.rec.open_files[id(self)] = path
         self.k_sent = r.k
-        self.segments.append({"file": path.name, "number": number, "task": s.task, "controller": s.controller,
+        self._segment = {"file": path.name, "number": number, "task": s.task, "controller": s.controller,
                               "controller_name": CONTROLLERS[s.controller].name, "preset": s.preset,
                               "params": r.model.params_name, "setting": s.setting,
                               "gain_overrides": dict(s.gain_overrides), "knobs": dict(s.knobs),
                               "started_by": reason, "t_start": r.t, "t_end": None,
                               "wall_start": datetime.now(timezone.utc).isoformat(), "wall_end": None,
                               "rms_position_m": None, "rms_orientation": None, "events": 0, "bytes": 0,
-                              "open": True})
-        self._write_index()
-
-    def _write_index(self) -> None:
-        """The session's index.json, replaced atomically (a reader never sees half a file)."""
-        if self.session_dir is None:
-            return
-        doc = {"session": self.session, "segments": self.segments,
-               "budget_gb": self.max_recording_bytes / 1e9, "bytes": self._written + self._current_bytes()}
-        tmp = self.session_dir / "index.json.tmp"
-        try:
-            tmp.write_text(json.dumps(doc, indent=1))
-            os.replace(tmp, self.session_dir / "index.json")
-        except OSError as err:  # a full disk: the segments' own settings still say what they hold
-            log.error("session index not written: %s", err)
-
-    def _current_bytes(self) -> int:
-        try:
-            return self.recording_path.stat().st_size if self.recorder is not None and self.recording_path else 0
-        except OSError:
-            return 0
+                              "open": True}
+        if self.arm is not None:
+            self._segment["arm"] = self.arm + 1
+        self.segments.append(self._segment)
+        self.rec.write_index()
 
     def _budget_text(self) -> str:
         return (f"Recording stopped: this session's recordings reached their budget of "
-                f"{self.max_recording_bytes / 1e9:g} GB (serve --max-recording-gb); nothing written was deleted.")
+                f"{self.rec.max_bytes / 1e9:g} GB (serve --max-recording-gb); nothing written was deleted.")
 
     def _roll_segment(self, reason: str) -> None:
         """End the current segment and start the next from the current state (a bumpless change)."""
@@ -290,6 +350,7 @@ class LiveLab:
                      "Switch recording on again to retry.")
         rec, self.recorder, self.record = self.recorder, None, False
         self.recording_path = None
+        self.rec.open_files.pop(id(self), None)
         if rec is not None:
             try:
                 rec.close()
@@ -298,18 +359,19 @@ class LiveLab:
             self._segment_closed(rec, "recording failed")
 
     def _segment_closed(self, rec, text: str) -> None:
-        if self.segments and self.segments[-1]["open"]:
-            seg = self.segments[-1]
+        self.rec.open_files.pop(id(self), None)
+        seg, self._segment = self._segment, None
+        if seg is not None and seg["open"]:
             summary = rec.summary()
             try:
                 size = rec.path.stat().st_size
             except OSError:
                 size = 0
-            self._written += size
+            self.rec.written += size
             seg.update(open=False, t_end=summary["t_end"], wall_end=datetime.now(timezone.utc).isoformat(),
                        rms_position_m=summary["rms_position_m"], rms_orientation=summary["rms_orientation"],
                        rows=summary["rows"], bytes=size, ended_by=text, events=seg["events"])
-            self._write_index()
+            self.rec.write_index()
 
     def _close_recorder(self, text: str) -> None:
         if self.recorder is not None:
@@ -319,8 +381,8 @@ class LiveLab:
                 if self.recorder is None:  # sending failed
                     return
                 rec.event(self.runner.t, text)
-                if self.segments:
-                    self.segments[-1]["events"] += 1  # the end event: the index counts what the file holds
+                if self._segment is not None:
+                    self._segment["events"] += 1  # the end event: the index counts what the file holds
                 rec.close()
             except Exception as err:
                 return self._recording_failed(err)
@@ -329,8 +391,8 @@ class LiveLab:
 
     def _event(self, text: str, level: str = "INFO") -> None:
         self.events.append((self.runner.t, text))
-        if self.recorder is not None and self.segments:
-            self.segments[-1]["events"] += 1
+        if self.recorder is not None and self._segment is not None:
+            self._segment["events"] += 1
         if self.recorder is not None:
             try:
                 self.recorder.event(self.runner.t, text, level)
@@ -354,8 +416,8 @@ class LiveLab:
         self.k_sent = k1
         if self.recorder is None:
             return
-        if self._written + self._current_bytes() >= self.max_recording_bytes:
-            self._over_budget = True
+        if self.rec.written + self.rec.open_bytes() >= self.rec.max_bytes:
+            self.rec.over_budget = True
             self._stop_recording("end: the session's recording budget is reached", self._budget_text())
         elif self._free_bytes() < MIN_FREE_BYTES:  # stop while the file can still be closed whole
             self._stop_recording("end: the disk is almost full",
@@ -371,7 +433,7 @@ class LiveLab:
 
     def _free_bytes(self) -> float:
         try:
-            return shutil.disk_usage(self.session_dir).free
+            return shutil.disk_usage(self.rec.dir).free
         except OSError:
             return float("inf")  # cannot tell: the recorder's own errors will say
 
@@ -391,6 +453,7 @@ class LiveLab:
             s.setting = task.setting if task.name != "hold" else s.setting
             r.set_controller(s.controller, self._gains(s.controller))
             r.set_task(task)
+            self.last_cycle_rms = None  # the leaderboard starts over
             self.path = self._task_path()
             self._roll_segment(f"task -> {task.name}")
             self._event(f"task -> {task.name}")
@@ -509,46 +572,99 @@ class LiveLab:
     # -- the loop ---------------------------------------------------------------------------------------------
     def tick(self, steps: int | None = None) -> int:
         """Drain the mailbox, then advance: `steps` physics steps, or as many as real time asks for."""
-        for cmd in self._due_commands():
+        self.apply_commands(self._due_commands())
+        steps = self.steps_due() if steps is None else steps
+        for _ in range(steps):
+            if self.step_once():
+                return steps
+        self.finish_tick()
+        return steps
+
+    def apply_commands(self, cmds) -> None:
+        for cmd in cmds:
             try:
                 self._apply(cmd)
             except ValueError as err:  # a command the GUI let through but the lab cannot apply
                 self._notify(f"refused: {err}")
+
+    def steps_due(self) -> int:
+        """The physics steps real time asks for now (at the speed asked for); at most MAX_CATCH_UP of sim time,
+        beyond which the lab lets the rest go (and the real-time factor says so)."""
+        if self.paused:
+            return 0
         r = self.runner
-        if steps is None:
-            if self.paused:
-                steps = 0
-            else:
-                due = self._anchor_sim + (self.clock() - self._anchor_wall) * self.settings.speed - r.t
-                steps = int(due / r.sim.dt)
-                if steps * r.sim.dt > MAX_CATCH_UP:  # behind: run what fits, let the rest go
-                    steps = int(MAX_CATCH_UP / r.sim.dt)
-                    self._reanchor()
-        for _ in range(steps):
-            row = r.k % RING
-            self.wall[row] = time.time()
-            bad, message = r.step(self.log, row)
-            if bad:
-                self._event(f"diverged: {message}", "ERROR")
-                if self._after_divergence and r.t < DIVERGE_AGAIN:  # the gains were not it: the plant or model is
-                    self._restore_defaults()
-                    self._notify(f"The arm diverged again right after a reset ({message}); the lab's defaults were "
-                                 "restored (preset, model, knobs, controller and task).")
-                else:
-                    restored = " and the paper's gains restored" if self.settings.gain_overrides else ""
-                    self.settings.gain_overrides = {}
-                    self._notify(f"The arm diverged ({message}); reset to the default posture{restored}.")
+        due = self._anchor_sim + (self.clock() - self._anchor_wall) * self.settings.speed - r.t
+        steps = int(due / r.sim.dt)
+        if steps * r.sim.dt > MAX_CATCH_UP:
+            steps = int(MAX_CATCH_UP / r.sim.dt)
+            self._reanchor()
+        return steps
+
+    def step_once(self) -> bool:
+        """One physics step; True if the run diverged (reported, and started over)."""
+        r = self.runner
+        row = r.k % RING
+        self.wall[row] = time.time()
+        bad, message = r.step(self.log, row)
+        if bad:
+            self._event(f"diverged: {message}", "ERROR")
+            if self.arm is not None:  # one arm of several: it starts over on the shared clock, the others go on
+                self.settings.gain_overrides = {}
+                self._notify(f"Arm {self.arm + 1} (controller {self.settings.controller}) diverged ({message}); it "
+                             "starts over at the default posture with the paper's gains.")
+                self._new_run("reset after divergence", at=((r.k + 1) * r.sim.dt, r.task_start))
+            elif self._after_divergence and r.t < DIVERGE_AGAIN:  # the gains were not it: the plant or model is
+                self._restore_defaults()
+                self._notify(f"The arm diverged again right after a reset ({message}); the lab's defaults were "
+                             "restored (preset, model, knobs, controller and task).")
                 self._new_run("reset after divergence")
-                return steps
-            self.saturated += r.saturated_now
-            if r.t >= self._next_sample:
-                self._sample(row)
+            else:
+                restored = " and the paper's gains restored" if self.settings.gain_overrides else ""
+                self.settings.gain_overrides = {}
+                self._notify(f"The arm diverged ({message}); reset to the default posture{restored}.")
+                self._new_run("reset after divergence")
+            return True
+        self.saturated += r.saturated_now
+        if r.t >= self._next_sample:
+            self._sample(row)
+        return False
+
+    def finish_tick(self) -> None:
+        """After a tick's steps: the leaderboard, the recorder's scene and rows, the published snapshot."""
+        r = self.runner
+        if r.k - self._cycle[4] >= SCORE_ROWS:
+            self._score()
         if self.recorder is not None and self.recorder.due():
             self._record_scene()
             if self.recorder is not None:
                 self._send_rows(r.k)
         self._publish()
-        return steps
+
+    def _score(self) -> None:
+        """The live leaderboard (Table 1, live): the RMS of |p_d - p| over each whole task cycle (task_cycle),
+        from the log rows since the last call; `last_cycle_rms` is that of the last cycle completed."""
+        r = self.runner
+        task, index, total, count, k0 = self._cycle
+        k1 = r.k
+        cycle = task_cycle(r.task)
+        if task is not r.task or cycle is None or k1 <= k0:
+            self._cycle = (r.task, -1, 0.0, 0, k1)
+            return
+        start, length = cycle
+        ks = np.arange(max(k0, k1 - RING), k1)
+        rows = ks % RING
+        e2 = np.sum((self.log["p_target"][rows] - self.log["p"][rows]) ** 2, axis=1)
+        c = np.floor((ks * r.sim.dt - r.task_start - start) / length + 1e-9).astype(int)
+        whole = int(round(length / r.sim.dt))
+        for i in np.unique(c):
+            if i != index:
+                if index >= 0 and count >= whole - 1:  # the cycle just ended, seen from its start
+                    self.last_cycle_rms = float(np.sqrt(total / count))
+                index, total, count = i, 0.0, 0
+            if i >= 0:
+                total += float(e2[c == i].sum())
+                count += int((c == i).sum())
+        self._cycle = (task, index, total, count, k1)
 
     def _sample(self, row: int) -> None:
         """Plot and trace samples at PLOT_RATE, and the recorder's 3D scene."""
@@ -590,7 +706,7 @@ class LiveLab:
                   "controller": self.settings.controller, "task": self.settings.task, "preset": self.settings.preset,
                   "recording": str(self.recording_path) if self.record and self.recording_path else None,
                   "messages": list(self.messages), "runs": self.runs, "orientation": r.task.orientation,
-                  "dragging": self.drag_owner is not None}
+                  "dragging": self.drag_owner is not None, "cycle_rms": self.last_cycle_rms}
         snap = Snapshot(r.t, xpos, xquat, sim.hand_position(), sim.hand_quat(), target.p,
                         target.quat if target.quat is not None else r.quat0, sim.elbow_position(), force, point,
                         np.array(self.trace) if self.trace else np.zeros((0, 3)), self.path,
