@@ -169,6 +169,10 @@ class Simulation:
         self._push_local = np.asarray(point_local, float).copy()
         self._push_force = np.asarray(force, float).copy()
 
+    def set_push_force(self, force: np.ndarray) -> None:
+        """The force [N] (world frame) of the present push from the coming step on (a mirrored drag's)."""
+        self._push_force = np.asarray(force, float).copy()
+
     def set_spring(self, body: str, point_local: np.ndarray, anchor: np.ndarray, stiffness: float,
                    damping: float, max_force: float) -> None:
         """Drag-to-perturb: a spring-damper from a point fixed on `body` to the world point `anchor`, computed at

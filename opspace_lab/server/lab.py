@@ -104,6 +104,39 @@ def _new_folder(parent: Path, name: str) -> Path:
     raise OSError(f"no free session folder name for {name} in {parent}")
 
 
+class CommandIntake:
+    """A mailbox drained once per tick (`mailbox`, `clock`, `_pending`, `_last_rebuild` are the owner's)."""
+
+    def _due_commands(self) -> list[tuple]:
+        """The mailbox's commands for this tick: floods coalesced to their last value (_coalesce_key), and
+        rebuilds (REBUILDS) at most one per REBUILD_INTERVAL, a burst kept as its last command per kind until
+        the interval has passed."""
+        cmds = self.mailbox.drain()
+        last = {}
+        for i, cmd in enumerate(cmds):
+            key = _coalesce_key(cmd)
+            if key is not None:
+                last[key] = i
+        due = []
+        for i, cmd in enumerate(cmds):
+            key = _coalesce_key(cmd)
+            if key is not None and last[key] != i:
+                continue
+            if cmd[0] in REBUILDS:
+                rebuild_key = cmd[:2] if cmd[0] == "knob" else cmd[0]
+                self._pending.pop(rebuild_key, None)  # keeps the pending commands in their order of arrival
+                self._pending[rebuild_key] = cmd
+                continue
+            due.append(cmd)
+        if self._pending and self.clock() - self._last_rebuild >= REBUILD_INTERVAL:
+            pending, self._pending = list(self._pending.values()), {}
+            if any(c[0] == "record" for c in pending):  # a toggle is not a rebuild of the plant: it goes first
+                pending.sort(key=lambda c: c[0] != "record")
+            due.extend(pending)
+            self._last_rebuild = self.clock()
+        return due
+
+
 class Session:
     """One server's recordings: its folder (`<recordings>/<UTC start>/`, made at the first segment), the segments
     of every arm in the order they began (the index's entries), index.json, and the disk budget they share."""
@@ -182,7 +215,7 @@ class Snapshot:
     status: dict
 
 
-class LiveLab:
+class LiveLab(CommandIntake):
     """Owns the live run. Thread-safe entry points: `mailbox.post(...)`, `snapshot()`, `start()`, `stop()`."""
 
     def __init__(self, robot: Robot, recordings: str | Path | None = "recordings", clock=time.monotonic,
@@ -536,35 +569,6 @@ class LiveLab:
             s.drag_stiffness = float(args[0])
         else:
             raise ValueError(f"unknown lab command {kind!r}")
-
-    def _due_commands(self) -> list[tuple]:
-        """The mailbox's commands for this tick: floods coalesced to their last value (_coalesce_key), and
-        rebuilds (REBUILDS) at most one per REBUILD_INTERVAL, a burst kept as its last command per kind until
-        the interval has passed."""
-        cmds = self.mailbox.drain()
-        last = {}
-        for i, cmd in enumerate(cmds):
-            key = _coalesce_key(cmd)
-            if key is not None:
-                last[key] = i
-        due = []
-        for i, cmd in enumerate(cmds):
-            key = _coalesce_key(cmd)
-            if key is not None and last[key] != i:
-                continue
-            if cmd[0] in REBUILDS:
-                rebuild_key = cmd[:2] if cmd[0] == "knob" else cmd[0]
-                self._pending.pop(rebuild_key, None)  # keeps the pending commands in their order of arrival
-                self._pending[rebuild_key] = cmd
-                continue
-            due.append(cmd)
-        if self._pending and self.clock() - self._last_rebuild >= REBUILD_INTERVAL:
-            pending, self._pending = list(self._pending.values()), {}
-            if any(c[0] == "record" for c in pending):  # a toggle is not a rebuild of the plant: it goes first
-                pending.sort(key=lambda c: c[0] != "record")
-            due.extend(pending)
-            self._last_rebuild = self.clock()
-        return due
 
     def _reanchor(self) -> None:
         self._anchor_wall, self._anchor_sim = self.clock(), self.runner.t

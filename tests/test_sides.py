@@ -1,0 +1,132 @@
+"""Side by side: several arms, one controller each, on one sim clock; the same task, pushes and drags; one segment
+per arm in one session; a live leaderboard that is Table 1's RMS."""
+
+import json
+
+import numpy as np
+import pytest
+
+import opspace_lab as osl
+from opspace_lab.cli import main
+from opspace_lab.record.reader import read_recording, recorded_pushes
+from opspace_lab.server.lab import REBUILD_INTERVAL
+from opspace_lab.server.sides import SideBySide, parse_controllers
+from tests.test_segments import Clock
+
+
+def _sides(tmp_path, controllers=(1, 5, 6)):
+    clock = Clock()
+    return SideBySide(osl.load_robot(), controllers, recordings=tmp_path, clock=clock), clock
+
+
+def _run(sides, clock, seconds: float) -> None:
+    for _ in range(int(round(seconds / 0.05))):
+        clock.t += REBUILD_INTERVAL
+        sides.tick(54)
+
+
+def test_controllers_are_parsed_and_refused_by_name():
+    assert parse_controllers(["all"]) == tuple(range(1, 9))
+    assert parse_controllers(["1", "5", "6"]) == (1, 5, 6)
+    with pytest.raises(ValueError, match="at most once"):
+        parse_controllers(["5", "5"])
+    with pytest.raises(ValueError, match="9"):
+        parse_controllers(["9"])
+
+
+def test_a_drag_on_one_arm_pushes_every_arm_with_the_same_force(tmp_path):
+    """Mirrored drag: every arm's recording shows the dragged arm's spring force, step for step, on the same link
+    at the same point in its frame; with the mirror off, only the dragged arm is pushed."""
+    sides, clock = _sides(tmp_path)
+    _run(sides, clock, 0.3)
+    sim = sides.arms[1].runner.sim
+    grab = sim.data.xpos[sim.model.body("R_EB").id].copy()
+    sides.mailbox.post("drag_start", 7, "R_EB", grab, grab + np.array([0.0, 0.0, 0.08]), 1)
+    _run(sides, clock, 0.3)
+    sides.mailbox.post("drag_update", 7, grab + np.array([0.05, 0.0, 0.08]))
+    _run(sides, clock, 0.3)
+    sides.mailbox.post("drag_end", 7)
+    _run(sides, clock, 0.2)
+    sides.stop()
+    pushes = []
+    for seg in json.loads((sides.session_dir / "index.json").read_text())["segments"]:
+        rec = read_recording(sides.session_dir / seg["file"], entities=("/perturbation/**",))
+        pushes.append((seg["arm"], recorded_pushes(rec)))
+    assert sorted(a for a, _ in pushes) == [1, 2, 3]
+    source = dict(pushes)[2]
+    on = np.array([name is not None for name in source["link"]])
+    assert on.sum() > 300 and np.abs(source["force"][on]).max() > 1.0  # the spring pulled
+    for arm, p in pushes:
+        assert np.array_equal(p["t"], source["t"])  # one clock
+        assert tuple(p["link"]) == tuple(source["link"])  # the same link, over the same steps
+        np.testing.assert_allclose(p["force"], source["force"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(p["local"][on], source["local"][on], rtol=0, atol=1e-12)
+    # the arms moved differently under the same force (three laws), so their hands are not in one place
+    hands = [a.runner.sim.hand_position() for a in sides.arms]
+    assert np.linalg.norm(hands[0] - hands[1]) > 1e-5
+
+
+def test_mirror_off_pushes_one_arm_and_push_all_lands_on_one_instant(tmp_path):
+    sides, clock = _sides(tmp_path, (2, 7))
+    sides.mailbox.post("mirror", False)
+    _run(sides, clock, 0.1)
+    sim = sides.arms[0].runner.sim
+    grab = sim.data.xpos[sim.model.body("R_EB").id].copy()
+    sides.mailbox.post("drag_start", 3, "R_EB", grab, grab + np.array([0.0, 0.05, 0.0]), 0)
+    _run(sides, clock, 0.1)
+    assert sides.arms[0].runner.sim.push_active and not sides.arms[1].runner.sim.push_active
+    sides.mailbox.post("drag_end", 3)
+    sides.mailbox.post("push")
+    _run(sides, clock, 0.1)
+    starts = {a.runner.push.start for a in sides.arms}
+    assert len(starts) == 1 and all(a.runner.push.active(a.runner.t) for a in sides.arms)
+    assert len({a.runner.t for a in sides.arms}) == 1
+    sides.stop()
+
+
+def test_controller_and_gains_go_to_the_selected_arm_and_the_task_to_all(tmp_path):
+    sides, clock = _sides(tmp_path, (1, 5, 6))
+    sides.mailbox.post("task", "star_slow_high")  # a task change starts every arm from the paper's gains
+    sides.mailbox.post("select", 2)
+    sides.mailbox.post("controller", 8)
+    sides.mailbox.post("gain", "Kp", 50.0)
+    sides.mailbox.post("select", 99)  # refused, named
+    _run(sides, clock, 0.2)
+    assert [a.settings.controller for a in sides.arms] == [1, 5, 8]
+    assert sides.arms[2].settings.gain_overrides == {"Kp": 50.0} and not sides.arms[0].settings.gain_overrides
+    assert {a.settings.task for a in sides.arms} == {"star_slow_high"}
+    assert any("arm 99" in m for m in sides.arms[2].messages)
+    sides.stop()
+    index = json.loads((sides.session_dir / "index.json").read_text())["segments"]
+    assert {(g["arm"], g["controller"]) for g in index} >= {(1, 1), (2, 5), (3, 6), (3, 8)}
+    assert main(["compare", str(sides.session_dir), "--task", "star_slow_high", "-o",
+                 str(tmp_path / "merged.rrd")]) == 0
+
+
+def test_the_leaderboard_is_table_1s_rms_over_one_cycle(tmp_path):
+    """Ideal preset, figure8_fast, no push: after two cycles the leaderboard's RMS of each arm is that of
+    run_experiment (the same task and controller, two cycles) within 5 %."""
+    sides, clock = _sides(tmp_path / "r", (2, 5))
+    task = osl.get_task("figure8_fast")
+    sides.mailbox.post("task", "figure8_fast")
+    _run(sides, clock, task.duration + 0.2)
+    sides.stop()
+    for arm in sides.arms:
+        assert arm.last_cycle_rms is not None
+        ref = osl.run_experiment("figure8_fast", controller=arm.settings.controller).rms_position
+        assert arm.last_cycle_rms == pytest.approx(ref, rel=0.05)
+    board = sides.leaderboard()
+    assert board[0][2] <= board[1][2]
+
+
+def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
+    sides, clock = _sides(tmp_path, (4, 5))
+    _run(sides, clock, 0.2)
+    sides.mailbox.post("select", 0)
+    sides.mailbox.post("gain", "Kp", 5e6)  # far beyond stability
+    sides.mailbox.post("gain", "Kd", 0.0)
+    _run(sides, clock, 1.0)
+    a, b = sides.arms
+    assert any("diverged" in m for m in a.messages) and not any("diverged" in m for m in b.messages)
+    assert a.runner.t == b.runner.t and a.settings.gain_overrides == {}
+    sides.stop()
