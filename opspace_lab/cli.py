@@ -152,6 +152,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default: $OPSPACE_LAB_TOKEN; none: every browser drives)")
     srv.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                      help="also accept the websocket from pages of ORIGIN (scheme://host:port); repeatable")
+    srv.add_argument("--controllers", nargs="+", default=None, metavar="C",
+                     help="side by side: one arm per controller (numbers 1-8 or names, each once; all: eight), the "
+                          "same task on one clock (default: one arm)")
     srv.set_defaults(func=cmd_serve)
 
     exp = sub.add_parser("export-scene", help="record a run's 3D scene as NAME.viser and a self-contained NAME.html")
@@ -432,7 +435,7 @@ def cmd_serve(args) -> int:
 
     serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=args.token,
           allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent,
-          max_recording_gb=args.max_recording_gb)
+          max_recording_gb=args.max_recording_gb, controllers=args.controllers)
     return 0
 
 

@@ -20,9 +20,10 @@ from pathlib import Path
 from .studies.costs import recording_overhead
 
 
-def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True) -> dict:
+def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1) -> dict:
     """The browser lab's real-time factor and this process's CPU use with `browsers` headless Chromium pages
-    connected (Debian's /usr/bin/chromium through playwright) and recording on."""
+    connected (Debian's /usr/bin/chromium through playwright) and recording on; arms > 1: side by side, one arm
+    per controller 1..arms."""
     import asyncio
     import socket
 
@@ -34,7 +35,9 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True) -> d
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     with tempfile.TemporaryDirectory() as tmp:
-        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False)
+        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
+                                 controllers=list(range(1, arms + 1)) if arms > 1 else None)
+        first = (lambda: lab.snapshot()[0]) if arms > 1 else lab.snapshot
 
         async def session():
             async with async_playwright() as p:
@@ -45,9 +48,9 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True) -> d
                 for pg in pages:
                     await pg.goto(f"http://127.0.0.1:{port}")
                 await asyncio.sleep(4.0)  # connected and rendering
-                c0, w0, s0 = time.process_time(), time.monotonic(), lab.snapshot().t
+                c0, w0, s0 = time.process_time(), time.monotonic(), first().t
                 await asyncio.sleep(seconds)
-                c1, w1, s1 = time.process_time(), time.monotonic(), lab.snapshot().t
+                c1, w1, s1 = time.process_time(), time.monotonic(), first().t
                 clients = len(server.get_clients())
                 await b.close()
                 return (s1 - s0) / (w1 - w0), (c1 - c0) / (w1 - w0), clients
@@ -56,7 +59,7 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True) -> d
             rtf, cpu, clients = asyncio.run(session())
         finally:
             shutdown(app, lab, server)
-    return {"browsers": browsers, "clients": clients, "rtf": rtf, "cpu_cores": cpu, "seconds": seconds}
+    return {"browsers": browsers, "clients": clients, "rtf": rtf, "cpu_cores": cpu, "seconds": seconds, "arms": arms}
 
 
 def _rss_mb() -> float:
@@ -84,7 +87,9 @@ def load(clients: int = 25, seconds: float = 15.0, record: bool = True) -> dict:
         port = s.getsockname()[1]
     stop = threading.Event()
     with tempfile.TemporaryDirectory() as tmp:
-        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False)
+        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
+                                 controllers=list(range(1, arms + 1)) if arms > 1 else None)
+        first = (lambda: lab.snapshot()[0]) if arms > 1 else lab.snapshot
         kp = app.gains["Kp"]._impl.uuid
 
         def client(i: int) -> None:
@@ -281,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clients", type=int, default=25, help="load: websocket clients")
     parser.add_argument("--repeats", type=int, default=5, help="recording: interleaved runs of each kind")
     parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
+    parser.add_argument("--arms", type=int, default=1, help="live: arms side by side (controllers 1..ARMS), 1-8")
     parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
     args = parser.parse_args(argv)
     if min([args.repeats, args.clients, *args.browsers]) < 1 or not args.seconds > 0:
@@ -314,9 +320,11 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['rss_start_MB']:.0f} -> {r['rss_end_MB']:.0f} MB over {r['seconds']:.0f} s")
         return 0
     if args.what == "live":
+        if not 1 <= args.arms <= 8:
+            parser.error(f"--arms takes 1 to 8, got {args.arms}")
         for n in args.browsers:
-            r = live_rtf(n, args.seconds)
-            print(f"{r['browsers']} browser(s) ({r['clients']} clients), recording on: real-time factor "
+            r = live_rtf(n, args.seconds, arms=args.arms)
+            print(f"{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients), recording on: real-time factor "
                   f"{r['rtf']:.3f}, server process CPU {100 * r['cpu_cores']:.0f} % of one core over {r['seconds']:.0f} s")
         return 0
     r = recording_overhead(repeats=args.repeats)

@@ -15,13 +15,16 @@ import numpy as np
 import viser
 import viser.uplot
 
+from ..control.catalog import CONTROLLERS
 from ..model.dynamics import param_sets
 from ..model.robot import Robot, load_robot
+from ..record.compare import PALETTE
 from ..record.writer import MAX_RECORDING_GB
 from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, KNOBS, Control, with_options
 from .gate import DRIVE_PATH, Gate
 from .lab import LiveLab
-from .scene import ArmScene
+from .scene import ArmScene, frame_arms
+from .sides import SPACING, SideBySide
 
 SCENE_RATE = 30.0  # [Hz]
 NOTICE_LIFETIME = 10.0  # [s] a refusal notice stays this long, or until the next accepted change
@@ -31,27 +34,47 @@ def controller_number(choice: str) -> int:
     return int(str(choice).split(":", 1)[0])
 
 
-class LabApp:
-    """The viser server around a LiveLab: scene, GUI (built from controls.CONTROLS), drag-to-perturb, and the
-    gate every incoming message passes."""
+def arm_label(arm: int, controller: int) -> str:
+    return f"arm {arm + 1}: {controller} {CONTROLLERS[controller].name}"
 
-    def __init__(self, lab: LiveLab, server: viser.ViserServer, models: tuple[str, ...] = (), token: str | None = None,
-                 allow_origins=()):
+
+def arm_color(arm: int) -> tuple[int, int, int]:
+    return PALETTE[arm % len(PALETTE)]
+
+
+class LabApp:
+    """The viser server around a LiveLab, or a SideBySide of several: scene, GUI (built from controls.CONTROLS),
+    drag-to-perturb, and the gate every incoming message passes."""
+
+    def __init__(self, lab: LiveLab | SideBySide, server: viser.ViserServer, models: tuple[str, ...] = (),
+                 token: str | None = None, allow_origins=()):
         """models: parameter files (e.g. from `identify fit`) offered in the model menu beside the robot's sets;
         token: the instructor token (None: every browser drives); allow_origins: other origins whose pages may
         connect."""
-        self.lab, self.server, self.robot = lab, server, lab.robot
+        self.core, self.server = lab, server
+        self.sides = lab if isinstance(lab, SideBySide) else None
+        self.arms = lab.arms if self.sides else [lab]
+        self.robot = self.arms[0].robot
         self.models = tuple(str(m) for m in models)
         self._stop = threading.Event()
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
         self.token_fields: dict[int, object] = {}  # client id -> that browser's own "Instructor token" field
-        self.scene = ArmScene(server, lab.runner.sim)
-        for body, handle in self.scene.links.items():
-            self._make_draggable(handle, body)
+        n = len(self.arms)
+        frame_arms(server, n, SPACING)
+        self.scenes = [ArmScene(server, a.runner.sim, floor=i == 0) if not self.sides else
+                       ArmScene(server, a.runner.sim, f"/arm{i + 1}", (((n - 1) / 2 - i) * SPACING, 0.0, 0.0),
+                                arm_label(i, a.settings.controller), floor=i == 0,
+                                label_height=0.45 + 0.15 * (i % 2))  # staggered: neighbours' labels never overlap
+                       for i, a in enumerate(self.arms)]
+        self.scene = self.scenes[0]
+        for i, scene in enumerate(self.scenes):
+            for body, handle in scene.links.items():
+                self._make_draggable(handle, body, i)
         self._build_gui()
-        self.gate = Gate(server, {h._impl.uuid: (c, h) for c, h in self._handles}, {h.name for h in self.scene.links.values()},
-                         self._refuse, token, allow_origins)
+        links = {h.name for scene in self.scenes for h in scene.links.values()}
+        self.gate = Gate(server, {h._impl.uuid: (c, h) for c, h in self._handles}, links, self._refuse, token,
+                         allow_origins)
         server.on_client_connect(self._client_connected)
         server.on_client_disconnect(self._client_gone)
 
@@ -69,20 +92,27 @@ class LabApp:
                 field.disabled = True
                 field.value = "accepted: this browser drives the lab"
 
+    @property
+    def lab(self) -> LiveLab:
+        """The arm the GUI's controller and gains act on (the only one, or the selected one)."""
+        return self.sides.lab if self.sides else self.core
+
     def _client_gone(self, client) -> None:
         self.gate.forget(client.client_id)
         self.token_fields.pop(client.client_id, None)
-        self.lab.mailbox.post("client_gone", client.client_id)
+        self.core.mailbox.post("client_gone", client.client_id)
 
-    def _make_draggable(self, handle, body: str) -> None:
-        post = self.lab.mailbox.post
+    def _make_draggable(self, handle, body: str, arm: int = 0) -> None:
+        post, offset = self.core.mailbox.post, self.scenes[arm].offset
+        which = (arm,) if self.sides else ()  # a side-by-side lab is told which arm was grabbed
 
         @handle.on_drag
         async def _(event) -> None:  # async: viser keeps the phases of one drag in order
-            if event.phase == "start":
-                post("drag_start", event.client_id, body, np.array(event.start_position), np.array(event.end_position))
+            if event.phase == "start":  # scene positions -> the arm's own (each stands at its offset)
+                post("drag_start", event.client_id, body, np.array(event.start_position) - offset,
+                     np.array(event.end_position) - offset, *which)
             elif event.phase == "update":
-                post("drag_update", event.client_id, np.array(event.end_position))
+                post("drag_update", event.client_id, np.array(event.end_position) - offset)
             else:
                 post("drag_end", event.client_id)
 
@@ -91,7 +121,8 @@ class LabApp:
         gui, lab = self.server.gui, self.lab
         gui.configure_theme(control_width="large")
         gui.add_markdown("**opspace-lab**: Nakanishi et al. (IJRR 2008) on the Sarcos Master Arm. "
-                         "Drag any link to push the arm.")
+                         + ("Drag any link to push the arm." if not self.sides else
+                            "One arm per controller, the same task on one clock; drag a link to push every arm."))
         self.status = gui.add_markdown("starting ...")
         self.notice = gui.add_markdown("")
         initial = {"controller": CONTROLLER_CHOICES[lab.settings.controller - 1], "task": lab.settings.task,
@@ -99,7 +130,12 @@ class LabApp:
         models = ("preset's", *param_sets(self.robot), *self.models)
         self._handles = []
         folders: dict[str, list[Control]] = {}
-        for c in CONTROLS:
+        controls = CONTROLS
+        if self.sides:  # which arm the controller and gains act on, and whether a drag pushes every arm
+            arms = tuple(f"arm {i + 1}" for i in range(len(self.arms)))
+            controls = (Control("arm", "Run", "Arm (controller, gains)", "dropdown", arms, initial=arms[0]),
+                        Control("mirror", "Run", "A drag pushes every arm", "checkbox", initial=True), *CONTROLS)
+        for c in controls:
             folders.setdefault(c.folder, []).append(with_options(c, models) if c.key == "model" else c)
         for folder, controls in folders.items():
             with gui.add_folder(folder):
@@ -111,6 +147,31 @@ class LabApp:
                         self.record_file = gui.add_text("File", str(lab.recording_path or ""), disabled=True)
         self.gains = {name: getattr(self, name) for name in GAINS}
         self.knobs = {name: getattr(self, name) for name in KNOBS}
+        if self.sides:
+            self._build_side_plots()
+        else:
+            self._build_plot()
+        self._sync_gain_sliders()
+        for c, handle in self._handles:
+            self._on_accept(c, handle)
+
+    def _build_side_plots(self) -> None:
+        """One plot per quantity, one line per arm in its label's colour, and the leaderboard."""
+        gui, n = self.server.gui, len(self.arms)
+        self.leaderboard = gui.add_markdown("")
+        self.side_plots = []
+        for title in ("hand position error [mm]", "orientation error [deg]",
+                      "elbow displacement [mm] from its start"):
+            series = (viser.uplot.Series(label="t [s]"),) + tuple(
+                viser.uplot.Series(label=f"arm {i + 1}", stroke="#%02x%02x%02x" % arm_color(i), width=1.5)
+                for i in range(n))
+            self.side_plots.append(gui.add_uplot(
+                data=tuple(np.zeros(2) for _ in range(n + 1)), series=series,
+                scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
+                title=title, aspect=2.2))
+
+    def _build_plot(self) -> None:
+        gui = self.server.gui
         self.plot = gui.add_uplot(
             data=(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)),
             series=(viser.uplot.Series(label="t [s]"),
@@ -119,9 +180,6 @@ class LabApp:
                     viser.uplot.Series(label="elbow [mm]", stroke="#2ca02c", width=1.5)),
             scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
             title="errors and elbow displacement", aspect=1.6)
-        self._sync_gain_sliders()
-        for c, handle in self._handles:
-            self._on_accept(c, handle)
 
     def _add(self, c: Control, value):
         gui = self.server.gui
@@ -139,10 +197,16 @@ class LabApp:
 
     def _on_accept(self, c: Control, handle) -> None:
         """What an accepted value does: one mailbox command (the gate has checked the value already)."""
-        post, key = self.lab.mailbox.post, c.key
+        post, key = self.core.mailbox.post, c.key
 
         def act(value) -> None:
-            if key == "controller":
+            if key == "arm":
+                arm = int(value.split()[-1]) - 1
+                post("select", arm)
+                self._show_arm(arm)
+            elif key == "mirror":
+                post("mirror", bool(value))
+            elif key == "controller":
                 post("controller", controller_number(value))
                 self._sync_gain_sliders(controller_number(value))
             elif key in ("task", "setting", "preset"):
@@ -185,6 +249,17 @@ class LabApp:
                 act(handle.value)
 
     _syncing = False
+
+    def _show_arm(self, arm: int) -> None:
+        """The selected arm's controller and gains on the GUI."""
+        settings = self.arms[arm].settings
+        self._syncing = True
+        try:
+            self.controller.value = CONTROLLER_CHOICES[settings.controller - 1]
+            self.setting.value = settings.setting
+        finally:
+            self._syncing = False
+        self._sync_gain_sliders(settings.controller, settings.setting)
 
     def _refuse(self, text: str) -> None:
         """One notice per refusal (the latest), cleared by the next accepted change or after NOTICE_LIFETIME."""
@@ -237,6 +312,8 @@ class LabApp:
 
     def update_scene(self, frame: int = 0) -> None:
         """Mirror one snapshot of the lab into the browser, in one batched message."""
+        if self.sides:
+            return self._update_sides(frame)
         snap = self.lab.snapshot()
         st = snap.status
         with self.server.atomic():
@@ -260,6 +337,44 @@ class LabApp:
                         self.record.value = self.lab.record
                     finally:
                         self._syncing = False
+
+
+    def _update_sides(self, frame: int) -> None:
+        snaps = [a.snapshot() for a in self.arms]
+        st = snaps[0].status
+        with self.server.atomic():
+            for i, (scene, snap) in enumerate(zip(self.scenes, snaps)):
+                scene.update(snap, trace=frame % 2 == 0)
+                text = arm_label(i, snap.status["controller"])
+                if scene.label.text != text:
+                    scene.label.text = text
+            if frame % 6 == 0 and all(len(s.history) > 1 for s in snaps):
+                t = snaps[0].history[:, 0]
+                scale = (1000.0, None, 1000.0)
+                for col, plot in zip((1, 2, 3), self.side_plots):
+                    lines = []
+                    for s in snaps:
+                        y = np.interp(t, s.history[:, 0], s.history[:, col])
+                        lines.append(np.degrees(2 * np.arcsin(np.clip(y, 0, 1))) if scale[col - 1] is None
+                                     else scale[col - 1] * y)
+                    plot.data = (t, *lines)
+            if frame % 10 == 0:
+                warn = ""
+                if st["rtf"] < 0.98 and not st["paused"]:
+                    warn = (f" **Running at {st['rtf']:.2f}x real time: this machine cannot keep {len(snaps)} arms "
+                            "in real time; lower the speed to keep the clock steady.**")
+                msgs = []
+                for s in snaps:
+                    msgs += [m for m in s.status["messages"][-2:] if m not in msgs]
+                self.status.content = (
+                    f"t = {st['t']:.1f} s, real-time factor {st['rtf']:.2f}, {len(snaps)} arms"
+                    f"{', paused' if st['paused'] else ''}.{warn}" + ("  \n" + "  \n".join(msgs[-3:]) if msgs else ""))
+                rows = "\n".join(
+                    f"| {i + 1} | {c} {CONTROLLERS[c].name} | {'-' if rms is None else f'{1000 * rms:.2f}'} |"
+                    for i, c, rms in self.sides.leaderboard())
+                self.leaderboard.content = ("**Leaderboard**: RMS hand error over the last whole task cycle\n\n"
+                                            "| arm | controller | RMS [mm] |\n|---|---|---|\n" + rows)
+                self.record_file.value = str(self.core.session_dir or "(not recording)")
 
 
 def is_loopback(host: str) -> bool:
@@ -340,11 +455,11 @@ def check_models(paths, robot: Robot, allow_inconsistent: bool = False) -> tuple
 
 def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | None = "recordings",
           robot: Robot | None = None, block: bool = True, models=(), token: str | None = None, allow_origins=(),
-          allow_inconsistent: bool = False, max_recording_gb: float = MAX_RECORDING_GB):
+          allow_inconsistent: bool = False, max_recording_gb: float = MAX_RECORDING_GB, controllers=None):
     """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM. models: extra
     parameter files for the model menu; token: the instructor token (None: every browser drives); allow_origins:
     other origins (scheme://host:port) whose pages may open the lab's websocket; max_recording_gb: the disk
-    budget of the session's recordings."""
+    budget of the session's recordings; controllers: one arm per controller, side by side (None: one arm)."""
     import signal
 
     robot = robot or load_robot()
@@ -357,7 +472,10 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
         print(warning, flush=True)
     if not (isinstance(max_recording_gb, (int, float)) and max_recording_gb > 0 and math.isfinite(max_recording_gb)):
         raise ValueError(f"--max-recording-gb must be a positive number of GB, got {max_recording_gb!r}")
-    lab = LiveLab(robot, recordings, max_recording_gb=max_recording_gb)
+    if controllers:
+        lab = SideBySide(robot, controllers, recordings, max_recording_gb=max_recording_gb)
+    else:
+        lab = LiveLab(robot, recordings, max_recording_gb=max_recording_gb)
     server = viser.ViserServer(host=host, port=port, verbose=False)
     app = LabApp(lab, server, models, token=token, allow_origins=allow_origins)
     lab.start()

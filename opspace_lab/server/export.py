@@ -18,7 +18,7 @@ from ..control.tasks import get_task
 from ..model.robot import Robot, load_robot
 from ..plant.presets import get_preset
 from .lab import LabSettings, LiveLab
-from .scene import ArmScene
+from .scene import ArmScene, frame_arms
 
 FPS = 30.0
 
@@ -47,6 +47,7 @@ def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", 
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         recorders = (server.get_scene_serializer(), server.get_scene_serializer())  # one for each file
+        frame_arms(server)
         scene = ArmScene(server, lab.runner.sim)
         steps = max(1, int(round(1.0 / (fps * lab.runner.sim.dt))))
         pushed = False

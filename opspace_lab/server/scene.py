@@ -12,32 +12,49 @@ from ..plant.simulation import Simulation
 from .meshes import body_mesh
 
 
+def frame_arms(server: viser.ViserServer, arms: int = 1, spacing: float = 0.0) -> None:
+    """The camera at load: in front of the arms (the first on the left), facing the task plane, all of them in
+    view left of the GUI panel."""
+    width = (arms - 1) * spacing
+    shift = -0.18 * width  # the row a little left of the view's centre: the panel covers its right part
+    server.initial_camera.position = ((1.1 if arms == 1 else 0.3) + shift, 1.9 + 0.6 * width, 0.35 + 0.1 * width)
+    server.initial_camera.look_at = (0.3 + shift, 0.3, -0.1)
+    server.initial_camera.up_direction = (0.0, 0.0, 1.0)
+
+
 class ArmScene:
-    def __init__(self, server: viser.ViserServer, sim: Simulation):
+    """One arm's nodes. prefix: their common parent node ("" for a lab of one arm), placed at `offset` [m] in the
+    scene (the arms of a side-by-side lab stand in a row; each plant is its own); label: text shown above it."""
+
+    def __init__(self, server: viser.ViserServer, sim: Simulation, prefix: str = "", offset=(0.0, 0.0, 0.0),
+                 label: str | None = None, floor: bool = True, label_height: float = 0.45):
         sc = self.server = server.scene
-        server.initial_camera.position = (1.1, 1.9, 0.35)  # in front of the arm, facing the task plane
-        server.initial_camera.look_at = (0.3, 0.3, -0.1)
-        server.initial_camera.up_direction = (0.0, 0.0, 1.0)
-        sc.set_up_direction("+z")
-        sc.add_grid("/floor", width=3.0, height=3.0, position=(0.0, 0.0, -1.0), cell_size=0.1)
+        self.prefix, self.offset = prefix, np.asarray(offset, float)
+        if floor:
+            sc.set_up_direction("+z")
+            sc.add_grid("/floor", width=3.0, height=3.0, position=(0.0, 0.0, -1.0), cell_size=0.1)
+        if prefix:
+            sc.add_frame(prefix, position=tuple(self.offset), show_axes=False)
+        if label:
+            self.label = sc.add_label(f"{prefix}/label", label, position=(0.0, 0.0, label_height))
         geoms = visual_geoms(sim.model)
         v, f, c = body_mesh([g for g in geoms if g.body == "world"])
-        sc.add_mesh_simple("/base", v, f, color=tuple(int(x) for x in c))
+        sc.add_mesh_simple(f"{prefix}/base", v, f, color=tuple(int(x) for x in c))
         self.links = {}
         for body in sim.body_names:
             v, f, c = body_mesh([g for g in geoms if g.body == body])
-            self.links[body] = sc.add_mesh_simple(f"/arm/{body}", v, f, color=tuple(int(x) for x in c))
-        self.hand = sc.add_frame("/hand", axes_length=0.07, axes_radius=0.004)
-        self.target = sc.add_icosphere("/target", radius=0.012, color=(40, 200, 80))
-        self.path = sc.add_line_segments("/path", np.zeros((1, 2, 3)), (140, 140, 140), thickness=0.002)
-        self.trace = sc.add_line_segments("/trace", np.zeros((1, 2, 3)), (255, 90, 0), thickness=0.005)
-        self.arrow = sc.add_arrows("/push", np.zeros((1, 2, 3)), (220, 30, 30), shaft_radius=0.006,
+            self.links[body] = sc.add_mesh_simple(f"{prefix}/arm/{body}", v, f, color=tuple(int(x) for x in c))
+        self.hand = sc.add_frame(f"{prefix}/hand", axes_length=0.07, axes_radius=0.004)
+        self.target = sc.add_icosphere(f"{prefix}/target", radius=0.012, color=(40, 200, 80))
+        self.path = sc.add_line_segments(f"{prefix}/path", np.zeros((1, 2, 3)), (140, 140, 140), thickness=0.002)
+        self.trace = sc.add_line_segments(f"{prefix}/trace", np.zeros((1, 2, 3)), (255, 90, 0), thickness=0.005)
+        self.arrow = sc.add_arrows(f"{prefix}/push", np.zeros((1, 2, 3)), (220, 30, 30), shaft_radius=0.006,
                                    head_radius=0.016, head_length=0.03, visible=False)
         # The paper's cup of water (Extension 4): on the hand, with a frame at the desired orientation.
-        self.cup = sc.add_cylinder("/hand/cup", radius=0.03, height=0.07, color=(90, 150, 230),
+        self.cup = sc.add_cylinder(f"{prefix}/hand/cup", radius=0.03, height=0.07, color=(90, 150, 230),
                                    position=(0.0, 0.0, 0.05), visible=False)
-        self.cup_goal = sc.add_frame("/cup_goal", axes_length=0.05, axes_radius=0.002, visible=False)
-        self.cup_label = sc.add_label("/cup_goal/tilt", "", visible=False)
+        self.cup_goal = sc.add_frame(f"{prefix}/cup_goal", axes_length=0.05, axes_radius=0.002, visible=False)
+        self.cup_label = sc.add_label(f"{prefix}/cup_goal/tilt", "", visible=False)
         self._path = None
 
     def update(self, snap, trace: bool = True) -> None:

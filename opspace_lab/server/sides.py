@@ -202,3 +202,7 @@ class SideBySide(CommandIntake):
     @property
     def session_dir(self) -> Path | None:
         return self.session.dir
+
+    @property
+    def segments(self) -> list[dict]:
+        return self.session.segments
