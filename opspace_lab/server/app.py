@@ -27,6 +27,7 @@ from .scene import ArmScene, frame_arms
 from .sides import SPACING, SideBySide
 
 SCENE_RATE = 30.0  # [Hz]
+SIDE_SCENE_RATE = 20.0  # [Hz] with several arms: the scene's messages grow with them, and share the sim's core
 NOTICE_LIFETIME = 10.0  # [s] a refusal notice stays this long, or until the next accepted change
 
 
@@ -308,7 +309,8 @@ class LabApp:
             if self._notice_time and time.monotonic() - self._notice_time > NOTICE_LIFETIME:
                 self._accepted()
             frame += 1
-            self._stop.wait(max(0.0, 1.0 / SCENE_RATE - (time.monotonic() - t0)))
+            rate = SCENE_RATE if not self.sides else SIDE_SCENE_RATE
+            self._stop.wait(max(0.0, 1.0 / rate - (time.monotonic() - t0)))
 
     def update_scene(self, frame: int = 0) -> None:
         """Mirror one snapshot of the lab into the browser, in one batched message."""
@@ -344,11 +346,11 @@ class LabApp:
         st = snaps[0].status
         with self.server.atomic():
             for i, (scene, snap) in enumerate(zip(self.scenes, snaps)):
-                scene.update(snap, trace=frame % 2 == 0)
+                scene.update(snap, trace=frame % 4 == 0)
                 text = arm_label(i, snap.status["controller"])
                 if scene.label.text != text:
                     scene.label.text = text
-            if frame % 6 == 0 and all(len(s.history) > 1 for s in snaps):
+            if frame % 4 == 0 and all(len(s.history) > 1 for s in snaps):
                 t = snaps[0].history[:, 0]
                 scale = (1000.0, None, 1000.0)
                 for col, plot in zip((1, 2, 3), self.side_plots):
@@ -358,11 +360,12 @@ class LabApp:
                         lines.append(np.degrees(2 * np.arcsin(np.clip(y, 0, 1))) if scale[col - 1] is None
                                      else scale[col - 1] * y)
                     plot.data = (t, *lines)
-            if frame % 10 == 0:
+            if frame % 7 == 0:
                 warn = ""
                 if st["rtf"] < 0.98 and not st["paused"]:
-                    warn = (f" **Running at {st['rtf']:.2f}x real time: this machine cannot keep {len(snaps)} arms "
-                            "in real time; lower the speed to keep the clock steady.**")
+                    warn = f" **Running at {st['rtf']:.2f}x the speed asked for.**"
+                if self.sides.slowed:
+                    warn += f" **{self.sides.slowed}**"
                 msgs = []
                 for s in snaps:
                     msgs += [m for m in s.status["messages"][-2:] if m not in msgs]

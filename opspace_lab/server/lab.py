@@ -232,6 +232,8 @@ class LiveLab(CommandIntake):
         self.arm = arm
         self._segment: dict | None = None  # this lab's open segment in the session's index
         self.last_cycle_rms: float | None = None  # [m] RMS position error over the last whole task cycle
+        self.publish_period = 0.0  # [s] of wall time between two snapshots at least (0: at every tick)
+        self._published = -1e9
         self.clock = clock
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -642,7 +644,8 @@ class LiveLab(CommandIntake):
             self._record_scene()
             if self.recorder is not None:
                 self._send_rows(r.k)
-        self._publish()
+        if self.clock() - self._published >= self.publish_period:
+            self._publish()
 
     def _score(self) -> None:
         """The live leaderboard (Table 1, live): the RMS of |p_d - p| over each whole task cycle (task_cycle),
@@ -695,6 +698,7 @@ class LiveLab(CommandIntake):
                 self._recording_failed(err)
 
     def _publish(self) -> None:
+        self._published = self.clock()
         r = self.runner
         sim = r.sim
         xpos, xquat = sim.body_poses()

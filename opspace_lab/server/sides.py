@@ -27,6 +27,9 @@ from .mailbox import Mailbox
 MAX_ARMS = 8
 PER_ARM = ("controller", "setting", "gain")  # act on the selected arm
 SPACING = 1.2  # [m] between two arms' bases along x, in the scene (each arm's plant is its own)
+PUBLISH_PERIOD = 1 / 30  # [s] between two snapshots of an arm (the scene thread draws at 20 Hz)
+SLOW_CHECK = 3.0  # [s] of wall time between two checks of the real-time factor
+SLOW_BELOW = 0.97  # a real-time factor below this slows the clock down to what the machine keeps
 
 log = logging.getLogger("opspace_lab.server")
 
@@ -57,9 +60,13 @@ class SideBySide(CommandIntake):
         self.session = Session(Path(recordings) if recordings else None, max_recording_gb)
         self.arms = [LiveLab(robot, recordings, clock, LabSettings(controller=c), session=self.session, arm=i)
                      for i, c in enumerate(self.controllers)]
+        for a in self.arms:
+            a.publish_period = PUBLISH_PERIOD
         self.selected = 0
         self.mirror = True
         self._dragged: int | None = None  # the arm whose spring the others follow
+        self.slowed = ""  # what the page says when the clock was slowed down to what this machine keeps
+        self._slow_mark = clock()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -130,12 +137,33 @@ class SideBySide(CommandIntake):
                 self._route(cmd)
             except ValueError as err:
                 self.lab._notify(f"refused: {err}")
-        steps = self.arms[0].steps_due() if steps is None else steps
+        if steps is None:
+            self._keep_up()
+            steps = self.arms[0].steps_due()
         for _ in range(steps):
             self._step_all()
         for a in self.arms:
             a.finish_tick()
         return steps
+
+    def _keep_up(self) -> None:
+        """Where the machine cannot keep the arms in real time, run the clock slower (speed below 1), at what
+        it keeps, and say so: the lab never falls behind silently."""
+        now = self.clock()
+        if now - self._slow_mark < SLOW_CHECK:
+            return
+        self._slow_mark = now
+        first = self.arms[0]
+        rtf, speed = first._rtf, first.settings.speed
+        if first.paused or rtf >= SLOW_BELOW or speed <= 0.1:
+            return
+        new = max(0.1, round(0.05 * int(speed * rtf * 0.95 / 0.05), 2))
+        self.slowed = (f"This machine cannot keep {len(self.arms)} arms in real time: the clock runs at {new:.2f}x "
+                       "(speed).")
+        log.warning(self.slowed)
+        for a in self.arms:
+            a._apply(("speed", new))
+            a._rtf = 1.0
 
     def _step_all(self) -> None:
         d = self._dragged
