@@ -128,3 +128,58 @@ def test_an_exported_scene_plays_from_disk():
     errors, canvas = asyncio.run(session())
     assert errors == []
     assert _drawn(canvas)
+
+
+def _column_groups(mask: np.ndarray, gap: int = 20) -> int:
+    """Runs of image columns holding changed pixels, runs closer than `gap` columns counted as one."""
+    cols = np.flatnonzero(mask.sum(axis=0) >= 3)
+    return 0 if len(cols) == 0 else 1 + int((np.diff(cols) > gap).sum())
+
+
+def test_side_by_side_page_shows_one_label_per_arm(tmp_path):
+    """serve --controllers 1 5 6 in Chromium: the canvas shows three arms' labels, each in a place of its own
+    (the pixels that change when the labels are hidden form three separate groups across the view)."""
+    from PIL import Image
+    from playwright.async_api import async_playwright
+
+    from opspace_lab.server import serve, shutdown
+
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, controllers=["1", "5", "6"])
+    lab.mailbox.post("pause", True)  # a still scene: only the labels change below
+    url = f"http://127.0.0.1:{server.get_port()}"
+
+    async def session():
+        async with async_playwright() as p:
+            browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            page = await browser.new_page(viewport={"width": 1366, "height": 768})
+            page.set_default_timeout(TIMEOUT_MS)
+            await page.goto(url)
+            await _until_drawn(page)
+            await _until(lambda: all(a.paused for a in lab.arms))
+            canvas = page.locator("canvas").first
+            await page.wait_for_timeout(1000)  # the paused pose reached the page
+            shown = await canvas.screenshot()
+            for scene in app.scenes:
+                scene.label.visible = False
+            loop = asyncio.get_running_loop()
+            deadline = loop.time() + 120
+            while True:  # until the page has drawn the change
+                hidden = await canvas.screenshot()
+                if hidden != shown or loop.time() > deadline:
+                    break
+                await page.wait_for_timeout(250)
+            await page.wait_for_timeout(1000)
+            hidden = await canvas.screenshot()
+            await browser.close()
+            return shown, hidden
+
+    try:
+        shown, hidden = asyncio.run(session())
+    finally:
+        shutdown(app, lab, server)
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / "side_by_side.png").write_bytes(shown)
+    a, b = (np.asarray(Image.open(io.BytesIO(x)).convert("L")).astype(int) for x in (shown, hidden))
+    changed = np.abs(a - b) > 60
+    assert changed.sum() > 100  # the labels were drawn
+    assert _column_groups(changed) == 3

@@ -130,3 +130,55 @@ def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
     assert any("diverged" in m for m in a.messages) and not any("diverged" in m for m in b.messages)
     assert a.runner.t == b.runner.t and a.settings.gain_overrides == {}
     sides.stop()
+
+
+def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
+    """A real-time factor below SLOW_BELOW lowers every arm's speed to what was kept, with a notice."""
+    from opspace_lab.server.sides import SLOW_CHECK
+
+    sides, clock = _sides(tmp_path, (5, 6))
+    sides.arms[0]._rtf = 0.6  # what the last second measured
+    clock.t += SLOW_CHECK + 0.1
+    sides.tick()
+    assert {a.settings.speed for a in sides.arms} == {0.55}
+    assert "cannot keep 2 arms in real time" in sides.slowed and "0.55x" in sides.slowed
+    sides.stop()
+
+
+def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
+    """In process, viser's protocol: one drag on arm 1's elbow link; every arm's recording holds the same force
+    series on the same link, and the page's scene has one label per arm."""
+    from opspace_lab.server import serve, shutdown
+    from tests.conftest import wait_for
+    from tests.test_server import Client, _free_port
+
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False,
+                             controllers=["1", "5", "6"])
+    try:
+        assert [s.label.text for s in app.scenes] == ["arm 1: 1 velocity_integrated", "arm 2: 5 simplified_accel",
+                                                      "arm 3: 6 gauss"]
+        assert len({tuple(s.offset) for s in app.scenes}) == 3  # in a row, none on another
+        c = Client(server.get_port())
+        assert wait_for(lambda: len(server.get_clients()) == 1)
+        sim = lab.arms[0].runner.sim
+        b = sim.model.body("R_EB").id
+        grab = sim.data.xpos[b] + app.scenes[0].offset  # where the browser sees it
+        c.drag("start", "/arm1/arm/R_EB", grab, grab + np.array([0.0, 0.0, 0.08]))
+        assert wait_for(lambda: all(a.runner.sim.push_active for a in lab.arms))
+        assert wait_for(lambda: lab.arms[0].runner.t > 1.0)
+        c.drag("end", "/arm1/arm/R_EB", grab, grab)
+        assert wait_for(lambda: not any(a.runner.sim.push_active for a in lab.arms))
+        c.close()
+    finally:
+        shutdown(app, lab, server)
+    series = []
+    for seg in json.loads((lab.session_dir / "index.json").read_text())["segments"]:
+        p = recorded_pushes(read_recording(lab.session_dir / seg["file"], entities=("/perturbation/**",)))
+        on = np.array([name == "R_EB" for name in p["link"]])
+        series.append((p["t"][on], p["force"][on]))
+    assert len(series) == 3 and len(series[0][0]) > 100
+    t0, f0 = series[0]
+    assert np.abs(f0).max() > 1.0
+    for t, f in series[1:]:
+        assert np.array_equal(t, t0)
+        np.testing.assert_allclose(f, f0, rtol=0, atol=1e-12)
