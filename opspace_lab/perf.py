@@ -87,9 +87,7 @@ def load(clients: int = 25, seconds: float = 15.0, record: bool = True) -> dict:
         port = s.getsockname()[1]
     stop = threading.Event()
     with tempfile.TemporaryDirectory() as tmp:
-        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
-                                 controllers=list(range(1, arms + 1)) if arms > 1 else None)
-        first = (lambda: lab.snapshot()[0]) if arms > 1 else lab.snapshot
+        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False)
         kp = app.gains["Kp"]._impl.uuid
 
         def client(i: int) -> None:
