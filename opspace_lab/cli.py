@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--preset", default="ideal", choices=list(PRESETS))
     exp.add_argument("--duration", type=float, default=None, help="seconds of sim time (default: the task's)")
     exp.add_argument("--push-at", type=float, default=None, help="apply the scripted elbow push at this time [s]")
+    exp.add_argument("--controllers", nargs="+", default=None, metavar="C",
+                     help="side by side: one arm per controller (numbers or names, each once; all: eight), in place "
+                          "of --controller")
     exp.add_argument("-o", "--output", required=True, help="path without extension, e.g. static_scenes/figure8_c5")
     exp.set_defaults(func=cmd_export)
 
@@ -443,7 +446,7 @@ def cmd_export(args) -> int:
     from .server.export import export_scene
 
     viser_path, html_path = export_scene(args.task, args.controller, args.output, args.preset, args.duration,
-                                         args.push_at)
+                                         args.push_at, controllers=args.controllers)
     for p in (viser_path, html_path):
         print(f"{p}  ({p.stat().st_size / 1e6:.1f} MB)")
     return 0

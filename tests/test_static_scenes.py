@@ -39,6 +39,22 @@ def test_export_scene_records_the_arm_frame_by_frame(tmp_path, capsys):
     assert "s.viser" in capsys.readouterr().out
 
 
+def test_export_scene_side_by_side_records_a_labelled_arm_per_controller(tmp_path):
+    assert main(["export-scene", "--task", "figure8_slow", "--controllers", "1", "5", "6", "--duration", "0.4",
+                 "--push-at", "0.2", "-o", str(tmp_path / "row")]) == 0
+    msgs = parse_viser((tmp_path / "row.viser").read_bytes())["messages"]
+    meshes = {m["name"] for _, m in msgs if m["type"] == "MeshMessage"}
+    assert {f"/arm{i}/arm/R_EB" for i in (1, 2, 3)} <= meshes
+    labels = [m for _, m in msgs if m["type"] == "LabelMessage" and m["name"].endswith("/label")]
+    assert sorted(m["props"]["text"] for m in labels) == ["arm 1: 1 velocity_integrated",
+                                                         "arm 2: 5 simplified_accel", "arm 3: 6 gauss"]
+    frames = {m["name"]: m for _, m in msgs if m["type"] == "FrameMessage" and m["name"] in ("/arm1", "/arm2", "/arm3")}
+    assert len(frames) == 3
+    arrows = [m for _, m in msgs if m["type"] == "SetSceneNodeVisibilityMessage" and m["name"].endswith("/push")
+              and m["visible"]]
+    assert {m["name"] for m in arrows} == {"/arm1/push", "/arm2/push", "/arm3/push"}  # every arm pushed
+
+
 def test_static_scenes_folder_is_small_and_indexed():
     files = [p for p in SCENES.rglob("*") if p.is_file()]
     assert sum(p.stat().st_size for p in files) < 20e6

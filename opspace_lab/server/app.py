@@ -23,8 +23,8 @@ from ..record.writer import MAX_RECORDING_GB
 from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, KNOBS, Control, with_options
 from .gate import DRIVE_PATH, Gate
 from .lab import LiveLab
-from .scene import ArmScene, frame_arms
-from .sides import SPACING, SideBySide
+from .scene import ArmScene, arm_label, frame_arms, row_of_arms
+from .sides import SideBySide
 
 SCENE_RATE = 30.0  # [Hz]
 SIDE_SCENE_RATE = 20.0  # [Hz] with several arms: the scene's messages grow with them, and share the sim's core
@@ -33,10 +33,6 @@ NOTICE_LIFETIME = 10.0  # [s] a refusal notice stays this long, or until the nex
 
 def controller_number(choice: str) -> int:
     return int(str(choice).split(":", 1)[0])
-
-
-def arm_label(arm: int, controller: int) -> str:
-    return f"arm {arm + 1}: {controller} {CONTROLLERS[controller].name}"
 
 
 def arm_color(arm: int) -> tuple[int, int, int]:
@@ -61,13 +57,12 @@ class LabApp:
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
         self.token_fields: dict[int, object] = {}  # client id -> that browser's own "Instructor token" field
-        n = len(self.arms)
-        frame_arms(server, n, SPACING)
-        self.scenes = [ArmScene(server, a.runner.sim, floor=i == 0) if not self.sides else
-                       ArmScene(server, a.runner.sim, f"/arm{i + 1}", (((n - 1) / 2 - i) * SPACING, 0.0, 0.0),
-                                arm_label(i, a.settings.controller), floor=i == 0,
-                                label_height=0.45 + 0.15 * (i % 2))  # staggered: neighbours' labels never overlap
-                       for i, a in enumerate(self.arms)]
+        if self.sides:
+            self.scenes = row_of_arms(server, [a.runner.sim for a in self.arms],
+                                      [a.settings.controller for a in self.arms])
+        else:
+            frame_arms(server)
+            self.scenes = [ArmScene(server, lab.runner.sim)]
         self.scene = self.scenes[0]
         for i, scene in enumerate(self.scenes):
             for body, handle in scene.links.items():

@@ -1,6 +1,7 @@
 """Static scenes: a run's 3D scene recorded with viser's scene serializer, to play in a browser without Python.
 
     opspace-lab export-scene --task figure8_slow --controller 5 -o static_scenes/figure8_slow_c5
+    opspace-lab export-scene --task figure8_slow --controllers all --push-at 6 -o static_scenes/side_by_side
 
 writes NAME.viser (viser's recording) and NAME.html (one self-contained file: viser's client with the scene
 inside; open it from disk). The run is the live lab's, stepped in sim time, one frame every 1 / fps seconds.
@@ -18,7 +19,8 @@ from ..control.tasks import get_task
 from ..model.robot import Robot, load_robot
 from ..plant.presets import get_preset
 from .lab import LabSettings, LiveLab
-from .scene import ArmScene, frame_arms
+from .scene import ArmScene, frame_arms, row_of_arms
+from .sides import SideBySide
 
 FPS = 30.0
 
@@ -30,8 +32,10 @@ def _free_port() -> int:
 
 
 def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", duration: float | None = None,
-                 push_at: float | None = None, fps: float = FPS, robot: Robot | None = None) -> tuple[Path, Path]:
-    """Record `task` under `controller` as NAME.viser and NAME.html; push_at [s]: the scripted push then."""
+                 push_at: float | None = None, fps: float = FPS, robot: Robot | None = None,
+                 controllers=None) -> tuple[Path, Path]:
+    """Record `task` under `controller` as NAME.viser and NAME.html; push_at [s]: the scripted push then (on every
+    arm); controllers: side by side, one arm per controller (serve --controllers), in place of `controller`."""
     spec, info = get_task(task), controller_info(controller)
     get_preset(preset)
     if not (fps > 0 and fps <= 60):
@@ -42,25 +46,40 @@ def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     robot = robot or load_robot()
-    lab = LiveLab(robot, recordings=None, settings=LabSettings(controller=info.number, task=spec.name, preset=preset,
-                                                               setting=spec.setting))
+    if controllers:
+        lab = SideBySide(robot, controllers, recordings=None)
+        for a in lab.arms:
+            a.publish_period = 0.0  # stepped in sim time: a snapshot after every tick
+        for cmd in (("preset", preset), ("task", spec.name)):
+            lab.mailbox.post(*cmd)
+        lab.tick(0)
+        arms = lab.arms
+    else:
+        lab = LiveLab(robot, recordings=None, settings=LabSettings(controller=info.number, task=spec.name,
+                                                                   preset=preset, setting=spec.setting))
+        arms = [lab]
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         recorders = (server.get_scene_serializer(), server.get_scene_serializer())  # one for each file
-        frame_arms(server)
-        scene = ArmScene(server, lab.runner.sim)
-        steps = max(1, int(round(1.0 / (fps * lab.runner.sim.dt))))
+        if controllers:
+            scenes = row_of_arms(server, [a.runner.sim for a in arms], [a.settings.controller for a in arms])
+        else:
+            frame_arms(server)
+            scenes = [ArmScene(server, lab.runner.sim)]
+        first = arms[0].runner
+        steps = max(1, int(round(1.0 / (fps * first.sim.dt))))
         pushed = False
         frame = 0
-        while lab.runner.t < T:
-            if push_at is not None and not pushed and lab.runner.t >= push_at:
+        while arms[0].runner.t < T:
+            if push_at is not None and not pushed and arms[0].runner.t >= push_at:
                 lab.mailbox.post("push")
                 pushed = True
             lab.tick(steps)
             with server.atomic():
-                scene.update(lab.snapshot(), trace=frame % 3 == 0)
+                for scene, arm in zip(scenes, arms):
+                    scene.update(arm.snapshot(), trace=frame % 3 == 0)
             for r in recorders:
-                r.insert_sleep(steps * lab.runner.sim.dt)
+                r.insert_sleep(steps * first.sim.dt)
             frame += 1
         viser_path, html_path = out.with_suffix(".viser"), out.with_suffix(".html")
         viser_path.write_bytes(recorders[0].serialize())

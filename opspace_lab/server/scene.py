@@ -6,10 +6,27 @@ from __future__ import annotations
 import numpy as np
 import viser
 
+from ..control.catalog import CONTROLLERS
 from ..model.geometry import visual_geoms
 from ..model.spatial import quat_conj, quat_mul
 from ..plant.simulation import Simulation
 from .meshes import body_mesh
+
+SPACING = 1.2  # [m] between two arms' bases along x, in a side-by-side scene (each arm's plant is its own)
+
+
+def arm_label(arm: int, controller: int) -> str:
+    """What stands above arm `arm` (0-based): its number and its controller's number and short name."""
+    return f"arm {arm + 1}: {controller} {CONTROLLERS[controller].name}"
+
+
+def row_of_arms(server: viser.ViserServer, sims, controllers) -> list["ArmScene"]:
+    """One ArmScene per arm, the first on the left as the camera sees them (frame_arms), labelled, with the
+    labels of neighbours at two heights so that they never overlap."""
+    n = len(sims)
+    frame_arms(server, n, SPACING)
+    return [ArmScene(server, sim, f"/arm{i + 1}", (((n - 1) / 2 - i) * SPACING, 0.0, 0.0), arm_label(i, c),
+                     floor=i == 0, label_height=0.45 + 0.15 * (i % 2)) for i, (sim, c) in enumerate(zip(sims, controllers))]
 
 
 def frame_arms(server: viser.ViserServer, arms: int = 1, spacing: float = 0.0) -> None:

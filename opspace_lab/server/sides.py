@@ -26,7 +26,6 @@ from .mailbox import Mailbox
 
 MAX_ARMS = 8
 PER_ARM = ("controller", "setting", "gain")  # act on the selected arm
-SPACING = 1.2  # [m] between two arms' bases along x, in the scene (each arm's plant is its own)
 PUBLISH_PERIOD = 1 / 30  # [s] between two snapshots of an arm (the scene thread draws at 20 Hz)
 SLOW_CHECK = 3.0  # [s] of wall time between two checks of the real-time factor
 SLOW_BELOW = 0.97  # a real-time factor below this slows the clock down to what the machine keeps
