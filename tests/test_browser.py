@@ -86,7 +86,7 @@ def test_page_renders_the_arm_and_its_dropdown_drives_the_server(tmp_path):
             dropdown = page.get_by_label("Controller", exact=True)
             shown = await dropdown.input_value()
             await dropdown.click()
-            await page.get_by_role("option", name="6: Gauss control (Khatib 1987)").click()
+            await page.get_by_role("option", name="6: gauss").click()
             await _until(lambda: lab.settings.controller == 6)
             await browser.close()
             return errors, shot, canvas, shown
@@ -103,7 +103,7 @@ def test_page_renders_the_arm_and_its_dropdown_drives_the_server(tmp_path):
     img = np.asarray(Image.open(io.BytesIO(canvas)).convert("RGB")).astype(int)
     assert _drawn(canvas)  # the arm, the pedestal and the grid are drawn, not a blank canvas
     assert len(np.unique(img.reshape(-1, 3)[::7], axis=0)) > 50
-    assert shown.startswith("5: Simplified acceleration control var. 2")
+    assert shown == "5: simplified_accel"
     assert controller_after == 6 and any(e.startswith("controller -> 6") for e in events)
 
 
@@ -183,3 +183,87 @@ def test_side_by_side_page_shows_one_label_per_arm(tmp_path):
     changed = np.abs(a - b) > 60
     assert changed.sum() > 100  # the labels were drawn
     assert _column_groups(changed) == 3
+
+
+def _project(camera, point, width: int, height: int) -> tuple[float, float]:
+    """A world point's pixel on the page, through the browser's own camera (viser: OpenCV convention, +z looking,
+    -y up; fov vertical)."""
+    import mujoco
+
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(camera.wxyz, float))
+    R = R.reshape(3, 3)
+    x, y, z = R.T @ (np.asarray(point, float) - np.asarray(camera.position, float))
+    f = 0.5 * height / np.tan(0.5 * camera.fov)
+    return width / 2 + f * x / z, height / 2 + f * y / z
+
+
+@pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)])
+def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size):
+    """At both window sizes: the plot canvases lie inside the viewport, not blank; a real mouse drag on the
+    forearm, at its projected screen position, pushes the arm (a drag force in the recording, on that link)."""
+    from playwright.async_api import async_playwright
+
+    from opspace_lab.record.reader import read_recording, recorded_pushes
+    from opspace_lab.server import serve, shutdown
+
+    width, height = size
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False)
+    url = f"http://127.0.0.1:{server.get_port()}"
+
+    async def session():
+        async with async_playwright() as p:
+            browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            page = await browser.new_page(viewport={"width": width, "height": height})
+            page.set_default_timeout(TIMEOUT_MS)
+            await page.goto(url)
+            await _until_drawn(page)
+            await _until(lambda: len(lab.history) > 90)  # three seconds of plot samples
+            plots = page.locator(".uplot canvas")
+            await plots.first.wait_for(state="visible")
+            await page.wait_for_timeout(1500)  # the plots drawn with the history
+            boxes, pngs = [], []
+            for i in range(await plots.count()):
+                if await plots.nth(i).is_visible():
+                    boxes.append(await plots.nth(i).bounding_box())
+                    pngs.append(await plots.nth(i).screenshot())
+            shot = await page.screenshot()
+            lab.mailbox.post("pause", True)  # a still arm to aim at
+            await _until(lambda: lab.paused)
+            await page.wait_for_timeout(1000)
+            camera = next(iter(server.get_clients().values())).camera
+            sim = lab.runner.sim
+            forearm = 0.5 * (sim.data.xpos[sim.model.body("R_EB").id] + sim.data.xpos[sim.model.body("R_WR").id])
+            u, v = _project(camera, forearm, width, height)
+            await page.mouse.move(u, v)
+            await page.mouse.down()
+            await page.mouse.move(u, v - 60, steps=12)
+            await _until(lambda: lab.drag_owner is not None, 30)
+            t_grab = lab.runner.t
+            lab.mailbox.post("pause", False)
+            await _until(lambda: lab.runner.t > t_grab + 0.5, 60)  # half a second of sim time held
+            await page.mouse.up()
+            await _until(lambda: lab.drag_owner is None, 30)
+            await browser.close()
+            return boxes, pngs, shot, (u, v)
+
+    try:
+        boxes, pngs, shot, aim = asyncio.run(session())
+        events = [text for _, text in lab.events]
+    finally:
+        shutdown(app, lab, server)
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / f"lab_{width}x{height}.png").write_bytes(shot)
+    assert len(boxes) == 2  # hand position error and elbow displacement (no orientation plot on this task)
+    for box, png in zip(boxes, pngs):
+        assert box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= width
+        assert box["y"] + box["height"] <= height, f"a plot below the fold at {width}x{height}: {box}"
+        assert _drawn(png)
+    assert 0 < aim[0] < width and 0 < aim[1] < height
+    starts = [e for e in events if e.startswith("drag start:")]
+    assert starts, f"no drag from the mouse at {aim} (events: {events[-5:]})"
+    link = starts[0].split()[2]
+    rec = read_recording(lab.session_dir / lab.segments[-1]["file"], entities=("/perturbation/**",))
+    pushes = recorded_pushes(rec)
+    on = np.array([name == link for name in pushes["link"]])
+    assert on.sum() > 50 and np.abs(pushes["force"][on]).max() > 0.5

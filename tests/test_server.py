@@ -103,7 +103,7 @@ def test_gui_switches_controller_and_task_bumplessly_and_records_events(lab_serv
     c = Client(server.get_port())
     assert _wait(lambda: len(server.get_clients()) == 1)
     tau_before = lab.runner.tau.copy()
-    c.gui(app.controller, "6: Gauss control (Khatib 1987)")
+    c.gui(app.controller, "6: gauss")
     assert _wait(lambda: any(text.startswith("controller -> 6") for _, text in lab.events))
     c.gui(app.task, "star_fast_high")
     assert _wait(lambda: any(text == "task -> star_fast_high" for _, text in lab.events))

@@ -43,3 +43,35 @@ def controller_info(key) -> ControllerInfo:
             return info
     allowed = ", ".join(f"{i.number} ({i.name})" for i in CONTROLLERS.values())
     raise ValueError(f"unknown controller {key!r}; allowed: {allowed}")
+
+
+# The browser lab's lesson panel: per controller, what it does and what to try (after README's table of the eight
+# and the paper's Section 7). (what it does, what to try)
+LESSONS: dict[int, tuple[str, str]] = {
+    1: ("Eq. (11) turns the task error into joint velocities; their integral is a joint reference q_r (eq. (13)) "
+        "that a joint PD servo with inverse dynamics follows (eq. (14)).",
+        "push the elbow: the joint servo holds q_r, so the arm springs back stiffly (the paper's least compliant "
+        "null space). Compare with 5."),
+    2: ("As 1 without the integrated reference (eq. (23)): inverse dynamics of q_r-ddot, a numerical derivative of "
+        "eq. (11), plus joint damping toward q_r-dot.",
+        "raise Kp: through the numerical derivative it acts as damping too (Section 7), and too much of it makes "
+        "the arm unstable (the lab resets it)."),
+    3: ("Eqs. (32)-(35): a reference joint acceleration whose null-space term uses the derivative of "
+        "the pseudo-inverse J^+, taken numerically.",
+        "switch the preset to sarcos: its noisy numerical derivatives made it the hardest to tune on the robot."),
+    4: ("Eqs. (38)-(40): the task follows eq. (41) exactly when M is right; the null-space command is an "
+        "acceleration, multiplied by M.",
+        "push the elbow and compare with 5, whose null-space command is a torque; then raise model_error."),
+    5: ("Eqs. (43)-(46), the paper's recommendation: task feedback through M J^+, the null-space term a torque.",
+        "push the elbow: the hand stays on the figure 8 and the elbow gives way (a compliant null space); under 1 "
+        "it springs back stiffly."),
+    6: ("Eqs. (50)-(56): the inertia-weighted pseudo-inverse decouples the task dynamics; "
+        "C + g are compensated in task space only.",
+        "compare the elbow's displacement with 7: here gravity's null-space part is left uncompensated (at rest "
+        "tau = J^T J-bar^T g, not g)."),
+    7: ("Eqs. (58)-(60): as 6 with C + g compensated in joint space, and a torque null space.",
+        "compare the elbow with 6; then raise model_error: like 6 and 8 it needs an accurate M."),
+    8: ("Eqs. (63)-(66): as 7, the null-space command an acceleration multiplied by M "
+        "(simple null-space dynamics, eq. (68)).",
+        "push the elbow and compare its return with 7."),
+}

@@ -15,7 +15,7 @@ import numpy as np
 import viser
 import viser.uplot
 
-from ..control.catalog import CONTROLLERS
+from ..control.catalog import CONTROLLERS, LESSONS
 from ..model.dynamics import param_sets
 from ..model.robot import Robot, load_robot
 from ..record.compare import PALETTE
@@ -33,6 +33,14 @@ NOTICE_LIFETIME = 10.0  # [s] a refusal notice stays this long, or until the nex
 
 def controller_number(choice: str) -> int:
     return int(str(choice).split(":", 1)[0])
+
+
+def _short_path(path: str | None) -> str:
+    """A recording's session folder and file name (the full path is in the server's log and index.json)."""
+    if not path:
+        return "(not recording)"
+    p = Path(path)
+    return f"{p.parent.name}/{p.name}"
 
 
 def arm_color(arm: int) -> tuple[int, int, int]:
@@ -117,10 +125,16 @@ class LabApp:
         gui, lab = self.server.gui, self.lab
         gui.configure_theme(control_width="large")
         gui.add_markdown("**opspace-lab**: Nakanishi et al. (IJRR 2008) on the Sarcos Master Arm. "
-                         + ("Drag any link to push the arm." if not self.sides else
-                            "One arm per controller, the same task on one clock; drag a link to push every arm."))
+                         + ("**Drag a link of the arm** (its light parts; the grey pedestal is fixed) to push it."
+                            if not self.sides else "One arm per controller, the same task on one clock. **Drag a "
+                            "link of any arm** to push every arm."))
         self.status = gui.add_markdown("starting ...")
         self.notice = gui.add_markdown("")
+        self._build_plots()
+        gui.add_markdown("Scene: *grey band* the desired path, *orange* the hand's trace (last 8 s), *green ball* "
+                         "the target, *red arrow* a push.")
+        self.lesson = gui.add_markdown("")
+        self._lesson_for = None
         initial = {"controller": CONTROLLER_CHOICES[lab.settings.controller - 1], "task": lab.settings.task,
                    "drag_k": lab.settings.drag_stiffness, "record": lab.record}
         models = ("preset's", *param_sets(self.robot), *self.models)
@@ -134,7 +148,7 @@ class LabApp:
         for c in controls:
             folders.setdefault(c.folder, []).append(with_options(c, models) if c.key == "model" else c)
         for folder, controls in folders.items():
-            with gui.add_folder(folder):
+            with gui.add_folder(folder, expand_by_default=folder in ("Run", "Recording")):  # the plots in view
                 for c in controls:
                     handle = self._add(c, initial.get(c.key, c.initial))
                     setattr(self, c.key, handle)
@@ -143,39 +157,60 @@ class LabApp:
                         self.record_file = gui.add_text("File", str(lab.recording_path or ""), disabled=True)
         self.gains = {name: getattr(self, name) for name in GAINS}
         self.knobs = {name: getattr(self, name) for name in KNOBS}
-        if self.sides:
-            self._build_side_plots()
-        else:
-            self._build_plot()
         self._sync_gain_sliders()
         for c, handle in self._handles:
             self._on_accept(c, handle)
 
-    def _build_side_plots(self) -> None:
-        """One plot per quantity, one line per arm in its label's colour, and the leaderboard."""
+    PLOTS = (("hand position error [mm]", 1000.0), ("orientation error [deg]", None),
+             ("elbow displacement [mm] from the start of this task cycle", 1000.0))
+
+    def _build_plots(self) -> None:
+        """One plot per quantity, each on its own axis, one line per arm (in its label's colour), the current
+        value in the legend; with several arms, the leaderboard below."""
         gui, n = self.server.gui, len(self.arms)
-        self.leaderboard = gui.add_markdown("")
-        self.side_plots = []
-        for title in ("hand position error [mm]", "orientation error [deg]",
-                      "elbow displacement [mm] from its start"):
+        self.now = gui.add_markdown("")  # the current values (a uPlot legend shows values under the cursor only)
+        self.plots = []
+        for title, _ in self.PLOTS:
             series = (viser.uplot.Series(label="t [s]"),) + tuple(
-                viser.uplot.Series(label=f"arm {i + 1}", stroke="#%02x%02x%02x" % arm_color(i), width=1.5)
-                for i in range(n))
-            self.side_plots.append(gui.add_uplot(
+                viser.uplot.Series(label="now" if not self.sides else f"arm {i + 1}",
+                                   stroke="#%02x%02x%02x" % (arm_color(i) if self.sides else (214, 39, 40)),
+                                   width=2.0) for i in range(n))
+            self.plots.append(gui.add_uplot(
                 data=tuple(np.zeros(2) for _ in range(n + 1)), series=series,
                 scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-                title=title, aspect=2.2))
+                title=title, aspect=3.0))
+        self.leaderboard = gui.add_markdown("") if self.sides else None
 
-    def _build_plot(self) -> None:
-        gui = self.server.gui
-        self.plot = gui.add_uplot(
-            data=(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)),
-            series=(viser.uplot.Series(label="t [s]"),
-                    viser.uplot.Series(label="|e_p| [mm]", stroke="#d62728", width=1.5),
-                    viser.uplot.Series(label="|e_o| x1000", stroke="#1f77b4", width=1.5),
-                    viser.uplot.Series(label="elbow [mm]", stroke="#2ca02c", width=1.5)),
-            scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-            title="errors and elbow displacement", aspect=1.6)
+    def _draw_plots(self, snaps, now: bool) -> None:
+        """The arms' histories on the plots (on the first arm's sample times); the orientation plot only for an
+        orientation task; the current values above them when `now`."""
+        if not all(len(s.history) > 1 for s in snaps):
+            return
+        t = snaps[0].history[:, 0]
+        orient = snaps[0].status["orientation"]
+        values = []
+        for col, ((title, scale), plot) in enumerate(zip(self.PLOTS, self.plots), start=1):
+            lines = []
+            for s in snaps:
+                y = np.interp(t, s.history[:, 0], s.history[:, col])
+                lines.append(scale * y if scale else np.degrees(2 * np.arcsin(np.clip(y, 0.0, 1.0))))
+            plot.data = (t, *lines)
+            values.append([float(y[-1]) for y in lines])
+        if self.plots[1].visible != orient:
+            self.plots[1].visible = orient
+        if now:
+            names = ("hand error", "orientation", "elbow")
+            units = ("mm", "deg", "mm")
+            parts = [f"{name} **{' / '.join(f'{v:.2f}' for v in vs)}** {unit}"
+                     for name, vs, unit, show in zip(names, values, units, (True, orient, True)) if show]
+            who = "" if not self.sides else f" (arms {' / '.join(str(i + 1) for i in range(len(snaps)))})"
+            self.now.content = f"Now{who}: " + ", ".join(parts)
+
+    def _show_lesson(self, controller: int) -> None:
+        if controller != self._lesson_for:
+            self._lesson_for = controller
+            info, (does, tries) = CONTROLLERS[controller], LESSONS[controller]
+            self.lesson.content = f"**{controller}: {info.label}.** {does}  \n*Try:* {tries}"
 
     def _add(self, c: Control, value):
         gui = self.server.gui
@@ -315,19 +350,18 @@ class LabApp:
         st = snap.status
         with self.server.atomic():
             self.scene.update(snap, trace=frame % 2 == 0)
-            if frame % 6 == 0 and len(snap.history) > 1:
-                H = snap.history
-                self.plot.data = (H[:, 0], 1000 * H[:, 1], 1000 * H[:, 2], 1000 * H[:, 3])
+            if frame % 6 == 0:
+                self._draw_plots([snap], now=frame % 12 == 0)
             if frame % 10 == 0:
                 warn = ""
                 if st["rtf"] < 0.98 and not st["paused"]:
                     warn = f" **Running at {st['rtf']:.2f}x real time (the machine cannot keep up).**"
-                msgs = "  \n".join(st["messages"][-2:])
                 self.status.content = (
                     f"t = {st['t']:.1f} s, real-time factor {st['rtf']:.2f}, saturated steps {st['saturated']}"
                     f"{', paused' if st['paused'] else ''}{', dragging' if st['dragging'] else ''}.{warn}"
-                    + (f"  \n{msgs}" if msgs else ""))
-                self.record_file.value = st["recording"] or "(not recording)"
+                    + (f"  \n{st['notice']}" if st["notice"] else ""))
+                self._show_lesson(st["controller"])
+                self.record_file.value = _short_path(st["recording"])
                 if self.record.value != self.lab.record:  # the lab stopped recording (e.g. the disk is full)
                     self._syncing = True
                     try:
@@ -345,28 +379,19 @@ class LabApp:
                 text = arm_label(i, snap.status["controller"])
                 if scene.label.text != text:
                     scene.label.text = text
-            if frame % 4 == 0 and all(len(s.history) > 1 for s in snaps):
-                t = snaps[0].history[:, 0]
-                scale = (1000.0, None, 1000.0)
-                for col, plot in zip((1, 2, 3), self.side_plots):
-                    lines = []
-                    for s in snaps:
-                        y = np.interp(t, s.history[:, 0], s.history[:, col])
-                        lines.append(np.degrees(2 * np.arcsin(np.clip(y, 0, 1))) if scale[col - 1] is None
-                                     else scale[col - 1] * y)
-                    plot.data = (t, *lines)
+            if frame % 4 == 0:
+                self._draw_plots(snaps, now=frame % 8 == 0)
             if frame % 7 == 0:
                 warn = ""
                 if st["rtf"] < 0.98 and not st["paused"]:
                     warn = f" **Running at {st['rtf']:.2f}x the speed asked for.**"
                 if self.sides.slowed:
                     warn += f" **{self.sides.slowed}**"
-                msgs = []
-                for s in snaps:
-                    msgs += [m for m in s.status["messages"][-2:] if m not in msgs]
+                notice = next((s.status["notice"] for s in snaps if s.status["notice"]), None)
                 self.status.content = (
                     f"t = {st['t']:.1f} s, real-time factor {st['rtf']:.2f}, {len(snaps)} arms"
-                    f"{', paused' if st['paused'] else ''}.{warn}" + ("  \n" + "  \n".join(msgs[-3:]) if msgs else ""))
+                    f"{', paused' if st['paused'] else ''}.{warn}" + (f"  \n{notice}" if notice else ""))
+                self._show_lesson(self.lab.settings.controller)
                 rows = "\n".join(
                     f"| {i + 1} | {c} {CONTROLLERS[c].name} | {'-' if rms is None else f'{1000 * rms:.2f}'} |"
                     for i, c, rms in self.sides.leaderboard())

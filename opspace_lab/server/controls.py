@@ -18,7 +18,7 @@ from ..plant.presets import PRESETS
 
 TASK_CHOICES = (*TASKS, "hold")
 CONTROL_RATES = ("1080", "540", "360", "270", "216", "180", "120")
-CONTROLLER_CHOICES = tuple(f"{i.number}: {i.label}" for i in CONTROLLERS.values())
+CONTROLLER_CHOICES = tuple(f"{i.number}: {i.name}" for i in CONTROLLERS.values())  # full names: the lesson
 RUN_BUTTONS = ("Pause", "Resume", "Reset")
 
 
@@ -60,7 +60,7 @@ CONTROLS: tuple[Control, ...] = (
     Control("model_error", "Model and plant", "model_error", "number", lo=0.0, hi=1.0, step=0.001, initial=0.0),
     Control("payload", "Model and plant", "payload", "number", lo=0.0, hi=5.0, step=0.005, initial=0.0),
     Control("sensor_noise", "Model and plant", "sensor_noise", "number", lo=0.0, hi=0.01, step=1e-5, initial=0.0),
-    Control("record", "Recording", "Record (rerun .rrd)", "checkbox", initial=True),
+    Control("record", "Recording", "Record (.rrd)", "checkbox", initial=True),
 )
 BY_KEY = {c.key: c for c in CONTROLS}
 

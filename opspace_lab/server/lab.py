@@ -51,6 +51,7 @@ REBUILD_INTERVAL = 0.5  # [s] of wall time between two rebuilds (reset, plant ch
 REBUILDS = ("reset", "preset", "params", "knob", "record")
 MIN_FREE_BYTES = 1e6  # recording stops while this much is still free on its disk: room for the last send and the
 #                      footer, so that the file closes whole (a write cut off by a full disk leaves a torn frame)
+NOTICE_LIFETIME = 12.0  # [s] of wall time a notice stays on the page
 SCORE_ROWS = 108  # log rows between two updates of the leaderboard (0.1 s)
 DIVERGE_AGAIN = 2.0  # [s] of sim time: a run that diverges this soon after a divergence reset restores the defaults
 MAX_DRAG_REACH = 5.0  # [m] from the base: a drag point or pointer beyond it is refused
@@ -240,6 +241,7 @@ class LiveLab(CommandIntake):
         self._stop = threading.Event()
         self.paused = False
         self.messages: deque = deque(maxlen=5)  # notices for the GUI
+        self._notice_at = -1e9  # clock time of the latest
         self.events: list[tuple[float, str]] = []  # what the current run's recording was told (tests read it)
         self.recorder = None
         self.recording_path: Path | None = None
@@ -288,7 +290,8 @@ class LiveLab(CommandIntake):
         self.wall = np.zeros(RING)
         self.k_sent = 0
         self.saturated = 0
-        self.elbow0 = self.runner.sim.elbow_position()
+        self.elbow0 = self.runner.sim.elbow_position()  # the elbow at the start of the present task cycle
+        self._elbow_cycle = None
         self.trace: deque = deque(maxlen=int(4 * 60))
         self.history: deque = deque(maxlen=int(HISTORY * PLOT_RATE))
         self._next_sample = 0.0
@@ -436,6 +439,11 @@ class LiveLab(CommandIntake):
 
     def _notify(self, text: str) -> None:
         self.messages.append(text)
+        self._notice_at = self.clock()
+
+    def notice(self) -> str | None:
+        """The latest notice while it is fresh (NOTICE_LIFETIME), else None: the page shows one at a time."""
+        return self.messages[-1] if self.messages and self.clock() - self._notice_at < NOTICE_LIFETIME else None
 
     def _send_rows(self, k1: int) -> None:
         if self.recorder is None or k1 <= self.k_sent:
@@ -489,6 +497,8 @@ class LiveLab(CommandIntake):
             r.set_controller(s.controller, self._gains(s.controller))
             r.set_task(task)
             self.last_cycle_rms = None  # the leaderboard starts over
+            self.trace.clear()  # the previous task's trace goes with it
+            self._elbow_cycle = None
             self.path = self._task_path()
             self._roll_segment(f"task -> {task.name}")
             self._event(f"task -> {task.name}")
@@ -677,6 +687,10 @@ class LiveLab(CommandIntake):
         """Plot and trace samples at PLOT_RATE, and the recorder's 3D scene."""
         r, L = self.runner, self.log
         self._next_sample = r.t + 1.0 / PLOT_RATE
+        cycle = task_cycle(r.task)
+        index = -1 if cycle is None else int((r.t - r.task_start - cycle[0]) // cycle[1])
+        if index != self._elbow_cycle:  # a new task cycle: the elbow's displacement is measured from here
+            self._elbow_cycle, self.elbow0 = index, L["elbow"][row].copy()
         p = L["p"][row]
         e_o = orientation_error(L["quat_target"][row], L["quat"][row]) if r.task.orientation else np.zeros(3)
         self.history.append((r.t, np.linalg.norm(L["p_target"][row] - p), np.linalg.norm(e_o),
@@ -713,7 +727,7 @@ class LiveLab(CommandIntake):
         status = {"t": r.t, "rtf": self._rtf, "saturated": self.saturated, "paused": self.paused,
                   "controller": self.settings.controller, "task": self.settings.task, "preset": self.settings.preset,
                   "recording": str(self.recording_path) if self.record and self.recording_path else None,
-                  "messages": list(self.messages), "runs": self.runs, "orientation": r.task.orientation,
+                  "messages": list(self.messages), "notice": self.notice(), "runs": self.runs, "orientation": r.task.orientation,
                   "dragging": self.drag_owner is not None, "cycle_rms": self.last_cycle_rms}
         snap = Snapshot(r.t, xpos, xquat, sim.hand_position(), sim.hand_quat(), target.p,
                         target.quat if target.quat is not None else r.quat0, sim.elbow_position(), force, point,

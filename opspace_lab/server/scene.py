@@ -12,6 +12,9 @@ from ..model.spatial import quat_conj, quat_mul
 from ..plant.simulation import Simulation
 from .meshes import body_mesh
 
+FIXED = (175, 175, 180)  # the pedestal and shoulder strut: fixed, neutral
+PATH = (185, 185, 185)
+TRACE = (235, 90, 0)
 SPACING = 1.2  # [m] between two arms' bases along x, in a side-by-side scene (each arm's plant is its own)
 
 
@@ -32,10 +35,14 @@ def row_of_arms(server: viser.ViserServer, sims, controllers) -> list["ArmScene"
 def frame_arms(server: viser.ViserServer, arms: int = 1, spacing: float = 0.0) -> None:
     """The camera at load: in front of the arms (the first on the left), facing the task plane, all of them in
     view left of the GUI panel."""
-    width = (arms - 1) * spacing
-    shift = -0.18 * width  # the row a little left of the view's centre: the panel covers its right part
-    server.initial_camera.position = ((1.1 if arms == 1 else 0.3) + shift, 1.9 + 0.6 * width, 0.35 + 0.1 * width)
-    server.initial_camera.look_at = (0.3 + shift, 0.3, -0.1)
+    if arms == 1:  # the arm and its task plane fill the view left of the panel
+        server.initial_camera.position = (0.5, 1.2, 0.18)
+        server.initial_camera.look_at = (0.12, 0.3, -0.15)
+    else:
+        width = (arms - 1) * spacing
+        shift = -0.18 * width  # the row a little left of the view's centre: the panel covers its right part
+        server.initial_camera.position = (0.3 + shift, 1.9 + 0.6 * width, 0.35 + 0.1 * width)
+        server.initial_camera.look_at = (0.3 + shift, 0.3, -0.1)
     server.initial_camera.up_direction = (0.0, 0.0, 1.0)
 
 
@@ -56,22 +63,23 @@ class ArmScene:
             self.label = sc.add_label(f"{prefix}/label", label, position=(0.0, 0.0, label_height))
         geoms = visual_geoms(sim.model)
         v, f, c = body_mesh([g for g in geoms if g.body == "world"])
-        sc.add_mesh_simple(f"{prefix}/base", v, f, color=tuple(int(x) for x in c))
+        sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
         self.links = {}
         for body in sim.body_names:
             v, f, c = body_mesh([g for g in geoms if g.body == body])
             self.links[body] = sc.add_mesh_simple(f"{prefix}/arm/{body}", v, f, color=tuple(int(x) for x in c))
         self.hand = sc.add_frame(f"{prefix}/hand", axes_length=0.07, axes_radius=0.004)
-        self.target = sc.add_icosphere(f"{prefix}/target", radius=0.012, color=(40, 200, 80))
-        self.path = sc.add_line_segments(f"{prefix}/path", np.zeros((1, 2, 3)), (140, 140, 140), thickness=0.002)
-        self.trace = sc.add_line_segments(f"{prefix}/trace", np.zeros((1, 2, 3)), (255, 90, 0), thickness=0.005)
+        self.target = sc.add_icosphere(f"{prefix}/target", radius=0.018, color=(30, 190, 60))
+        # the desired path as a wide light band, the hand's trace a thin line on it: both stay visible
+        self.path = sc.add_line_segments(f"{prefix}/path", np.zeros((1, 2, 3)), PATH, thickness=0.008)
+        self.trace = sc.add_line_segments(f"{prefix}/trace", np.zeros((1, 2, 3)), TRACE, thickness=0.0025)
         self.arrow = sc.add_arrows(f"{prefix}/push", np.zeros((1, 2, 3)), (220, 30, 30), shaft_radius=0.006,
                                    head_radius=0.016, head_length=0.03, visible=False)
         # The paper's cup of water (Extension 4): on the hand, with a frame at the desired orientation.
         self.cup = sc.add_cylinder(f"{prefix}/hand/cup", radius=0.03, height=0.07, color=(90, 150, 230),
                                    position=(0.0, 0.0, 0.05), visible=False)
         self.cup_goal = sc.add_frame(f"{prefix}/cup_goal", axes_length=0.05, axes_radius=0.002, visible=False)
-        self.cup_label = sc.add_label(f"{prefix}/cup_goal/tilt", "", visible=False)
+        self.cup_label = sc.add_label(f"{prefix}/cup_goal/tilt", "", position=(0.0, 0.0, 0.09), visible=False)
         self._path = None
 
     def update(self, snap, trace: bool = True) -> None:
@@ -84,11 +92,11 @@ class ArmScene:
         if self._path is not snap.path:
             self._path = P = snap.path
             self.path.points = np.stack([P[:-1], P[1:]], axis=1).astype(np.float32)
-            self.path.colors = np.full((len(P) - 1, 2, 3), 140, dtype=np.uint8)
+            self.path.colors = np.tile(np.array(PATH, np.uint8), (len(P) - 1, 2, 1))
         if trace and len(snap.trace) > 1:
             T = snap.trace
             self.trace.points = np.stack([T[:-1], T[1:]], axis=1).astype(np.float32)
-            self.trace.colors = np.tile(np.array([255, 90, 0], np.uint8), (len(T) - 1, 2, 1))
+            self.trace.colors = np.tile(np.array(TRACE, np.uint8), (len(T) - 1, 2, 1))
         pushing = bool(snap.force.any())
         if pushing:
             self.arrow.points = np.array([[snap.point, snap.point + 0.01 * snap.force]], dtype=np.float32)
