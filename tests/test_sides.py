@@ -147,7 +147,7 @@ def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
 
 def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
     """In process, viser's protocol: one drag on arm 1's elbow link; every arm's recording holds the same force
-    series on the same link, and the page's scene has one label per arm."""
+    series on the same link, and the page's scene has one label per arm; a click on an arm selects it."""
     from opspace_lab.server import serve, shutdown
     from tests.conftest import wait_for
     from tests.test_server import Client, _free_port
@@ -168,6 +168,11 @@ def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
         assert wait_for(lambda: lab.arms[0].runner.t > 1.0)
         c.drag("end", "/arm1/arm/R_EB", grab, grab)
         assert wait_for(lambda: not any(a.runner.sim.push_active for a in lab.arms))
+        c.send({"type": "SceneNodeClickMessage", "name": "/arm3/arm/R_WR", "instance_index": None,
+                "ray_origin": [0.0, 2.0, 0.0], "ray_direction": [0.0, -1.0, 0.0], "screen_pos": [0.5, 0.5],
+                "modifier": None, "owner": ""})
+        assert wait_for(lambda: lab.selected == 2)  # a click on arm 3 selects it, and the panel shows it
+        assert wait_for(lambda: app.arm.value == "arm 3" and app.controller.value == "6: gauss")
         c.close()
     finally:
         shutdown(app, lab, server)

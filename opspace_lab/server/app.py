@@ -75,6 +75,8 @@ class LabApp:
         for i, scene in enumerate(self.scenes):
             for body, handle in scene.links.items():
                 self._make_draggable(handle, body, i)
+                if self.sides:
+                    self._make_selectable(handle, i)
         self._build_gui()
         links = {h.name for scene in self.scenes for h in scene.links.values()}
         self.gate = Gate(server, {h._impl.uuid: (c, h) for c, h in self._handles}, links, self._refuse, token,
@@ -105,6 +107,19 @@ class LabApp:
         self.gate.forget(client.client_id)
         self.token_fields.pop(client.client_id, None)
         self.core.mailbox.post("client_gone", client.client_id)
+
+    def _make_selectable(self, handle, arm: int) -> None:
+        """A click on one of an arm's links selects that arm (its controller and gains on the panel)."""
+
+        @handle.on_click
+        def _(event) -> None:
+            self.core.mailbox.post("select", arm)
+            self._syncing = True
+            try:
+                self.arm.value = f"arm {arm + 1}"
+            finally:
+                self._syncing = False
+            self._show_arm(arm)
 
     def _make_draggable(self, handle, body: str, arm: int = 0) -> None:
         post, offset = self.core.mailbox.post, self.scenes[arm].offset

@@ -85,6 +85,9 @@ class Gate:
         elif isinstance(message, _messages.SceneNodeDragMessage):
             if not self._drag(client_id, message):
                 return
+        elif isinstance(message, _messages.SceneNodeClickMessage):  # selects an arm: a driver's action
+            if message.name not in self.draggable or not self.may_drive(client_id):
+                return
         await self._dispatch(client_id, message)
 
     def _gui_update(self, client_id, message) -> bool:
