@@ -19,15 +19,35 @@ from pathlib import Path
 
 from .studies.costs import recording_overhead
 
+BROWSERS = """
+import asyncio, sys
+from playwright.async_api import async_playwright
+
+async def main(port, n):
+    async with async_playwright() as p:
+        b = await p.chromium.launch(executable_path="/usr/bin/chromium", args=[
+            "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+            "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader"])
+        pages = [await b.new_page(viewport={"width": 1200, "height": 800}) for _ in range(n)]
+        for pg in pages:
+            await pg.goto(f"http://127.0.0.1:{port}")
+        print("ready", flush=True)
+        await asyncio.sleep(3600)
+
+asyncio.run(main(int(sys.argv[1]), int(sys.argv[2])))
+"""
+
 
 def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1) -> dict:
-    """The browser lab's real-time factor and this process's CPU use with `browsers` headless Chromium pages
-    connected (Debian's /usr/bin/chromium through playwright) and recording on; arms > 1: side by side, one arm
-    per controller 1..arms."""
-    import asyncio
+    """The browser lab's real-time factor and the server process's CPU use with `browsers` headless Chromium
+    pages connected (Debian's /usr/bin/chromium through playwright, driven from a process of their own, as a
+    class's browsers would be) and recording on; arms > 1: side by side, one arm per controller 1..arms. rtf: sim
+    time over wall time; speed: the clock's speed at the end (below 1 where the lab slowed it to keep up)."""
+    import os
+    import signal
     import socket
-
-    from playwright.async_api import async_playwright
+    import subprocess
+    import sys
 
     from .server import serve, shutdown
 
@@ -37,29 +57,32 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
     with tempfile.TemporaryDirectory() as tmp:
         app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
                                  controllers=list(range(1, arms + 1)) if arms > 1 else None)
-        first = (lambda: lab.snapshot()[0]) if arms > 1 else lab.snapshot
-
-        async def session():
-            async with async_playwright() as p:
-                b = await p.chromium.launch(executable_path="/usr/bin/chromium", args=[
-                    "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                    "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader"])
-                pages = [await b.new_page(viewport={"width": 1200, "height": 800}) for _ in range(browsers)]
-                for pg in pages:
-                    await pg.goto(f"http://127.0.0.1:{port}")
-                await asyncio.sleep(4.0)  # connected and rendering
-                c0, w0, s0 = time.process_time(), time.monotonic(), first().t
-                await asyncio.sleep(seconds)
-                c1, w1, s1 = time.process_time(), time.monotonic(), first().t
-                clients = len(server.get_clients())
-                await b.close()
-                return (s1 - s0) / (w1 - w0), (c1 - c0) / (w1 - w0), clients
-
+        first = lab.arms[0] if arms > 1 else lab
+        pages = subprocess.Popen([sys.executable, "-c", BROWSERS, str(port), str(browsers)], stdout=subprocess.PIPE,
+                                 text=True, start_new_session=True)
         try:
-            rtf, cpu, clients = asyncio.run(session())
+            if pages.stdout.readline().strip() != "ready":
+                raise RuntimeError("the browsers did not start")
+            time.sleep(4.0)  # connected and rendering
+            c0, w0, s0 = time.process_time(), time.monotonic(), first.snapshot().t
+            time.sleep(seconds)
+            c1, w1, s1 = time.process_time(), time.monotonic(), first.snapshot().t
+            clients = len(server.get_clients())
+            speed = first.settings.speed
         finally:
+            pages.terminate()
+            try:
+                pages.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                pass
+            try:
+                os.killpg(pages.pid, signal.SIGKILL)  # the browsers with it
+            except ProcessLookupError:
+                pass
+            pages.wait()
             shutdown(app, lab, server)
-    return {"browsers": browsers, "clients": clients, "rtf": rtf, "cpu_cores": cpu, "seconds": seconds, "arms": arms}
+    return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": (c1 - c0) / (w1 - w0),
+            "seconds": seconds, "arms": arms, "speed": speed}
 
 
 def _rss_mb() -> float:
@@ -322,8 +345,10 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--arms takes 1 to 8, got {args.arms}")
         for n in args.browsers:
             r = live_rtf(n, args.seconds, arms=args.arms)
+            slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
             print(f"{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients), recording on: real-time factor "
-                  f"{r['rtf']:.3f}, server process CPU {100 * r['cpu_cores']:.0f} % of one core over {r['seconds']:.0f} s")
+                  f"{r['rtf']:.3f}{slowed}, server process CPU {100 * r['cpu_cores']:.0f} % of one core over "
+                  f"{r['seconds']:.0f} s")
         return 0
     r = recording_overhead(repeats=args.repeats)
     print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "
