@@ -87,12 +87,6 @@ def _divergence_message(code: int, t: float, qd, p_target, p) -> str:
     return f"hand error {np.linalg.norm(p_target - p):.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
 
 
-def diverged(t, q, qd, tau, p_target, p) -> tuple[bool, str]:
-    """Divergence: non-finite state or torque, joint speed or task error far beyond any sane value."""
-    code = _divergence(q, qd, tau, p_target, p)
-    return (False, "") if code == 0 else (True, _divergence_message(code, t, qd, p_target, p))
-
-
 @njit(cache=True, nogil=True)
 def _log_row(rows, row, q, qd, tau, applied, hand_xpos, hand_xmat, x_d, orientation, quat0, elbow,
              perturbation) -> int:
