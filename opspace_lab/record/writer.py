@@ -31,6 +31,7 @@ Entity layout (all vectors in world coordinates, SI units):
 
 from __future__ import annotations
 
+import ctypes
 import json
 import time
 from datetime import datetime, timezone
@@ -151,6 +152,22 @@ def open_stream(path: str | Path, recording_id: str, blueprint: rrb.Blueprint) -
 
 
 _FAILED_STREAMS: list = []  # streams whose file failed (disk full, gone), set aside, never waited on
+
+
+def _set_aside(stream: rr.RecordingStream) -> None:
+    """Never wait on a failed stream again (its writer may be wedged on a dead disk): keep it with one reference
+    that is never released, so that not even the interpreter's teardown frees it; drop rerun's exit flush; and
+    from now on let no stream's __del__ sweep (rerun's RecordingStream.__del__ sweeps the orphaned streams, and
+    the sweep waits on every writer without a limit: the test suite hung at exit on exactly this, after its
+    full-disk tests). Closed streams are disconnected by close() itself."""
+    _FAILED_STREAMS.append(stream)
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(stream))
+    rr.unregister_shutdown()
+    rr.RecordingStream.__del__ = _no_sweep
+
+
+def _no_sweep(self) -> None:
+    """RecordingStream.__del__ once a stream has failed: no flush, no sweep."""
 
 
 def release_streams() -> None:
@@ -274,8 +291,7 @@ class RunRecorder:
             self._write_statics(settings, joint_names, geoms, target_path)
         except Exception:  # e.g. a full disk at the first write: set the stream aside as close() would
             self.failed = self.closed = True
-            _FAILED_STREAMS.append(self.rec)
-            rr.unregister_shutdown()
+            _set_aside(self.rec)
             raise
 
     def _write_statics(self, settings, joint_names, geoms, target_path) -> None:
@@ -449,8 +465,7 @@ class RunRecorder:
         finally:
             del self.rec
             if self.failed:  # set aside, never flushed again (nor at exit: rerun's exit handler flushes all)
-                _FAILED_STREAMS.append(rec)
-                rr.unregister_shutdown()
+                _set_aside(rec)
             else:
                 rec.disconnect()
                 del rec
