@@ -140,8 +140,12 @@ def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
     sides.arms[0]._rtf = 0.6  # what the last second measured
     clock.t += SLOW_CHECK + 0.1
     sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {0.55}
-    assert "cannot keep 2 arms in real time" in sides.slowed and "0.55x" in sides.slowed
+    assert {a.settings.speed for a in sides.arms} == {0.6}
+    assert "cannot keep 2 arms in real time" in sides.slowed and "0.60x" in sides.slowed
+    sides.arms[0]._rtf = 0.95  # behind by a little: the page warns, the clock stays
+    clock.t += SLOW_CHECK + 0.1
+    sides.tick()
+    assert {a.settings.speed for a in sides.arms} == {0.6}
     sides.stop()
 
 

@@ -28,7 +28,8 @@ MAX_ARMS = 8
 PER_ARM = ("controller", "setting", "gain")  # act on the selected arm
 PUBLISH_PERIOD = 1 / 30  # [s] between two snapshots of an arm (the scene thread draws at 20 Hz)
 SLOW_CHECK = 3.0  # [s] of wall time between two checks of the real-time factor
-SLOW_BELOW = 0.97  # a real-time factor below this slows the clock down to what the machine keeps
+SLOW_BELOW = 0.9  # a real-time factor below this slows the clock down to what the machine keeps (below 0.98
+#                  the page warns already; a lower threshold keeps the jitter of a busy machine from ratcheting it)
 
 log = logging.getLogger("opspace_lab.server")
 
@@ -156,7 +157,7 @@ class SideBySide(CommandIntake):
         rtf, speed = first._rtf, first.settings.speed
         if first.paused or rtf >= SLOW_BELOW or speed <= 0.1:
             return
-        new = max(0.1, round(0.05 * int(speed * rtf * 0.95 / 0.05), 2))
+        new = max(0.1, round(0.05 * int(speed * rtf / 0.05 + 1e-9), 2))
         self.slowed = (f"This machine cannot keep {len(self.arms)} arms in real time: the clock runs at {new:.2f}x "
                        "(speed).")
         log.warning(self.slowed)
