@@ -117,6 +117,8 @@ def test_the_leaderboard_is_table_1s_rms_over_one_cycle(tmp_path):
         assert arm.last_cycle_rms == pytest.approx(ref, rel=0.05)
     board = sides.leaderboard()
     assert board[0][2] <= board[1][2]
+    sides.arms[0]._apply(("controller", 7))  # another law on that arm: its score starts over
+    assert sides.arms[0].last_cycle_rms is None and sides.arms[1].last_cycle_rms is not None
 
 
 def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
@@ -141,11 +143,20 @@ def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
     clock.t += SLOW_CHECK + 0.1
     sides.tick()
     assert {a.settings.speed for a in sides.arms} == {0.6}
-    assert "cannot keep 2 arms in real time" in sides.slowed and "0.60x" in sides.slowed
-    sides.arms[0]._rtf = 0.95  # behind by a little: the page warns, the clock stays
+    assert "cannot keep 2 arms at 1x real time" in sides.slowed and "0.60x" in sides.slowed
     clock.t += SLOW_CHECK + 0.1
+    sides.arms[0]._rtf = 0.95  # behind by a little: the page warns, the clock stays
     sides.tick()
     assert {a.settings.speed for a in sides.arms} == {0.6}
+    clock.t += SLOW_CHECK + 0.1
+    sides.arms[0]._rtf = 1.0  # kept up: back toward the speed asked for, 0.05 at a time
+    sides.tick()
+    assert {a.settings.speed for a in sides.arms} == {0.65} and sides.slowed
+    sides.mailbox.post("speed", 0.5)  # the GUI asks for less: that is the speed, and nothing is slowed
+    clock.t += SLOW_CHECK + 0.1
+    sides.arms[0]._rtf = 1.0
+    sides.tick()
+    assert {a.settings.speed for a in sides.arms} == {0.5} and not sides.slowed
     sides.stop()
 
 

@@ -398,10 +398,17 @@ class LabApp:
                 self._draw_plots(snaps, now=frame % 8 == 0)
             if frame % 7 == 0:
                 warn = ""
-                if st["rtf"] < 0.98 and not st["paused"]:
-                    warn = f" **Running at {st['rtf']:.2f}x the speed asked for.**"
                 if self.sides.slowed:
-                    warn += f" **{self.sides.slowed}**"
+                    warn = f" **{self.sides.slowed}**"
+                elif st["rtf"] < 0.98 and not st["paused"]:
+                    warn = f" **Behind: the clock keeps {st['rtf']:.2f} of the speed asked for.**"
+                speed = self.lab.settings.speed
+                if abs(self.speed.value - speed) > 1e-9:  # the lab slowed (or restored) its clock: show it
+                    self._syncing = True
+                    try:
+                        self.speed.value = speed
+                    finally:
+                        self._syncing = False
                 notice = next((s.status["notice"] for s in snaps if s.status["notice"]), None)
                 self.status.content = (
                     f"t = {st['t']:.1f} s, real-time factor {st['rtf']:.2f}, {len(snaps)} arms"

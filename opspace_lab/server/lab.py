@@ -488,6 +488,7 @@ class LiveLab(CommandIntake):
             number = controller_info(args[0]).number
             s.controller, s.gain_overrides = number, {}
             r.set_controller(number, self._gains(number))
+            self._restart_score()
             self._roll_segment(f"controller -> {number}")
             self._event(f"controller -> {number} ({CONTROLLERS[number].label})")
         elif kind == "task":
@@ -496,7 +497,7 @@ class LiveLab(CommandIntake):
             s.setting = task.setting if task.name != "hold" else s.setting
             r.set_controller(s.controller, self._gains(s.controller))
             r.set_task(task)
-            self.last_cycle_rms = None  # the leaderboard starts over
+            self._restart_score()
             self.trace.clear()  # the previous task's trace goes with it
             self._elbow_cycle = None
             self.path = self._task_path()
@@ -507,6 +508,7 @@ class LiveLab(CommandIntake):
                 raise ValueError(f"unknown gain setting {args[0]!r}; allowed: high, low")
             s.setting, s.gain_overrides = args[0], {}
             r.set_controller(s.controller, self._gains(s.controller))
+            self._restart_score()
             self._roll_segment(f"gain setting -> {args[0]}")
             self._event(f"gain setting -> {args[0]}")
         elif kind == "gain":
@@ -656,6 +658,11 @@ class LiveLab(CommandIntake):
                 self._send_rows(r.k)
         if self.clock() - self._published >= self.publish_period:
             self._publish()
+
+    def _restart_score(self) -> None:
+        """The leaderboard starts over (a new task, controller or gain setting): the next whole cycle counts."""
+        self.last_cycle_rms = None
+        self._cycle = (None, -1, 0.0, 0, self.runner.k)
 
     def _score(self) -> None:
         """The live leaderboard (Table 1, live): the RMS of |p_d - p| over each whole task cycle (task_cycle),

@@ -28,6 +28,7 @@ MAX_ARMS = 8
 PER_ARM = ("controller", "setting", "gain")  # act on the selected arm
 PUBLISH_PERIOD = 1 / 30  # [s] between two snapshots of an arm (the scene thread draws at 20 Hz)
 SLOW_CHECK = 3.0  # [s] of wall time between two checks of the real-time factor
+SPEED_UP_ABOVE = 0.98  # a slowed clock kept this well goes back up by 0.05, toward the speed asked for
 SLOW_BELOW = 0.9  # a real-time factor below this slows the clock down to what the machine keeps (below 0.98
 #                  the page warns already; a lower threshold keeps the jitter of a busy machine from ratcheting it)
 
@@ -66,6 +67,7 @@ class SideBySide(CommandIntake):
         self.mirror = True
         self._dragged: int | None = None  # the arm whose spring the others follow
         self.slowed = ""  # what the page says when the clock was slowed down to what this machine keeps
+        self.asked = 1.0  # the speed the GUI asked for
         self._slow_mark = clock()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -86,6 +88,10 @@ class SideBySide(CommandIntake):
             self.selected = i
         elif kind == "mirror":
             self.mirror = bool(args[0])
+        elif kind == "speed":
+            self.asked, self.slowed = float(args[0]), ""
+            for a in self.arms:
+                a._apply(cmd)
         elif kind in PER_ARM:
             self.lab._apply(cmd)
         elif kind == "drag_start":
@@ -155,12 +161,18 @@ class SideBySide(CommandIntake):
         self._slow_mark = now
         first = self.arms[0]
         rtf, speed = first._rtf, first.settings.speed
-        if first.paused or rtf >= SLOW_BELOW or speed <= 0.1:
+        if first.paused:
             return
-        new = max(0.1, round(0.05 * int(speed * rtf / 0.05 + 1e-9), 2))
-        self.slowed = (f"This machine cannot keep {len(self.arms)} arms in real time: the clock runs at {new:.2f}x "
-                       "(speed).")
-        log.warning(self.slowed)
+        if rtf < SLOW_BELOW and speed > 0.1:  # behind: down to what was kept
+            new = max(0.1, round(0.05 * int(speed * rtf / 0.05 + 1e-9), 2))
+        elif self.slowed and rtf >= SPEED_UP_ABOVE and speed < self.asked:  # kept up: back toward the speed asked
+            new = min(self.asked, round(speed + 0.05, 2))
+        else:
+            return
+        self.slowed = "" if new >= self.asked else (
+            f"This machine cannot keep {len(self.arms)} arms at {self.asked:g}x real time: the lab runs its clock "
+            f"at {new:.2f}x.")
+        log.warning(self.slowed or f"the clock is back at {new:g}x")
         for a in self.arms:
             a._apply(("speed", new))
             a._rtf = 1.0
