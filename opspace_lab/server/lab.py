@@ -106,7 +106,23 @@ def _new_folder(parent: Path, name: str) -> Path:
 
 
 class CommandIntake:
-    """A mailbox drained once per tick (`mailbox`, `clock`, `_pending`, `_last_rebuild` are the owner's)."""
+    """A mailbox drained once per tick, and the thread that ticks in real time (`mailbox`, `clock`, `_pending`,
+    `_last_rebuild`, `_stop`, `tick`, `recover` and `_reanchor` are the owner's: a LiveLab or a SideBySide)."""
+
+    def start(self) -> None:
+        """Run in real time in a thread of its own."""
+        self._reanchor()
+        self._thread = threading.Thread(target=self._run, name="opspace-lab-sim", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            t0 = self.clock()
+            try:
+                self.tick()
+            except Exception as err:  # never let the simulation thread die: report, start over
+                self.recover(err)
+            time.sleep(max(0.0, 0.002 - (self.clock() - t0)))
 
     def _due_commands(self) -> list[tuple]:
         """The mailbox's commands for this tick: floods coalesced to their last value (_coalesce_key), and
@@ -747,22 +763,6 @@ class LiveLab(CommandIntake):
         """The latest published state (a copy: observers never touch the run)."""
         with self._lock:
             return self._snapshot
-
-    def start(self) -> None:
-        """Run in real time in a thread of its own."""
-        self._reanchor()
-        self._thread = threading.Thread(target=self._run, name="opspace-lab-sim", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            t0 = self.clock()
-            try:
-                self.tick()
-            except Exception as err:  # never let the simulation thread die: report, start over
-                self.recover(err)
-            spent = self.clock() - t0
-            time.sleep(max(0.0, 0.002 - spent))
 
     def _restore_defaults(self) -> None:
         """The lab's default settings (controller 5, figure8_slow, ideal); the drag's stiffness is kept."""

@@ -47,8 +47,8 @@ def parse_controllers(values) -> tuple[int, ...]:
 
 
 class SideBySide(CommandIntake):
-    """The arms and their one clock. Thread-safe entry points: `mailbox.post(...)`, `snapshot()`, `start()`,
-    `stop()`, as for a LiveLab; commands are a LiveLab's, plus ("select", arm index), ("mirror", on) and
+    """The arms and their one clock. Thread-safe entry points: `mailbox.post(...)`, `start()`, `stop()`, as for a
+    LiveLab, and each arm's `snapshot()`; commands are a LiveLab's, plus ("select", arm index), ("mirror", on) and
     drag_start's fifth argument, the index of the dragged arm."""
 
     def __init__(self, robot: Robot, controllers, recordings: str | Path | None = "recordings",
@@ -69,7 +69,6 @@ class SideBySide(CommandIntake):
         self.slowed = ""  # what the page says when the clock was slowed down to what this machine keeps
         self.asked = 1.0  # the speed the GUI asked for
         self._slow_mark = clock()
-        self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
 
@@ -203,24 +202,9 @@ class SideBySide(CommandIntake):
         rows = [(i, a.settings.controller, a.last_cycle_rms) for i, a in enumerate(self.arms)]
         return sorted(rows, key=lambda r: (r[2] is None, r[2] or 0.0))
 
-    def snapshot(self):
-        """The arms' latest snapshots, in order."""
-        return [a.snapshot() for a in self.arms]
-
-    def start(self) -> None:
+    def _reanchor(self) -> None:
         for a in self.arms:
             a._reanchor()
-        self._thread = threading.Thread(target=self._run, name="opspace-lab-sim", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            t0 = self.clock()
-            try:
-                self.tick()
-            except Exception as err:  # never let the simulation thread die: report, start over
-                self.recover(err)
-            time.sleep(max(0.0, 0.002 - (self.clock() - t0)))
 
     def recover(self, err: Exception) -> None:
         """After an exception in a tick: log it, say so, and start every arm over at t = 0 with its controller
