@@ -198,10 +198,20 @@ def _project(camera, point, width: int, height: int) -> tuple[float, float]:
     return width / 2 + f * x / z, height / 2 + f * y / z
 
 
+def _outline_pixels(png: bytes) -> int:
+    """How many pixels of a screenshot are viser's hover outline (0xfbff00 at 0.8 opacity, drawn as about
+    (234, 232, 135): pale yellow; the orange trace and the cup have far less green)."""
+    from PIL import Image
+
+    r, g, b = np.moveaxis(np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int), -1, 0)
+    return int(((r > 200) & (g > 200) & (b < 170) & (r - b > 60)).sum())
+
+
 @pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)])
 def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size):
-    """At both window sizes: the plot canvases lie inside the viewport, not blank; a real mouse drag on the
-    forearm, at its projected screen position, pushes the arm (a drag force in the recording, on that link)."""
+    """At both window sizes: the plot canvases lie inside the viewport, not blank, their legends read the newest
+    sample; the forearm is outlined under the pointer; a real mouse drag on it, at its projected screen position,
+    pushes the arm (a drag force in the recording, on that link)."""
     from playwright.async_api import async_playwright
 
     from opspace_lab.record.reader import read_recording, recorded_pushes
@@ -231,11 +241,22 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
             lab.mailbox.post("pause", True)  # a still arm to aim at
             await _until(lambda: lab.paused)
             await page.wait_for_timeout(1000)
+            last = lab.snapshot().history[-1]  # paused: the newest sample, which every legend shows
+            legend = await page.eval_on_selector_all(".uplot .u-legend", "ls => ls.map(l => Array.from("
+                                                     "l.querySelectorAll('.u-value'), v => v.textContent))")
             camera = next(iter(server.get_clients().values())).camera
             sim = lab.runner.sim
             forearm = 0.5 * (sim.data.xpos[sim.model.body("R_EB").id] + sim.data.xpos[sim.model.body("R_WR").id])
             u, v = _project(camera, forearm, width, height)
-            await page.mouse.move(u, v)
+            canvas = page.locator("canvas").first
+            await page.mouse.move(5, height - 5)
+            away = await canvas.screenshot()
+            await page.mouse.move(u, v)  # hovering: viser outlines a clickable link
+            loop = asyncio.get_running_loop()
+            deadline, over = loop.time() + 60, away
+            while _outline_pixels(over) <= _outline_pixels(away) + 100 and loop.time() < deadline:
+                await page.wait_for_timeout(250)
+                over = await canvas.screenshot()
             await page.mouse.down()
             await page.mouse.move(u, v - 60, steps=12)
             await _until(lambda: lab.drag_owner is not None, 30)
@@ -245,10 +266,10 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
             await page.mouse.up()
             await _until(lambda: lab.drag_owner is None, 30)
             await browser.close()
-            return boxes, pngs, shot, (u, v)
+            return boxes, pngs, shot, (u, v), last, legend, away, over
 
     try:
-        boxes, pngs, shot, aim = asyncio.run(session())
+        boxes, pngs, shot, aim, last, legend, away, over = asyncio.run(session())
         events = [text for _, text in lab.events]
     finally:
         shutdown(app, lab, server)
@@ -260,6 +281,16 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
         assert box["y"] + box["height"] <= height, f"a plot below the fold at {width}x{height}: {box}"
         assert _drawn(png)
     assert 0 < aim[0] < width and 0 < aim[1] < height
+    # the legends read the newest sample: t, then the hand error and the elbow displacement in mm (the hidden
+    # orientation plot's legend is not in the page)
+    shown = [[float(v.replace(",", "")) for v in values] for values in legend]
+    assert len(shown) == 2, legend
+    assert shown[0][0] == pytest.approx(last[0], abs=2e-3) and shown[1][0] == pytest.approx(last[0], abs=2e-3)
+    assert shown[0][1] == pytest.approx(1000 * last[1], abs=2e-3)
+    assert shown[1][1] == pytest.approx(1000 * last[3], abs=2e-3)
+    # the grabbable link is outlined under the pointer (yellow pixels that are not there with the pointer away)
+    (ARTIFACTS / f"hover_{width}x{height}.png").write_bytes(over)
+    assert _outline_pixels(over) > _outline_pixels(away) + 300, (_outline_pixels(away), _outline_pixels(over))
     starts = [e for e in events if e.startswith("drag start:")]
     assert starts, f"no drag from the mouse at {aim} (events: {events[-5:]})"
     link = starts[0].split()[2]

@@ -179,6 +179,20 @@ def test_drag_applies_a_spring_force_at_the_grabbed_point_and_release_removes_it
     c.close()
 
 
+def test_a_click_on_a_link_names_it_and_says_how_to_push_it(lab_server):
+    """Every link of the arm is clickable (so viser outlines it under the pointer: tests/test_browser.py); a click
+    names the link in the notice, which fades like any notice."""
+    app, lab, server = lab_server
+    c = Client(server.get_port())
+    assert _wait(lambda: len(server.get_clients()) == 1)
+    assert all(h._impl.click_cb for h in app.scene.links.values())
+    c.send({"type": "SceneNodeClickMessage", "name": "/arm/R_WR", "instance_index": None,
+            "ray_origin": [0.0, 2.0, 0.0], "ray_direction": [0.0, -1.0, 0.0], "screen_pos": [0.5, 0.5],
+            "modifier": None, "owner": ""})
+    assert _wait(lambda: app.notice.content.startswith("**R_WR**: press on it and drag"))
+    c.close()
+
+
 def test_disconnecting_mid_drag_releases_the_push(lab_server):
     app, lab, server = lab_server
     c = Client(server.get_port())

@@ -75,8 +75,11 @@ class LabApp:
         for i, scene in enumerate(self.scenes):
             for body, handle in scene.links.items():
                 self._make_draggable(handle, body, i)
+                # a clickable link is outlined by viser while the pointer is over it: the grabbable parts show
                 if self.sides:
                     self._make_selectable(handle, i)
+                else:
+                    self._make_named(handle, body)
         self._build_gui()
         links = {h.name for scene in self.scenes for h in scene.links.values()}
         self.gate = Gate(server, {h._impl.uuid: (c, h) for c, h in self._handles}, links, self._refuse, token,
@@ -120,6 +123,14 @@ class LabApp:
             finally:
                 self._syncing = False
             self._show_arm(arm)
+
+    def _make_named(self, handle, body: str) -> None:
+        """A click on a link of the one arm names it and says how to push it."""
+
+        @handle.on_click
+        def _(event) -> None:
+            self.notice.content = f"**{body}**: press on it and drag to push the arm (a spring pulls it along)."
+            self._notice_time = time.monotonic()
 
     def _make_draggable(self, handle, body: str, arm: int = 0) -> None:
         post, offset = self.core.mailbox.post, self.scenes[arm].offset
@@ -179,11 +190,18 @@ class LabApp:
     PLOTS = (("hand position error [mm]", 1000.0), ("orientation error [deg]", None),
              ("elbow displacement [mm] from the start of this task cycle", 1000.0))
 
+    # A live plot's legend shows its newest sample: uPlot's cursor starts far right of the plot (so on every data
+    # push the legend reads the last index), and the plot area takes no pointer events, since a hover would move
+    # the cursor and leaving the plot would blank the legend ("--") until the chart is made anew.
+    LIVE_CURSOR = {"left": 100_000, "top": 0}
+    LIVE_LEGEND_CSS = ("<style>.uplot .u-over { pointer-events: none; } "
+                       ".uplot .u-legend .u-value { font-size: 15px; font-weight: 600; color: #222; }</style>")
+
     def _build_plots(self) -> None:
         """One plot per quantity, each on its own axis, one line per arm (in its label's colour), the current
-        value in the legend; with several arms, the leaderboard below."""
+        values in the legend; with several arms, the leaderboard below."""
         gui, n = self.server.gui, len(self.arms)
-        self.now = gui.add_markdown("")  # the current values (a uPlot legend shows values under the cursor only)
+        gui.add_html(self.LIVE_LEGEND_CSS)
         self.plots = []
         for title, _ in self.PLOTS:
             series = (viser.uplot.Series(label="t [s]"),) + tuple(
@@ -193,33 +211,24 @@ class LabApp:
             self.plots.append(gui.add_uplot(
                 data=tuple(np.zeros(2) for _ in range(n + 1)), series=series,
                 scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-                title=title, aspect=3.0))
+                cursor=self.LIVE_CURSOR, title=title, aspect=3.0))
         self.leaderboard = gui.add_markdown("") if self.sides else None
 
-    def _draw_plots(self, snaps, now: bool) -> None:
+    def _draw_plots(self, snaps) -> None:
         """The arms' histories on the plots (on the first arm's sample times); the orientation plot only for an
-        orientation task; the current values above them when `now`."""
+        orientation task."""
         if not all(len(s.history) > 1 for s in snaps):
             return
         t = snaps[0].history[:, 0]
-        orient = snaps[0].status["orientation"]
-        values = []
         for col, ((title, scale), plot) in enumerate(zip(self.PLOTS, self.plots), start=1):
             lines = []
             for s in snaps:
                 y = np.interp(t, s.history[:, 0], s.history[:, col])
                 lines.append(scale * y if scale else np.degrees(2 * np.arcsin(np.clip(y, 0.0, 1.0))))
             plot.data = (t, *lines)
-            values.append([float(y[-1]) for y in lines])
+        orient = snaps[0].status["orientation"]
         if self.plots[1].visible != orient:
             self.plots[1].visible = orient
-        if now:
-            names = ("hand error", "orientation", "elbow")
-            units = ("mm", "deg", "mm")
-            parts = [f"{name} **{' / '.join(f'{v:.2f}' for v in vs)}** {unit}"
-                     for name, vs, unit, show in zip(names, values, units, (True, orient, True)) if show]
-            who = "" if not self.sides else f" (arms {' / '.join(str(i + 1) for i in range(len(snaps)))})"
-            self.now.content = f"Now{who}: " + ", ".join(parts)
 
     def _show_lesson(self, controller: int) -> None:
         if controller != self._lesson_for:
@@ -366,7 +375,7 @@ class LabApp:
         with self.server.atomic():
             self.scene.update(snap, trace=frame % 2 == 0)
             if frame % 6 == 0:
-                self._draw_plots([snap], now=frame % 12 == 0)
+                self._draw_plots([snap])
             if frame % 10 == 0:
                 warn = ""
                 if st["rtf"] < 0.98 and not st["paused"]:
@@ -395,7 +404,7 @@ class LabApp:
                 if scene.label.text != text:
                     scene.label.text = text
             if frame % 4 == 0:
-                self._draw_plots(snaps, now=frame % 8 == 0)
+                self._draw_plots(snaps)
             if frame % 7 == 0:
                 warn = ""
                 if self.sides.slowed:
