@@ -210,3 +210,26 @@ def test_bad_input_raises_value_error_naming_the_value(robot, exact):
         osl.Target(np.zeros(4))
     with pytest.raises(ValueError, match="unit quaternion"):
         osl.Target(np.zeros(3), quat=np.array([1.0, 1, 0, 0]))
+
+
+def test_controller1_anchored_starts_every_integration_at_the_measured_q(robot, exact):
+    """anchored_reference (SL's comparison task on the robot): each step's eq. (13) starts at the measured q, so
+    after a second step at another q, q_r = q_2 + q_r-dot dt, not the first step's q_r + q_r-dot dt, and eq. (14)'s
+    K_qp term is K_qp q_r-dot dt (one step's motion, not eq. (15)'s integral of the task error)."""
+    q1, qd = robot.q_default.copy(), np.zeros(7)
+    q2 = q1 + 0.01
+    dt = 1.0 / 540
+    target = osl.Target(exact.terms(q1, qd).p + np.array([0.01, 0, 0]))
+    anchored, literal = osl.make_controller(1, exact, anchored_reference=True), osl.make_controller(1, exact)
+    for ctrl in (anchored, literal):
+        ctrl.reset(q1, qd)
+        ctrl.torque(q1, qd, target, dt)
+    q_r1, qd_r1 = literal.q_r.copy(), anchored.qd_r.copy()
+    tau = anchored.torque(q2, qd, target, dt)
+    literal.torque(q2, qd, target, dt)
+    np.testing.assert_allclose(anchored.q_r, q2 + anchored.qd_r * dt, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(literal.q_r, q_r1 + literal.qd_r * dt, rtol=0, atol=1e-15)
+    assert np.abs(anchored.q_r - literal.q_r).max() > 5e-3
+    g, qd_r = anchored.gains, anchored.qd_r
+    tau_id = exact.inverse_dynamics(anchored.q_r, qd_r, (qd_r - qd_r1) / dt)  # eq. (12) unfiltered here
+    np.testing.assert_allclose(tau, tau_id + g.Kqd * (qd_r - qd) + g.Kqp * qd_r * dt, rtol=0, atol=1e-9)

@@ -1,6 +1,7 @@
 """Making the step faster changed no result: every cell of the ideal and sarcos tables at seed 0 (RMS position
 and orientation error, saturated steps, divergence) equals the stored values of the code before the speed work
-(tests/data/reference_tables.json, written by tests/data/make_reference_tables.py) within 1e-9."""
+(tests/data/reference_tables.json, written by tests/data/make_reference_tables.py) within 1e-9. Cells changed on
+purpose since are listed under "updated" in that file (controller 1 in sarcos: its eq. (13) as SL ran it)."""
 
 import json
 import math

@@ -51,7 +51,8 @@ LESSONS: dict[int, tuple[str, str]] = {
     1: ("Eq. (11) turns the task error into joint velocities; their integral is a joint reference q_r (eq. (13)) "
         "that a joint PD servo with inverse dynamics follows (eq. (14)).",
         "push the elbow: the joint servo holds q_r, so the arm springs back stiffly (the paper's least compliant "
-        "null space). Compare with 5."),
+        "null space). Compare with 5. (Under sarcos, as SL ran it on the robot, q_r restarts at the measured q "
+        "every tick: it then yields about as much as 2.)"),
     2: ("As 1 without the integrated reference (eq. (23)): inverse dynamics of q_r-ddot, a numerical derivative of "
         "eq. (11), plus joint damping toward q_r-dot.",
         "raise Kp: through the numerical derivative it acts as damping too (Section 7), and too much of it makes "

@@ -72,8 +72,11 @@ class Controller:
     def info(self) -> ControllerInfo:
         return CONTROLLERS[self.number]
 
-    def __init__(self, model: ControllerModel, gains: Gains, derivative_cutoff: float | None = None):
-        """derivative_cutoff [Hz]: low-pass on the numerical derivatives of controllers 1-3 (None: raw)."""
+    def __init__(self, model: ControllerModel, gains: Gains, derivative_cutoff: float | None = None,
+                 anchored_reference: bool = False):
+        """derivative_cutoff [Hz]: low-pass on the numerical derivatives of controllers 1-3 (None: raw).
+        anchored_reference: controller 1's integration of eq. (13) restarts from the measured q at every step
+        (VelocityIntegrated); the other laws keep no joint reference and ignore it."""
         if not isinstance(gains, Gains):
             raise ValueError(f"gains must be an opspace_lab.Gains, got {type(gains).__name__}")
         n = model.n
@@ -84,6 +87,7 @@ class Controller:
         self.gain_vector = kernels.gain_vector(gains)  # packed once: the compiled laws' form
         self.n = n
         self.derivative = FilteredDerivative(derivative_cutoff)
+        self.anchored_reference = bool(anchored_reference)
         self._was_reset = False
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:

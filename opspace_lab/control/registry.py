@@ -16,10 +16,12 @@ LAWS: dict[int, type[Controller]] = {c.number: c for c in (
 
 
 def make_controller(key, model: ControllerModel, gains: Gains | None = None,
-                    derivative_cutoff: float | None = None) -> Controller:
+                    derivative_cutoff: float | None = None, anchored_reference: bool = False) -> Controller:
     """Build controller `key` (number or name) on `model`, with the paper's high gains unless `gains` is given.
 
-    derivative_cutoff [Hz]: low-pass filter on the numerical derivatives of controllers 1-3 (None: raw)."""
+    derivative_cutoff [Hz]: low-pass filter on the numerical derivatives of controllers 1-3 (None: raw).
+    anchored_reference: controller 1 integrates eq. (13) from the measured q at every control step, as SL's
+    comparison task does on the robot (VelocityIntegrated); False: from its own previous q_r, as eq. (13) reads."""
     info = controller_info(key)
     gains = gains if gains is not None else paper_gains(info.number, "high", model.robot)
-    return LAWS[info.number](model, gains, derivative_cutoff)
+    return LAWS[info.number](model, gains, derivative_cutoff, anchored_reference)

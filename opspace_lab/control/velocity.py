@@ -12,6 +12,13 @@ class VelocityIntegrated(Controller):
     q_r, q_r-dot):
 
         tau = M(q_r) q_r-ddot + C(q_r, q_r-dot) + g(q_r) + K_qd (q_r-dot - q-dot) + K_qp (q_r - q)   (14)
+
+    Where eq. (13)'s integration starts each step: from the previous q_r, as the equation reads (the default),
+    or, with `anchored_reference`, from the measured q, q_r = q + q_r-dot dt, as SL's own implementation of this
+    controller does on the robot: its comparison task sets the state handed to SL's inverseKinematics (which
+    integrates that state forward by dt) to the measured joint state every task-servo tick (README, "Controller
+    1 on the robot"). Anchored, K_qp (q_r - q) holds one step's motion instead of the integral of the task error
+    of eq. (15).
     """
 
     number = 1
@@ -25,6 +32,8 @@ class VelocityIntegrated(Controller):
             self.reset(q, qd)
         model, gains = self.model, self.gain_vector
         model.update_kinematics(q)  # J and the hand pose at the measured q: all that eq. (11) needs
+        if self.anchored_reference:
+            self.q_r[:] = q
         mem, conf = self.derivative.buffers(self.n, dt)
         qd_r, qdd_r = kernels.integrated_reference(*model.kinematics, x_d, m, gains, q, dt, self.q_r, mem, conf)
         self.qd_r = qd_r

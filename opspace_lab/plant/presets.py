@@ -41,6 +41,7 @@ class Preset:
     mass_matrix_error: float = 0.0  # diagnostic: a relative error of only the M the controller sees
     gravity_error: float = 0.0  # diagnostic: a relative error of only the g the controller sees
     coulomb_scale: float = 1.0  # a scale on the plant's Coulomb friction (of plant_friction)
+    anchored_reference: bool = False  # controller 1 integrates eq. (13) from the measured q each step (SL's task)
 
     def with_knobs(self, **knobs) -> "Preset":
         """This preset with some knobs set (None = keep). Unknown knobs are an error.
@@ -101,6 +102,7 @@ PRESETS = {
         derivative_cutoff=10.8,  # [Hz] SensorFilter.cf: accelerations at 2 % of Nyquist (10.8 Hz at 1080 Hz)
         delay=1,  # one task-servo tick
         control_rate=540.0,  # SL_user.h: task servo at 540 Hz
+        anchored_reference=True,  # SL's comparison task: controller 1's eq. (13) restarts at joint_state each tick
     ),
 }
 

@@ -122,7 +122,8 @@ class Runner:
         self.model = controller_model(robot, params or preset.model_params, preset.model_error, seed,
                                       preset.mass_matrix_error, preset.gravity_error)
         self.controller, self.gains = controller, gains
-        self.ctrl = make_controller(controller, self.model, gains, preset.derivative_cutoff)
+        self.ctrl = make_controller(controller, self.model, gains, preset.derivative_cutoff,
+                                    preset.anchored_reference)
         self.task = task
         self.dt_control = self.sim.dt * self.decim
         self.x_d = np.zeros(19)  # the packed target of the present step (Task.vector_into)
@@ -166,7 +167,8 @@ class Runner:
         """Switch controller (or gains) bumplessly: the new one starts from the current measured state, and for
         BLEND seconds the command cross-fades linearly from the old law to the new (the laws differ, e.g. in
         the null-space gravity of controller 6, so a plain switch would step the torque)."""
-        ctrl = make_controller(number, self.model, gains, self.preset.derivative_cutoff)
+        ctrl = make_controller(number, self.model, gains, self.preset.derivative_cutoff,
+                               self.preset.anchored_reference)
         ctrl.reset(*self._last_meas)
         self._old = self.ctrl
         self._blend = 0
