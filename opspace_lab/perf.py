@@ -13,6 +13,7 @@ the command line's level: it drives the server as well as the studies.
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -38,16 +39,76 @@ asyncio.run(main(int(sys.argv[1]), int(sys.argv[2])))
 """
 
 
-def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1) -> dict:
+def _browser_command(browsers: int, port: int, priority: str) -> list[str]:
+    """The command that runs the headless pages. priority "low": at nice 19 and, where setpriv is there, without
+    the right to raise it again (Chromium, run as root, lifts its GPU and compositor threads to nice -8 above the
+    lab): the pages take what the lab leaves, as a class's browsers do on their own machines. "chromium": as
+    Chromium sets itself, the worst case of one machine serving and rendering."""
+    import shutil
+    import sys
+
+    cmd = [sys.executable, "-c", BROWSERS, str(port), str(browsers)]
+    if priority == "chromium":
+        return cmd
+    cmd = ["nice", "-n", "19", *cmd]
+    if shutil.which("setpriv"):
+        cmd = ["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice", *cmd]
+    return cmd
+
+
+def _cpu_ticks(pids) -> int:
+    """user + system clock ticks of these processes (those gone count nothing)."""
+    total = 0
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            total += int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
+
+def _descendants(root: int) -> list[int]:
+    """root and every process below it (Chromium's zygote starts sessions of its own: not one process group)."""
+    parent = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    parent[int(entry)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    found, frontier = [root], [root]
+    while frontier:
+        frontier = [pid for pid, ppid in parent.items() if ppid in frontier]
+        found.extend(frontier)
+    return found
+
+
+def _lower(pids) -> None:
+    """Nice 19 for these processes' scheduler autogroups too: with autogroups on (Linux's default for desktop
+    sessions), nice counts only inside a session, and Chromium starts a session of its own, which would otherwise
+    share the cores half and half with the lab's."""
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/autogroup", "w") as f:
+                f.write("19")
+        except OSError:
+            pass
+
+
+def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1,
+             browser_priority: str = "low", warmup: float = 10.0) -> dict:
     """The browser lab's real-time factor and the server process's CPU use with `browsers` headless Chromium
     pages connected (Debian's /usr/bin/chromium through playwright, driven from a process of their own, as a
     class's browsers would be) and recording on; arms > 1: side by side, one arm per controller 1..arms. rtf: sim
-    time over wall time; speed: the clock's speed at the end (below 1 where the lab slowed it to keep up)."""
-    import os
+    time over wall time, over `seconds` after `warmup` seconds with the pages connected; speed: the clock's speed
+    at the end (below 1 where the lab slowed it to keep up); browser_priority: see _browser_command;
+    browser_cores: the pages' CPU over the window."""
     import signal
     import socket
     import subprocess
-    import sys
 
     from .server import serve, shutdown
 
@@ -58,17 +119,22 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
         app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
                                  controllers=list(range(1, arms + 1)) if arms > 1 else None)
         first = lab.arms[0] if arms > 1 else lab
-        pages = subprocess.Popen([sys.executable, "-c", BROWSERS, str(port), str(browsers)], stdout=subprocess.PIPE,
+        pages = subprocess.Popen(_browser_command(browsers, port, browser_priority), stdout=subprocess.PIPE,
                                  text=True, start_new_session=True)
         try:
             if pages.stdout.readline().strip() != "ready":
                 raise RuntimeError("the browsers did not start")
-            time.sleep(4.0)  # connected and rendering
+            group = _descendants(pages.pid)
+            if browser_priority == "low":
+                _lower(group)
+            time.sleep(warmup)  # connected and rendering
+            b0 = _cpu_ticks(group)
             c0, w0, s0 = time.process_time(), time.monotonic(), first.snapshot().t
             time.sleep(seconds)
             c1, w1, s1 = time.process_time(), time.monotonic(), first.snapshot().t
+            b1 = _cpu_ticks(group)
             clients = len(server.get_clients())
-            speed = first.settings.speed
+            speed, scene_rate = first.settings.speed, app.scene_rate
         finally:
             pages.terminate()
             try:
@@ -82,7 +148,8 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
             pages.wait()
             shutdown(app, lab, server)
     return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": (c1 - c0) / (w1 - w0),
-            "seconds": seconds, "arms": arms, "speed": speed}
+            "seconds": seconds, "arms": arms, "speed": speed, "browser_priority": browser_priority,
+            "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0), "scene_rate": scene_rate}
 
 
 def _rss_mb() -> float:
@@ -309,6 +376,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
     parser.add_argument("--arms", type=int, default=1, help="live: arms side by side (controllers 1..ARMS), 1-8")
     parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
+    parser.add_argument("--browser-priority", choices=("low", "chromium"), default="low",
+                        help="live: the pages at nice 19 (low, default: they take what the lab leaves, as browsers on "
+                             "a class's own machines) or as Chromium sets itself (its GPU threads at nice -8 when run "
+                             "as root: one machine serving and rendering)")
     args = parser.parse_args(argv)
     if min([args.repeats, args.clients, *args.browsers]) < 1 or not args.seconds > 0:
         parser.error("--repeats, --clients and --browsers take integers >= 1, --seconds a time > 0")
@@ -344,11 +415,12 @@ def main(argv: list[str] | None = None) -> int:
         if not 1 <= args.arms <= 8:
             parser.error(f"--arms takes 1 to 8, got {args.arms}")
         for n in args.browsers:
-            r = live_rtf(n, args.seconds, arms=args.arms)
+            r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority)
             slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
-            print(f"{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients), recording on: real-time factor "
-                  f"{r['rtf']:.3f}{slowed}, server process CPU {100 * r['cpu_cores']:.0f} % of one core over "
-                  f"{r['seconds']:.0f} s")
+            print(f"{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients, priority "
+                  f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
+                  f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, 3D view at "
+                  f"{r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s")
         return 0
     r = recording_overhead(repeats=args.repeats)
     print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "

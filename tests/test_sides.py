@@ -135,11 +135,23 @@ def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
 
 
 def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
-    """A real-time factor below SLOW_BELOW lowers every arm's speed to what was kept, with a notice."""
-    from opspace_lab.server.sides import SLOW_CHECK
+    """A real-time factor below SLOW_BELOW at two checks running lowers every arm's speed to what was kept, with a
+    notice; one low check (a burst) does not, nor any in the CONNECT_GRACE after a browser connects."""
+    from opspace_lab.server.sides import CONNECT_GRACE, SLOW_CHECK
 
     sides, clock = _sides(tmp_path, (5, 6))
+    sides.mailbox.post("client_joined")  # a browser's first scene: no slow-down for a while
+    for _ in range(2):
+        sides.arms[0]._rtf = 0.6
+        clock.t += SLOW_CHECK + 0.1
+        sides.tick()
+    assert {a.settings.speed for a in sides.arms} == {1.0} and not sides.slowed
+    clock.t += CONNECT_GRACE
     sides.arms[0]._rtf = 0.6  # what the last second measured
+    clock.t += SLOW_CHECK + 0.1
+    sides.tick()
+    assert {a.settings.speed for a in sides.arms} == {1.0}  # once is a burst
+    sides.arms[0]._rtf = 0.6
     clock.t += SLOW_CHECK + 0.1
     sides.tick()
     assert {a.settings.speed for a in sides.arms} == {0.6}
@@ -149,9 +161,19 @@ def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
     sides.tick()
     assert {a.settings.speed for a in sides.arms} == {0.6}
     clock.t += SLOW_CHECK + 0.1
-    sides.arms[0]._rtf = 1.0  # kept up: back toward the speed asked for, 0.05 at a time
+    sides.arms[0]._rtf = 1.0  # kept up: back toward the speed asked for, by half at a time
     sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {0.65} and sides.slowed
+    assert {a.settings.speed for a in sides.arms} == {0.9} and sides.slowed
+    clock.t += SLOW_CHECK + 0.1
+    sides.arms[0]._rtf = 1.0
+    sides.tick()
+    assert {a.settings.speed for a in sides.arms} == {1.0} and not sides.slowed
+    sides.mailbox.post("speed", 1.0)
+    for _ in range(2):
+        sides.arms[0]._rtf = 0.6
+        clock.t += SLOW_CHECK + 0.1
+        sides.tick()
+    assert {a.settings.speed for a in sides.arms} == {0.6}
     sides.mailbox.post("speed", 0.5)  # the GUI asks for less: that is the speed, and nothing is slowed
     clock.t += SLOW_CHECK + 0.1
     sides.arms[0]._rtf = 1.0
@@ -202,3 +224,46 @@ def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
     for t, f in series[1:]:
         assert np.array_equal(t, t0)
         np.testing.assert_allclose(f, f0, rtol=0, atol=1e-12)
+
+
+def test_the_3d_view_is_sent_less_often_before_the_clock_is_slowed(tmp_path):
+    """Physics first: a real-time factor below 0.97 lowers the side-by-side scene rate (by 0.7 at each check, to
+    MIN_SIDE_SCENE_RATE at least) and the page says so; kept up (0.99), it goes back up 2 Hz a check, to
+    SIDE_SCENE_RATE at most; a paused lab changes nothing."""
+    from opspace_lab.server import serve, shutdown
+    from opspace_lab.server.app import MIN_SIDE_SCENE_RATE, RATE_CHECK, SIDE_SCENE_RATE
+    from tests.test_server import _free_port
+
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False, controllers=["1", "5"])
+    try:
+        app.stop()  # the scene thread would adapt too: here only the test does
+        assert app.scene_rate == SIDE_SCENE_RATE
+
+        def check(rtf, paused=False):
+            app._rate_mark -= RATE_CHECK + 0.1
+            app._adapt_scene_rate(rtf, paused)
+
+        check(0.5)
+        assert app.scene_rate == pytest.approx(0.7 * SIDE_SCENE_RATE)
+        for _ in range(5):
+            check(0.5)
+        assert app.scene_rate == MIN_SIDE_SCENE_RATE
+        check(0.5, paused=True)
+        check(1.0, paused=True)
+        assert app.scene_rate == MIN_SIDE_SCENE_RATE
+        check(0.98)  # between the two thresholds: stays
+        assert app.scene_rate == MIN_SIDE_SCENE_RATE
+        app._rate_mark = float("inf")  # no adaptation while the status is drawn
+        app._update_sides(0)
+        assert f"3D view at {MIN_SIDE_SCENE_RATE:.0f} Hz to keep the physics in real time" in app.status.content
+        app._rate_mark = 0.0
+        check(1.0)
+        assert app.scene_rate == MIN_SIDE_SCENE_RATE + 2.0
+        for _ in range(10):
+            check(1.0)
+        assert app.scene_rate == SIDE_SCENE_RATE
+        app._rate_mark = float("inf")
+        app._update_sides(0)
+        assert "3D view at" not in app.status.content
+    finally:
+        shutdown(app, lab, server)

@@ -27,7 +27,10 @@ from .scene import ArmScene, arm_label, frame_arms, row_of_arms
 from .sides import SideBySide
 
 SCENE_RATE = 30.0  # [Hz]
-SIDE_SCENE_RATE = 20.0  # [Hz] with several arms: the scene's messages grow with them, and share the sim's core
+SIDE_SCENE_RATE = 15.0  # [Hz] with several arms, at most: the scene's messages grow with arms x browsers and share
+#                         the physics' core, so the rate adapts (LabApp._adapt_scene_rate) down to MIN_SIDE_SCENE_RATE
+MIN_SIDE_SCENE_RATE = 8.0  # [Hz]
+RATE_CHECK = 2.0  # [s] of wall time between two adaptations of the scene rate
 NOTICE_LIFETIME = 10.0  # [s] a refusal notice stays this long, or until the next accepted change
 
 
@@ -64,6 +67,8 @@ class LabApp:
         self._stop = threading.Event()
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
+        self.scene_rate = SCENE_RATE if not self.sides else SIDE_SCENE_RATE
+        self._rate_mark = time.monotonic()
         self.token_fields: dict[int, object] = {}  # client id -> that browser's own "Instructor token" field
         if self.sides:
             self.scenes = row_of_arms(server, [a.runner.sim for a in self.arms],
@@ -90,6 +95,8 @@ class LabApp:
     def _client_connected(self, client) -> None:
         if not self.gate.origin_allowed(client.client_id):
             return
+        if self.sides:
+            self.core.mailbox.post("client_joined")
         if self.gate.token is None:
             return
         field = client.gui.add_text("Instructor token", "", hint="enter the token to drive the lab")
@@ -363,8 +370,7 @@ class LabApp:
             if self._notice_time and time.monotonic() - self._notice_time > NOTICE_LIFETIME:
                 self._accepted()
             frame += 1
-            rate = SCENE_RATE if not self.sides else SIDE_SCENE_RATE
-            self._stop.wait(max(0.0, 1.0 / rate - (time.monotonic() - t0)))
+            self._stop.wait(max(0.0, 1.0 / self.scene_rate - (time.monotonic() - t0)))
 
     def update_scene(self, frame: int = 0) -> None:
         """Mirror one snapshot of the lab into the browser, in one batched message."""
@@ -394,9 +400,24 @@ class LabApp:
                         self._syncing = False
 
 
+    def _adapt_scene_rate(self, rtf: float, paused: bool) -> None:
+        """Real time for the physics first: where the arms fall behind (a real-time factor below 0.97), the 3D view
+        is sent less often, down to MIN_SIDE_SCENE_RATE (fewer messages for every browser, less rendering for the
+        browsers); where they keep up (0.99), a step back up to SIDE_SCENE_RATE. Only a machine that stays behind
+        at the lowest rate gets its clock slowed (SideBySide._keep_up)."""
+        now = time.monotonic()
+        if paused or now - self._rate_mark < RATE_CHECK:
+            return
+        self._rate_mark = now
+        if rtf < 0.97:
+            self.scene_rate = max(MIN_SIDE_SCENE_RATE, 0.7 * self.scene_rate)
+        elif rtf >= 0.99:
+            self.scene_rate = min(SIDE_SCENE_RATE, self.scene_rate + 2.0)
+
     def _update_sides(self, frame: int) -> None:
         snaps = [a.snapshot() for a in self.arms]
         st = snaps[0].status
+        self._adapt_scene_rate(st["rtf"], st["paused"])
         with self.server.atomic():
             for i, (scene, snap) in enumerate(zip(self.scenes, snaps)):
                 scene.update(snap, trace=frame % 4 == 0)
@@ -419,9 +440,11 @@ class LabApp:
                     finally:
                         self._syncing = False
                 notice = next((s.status["notice"] for s in snaps if s.status["notice"]), None)
+                view = "" if self.scene_rate >= SIDE_SCENE_RATE else \
+                    f" 3D view at {self.scene_rate:.0f} Hz to keep the physics in real time."
                 self.status.content = (
                     f"t = {st['t']:.1f} s, real-time factor {st['rtf']:.2f}, {len(snaps)} arms"
-                    f"{', paused' if st['paused'] else ''}.{warn}" + (f"  \n{notice}" if notice else ""))
+                    f"{', paused' if st['paused'] else ''}.{view}{warn}" + (f"  \n{notice}" if notice else ""))
                 self._show_lesson(self.lab.settings.controller)
                 rows = "\n".join(
                     f"| {i + 1} | {c} {CONTROLLERS[c].name} | {'-' if rms is None else f'{1000 * rms:.2f}'} |"

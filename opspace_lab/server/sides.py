@@ -26,11 +26,14 @@ from .mailbox import Mailbox
 
 MAX_ARMS = 8
 PER_ARM = ("controller", "setting", "gain")  # act on the selected arm
-PUBLISH_PERIOD = 1 / 30  # [s] between two snapshots of an arm (the scene thread draws at 20 Hz)
+PUBLISH_PERIOD = 1 / 15  # [s] between two snapshots of an arm (the scene thread draws at 15 Hz at most)
 SLOW_CHECK = 3.0  # [s] of wall time between two checks of the real-time factor
-SPEED_UP_ABOVE = 0.98  # a slowed clock kept this well goes back up by 0.05, toward the speed asked for
-SLOW_BELOW = 0.9  # a real-time factor below this slows the clock down to what the machine keeps (below 0.98
-#                  the page warns already; a lower threshold keeps the jitter of a busy machine from ratcheting it)
+CONNECT_GRACE = 10.0  # [s] after a browser connects, no slow-down: its first scene (every mesh) is a burst
+SPEED_UP_ABOVE = 0.98  # a slowed clock kept this well goes back up by half (at least 0.05), to the speed asked
+SLOW_BELOW = 0.9  # a real-time factor below this at two checks running slows the clock down to what the machine
+#                  keeps (below 0.98 the page warns already, and the scene thread sends the 3D view less often first;
+#                  a lower threshold keeps the jitter of a busy machine from ratcheting it, the second check a
+#                  browser's connection, whose first scene is a burst)
 
 log = logging.getLogger("opspace_lab.server")
 
@@ -69,6 +72,8 @@ class SideBySide(CommandIntake):
         self.slowed = ""  # what the page says when the clock was slowed down to what this machine keeps
         self.asked = 1.0  # the speed the GUI asked for
         self._slow_mark = clock()
+        self._behind = 0  # checks running that found the real-time factor below SLOW_BELOW
+        self._grace_until = 0.0  # no slow-down before this (clock): a browser connected (CONNECT_GRACE)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
 
@@ -87,6 +92,8 @@ class SideBySide(CommandIntake):
             self.selected = i
         elif kind == "mirror":
             self.mirror = bool(args[0])
+        elif kind == "client_joined":
+            self._grace_until = self.clock() + CONNECT_GRACE
         elif kind == "speed":
             self.asked, self.slowed = float(args[0]), ""
             for a in self.arms:
@@ -160,12 +167,15 @@ class SideBySide(CommandIntake):
         self._slow_mark = now
         first = self.arms[0]
         rtf, speed = first._rtf, first.settings.speed
-        if first.paused:
+        if first.paused or now < self._grace_until:
+            self._behind = 0
             return
-        if rtf < SLOW_BELOW and speed > 0.1:  # behind: down to what was kept
+        self._behind = self._behind + 1 if rtf < SLOW_BELOW else 0
+        if self._behind >= 2 and speed > 0.1:  # behind, twice running: down to what was kept
             new = max(0.1, round(0.05 * int(speed * rtf / 0.05 + 1e-9), 2))
+            self._behind = 0
         elif self.slowed and rtf >= SPEED_UP_ABOVE and speed < self.asked:  # kept up: back toward the speed asked
-            new = min(self.asked, round(speed + 0.05, 2))
+            new = min(self.asked, round(max(speed + 0.05, 1.5 * speed), 2))
         else:
             return
         self.slowed = "" if new >= self.asked else (
