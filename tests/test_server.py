@@ -67,8 +67,8 @@ class Client:
     def gui(self, handle, value) -> None:
         self.send({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": {"value": value}})
 
-    def drag(self, phase: str, node: str, start, end) -> None:
-        self.send({"type": "SceneNodeDragMessage", "phase": phase, "name": node, "instance_index": None,
+    def drag(self, phase: str, node: str, start, end, instance: int | None = None) -> None:
+        self.send({"type": "SceneNodeDragMessage", "phase": phase, "name": node, "instance_index": instance,
                    "start_position": list(map(float, start)), "start_screen_pos": [400.0, 300.0],
                    "end_position": list(map(float, end)), "end_screen_pos": [420.0, 300.0], "button": "left",
                    "modifier": None, "owner": ""})

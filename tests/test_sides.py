@@ -200,12 +200,17 @@ def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
         sim = lab.arms[0].runner.sim
         b = sim.model.body("R_EB").id
         grab = sim.data.xpos[b] + app.scenes[0].offset  # where the browser sees it
-        c.drag("start", "/arm1/arm/R_EB", grab, grab + np.array([0.0, 0.0, 0.08]))
+        for bad in (9, -1, None):  # no arm's instance: ignored, as are the phases that follow it
+            c.drag("start", "/arms/R_EB", grab, grab + np.array([0.0, 0.0, 0.08]), instance=bad)
+            c.drag("end", "/arms/R_EB", grab, grab, instance=bad)
+        c.drag("start", "/arms/R_EB", grab, grab + np.array([0.0, 0.0, 0.08]), instance=0)
         assert wait_for(lambda: all(a.runner.sim.push_active for a in lab.arms))
+        starts = [t for a in lab.arms for _, t in a.events if t.startswith("drag start:")]
+        assert len(starts) == 1, starts  # the one on arm 1's instance (and its mirrors on the others)
         assert wait_for(lambda: lab.arms[0].runner.t > 1.0)
-        c.drag("end", "/arm1/arm/R_EB", grab, grab)
+        c.drag("end", "/arms/R_EB", grab, grab, instance=0)
         assert wait_for(lambda: not any(a.runner.sim.push_active for a in lab.arms))
-        c.send({"type": "SceneNodeClickMessage", "name": "/arm3/arm/R_WR", "instance_index": None,
+        c.send({"type": "SceneNodeClickMessage", "name": "/arms/R_WR", "instance_index": 2,
                 "ray_origin": [0.0, 2.0, 0.0], "ray_direction": [0.0, -1.0, 0.0], "screen_pos": [0.5, 0.5],
                 "modifier": None, "owner": ""})
         assert wait_for(lambda: lab.selected == 2)  # a click on arm 3 selects it, and the panel shows it

@@ -43,8 +43,12 @@ def test_export_scene_side_by_side_records_a_labelled_arm_per_controller(tmp_pat
     assert main(["export-scene", "--task", "figure8_slow", "--controllers", "1", "5", "6", "--duration", "0.4",
                  "--push-at", "0.2", "-o", str(tmp_path / "row")]) == 0
     msgs = parse_viser((tmp_path / "row.viser").read_bytes())["messages"]
-    meshes = {m["name"] for _, m in msgs if m["type"] == "MeshMessage"}
-    assert {f"/arm{i}/arm/R_EB" for i in (1, 2, 3)} <= meshes
+    batched = {m["name"] for _, m in msgs if m["type"] == "BatchedMeshesMessage"}  # a link: one mesh, an instance
+    assert "/arms/R_EB" in batched and "/arms/R_WR" in batched                    # per arm
+    moves = [m for _, m in msgs if m["type"] == "SceneNodeUpdateMessage" and m["name"] == "/arms/R_EB"]
+    assert len([m for m in moves if "batched_positions" in m["updates"]]) > 5  # moved frame by frame
+    bases = {m["name"] for _, m in msgs if m["type"] == "MeshMessage"}
+    assert bases == {f"/arm{i}/base" for i in (1, 2, 3)}  # the fixed parts, one per arm
     labels = [m for _, m in msgs if m["type"] == "LabelMessage" and m["name"].endswith("/label")]
     assert sorted(m["props"]["text"] for m in labels) == ["arm 1: 1 velocity_integrated",
                                                          "arm 2: 5 simplified_accel", "arm 3: 6 gauss"]

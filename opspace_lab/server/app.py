@@ -70,23 +70,25 @@ class LabApp:
         self.scene_rate = SCENE_RATE if not self.sides else SIDE_SCENE_RATE
         self._rate_mark = time.monotonic()
         self.token_fields: dict[int, object] = {}  # client id -> that browser's own "Instructor token" field
-        if self.sides:
-            self.scenes = row_of_arms(server, [a.runner.sim for a in self.arms],
-                                      [a.settings.controller for a in self.arms])
+        self._drag_arm: dict[int, int] = {}  # client -> the arm its present drag grabbed (side by side)
+        if self.sides:  # the links of every arm as batched meshes, one instance per arm
+            self.row = row_of_arms(server, [a.runner.sim for a in self.arms],
+                                   [a.settings.controller for a in self.arms])
+            self.scenes, links = self.row.arms, self.row.links
         else:
             frame_arms(server)
             self.scenes = [ArmScene(server, lab.runner.sim)]
+            links = self.scenes[0].links
         self.scene = self.scenes[0]
-        for i, scene in enumerate(self.scenes):
-            for body, handle in scene.links.items():
-                self._make_draggable(handle, body, i)
-                # a clickable link is outlined by viser while the pointer is over it: the grabbable parts show
-                if self.sides:
-                    self._make_selectable(handle, i)
-                else:
-                    self._make_named(handle, body)
+        for body, handle in links.items():
+            self._make_draggable(handle, body)
+            # a clickable link is outlined by viser while the pointer is over it: the grabbable parts show
+            if self.sides:
+                self._make_selectable(handle)
+            else:
+                self._make_named(handle, body)
         self._build_gui()
-        links = {h.name for scene in self.scenes for h in scene.links.values()}
+        links = {h.name for h in links.values()}
         self.gate = Gate(server, {h._impl.uuid: (c, h) for c, h in self._handles}, links, self._refuse, token,
                          allow_origins)
         server.on_client_connect(self._client_connected)
@@ -114,15 +116,24 @@ class LabApp:
         return self.sides.lab if self.sides else self.core
 
     def _client_gone(self, client) -> None:
+        self._drag_arm.pop(client.client_id, None)
         self.gate.forget(client.client_id)
         self.token_fields.pop(client.client_id, None)
         self.core.mailbox.post("client_gone", client.client_id)
 
-    def _make_selectable(self, handle, arm: int) -> None:
+    def _arm_of(self, event) -> int | None:
+        """The arm of a side-by-side link event: its batched mesh's instance (None: not one of the arms')."""
+        i = event.instance_index
+        return i if isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(self.scenes) else None
+
+    def _make_selectable(self, handle) -> None:
         """A click on one of an arm's links selects that arm (its controller and gains on the panel)."""
 
         @handle.on_click
         def _(event) -> None:
+            arm = self._arm_of(event)
+            if arm is None:
+                return
             self.core.mailbox.post("select", arm)
             self._syncing = True
             try:
@@ -139,18 +150,27 @@ class LabApp:
             self.notice.content = f"**{body}**: press on it and drag to push the arm (a spring pulls it along)."
             self._notice_time = time.monotonic()
 
-    def _make_draggable(self, handle, body: str, arm: int = 0) -> None:
-        post, offset = self.core.mailbox.post, self.scenes[arm].offset
-        which = (arm,) if self.sides else ()  # a side-by-side lab is told which arm was grabbed
+    def _make_draggable(self, handle, body: str) -> None:
+        post = self.core.mailbox.post
 
         @handle.on_drag
         async def _(event) -> None:  # async: viser keeps the phases of one drag in order
-            if event.phase == "start":  # scene positions -> the arm's own (each stands at its offset)
+            if event.phase == "start":
+                arm = self._arm_of(event) if self.sides else 0
+                if arm is None:
+                    return
+                self._drag_arm[event.client_id] = arm
+                which = (arm,) if self.sides else ()  # a side-by-side lab is told which arm was grabbed
+                offset = self.scenes[arm].offset  # scene positions -> the arm's own (each stands at its offset)
                 post("drag_start", event.client_id, body, np.array(event.start_position) - offset,
                      np.array(event.end_position) - offset, *which)
+            elif event.client_id not in self._drag_arm:
+                return
             elif event.phase == "update":
+                offset = self.scenes[self._drag_arm[event.client_id]].offset
                 post("drag_update", event.client_id, np.array(event.end_position) - offset)
             else:
+                self._drag_arm.pop(event.client_id, None)
                 post("drag_end", event.client_id)
 
     # -- GUI --------------------------------------------------------------------------------------------------
@@ -419,8 +439,8 @@ class LabApp:
         st = snaps[0].status
         self._adapt_scene_rate(st["rtf"], st["paused"])
         with self.server.atomic():
+            self.row.update(snaps, trace=frame % 4 == 0)
             for i, (scene, snap) in enumerate(zip(self.scenes, snaps)):
-                scene.update(snap, trace=frame % 4 == 0)
                 text = arm_label(i, snap.status["controller"])
                 if scene.label.text != text:
                     scene.label.text = text

@@ -62,10 +62,12 @@ def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", 
     try:
         recorders = (server.get_scene_serializer(), server.get_scene_serializer())  # one for each file
         if controllers:
-            scenes = row_of_arms(server, [a.runner.sim for a in arms], [a.settings.controller for a in arms])
+            row = row_of_arms(server, [a.runner.sim for a in arms], [a.settings.controller for a in arms])
+            draw = row.update
         else:
             frame_arms(server)
-            scenes = [ArmScene(server, lab.runner.sim)]
+            scene = ArmScene(server, lab.runner.sim)
+            draw = lambda snaps, trace: scene.update(snaps[0], trace)  # noqa: E731
         first = arms[0].runner
         steps = max(1, int(round(1.0 / (fps * first.sim.dt))))
         pushed = False
@@ -76,8 +78,7 @@ def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", 
                 pushed = True
             lab.tick(steps)
             with server.atomic():
-                for scene, arm in zip(scenes, arms):
-                    scene.update(arm.snapshot(), trace=frame % 3 == 0)
+                draw([arm.snapshot() for arm in arms], frame % 3 == 0)
             for r in recorders:
                 r.insert_sleep(steps * first.sim.dt)
             frame += 1

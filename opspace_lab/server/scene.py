@@ -23,13 +23,42 @@ def arm_label(arm: int, controller: int) -> str:
     return f"arm {arm + 1}: {controller} {CONTROLLERS[controller].name}"
 
 
-def row_of_arms(server: viser.ViserServer, sims, controllers) -> list["ArmScene"]:
-    """One ArmScene per arm, the first on the left as the camera sees them (frame_arms), labelled, with the
-    labels of neighbours at two heights so that they never overlap."""
-    n = len(sims)
-    frame_arms(server, n, SPACING)
-    return [ArmScene(server, sim, f"/arm{i + 1}", (((n - 1) / 2 - i) * SPACING, 0.0, 0.0), arm_label(i, c),
-                     floor=i == 0, label_height=0.45 + 0.15 * (i % 2)) for i, (sim, c) in enumerate(zip(sims, controllers))]
+def row_of_arms(server: viser.ViserServer, sims, controllers) -> "ArmRow":
+    """The arms in a row, the first on the left as the camera sees them (frame_arms), labelled, with the labels
+    of neighbours at two heights so that they never overlap."""
+    return ArmRow(server, sims, controllers)
+
+
+class ArmRow:
+    """A side-by-side scene: one ArmScene per arm for its base, hand, target, path, trace, push and cup, and the
+    links of all the arms as one batched mesh per body with one instance per arm (`links`, instance i = arm i).
+    Two messages per body and frame move every arm's link, where a node per link and arm would send two per link
+    and arm: the scene's messages are what each browser costs the server."""
+
+    def __init__(self, server: viser.ViserServer, sims, controllers):
+        n = len(sims)
+        frame_arms(server, n, SPACING)
+        self.arms = [ArmScene(server, sim, f"/arm{i + 1}", (((n - 1) / 2 - i) * SPACING, 0.0, 0.0), arm_label(i, c),
+                              floor=i == 0, label_height=0.45 + 0.15 * (i % 2), links=False)
+                     for i, (sim, c) in enumerate(zip(sims, controllers))]
+        self.offsets = np.array([a.offset for a in self.arms])
+        geoms = visual_geoms(sims[0].model)
+        self.links = {}
+        for body in sims[0].body_names:
+            v, f, c = body_mesh([g for g in geoms if g.body == body])
+            self.links[body] = server.scene.add_batched_meshes_simple(
+                f"/arms/{body}", v, f, batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+                batched_positions=self.offsets.copy(), batched_colors=tuple(int(x) for x in c), lod="off")
+
+    def update(self, snaps, trace: bool = True) -> None:
+        """Every arm from its Snapshot (call inside `server.atomic()` to send one message)."""
+        xpos = np.stack([s.xpos for s in snaps])  # (arms, bodies, 3) in each arm's own frame
+        xquat = np.stack([s.xquat for s in snaps])
+        for j, h in enumerate(self.links.values()):
+            h.batched_positions = xpos[:, j] + self.offsets
+            h.batched_wxyzs = xquat[:, j]
+        for scene, snap in zip(self.arms, snaps):
+            scene.update(snap, trace)
 
 
 def frame_arms(server: viser.ViserServer, arms: int = 1, spacing: float = 0.0) -> None:
@@ -48,10 +77,11 @@ def frame_arms(server: viser.ViserServer, arms: int = 1, spacing: float = 0.0) -
 
 class ArmScene:
     """One arm's nodes. prefix: their common parent node ("" for a lab of one arm), placed at `offset` [m] in the
-    scene (the arms of a side-by-side lab stand in a row; each plant is its own); label: text shown above it."""
+    scene (the arms of a side-by-side lab stand in a row; each plant is its own); label: text shown above it;
+    links: False where an ArmRow draws the links of all the arms."""
 
     def __init__(self, server: viser.ViserServer, sim: Simulation, prefix: str = "", offset=(0.0, 0.0, 0.0),
-                 label: str | None = None, floor: bool = True, label_height: float = 0.45):
+                 label: str | None = None, floor: bool = True, label_height: float = 0.45, links: bool = True):
         sc = self.server = server.scene
         self.prefix, self.offset = prefix, np.asarray(offset, float)
         if floor:
@@ -65,7 +95,7 @@ class ArmScene:
         v, f, c = body_mesh([g for g in geoms if g.body == "world"])
         sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
         self.links = {}
-        for body in sim.body_names:
+        for body in sim.body_names if links else ():
             v, f, c = body_mesh([g for g in geoms if g.body == body])
             self.links[body] = sc.add_mesh_simple(f"{prefix}/arm/{body}", v, f, color=tuple(int(x) for x in c))
         self.hand = sc.add_frame(f"{prefix}/hand", axes_length=0.07, axes_radius=0.004)
