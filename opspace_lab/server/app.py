@@ -23,7 +23,7 @@ from ..record.writer import MAX_RECORDING_GB
 from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, KNOBS, Control, with_options
 from .gate import DRIVE_PATH, Gate
 from .lab import LiveLab
-from .scene import ArmScene, arm_label, frame_arms, row_of_arms
+from .scene import ArmRow, ArmScene, arm_label, frame_arms
 from .sides import SideBySide
 
 SCENE_RATE = 30.0  # [Hz]
@@ -72,8 +72,7 @@ class LabApp:
         self.token_fields: dict[int, object] = {}  # client id -> that browser's own "Instructor token" field
         self._drag_arm: dict[int, int] = {}  # client -> the arm its present drag grabbed (side by side)
         if self.sides:  # the links of every arm as batched meshes, one instance per arm
-            self.row = row_of_arms(server, [a.runner.sim for a in self.arms],
-                                   [a.settings.controller for a in self.arms])
+            self.row = ArmRow(server, [a.runner.sim for a in self.arms], [a.settings.controller for a in self.arms])
             self.scenes, links = self.row.arms, self.row.links
         else:
             frame_arms(server)

@@ -19,7 +19,7 @@ from ..control.tasks import get_task
 from ..model.robot import Robot, load_robot
 from ..plant.presets import get_preset
 from .lab import LabSettings, LiveLab
-from .scene import ArmScene, frame_arms, row_of_arms
+from .scene import ArmRow, ArmScene, frame_arms
 from .sides import SideBySide
 
 FPS = 30.0
@@ -62,7 +62,7 @@ def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", 
     try:
         recorders = (server.get_scene_serializer(), server.get_scene_serializer())  # one for each file
         if controllers:
-            row = row_of_arms(server, [a.runner.sim for a in arms], [a.settings.controller for a in arms])
+            row = ArmRow(server, [a.runner.sim for a in arms], [a.settings.controller for a in arms])
             draw = row.update
         else:
             frame_arms(server)

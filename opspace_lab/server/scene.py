@@ -23,15 +23,11 @@ def arm_label(arm: int, controller: int) -> str:
     return f"arm {arm + 1}: {controller} {CONTROLLERS[controller].name}"
 
 
-def row_of_arms(server: viser.ViserServer, sims, controllers) -> "ArmRow":
-    """The arms in a row, the first on the left as the camera sees them (frame_arms), labelled, with the labels
-    of neighbours at two heights so that they never overlap."""
-    return ArmRow(server, sims, controllers)
-
-
 class ArmRow:
-    """A side-by-side scene: one ArmScene per arm for its base, hand, target, path, trace, push and cup, and the
-    links of all the arms as one batched mesh per body with one instance per arm (`links`, instance i = arm i).
+    """A side-by-side scene: the arms in a row, the first on the left as the camera sees them (frame_arms), each
+    labelled (neighbours' labels at two heights, so that they never overlap); one ArmScene per arm for its base,
+    hand, target, path, trace, push and cup, and the links of all the arms as one batched mesh per body with one
+    instance per arm (`links`, instance i = arm i).
     Two messages per body and frame move every arm's link, where a node per link and arm would send two per link
     and arm: the scene's messages are what each browser costs the server."""
 

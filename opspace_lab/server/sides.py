@@ -30,10 +30,8 @@ PUBLISH_PERIOD = 1 / 15  # [s] between two snapshots of an arm (the scene thread
 SLOW_CHECK = 3.0  # [s] of wall time between two checks of the real-time factor
 CONNECT_GRACE = 10.0  # [s] after a browser connects, no slow-down: its first scene (every mesh) is a burst
 SPEED_UP_ABOVE = 0.98  # a slowed clock kept this well goes back up by half (at least 0.05), to the speed asked
-SLOW_BELOW = 0.9  # a real-time factor below this at two checks running slows the clock down to what the machine
-#                  keeps (below 0.98 the page warns already, and the scene thread sends the 3D view less often first;
-#                  a lower threshold keeps the jitter of a busy machine from ratcheting it, the second check a
-#                  browser's connection, whose first scene is a burst)
+SLOW_BELOW = 0.9  # below this at two checks running, the clock is slowed to what the machine keeps (below 0.98 the
+#                  page warns, and the 3D view is sent less often first; the margin keeps jitter from ratcheting it)
 
 log = logging.getLogger("opspace_lab.server")
 
