@@ -419,8 +419,8 @@ def main(argv: list[str] | None = None) -> int:
             slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
             print(f"{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients, priority "
                   f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
-                  f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, 3D view at "
-                  f"{r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s")
+                  f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, "
+                  f"3D view at {r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s")
         return 0
     r = recording_overhead(repeats=args.repeats)
     print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "
