@@ -15,6 +15,15 @@ def test_spearman_and_ranks():
     np.testing.assert_array_equal(ranks([3.0, np.inf, 1.0, 3.0]), [2.5, 4, 1, 2.5])
 
 
+def test_a_table_of_two_controllers_says_rho_is_not_defined():
+    from opspace_lab.studies.bench import markdown_table
+
+    two = markdown_table({"figure8_slow": {1: 0.005, 2: 0.004}}, PAPER_TABLE1, "task", [1, 2])
+    assert two.splitlines()[-1].endswith("| n/a |") and "nan" not in two
+    three = markdown_table({"figure8_slow": {1: 0.006, 2: 0.005, 5: 0.004}}, PAPER_TABLE1, "task", [1, 2, 5])
+    assert three.splitlines()[-1].endswith("| +1.00 |")  # the paper's order: 1 > 2 > 5
+
+
 def test_paper_tables_are_the_papers():
     assert PAPER_TABLE1["figure8_slow"] == (0.0100, 0.0090, 0.0312, 0.0256, 0.0080, 0.0218, 0.0191, 0.0187)
     assert PAPER_TABLE1["step"][0] == 0.0096 and PAPER_TABLE2["figure8_orient_fast"][2] == 0.0814

@@ -189,7 +189,8 @@ def test_a_click_on_a_link_names_it_and_says_how_to_push_it(lab_server):
     c.send({"type": "SceneNodeClickMessage", "name": "/arm/R_WR", "instance_index": None,
             "ray_origin": [0.0, 2.0, 0.0], "ray_direction": [0.0, -1.0, 0.0], "screen_pos": [0.5, 0.5],
             "modifier": None, "owner": ""})
-    assert _wait(lambda: app.notice.content.startswith("**R_WR**: press on it and drag"))
+    assert _wait(lambda: app.notice.content.startswith("**R_WR**, the link its wrist supination/pronation joint "
+                                                       "turns: press on it and drag"))
     c.close()
 
 

@@ -31,6 +31,9 @@ SIDE_SCENE_RATE = 15.0  # [Hz] with several arms, at most: the scene's messages 
 #                         the physics' core, so the rate adapts (LabApp._adapt_scene_rate) down to MIN_SIDE_SCENE_RATE
 MIN_SIDE_SCENE_RATE = 8.0  # [Hz]
 RATE_CHECK = 2.0  # [s] of wall time between two adaptations of the scene rate
+JOINT_MOTION = {"R_SFE": "shoulder flexion/extension", "R_SAA": "shoulder abduction/adduction",
+                "R_HR": "humeral rotation", "R_EB": "elbow flexion/extension", "R_WR": "wrist supination/pronation",
+                "R_WFE": "wrist flexion/extension", "R_WAA": "wrist abduction/adduction"}  # robots/.../README.md
 NOTICE_LIFETIME = 10.0  # [s] a refusal notice stays this long, or until the next accepted change
 
 
@@ -146,7 +149,9 @@ class LabApp:
 
         @handle.on_click
         def _(event) -> None:
-            self.notice.content = f"**{body}**: press on it and drag to push the arm (a spring pulls it along)."
+            motion = JOINT_MOTION.get(body)
+            what = f"**{body}**, the link its {motion} joint turns" if motion else f"**{body}**"
+            self.notice.content = f"{what}: press on it and drag to push the arm (a spring pulls it along)."
             self._notice_time = time.monotonic()
 
     def _make_draggable(self, handle, body: str) -> None:
@@ -461,8 +466,10 @@ class LabApp:
                 notice = next((s.status["notice"] for s in snaps if s.status["notice"]), None)
                 view = "" if self.scene_rate >= SIDE_SCENE_RATE else \
                     f" 3D view at {self.scene_rate:.0f} Hz to keep the physics in real time."
+                clock = (f"real-time factor {st['rtf']:.2f}" if not self.sides.slowed else
+                         f"the clock slowed to {speed:.2f}x real time and kept at {st['rtf']:.2f} of that")
                 self.status.content = (
-                    f"t = {st['t']:.1f} s, real-time factor {st['rtf']:.2f}, {len(snaps)} arms"
+                    f"t = {st['t']:.1f} s, {clock}, {len(snaps)} arms"
                     f"{', paused' if st['paused'] else ''}.{view}{warn}" + (f"  \n{notice}" if notice else ""))
                 self._show_lesson(self.lab.settings.controller)
                 rows = "\n".join(

@@ -95,7 +95,8 @@ def markdown_table(measured: dict, paper: dict, title: str, controllers, invalid
         theirs = [_mark(list(paper[task]))[c - 1] for c in controllers] if ref else ["-"] * len(controllers)
         rho = spearman(vals, ref) if ref else float("nan")
         cells = [f"{o} ({p})" for o, p in zip(ours, theirs)]
-        lines.append(f"| {TASKS[task].label} | " + " | ".join(cells) + f" | {rho:+.2f} |")
+        shown = "n/a" if np.isnan(rho) else f"{rho:+.2f}"
+        lines.append(f"| {TASKS[task].label} | " + " | ".join(cells) + f" | {shown} |")
     return "\n".join(lines)
 
 
@@ -109,7 +110,8 @@ def report(rows: list[dict], controllers, preset: str) -> str:
         text += ["", f"## Table 2: RMS orientation error |e_o| (eq. (72)), preset `{preset}`", "",
                  markdown_table(t2, PAPER_TABLE2, "task", controllers, invalid_cells(rows))]
     text += ["", "Bold: best, italics: second (measured, and the paper's in parentheses). rho: Spearman rank "
-             "correlation between the paper's and the measured ordering of the controllers; div.: diverged; inv.: "
+             "correlation between the paper's and the measured ordering of the controllers (n/a: fewer than three, or "
+             "a tie throughout); div.: diverged; inv.: "
              "invalid, more than 5 % of the control steps at a torque limit (the paper's watchdog)."]
     return "\n".join(text)
 
