@@ -3,6 +3,7 @@ lab's mailbox; a scene thread mirrors the lab's snapshots into the browser at SC
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import math
 import socket
@@ -34,7 +35,8 @@ RATE_CHECK = 2.0  # [s] of wall time between two adaptations of the scene rate
 JOINT_MOTION = {"R_SFE": "shoulder flexion/extension", "R_SAA": "shoulder abduction/adduction",
                 "R_HR": "humeral rotation", "R_EB": "elbow flexion/extension", "R_WR": "wrist supination/pronation",
                 "R_WFE": "wrist flexion/extension", "R_WAA": "wrist abduction/adduction"}  # robots/.../README.md
-NOTICE_LIFETIME = 10.0  # [s] a refusal notice stays this long, or until the next accepted change
+PANEL_NOTICE_LIFETIME = 10.0  # [s] the panel's notice (a refusal, a clicked link) stays this long, or until the
+#                               next accepted change (the lab's own notices: lab.NOTICE_LIFETIME)
 
 
 def controller_number(choice: str) -> int:
@@ -137,11 +139,8 @@ class LabApp:
             if arm is None:
                 return
             self.core.mailbox.post("select", arm)
-            self._syncing = True
-            try:
+            with self._quietly():
                 self.arm.value = f"arm {arm + 1}"
-            finally:
-                self._syncing = False
             self._show_arm(arm)
 
     def _make_named(self, handle, body: str) -> None:
@@ -251,7 +250,7 @@ class LabApp:
         if not all(len(s.history) > 1 for s in snaps):
             return
         t = snaps[0].history[:, 0]
-        for col, ((title, scale), plot) in enumerate(zip(self.PLOTS, self.plots), start=1):
+        for col, ((_, scale), plot) in enumerate(zip(self.PLOTS, self.plots), start=1):
             lines = []
             for s in snaps:
                 y = np.interp(t, s.history[:, 0], s.history[:, col])
@@ -336,19 +335,25 @@ class LabApp:
 
     _syncing = False
 
+    @contextlib.contextmanager
+    def _quietly(self):
+        """Set controls to show the lab's state without their callbacks posting it back as a change."""
+        self._syncing = True
+        try:
+            yield
+        finally:
+            self._syncing = False
+
     def _show_arm(self, arm: int) -> None:
         """The selected arm's controller and gains on the GUI."""
         settings = self.arms[arm].settings
-        self._syncing = True
-        try:
+        with self._quietly():
             self.controller.value = CONTROLLER_CHOICES[settings.controller - 1]
             self.setting.value = settings.setting
-        finally:
-            self._syncing = False
         self._sync_gain_sliders(settings.controller, settings.setting)
 
     def _refuse(self, text: str) -> None:
-        """One notice per refusal (the latest), cleared by the next accepted change or after NOTICE_LIFETIME."""
+        """One notice per refusal (the latest), cleared by the next accepted change or after PANEL_NOTICE_LIFETIME."""
         self.notice.content = f"**Refused:** {text}"
         self._notice_time = time.monotonic()
 
@@ -363,15 +368,12 @@ class LabApp:
 
         number = number or self.lab.settings.controller
         g = paper_gains(number, setting or self.lab.settings.setting, self.robot)
-        self._syncing = True
-        try:
+        with self._quietly():
             for name, handle in self.gains.items():
                 v = float(np.atleast_1d(getattr(g, name))[0])
                 c = BY_KEY[name]
                 handle.value = min(max(v, c.lo), c.hi)
             self.kqd_scale.value = 1.0
-        finally:
-            self._syncing = False
 
     # -- the scene thread -------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -391,7 +393,7 @@ class LabApp:
                 self.update_scene(frame)
             except Exception as err:  # a glitch in drawing must never stop the lab
                 self.notice.content = f"scene update failed: {type(err).__name__}: {err}"
-            if self._notice_time and time.monotonic() - self._notice_time > NOTICE_LIFETIME:
+            if self._notice_time and time.monotonic() - self._notice_time > PANEL_NOTICE_LIFETIME:
                 self._accepted()
             frame += 1
             self._stop.wait(max(0.0, 1.0 / self.scene_rate - (time.monotonic() - t0)))
@@ -417,11 +419,8 @@ class LabApp:
                 self._show_lesson(st["controller"])
                 self.record_file.value = _short_path(st["recording"])
                 if self.record.value != self.lab.record:  # the lab stopped recording (e.g. the disk is full)
-                    self._syncing = True
-                    try:
+                    with self._quietly():
                         self.record.value = self.lab.record
-                    finally:
-                        self._syncing = False
 
 
     def _adapt_scene_rate(self, rtf: float, paused: bool) -> None:
@@ -458,11 +457,8 @@ class LabApp:
                     warn = f" **Behind: the clock keeps {st['rtf']:.2f} of the speed asked for.**"
                 speed = self.lab.settings.speed
                 if abs(self.speed.value - speed) > 1e-9:  # the lab slowed (or restored) its clock: show it
-                    self._syncing = True
-                    try:
+                    with self._quietly():
                         self.speed.value = speed
-                    finally:
-                        self._syncing = False
                 notice = next((s.status["notice"] for s in snaps if s.status["notice"]), None)
                 view = "" if self.scene_rate >= SIDE_SCENE_RATE else \
                     f" 3D view at {self.scene_rate:.0f} Hz to keep the physics in real time."
