@@ -11,7 +11,7 @@ import opspace_lab as osl
 
 PACKAGE = Path(osl.__file__).resolve().parent
 RANK = {"model": 0, "control": 1, "plant": 1, "record": 1, "run": 2, "studies": 3, "identify": 3, "server": 4}
-TOP = 5  # cli.py, perf.py, __main__.py, __init__.py
+TOP = 5  # cli.py, __main__.py, __init__.py and the perf package (the benchmarks)
 
 
 def modules(root: Path) -> dict[str, Path]:
@@ -108,6 +108,13 @@ def test_imports_run_one_way_between_the_parts():
 
 def test_no_import_circle_between_or_inside_the_parts():
     assert circles(import_graph(PACKAGE, "opspace_lab")) == []
+
+
+def test_the_top_level_holds_the_command_line_and_the_subpackages_only():
+    """opspace_lab/ holds __init__, __main__ and cli; everything else lives in a subpackage (perf, the benchmarks,
+    among them)."""
+    assert sorted(p.name for p in PACKAGE.glob("*.py")) == ["__init__.py", "__main__.py", "cli.py"]
+    assert (PACKAGE / "perf" / "__init__.py").is_file() and (PACKAGE / "perf" / "__main__.py").is_file()
 
 
 def test_every_part_says_what_it_owns_and_may_import():

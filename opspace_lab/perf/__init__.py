@@ -1,0 +1,20 @@
+"""Benchmarks, reported as ratios from one run (the tests assert none of them):
+
+    python -m opspace_lab.perf        the cost of recording, as a fraction of a closed-loop step
+    python -m opspace_lab.perf live   the browser lab's real-time factor and CPU with 1 and 3 browsers
+    python -m opspace_lab.perf load   the same with 25 websocket clients changing a gain 5 times a second each
+    python -m opspace_lab.perf soak   a 10-minute live session with recording on: RSS, threads, disk per minute
+    python -m opspace_lab.perf recordings   200 recorded runs in one process: threads and RSS
+    python -m opspace_lab.perf readers      inspect and compare on an hour of live session: peak RSS and time
+
+(`opspace-lab bench --perf` gives each controller's closed-loop step against a bare mj_step.) This package sits at
+the command line's level: it drives the server as well as the studies. Its modules: live (browsers and websocket
+clients on a served lab), memory (a long session, many recorded runs), reading (the readers on an hour's file),
+procfs (what /proc says of a process), pages (the headless browsers' script, run as a process of its own) and
+__main__ (the command line above). Each imports the lab's heavy parts only when a benchmark runs."""
+
+from .live import live_rtf, load
+from .memory import many_recordings, soak
+from .reading import hour_file, readers
+
+__all__ = ["hour_file", "live_rtf", "load", "many_recordings", "readers", "soak"]

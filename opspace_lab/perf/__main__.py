@@ -1,0 +1,89 @@
+"""`python -m opspace_lab.perf [recording|live|load|soak|recordings|readers]`: the benchmarks of this package's
+docstring, each printed as one report."""
+
+from __future__ import annotations
+
+from .. import perf
+from ..studies.costs import recording_overhead
+from .live import live_rtf, load
+from .memory import many_recordings, soak
+from .reading import readers
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m opspace_lab.perf", description=perf.__doc__.split("\n\n")[0])
+    parser.add_argument("what", nargs="?", choices=("recording", "live", "load", "soak", "recordings", "readers"),
+                        default="recording",
+                        help="recording: its cost per step (default); live: the browser lab's real-time factor with "
+                             "browsers; load: the same with many websocket clients; soak: a live session's memory, "
+                             "threads and disk; recordings: threads over many recorded runs; readers: inspect and "
+                             "compare on an hour of session")
+    parser.add_argument("--minutes", type=float, default=None,
+                        help="soak: the session's length (default 10); readers: the file's (default 60)")
+    parser.add_argument("--runs", type=int, default=200, help="recordings: recorded runs")
+    parser.add_argument("--clients", type=int, default=25, help="load: websocket clients")
+    parser.add_argument("--repeats", type=int, default=5, help="recording: interleaved runs of each kind")
+    parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
+    parser.add_argument("--arms", type=int, default=1, help="live: arms side by side (controllers 1..ARMS), 1-8")
+    parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
+    parser.add_argument("--browser-priority", choices=("low", "chromium"), default="low",
+                        help="live: the pages at nice 19 (low, default: they take what the lab leaves, as browsers on "
+                             "a class's own machines) or as Chromium sets itself (its GPU threads at nice -8 when run "
+                             "as root: one machine serving and rendering)")
+    args = parser.parse_args(argv)
+    if min([args.repeats, args.clients, *args.browsers]) < 1 or not args.seconds > 0:
+        parser.error("--repeats, --clients and --browsers take integers >= 1, --seconds a time > 0")
+    if args.what == "soak":
+        r = soak(args.minutes or 10.0)
+        print(f"live session on {r['task']}, recording on, {r['minutes']:g} min "
+              f"({r['sim_minutes']:.1f} min of sim time, "
+              f"{r['segments']} segments): RSS {r['rss_MB'][0]:.0f} -> {r['rss_MB'][1]:.0f} MB, growth "
+              f"{r['rss_MB_per_min']:+.2f} MB/min after the first minute; threads {r['threads'][0]} at start, "
+              f"{r['threads'][1]} at most, {r['threads'][2]} at the end; disk {r['disk_GB_per_hour']:.2f} GB per hour")
+        return 0
+    if args.what == "recordings":
+        r = many_recordings(args.runs)
+        print(f"{r['runs']} recorded runs in one process: " + ", ".join(
+            f"after {k}: {th} threads, RSS {mb:.0f} MB" for k, (th, mb) in r["marks"].items()))
+        return 0
+    if args.what == "readers":
+        r = readers(args.minutes or 60.0)
+        print(f"{r['minutes']:g} min of live session (orientation task, 1080 Hz): {r['file_GB']:.3f} GB, written "
+              f"in {r['write_s']:.0f} s")
+        for name in ("inspect", "compare"):
+            wall, peak, code = r[name]
+            print(f"opspace-lab {name:8s} {wall:6.1f} s, peak RSS {peak:6.0f} MB (exit {code})")
+        print(f"merged file {r['merged_GB']:.3f} GB")
+        return 0
+    if args.what == "load":
+        r = load(args.clients, args.seconds)
+        print(f"{r['clients']} websocket clients (camera + a gain change every 0.2 s each), recording on: real-time "
+              f"factor {r['rtf']:.3f}, server process CPU {100 * r['cpu_cores']:.0f} % of one core, RSS "
+              f"{r['rss_start_MB']:.0f} -> {r['rss_end_MB']:.0f} MB over {r['seconds']:.0f} s")
+        return 0
+    if args.what == "live":
+        if not 1 <= args.arms <= 8:
+            parser.error(f"--arms takes 1 to 8, got {args.arms}")
+        for n in args.browsers:
+            r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority)
+            slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
+            print(f"{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients, priority "
+                  f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
+                  f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, "
+                  f"3D view at {r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s")
+        return 0
+    r = recording_overhead(repeats=args.repeats)
+    print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "
+          f"medians of {args.repeats} interleaved runs")
+    print(f"closed-loop step                      {r['step_us']:7.1f} us")
+    print(f"closed-loop step, recorded            {r['recorded_step_us']:7.1f} us")
+    print(f"inside the recorder, per step         {r['recorder_us']:7.1f} us")
+    print(f"recording cost: attributed            {100 * r['attributed']:7.1f} % of a step")
+    print(f"recording cost: difference of medians {100 * r['difference']:7.1f} % of a step   (file {r['file_MB']:.1f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

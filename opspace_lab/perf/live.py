@@ -1,0 +1,157 @@
+"""The served lab under clients: its real-time factor and CPU with headless browsers (`live`) and with many
+websocket clients changing a gain (`load`)."""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .procfs import cpu_ticks, descendants, lower, rss_mb
+
+PAGES = Path(__file__).with_name("pages.py")  # run as a script: the browsers' process loads nothing of the lab
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def browser_command(browsers: int, port: int, priority: str) -> list[str]:
+    """The command that runs the headless pages. priority "low": at nice 19 and, where setpriv is there, without
+    the right to raise it again (Chromium, run as root, lifts its GPU and compositor threads to nice -8 above the
+    lab): the pages take what the lab leaves, as a class's browsers do on their own machines. "chromium": as
+    Chromium sets itself, the worst case of one machine serving and rendering."""
+    import shutil
+
+    cmd = [sys.executable, str(PAGES), str(port), str(browsers)]
+    if priority == "chromium":
+        return cmd
+    cmd = ["nice", "-n", "19", *cmd]
+    if shutil.which("setpriv"):
+        cmd = ["setpriv", "--bounding-set", "-sys_nice", "--inh-caps", "-sys_nice", *cmd]
+    return cmd
+
+
+def _stop_pages(pages) -> None:
+    """End the pages' process, and the browsers with it (their own process group)."""
+    import signal
+    import subprocess
+
+    pages.terminate()
+    try:
+        pages.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        pass
+    try:
+        os.killpg(pages.pid, signal.SIGKILL)  # the browsers with it
+    except ProcessLookupError:
+        pass
+    pages.wait()
+
+
+def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1,
+             browser_priority: str = "low", warmup: float = 10.0) -> dict:
+    """The browser lab's real-time factor and the server process's CPU use with `browsers` headless Chromium
+    pages connected (Debian's /usr/bin/chromium through playwright, driven from a process of their own, as a
+    class's browsers would be) and recording on; arms > 1: side by side, one arm per controller 1..arms. rtf: sim
+    time over wall time, over `seconds` after `warmup` seconds with the pages connected; speed: the clock's speed
+    at the end (below 1 where the lab slowed it to keep up); browser_priority: see browser_command;
+    browser_cores: the pages' CPU over the window."""
+    import subprocess
+
+    from ..server import serve, shutdown
+
+    port = _free_port()
+    with tempfile.TemporaryDirectory() as tmp:
+        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
+                                 controllers=list(range(1, arms + 1)) if arms > 1 else None)
+        first = lab.arms[0] if arms > 1 else lab
+        pages = subprocess.Popen(browser_command(browsers, port, browser_priority), stdout=subprocess.PIPE,
+                                 text=True, start_new_session=True)
+        try:
+            if pages.stdout.readline().strip() != "ready":
+                raise RuntimeError("the browsers did not start")
+            group = descendants(pages.pid)
+            if browser_priority == "low":
+                lower(group)
+            time.sleep(warmup)  # connected and rendering
+            b0 = cpu_ticks(group)
+            c0, w0, s0 = time.process_time(), time.monotonic(), first.snapshot().t
+            time.sleep(seconds)
+            c1, w1, s1 = time.process_time(), time.monotonic(), first.snapshot().t
+            b1 = cpu_ticks(group)
+            clients = len(server.get_clients())
+            speed, scene_rate = first.settings.speed, app.scene_rate
+        finally:
+            _stop_pages(pages)
+            shutdown(app, lab, server)
+    return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": (c1 - c0) / (w1 - w0),
+            "seconds": seconds, "arms": arms, "speed": speed, "browser_priority": browser_priority,
+            "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0), "scene_rate": scene_rate}
+
+
+def _client(port: int, kp: str, stop) -> None:
+    """One websocket client in viser's protocol: its camera once, then a gain change (Kp) every 0.2 s until
+    `stop` is set; what the server sends is read and dropped."""
+    import threading
+
+    import msgpack
+    import viser
+    from websockets.sync.client import connect
+
+    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
+    ws.send(msgpack.packb({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4],
+                           "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
+                           "look_at": [0.3, 0.3, 0], "up_direction": [0, 0, 1]}))
+
+    def read() -> None:
+        try:
+            while True:
+                ws.recv()
+        except Exception:  # closed
+            pass
+
+    threading.Thread(target=read, daemon=True).start()
+    k = 0
+    while not stop.wait(0.2):
+        k += 1
+        ws.send(msgpack.packb({"type": "GuiUpdateMessage", "uuid": kp, "updates": {"value": 45.0 + k % 10}}))
+    ws.close()
+
+
+def load(clients: int = 25, seconds: float = 15.0, record: bool = True) -> dict:
+    """The lab's real-time factor, CPU and memory with `clients` websocket clients connected (viser's protocol,
+    each sending its camera and a gain change every 0.2 s, the way a class's browsers talk), over `seconds`."""
+    import threading
+
+    from ..server import serve, shutdown
+
+    port = _free_port()
+    stop = threading.Event()
+    with tempfile.TemporaryDirectory() as tmp:
+        app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False)
+        kp = app.gains["Kp"]._impl.uuid
+        rss0 = rss_mb()
+        threads = [threading.Thread(target=_client, args=(port, kp, stop), daemon=True) for _ in range(clients)]
+        for t in threads:
+            t.start()
+        deadline = time.monotonic() + 60.0
+        while len(server.get_clients()) < clients and time.monotonic() < deadline:
+            time.sleep(0.05)
+        connected = len(server.get_clients())
+        c0, w0, s0 = time.process_time(), time.monotonic(), lab.snapshot().t
+        time.sleep(seconds)
+        c1, w1, s1 = time.process_time(), time.monotonic(), lab.snapshot().t
+        rss1 = rss_mb()
+        stop.set()
+        for t in threads:
+            t.join(timeout=5)
+        shutdown(app, lab, server)
+    return {"clients": connected, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": (c1 - c0) / (w1 - w0),
+            "rss_start_MB": rss0, "rss_end_MB": rss1, "seconds": seconds}

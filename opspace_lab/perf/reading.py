@@ -1,0 +1,82 @@
+"""The readers on an hour of live session: `opspace-lab inspect` and `compare` on the file one long segment
+writes, their time and peak memory, each in a process of its own (`readers`)."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+
+def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict:
+    """Write the recording one `minutes`-long live segment makes (an orientation task, the lab's series, rates
+    and sends: SEND_PERIOD of rows at a time on a clock that runs at real time, the 3D scene included) from
+    synthetic rows, as fast as the recorder takes them: what the reader benchmarks read. Returns its size."""
+    import numpy as np
+
+    from ..model.geometry import visual_geoms
+    from ..model.robot import load_robot
+    from ..plant.simulation import Simulation
+    from ..record.writer import POSE_RATE, SEND_PERIOD, RunRecorder
+    from ..run.runner import LOG_FIELDS
+
+    robot = load_robot()
+    sim = Simulation(robot)
+    sim.reset(robot.q_default)
+    n = robot.n
+    settings = {"task": "figure8_orient_slow", "controller": 5, "controller_name": "simplified_accel",
+                "preset": "ideal", "seed": 0, "params": "exact", "window": [0.0, 1e9], "control_rate": control_rate,
+                "physics_rate": 1080.0, "live": True, "segment": "synthetic/001", "t_origin": 0.0, "gains": {}}
+    now = [0.0]
+    rec = RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest, tau_max=robot.torque_limits,
+                      bodies=sim.body_names, geoms=visual_geoms(sim.model), orientation=True,
+                      control_rate=control_rate, clock=lambda: now[0])
+    rng = np.random.default_rng(0)
+    block = int(round(SEND_PERIOD * control_rate))  # the rows of one send, as the live lab sends them
+    widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}
+    xpos, xquat = sim.body_poses()
+    t_end = 60.0 * minutes
+    for b in range(int(round(t_end * control_rate / block))):
+        t = (b * block + np.arange(block)) / control_rate
+        rows = {name: rng.normal(0.0, 0.01, (block, w)) for name, w in widths.items()}
+        rows["p_target"] = np.c_[0.4 + 0.1 * np.sin(t), np.full(block, 0.36), 0.1 * np.sin(2 * t)]
+        rows["p"] = rows["p_target"] + rng.normal(0, 1e-3, (block, 3))
+        rows["quat"] = rows["quat_target"] = np.tile([1.0, 0, 0, 0], (block, 1))
+        rows["quat"][:, 1] = 1e-3 * np.sin(t)
+        rows["link"] = np.full((block, 1), -1.0)
+        for tp in np.arange(t[0], t[-1], 1.0 / POSE_RATE):
+            rec.log_pose(float(tp), xpos, xquat, rows["p"][0], rows["elbow"][0])
+        now[0] = float(t[-1])  # the recorder's clock: sim time, at real time
+        rec.send(t, 1.7e9 + t, rows)
+    rec.close()
+    return {"path": str(path), "bytes": Path(path).stat().st_size, "minutes": minutes}
+
+
+def _child_peak(cmd: list[str]) -> tuple[float, float, int]:
+    """(wall seconds, peak RSS MB, exit code) of a command run to its end."""
+    import os
+    import subprocess
+
+    t0 = time.monotonic()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    _, status, usage = os.wait4(proc.pid, 0)
+    return time.monotonic() - t0, usage.ru_maxrss / 1024.0, os.waitstatus_to_exitcode(status)
+
+
+def readers(minutes: float = 60.0) -> dict:
+    """`opspace-lab inspect` and `compare` on the file `minutes` of live session write (one segment)."""
+    import subprocess
+    import sys
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "hour.rrd"
+        t0 = time.monotonic()  # written in a child: this process stays small, and a child's peak RSS is its own
+        subprocess.run([sys.executable, "-c", f"from opspace_lab.perf.reading import hour_file; "
+                        f"hour_file({str(path)!r}, {minutes!r})"], check=True)
+        write_s = time.monotonic() - t0
+        exe = [sys.executable, "-m", "opspace_lab.cli"]
+        out = {"file_GB": path.stat().st_size / 1e9, "minutes": minutes, "write_s": write_s}
+        out["inspect"] = _child_peak(exe + ["inspect", str(path)])
+        out["compare"] = _child_peak(exe + ["compare", str(path), "-o", str(Path(tmp) / "merged.rrd")])
+        out["merged_GB"] = (Path(tmp) / "merged.rrd").stat().st_size / 1e9
+    return out
