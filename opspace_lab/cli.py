@@ -221,28 +221,28 @@ def _add_recording_commands(sub) -> None:
     cmp.set_defaults(func=cmd_compare)
 
 
-def _add_knobs(p) -> None:
-    p.add_argument("--model-error", type=float, default=None, help="relative error of the model's inertias [0, 1]")
-    p.add_argument("--payload", type=float, default=None, help="mass at the hand, plant only [kg]")
-    p.add_argument("--control-rate", type=float, default=None, help="controller rate [Hz], a divisor of 1080")
-    p.add_argument("--sensor-noise", type=float, default=None, help="joint angle noise std [rad]")
-    p.add_argument("--torque-bias", type=float, nargs="+", default=None, metavar="TAU",
-                   help="constant joint torque error of the plant [N m]: one value for every joint, or one per joint")
-    p.add_argument("--coulomb", type=float, default=None, help="scale on the plant's Coulomb friction (1: the preset's)")
-    p.add_argument("--actuator-lag", type=float, default=None, help="first-order lag of the plant's actuators [s]")
-    p.add_argument("--mass-matrix-error", type=float, default=None,
-                   help="diagnostic: relative error of only the M the controller sees [0, 1]")
-    p.add_argument("--gravity-error", type=float, default=None,
-                   help="diagnostic: relative error of only the g the controller sees [0, 1]")
+def _add_knobs(p, knobs: type | None = None) -> None:
+    """One flag per plant knob, generated from its field (plant.knobs.Knobs, or a class derived from it):
+    --<name with dashes>, a float (or several, with the field's nargs), the field's help."""
+    from .plant.knobs import Knobs, knob_fields
+
+    for f in knob_fields(knobs or Knobs):
+        extra = {k: f.metadata[k] for k in ("nargs", "metavar") if k in f.metadata}
+        p.add_argument(f"--{f.name.replace('_', '-')}", type=float, default=None, help=f.metadata["help"], **extra)
 
 
-def _knobs(args) -> dict:
-    from .plant.presets import KNOBS
+def _knobs(args, knobs: type | None = None) -> dict:
+    """The knobs given on the command line, name -> value (Knobs.set()); one value of a many-valued knob (the
+    torque bias) stands for every joint."""
+    from .plant.knobs import Knobs, knob_fields
 
-    knobs = {k: getattr(args, k) for k in KNOBS if getattr(args, k, None) is not None}
-    if "torque_bias" in knobs and len(knobs["torque_bias"]) == 1:
-        knobs["torque_bias"] = knobs["torque_bias"][0]
-    return knobs
+    given = {}
+    for f in knob_fields(knobs or Knobs):
+        v = getattr(args, f.name, None)
+        if v is not None and "nargs" in f.metadata and len(v) == 1:
+            v = v[0]
+        given[f.name] = v
+    return (knobs or Knobs).from_dict(given).set()
 
 
 def _add_selection(p, default_tasks=None) -> None:
@@ -299,7 +299,7 @@ def cmd_bench(args) -> int:
 def cmd_push(args) -> int:
     from .studies.push import push_plot, push_table, push_test
 
-    rows = push_test(_controllers(args), args.preset, args.force, workers=args.workers, **_knobs(args))
+    rows = push_test(_controllers(args), args.preset, args.force, workers=args.workers, knobs=_knobs(args))
     print(push_table(rows))
     if args.json:
         Path(args.json).write_text(json.dumps([{k: v for k, v in r.items() if k != "trace"} for r in rows], indent=1))
@@ -406,7 +406,7 @@ def cmd_run(args) -> int:
         _check_param_file(args.params)
     res = run_experiment(task, controller=controller, preset=preset, seed=args.seed, gains=gains,
                          params=args.params, record=args.record or False, duration=args.duration, start=start,
-                         replay=replay, **knobs)
+                         replay=replay, knobs=knobs)
     if args.json:
         print(json.dumps(res.summary() | {"settings": res.settings}, indent=2))
         return 0

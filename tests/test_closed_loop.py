@@ -64,10 +64,10 @@ def test_unstable_gains_are_reported_not_raised():
 
 
 def test_control_rate_and_bad_experiment_input():
-    res = osl.run_experiment("step", controller=6, control_rate=540, duration=1.0)
+    res = osl.run_experiment("step", controller=6, knobs={"control_rate": 540}, duration=1.0)
     assert res.settings["control_rate"] == 540 and not res.diverged
     with pytest.raises(ValueError, match="control_rate 1000 Hz must divide the physics rate 1080 Hz"):
-        osl.run_experiment("step", controller=6, control_rate=1000)
+        osl.run_experiment("step", controller=6, knobs={"control_rate": 1000})
     with pytest.raises(ValueError, match="unknown preset 'real'; allowed: ideal"):
         osl.run_experiment("step", preset="real")
     with pytest.raises(ValueError, match="unknown task"):

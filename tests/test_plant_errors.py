@@ -31,13 +31,13 @@ def test_a_wrist_torque_bias_leaves_the_steady_hand_offset_that_the_task_space_l
     d = np.zeros(7)
     d[4:] = 0.2  # [N m] on the three wrist joints
     for c in (4, 7, 8):
-        r = osl.run_experiment("step", controller=c, duration=6.0, torque_bias=d)
+        r = osl.run_experiment("step", controller=c, duration=6.0, knobs={"torque_bias": d})
         t = exact.terms(r.q[-1], np.zeros(7))
         predicted = (t.J @ np.linalg.solve(t.M, d))[:3] / osl.paper_gains(c).Kp[0]
         np.testing.assert_allclose(r.p_target[-1] - r.p[-1], -predicted, atol=1e-5)  # 10 um of ~22 mm
         assert np.linalg.norm(predicted) > 0.01
-    five = osl.run_experiment("step", controller=5, duration=6.0, torque_bias=d)
-    one = osl.run_experiment("step", controller=1, duration=6.0, torque_bias=d)
+    five = osl.run_experiment("step", controller=5, duration=6.0, knobs={"torque_bias": d})
+    one = osl.run_experiment("step", controller=1, duration=6.0, knobs={"torque_bias": d})
     assert np.linalg.norm(five.p_target[-1] - five.p[-1]) < 0.3 * np.linalg.norm(predicted)
     assert np.linalg.norm(one.p_target[-1] - one.p[-1]) < 1e-4
 
@@ -55,7 +55,7 @@ def test_coulomb_scale_reaches_the_plant_friction():
 
 
 def test_actuator_lag_knob_sets_the_actuator():
-    slow = osl.run_experiment("step", controller=5, duration=1.0, actuator_lag=0.01)
+    slow = osl.run_experiment("step", controller=5, duration=1.0, knobs={"actuator_lag": 0.01})
     fast = osl.run_experiment("step", controller=5, duration=1.0)
     k = int(0.52 * 1080)  # 20 ms after the step: the lagged torque lags the command
     assert np.abs(slow.tau[k] - slow.tau_cmd[k]).max() > np.abs(fast.tau[k] - fast.tau_cmd[k]).max() + 1e-3
@@ -63,7 +63,7 @@ def test_actuator_lag_knob_sets_the_actuator():
 
 def test_the_watchdog_marks_a_saturated_run_invalid_in_the_result_the_table_and_the_recording(tmp_path):
     # Hsu et al.'s controller with a 10 ms actuator lag on the sarcos plant: a torque-saturated limit cycle
-    res = osl.run_experiment("step", controller=3, preset="sarcos", actuator_lag=0.01, record=tmp_path)
+    res = osl.run_experiment("step", controller=3, preset="sarcos", knobs={"actuator_lag": 0.01}, record=tmp_path)
     assert res.saturated > WATCHDOG_SHARE * res.control_steps and res.invalid and not res.diverged
     assert "invalid" in read_recording(res.recording).metrics() and read_recording(res.recording).metrics()["invalid"]
     ok = osl.run_experiment("step", controller=5)
@@ -141,7 +141,7 @@ def test_model_error_is_continuous_at_zero(controller):
     """A model error of 1e-6 of the named set itself (sarcos: SL's raw identification) changes the RMS by less
     than 1e-6 m, and the reported model-vs-plant errors of M and g by almost nothing."""
     a = osl.run_experiment("figure8_slow", controller=controller, preset="sarcos")
-    b = osl.run_experiment("figure8_slow", controller=controller, preset="sarcos", model_error=1e-6)
+    b = osl.run_experiment("figure8_slow", controller=controller, preset="sarcos", knobs={"model_error": 1e-6})
     assert a.diverged == b.diverged
     if not a.diverged:
         assert abs(a.rms_position - b.rms_position) < 1e-6
@@ -164,7 +164,7 @@ def test_the_diagnostic_knobs_perturb_only_the_m_or_only_the_g_the_controller_se
         np.testing.assert_allclose(only_g.inverse_dynamics(q, qd, qdd), tg.M @ qdd + tg.h, atol=1e-9)
     with pytest.raises(ValueError, match="set one"):
         osl.controller_model(robot, "exact", mass_matrix_error=0.1, gravity_error=0.1)
-    r = osl.run_experiment("step", controller=7, gravity_error=0.2)
+    r = osl.run_experiment("step", controller=7, knobs={"gravity_error": 0.2})
     assert r.model_error_M < 1e-12 < r.model_error_g
 
 

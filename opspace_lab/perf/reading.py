@@ -14,23 +14,24 @@ def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict
     synthetic rows, as fast as the recorder takes them: what the reader benchmarks read. Returns its size."""
     import numpy as np
 
-    from ..model.geometry import visual_geoms
+    from ..control.gains import paper_gains
+    from ..control.tasks import get_task
     from ..model.robot import load_robot
-    from ..plant.simulation import Simulation
-    from ..record.writer import POSE_RATE, SEND_PERIOD, RunRecorder
-    from ..run.runner import LOG_FIELDS
+    from ..plant.knobs import Knobs
+    from ..plant.presets import get_preset
+    from ..record.writer import POSE_RATE, SEND_PERIOD
+    from ..run.recording import open_recorder, run_settings
+    from ..run.runner import LOG_FIELDS, Runner
 
     robot = load_robot()
-    sim = Simulation(robot)
-    sim.reset(robot.q_default)
+    task, knobs = get_task("figure8_orient_slow"), Knobs(control_rate=control_rate).set()
+    runner = Runner(robot, get_preset("ideal").with_knobs(**knobs), 5, paper_gains(5, task.setting, robot), task)
+    sim = runner.sim  # at the default posture
     n = robot.n
-    settings = {"task": "figure8_orient_slow", "controller": 5, "controller_name": "simplified_accel",
-                "preset": "ideal", "seed": 0, "params": "exact", "window": [0.0, 1e9], "control_rate": control_rate,
-                "physics_rate": 1080.0, "live": True, "segment": "synthetic/001", "t_origin": 0.0, "gains": {}}
+    settings = run_settings(runner, preset="ideal", seed=0, setting=task.setting, knobs=knobs, window=[0.0, 1e9],
+                            extra={"live": True, "segment": "synthetic/001", "started_by": "start", "t_origin": 0.0})
     now = [0.0]
-    rec = RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest, tau_max=robot.torque_limits,
-                      bodies=sim.body_names, geoms=visual_geoms(sim.model), orientation=True,
-                      control_rate=control_rate, clock=lambda: now[0])
+    rec = open_recorder(path, runner, settings, robot=robot, target_path=None, clock=lambda: now[0])
     rng = np.random.default_rng(0)
     block = int(round(SEND_PERIOD * control_rate))  # the rows of one send, as the live lab sends them
     widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}

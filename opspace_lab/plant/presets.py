@@ -2,7 +2,8 @@
 
 The paper's controllers, all equal in its simulator, separated on the robot because of model error, noisy
 numerical derivatives and actuator dynamics. A `Preset` fixes each of those effects from a documented source
-(README, "Presets"); the knobs `model_error`, `payload`, `control_rate` and `sensor_noise` change one on top.
+(README, "Presets"); the knobs (knobs.Knobs: model_error, payload, control_rate, sensor_noise, the torque errors
+and the diagnostics) change one on top, checked here (`Preset.with_knobs`, their one validator).
 
     sensing.py    q + noise -> 2nd-order Butterworth (SL's SensorFilter.cf: 4 % of Nyquist); q-dot by backward
                   difference of the noisy q, filtered the same way (SL has no velocity sensors on this arm)
@@ -18,6 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .knobs import knob_fields
 from .simulation import PHYSICS_RATE
 
 
@@ -44,7 +46,8 @@ class Preset:
     anchored_reference: bool = False  # controller 1 integrates eq. (13) from the measured q each step (SL's task)
 
     def with_knobs(self, **knobs) -> "Preset":
-        """This preset with some knobs set (None = keep). Unknown knobs are an error.
+        """This preset with some knobs set (None = keep; `with_knobs(**Knobs(...).set())`). Unknown knobs are an
+        error.
 
         model_error [0, 1], payload [kg], control_rate [Hz] > 0, sensor_noise [rad], actuator_lag [s] (the
         actuator's first-order lag) and coulomb (a scale on the plant's Coulomb friction) take a finite number
@@ -85,8 +88,7 @@ class Preset:
         return bias
 
 
-KNOBS = ("model_error", "payload", "control_rate", "sensor_noise", "torque_bias", "coulomb", "actuator_lag",
-         "mass_matrix_error", "gravity_error")
+KNOBS = tuple(f.name for f in knob_fields())  # the knobs' names, in knobs.Knobs' order
 _FIELD = {"coulomb": "coulomb_scale", "actuator_lag": "actuator_tau"}  # knob -> the Preset field it sets
 
 PRESETS = {

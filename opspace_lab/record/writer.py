@@ -45,6 +45,8 @@ import rerun.blueprint as rrb
 from rerun import bindings
 from rerun.recording_stream import RecordingStream
 
+from .metrics import RunningRms
+
 if TYPE_CHECKING:
     from ..model.geometry import VisualGeom
 
@@ -279,7 +281,7 @@ class RunRecorder:
         self._next_trace = 0.0
         self._rows = 0  # control rows received
         self._pushed = False  # whether the last row received had a push acting
-        self._sum_ep2 = self._sum_eo2 = 0.0
+        self._rms_p, self._rms_o = RunningRms(), RunningRms()  # the summary's RMS errors (metrics.rms)
         self._t0 = self._t1 = None
         self._last_send = self._last_scene = clock()
         self._slow: list[tuple] = []  # the slower series' batches, sent every SCENE_PERIOD
@@ -331,7 +333,7 @@ class RunRecorder:
             return
         e_p = rows["p_target"] - rows["p"]
         n_p = np.sqrt(np.sum(e_p**2, axis=1))
-        self._sum_ep2 += float(np.dot(n_p, n_p))
+        self._rms_p.add(e_p)
         self._t0 = float(t[0]) if self._t0 is None else self._t0
         self._t1 = float(t[-1])
         self.rec.send_record_batch(arrow_batch(t, [_scalars("errors/position", np.c_[e_p, n_p])], wall=wall))
@@ -340,7 +342,7 @@ class RunRecorder:
 
             e_o = orientation_errors(rows["quat_target"], rows["quat"])  # eq. (72)
             n_o = np.sqrt(np.sum(e_o**2, axis=1))
-            self._sum_eo2 += float(np.dot(n_o, n_o))
+            self._rms_o.add(e_o)
             self.rec.send_record_batch(arrow_batch(t, [_scalars("errors/orientation", np.c_[e_o, n_o])]))
         dec = np.nonzero((self._rows + np.arange(K)) % self.every == 0)[0]
         self._rows += K
@@ -441,8 +443,8 @@ class RunRecorder:
         """What the index of a session says of this segment: rows, sim times, RMS errors over it."""
         n = self._rows
         return {"rows": n, "t_start": self._t0, "t_end": self._t1,
-                "rms_position_m": float(np.sqrt(self._sum_ep2 / n)) if n else None,
-                "rms_orientation": float(np.sqrt(self._sum_eo2 / n)) if n and self.orientation else None}
+                "rms_position_m": self._rms_p.value if n else None,
+                "rms_orientation": self._rms_o.value if n and self.orientation else None}
 
     def close(self, summary: dict | None = None) -> dict:
         """Send what is buffered, store the summary, write the footer, release the stream's threads. Safe to

@@ -1,4 +1,5 @@
-"""run_experiment: one task under one controller on the plant, with the metrics of Tables 1 and 2."""
+"""run_experiment: one task under one controller on the plant, with the metrics of Tables 1 and 2; its recording
+goes through run.recording, the path the live lab's segments take too."""
 
 from __future__ import annotations
 
@@ -10,14 +11,15 @@ import numpy as np
 
 from ..control.catalog import controller_info
 from ..control.gains import Gains, paper_gains
-from ..control.tasks import get_task
+from ..control.tasks import Task, get_task
 from ..model.robot import Robot, load_robot
 from ..model.spatial import orientation_error, orientation_errors
+from ..plant.knobs import Knobs, as_knobs
 from ..plant.presets import PRESETS, Push, PushReplay, get_preset
-from ..plant.simulation import PHYSICS_RATE
+from .recording import log_pose, open_recorder, package_versions, rms, run_settings, send_rows, target_path
 from .runner import LOG_FIELDS, Runner, StepLog
 
-__all__ = ["LOG_FIELDS", "PRESETS", "RunResult", "WATCHDOG_SHARE", "run_experiment"]
+__all__ = ["LOG_FIELDS", "PRESETS", "RunResult", "WATCHDOG_SHARE", "package_versions", "run_experiment"]
 
 # Section 6: "none of the actuators reached its torque ... limits ... our control systems has specialized
 # watchdogs to report any form of saturation effects". A run that spends more than this share of its control steps
@@ -86,28 +88,21 @@ def run_experiment(
     seed: int = 0,
     gains: Gains | None = None,
     params: str | None = None,
-    control_rate: float | None = None,
     duration: float | None = None,
     robot: Robot | None = None,
     record: bool | str | Path = False,
-    model_error: float | None = None,
-    payload: float | None = None,
-    sensor_noise: float | None = None,
+    knobs: Knobs | dict | None = None,
     push: Push | None = None,
-    torque_bias=None,
-    coulomb: float | None = None,
-    actuator_lag: float | None = None,
-    mass_matrix_error: float | None = None,
-    gravity_error: float | None = None,
     start: dict | None = None,
     replay: PushReplay | None = None,
 ) -> RunResult:
     """Run `task` under `controller` (1-8 or name) from the default posture and measure its errors.
 
-    preset: "ideal" or "sarcos" (opspace_lab.plant); the knobs model_error, payload [kg], control_rate [Hz] (a
-    divisor of the 1080 Hz physics rate; torque held in between), sensor_noise [rad], and the plant's torque
-    errors torque_bias [N m] (one value or one per joint), coulomb (a scale on its Coulomb friction) and
-    actuator_lag [s] override the preset's (Preset.with_knobs).
+    preset: "ideal", "sarcos" or "sarcos_fit" (opspace_lab.plant); knobs (plant.knobs.Knobs, or a dict of its
+    fields) override the preset's: model_error, payload [kg], control_rate [Hz] (a divisor of the 1080 Hz physics
+    rate; torque held in between), sensor_noise [rad], the plant's torque errors torque_bias [N m] (one value or
+    one per joint), coulomb (a scale on its Coulomb friction) and actuator_lag [s], and the diagnostics
+    mass_matrix_error and gravity_error (checked by Preset.with_knobs).
     gains: the paper's (Section 6.1) at the task's setting unless given. params: overrides the preset's model.
     seed: the noise and model-error draws. push: a scripted push on the plant.
     record: False; True (a new file in ./recordings); a directory; or a path ending in .rrd.
@@ -115,17 +110,47 @@ def run_experiment(
     the run then goes from t for `duration` seconds (default: to start["t_end"]). replay: pushes and drags to
     apply again (`push_replay`).
     """
+    run = _prepare(task, controller, preset, seed, gains, params, duration, robot, knobs, push, start, replay)
+    recorder = _open_run_recorder(record, run) if record else None
+    _simulate(run, recorder)
+    result = _result(run, recorder)
+    if recorder:
+        _close_run_recorder(recorder, run, result)
+    return result
+
+
+@dataclass(eq=False)
+class _Run:
+    """A batch run's state, shared by run_experiment's steps."""
+
+    runner: Runner
+    spec: Task
+    preset: object  # as given (a name or a Preset): what RunResult.preset reports
+    seed: int
+    gains: Gains
+    T: float  # [s] of sim time to run
+    t_start: float  # [s] sim time of the first step
+    k0: int  # the first physics step
+    settings: dict
+    robot: Robot
+    log: dict | None = None  # the run's log (StepLog), cut to its `end` rows at the end
+    wall: np.ndarray | None = None  # (N,) [s] wall clock of each row, for the recording
+    end: int = 0  # rows run
+    k_sent: int = 0  # the next physics step to send to the recorder
+    saturated: int = 0
+    diverged: bool = False
+    message: str = ""
+
+
+def _prepare(task, controller, preset, seed, gains, params, duration, robot, knobs, push, start, replay) -> _Run:
+    """The plant, controller and task clock (Runner), the run's length and its settings."""
     info = controller_info(controller)
     spec = get_task(task)
-    knobs = {k: v for k, v in dict(
-        model_error=model_error, payload=payload, control_rate=control_rate, sensor_noise=sensor_noise,
-        torque_bias=torque_bias, coulomb=coulomb, actuator_lag=actuator_lag, mass_matrix_error=mass_matrix_error,
-        gravity_error=gravity_error).items() if v is not None}
-    pre = get_preset(preset).with_knobs(**knobs)
+    knob_set = as_knobs(knobs).set()
+    pre = get_preset(preset).with_knobs(**knob_set)
     robot = robot or load_robot()
     gains = gains if gains is not None else paper_gains(info.number, spec.setting, robot)
     runner = Runner(robot, pre, info.number, gains, spec, params, seed, push, replay)
-    sim, decim = runner.sim, runner.decim
     t_start = 0.0
     if start is not None:
         runner.start_at(start["q"], start["qd"], start["t"], start["task_start"])
@@ -135,91 +160,112 @@ def run_experiment(
         T = spec.duration if duration is None else float(duration)
     if not T > 0:
         raise ValueError(f"duration must be > 0 [s], got {duration!r}")
-    k0 = runner.k
-    center, quat0 = runner.center, runner.quat0
-    settings = {
-        "task": spec.name, "task_label": spec.label, "controller": info.number, "controller_name": info.name,
-        "controller_label": info.label, "preset": pre.name, "seed": seed, "params": runner.model.params_name,
-        "control_rate": PHYSICS_RATE / decim, "physics_rate": 1.0 / sim.dt, "duration": T,
-        "window": list(start.get("window", spec.window) if start else spec.window), "gains": gains.as_dict(), "plant": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(pre).items()},
-        "push": asdict(push) if push else None, "versions": package_versions(), "knobs": _plain(knobs),
-        "task_center": center.tolist(), "task_quat0": quat0.tolist(), "task_start": runner.task_start,
-        "t_origin": 0.0 if start is None else start.get("t_origin", 0.0),
-        "forked_from": None if start is None else start.get("from"),
-        "replayed_from": None if replay is None else replay.source,
-    }
-    recorder = _open_recorder(record, settings, robot, sim, spec, center, T + t_start) if record else None
+    window = start.get("window", spec.window) if start else spec.window
+    settings = run_settings(runner, preset=pre.name, seed=seed, setting=None, knobs=knob_set, window=window,
+                            extra={"duration": T, "push": asdict(push) if push else None,
+                                   "t_origin": 0.0 if start is None else start.get("t_origin", 0.0),
+                                   "forked_from": None if start is None else start.get("from"),
+                                   "replayed_from": None if replay is None else replay.source})
+    return _Run(runner, spec, preset, seed, gains, T, t_start, runner.k, settings, robot)
 
-    N = int(round(T / sim.dt)) + 1
-    log = StepLog(N, robot.n)
-    wall = np.zeros(N)  # [s] wall clock of each row, for the recording
-    saturated, diverged, message = 0, False, ""
-    k, k_sent = 0, 0
+
+def _simulate(run: _Run, recorder) -> None:
+    """Step the run for its T seconds or to a divergence, logging every step and recording as it goes."""
+    runner, k0 = run.runner, run.k0
+    sim, decim = runner.sim, runner.decim
+    N = int(round(run.T / sim.dt)) + 1
+    log = run.log = StepLog(N, run.robot.n)
+    wall = run.wall = np.zeros(N)
+    run.k_sent = k0
+    k = 0
     try:
         if recorder:
-            origin = f", forked from {start['from']}" if start and start.get("from") else ""
-            recorder.event(t_start, f"start: {spec.label} under controller {info.number} ({info.label}), preset "
-                                    f"{preset}{origin}")
+            s, origin = run.settings, run.settings["forked_from"]
+            recorder.event(run.t_start, f"start: {s['task_label']} under controller {s['controller']} "
+                                        f"({s['controller_label']}), preset {run.preset}"
+                                        + (f", forked from {origin}" if origin else ""))
         for k in range(N):
             t = (k0 + k) * sim.dt
             if recorder:
                 wall[k] = time.time()
-                if recorder.pose_due(t):
-                    xpos, xquat = sim.body_poses()
-                    force, point = sim.push_state()
-                    recorder.log_pose(t, xpos, xquat, sim.hand_position(), sim.elbow_position(),
-                                      (point, force) if force.any() else None)
-            pushed = runner.sim.push_active
-            diverged, message = runner.step(log, k)
-            if recorder and runner.sim.push_active != pushed:  # a scripted or replayed push began or ended
-                recorder.event(t, _push_event(runner.sim) if runner.sim.push_active else "push end")
-            if diverged:
+                log_pose(recorder, sim, t)
+            pushed = sim.push_active
+            run.diverged, run.message = runner.step(log, k)
+            if recorder and sim.push_active != pushed:  # a scripted or replayed push began or ended
+                recorder.event(t, _push_event(sim) if sim.push_active else "push end")
+            if run.diverged:
                 if recorder:
-                    recorder.event(t, f"diverged: {message}", level="ERROR")
+                    recorder.event(t, f"diverged: {run.message}", level="ERROR")
                 break
-            saturated += runner.saturated_now
+            run.saturated += runner.saturated_now
             if recorder and recorder.due():
-                k_sent = _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k + 1, k0)
+                run.k_sent = send_rows(recorder, log, wall, dt=sim.dt, decim=decim, k_from=run.k_sent,
+                                       k_to=k0 + k + 1, k0=k0)
     except BaseException as exc:  # KeyboardInterrupt, SystemExit (SIGTERM): finalise the recording first
         if recorder:
-            _send_rows(recorder, log, wall, sim.dt, decim, k_sent, k, k0)
+            send_rows(recorder, log, wall, dt=sim.dt, decim=decim, k_from=run.k_sent, k_to=k0 + k, k0=k0)
             recorder.event((k0 + k) * sim.dt, f"interrupted: {type(exc).__name__}", level="WARN")
             recorder.close()
         raise
-    end = k + 1
-    t_log = (k0 + np.arange(end)) * sim.dt
-    log = {key: v[:end] for key, v in log.items()}
-    lo, hi = settings["window"]
+    run.end = k + 1
+    run.log = {key: v[:run.end] for key, v in log.items()}
+
+
+def _result(run: _Run, recorder) -> RunResult:
+    """The run's RunResult: its log, the RMS errors over the window (Tables 1 and 2), the watchdog."""
+    runner, log, end, spec = run.runner, run.log, run.end, run.spec
+    t_log = (run.k0 + np.arange(end)) * runner.sim.dt
+    lo, hi = run.settings["window"]
     window = (t_log >= lo - 1e-9) & (t_log <= hi + 1e-9)
     if not window.any():  # a run cut shorter than the task's window: measure all of it
         window[:] = True
-    control_steps = (end + decim - 1) // decim
+    control_steps = (end + runner.decim - 1) // runner.decim
     err_M, err_g = model_vs_plant(runner, log["q"][np.linspace(0, end - 1, min(end, MODEL_SAMPLES)).astype(int)])
-    invalid = not diverged and saturated > WATCHDOG_SHARE * control_steps
-    if diverged:
+    invalid = not run.diverged and run.saturated > WATCHDOG_SHARE * control_steps
+    if run.diverged:
         rms_p, rms_o = float("nan"), (float("nan") if spec.orientation else None)
     else:
-        rms_p = float(np.sqrt(np.mean(np.sum((log["p_target"][window] - log["p"][window]) ** 2, axis=1))))
-        rms_o = None
-        if spec.orientation:
-            e_o = orientation_errors(log["quat_target"][window], log["quat"][window])
-            rms_o = float(np.sqrt(np.mean(np.sum(e_o**2, axis=1))))
-    result = RunResult(
-        task=spec.name, controller=info.number, preset=preset, seed=seed, gains=gains, t=t_log, p=log["p"],
-        p_target=log["p_target"], quat=log["quat"], quat_target=log["quat_target"], q=log["q"], qd=log["qd"],
-        tau_cmd=log["tau_cmd"], tau=log["tau"], elbow=log["elbow"], push_force=log["force"],
-        push_point=log["point"], window=window, rms_position=rms_p, rms_orientation=rms_o, saturated=saturated,
-        diverged=diverged, message=message, settings=settings, recording=recorder.path if recorder else None,
-        control_steps=control_steps, invalid=invalid, model_error_M=err_M, model_error_g=err_g,
+        rms_p = rms(log["p_target"][window] - log["p"][window])
+        rms_o = rms(orientation_errors(log["quat_target"][window], log["quat"][window])) if spec.orientation \
+            else None
+    return RunResult(
+        task=spec.name, controller=runner.controller, preset=run.preset, seed=run.seed, gains=run.gains, t=t_log,
+        p=log["p"], p_target=log["p_target"], quat=log["quat"], quat_target=log["quat_target"], q=log["q"],
+        qd=log["qd"], tau_cmd=log["tau_cmd"], tau=log["tau"], elbow=log["elbow"], push_force=log["force"],
+        push_point=log["point"], window=window, rms_position=rms_p, rms_orientation=rms_o,
+        saturated=run.saturated, diverged=run.diverged, message=run.message, settings=run.settings,
+        recording=recorder.path if recorder else None, control_steps=control_steps, invalid=invalid,
+        model_error_M=err_M, model_error_g=err_g,
     )
-    if recorder:
-        _send_rows(recorder, log, wall, sim.dt, decim, k_sent, end, k0)
-        if invalid:
-            recorder.event(t_log[-1], f"invalid: {100 * saturated / control_steps:.1f} % of the control steps at a "
-                                      f"torque limit (the watchdog allows {100 * WATCHDOG_SHARE:g} %)", level="WARN")
-        recorder.event(t_log[-1], "end" if not diverged else "end (diverged)")
-        recorder.close(summary=result.summary())
-    return result
+
+
+def _open_run_recorder(record, run: _Run):
+    """The run's recorder: record True (a new file in ./recordings), a directory, or a path ending in .rrd."""
+    from ..record.writer import default_path
+
+    s = run.settings
+    if record is True:
+        path = default_path(Path.cwd() / "recordings", run.spec.name, s["controller"], s["preset"])
+    elif str(record).endswith(".rrd"):
+        path = Path(record)
+    else:
+        path = default_path(record, run.spec.name, s["controller"], s["preset"])
+    return open_recorder(path, run.runner, s, robot=run.robot,
+                         target_path=target_path(run.runner, run.T + run.t_start))
+
+
+def _close_run_recorder(recorder, run: _Run, result: RunResult) -> None:
+    """The last rows, the watchdog's and the end's events, and the summary; the file is finalised."""
+    runner = run.runner
+    send_rows(recorder, run.log, run.wall, dt=runner.sim.dt, decim=runner.decim, k_from=run.k_sent,
+              k_to=run.k0 + run.end, k0=run.k0)
+    t_end = float(result.t[-1])
+    if result.invalid:
+        recorder.event(t_end, f"invalid: {100 * result.saturated / result.control_steps:.1f} % of the control "
+                              f"steps at a torque limit (the watchdog allows {100 * WATCHDOG_SHARE:g} %)",
+                       level="WARN")
+    recorder.event(t_end, "end" if not result.diverged else "end (diverged)")
+    recorder.close(summary=result.summary())
 
 
 def fork_start(spec: str, task: str | None = None) -> tuple[dict, dict, PushReplay | None]:
@@ -300,53 +346,8 @@ def model_vs_plant(runner, qs: np.ndarray) -> tuple[float, float]:
     return (float(np.mean(errs_M)), float(np.mean(errs_g))) if errs_M else (float("nan"), float("nan"))
 
 
-def _send_rows(recorder, log, wall, dt, decim, r0, r1, k0=0) -> int:
-    """Hand the control-step rows r0 <= r < r1 of the run's log (step k0 + r) to the recorder; returns r1."""
-    rows = np.arange(r0, r1)
-    rows = rows[(k0 + rows) % decim == 0]
-    if len(rows):
-        recorder.send((k0 + rows) * dt, wall[rows], {name: v[rows] for name, v in log.items()})
-    return r1
-
-
 def _push_event(sim) -> str:
     row = sim.perturbation()
     body = sim.body_names[int(row[6])] if row[6] >= 0 else "?"
     return (f"push start: {np.linalg.norm(row[:3]):.1f} N at {body} "
             f"({row[7]:.3f}, {row[8]:.3f}, {row[9]:.3f}) m in its frame")
-
-
-def _plain(d: dict) -> dict:
-    return {k: (np.asarray(v).tolist() if isinstance(v, (np.ndarray, tuple, list)) else v) for k, v in d.items()}
-
-
-def _open_recorder(record, settings, robot, sim, spec, center, T):
-    from ..model.geometry import visual_geoms
-    from ..record.writer import RunRecorder, default_path
-
-    if record is True:
-        path = default_path(Path.cwd() / "recordings", spec.name, settings["controller"], settings["preset"])
-    elif str(record).endswith(".rrd"):
-        path = Path(record)
-    else:
-        path = default_path(record, spec.name, settings["controller"], settings["preset"])
-    path_xyz = center + np.array([spec.offset(t)[0] for t in np.arange(0.0, T, 0.01)])
-    return RunRecorder(path, settings, joint_names=robot.joint_names, q_rest=robot.q_rest,
-                       tau_max=robot.torque_limits, bodies=sim.body_names,
-                       geoms=visual_geoms(sim.model), target_path=path_xyz, orientation=spec.orientation,
-                       control_rate=settings["control_rate"])
-
-
-def package_versions() -> dict:
-    """Versions of the lab and of the libraries that shape its numbers."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {}
-    for pkg in ("opspace-lab", "mujoco", "pin", "numpy", "rerun-sdk"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
-
-

@@ -14,6 +14,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
+from ..plant.knobs import as_knobs
 from ..plant.presets import get_preset
 
 GAIN_NAMES = ("Kp", "Kd", "Ko", "Ka", "Kqp", "Kqd", "alpha", "KN")
@@ -47,16 +48,18 @@ def run_row(spec: dict) -> dict:
     return row
 
 
-def grid_specs(preset: str, controllers, tasks, seeds, knobs: dict | None = None, record=None,
-               trajectory_tasks=()) -> list[dict]:
-    """One run_experiment spec per (task, controller, seed); the first seed's runs of `trajectory_tasks` keep
-    their hand trajectories (for the bench's figures)."""
-    get_preset(preset).with_knobs(**(knobs or {}))  # validate once, before any run
+def grid_specs(preset: str, controllers, tasks, seeds, knobs=None, record=None, trajectory_tasks=()) -> list[dict]:
+    """One run_experiment spec per (task, controller, seed), with the plant knobs (a Knobs or a dict) if any; the
+    first seed's runs of `trajectory_tasks` keep their hand trajectories (for the bench's figures)."""
+    knobs = as_knobs(knobs).set()
+    get_preset(preset).with_knobs(**knobs)  # validate once, before any run
     specs = []
     for task in tasks:
         for c in controllers:
             for seed in seeds:
-                spec = dict(task=task, controller=c, preset=preset, seed=seed, **(knobs or {}))
+                spec = dict(task=task, controller=c, preset=preset, seed=seed)
+                if knobs:
+                    spec["knobs"] = dict(knobs)
                 if record:
                     spec["record"] = record
                 if seed == seeds[0] and task in trajectory_tasks:

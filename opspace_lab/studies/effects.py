@@ -66,7 +66,7 @@ def effect_specs(effects: dict[str, tuple[float, ...]], controllers, tasks, seed
                 for c in controllers:
                     for seed in seeds:
                         specs.append(dict(task=task, controller=c, preset=preset, seed=seed,
-                                          **{effect: knob_value(effect, level)},
+                                          knobs={effect: knob_value(effect, level)},
                                           label={"effect": effect, "level": float(level)}))
     return specs
 

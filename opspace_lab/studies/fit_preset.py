@@ -44,8 +44,9 @@ def _rms(rows, key="rms_position_m") -> dict:
 
 def search(levels=LEVELS, controllers=tuple(CONTROLLERS), workers: int | None = None, progress: bool = True) -> dict:
     """The loss of each level on FIT_TASK, and the chosen level."""
-    specs = [dict(task=FIT_TASK, controller=c, preset="sarcos", seed=0, torque_bias=knob_value("torque_bias", b),
-                  label={"level": float(b)}) for b in levels for c in controllers]
+    specs = [dict(task=FIT_TASK, controller=c, preset="sarcos", seed=0,
+                  knobs={"torque_bias": knob_value("torque_bias", b)}, label={"level": float(b)})
+             for b in levels for c in controllers]
     rows = run_all(specs, workers=workers, progress=progress)
     table = []
     for b in levels:

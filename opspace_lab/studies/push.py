@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.catalog import CONTROLLERS
+from ..plant.knobs import as_knobs
 from ..plant.presets import Push
 from ..run.parallel import run_all
 
@@ -53,14 +54,16 @@ def push_pair(spec: dict) -> dict:
 
 
 def push_test(controllers=tuple(CONTROLLERS), preset: str = "ideal", force: float | None = None, seed: int = 0,
-              workers: int | None = None, progress: bool = True, **knobs) -> list[dict]:
-    """The push test for each controller; `force` [N] scales the scripted push's magnitude."""
+              workers: int | None = None, progress: bool = True, knobs=None) -> list[dict]:
+    """The push test for each controller; `force` [N] scales the scripted push's magnitude; knobs (a Knobs or a
+    dict) on top of the preset."""
     push = PUSH
     if force is not None:
         if not (np.isfinite(force) and force > 0):
             raise ValueError(f"push force must be a positive number [N], got {force!r}")
         push = Push(PUSH.body, PUSH.point, (float(force), 0.0, 0.0), PUSH.start, PUSH.duration)
-    specs = [dict(controller=c, preset=preset, seed=seed, push=push, **knobs) for c in controllers]
+    knobs = as_knobs(knobs).set()
+    specs = [dict(controller=c, preset=preset, seed=seed, push=push, knobs=knobs) for c in controllers]
     return run_all(specs, workers=workers, progress=progress, fn=push_pair)
 
 

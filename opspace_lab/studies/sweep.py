@@ -28,7 +28,7 @@ def sweep_specs(param: str, values, controllers, tasks, seeds, preset: str = "id
                     spec = dict(task=task, controller=c, preset=preset, seed=seed, label={"param": param, "value": v})
                     if param in KNOBS:
                         get_preset(preset).with_knobs(**{param: v})  # validate
-                        spec[param] = v
+                        spec["knobs"] = {param: v}
                     else:
                         spec["gain_changes"] = {param: v}
                     specs.append(spec)
