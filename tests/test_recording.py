@@ -14,6 +14,7 @@ from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording
 from opspace_lab.record.writer import SEND_PERIOD, SERIES_RATE
 from tests.conftest import wait_for
+from tests.support import merged_series as _merged_series
 
 
 @pytest.fixture(scope="module")
@@ -136,26 +137,6 @@ def test_sigterm_finalises_the_file(tmp_path, spawn):
     rec = read_recording(path, entities=("/errors/position", "/joints/q", "/joints/tau", "/nullspace/elbow"))
     n = -(-len(rec.series["/errors/position"][0]) // int(round(1080 / SERIES_RATE)))
     assert all(len(rec.series[e][0]) == n for e in ("/joints/q", "/joints/tau", "/nullspace/elbow"))
-
-
-def _merged_series(path):
-    """entity -> (t, values) and entity -> its SeriesLines (names, colors) of a merged file."""
-    from rerun.chunk import RrdReader
-
-    reader = RrdReader(str(path))
-    series, styles = {}, {}
-    for ch in reader.stream(store=reader.recordings()[0]):
-        rb = ch.to_record_batch()
-        names = rb.schema.names
-        if "Scalars:scalars" in names:
-            t = rb.column("sim_time").cast("int64").to_numpy() * 1e-9
-            v = np.array(rb.column("Scalars:scalars").to_pylist())[:, 0]
-            series.setdefault(ch.entity_path, []).append((t, v))
-        if "SeriesLines:names" in names:
-            styles[ch.entity_path] = (rb.column("SeriesLines:names").to_pylist()[0][0],
-                                      rb.column("SeriesLines:colors").to_pylist()[0][0])
-    return {e: (np.concatenate([a for a, _ in x]), np.concatenate([b for _, b in x])) for e, x in series.items()}, \
-        styles
 
 
 def test_compare_overlays_labelled_runs_in_mm_each_in_its_colour(tmp_path, capsys):

@@ -19,14 +19,7 @@ from opspace_lab.record.reader import read_recording
 from opspace_lab.record.writer import SERIES_RATE
 from opspace_lab.server.lab import REBUILD_INTERVAL, LiveLab
 from tests.conftest import LineReader, wait_for
-
-
-class Clock:
-    def __init__(self):
-        self.t = 0.0
-
-    def __call__(self):
-        return self.t
+from tests.support import Clock
 
 
 def _lab(tmp_path, **kw):
@@ -217,7 +210,7 @@ def test_a_fork_under_its_own_controller_reproduces_the_run_after_T(tmp_path, ca
     assert np.abs(pa[i:i + n] - pf[:n]).max() < 1e-3
     merged = tmp_path / "m.rrd"  # compare lays the fork on its original: the same sim time axis
     assert main(["compare", str(src), str(fork), "-o", str(merged)]) == 0
-    from tests.test_recording import _merged_series
+    from tests.support import merged_series as _merged_series
 
     series, _ = _merged_series(merged)
     assert series["/position_error/run00"][0][0] == 0.0
@@ -297,7 +290,7 @@ def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
     table = capsys.readouterr().out
     assert "c5 simplified_accel · ideal · seg " in table and "c6 gauss · ideal · seg " in table
     assert "star" not in table.split("\n", 1)[1]
-    from tests.test_recording import _merged_series
+    from tests.support import merged_series as _merged_series
 
     series, styles = _merged_series(out)
     t0, _ = series["/position_error/run00"]

@@ -1,80 +1,15 @@
 """The browser lab, in process: a websocket client speaks viser's protocol to the running server."""
 
 import json
-import socket
-import threading
 
-import msgpack
 import numpy as np
 import pytest
-import viser
-import zstandard
-from websockets.sync.client import connect
 
 import opspace_lab as osl
 from opspace_lab.server import serve, shutdown
+from opspace_lab.server._viser_compat import click_callbacks
 from tests.conftest import LineReader, wait_for
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def decode(frame: bytes) -> list[dict]:
-    """A server frame: [u64 inner length][u64 zstd length][zstd(msgpack)], whose "messages" are dicts."""
-    n, z = int.from_bytes(frame[:8], "little"), int.from_bytes(frame[8:16], "little")
-    inner = zstandard.ZstdDecompressor().decompress(frame[16:16 + z], max_output_size=n)
-    return msgpack.unpackb(inner, strict_map_key=False).get("messages", [])
-
-
-class Client:
-    """A minimal viser client: the camera message first (only then is it a client), then GUI and drag messages."""
-
-    def __init__(self, port: int, keep: bool = False, headers: dict | None = None):
-        """keep: decode and keep every message the server sends (GuiUpdateMessage and the rest)."""
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          additional_headers=headers)
-        self.frames = 0
-        self.keep = keep
-        self.received: list[dict] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-        self.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4], "fov": 1.0,
-                   "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0.3, 0.3, 0],
-                   "up_direction": [0, 0, 1]})
-
-    def _read(self):
-        try:
-            while True:
-                frame = self.ws.recv()
-                self.frames += 1
-                if self.keep:
-                    self.received.extend(decode(frame))
-        except Exception:
-            pass
-
-    def gui_values(self, handle) -> list:
-        """The values the server has sent this client for `handle` (GuiUpdateMessages), in order."""
-        uuid = handle._impl.uuid
-        return [m["updates"]["value"] for m in list(self.received)
-                if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == uuid and "value" in m.get("updates", {})]
-
-    def send(self, msg: dict) -> None:
-        self.ws.send(msgpack.packb(msg))
-
-    def gui(self, handle, value) -> None:
-        self.send({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": {"value": value}})
-
-    def drag(self, phase: str, node: str, start, end, instance: int | None = None) -> None:
-        self.send({"type": "SceneNodeDragMessage", "phase": phase, "name": node, "instance_index": instance,
-                   "start_position": list(map(float, start)), "start_screen_pos": [400.0, 300.0],
-                   "end_position": list(map(float, end)), "end_screen_pos": [420.0, 300.0], "button": "left",
-                   "modifier": None, "owner": ""})
-
-    def close(self):
-        self.ws.close()
+from tests.support import Client, free_port as _free_port
 
 
 _wait = wait_for  # conftest: poll a condition, generous timeout
@@ -185,7 +120,7 @@ def test_a_click_on_a_link_names_it_and_says_how_to_push_it(lab_server):
     app, lab, server = lab_server
     c = Client(server.get_port())
     assert _wait(lambda: len(server.get_clients()) == 1)
-    assert all(h._impl.click_cb for h in app.scene.links.values())
+    assert all(click_callbacks(h) for h in app.scene.links.values())
     c.send({"type": "SceneNodeClickMessage", "name": "/arm/R_WR", "instance_index": None,
             "ray_origin": [0.0, 2.0, 0.0], "ray_direction": [0.0, -1.0, 0.0], "screen_pos": [0.5, 0.5],
             "modifier": None, "owner": ""})

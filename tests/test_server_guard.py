@@ -16,7 +16,7 @@ from opspace_lab.server import serve, shutdown
 from opspace_lab.server.app import bind_warning, is_loopback, url
 from opspace_lab.server.lab import REBUILD_INTERVAL, LiveLab
 from tests.conftest import wait_for
-from tests.test_server import Client, _free_port
+from tests.support import Client, free_port as _free_port
 
 
 @pytest.fixture

@@ -11,7 +11,7 @@ from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording, recorded_pushes
 from opspace_lab.server.lab import REBUILD_INTERVAL
 from opspace_lab.server.sides import SideBySide, parse_controllers
-from tests.test_segments import Clock
+from tests.support import Clock
 
 
 def _sides(tmp_path, controllers=(1, 5, 6)):
@@ -187,7 +187,7 @@ def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
     series on the same link, and the page's scene has one label per arm; a click on an arm selects it."""
     from opspace_lab.server import serve, shutdown
     from tests.conftest import wait_for
-    from tests.test_server import Client, _free_port
+    from tests.support import Client, free_port as _free_port
 
     app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False,
                              controllers=["1", "5", "6"])
@@ -237,7 +237,7 @@ def test_the_3d_view_is_sent_less_often_before_the_clock_is_slowed(tmp_path):
     SIDE_SCENE_RATE at most; a paused lab changes nothing."""
     from opspace_lab.server import serve, shutdown
     from opspace_lab.server.app import MIN_SIDE_SCENE_RATE, RATE_CHECK, SIDE_SCENE_RATE
-    from tests.test_server import _free_port
+    from tests.support import free_port as _free_port
 
     app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False, controllers=["1", "5"])
     try:

@@ -6,7 +6,7 @@ import numpy as np
 import opspace_lab as osl
 from opspace_lab.control.catalog import CONTROLLERS, LESSONS
 from opspace_lab.server.lab import NOTICE_LIFETIME, LiveLab, task_cycle
-from tests.test_segments import Clock
+from tests.support import Clock
 
 
 def _lab():

@@ -81,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"closed-loop step, recorded            {r['recorded_step_us']:7.1f} us")
     print(f"inside the recorder, per step         {r['recorder_us']:7.1f} us")
     print(f"recording cost: attributed            {100 * r['attributed']:7.1f} % of a step")
-    print(f"recording cost: difference of medians {100 * r['difference']:7.1f} % of a step   (file {r['file_MB']:.1f} MB)")
+    print(f"recording cost: difference of medians {100 * r['difference']:7.1f} % of a step   "
+          f"(file {r['file_MB']:.1f} MB)")
     return 0
 
 

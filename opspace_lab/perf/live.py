@@ -131,12 +131,13 @@ def load(clients: int = 25, seconds: float = 15.0, record: bool = True) -> dict:
     import threading
 
     from ..server import serve, shutdown
+    from ..server._viser_compat import handle_uuid
 
     port = _free_port()
     stop = threading.Event()
     with tempfile.TemporaryDirectory() as tmp:
         app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False)
-        kp = app.gains["Kp"]._impl.uuid
+        kp = handle_uuid(app.gains["Kp"])
         rss0 = rss_mb()
         threads = [threading.Thread(target=_client, args=(port, kp, stop), daemon=True) for _ in range(clients)]
         for t in threads:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import tempfile
 import warnings
@@ -15,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
+
+from ._rerun_compat import torn_prefix, warned_no_footer
 
 # What `inspect` and the metrics need: the full-rate error norms, the sparse saturation rows, events, settings.
 METRICS = ("/errors/position", "/errors/orientation", "/flags/saturated")
@@ -106,10 +107,6 @@ def _values(col: pa.Array, rows: int) -> np.ndarray:
     return np.array(flat.to_numpy(zero_copy_only=False), dtype=float).reshape(rows, -1)
 
 
-FRAME_HEADER = 16  # bytes before each message of an .rrd (its kind and length, two u64)
-_TORN = re.compile(r"Message payload \(start (\d+), length \d+\) exceeds file size")
-
-
 def _open(path: Path) -> tuple[RrdReader, list, bool, Path | None]:
     """(reader, recording stores, finalised, the temporary copy read instead of a torn file). A file whose last
     message was cut off (a disk that filled while it was written) is read up to its last whole message, from a
@@ -122,18 +119,18 @@ def _open(path: Path) -> tuple[RrdReader, list, bool, Path | None]:
                 reader = RrdReader(str(path))
                 stores = reader.recordings()
             except Exception as err:
-                torn = _TORN.search(str(err))
-                if not torn:
+                torn = torn_prefix(err)  # the bytes of its whole messages, from rerun's error text
+                if torn is None:
                     raise
                 fd, name = tempfile.mkstemp(suffix=".rrd")
                 copy = Path(name)
                 with open(path, "rb") as src, os.fdopen(fd, "wb") as dst:
                     shutil.copyfileobj(src, dst)
-                    dst.truncate(int(torn.group(1)) - FRAME_HEADER)
+                    dst.truncate(torn)
                 reader = RrdReader(str(copy))
                 stores = reader.recordings()
         # rerun warns when a file has no footer: the writer never closed it (killed, or still writing)
-        finalised = copy is None and not any("no footer" in str(w.message) for w in caught)
+        finalised = copy is None and not warned_no_footer(caught)
     except Exception as err:  # the reader's own errors vary with the damage
         if copy is not None:
             copy.unlink(missing_ok=True)

@@ -31,7 +31,6 @@ Entity layout (all vectors in world coordinates, SI units):
 
 from __future__ import annotations
 
-import ctypes
 import json
 import time
 from datetime import datetime, timezone
@@ -42,9 +41,8 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
-from rerun import bindings
-from rerun.recording_stream import RecordingStream
 
+from ._rerun_compat import save_with_blueprint, set_aside as _set_aside, sweep_orphaned_streams
 from .metrics import RunningRms
 
 if TYPE_CHECKING:
@@ -142,34 +140,8 @@ def open_stream(path: str | Path, recording_id: str, blueprint: rrb.Blueprint) -
     threads). With release_streams() after close, a process that records many runs keeps a flat thread count.
     """
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=True)
-    bp = RecordingStream._from_native(bindings.new_blueprint(application_id=APP_ID, make_default=False,
-                                                             make_thread_default=False, default_enabled=True))
-    bp.set_time("blueprint", sequence=0)
-    blueprint.to_blueprint()._log_to_stream(bp)
-    memory = bp.memory_recording()
-    bindings.save(path=str(path), default_blueprint=memory.storage, recording=rec.to_native(), write_footer=True)
-    bp.disconnect()
-    del memory, bp
+    save_with_blueprint(rec, path, APP_ID, blueprint)
     return rec
-
-
-_FAILED_STREAMS: list = []  # streams whose file failed (disk full, gone), set aside, never waited on
-
-
-def _set_aside(stream: rr.RecordingStream) -> None:
-    """Never wait on a failed stream again (its writer may be wedged on a dead disk): keep it with one reference
-    that is never released, so that not even the interpreter's teardown frees it; drop rerun's exit flush; and
-    from now on let no stream's __del__ sweep (rerun's RecordingStream.__del__ sweeps the orphaned streams, and
-    the sweep waits on every writer without a limit: the test suite hung at exit on exactly this, after its
-    full-disk tests). Closed streams are disconnected by close() itself."""
-    _FAILED_STREAMS.append(stream)
-    ctypes.pythonapi.Py_IncRef(ctypes.py_object(stream))
-    rr.unregister_shutdown()
-    rr.RecordingStream.__del__ = _no_sweep
-
-
-def _no_sweep(self) -> None:
-    """RecordingStream.__del__ once a stream has failed: no flush, no sweep."""
 
 
 def release_streams() -> None:
@@ -178,8 +150,7 @@ def release_streams() -> None:
     sweeps after each. The sweep flushes every stream without a time limit, so once a file has failed (its
     writer may be wedged) the process stops sweeping: two threads per later recording are the price of never
     hanging on a dead disk."""
-    if not _FAILED_STREAMS:
-        bindings.flush_and_cleanup_orphaned_recordings()
+    sweep_orphaned_streams()
 
 
 def _ns(t: np.ndarray) -> np.ndarray:

@@ -21,6 +21,7 @@ from ..model.dynamics import param_sets
 from ..model.robot import Robot, load_robot
 from ..record.compare import PALETTE
 from ..record.writer import MAX_RECORDING_GB
+from ._viser_compat import handle_uuid
 from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, KNOBS, Control, with_options
 from .gate import DRIVE_PATH, Gate
 from .lab import LiveLab
@@ -93,7 +94,7 @@ class LabApp:
                 self._make_named(handle, body)
         self._build_gui()
         links = {h.name for h in links.values()}
-        self.gate = Gate(server, {h._impl.uuid: (c, h) for c, h in self._handles}, links, self._refuse, token,
+        self.gate = Gate(server, {handle_uuid(h): (c, h) for c, h in self._handles}, links, self._refuse, token,
                          allow_origins)
         server.on_client_connect(self._client_connected)
         server.on_client_disconnect(self._client_gone)

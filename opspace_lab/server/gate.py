@@ -16,8 +16,8 @@ from __future__ import annotations
 import hmac
 from urllib.parse import unquote, urlsplit
 
-from viser import _messages
-
+from ._viser_compat import (GuiUpdateMessage, SceneNodeClickMessage, SceneNodeDragMessage, live_connection,
+                            resend_value, wrap_dispatch)
 from .controls import Control, check
 from .lab import MAX_DRAG_REACH, drag_point_ok
 
@@ -32,16 +32,13 @@ class Gate:
         self.token = token or None
         self.allow_origins = {o.rstrip("/").lower() for o in allow_origins}
         self.drivers: set[int] = set()
-        ws = server._websock_server  # viser's websocket server (viser 1.1.x): its dispatch is wrapped here
-        self._ws = ws
-        self._dispatch = ws._handle_incoming_message
-        ws._handle_incoming_message = self._handle
+        self._dispatch = wrap_dispatch(server, self._handle)  # every incoming message passes _handle first
 
     # -- who may connect and drive --------------------------------------------------------------------------------
     def origin_allowed(self, client_id: int) -> bool:
         """No Origin header (not a browser, e.g. a script on this machine) or this server's own origin, or one
         given with --allow-origin."""
-        conn = self._ws._live_connections.get(client_id)
+        conn = live_connection(self.server, client_id)
         if conn is None or conn.request is None:
             return True
         origin = conn.request.headers.get("Origin")
@@ -63,7 +60,7 @@ class Gate:
         (DRIVE_PATH + token: the instructor URL's ?websocket= points the viser client there)."""
         if self.token is None or client_id in self.drivers:
             return True
-        conn = self._ws._live_connections.get(client_id)
+        conn = live_connection(self.server, client_id)
         path = unquote(getattr(getattr(conn, "request", None), "path", "") or "")
         if path.startswith(DRIVE_PATH) and self.present_token(client_id, path[len(DRIVE_PATH):]):
             return True
@@ -75,17 +72,17 @@ class Gate:
     # -- the door -----------------------------------------------------------------------------------------------
     async def _handle(self, client_id, message) -> None:
         if not self.origin_allowed(client_id):
-            conn = self._ws._live_connections.get(client_id)
+            conn = live_connection(self.server, client_id)
             if conn is not None:
                 await conn.close(1008, "origin not allowed")
             return
-        if isinstance(message, _messages.GuiUpdateMessage) and message.uuid in self.controls:
+        if isinstance(message, GuiUpdateMessage) and message.uuid in self.controls:
             if not self._gui_update(client_id, message):
                 return
-        elif isinstance(message, _messages.SceneNodeDragMessage):
+        elif isinstance(message, SceneNodeDragMessage):
             if not self._drag(client_id, message):
                 return
-        elif isinstance(message, _messages.SceneNodeClickMessage):  # selects an arm: a driver's action
+        elif isinstance(message, SceneNodeClickMessage):  # selects an arm: a driver's action
             if message.name not in self.draggable or not self.may_drive(client_id):
                 return
         await self._dispatch(client_id, message)
@@ -122,7 +119,4 @@ class Gate:
 
     def _revert(self, handle) -> None:
         """Send the handle's current value again (the setter skips an unchanged value, so queue it directly)."""
-        impl = handle._impl
-        if impl.is_button:
-            return
-        impl.gui_api._websock_interface.queue_message(_messages.GuiUpdateMessage(impl.uuid, {"value": impl.value}))
+        resend_value(handle)
