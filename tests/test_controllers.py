@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.control.law import acceleration_reference, grad_cost, inertia_weighted_pinv, pinv
+from opspace_lab.control.registry import LAWS
 from opspace_lab.model import spatial
 from tests.conftest import random_state
+from tests.numpy_laws import acceleration_reference, grad_cost, inertia_weighted_pinv, pinv
 
-NUMBERS = sorted(osl.CONTROLLERS)
+NUMBERS = sorted(LAWS)  # everything registered
 
 
 def _targets(t, rng):
@@ -46,6 +47,22 @@ def test_contract_finite_shape_deterministic(number, robot, exact, rng):
                 seq.append(tau)
             outs.append(np.array(seq))
         np.testing.assert_array_equal(outs[0], outs[1])
+
+
+@pytest.mark.parametrize("number", NUMBERS)
+def test_contract_a_non_finite_torque_raises(number, robot, exact):
+    """Every law checks its torque: a NaN or inf reaching it (here through the packed target that the runner
+    hands to `command` unchecked) raises FloatingPointError instead of reaching the arm."""
+    q, qd = robot.q_default.copy(), np.zeros(7)
+    t = exact.terms(q, qd)
+    for m, target in ((3, osl.Target(t.p)), (6, osl.Target(t.p, quat=t.quat))):
+        for bad in (np.nan, np.inf):
+            ctrl = osl.make_controller(number, exact)
+            ctrl.reset(q, qd)
+            x_d = target.vector().copy()
+            x_d[0] = bad
+            with pytest.raises(FloatingPointError, match="non-finite torque"):
+                ctrl.command(q, qd, x_d, m, 1 / 1080)
 
 
 @pytest.mark.parametrize("number", NUMBERS)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from . import kernels
-from .law import Controller
+from .law import Controller, register
 
 
+@register
 class Hsu(Controller):
-    """Controller 3, Hsu et al. (1989), in the equivalent form of eqs. (32)-(35):
+    """Controller 3, Hsu et al. (1989), eqs. (26), (32)-(35): x_r-ddot of eq. (26) fed to the equivalent form of
+    eqs. (32)-(35),
 
         tau      = M q_r-ddot + C + g                                                   (32)
         q_r-ddot = J^+ (x_r-ddot - J-dot q-dot) + (I - J^+ J) xi_2                       (34)
@@ -31,6 +33,7 @@ class Hsu(Controller):
         return kernels.hsu_on_pass(*model.raw, x_d, m, self.gain_vector, q, qd, dt, mem, conf)  # eqs. (32)-(35)
 
 
+@register
 class SimplifiedAccelerationM(Controller):
     """Controller 4, eqs. (38)-(40): the null-space term is an acceleration, so M premultiplies it (eq. (42)):
 
@@ -40,6 +43,7 @@ class SimplifiedAccelerationM(Controller):
     number = 4
 
 
+@register
 class SimplifiedAcceleration(Controller):
     """Controller 5, eqs. (43)-(46): the null-space term is a torque, not premultiplied by M:
 

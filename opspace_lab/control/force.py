@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from .law import Controller
+from .law import Controller, register
 
 
+@register
 class Gauss(Controller):
     """Controller 6, Khatib (1987), eqs. (50)-(56): C and g compensated in operational space only,
 
@@ -17,6 +18,7 @@ class Gauss(Controller):
     number = 6
 
 
+@register
 class DynamicalDecoupling(Controller):
     """Controller 7, eqs. (58)-(60): C and g compensated in joint space, torque null space:
 
@@ -26,6 +28,7 @@ class DynamicalDecoupling(Controller):
     number = 7
 
 
+@register
 class DynamicalDecouplingM(Controller):
     """Controller 8, eqs. (63)-(66): the null-space command is an acceleration premultiplied by M:
 

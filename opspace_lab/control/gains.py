@@ -1,4 +1,5 @@
-"""Controller gains with the paper's symbols, and the settings of Section 6.1 (footnote 4).
+"""Controller gains with the paper's symbols, and the settings of Section 6.1 (footnote 4), built from each
+controller's catalog row (catalog.PaperGains: its Kp, Ko, kind of null space, K_N).
 
     Kp, Kd   task-space position stiffness [1/s^2] (velocity-based: [1/s]) and damping [1/s], per axis (3,)
     Ko, Ka   task-space orientation stiffness [1/s^2] (velocity-based: [1/s]) and damping [1/s], per axis (3,)
@@ -15,19 +16,9 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from ..model.robot import Robot, load_robot
-from .catalog import controller_info
+from .catalog import NULL_SPACES, controller_info
 
-SETTINGS = ("high", "low")
-
-# Section 6.1: the high task-space gains (low = high / 2); Kd = sqrt(Kp), Ka = sqrt(Ko).
-VELOCITY_KP, VELOCITY_KO = 10.0, 50.0  # controllers 1-2 [1/s]
-ACCEL_KP, ACCEL_KO = 50.0, 1000.0  # controllers 3-8 [1/s^2]
-HSU_KO = 400.0  # footnote 4: controller 3 needed a lower orientation gain
-UNIFORM_NULL_GAIN = 50.0  # Section 6.1: null-space gain of the M-premultiplied null spaces (3, 4, 8) [1/s]
-# Our choice (the paper gives no alpha): see README, "Null-space gains".
-ALPHA_VELOCITY = 1.0  # controllers 1-3: xi_1 = -alpha grad g is a velocity [1/s per unit weight]
-ALPHA_TORQUE = 1.0  # controllers 5-7: torque null space [N m/rad per unit weight]
-ALPHA_ACCEL = 20.0  # controllers 4, 8: acceleration null space premultiplied by M [1/s^2 per unit weight]
+SETTINGS = ("high", "low")  # Section 6.1: low = the high task-space gains halved
 
 
 def _arr(name: str, v, size: int | None, positive: bool = False) -> np.ndarray:
@@ -94,22 +85,19 @@ class Gains:
 
 
 def paper_gains(controller, setting: str = "high", robot: Robot | None = None) -> Gains:
-    """The gains of Section 6.1 for controller 1-8 (number or name) at the "high" or "low" task-space setting."""
+    """The gains of Section 6.1 for controller 1-8 (number or name) at the "high" or "low" task-space setting,
+    from its catalog row (catalog.PaperGains): Kp, Ko halved at "low"; Kd = sqrt(Kp), Ka = sqrt(Ko) for the
+    acceleration-level families, none for the velocity family; alpha and K_qd by the kind of null space (None:
+    the robot's joint servo damping); K_qp, K_w, q_rest the robot's (SL's)."""
     info = controller_info(controller)
     if setting not in SETTINGS:
         raise ValueError(f"unknown gain setting {setting!r}; allowed: {', '.join(SETTINGS)}")
     robot = robot or load_robot()
     scale = 1.0 if setting == "high" else 0.5
-    n = robot.n
-    common = dict(Kw=robot.rest_weights, q_rest=robot.q_rest, Kqp=robot.joint_kp, Kqd=robot.joint_kd)
-    if info.number in (1, 2):
-        return Gains(Kp=VELOCITY_KP * scale, Kd=0.0, Ko=VELOCITY_KO * scale, Ka=0.0, alpha=ALPHA_VELOCITY, **common)
-    Kp = ACCEL_KP * scale
-    Ko = (HSU_KO if info.number == 3 else ACCEL_KO) * scale
-    task = dict(Kp=Kp, Kd=np.sqrt(Kp), Ko=Ko, Ka=np.sqrt(Ko))
-    if info.number == 3:
-        return Gains(**task, alpha=ALPHA_VELOCITY, KN=np.full(n, UNIFORM_NULL_GAIN), **common)
-    if info.number in (4, 8):
-        common["Kqd"] = np.full(n, UNIFORM_NULL_GAIN)
-        return Gains(**task, alpha=ALPHA_ACCEL, **common)
-    return Gains(**task, alpha=ALPHA_TORQUE, **common)
+    spec = info.gains
+    alpha, Kqd = NULL_SPACES[spec.null_space][:2]
+    Kp, Ko = spec.Kp * scale, spec.Ko * scale
+    damped = info.family != "velocity"
+    return Gains(Kp=Kp, Kd=np.sqrt(Kp) if damped else 0.0, Ko=Ko, Ka=np.sqrt(Ko) if damped else 0.0,
+                 Kqp=robot.joint_kp, Kqd=robot.joint_kd if Kqd is None else np.full(robot.n, Kqd), alpha=alpha,
+                 Kw=robot.rest_weights, q_rest=robot.q_rest, KN=np.full(robot.n, spec.KN))

@@ -3,14 +3,14 @@
 
 Why compiled: each numpy call on a 3x3 to 7x7 array costs about a microsecond of Python overhead, which is more
 than its arithmetic; a law is a few dozen of them. Here a law is one call (bench --perf: the step's cost against
-a bare mj_step). The numpy versions these replace are kept as the tests' reference (tests/test_kernels.py).
+a bare mj_step). Each kernel's readable numpy form, written from the paper's equations, is in tests/numpy_laws.py;
+tests/test_kernels.py checks that they agree on random states.
 
-Packed arguments (built once, outside the step):
-    gains  (5 * 3 + 5 * n + 1,): Kp, Kd, Ko, Ka (3 each), then a spare 3, Kqp, Kqd, Kw, q_rest, KN (n each), alpha
-    target (19,): Target.vector(): p_d, p_d-dot, p_d-ddot, alpha_d (w x y z; zeros for a position task),
-                  omega_d, omega_d-dot
-Solves use LU with partial pivoting (as LAPACK's gesv does), so an indefinite model M (an inconsistent identified
-set, Appendix B) is solved as before, not refused; a singular one raises LinAlgError.
+The packed arguments (built once, outside the step) are read by name, never by offset:
+    gains  (13 + 5 n,): gain_vector's layout; task_gains gives Kp, Kd, Ko, Ka (3,), joint_gains gives Kqp, Kqd, Kw,
+           q_rest, KN (n,) and alpha
+    target (19,): Target.vector(), read through target.P_D, V_D, A_D, QUAT_D, OMEGA_D, OMEGADOT_D
+Every law's torque passes `checked` (NaN or inf raise FloatingPointError) before it leaves its kernel.
 """
 
 from __future__ import annotations
@@ -20,114 +20,40 @@ from numba import njit
 
 from ..model.dynamics import hand_kinematics, hand_terms
 from ..model.filters import derivative_step
+from .linalg import inertia_weighted_pinv, matvec, matvec_t, null_project, pinv
+from .target import A_D, OMEGA_D, OMEGADOT_D, P_D, QUAT_D, V_D
 
 _OPT = dict(cache=True, nogil=True)
 
+# -- the packed gains --------------------------------------------------------------------------------------------
+TASK_GAINS = ("Kp", "Kd", "Ko", "Ka")  # (3,) each, first
+JOINT_GAINS = ("Kqp", "Kqd", "Kw", "q_rest", "KN")  # (n,) each, after alpha
+KP, KD, KO, KA = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+ALPHA = 12  # alpha, the step on the cost gradient of eq. (9)
+JOINT = 13  # where the joint gains begin
+
 
 def gain_vector(gains) -> np.ndarray:
-    """Pack a Gains for the kernels (see the module docstring)."""
-    return np.concatenate((gains.Kp, gains.Kd, gains.Ko, gains.Ka, np.zeros(3), gains.Kqp, gains.Kqd, gains.Kw,
-                           gains.q_rest, gains.KN, [gains.alpha]))
-
-
-# -- linear algebra on small matrices ----------------------------------------------------------------------------
-@njit(**_OPT)
-def lu_solve(A, B):
-    """X with A X = B, A (k, k), B (k, r): Gaussian elimination with partial pivoting."""
-    k, r = A.shape[0], B.shape[1]
-    a = A.copy()
-    x = B.copy()
-    for j in range(k):
-        p = j
-        for i in range(j + 1, k):
-            if abs(a[i, j]) > abs(a[p, j]):
-                p = i
-        if a[p, j] == 0.0:
-            raise np.linalg.LinAlgError("Singular matrix")
-        if p != j:
-            for c in range(k):
-                a[j, c], a[p, c] = a[p, c], a[j, c]
-            for c in range(r):
-                x[j, c], x[p, c] = x[p, c], x[j, c]
-        for i in range(j + 1, k):
-            f = a[i, j] / a[j, j]
-            for c in range(j + 1, k):
-                a[i, c] -= f * a[j, c]
-            for c in range(r):
-                x[i, c] -= f * x[j, c]
-    for j in range(k - 1, -1, -1):
-        for c in range(r):
-            s = x[j, c]
-            for i in range(j + 1, k):
-                s -= a[j, i] * x[i, c]
-            x[j, c] = s / a[j, j]
-    return x
+    """Pack a Gains for the kernels: Kp, Kd, Ko, Ka, alpha, Kqp, Kqd, Kw, q_rest, KN (the layout above)."""
+    return np.concatenate([getattr(gains, k) for k in TASK_GAINS] + [[gains.alpha]]
+                          + [getattr(gains, k) for k in JOINT_GAINS])
 
 
 @njit(**_OPT)
-def matvec(A, x):
-    out = np.zeros(A.shape[0])
-    for i in range(A.shape[0]):
-        s = 0.0
-        for j in range(A.shape[1]):
-            s += A[i, j] * x[j]
-        out[i] = s
-    return out
+def task_gains(gains):
+    """Kp, Kd, Ko, Ka (3,) each: views into the packed gains."""
+    return gains[KP], gains[KD], gains[KO], gains[KA]
 
 
 @njit(**_OPT)
-def matvec_t(A, x):
-    """A^T x."""
-    out = np.zeros(A.shape[1])
-    for j in range(A.shape[1]):
-        s = 0.0
-        for i in range(A.shape[0]):
-            s += A[i, j] * x[i]
-        out[j] = s
-    return out
+def joint_gains(gains):
+    """Kqp, Kqd, Kw, q_rest, KN (n,) each, views into the packed gains, and alpha."""
+    n = (gains.shape[0] - JOINT) // 5
 
+    def row(k):  # the k-th of JOINT_GAINS
+        return gains[JOINT + k * n:JOINT + (k + 1) * n]
 
-@njit(**_OPT)
-def pinv(J):
-    """J^+ = J^T (J J^T)^-1 of a full-row-rank J (m, n), Section 2: (n, m)."""
-    m, n = J.shape
-    JJt = np.zeros((m, m))
-    for i in range(m):
-        for j in range(m):
-            s = 0.0
-            for c in range(n):
-                s += J[i, c] * J[j, c]
-            JJt[i, j] = s
-    return lu_solve(JJt, J.copy()).T.copy()
-
-
-@njit(**_OPT)
-def inertia_weighted_pinv(J, M):
-    """J-bar = M^-1 J^T (J M^-1 J^T)^-1 and M-bar = (J M^-1 J^T)^-1, eq. (50): (n, m), (m, m)."""
-    m, n = J.shape
-    MinvJt = lu_solve(M, J.T.copy())  # (n, m)
-    JMJ = np.zeros((m, m))
-    for i in range(m):
-        for j in range(m):
-            s = 0.0
-            for c in range(n):
-                s += J[i, c] * MinvJt[c, j]
-            JMJ[i, j] = s
-    Mbar = lu_solve(JMJ, np.eye(m))
-    Jbar = np.zeros((n, m))
-    for i in range(n):
-        for j in range(m):
-            s = 0.0
-            for c in range(m):
-                s += MinvJt[i, c] * Mbar[c, j]
-            Jbar[i, j] = s
-    return Jbar, Mbar
-
-
-@njit(**_OPT)
-def null_project(Jp, J, x):
-    """(I - J^+ J) x: the part of x in the null space of J (eqs. (11), (34), (43))."""
-    return x - matvec(Jp, matvec(J, x))
+    return row(0), row(1), row(2), row(3), row(4), gains[ALPHA]
 
 
 # -- task-space references (Sections 3 and 4) --------------------------------------------------------------------
@@ -149,60 +75,69 @@ def orientation_error(quat_d, quat):
 
 @njit(**_OPT)
 def acceleration_reference(p, twist, quat, target, gains, m):
-    """x_r-ddot of eq. (26), with orientation eqs. (77)-(79): (m,)."""
+    """x_r-ddot of eq. (26), with orientation eqs. (77)-(79): [pdd_r; omegad_r] (m,); twist = [v; omega]."""
+    Kp, Kd, Ko, Ka = task_gains(gains)
+    p_d, v_d, a_d = target[P_D], target[V_D], target[A_D]
     xr = np.empty(m)
+    pdd_r = xr[:3]
     for i in range(3):  # eq. (77)
-        xr[i] = target[6 + i] + gains[3 + i] * (target[3 + i] - twist[i]) + gains[i] * (target[i] - p[i])
+        pdd_r[i] = a_d[i] + Kd[i] * (v_d[i] - twist[i]) + Kp[i] * (p_d[i] - p[i])
     if m == 6:
-        e_o = orientation_error(target[9:13], quat)
+        omega_d, omegadot_d, omega = target[OMEGA_D], target[OMEGADOT_D], twist[3:]
+        e_o = orientation_error(target[QUAT_D], quat)
+        omegad_r = xr[3:]
         for i in range(3):  # eq. (78)
-            xr[3 + i] = target[16 + i] + gains[9 + i] * (target[13 + i] - twist[3 + i]) - gains[6 + i] * e_o[i]
+            omegad_r[i] = omegadot_d[i] + Ka[i] * (omega_d[i] - omega[i]) - Ko[i] * e_o[i]
     return xr
 
 
 @njit(**_OPT)
 def velocity_reference(p, quat, target, gains, m):
     """x_r-dot of eq. (10), with orientation eqs. (74)-(76): [p_d' + Kp (p_d - p); omega_d - Ko e_o] (m,)."""
+    Kp, _, Ko, _ = task_gains(gains)
+    p_d, v_d = target[P_D], target[V_D]
     xr = np.empty(m)
+    pd_r = xr[:3]
     for i in range(3):  # eq. (74)
-        xr[i] = target[3 + i] + gains[i] * (target[i] - p[i])
+        pd_r[i] = v_d[i] + Kp[i] * (p_d[i] - p[i])
     if m == 6:
-        e_o = orientation_error(target[9:13], quat)
+        omega_d = target[OMEGA_D]
+        e_o = orientation_error(target[QUAT_D], quat)
+        omega_r = xr[3:]
         for i in range(3):  # eq. (75)
-            xr[3 + i] = target[13 + i] - gains[6 + i] * e_o[i]
+            omega_r[i] = omega_d[i] - Ko[i] * e_o[i]
     return xr
 
 
 @njit(**_OPT)
-def null_command(q, qd, gains, n):
+def null_command(q, qd, gains):
     """-K_qd q-dot - alpha grad g, grad g = K_w (q - q_rest) of eq. (9): the null-space term of eqs. (40), (46),
-    (55), (60), (66)."""
-    Kqd, Kw, q_rest, alpha = gains[15 + n:15 + 2 * n], gains[15 + 2 * n:15 + 3 * n], gains[15 + 3 * n:15 + 4 * n], \
-        gains[15 + 5 * n]
-    out = np.empty(n)
-    for i in range(n):
+    (55), (60), (66) (xi_2, tau_null, q0-ddot)."""
+    _, Kqd, Kw, q_rest, _, alpha = joint_gains(gains)
+    out = np.empty(q.shape[0])
+    for i in range(q.shape[0]):
         out[i] = -Kqd[i] * qd[i] - alpha * Kw[i] * (q[i] - q_rest[i])
     return out
 
 
-# -- the laws ------------------------------------------------------------------------------------------------------
+# -- the laws 4-8 ------------------------------------------------------------------------------------------------
 @njit(**_OPT)
 def simplified_acceleration_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd):
     """Controller 4, eqs. (38)-(40): tau = M (J^+ (x_r-ddot - J-dot q-dot) + (I - J^+ J) xi_2) + C + g."""
-    n, m = J.shape[1], J.shape[0]
     Jp = pinv(J)
-    xi2 = null_command(q, qd, gains, n)  # eq. (40)
-    qdd_r = matvec(Jp, acceleration_reference(p, twist, quat, target, gains, m) - dJdq) + null_project(Jp, J, xi2)
+    xi2 = null_command(q, qd, gains)  # eq. (40)
+    xr = acceleration_reference(p, twist, quat, target, gains, J.shape[0])
+    qdd_r = matvec(Jp, xr - dJdq) + null_project(Jp, J, xi2)  # eq. (39)
     return matvec(M, qdd_r) + h  # eq. (38)
 
 
 @njit(**_OPT)
 def simplified_acceleration(M, h, J, dJdq, p, twist, quat, target, gains, q, qd):
     """Controller 5, eqs. (43)-(46): tau = M J^+ (x_r-ddot - J-dot q-dot) + C + g + (I - J^+ J) xi_2."""
-    n, m = J.shape[1], J.shape[0]
     Jp = pinv(J)
-    qdd_r = matvec(Jp, acceleration_reference(p, twist, quat, target, gains, m) - dJdq)  # eq. (45)
-    xi2 = null_command(q, qd, gains, n)  # eq. (46)
+    xr = acceleration_reference(p, twist, quat, target, gains, J.shape[0])
+    qdd_r = matvec(Jp, xr - dJdq)  # eq. (45)
+    xi2 = null_command(q, qd, gains)  # eq. (46)
     return matvec(M, qdd_r) + h + null_project(Jp, J, xi2)  # eq. (43)
 
 
@@ -210,41 +145,42 @@ def simplified_acceleration(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
 def gauss(M, h, J, dJdq, p, twist, quat, target, gains, q, qd):
     """Controller 6, eqs. (50)-(56): tau = J^T F + (I - J^T J-bar^T) tau_null,
     F = M-bar (x_r-ddot - J-dot q-dot) + J-bar^T (C + g)."""
-    n, m = J.shape[1], J.shape[0]
-    Jbar, Mbar = inertia_weighted_pinv(J, M)
-    F = matvec(Mbar, acceleration_reference(p, twist, quat, target, gains, m) - dJdq) + matvec_t(Jbar, h)
-    tau_null = null_command(q, qd, gains, n)
+    Jbar, Mbar = inertia_weighted_pinv(J, M)  # eq. (50)
+    xr = acceleration_reference(p, twist, quat, target, gains, J.shape[0])
+    F = matvec(Mbar, xr - dJdq) + matvec_t(Jbar, h)  # eqs. (51)-(53)
+    tau_null = null_command(q, qd, gains)
     return matvec_t(J, F) + tau_null - matvec_t(J, matvec_t(Jbar, tau_null))  # eq. (55)
 
 
 @njit(**_OPT)
 def dynamical_decoupling(M, h, J, dJdq, p, twist, quat, target, gains, q, qd):
     """Controller 7, eqs. (58)-(60): tau = C + g + J^T M-bar (x_r-ddot - J-dot q-dot) + (I - J^T J-bar^T) tau_null."""
-    n, m = J.shape[1], J.shape[0]
     Jbar, Mbar = inertia_weighted_pinv(J, M)
-    F = matvec(Mbar, acceleration_reference(p, twist, quat, target, gains, m) - dJdq)  # eq. (59)
-    tau_null = null_command(q, qd, gains, n)  # eq. (60)
+    xr = acceleration_reference(p, twist, quat, target, gains, J.shape[0])
+    F = matvec(Mbar, xr - dJdq)  # eq. (59)
+    tau_null = null_command(q, qd, gains)  # eq. (60)
     return h + matvec_t(J, F) + tau_null - matvec_t(J, matvec_t(Jbar, tau_null))  # eq. (58)
 
 
 @njit(**_OPT)
 def dynamical_decoupling_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd):
     """Controller 8, eqs. (63)-(66): tau = M (J-bar (x_r-ddot - J-dot q-dot) + (I - J-bar J) q0-ddot) + C + g."""
-    n, m = J.shape[1], J.shape[0]
     Jbar, _ = inertia_weighted_pinv(J, M)
-    qdd_0 = null_command(q, qd, gains, n)  # eq. (66)
-    qdd = matvec(Jbar, acceleration_reference(p, twist, quat, target, gains, m) - dJdq) + null_project(Jbar, J, qdd_0)
+    qdd_0 = null_command(q, qd, gains)  # eq. (66)
+    xr = acceleration_reference(p, twist, quat, target, gains, J.shape[0])
+    qdd = matvec(Jbar, xr - dJdq) + null_project(Jbar, J, qdd_0)
     return matvec(M, qdd) + h  # eq. (64)
 
 
+# -- the references of the laws 1-3 ------------------------------------------------------------------------------
 @njit(**_OPT)
 def velocity_reference_joint(J, p, quat, target, gains, q):
     """q_r-dot of eq. (11): J^+ x_r-dot - alpha (I - J^+ J) grad g."""
-    n, m = J.shape[1], J.shape[0]
     Jp = pinv(J)
-    Kw, q_rest, alpha = gains[15 + 2 * n:15 + 3 * n], gains[15 + 3 * n:15 + 4 * n], gains[15 + 5 * n]
-    grad = Kw * (q - q_rest)
-    return matvec(Jp, velocity_reference(p, quat, target, gains, m)) - alpha * null_project(Jp, J, grad)
+    _, _, Kw, q_rest, _, alpha = joint_gains(gains)
+    grad = Kw * (q - q_rest)  # eq. (9)
+    xr = velocity_reference(p, quat, target, gains, J.shape[0])
+    return matvec(Jp, xr) - alpha * null_project(Jp, J, grad)
 
 
 @njit(**_OPT)
@@ -252,13 +188,11 @@ def hsu_acceleration(J, dJdq, p, twist, quat, target, gains, q, qd, Jp, Jp_dot):
     """Controller 3's q_r-ddot, eqs. (34)-(35), with xi_1 = -alpha grad g and xi_1-dot = -alpha K_w q-dot:
     q_r-ddot = J^+ (x_r-ddot - J-dot q-dot) + (I - J^+ J) xi_2,
     xi_2 = J^+-dot J (q-dot - xi_1) + xi_1-dot - K_N (I - J^+ J)(q-dot - xi_1)."""
-    n, m = J.shape[1], J.shape[0]
-    Kw, q_rest, KN, alpha = gains[15 + 2 * n:15 + 3 * n], gains[15 + 3 * n:15 + 4 * n], \
-        gains[15 + 4 * n:15 + 5 * n], gains[15 + 5 * n]
+    _, _, Kw, q_rest, KN, alpha = joint_gains(gains)
     xi1 = -alpha * Kw * (q - q_rest)
     v = qd - xi1
     xi2 = matvec(Jp_dot, matvec(J, v)) - alpha * Kw * qd - KN * null_project(Jp, J, v)  # eq. (35)
-    xr = acceleration_reference(p, twist, quat, target, gains, m)
+    xr = acceleration_reference(p, twist, quat, target, gains, J.shape[0])
     return matvec(Jp, xr - dJdq) + null_project(Jp, J, xi2)  # eq. (34)
 
 
@@ -274,22 +208,30 @@ def checked(tau):
     return tau
 
 
+SHARED_PASS = (4, 5, 6, 7, 8)  # the laws that law_on_pass computes (Controller.command); 1-3 have their own
+
+
 @njit(**_OPT)
 def law_on_pass(number, M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, target, m, gains, q,
                 qd):
-    """tau of controller `number` (4-8), from the model's pass (ControllerModel.raw) unpacked by hand_terms."""
+    """tau of controller `number` (SHARED_PASS), from the model's pass (ControllerModel.raw) unpacked by
+    hand_terms; checked for NaN/inf; ValueError for a number it does not compute."""
     M, h, J6, dJdq6, p, quat, twist = hand_terms(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame,
                                                  p_frame, qd)
     J, dJdq = J6[:m], dJdq6[:m]
     if number == 4:
-        return checked(simplified_acceleration_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd))
-    if number == 5:
-        return checked(simplified_acceleration(M, h, J, dJdq, p, twist, quat, target, gains, q, qd))
-    if number == 6:
-        return checked(gauss(M, h, J, dJdq, p, twist, quat, target, gains, q, qd))
-    if number == 7:
-        return dynamical_decoupling(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
-    return checked(dynamical_decoupling_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd))
+        tau = simplified_acceleration_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    elif number == 5:
+        tau = simplified_acceleration(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    elif number == 6:
+        tau = gauss(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    elif number == 7:
+        tau = dynamical_decoupling(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    elif number == 8:
+        tau = dynamical_decoupling_m(M, h, J, dJdq, p, twist, quat, target, gains, q, qd)
+    else:
+        raise ValueError("law_on_pass computes the controllers 4-8 only")
+    return checked(tau)
 
 
 @njit(**_OPT)
@@ -306,26 +248,27 @@ def integrated_reference(J_world, R_joint, p_joint, R_frame, p_frame, target, m,
 
 @njit(**_OPT)
 def joint_pd(tau_id, q_r, qd_r, q, qd, gains):
-    """Eq. (14)'s servo on top of the inverse dynamics at the reference: + K_qd (q_r-dot - q-dot) + K_qp (q_r - q)."""
-    n = q.shape[0]
-    out = np.empty(n)
-    for i in range(n):
-        out[i] = tau_id[i] + gains[15 + n + i] * (qd_r[i] - qd[i]) + gains[15 + i] * (q_r[i] - q[i])
-    return checked(out)
+    """Controller 1's torque, eq. (14): the inverse dynamics at the reference, tau_id = M(q_r) q_r-ddot + C + g,
+    plus K_qd (q_r-dot - q-dot) + K_qp (q_r - q); checked for NaN/inf."""
+    Kqp, Kqd, _, _, _, _ = joint_gains(gains)
+    tau = np.empty(q.shape[0])
+    for i in range(q.shape[0]):
+        tau[i] = tau_id[i] + Kqd[i] * (qd_r[i] - qd[i]) + Kqp[i] * (q_r[i] - q[i])
+    return checked(tau)
 
 
 @njit(**_OPT)
 def velocity_on_pass(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, target, m, gains, q, qd,
                      dt, mem, conf):
     """Controller 2, eq. (23): tau = M q_r-ddot + C + g + K_qd (q_r-dot - q-dot), q_r-dot of eq. (11) and q_r-ddot
-    its numerical derivative (eq. (12), derivative_step)."""
-    n = q.shape[0]
+    its numerical derivative (eq. (12), derivative_step); checked for NaN/inf."""
     M, h, J6, _, p, quat, _ = hand_terms(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, qd)
+    _, Kqd, _, _, _, _ = joint_gains(gains)
     qd_r = velocity_reference_joint(J6[:m], p, quat, target, gains, q)
     qdd_r = derivative_step(qd_r, dt, mem, conf)
     tau = matvec(M, qdd_r) + h
-    for i in range(n):
-        tau[i] += gains[15 + n + i] * (qd_r[i] - qd[i])
+    for i in range(q.shape[0]):
+        tau[i] += Kqd[i] * (qd_r[i] - qd[i])
     return checked(tau)
 
 
@@ -333,7 +276,7 @@ def velocity_on_pass(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame,
 def hsu_on_pass(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, target, m, gains, q, qd, dt,
                 mem, conf):
     """Controller 3, eq. (32): tau = M q_r-ddot + C + g, q_r-ddot of eqs. (34)-(35) (hsu_acceleration), with J^+-dot
-    the numerical derivative of J^+ (derivative_step over its n m entries)."""
+    the numerical derivative of J^+ (derivative_step over its n m entries); checked for NaN/inf."""
     M, h, J6, dJdq6, p, quat, twist = hand_terms(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame,
                                                  p_frame, qd)
     J, dJdq = J6[:m], dJdq6[:m]

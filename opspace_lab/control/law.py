@@ -1,61 +1,18 @@
-"""What the eight controllers share: the task-space references of Sections 3 and 4, pseudo-inverses, the
-null-space cost of eq. (9), and the Controller base that validates once and computes per step."""
+"""What the eight controllers share: the Controller base that validates once and computes per step, and
+`register`, which files each law class under its catalog row (catalog.CONTROLLERS) and checks the two agree.
+
+The per-step arithmetic is in control.kernels (compiled); its readable numpy forms are in tests/numpy_laws.py."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..model.dynamics import ControllerModel, RigidBodyTerms
+from ..model.dynamics import ControllerModel
 from ..model.filters import FilteredDerivative
-from ..model.spatial import orientation_error
 from . import kernels
 from .catalog import CONTROLLERS, ControllerInfo
 from .gains import Gains
 from .target import Target
-
-
-def pinv(J: np.ndarray) -> np.ndarray:
-    """Moore-Penrose pseudo-inverse of a full-row-rank J: J^+ = J^T (J J^T)^-1 (Section 2), by one SPD solve."""
-    return np.linalg.solve(J @ J.T, J).T  # (n, m)
-
-
-def inertia_weighted_pinv(J: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """J-bar = M^-1 J^T (J M^-1 J^T)^-1 and the task-space inertia M-bar = (J M^-1 J^T)^-1, eq. (50)."""
-    MinvJt = np.linalg.solve(M, J.T)  # (n, m)
-    Lambda = np.linalg.inv(J @ MinvJt)  # (m, m)
-    return MinvJt @ Lambda, Lambda
-
-
-def grad_cost(q: np.ndarray, gains: Gains) -> np.ndarray:
-    """Gradient of the null-space cost eq. (9): grad g = K_w (q - q_rest)."""
-    return gains.Kw * (q - gains.q_rest)
-
-
-def task_jacobian(t: RigidBodyTerms, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """The rows of J and J-dot q-dot that the task controls: position (m = 3) or position and orientation (m = 6)."""
-    return t.J[:m], t.dJdq[:m]
-
-
-def velocity_reference(t: RigidBodyTerms, target: Target, gains: Gains) -> np.ndarray:
-    """x_r-dot of eq. (10), with orientation eqs. (74)-(76): [p_d' + Kp (p_d - p); omega_d - Ko e_o]."""
-    pd_r = target.v + gains.Kp * (target.p - t.p)  # eq. (74)
-    if target.quat is None:
-        return pd_r
-    omega_r = target.omega - gains.Ko * orientation_error(target.quat, t.quat)  # eq. (75)
-    return np.concatenate((pd_r, omega_r))  # eq. (76)
-
-
-def acceleration_reference(t: RigidBodyTerms, target: Target, gains: Gains) -> np.ndarray:
-    """x_r-ddot of eq. (26), with orientation eqs. (77)-(79).
-
-    Eqs. (44)-(46) and (54) print K_p in front of e-dot; as eqs. (26), (41) and (57) show, it is K_d.
-    """
-    pdd_r = target.a + gains.Kd * (target.v - t.twist[:3]) + gains.Kp * (target.p - t.p)  # eq. (77)
-    if target.quat is None:
-        return pdd_r
-    e_o = orientation_error(target.quat, t.quat)
-    omegad_r = target.omegadot + gains.Ka * (target.omega - t.twist[3:]) - gains.Ko * e_o  # eq. (78)
-    return np.concatenate((pdd_r, omegad_r))  # eq. (79)
 
 
 class Controller:
@@ -66,7 +23,7 @@ class Controller:
     (ControllerModel.update) and one compiled call (control.kernels) on it.
     """
 
-    number: int = 0  # the paper's number; its name and label are in catalog.CONTROLLERS
+    number: int = 0  # the paper's number: its catalog row (name, label, equations, gains, lesson) is the rest
 
     @property
     def info(self) -> ControllerInfo:
@@ -113,9 +70,46 @@ class Controller:
 
     def command(self, q: np.ndarray, qd: np.ndarray, x_d: np.ndarray, m: int, dt: float) -> np.ndarray:
         """tau [N m] from the measured state (arrays of shape (n,)) and the packed target x_d (19,) of dimension m,
-        without checks: the laws 4-8, one function of the model's terms each (kernels.law_on_pass)."""
+        without argument checks (the torque is checked for NaN/inf): the laws 4-8, one function of the model's
+        terms each (kernels.law_on_pass)."""
         if not self._was_reset:
             self.reset(q, qd)
         model = self.model
         model.update(q, qd)
         return kernels.law_on_pass(self.number, *model.raw, x_d, m, self.gain_vector, q, qd)
+
+
+_REGISTERED: dict[int, type[Controller]] = {}
+
+
+def register(cls: type[Controller]) -> type[Controller]:
+    """Class decorator: file a law under its catalog row, CONTROLLERS[cls.number]. Checks that the row exists
+    (with its lesson and gains: a row is checked when built), that the class's docstring names the controller
+    and cites the row's equations, that a law without its own `command` is one kernels.law_on_pass computes, and
+    that no other class has the number. ValueError naming what is wrong, at import."""
+    if not (isinstance(cls, type) and issubclass(cls, Controller)):
+        raise ValueError(f"register takes a Controller subclass, got {cls!r}")
+    info = CONTROLLERS.get(cls.number)
+    if info is None:
+        raise ValueError(f"law {cls.__name__}: number {cls.number!r} has no catalog row; rows: "
+                         f"{', '.join(map(str, CONTROLLERS))} (control/catalog.py)")
+    doc = cls.__doc__ or ""
+    if f"Controller {info.number}" not in doc or info.equations not in doc:
+        raise ValueError(f"law {cls.__name__}: its docstring must name 'Controller {info.number}' and cite its "
+                         f"catalog row's equations {info.equations!r}")
+    if cls.command is Controller.command and info.number not in kernels.SHARED_PASS:
+        raise ValueError(f"law {cls.__name__}: controller {info.number} is not one kernels.law_on_pass computes "
+                         f"({kernels.SHARED_PASS}); give it its own command")
+    other = _REGISTERED.get(info.number)
+    if other is not None and (other.__module__, other.__qualname__) != (cls.__module__, cls.__qualname__):
+        raise ValueError(f"law {cls.__name__}: controller {info.number} is already {other.__name__}")
+    _REGISTERED[info.number] = cls
+    return cls
+
+
+def registered_laws() -> dict[int, type[Controller]]:
+    """The registered law classes by number; ValueError unless every catalog row has one."""
+    missing = sorted(set(CONTROLLERS) - set(_REGISTERED))
+    if missing:
+        raise ValueError(f"controllers {missing} have a catalog row but no registered law class")
+    return {n: _REGISTERED[n] for n in sorted(_REGISTERED)}

@@ -1,18 +1,17 @@
-"""The eight laws keyed by the paper's numbers 1-8, and `make_controller`, which builds one on a model."""
+"""The eight laws keyed by the paper's numbers 1-8, and `make_controller`, which builds one on a model.
+
+Each law class registers itself under its catalog row (law.register, at the class); importing the three family
+modules here registers all of them, and `LAWS` is refused at import unless every catalog row has its law."""
 
 from __future__ import annotations
 
 from ..model.dynamics import ControllerModel
-from .acceleration import Hsu, SimplifiedAcceleration, SimplifiedAccelerationM
+from . import acceleration, force, velocity  # noqa: F401  (their classes register themselves: law.register)
 from .catalog import controller_info
-from .force import DynamicalDecoupling, DynamicalDecouplingM, Gauss
 from .gains import Gains, paper_gains
-from .law import Controller
-from .velocity import Velocity, VelocityIntegrated
+from .law import Controller, registered_laws
 
-LAWS: dict[int, type[Controller]] = {c.number: c for c in (
-    VelocityIntegrated, Velocity, Hsu, SimplifiedAccelerationM, SimplifiedAcceleration, Gauss, DynamicalDecoupling,
-    DynamicalDecouplingM)}
+LAWS: dict[int, type[Controller]] = registered_laws()
 
 
 def make_controller(key, model: ControllerModel, gains: Gains | None = None,

@@ -6,6 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# Target.vector()'s layout (19,), the packed target the compiled laws read by these names (control.kernels):
+# p_d [m], p_d-dot [m/s], p_d-ddot [m/s^2], alpha_d (w x y z; zeros for a position task), omega_d [rad/s],
+# omega_d-dot [rad/s^2].
+P_D, V_D, A_D, QUAT_D, OMEGA_D, OMEGADOT_D = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 13), slice(13, 16),
+                                              slice(16, 19))
+TARGET_SIZE = 19
+
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
 _ZERO6, _ZERO10 = np.zeros(6), np.zeros(10)
@@ -58,22 +65,23 @@ class Target:
         s = object.__setattr__
         vector = np.concatenate((p, v, a, _ZERO10) if quat is None else (p, v, a, quat, _ZERO6))
         s(t, "_vector", vector)  # the packed form the compiled laws take (control.kernels)
-        s(t, "p", vector[0:3])
-        s(t, "v", vector[3:6])
-        s(t, "a", vector[6:9])
-        s(t, "quat", None if quat is None else vector[9:13])
-        s(t, "omega", None if quat is None else vector[13:16])
-        s(t, "omegadot", None if quat is None else vector[16:19])
+        s(t, "p", vector[P_D])
+        s(t, "v", vector[V_D])
+        s(t, "a", vector[A_D])
+        s(t, "quat", None if quat is None else vector[QUAT_D])
+        s(t, "omega", None if quat is None else vector[OMEGA_D])
+        s(t, "omegadot", None if quat is None else vector[OMEGADOT_D])
         return t
 
     def vector(self) -> np.ndarray:
-        """(19,): p, v, a, quat (zeros for a position task), omega, omegadot, as control.kernels takes them."""
+        """(19,): p, v, a, quat (zeros for a position task), omega, omegadot (P_D ... OMEGADOT_D), as
+        control.kernels takes them."""
         vector = self.__dict__.get("_vector")
         if vector is None:
-            vector = np.zeros(19)
-            vector[0:3], vector[3:6], vector[6:9] = self.p, self.v, self.a
+            vector = np.zeros(TARGET_SIZE)
+            vector[P_D], vector[V_D], vector[A_D] = self.p, self.v, self.a
             if self.quat is not None:
-                vector[9:13], vector[13:16], vector[16:19] = self.quat, self.omega, self.omegadot
+                vector[QUAT_D], vector[OMEGA_D], vector[OMEGADOT_D] = self.quat, self.omega, self.omegadot
             object.__setattr__(self, "_vector", vector)
         return vector
 

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from . import kernels
-from .law import Controller
+from .law import Controller, register
 
 
+@register
 class VelocityIntegrated(Controller):
     """Controller 1, eqs. (10)-(14): the reference joint velocity eq. (11), its numerical derivative eq. (12), and
     its integral eq. (13) to joint positions, servoed by computed torque with joint PD (on the reference state
@@ -40,8 +41,9 @@ class VelocityIntegrated(Controller):
         return kernels.joint_pd(model.inverse_dynamics(self.q_r, qd_r, qdd_r), self.q_r, qd_r, q, qd, gains)
 
 
+@register
 class Velocity(Controller):
-    """Controller 2, eq. (23): inverse dynamics at the measured state, no integrated joint reference:
+    """Controller 2, eqs. (10)-(12), (23): inverse dynamics at the measured state, no integrated joint reference:
 
         tau = M(q) q_r-ddot + C(q, q-dot) + g(q) + K_qd (q_r-dot - q-dot)   (23)
 
