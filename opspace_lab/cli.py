@@ -434,7 +434,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_serve(args) -> int:
-    from .server.app import serve
+    from .server import serve
 
     serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=args.token,
           allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent,

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from opspace_lab.server import commands
+
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
@@ -87,14 +89,14 @@ def test_page_renders_the_arm_and_its_dropdown_drives_the_server(tmp_path):
             shown = await dropdown.input_value()
             await dropdown.click()
             await page.get_by_role("option", name="6: gauss").click()
-            await _until(lambda: lab.settings.controller == 6)
+            await _until(lambda: lab.arm.settings.controller == 6)
             await browser.close()
             return errors, shot, canvas, shown
 
     try:
         errors, shot, canvas, shown = asyncio.run(session())
-        controller_after = lab.settings.controller
-        events = [text for _, text in lab.events]
+        controller_after = lab.arm.settings.controller
+        events = [text for _, text in lab.arm.events]
     finally:
         shutdown(app, lab, server)
     ARTIFACTS.mkdir(exist_ok=True)
@@ -145,7 +147,7 @@ def test_side_by_side_page_shows_one_label_per_arm(tmp_path):
     from opspace_lab.server import serve, shutdown
 
     app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, controllers=["1", "5", "6"])
-    lab.mailbox.post("pause", True)  # a still scene: only the labels change below
+    lab.post(commands.Pause(True))  # a still scene: only the labels change below
     url = f"http://127.0.0.1:{server.get_port()}"
 
     async def session():
@@ -155,7 +157,7 @@ def test_side_by_side_page_shows_one_label_per_arm(tmp_path):
             page.set_default_timeout(TIMEOUT_MS)
             await page.goto(url)
             await _until_drawn(page)
-            await _until(lambda: all(a.paused for a in lab.arms))
+            await _until(lambda: lab.paused)
             canvas = page.locator("canvas").first
             await page.wait_for_timeout(1000)  # the paused pose reached the page
             shown = await canvas.screenshot()
@@ -228,7 +230,7 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
             page.set_default_timeout(TIMEOUT_MS)
             await page.goto(url)
             await _until_drawn(page)
-            await _until(lambda: len(lab.history) > 90)  # three seconds of plot samples
+            await _until(lambda: len(lab.snapshot().arms[0].history) > 90)  # three seconds of plot samples
             plots = page.locator(".uplot canvas")
             await plots.first.wait_for(state="visible")
             await page.wait_for_timeout(1500)  # the plots drawn with the history
@@ -238,14 +240,15 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
                     boxes.append(await plots.nth(i).bounding_box())
                     pngs.append(await plots.nth(i).screenshot())
             shot = await page.screenshot()
-            lab.mailbox.post("pause", True)  # a still arm to aim at
+            lab.post(commands.Pause(True))  # a still arm to aim at
             await _until(lambda: lab.paused)
             await page.wait_for_timeout(1000)
-            last = lab.snapshot().history[-1]  # paused: the newest sample, which every legend shows
+            h = lab.snapshot().arms[0].history  # paused: the newest sample, which every legend shows
+            last = (h.t[-1], h.position_error[-1], h.orientation_error[-1], h.elbow_displacement[-1])
             legend = await page.eval_on_selector_all(".uplot .u-legend", "ls => ls.map(l => Array.from("
                                                      "l.querySelectorAll('.u-value'), v => v.textContent))")
             camera = next(iter(server.get_clients().values())).camera
-            sim = lab.runner.sim
+            sim = lab.arm.runner.sim
             forearm = 0.5 * (sim.data.xpos[sim.model.body("R_EB").id] + sim.data.xpos[sim.model.body("R_WR").id])
             u, v = _project(camera, forearm, width, height)
             canvas = page.locator("canvas").first
@@ -259,18 +262,18 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
                 over = await canvas.screenshot()
             await page.mouse.down()
             await page.mouse.move(u, v - 60, steps=12)
-            await _until(lambda: lab.drag_owner is not None, 30)
-            t_grab = lab.runner.t
-            lab.mailbox.post("pause", False)
-            await _until(lambda: lab.runner.t > t_grab + 0.5, 60)  # half a second of sim time held
+            await _until(lambda: lab.arm.drag_owner is not None, 30)
+            t_grab = lab.arm.runner.t
+            lab.post(commands.Pause(False))
+            await _until(lambda: lab.arm.runner.t > t_grab + 0.5, 60)  # half a second of sim time held
             await page.mouse.up()
-            await _until(lambda: lab.drag_owner is None, 30)
+            await _until(lambda: lab.arm.drag_owner is None, 30)
             await browser.close()
             return boxes, pngs, shot, (u, v), last, legend, away, over
 
     try:
         boxes, pngs, shot, aim, last, legend, away, over = asyncio.run(session())
-        events = [text for _, text in lab.events]
+        events = [text for _, text in lab.arm.events]
     finally:
         shutdown(app, lab, server)
     ARTIFACTS.mkdir(exist_ok=True)
@@ -294,7 +297,7 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
     starts = [e for e in events if e.startswith("drag start:")]
     assert starts, f"no drag from the mouse at {aim} (events: {events[-5:]})"
     link = starts[0].split()[2]
-    rec = read_recording(lab.session_dir / lab.segments[-1]["file"], entities=("/perturbation/**",))
+    rec = read_recording(lab.session.dir / lab.session.segments[-1]["file"], entities=("/perturbation/**",))
     pushes = recorded_pushes(rec)
     on = np.array([name == link for name in pushes["link"]])
     assert on.sum() > 50 and np.abs(pushes["force"][on]).max() > 0.5

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
+from opspace_lab.server import commands
 from opspace_lab.identify.regression import (
     ordinary_least_squares,
     params_to_vector,
@@ -252,15 +253,15 @@ def test_identify_cli_collect_fit_report(tmp_path, capsys):
 
 
 def test_fitted_files_load_in_the_model_and_the_lab(robot, noisy_fit, tmp_path):
-    from opspace_lab.server.lab import REBUILD_INTERVAL, LiveLab
+    from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
 
     _, summary = noisy_fit
     for path in summary["files"].values():
         osl.controller_model(robot, params=path)  # every estimate loads, the indefinite OLS one too
     clock = [0.0]
-    lab = LiveLab(robot, recordings=None, clock=lambda: clock[0])
+    lab = Lab(robot, recordings=None, clock=lambda: clock[0])
     clock[0] += REBUILD_INTERVAL  # a model change rebuilds the plant: at most one per interval
-    lab.mailbox.post("params", summary["files"]["consistent"])
+    lab.post(commands.SetParams(summary["files"]["consistent"]))
     lab.tick(50)
-    assert lab.runner.model.params_name == summary["files"]["consistent"]
+    assert lab.arm.runner.model.params_name == summary["files"]["consistent"]
     lab.stop()

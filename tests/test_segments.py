@@ -17,14 +17,16 @@ import opspace_lab as osl
 from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording
 from opspace_lab.record.writer import SERIES_RATE
-from opspace_lab.server.lab import REBUILD_INTERVAL, LiveLab
+from opspace_lab.server import commands
+from opspace_lab.server.commands import REBUILD_INTERVAL
+from opspace_lab.server.lab import Lab
 from tests.conftest import LineReader, wait_for
 from tests.support import Clock
 
 
 def _lab(tmp_path, **kw):
     clock = Clock()
-    lab = LiveLab(osl.load_robot(), recordings=tmp_path, clock=clock, **kw)
+    lab = Lab(osl.load_robot(), recordings=tmp_path, clock=clock, **kw)
     return lab, clock
 
 
@@ -36,13 +38,13 @@ def _run(lab, clock, seconds: float) -> None:
 
 
 def _drag(lab, clock, body="R_EB", lift=(0.0, 0.0, 0.08), seconds=0.6):
-    sim = lab.runner.sim
+    sim = lab.arm.runner.sim
     grab = sim.data.xpos[sim.model.body(body).id].copy()
-    lab.mailbox.post("drag_start", 7, body, grab, grab + np.asarray(lift))
+    lab.post(commands.DragStart(7, body, grab, grab + np.asarray(lift)))
     _run(lab, clock, seconds / 2)
-    lab.mailbox.post("drag_update", 7, grab + np.asarray(lift) + np.array([0.04, 0.0, 0.0]))
+    lab.post(commands.DragUpdate(7, grab + np.asarray(lift) + np.array([0.04, 0.0, 0.0])))
     _run(lab, clock, seconds / 2)
-    lab.mailbox.post("drag_end", 7)
+    lab.post(commands.DragEnd(7))
 
 
 def test_each_setting_is_a_segment_and_the_index_lists_them(tmp_path):
@@ -51,28 +53,28 @@ def test_each_setting_is_a_segment_and_the_index_lists_them(tmp_path):
     segment at its events."""
     lab, clock = _lab(tmp_path)
     _run(lab, clock, 0.5)
-    lab.mailbox.post("gain", "Kp", 80.0)
+    lab.post(commands.SetGain("Kp", 80.0))
     _run(lab, clock, 0.3)
     _drag(lab, clock)
     _run(lab, clock, 0.3)
-    for cmd in (("controller", 1), ("setting", "low"), ("task", "star_slow_high"), ("knob", "payload", 0.3),
-                ("reset",)):
-        lab.mailbox.post(*cmd)
+    for command in (commands.SetController(1), commands.SetSetting("low"), commands.SetTask("star_slow_high"),
+                    commands.SetKnob("payload", 0.3), commands.Reset()):
+        lab.post(command)
         _run(lab, clock, 0.4)
     lab.stop()
-    index = json.loads((lab.session_dir / "index.json").read_text())
+    index = json.loads((lab.session.dir / "index.json").read_text())
     segs = index["segments"]
     assert [g["started_by"] for g in segs] == ["start", "controller -> 1", "gain setting -> low",
                                               "task -> star_slow_high", "knob -> payload 0.3", "reset"]
-    assert [g["file"] for g in segs] == ["001_figure8_slow_c5.rrd", "002_figure8_slow_c1.rrd",
-                                         "003_figure8_slow_c1.rrd", "004_star_slow_high_c1.rrd",
-                                         "005_star_slow_high_c1.rrd", "006_star_slow_high_c1.rrd"]
-    assert sorted(p.name for p in lab.session_dir.iterdir()) == sorted([g["file"] for g in segs] + ["index.json"])
-    assert lab.session_dir.parent == tmp_path and not any(g["open"] for g in segs)
+    assert [g["file"] for g in segs] == ["001_a1_figure8_slow_c5.rrd", "002_a1_figure8_slow_c1.rrd",
+                                         "003_a1_figure8_slow_c1.rrd", "004_a1_star_slow_high_c1.rrd",
+                                         "005_a1_star_slow_high_c1.rrd", "006_a1_star_slow_high_c1.rrd"]
+    assert sorted(p.name for p in lab.session.dir.iterdir()) == sorted([g["file"] for g in segs] + ["index.json"])
+    assert lab.session.dir.parent == tmp_path and not any(g["open"] for g in segs)
     for a, b in zip(segs[:3], segs[1:4]):  # bumpless changes: the physics goes on into the next segment
         assert b["t_start"] == pytest.approx(a["t_end"] + 1 / 1080, abs=1e-9)
     assert segs[4]["t_start"] == 0.0 and segs[5]["t_start"] == 0.0  # a plant rebuild and a reset start over
-    first = read_recording(lab.session_dir / segs[0]["file"], entities=("/errors/position",
+    first = read_recording(lab.session.dir / segs[0]["file"], entities=("/errors/position",
                                                                         "/perturbation/**"))
     assert first.metrics()["rms_position_m"] == pytest.approx(segs[0]["rms_position_m"], rel=1e-9)
     texts = [t for _, _, t in first.events]
@@ -88,7 +90,7 @@ def test_each_setting_is_a_segment_and_the_index_lists_them(tmp_path):
     w = (t >= a - 1e-9) & (t <= b + 1e-9)
     assert first.metrics(a, b)["rms_position_m"] == pytest.approx(np.sqrt(np.mean(e[w, 3] ** 2)), rel=1e-12)
     assert first.metrics(a, b)["rms_position_m"] > 2 * first.metrics(*spans[1][:2])["rms_position_m"]
-    second = read_recording(lab.session_dir / segs[1]["file"])
+    second = read_recording(lab.session.dir / segs[1]["file"])
     assert second.settings["controller"] == 1 and second.settings["t_origin"] == pytest.approx(segs[1]["t_start"])
 
 
@@ -98,7 +100,7 @@ def test_inspect_reports_rms_per_interval_between_events(tmp_path, capsys):
     _drag(lab, clock)
     _run(lab, clock, 0.3)
     lab.stop()
-    path = lab.session_dir / "001_figure8_slow_c5.rrd"
+    path = lab.session.dir / "001_a1_figure8_slow_c5.rrd"
     rec = read_recording(path)
     assert main(["inspect", str(path)]) == 0
     out = capsys.readouterr().out
@@ -110,19 +112,19 @@ def test_inspect_reports_rms_per_interval_between_events(tmp_path, capsys):
 
 def test_the_disk_budget_stops_recording_with_a_notice_and_keeps_the_files(tmp_path):
     lab, clock = _lab(tmp_path, max_recording_gb=0.0006)  # 600 kB: about two seconds of session
-    wait_ok = wait_for(lambda: (_run(lab, clock, 0.5), not lab.record)[1], timeout=300)
+    wait_ok = wait_for(lambda: (_run(lab, clock, 0.5), not lab.arm.recording.on)[1], timeout=300)
     assert wait_ok, "recording never stopped at the budget"
     assert any("reached their budget of 0.0006 GB" in m for m in lab.messages)
-    files = sorted(lab.session_dir.glob("*.rrd"))
+    files = sorted(lab.session.dir.glob("*.rrd"))
     assert files and sum(f.stat().st_size for f in files) < 1.25 * 0.0006e9  # the last send and the footer beyond it
     for f in files:
         assert read_recording(f).finalised
-    t = lab.runner.t
+    t = lab.arm.runner.t
     _run(lab, clock, 0.3)
-    assert lab.runner.t > t  # the simulation goes on
-    lab.mailbox.post("record", True)
+    assert lab.arm.runner.t > t  # the simulation goes on
+    lab.post(commands.SetRecording(True))
     _run(lab, clock, 0.3)
-    assert not lab.record and sorted(lab.session_dir.glob("*.rrd")) == files  # refused: the budget is spent
+    assert not lab.arm.recording.on and sorted(lab.session.dir.glob("*.rrd")) == files  # refused: the budget is spent
     lab.stop()
 
 
@@ -159,16 +161,16 @@ def small_disk(tmp_path):
 
 def test_a_full_disk_stops_recording_with_a_notice_and_the_simulation_goes_on(small_disk):
     lab, clock = _lab(small_disk)
-    assert wait_for(lambda: (_run(lab, clock, 0.5), not lab.record)[1], timeout=300), "the disk never filled"
+    assert wait_for(lambda: (_run(lab, clock, 0.5), not lab.arm.recording.on)[1], timeout=300), "the disk never filled"
     assert any(m.startswith("Recording stopped") for m in lab.messages), list(lab.messages)
-    t = lab.runner.t
+    t = lab.arm.runner.t
     _run(lab, clock, 0.5)
-    assert lab.runner.t > t and np.all(np.isfinite(lab.runner.sim.q()))
-    lab.mailbox.post("reset")  # a reset still works
+    assert lab.arm.runner.t > t and np.all(np.isfinite(lab.arm.runner.sim.q()))
+    lab.post(commands.Reset())  # a reset still works
     _run(lab, clock, 0.2)
-    assert lab.runs == 2
+    assert lab.arm.runs == 2
     lab.stop()
-    files = sorted(lab.session_dir.glob("*.rrd"))
+    files = sorted(lab.session.dir.glob("*.rrd"))
     rows = [len(read_recording(f).series.get("/errors/position", ([],))[0]) for f in files]
     assert rows[0] > 1000, rows  # what was written before the disk filled reads back
 
@@ -232,7 +234,7 @@ def test_a_push_given_by_hand_replays_under_the_same_controller_within_1_mm(tmp_
     _drag(lab, clock, seconds=0.8)
     _run(lab, clock, 0.5)
     lab.stop()
-    seg = lab.session_dir / "001_figure8_slow_c5.rrd"
+    seg = lab.session.dir / "001_a1_figure8_slow_c5.rrd"
     out = tmp_path / "replay.rrd"
     assert main(["run", "--replay-push", str(seg), "--record", str(out)]) == 0
     entities = ("/hand/position", "/nullspace/elbow", "/perturbation/**")
@@ -260,33 +262,33 @@ def test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_rea
     free = shutil.disk_usage(small_disk).free
     with open(small_disk / "filler", "wb") as f:  # leave about one send's room
         f.write(b"\0" * max(0, free - 20_000))
-    assert wait_for(lambda: (_run(lab, clock, 0.2), not lab.record)[1], timeout=300), "recording never stopped"
+    assert wait_for(lambda: (_run(lab, clock, 0.2), not lab.arm.recording.on)[1], timeout=300), "recording never stopped"
     assert any(m.startswith("Recording stopped") for m in lab.messages), list(lab.messages)
-    t = lab.runner.t
+    t = lab.arm.runner.t
     _run(lab, clock, 0.5)
-    assert lab.runner.t > t
+    assert lab.arm.runner.t > t
     (small_disk / "filler").unlink()  # space again: recording can be switched on, and nothing waits on the old file
-    lab.mailbox.post("record", True)
+    lab.post(commands.SetRecording(True))
     _run(lab, clock, 1.0)
-    assert lab.record and lab.recording_path.name.startswith("002_")
+    assert lab.arm.recording.on and lab.arm.recording.path.name.startswith("002_")
     lab.stop()
-    rec = read_recording(lab.session_dir / "001_figure8_slow_c5.rrd")
+    rec = read_recording(lab.session.dir / "001_a1_figure8_slow_c5.rrd")
     assert len(rec.series["/errors/position"][0]) >= 1000  # the first second at least
-    assert read_recording(lab.session_dir / lab.segments[-1]["file"]).finalised
+    assert read_recording(lab.session.dir / lab.session.segments[-1]["file"]).finalised
 
 
 def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
     lab, clock = _lab(tmp_path)
     _run(lab, clock, 0.4)
-    lab.mailbox.post("controller", 6)
+    lab.post(commands.SetController(6))
     _run(lab, clock, 0.4)
-    lab.mailbox.post("task", "star_slow_high")
+    lab.post(commands.SetTask("star_slow_high"))
     _run(lab, clock, 0.3)
     lab.stop()
-    assert main(["compare", str(lab.session_dir)]) == 2
+    assert main(["compare", str(lab.session.dir)]) == 2
     assert "several tasks (figure8_slow, star_slow_high); choose one with --task" in capsys.readouterr().err
     out = tmp_path / "m.rrd"
-    assert main(["compare", str(lab.session_dir), "--task", "figure8_slow", "-o", str(out)]) == 0
+    assert main(["compare", str(lab.session.dir), "--task", "figure8_slow", "-o", str(out)]) == 0
     table = capsys.readouterr().out
     assert "c5 simplified_accel · ideal · seg " in table and "c6 gauss · ideal · seg " in table
     assert "star" not in table.split("\n", 1)[1]
@@ -300,37 +302,37 @@ def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
 
 
 def test_two_sessions_started_in_the_same_second_keep_their_own_folders(tmp_path, monkeypatch):
-    from opspace_lab.server import lab as lab_module
+    from opspace_lab.server import session as lab_module
 
     made = []
-    real = lab_module._new_folder
-    monkeypatch.setattr(lab_module, "_new_folder", lambda parent, name: made.append(name) or real(parent, "same"))
+    real = lab_module.new_folder
+    monkeypatch.setattr(lab_module, "new_folder", lambda parent, name: made.append(name) or real(parent, "same"))
     a, ca = _lab(tmp_path)
     b, cb = _lab(tmp_path)  # both servers ask for the folder "same"
     _run(a, ca, 0.2)
     _run(b, cb, 0.2)
     a.stop()
     b.stop()
-    assert len(made) == 2 and (a.session_dir.name, b.session_dir.name) == ("same", "same_2")
+    assert len(made) == 2 and (a.session.dir.name, b.session.dir.name) == ("same", "same_2")
     for lab in (a, b):
-        assert [p.name for p in sorted(lab.session_dir.glob("*.rrd"))] == ["001_figure8_slow_c5.rrd"]
-        assert read_recording(lab.session_dir / "001_figure8_slow_c5.rrd").settings["segment"] == (
-            lab.session_dir.name + "/001")
+        assert [p.name for p in sorted(lab.session.dir.glob("*.rrd"))] == ["001_a1_figure8_slow_c5.rrd"]
+        assert read_recording(lab.session.dir / "001_a1_figure8_slow_c5.rrd").settings["segment"] == (
+            lab.session.dir.name + "/001")
 
 
 def test_inspect_on_a_session_folder_lists_its_segments(tmp_path, capsys):
     lab, clock = _lab(tmp_path)
     _run(lab, clock, 0.3)
-    lab.mailbox.post("controller", 2)
+    lab.post(commands.SetController(2))
     _run(lab, clock, 0.3)
     lab.stop()
-    assert main(["inspect", str(lab.session_dir)]) == 0
+    assert main(["inspect", str(lab.session.dir)]) == 0
     out = capsys.readouterr().out
-    index = json.loads((lab.session_dir / "index.json").read_text())["segments"]
+    index = json.loads((lab.session.dir / "index.json").read_text())["segments"]
     for g in index:
         assert f"| {g['file']} | figure8_slow | {g['controller']} " in out
         assert f"{1e3 * g['rms_position_m']:.3f}" in out
-        assert g["events"] == len(read_recording(lab.session_dir / g["file"]).events)  # the index counts them all
+        assert g["events"] == len(read_recording(lab.session.dir / g["file"]).events)  # the index counts them all
 
 
 def test_a_fork_goes_on_receiving_the_pushes_its_original_received_after_T(tmp_path, capsys):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
+from opspace_lab.server import commands
 from opspace_lab.server import serve, shutdown
 from opspace_lab.server._viser_compat import click_callbacks
 from tests.conftest import LineReader, wait_for
@@ -28,7 +29,7 @@ def test_starts_moving_figure8_slow_under_controller_5(lab_server):
     app, lab, server = lab_server
     t0 = lab.snapshot().t
     assert _wait(lambda: lab.snapshot().t > t0 + 1.5)
-    snap = lab.snapshot()
+    snap = lab.snapshot().arms[0]
     assert snap.status["task"] == "figure8_slow" and snap.status["controller"] == 5
     assert np.linalg.norm(snap.hand - snap.target) < 0.01
 
@@ -37,28 +38,28 @@ def test_gui_switches_controller_and_task_bumplessly_and_records_events(lab_serv
     app, lab, server = lab_server
     c = Client(server.get_port())
     assert _wait(lambda: len(server.get_clients()) == 1)
-    tau_before = lab.runner.tau.copy()
+    tau_before = lab.arm.runner.tau.copy()
     c.gui(app.controller, "6: gauss")
-    assert _wait(lambda: any(text.startswith("controller -> 6") for _, text in lab.events))
+    assert _wait(lambda: any(text.startswith("controller -> 6") for _, text in lab.arm.events))
     c.gui(app.task, "star_fast_high")
-    assert _wait(lambda: any(text == "task -> star_fast_high" for _, text in lab.events))
-    assert lab.runs == 1  # switches are not resets: the run goes on, each in a segment of its own
+    assert _wait(lambda: any(text == "task -> star_fast_high" for _, text in lab.arm.events))
+    assert lab.arm.runs == 1  # switches are not resets: the run goes on, each in a segment of its own
     c.close()
     lab.stop()
     from opspace_lab.record.reader import read_recording
 
-    index = json.loads((lab.session_dir / "index.json").read_text())["segments"]
+    index = json.loads((lab.session.dir / "index.json").read_text())["segments"]
     assert [(g["task"], g["controller"], g["started_by"]) for g in index] == [
         ("figure8_slow", 5, "start"), ("figure8_slow", 6, "controller -> 6"),
         ("star_fast_high", 6, "task -> star_fast_high")]
-    assert [g["file"] for g in index] == ["001_figure8_slow_c5.rrd", "002_figure8_slow_c6.rrd",
-                                          "003_star_fast_high_c6.rrd"]
+    assert [g["file"] for g in index] == ["001_a1_figure8_slow_c5.rrd", "002_a1_figure8_slow_c6.rrd",
+                                          "003_a1_star_fast_high_c6.rrd"]
     for a, b in zip(index, index[1:]):  # bumpless: the next segment starts at the next control step
         assert b["t_start"] == pytest.approx(a["t_end"] + 1 / 1080, abs=1e-9)
-    second = read_recording(lab.session_dir / index[1]["file"])
+    second = read_recording(lab.session.dir / index[1]["file"])
     assert any(t.startswith("controller -> 6") for _, _, t in second.events) and second.finalised
     assert second.settings["controller"] == 6 and second.settings["t_origin"] == pytest.approx(index[1]["t_start"])
-    third = read_recording(lab.session_dir / index[2]["file"])
+    third = read_recording(lab.session.dir / index[2]["file"])
     assert "task -> star_fast_high" in [t for _, _, t in third.events] and third.settings["task"] == "star_fast_high"
     assert np.abs(tau_before).max() < 100
 
@@ -67,22 +68,22 @@ def test_bumpless_switch_torque_jump_is_bounded():
     """Switching from 5 to any other controller mid-figure: from one step to the next the commanded torque
     changes by less than TAU_JUMP_LIMIT, through the switch and its cross-fade, though the two laws differ by
     several N m (controller 6 leaves the null-space gravity uncompensated)."""
-    from opspace_lab.server.lab import TAU_JUMP_LIMIT, LiveLab
+    from opspace_lab.server.lab import TAU_JUMP_LIMIT, Lab
 
     worst_gap = 0.0
     for number in (1, 2, 3, 4, 6, 7, 8):
-        lab = LiveLab(osl.load_robot(), recordings=None)
+        lab = Lab(osl.load_robot(), recordings=None)
         lab.tick(1080)
-        k0 = lab.runner.k
-        r = lab.runner
+        k0 = lab.arm.runner.k
+        r = lab.arm.runner
         q, qd = r.sim.q(), r.sim.qd()
-        fresh = osl.make_controller(number, r.model, lab._gains(number))
-        other = osl.make_controller(5, r.model, lab._gains(5))
+        fresh = osl.make_controller(number, r.model, lab.arm.gains(number))
+        other = osl.make_controller(5, r.model, lab.arm.gains(5))
         gap = fresh.torque(q, qd, r.target(r.t), r.sim.dt) - other.torque(q, qd, r.target(r.t), r.sim.dt)
         worst_gap = max(worst_gap, np.abs(gap).max())
-        lab.mailbox.post("controller", number)
+        lab.post(commands.SetController(number))
         lab.tick(400)
-        tau = lab.log["tau_cmd"][k0 - 5:k0 + 400]
+        tau = lab.arm.log["tau_cmd"][k0 - 5:k0 + 400]
         jumps = np.abs(np.diff(tau, axis=0)).max()
         assert jumps < TAU_JUMP_LIMIT, (number, jumps)
     assert worst_gap > 3.0  # the laws really differ: without the fade this would be a jump
@@ -92,12 +93,12 @@ def test_drag_applies_a_spring_force_at_the_grabbed_point_and_release_removes_it
     app, lab, server = lab_server
     c = Client(server.get_port())
     assert _wait(lambda: len(server.get_clients()) == 1)
-    sim = lab.runner.sim
+    sim = lab.arm.runner.sim
     b = sim.model.body("R_WR").id
     grab = sim.data.xpos[b] + sim.data.xmat[b].reshape(3, 3) @ np.array([0.0, 0.0, 0.15])
-    c.drag("start", "/arm/R_WR", grab, grab + np.array([0.0, 0.0, 0.10]))
+    c.drag("start", "/arms/R_WR", grab, grab + np.array([0.0, 0.0, 0.10]), instance=0)
     assert _wait(lambda: np.abs(sim.data.xfrc_applied[b, :3]).max() > 1.0)
-    lab.mailbox.post("pause", True)  # freeze the run to read one consistent state
+    lab.post(commands.Pause(True))  # freeze the run to read one consistent state
     assert _wait(lambda: lab.snapshot().status["paused"])  # the paused tick is published: no step runs now
     force, point = sim.push_state()
     np.testing.assert_array_equal(sim.data.xfrc_applied[b, :3], force)
@@ -105,12 +106,12 @@ def test_drag_applies_a_spring_force_at_the_grabbed_point_and_release_removes_it
     # the wrench is the force at the grabbed point, expressed at the body's COM (computed before the last step,
     # so the point has moved on by one step since: a fraction of a millimetre)
     np.testing.assert_allclose(sim.data.xfrc_applied[b, 3:], np.cross(point - sim.data.xipos[b], force), atol=5e-3)
-    lab.mailbox.post("pause", False)
-    c.drag("update", "/arm/R_WR", grab, grab + np.array([0.0, 0.1, 0.0]))
-    assert _wait(lambda: lab.runner.sim._spring is not None and lab.runner.sim._spring[0][1] > grab[1] + 0.05)
-    c.drag("end", "/arm/R_WR", grab, grab)
+    lab.post(commands.Pause(False))
+    c.drag("update", "/arms/R_WR", grab, grab + np.array([0.0, 0.1, 0.0]), instance=0)
+    assert _wait(lambda: lab.arm.runner.sim._spring is not None and lab.arm.runner.sim._spring[0][1] > grab[1] + 0.05)
+    c.drag("end", "/arms/R_WR", grab, grab, instance=0)
     assert _wait(lambda: not sim.data.xfrc_applied.any())
-    assert any(text.startswith("drag start: R_WR") for _, text in lab.events)
+    assert any(text.startswith("drag start: R_WR") for _, text in lab.arm.events)
     c.close()
 
 
@@ -120,11 +121,11 @@ def test_a_click_on_a_link_names_it_and_says_how_to_push_it(lab_server):
     app, lab, server = lab_server
     c = Client(server.get_port())
     assert _wait(lambda: len(server.get_clients()) == 1)
-    assert all(click_callbacks(h) for h in app.scene.links.values())
-    c.send({"type": "SceneNodeClickMessage", "name": "/arm/R_WR", "instance_index": None,
+    assert all(click_callbacks(h) for h in app.row.links.values())
+    c.send({"type": "SceneNodeClickMessage", "name": "/arms/R_WR", "instance_index": 0,
             "ray_origin": [0.0, 2.0, 0.0], "ray_direction": [0.0, -1.0, 0.0], "screen_pos": [0.5, 0.5],
             "modifier": None, "owner": ""})
-    assert _wait(lambda: app.notice.content.startswith("**R_WR**, the link its wrist supination/pronation joint "
+    assert _wait(lambda: app.notice.content.startswith("Arm 1, **R_WR**, the link its wrist supination/pronation joint "
                                                        "turns: press on it and drag"))
     c.close()
 
@@ -133,14 +134,14 @@ def test_disconnecting_mid_drag_releases_the_push(lab_server):
     app, lab, server = lab_server
     c = Client(server.get_port())
     assert _wait(lambda: len(server.get_clients()) == 1)
-    sim = lab.runner.sim
+    sim = lab.arm.runner.sim
     b = sim.model.body("R_HR").id
     grab = sim.data.xpos[b].copy()
-    c.drag("start", "/arm/R_HR", grab, grab + np.array([0.1, 0.0, 0.0]))
+    c.drag("start", "/arms/R_HR", grab, grab + np.array([0.1, 0.0, 0.0]), instance=0)
     assert _wait(lambda: np.abs(sim.data.xfrc_applied[b, :3]).max() > 1.0)
     c.close()
     assert _wait(lambda: not sim.data.xfrc_applied.any())
-    assert lab.drag_owner is None
+    assert lab.arm.drag_owner is None
 
 
 def test_bad_gui_input_is_refused_reverted_and_announced_once(lab_server):
@@ -152,7 +153,7 @@ def test_bad_gui_input_is_refused_reverted_and_announced_once(lab_server):
     kp = app.gains["Kp"]
     assert _wait(lambda: c.gui_values(kp) == [50.0])  # the start's sync of the sliders has arrived
     for value in (float("nan"), -5.0, 1e9, "75", True, [1, 2]):
-        app._accepted()  # clear the previous notice
+        app.clear_notice()  # clear the previous notice
         n = len(c.gui_values(kp))
         c.gui(kp, value)
         assert _wait(lambda: len(c.gui_values(kp)) > n and "Kp" in app.notice.content), value  # the revert too
@@ -165,43 +166,44 @@ def test_bad_gui_input_is_refused_reverted_and_announced_once(lab_server):
     assert _wait(lambda: "Controller's model = '/etc/hostname'" in app.notice.content)
     t_refused = lab.snapshot().t
     assert _wait(lambda: lab.snapshot().t > t_refused + 0.1)  # the lab has drained its mailbox since
-    assert "Kp" not in lab.settings.gain_overrides and lab.runner.gains.Kp[0] == 50.0
-    assert lab.settings.task == "figure8_slow" and lab.settings.params is None and app.model.value == "preset's"
+    assert "Kp" not in lab.arm.settings.gain_overrides and lab.arm.runner.gains.Kp[0] == 50.0
+    assert lab.arm.settings.task == "figure8_slow" and lab.arm.settings.params is None and app.model.value == "preset's"
     c.gui(kp, 60.0)  # accepted: applied, and the notice is cleared
-    assert _wait(lambda: lab.runner.gains.Kp[0] == 60.0)
+    assert _wait(lambda: lab.arm.runner.gains.Kp[0] == 60.0)
     assert app.notice.content == ""
     c.close()
 
 
 def test_divergence_is_detected_and_reset_within_one_second_of_sim_time(lab_server):
     app, lab, server = lab_server
-    lab.mailbox.post("gain", "Kp", 5e6)
-    lab.mailbox.post("gain", "Kd", 0.0)
-    assert _wait(lambda: lab.runs >= 2)
+    lab.post(commands.SetGain("Kp", 5e6))
+    lab.post(commands.SetGain("Kd", 0.0))
+    assert _wait(lambda: lab.arm.runs >= 2)
     assert _wait(lambda: any("diverged" in m for m in lab.snapshot().status["messages"]))
-    assert lab.settings.gain_overrides == {}  # the paper's gains restored
-    assert _wait(lambda: lab.snapshot().t > 0.5)
-    assert np.linalg.norm(lab.snapshot().hand - lab.snapshot().target) < 0.02
+    assert lab.arm.settings.gain_overrides == {}  # the paper's gains restored
+    restarted = lab.arm.started  # on the lab's clock, the task from its start
+    assert _wait(lambda: lab.snapshot().t > restarted + 0.5)
+    assert np.linalg.norm(lab.snapshot().arms[0].hand - lab.snapshot().arms[0].target) < 0.02
 
 
 def test_lab_reports_divergence_time_in_sim_time():
     """Stepped by hand: from the unstable change to the reset, less than 1 s of sim time passes."""
-    from opspace_lab.server.lab import LiveLab
+    from opspace_lab.server.lab import Lab
 
-    lab = LiveLab(osl.load_robot(), recordings=None)
+    lab = Lab(osl.load_robot(), recordings=None)
     lab.tick(540)
-    t0 = lab.runner.t
-    lab.mailbox.post("gain", "Kp", 5e6)
-    lab.mailbox.post("gain", "Kd", 0.0)
+    t0 = lab.arm.runner.t
+    lab.post(commands.SetGain("Kp", 5e6))
+    lab.post(commands.SetGain("Kd", 0.0))
     steps = 0
-    while lab.runs == 1 and steps < 2000:
+    while lab.arm.runs == 1 and steps < 2000:
         lab.tick(1)
         steps += 1
-    assert lab.runs == 2 and steps * lab.runner.sim.dt < 1.0 and t0 > 0
+    assert lab.arm.runs == 2 and steps * lab.arm.runner.sim.dt < 1.0 and t0 > 0
 
 
 def test_binding_beyond_loopback_warns():
-    from opspace_lab.server.app import bind_warning
+    from opspace_lab.server.launch import bind_warning
 
     assert bind_warning("127.0.0.1") is None and bind_warning("localhost") is None
     assert "anyone" in bind_warning("0.0.0.0") and "0.0.0.0" in bind_warning("0.0.0.0")
@@ -242,10 +244,10 @@ def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path, spa
 
 def test_plant_changes_start_a_new_run_and_recording(tmp_path):
     """Preset, model and knob changes rebuild the plant: a new run at the default posture, a new file."""
-    from opspace_lab.server.lab import REBUILD_INTERVAL, LiveLab
+    from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
 
     clock = [0.0]
-    lab = LiveLab(osl.load_robot(), recordings=tmp_path, clock=lambda: clock[0])
+    lab = Lab(osl.load_robot(), recordings=tmp_path, clock=lambda: clock[0])
     real_tick = lab.tick
 
     def tick(steps):  # each tick a rebuild interval later: these rebuilds are not a burst
@@ -254,20 +256,20 @@ def test_plant_changes_start_a_new_run_and_recording(tmp_path):
 
     lab.tick = tick
     lab.tick(200)
-    first = lab.recording_path
-    lab.mailbox.post("knob", "payload", 0.5)
+    first = lab.arm.recording.path
+    lab.post(commands.SetKnob("payload", 0.5))
     lab.tick(200)
-    assert lab.runs == 2 and lab.recording_path != first
-    assert lab.runner.sim.model.body("payload").mass[0] == pytest.approx(0.5)
-    lab.mailbox.post("preset", "sarcos")
+    assert lab.arm.runs == 2 and lab.arm.recording.path != first
+    assert lab.arm.runner.sim.model.body("payload").mass[0] == pytest.approx(0.5)
+    lab.post(commands.SetPreset("sarcos"))
     lab.tick(200)
-    assert lab.runs == 3 and lab.runner.preset.name == "sarcos" and lab.runner.decim == 1080 // 540
-    lab.mailbox.post("params", "exact")
+    assert lab.arm.runs == 3 and lab.arm.runner.preset.name == "sarcos" and lab.arm.runner.decim == 1080 // 540
+    lab.post(commands.SetParams("exact"))
     lab.tick(10)
-    assert lab.runner.model.params_name.startswith("exact")
-    lab.mailbox.post("setting", "medium")  # refused by the lab too, with a notice; the run goes on
+    assert lab.arm.runner.model.params_name.startswith("exact")
+    lab.post(commands.SetSetting("medium"))  # refused by the lab too, with a notice; the run goes on
     lab.tick(10)
-    assert any("unknown gain setting 'medium'" in m for m in lab.messages) and lab.runs == 4
+    assert any("unknown gain setting 'medium'" in m for m in lab.messages) and lab.arm.runs == 4
     lab.stop()
     assert len(list(tmp_path.glob("*/*.rrd"))) == 4
 
@@ -284,7 +286,7 @@ def test_serve_offers_parameter_files_in_the_model_menu_and_refuses_bad_ones(tmp
         client = Client(server.get_port())
         assert _wait(lambda: client.frames > 0)
         client.gui(app.model, str(path))
-        assert _wait(lambda: lab.runner.model.params_name == str(path))
+        assert _wait(lambda: lab.arm.runner.model.params_name == str(path))
         client.close()
     finally:
         shutdown(app, lab, server)

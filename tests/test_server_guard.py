@@ -11,10 +11,11 @@ import pytest
 from websockets.exceptions import ConnectionClosed
 
 import opspace_lab as osl
+from opspace_lab.server import commands
 from opspace_lab.record.reader import read_recording
 from opspace_lab.server import serve, shutdown
-from opspace_lab.server.app import bind_warning, is_loopback, url
-from opspace_lab.server.lab import REBUILD_INTERVAL, LiveLab
+from opspace_lab.server.launch import bind_warning, is_loopback, url
+from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
 from tests.conftest import wait_for
 from tests.support import Client, free_port as _free_port
 
@@ -50,67 +51,67 @@ def test_drags_with_bad_positions_or_links_never_reach_the_simulation(lab_server
     app, lab, server = lab_server
     c = Client(server.get_port())
     assert wait_for(lambda: len(server.get_clients()) == 1)
-    sim = lab.runner.sim
+    sim = lab.arm.runner.sim
     b = sim.model.body("R_WR").id
     grab = sim.data.xpos[b].copy()
     q0 = sim.q()
     for bad in ([np.nan, 0, 0], [np.inf, 0, 0], [1e308, 0, 0], [0, -1e9, 0]):
-        c.drag("start", "/arm/R_WR", bad, bad)
-        c.drag("start", "/arm/R_WR", grab, bad)
-    c.drag("start", "/arm/no_such_link", grab, grab + 0.1)
+        c.drag("start", "/arms/R_WR", bad, bad, instance=0)
+        c.drag("start", "/arms/R_WR", grab, bad, instance=0)
+    c.drag("start", "/arms/no_such_link", grab, grab + 0.1, instance=0)
     c.drag("start", "/pedestal", grab, grab + 0.1)
     assert wait_for(lambda: "drag refused" in app.notice.content)
     assert _advancing(lab)
-    assert not sim.data.xfrc_applied.any() and lab.drag_owner is None
+    assert not sim.data.xfrc_applied.any() and lab.arm.drag_owner is None
     assert np.all(np.isfinite(sim.q())) and np.abs(sim.q() - q0).max() < 0.5
-    c.drag("start", "/arm/R_WR", grab, grab + np.array([0.0, 0.0, 0.1]))  # a good drag still works
+    c.drag("start", "/arms/R_WR", grab, grab + np.array([0.0, 0.0, 0.1]), instance=0)  # a good drag still works
     assert wait_for(lambda: np.abs(sim.data.xfrc_applied[b, :3]).max() > 1.0)
-    c.drag("update", "/arm/R_WR", grab, [np.nan, np.nan, np.nan])  # refused at the door: the spring stays
-    c.drag("end", "/arm/R_WR", grab, grab)
+    c.drag("update", "/arms/R_WR", grab, [np.nan, np.nan, np.nan], instance=0)  # refused at the door: the spring stays
+    c.drag("end", "/arms/R_WR", grab, grab, instance=0)
     assert wait_for(lambda: not sim.data.xfrc_applied.any())
     c.close()
     lab.stop()
-    assert _scan_recording(lab.recording_path) == {}
+    assert _scan_recording(lab.arm.recording.path) == {}
 
 
 def test_a_burst_of_100_resets_rebuilds_at_most_twice_and_the_arm_moves_on():
     clock = [0.0]
-    lab = LiveLab(osl.load_robot(), recordings=None, clock=lambda: clock[0])
+    lab = Lab(osl.load_robot(), recordings=None, clock=lambda: clock[0])
     lab.tick(100)
     clock[0] += REBUILD_INTERVAL
-    runs = lab.runs
+    runs = lab.arm.runs
     for _ in range(100):
-        lab.mailbox.post("reset")
+        lab.post(commands.Reset())
     lab.tick(10)  # the first reset of the burst applies now (the interval had passed) ...
     clock[0] += 0.1
     for _ in range(100):
-        lab.mailbox.post("reset")
+        lab.post(commands.Reset())
         lab.tick(1)  # ... the others wait, coalesced into one
-    assert lab.runs == runs + 1
+    assert lab.arm.runs == runs + 1
     clock[0] += REBUILD_INTERVAL
     lab.tick(1080)  # one more rebuild, then a second of sim time
-    assert lab.runs == runs + 2 and lab.runner.t >= 1.0 - 1e-9
+    assert lab.arm.runs == runs + 2 and lab.arm.runner.t >= 1.0 - 1e-9
 
 
 def test_a_burst_of_100_resets_from_a_browser_leaves_the_simulation_advancing(lab_server):
     app, lab, server = lab_server
     c = Client(server.get_port())
     assert wait_for(lambda: len(server.get_clients()) == 1)
-    runs = lab.runs
+    runs = lab.arm.runs
     for _ in range(100):
         c.gui(app.run_buttons, "Reset")
-    assert wait_for(lambda: lab.runs > runs)
+    assert wait_for(lambda: lab.arm.runs > runs)
     assert _advancing(lab, 1.0)  # within a second of sim time after the burst, the run goes on
-    assert lab.runs <= runs + 3
+    assert lab.arm.runs <= runs + 3
     c.close()
 
 
 def test_record_toggles_are_rate_limited(tmp_path):
     clock = [0.0]
-    lab = LiveLab(osl.load_robot(), recordings=tmp_path, clock=lambda: clock[0])
+    lab = Lab(osl.load_robot(), recordings=tmp_path, clock=lambda: clock[0])
     lab.tick(10)
     for i in range(100):
-        lab.mailbox.post("record", i % 2 == 0)
+        lab.post(commands.SetRecording(i % 2 == 0))
         lab.tick(1)
         clock[0] += 0.01  # 100 toggles in one second
     clock[0] += REBUILD_INTERVAL
@@ -120,44 +121,44 @@ def test_record_toggles_are_rate_limited(tmp_path):
 
 
 def test_a_slider_flood_coalesces_to_its_last_value():
-    lab = LiveLab(osl.load_robot(), recordings=None)
+    lab = Lab(osl.load_robot(), recordings=None)
     for v in np.linspace(10.0, 80.0, 2000):
-        lab.mailbox.post("gain", "Kp", float(v))
+        lab.post(commands.SetGain("Kp", float(v)))
     lab.tick(1)
-    assert [t for _, t in lab.events if t.startswith("gain Kp")] == ["gain Kp -> 80.0"]
-    assert lab.runner.gains.Kp[0] == 80.0
+    assert [t for _, t in lab.arm.events if t.startswith("gain Kp")] == ["gain Kp -> 80.0"]
+    assert lab.arm.runner.gains.Kp[0] == 80.0
 
 
 def test_a_raising_controller_resets_the_lab_and_the_thread_keeps_running(lab_server):
     app, lab, server = lab_server
-    lab.mailbox.post("task", "star_fast_high")
-    assert wait_for(lambda: lab.settings.task == "star_fast_high")
-    runs = lab.runs
+    lab.post(commands.SetTask("star_fast_high"))
+    assert wait_for(lambda: lab.arm.settings.task == "star_fast_high")
+    runs = lab.arm.runs
 
     def broken(*args, **kwargs):
         raise RuntimeError("injected fault")
 
-    lab.runner.ctrl.command = broken  # the per-step entry the runner calls
-    assert wait_for(lambda: lab.runs > runs)
+    lab.arm.runner.ctrl.command = broken  # the per-step entry the runner calls
+    assert wait_for(lambda: lab.arm.runs > runs)
     assert wait_for(lambda: any("Simulation error (RuntimeError: injected fault)" in m
                                 for m in lab.snapshot().status["messages"]))
-    assert lab.settings.task == "figure8_slow"  # the defaults
+    assert lab.arm.settings.task == "figure8_slow"  # the defaults
     assert lab._thread.is_alive() and _advancing(lab)
 
 
 def test_a_failing_recorder_stops_recording_with_a_notice_and_the_run_goes_on(lab_server):
     app, lab, server = lab_server
-    path = lab.recording_path
+    path = lab.arm.recording.path
     assert wait_for(lambda: _samples(path) > 100)
 
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    runs = lab.runs
-    lab.recorder.send = full
-    assert wait_for(lambda: not lab.record)
+    runs = lab.arm.runs
+    lab.arm.recording.recorder.send = full
+    assert wait_for(lambda: not lab.arm.recording.on)
     assert wait_for(lambda: any("Recording stopped" in m for m in lab.snapshot().status["messages"]))
-    assert lab.runs == runs and lab._thread.is_alive() and _advancing(lab)
+    assert lab.arm.runs == runs and lab._thread.is_alive() and _advancing(lab)
     assert wait_for(lambda: app.record.value is False)  # the checkbox says so
     assert _samples(path) > 100  # what was written stays readable
 
@@ -171,16 +172,16 @@ def test_with_a_token_only_the_instructor_drives(tmp_path):
         watcher_id, instructor_id = ids
         watcher.gui(app.gains["Kp"], 60.0)
         assert wait_for(lambda: "only the instructor drives" in app.notice.content)
-        sim = lab.runner.sim
+        sim = lab.arm.runner.sim
         grab = sim.data.xpos[sim.model.body("R_WR").id].copy()
-        watcher.drag("start", "/arm/R_WR", grab, grab + 0.1)
+        watcher.drag("start", "/arms/R_WR", grab, grab + 0.1, instance=0)
         watcher.gui(app.token_fields[watcher_id], "wrong")
         instructor.gui(app.token_fields[instructor_id], "s3cret")
         assert wait_for(lambda: instructor_id in app.gate.drivers)
         assert watcher_id not in app.gate.drivers
         instructor.gui(app.gains["Kp"], 70.0)
-        assert wait_for(lambda: lab.runner.gains.Kp[0] == 70.0)
-        assert not sim.data.xfrc_applied.any() and lab.drag_owner is None
+        assert wait_for(lambda: lab.arm.runner.gains.Kp[0] == 70.0)
+        assert not sim.data.xfrc_applied.any() and lab.arm.drag_owner is None
         watcher.close()
         instructor.close()
     finally:
@@ -188,7 +189,7 @@ def test_with_a_token_only_the_instructor_drives(tmp_path):
 
 
 def test_the_instructor_url_drives_without_typing_the_token(spawn):
-    from opspace_lab.server.app import instructor_url
+    from opspace_lab.server.launch import instructor_url
     from tests.conftest import LineReader
 
     port = _free_port()
@@ -217,10 +218,10 @@ def test_a_websocket_on_the_drive_path_with_the_token_drives():
             value = 70.0 if drives else 60.0
             c.gui(app.gains["Kp"], value)
             if drives:
-                assert wait_for(lambda: lab.runner.gains.Kp[0] == 70.0)
+                assert wait_for(lambda: lab.arm.runner.gains.Kp[0] == 70.0)
             else:
                 assert wait_for(lambda: "only the instructor drives" in app.notice.content)
-                assert lab.runner.gains.Kp[0] == 50.0
+                assert lab.arm.runner.gains.Kp[0] == 50.0
             c.ws.close()
     finally:
         shutdown(app, lab, server)
@@ -236,7 +237,7 @@ def test_a_page_of_another_origin_is_turned_away(lab_server):
     with pytest.raises(ConnectionClosed):
         evil.gui(app.gains["Kp"], 60.0)
     own.gui(app.gains["Kp"], 65.0)
-    assert wait_for(lambda: lab.runner.gains.Kp[0] == 65.0)
+    assert wait_for(lambda: lab.arm.runner.gains.Kp[0] == 65.0)
     own.close()
 
 
@@ -261,7 +262,7 @@ def test_fuzz_every_message_kind_for_a_bounded_time(lab_server):
     junk = [float("nan"), float("inf"), -1e308, 1e308, "75", "", "/etc/passwd", None, True, [1, 2], {"a": 1}, -1, 0,
             0.5, 3]
     handles = [h for _, h in app._handles]
-    sim = lab.runner.sim
+    sim = lab.arm.runner.sim
     grab = sim.data.xpos[sim.model.body("R_EB").id].copy()
     for i in range(400):
         kind = rng.random()
@@ -271,44 +272,44 @@ def test_fuzz_every_message_kind_for_a_bounded_time(lab_server):
             c.gui(h, rng.choice(junk + options))
         elif kind < 0.9:
             point = [rng.choice([grab[0], float("nan"), 1e6]), grab[1], grab[2] + rng.uniform(-0.2, 0.2)]
-            c.drag(rng.choice(["start", "update", "end", "bogus"]), rng.choice(["/arm/R_EB", "/arm/R_WR", "/x"]),
-                   grab, point)
+            c.drag(rng.choice(["start", "update", "end", "bogus"]), rng.choice(["/arms/R_EB", "/arms/R_WR", "/x"]),
+                   grab, point, instance=rng.choice([0, None]))
         else:
             c.send({"type": "GuiUpdateMessage", "uuid": "no-such-uuid", "updates": {"value": 1}})
-    c.drag("end", "/arm/R_EB", grab, grab)
+    c.drag("end", "/arms/R_EB", grab, grab, instance=0)
     c.gui(app.run_buttons, "Resume")  # the fuzz may have left it paused or in slow motion, as a class might
     c.gui(app.speed, 1.0)
-    assert wait_for(lambda: not lab.paused and lab.settings.speed == 1.0)
+    assert wait_for(lambda: not lab.paused and lab.pacing.speed == 1.0)
     assert lab._thread.is_alive() and _advancing(lab, 0.5)
-    assert np.all(np.isfinite(lab.runner.sim.q())) and np.all(np.isfinite(lab.runner.sim.data.xfrc_applied))
+    assert np.all(np.isfinite(lab.arm.runner.sim.q())) and np.all(np.isfinite(lab.arm.runner.sim.data.xfrc_applied))
     c.close()
     lab.stop()
-    for path in {lab.recording_path, *lab.recordings.glob("*/*.rrd")} - {None}:
+    for path in {lab.arm.recording.path, *lab.session.recordings.glob("*/*.rrd")} - {None}:
         assert _scan_recording(path) == {}, path
 
 
 def test_a_setting_that_diverges_again_after_its_reset_restores_the_defaults():
     """Sensor noise of 10 mrad without a filter makes the ideal plant diverge within a fraction of a second; the
     divergence reset keeps the knob, so the lab would reset forever: the second divergence restores the defaults."""
-    lab = LiveLab(osl.load_robot(), recordings=None)
-    lab.settings.knobs = {"sensor_noise": 0.01}
-    lab._new_run("knob -> sensor_noise 0.01")
-    runs = lab.runs
+    lab = Lab(osl.load_robot(), recordings=None)
+    lab.arm.settings.knobs = {"sensor_noise": 0.01}
+    lab.arm.new_run("knob -> sensor_noise 0.01")
+    runs = lab.arm.runs
     for _ in range(40):
         lab.tick(108)
-    assert lab.settings.knobs == {} and lab.runs <= runs + 3
+    assert lab.arm.settings.knobs == {} and lab.arm.runs <= runs + 3
     assert any("diverged again right after a reset" in m for m in lab.messages)
-    assert lab.runner.t > 1.0  # and the arm moves on
+    assert lab.arm.runner.t > 1.0  # and the arm moves on
 
 
 def test_the_status_line_never_shows_a_negative_real_time_factor():
     clock = [0.0]
-    lab = LiveLab(osl.load_robot(), recordings=None, clock=lambda: clock[0])
+    lab = Lab(osl.load_robot(), recordings=None, clock=lambda: clock[0])
     for _ in range(3):
         clock[0] += 1.5
         lab.tick(1080)
     clock[0] += REBUILD_INTERVAL
-    lab.mailbox.post("reset")
+    lab.post(commands.Reset())
     lab.tick(0)
     clock[0] += 1.5
     lab.tick(10)
@@ -349,7 +350,7 @@ def test_cli_refuses_bad_files_and_workers_with_a_clear_error(spawn, tmp_path):
 
 def test_a_physically_inconsistent_parameter_file_is_named_and_needs_a_flag(tmp_path):
     from opspace_lab.model.params import LinkParams, save_params
-    from opspace_lab.server.app import check_models
+    from opspace_lab.server.launch import check_models
 
     robot = osl.load_robot()
     params = osl.controller_model(robot).link_params()

@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
+from opspace_lab.server import commands
 from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording, recorded_pushes
-from opspace_lab.server.lab import REBUILD_INTERVAL
-from opspace_lab.server.sides import SideBySide, parse_controllers
+from opspace_lab.server.lab import REBUILD_INTERVAL, Lab, parse_controllers
 from tests.support import Clock
 
 
 def _sides(tmp_path, controllers=(1, 5, 6)):
     clock = Clock()
-    return SideBySide(osl.load_robot(), controllers, recordings=tmp_path, clock=clock), clock
+    return Lab(osl.load_robot(), controllers, recordings=tmp_path, clock=clock), clock
 
 
 def _run(sides, clock, seconds: float) -> None:
@@ -41,16 +41,16 @@ def test_a_drag_on_one_arm_pushes_every_arm_with_the_same_force(tmp_path):
     _run(sides, clock, 0.3)
     sim = sides.arms[1].runner.sim
     grab = sim.data.xpos[sim.model.body("R_EB").id].copy()
-    sides.mailbox.post("drag_start", 7, "R_EB", grab, grab + np.array([0.0, 0.0, 0.08]), 1)
+    sides.post(commands.DragStart(7, "R_EB", grab, grab + np.array([0.0, 0.0, 0.08]), 1))
     _run(sides, clock, 0.3)
-    sides.mailbox.post("drag_update", 7, grab + np.array([0.05, 0.0, 0.08]))
+    sides.post(commands.DragUpdate(7, grab + np.array([0.05, 0.0, 0.08])))
     _run(sides, clock, 0.3)
-    sides.mailbox.post("drag_end", 7)
+    sides.post(commands.DragEnd(7))
     _run(sides, clock, 0.2)
     sides.stop()
     pushes = []
-    for seg in json.loads((sides.session_dir / "index.json").read_text())["segments"]:
-        rec = read_recording(sides.session_dir / seg["file"], entities=("/perturbation/**",))
+    for seg in json.loads((sides.session.dir / "index.json").read_text())["segments"]:
+        rec = read_recording(sides.session.dir / seg["file"], entities=("/perturbation/**",))
         pushes.append((seg["arm"], recorded_pushes(rec)))
     assert sorted(a for a, _ in pushes) == [1, 2, 3]
     source = dict(pushes)[2]
@@ -68,15 +68,15 @@ def test_a_drag_on_one_arm_pushes_every_arm_with_the_same_force(tmp_path):
 
 def test_mirror_off_pushes_one_arm_and_push_all_lands_on_one_instant(tmp_path):
     sides, clock = _sides(tmp_path, (2, 7))
-    sides.mailbox.post("mirror", False)
+    sides.post(commands.SetMirror(False))
     _run(sides, clock, 0.1)
     sim = sides.arms[0].runner.sim
     grab = sim.data.xpos[sim.model.body("R_EB").id].copy()
-    sides.mailbox.post("drag_start", 3, "R_EB", grab, grab + np.array([0.0, 0.05, 0.0]), 0)
+    sides.post(commands.DragStart(3, "R_EB", grab, grab + np.array([0.0, 0.05, 0.0]), 0))
     _run(sides, clock, 0.1)
     assert sides.arms[0].runner.sim.push_active and not sides.arms[1].runner.sim.push_active
-    sides.mailbox.post("drag_end", 3)
-    sides.mailbox.post("push")
+    sides.post(commands.DragEnd(3))
+    sides.post(commands.Push())
     _run(sides, clock, 0.1)
     starts = {a.runner.push.start for a in sides.arms}
     assert len(starts) == 1 and all(a.runner.push.active(a.runner.t) for a in sides.arms)
@@ -86,20 +86,20 @@ def test_mirror_off_pushes_one_arm_and_push_all_lands_on_one_instant(tmp_path):
 
 def test_controller_and_gains_go_to_the_selected_arm_and_the_task_to_all(tmp_path):
     sides, clock = _sides(tmp_path, (1, 5, 6))
-    sides.mailbox.post("task", "star_slow_high")  # a task change starts every arm from the paper's gains
-    sides.mailbox.post("select", 2)
-    sides.mailbox.post("controller", 8)
-    sides.mailbox.post("gain", "Kp", 50.0)
-    sides.mailbox.post("select", 99)  # refused, named
+    sides.post(commands.SetTask("star_slow_high"))  # a task change starts every arm from the paper's gains
+    sides.post(commands.SelectArm(2))
+    sides.post(commands.SetController(8))
+    sides.post(commands.SetGain("Kp", 50.0))
+    sides.post(commands.SelectArm(99))  # refused, named
     _run(sides, clock, 0.2)
     assert [a.settings.controller for a in sides.arms] == [1, 5, 8]
     assert sides.arms[2].settings.gain_overrides == {"Kp": 50.0} and not sides.arms[0].settings.gain_overrides
     assert {a.settings.task for a in sides.arms} == {"star_slow_high"}
-    assert any("arm 99" in m for m in sides.arms[2].messages)
+    assert any("arm 99" in m for m in sides.messages)
     sides.stop()
-    index = json.loads((sides.session_dir / "index.json").read_text())["segments"]
+    index = json.loads((sides.session.dir / "index.json").read_text())["segments"]
     assert {(g["arm"], g["controller"]) for g in index} >= {(1, 1), (2, 5), (3, 6), (3, 8)}
-    assert main(["compare", str(sides.session_dir), "--task", "star_slow_high", "-o",
+    assert main(["compare", str(sides.session.dir), "--task", "star_slow_high", "-o",
                  str(tmp_path / "merged.rrd")]) == 0
 
 
@@ -108,28 +108,29 @@ def test_the_leaderboard_is_table_1s_rms_over_one_cycle(tmp_path):
     run_experiment (the same task and controller, two cycles) within 5 %."""
     sides, clock = _sides(tmp_path / "r", (2, 5))
     task = osl.get_task("figure8_fast")
-    sides.mailbox.post("task", "figure8_fast")
+    sides.post(commands.SetTask("figure8_fast"))
     _run(sides, clock, task.duration + 0.2)
     sides.stop()
     for arm in sides.arms:
-        assert arm.last_cycle_rms is not None
+        assert arm.score.last is not None
         ref = osl.run_experiment("figure8_fast", controller=arm.settings.controller).rms_position
-        assert arm.last_cycle_rms == pytest.approx(ref, rel=0.05)
+        assert arm.score.last == pytest.approx(ref, rel=0.05)
     board = sides.leaderboard()
     assert board[0][2] <= board[1][2]
-    sides.arms[0]._apply(("controller", 7))  # another law on that arm: its score starts over
-    assert sides.arms[0].last_cycle_rms is None and sides.arms[1].last_cycle_rms is not None
+    sides.arms[0].set_controller(7)  # another law on that arm: its score starts over
+    assert sides.arms[0].score.last is None and sides.arms[1].score.last is not None
 
 
 def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
     sides, clock = _sides(tmp_path, (4, 5))
     _run(sides, clock, 0.2)
-    sides.mailbox.post("select", 0)
-    sides.mailbox.post("gain", "Kp", 5e6)  # far beyond stability
-    sides.mailbox.post("gain", "Kd", 0.0)
+    sides.post(commands.SelectArm(0))
+    sides.post(commands.SetGain("Kp", 5e6))  # far beyond stability
+    sides.post(commands.SetGain("Kd", 0.0))
     _run(sides, clock, 1.0)
     a, b = sides.arms
-    assert any("diverged" in m for m in a.messages) and not any("diverged" in m for m in b.messages)
+    diverged = [m for m in sides.messages if "diverged" in m]
+    assert diverged and all(m.startswith("Arm 1 (4 simplified accel m) diverged") for m in diverged), diverged
     assert a.runner.t == b.runner.t and a.settings.gain_overrides == {}
     sides.stop()
 
@@ -137,48 +138,48 @@ def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
 def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
     """A real-time factor below SLOW_BELOW at two checks running lowers every arm's speed to what was kept, with a
     notice; one low check (a burst) does not, nor any in the CONNECT_GRACE after a browser connects."""
-    from opspace_lab.server.sides import CONNECT_GRACE, SLOW_CHECK
+    from opspace_lab.server.pacing import CONNECT_GRACE, SLOW_CHECK
 
     sides, clock = _sides(tmp_path, (5, 6))
-    sides.mailbox.post("client_joined")  # a browser's first scene: no slow-down for a while
+    sides.post(commands.ClientJoined())  # a browser's first scene: no slow-down for a while
     for _ in range(2):
-        sides.arms[0]._rtf = 0.6
+        sides.pacing.rtf = 0.6
         clock.t += SLOW_CHECK + 0.1
         sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {1.0} and not sides.slowed
+    assert sides.pacing.speed == 1.0 and not sides.pacing.slowed
     clock.t += CONNECT_GRACE
-    sides.arms[0]._rtf = 0.6  # what the last second measured
+    sides.pacing.rtf = 0.6  # what the last second measured
     clock.t += SLOW_CHECK + 0.1
     sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {1.0}  # once is a burst
-    sides.arms[0]._rtf = 0.6
+    assert sides.pacing.speed == 1.0  # once is a burst
+    sides.pacing.rtf = 0.6
     clock.t += SLOW_CHECK + 0.1
     sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {0.6}
-    assert "cannot keep 2 arms at 1x real time" in sides.slowed and "0.60x" in sides.slowed
+    assert sides.pacing.speed == 0.6
+    assert "cannot keep 2 arms at 1x real time" in sides.pacing.speed_text() and "0.60x" in sides.pacing.speed_text()
     clock.t += SLOW_CHECK + 0.1
-    sides.arms[0]._rtf = 0.95  # behind by a little: the page warns, the clock stays
+    sides.pacing.rtf = 0.95  # behind by a little: the page warns, the clock stays
     sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {0.6}
+    assert sides.pacing.speed == 0.6
     clock.t += SLOW_CHECK + 0.1
-    sides.arms[0]._rtf = 1.0  # kept up: back toward the speed asked for, by half at a time
+    sides.pacing.rtf = 1.0  # kept up: back toward the speed asked for, by half at a time
     sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {0.9} and sides.slowed
+    assert sides.pacing.speed == 0.9 and sides.pacing.slowed
     clock.t += SLOW_CHECK + 0.1
-    sides.arms[0]._rtf = 1.0
+    sides.pacing.rtf = 1.0
     sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {1.0} and not sides.slowed
-    sides.mailbox.post("speed", 1.0)
+    assert sides.pacing.speed == 1.0 and not sides.pacing.slowed
+    sides.post(commands.SetSpeed(1.0))
     for _ in range(2):
-        sides.arms[0]._rtf = 0.6
+        sides.pacing.rtf = 0.6
         clock.t += SLOW_CHECK + 0.1
         sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {0.6}
-    sides.mailbox.post("speed", 0.5)  # the GUI asks for less: that is the speed, and nothing is slowed
+    assert sides.pacing.speed == 0.6
+    sides.post(commands.SetSpeed(0.5))  # the GUI asks for less: that is the speed, and nothing is slowed
     clock.t += SLOW_CHECK + 0.1
-    sides.arms[0]._rtf = 1.0
+    sides.pacing.rtf = 1.0
     sides.tick()
-    assert {a.settings.speed for a in sides.arms} == {0.5} and not sides.slowed
+    assert sides.pacing.speed == 0.5 and not sides.pacing.slowed
     sides.stop()
 
 
@@ -219,8 +220,8 @@ def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
     finally:
         shutdown(app, lab, server)
     series = []
-    for seg in json.loads((lab.session_dir / "index.json").read_text())["segments"]:
-        p = recorded_pushes(read_recording(lab.session_dir / seg["file"], entities=("/perturbation/**",)))
+    for seg in json.loads((lab.session.dir / "index.json").read_text())["segments"]:
+        p = recorded_pushes(read_recording(lab.session.dir / seg["file"], entities=("/perturbation/**",)))
         on = np.array([name == "R_EB" for name in p["link"]])
         series.append((p["t"][on], p["force"][on]))
     assert len(series) == 3 and len(series[0][0]) > 100
@@ -231,44 +232,35 @@ def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
         np.testing.assert_allclose(f, f0, rtol=0, atol=1e-12)
 
 
-def test_the_3d_view_is_sent_less_often_before_the_clock_is_slowed(tmp_path):
+def test_the_3d_view_is_sent_less_often_before_the_clock_is_slowed():
     """Physics first: a real-time factor below 0.97 lowers the side-by-side scene rate (by 0.7 at each check, to
-    MIN_SIDE_SCENE_RATE at least) and the page says so; kept up (0.99), it goes back up 2 Hz a check, to
-    SIDE_SCENE_RATE at most; a paused lab changes nothing."""
-    from opspace_lab.server import serve, shutdown
-    from opspace_lab.server.app import MIN_SIDE_SCENE_RATE, RATE_CHECK, SIDE_SCENE_RATE
-    from tests.support import free_port as _free_port
+    MIN_SCENE_RATE at least) and the status says so; kept up (0.99), it goes back up 2 Hz a check, to
+    SIDE_SCENE_RATE at most; a paused lab changes nothing. One arm's view starts at SCENE_RATE."""
+    from opspace_lab.server.pacing import MIN_SCENE_RATE, RATE_CHECK, SCENE_RATE, SIDE_SCENE_RATE, Pacing
 
-    app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False, controllers=["1", "5"])
-    try:
-        app.stop()  # the scene thread would adapt too: here only the test does
-        assert app.scene_rate == SIDE_SCENE_RATE
+    assert Pacing(1, 0.0).scene_rate == SCENE_RATE
+    p, now = Pacing(2, 0.0), [0.0]
+    assert p.scene_rate == SIDE_SCENE_RATE
 
-        def check(rtf, paused=False):
-            app._rate_mark -= RATE_CHECK + 0.1
-            app._adapt_scene_rate(rtf, paused)
+    def check(rtf, paused=False):
+        now[0] += RATE_CHECK + 0.1
+        p.rtf = rtf
+        p.adapt_view(now[0], paused)
 
+    check(0.5)
+    assert p.scene_rate == pytest.approx(0.7 * SIDE_SCENE_RATE)
+    for _ in range(5):
         check(0.5)
-        assert app.scene_rate == pytest.approx(0.7 * SIDE_SCENE_RATE)
-        for _ in range(5):
-            check(0.5)
-        assert app.scene_rate == MIN_SIDE_SCENE_RATE
-        check(0.5, paused=True)
-        check(1.0, paused=True)
-        assert app.scene_rate == MIN_SIDE_SCENE_RATE
-        check(0.98)  # between the two thresholds: stays
-        assert app.scene_rate == MIN_SIDE_SCENE_RATE
-        app._rate_mark = float("inf")  # no adaptation while the status is drawn
-        app._update_sides(0)
-        assert f"3D view at {MIN_SIDE_SCENE_RATE:.0f} Hz to keep the physics in real time" in app.status.content
-        app._rate_mark = 0.0
+    assert p.scene_rate == MIN_SCENE_RATE
+    check(0.5, paused=True)
+    check(1.0, paused=True)
+    assert p.scene_rate == MIN_SCENE_RATE
+    check(0.98)  # between the two thresholds: stays
+    assert p.scene_rate == MIN_SCENE_RATE
+    assert f"3D view at {MIN_SCENE_RATE:.0f} Hz to keep the physics in real time" in p.status(1.0, False, False, 0)
+    check(1.0)
+    assert p.scene_rate == MIN_SCENE_RATE + 2.0
+    for _ in range(10):
         check(1.0)
-        assert app.scene_rate == MIN_SIDE_SCENE_RATE + 2.0
-        for _ in range(10):
-            check(1.0)
-        assert app.scene_rate == SIDE_SCENE_RATE
-        app._rate_mark = float("inf")
-        app._update_sides(0)
-        assert "3D view at" not in app.status.content
-    finally:
-        shutdown(app, lab, server)
+    assert p.scene_rate == SIDE_SCENE_RATE
+    assert "3D view at" not in p.status(1.0, False, False, 0)

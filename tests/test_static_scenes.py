@@ -28,10 +28,11 @@ def test_export_scene_records_the_arm_frame_by_frame(tmp_path, capsys):
     scene = parse_viser((tmp_path / "s.viser").read_bytes())
     assert abs(scene["durationSeconds"] - 0.5) < 0.04
     msgs = scene["messages"]
-    meshes = {m["name"] for _, m in msgs if m["type"] == "MeshMessage"}
-    assert {f"/arm/{b}" for b in ("R_SFE", "R_SAA", "R_HR", "R_EB", "R_WR", "R_WFE", "R_WAA")} <= meshes
-    assert {"/path", "/trace"} <= {m["name"] for _, m in msgs if m["type"] == "LineSegmentsMessage"}
-    wrist = [t for t, m in msgs if m["type"] == "SetPositionMessage" and m.get("name") == "/arm/R_WR"]
+    links = {m["name"] for _, m in msgs if m["type"] == "BatchedMeshesMessage"}  # one arm: one instance each
+    assert {f"/arms/{b}" for b in ("R_SFE", "R_SAA", "R_HR", "R_EB", "R_WR", "R_WFE", "R_WAA")} <= links
+    assert {"/arm1/path", "/arm1/trace"} <= {m["name"] for _, m in msgs if m["type"] == "LineSegmentsMessage"}
+    wrist = [t for t, m in msgs if m["type"] == "SceneNodeUpdateMessage" and m["name"] == "/arms/R_WR"
+             and "batched_positions" in m["updates"]]
     assert len(wrist) >= 14 and len(set(wrist)) == len(wrist)  # one pose per frame, 30 frames a second
     html = (tmp_path / "s.html").read_text()
     embedded = re.search(r'__VISER_EMBED_DATA__="([A-Za-z0-9+/=]+)"', html).group(1)

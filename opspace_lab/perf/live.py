@@ -70,8 +70,7 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
     port = _free_port()
     with tempfile.TemporaryDirectory() as tmp:
         app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
-                                 controllers=list(range(1, arms + 1)) if arms > 1 else None)
-        first = lab.arms[0] if arms > 1 else lab
+                                 controllers=list(range(1, arms + 1)))
         pages = subprocess.Popen(browser_command(browsers, port, browser_priority), stdout=subprocess.PIPE,
                                  text=True, start_new_session=True)
         try:
@@ -82,12 +81,13 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
                 lower(group)
             time.sleep(warmup)  # connected and rendering
             b0 = cpu_ticks(group)
-            c0, w0, s0 = time.process_time(), time.monotonic(), first.snapshot().t
+            c0, w0, s0 = time.process_time(), time.monotonic(), lab.snapshot().t
             time.sleep(seconds)
-            c1, w1, s1 = time.process_time(), time.monotonic(), first.snapshot().t
+            c1, w1, s1 = time.process_time(), time.monotonic(), lab.snapshot().t
             b1 = cpu_ticks(group)
             clients = len(server.get_clients())
-            speed, scene_rate = first.settings.speed, app.scene_rate
+            status = lab.snapshot().status
+            speed, scene_rate = status["speed"], status["scene_rate"]
         finally:
             _stop_pages(pages)
             shutdown(app, lab, server)

@@ -21,13 +21,14 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
     import numpy as np
 
     from ..server import serve, shutdown
+    from ..server.commands import SetController, SetTask
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     with tempfile.TemporaryDirectory() as tmp:
         app, lab, server = serve("127.0.0.1", port, recordings=tmp, block=False)
-        lab.mailbox.post("task", task)
+        lab.post(SetTask(task))
         samples = []  # (minutes, RSS MB, threads, bytes on disk)
         t0 = time.monotonic()
         next_switch, k = switch_every, 0
@@ -35,7 +36,7 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
             while (now := time.monotonic() - t0) < 60.0 * minutes:
                 if now >= next_switch:
                     k += 1
-                    lab.mailbox.post("controller", (1, 5, 2, 6)[k % 4])
+                    lab.post(SetController((1, 5, 2, 6)[k % 4]))
                     next_switch += switch_every
                 disk = sum(f.stat().st_size for f in Path(tmp).rglob("*.rrd"))
                 samples.append((now / 60.0, rss_mb(), threads(), disk))
@@ -43,7 +44,7 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
             sim_t = lab.snapshot().t
         finally:
             shutdown(app, lab, server)
-        segments = len(lab.segments)
+        segments = len(lab.session.segments)
     a = np.array(samples)
     late = a[a[:, 0] >= 1.0] if (a[:, 0] >= 1.0).sum() >= 3 else a
     slope = float(np.polyfit(late[:, 0], late[:, 1], 1)[0])

@@ -1,12 +1,21 @@
-"""server: the browser lab (viser). `serve()` and its parts: lab (the LiveLab simulation thread, the one owner
-of the live run, fed only through mailbox), controls (the GUI's controls, declared, and their validator), gate
-(the door every browser message passes: origin, instructor token, values, drags), app (the LabApp GUI and serve),
-scene and meshes (the arm in viser), export (static scenes).
+"""server: the browser lab (viser). One `Lab` of N >= 1 arms and its parts:
+
+    commands   typed commands (one frozen dataclass each: scope, coalescing, rebuild), the GUI's only way in
+    lab        Lab: the arms on one clock, the mailbox, the dispatcher, the simulation thread
+    arm        Arm: one plant and controller, its ring log, per-arm commands, the divergence policy, its snapshot
+    session    the recordings: Session (folder, segments, index.json, disk budget) and one ArmRecording per arm
+    scoring    the live leaderboard (RMS over each whole task cycle) and the plots' history
+    pacing     Pacing: the real-time factor, the 3D view's rate, the clock's speed, the status line
+    controls   the GUI's controls, one row each naming its command, and their validator
+    gate       the door every browser message passes (origin, instructor token, values, drags)
+    app        LabApp: the GUI and the scene thread; launch: serve() and shutdown()
+    scene, meshes, export   the arms in viser, static scenes; _viser_compat: viser's private API, in one place
 May import: everything below it (model, control, plant, record, run, studies, identify) and viser. Only cli and
 perf import it.
 """
 
-from .app import LabApp, serve, shutdown
-from .lab import LiveLab
+from .app import LabApp
+from .lab import Lab
+from .launch import serve, shutdown
 
-__all__ = ["LabApp", "LiveLab", "serve", "shutdown"]
+__all__ = ["Lab", "LabApp", "serve", "shutdown"]

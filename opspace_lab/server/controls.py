@@ -1,5 +1,6 @@
-"""The browser lab's controls, declared: one row per control (its folder, label, kind, options or range), and the
-one validator that every value a client sends passes before anything acts on it (GUIDE, house rule 11).
+"""The browser lab's controls, declared: one row per control (its folder, label, kind, the command it posts,
+options or range), and the one validator that every value a client sends passes before anything acts on it
+(GUIDE, house rule 11). A new control is one row; a row without a command cannot be built (TypeError at import).
 
 A value from a browser is data, never a path or code: a dropdown takes only its listed options (the parameter
 files among them come from the server's command line), a slider or number only a finite number (not a string,
@@ -10,65 +11,111 @@ builds the GUI from CONTROLS and `gate` applies `check` to every incoming GUI me
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 from ..control.catalog import CONTROLLERS
 from ..control.tasks import TASKS
+from ..plant.knobs import knob_fields
 from ..plant.presets import PRESETS
+from . import commands as cmd
 
 TASK_CHOICES = (*TASKS, "hold")
-CONTROL_RATES = ("1080", "540", "360", "270", "216", "180", "120")
 CONTROLLER_CHOICES = tuple(f"{i.number}: {i.name}" for i in CONTROLLERS.values())  # full names: the lesson
 RUN_BUTTONS = ("Pause", "Resume", "Reset")
+KINDS = ("dropdown", "slider", "number", "checkbox", "buttons", "button")
+
+
+def controller_number(choice: str) -> int:
+    return int(str(choice).split(":", 1)[0])
+
+
+def arm_choice(i: int) -> str:
+    return f"arm {i + 1}"
 
 
 @dataclass(frozen=True)
 class Control:
-    """One GUI control. kind: dropdown, slider, number, checkbox, buttons (a button group) or button."""
+    """One GUI control. kind: dropdown, slider, number, checkbox, buttons (a button group) or button; command:
+    the accepted value -> the command it posts."""
 
     key: str  # the LabApp attribute (and, for gains and knobs, the lab's name)
     folder: str
     label: str
     kind: str
+    command: Callable[[object], cmd.Command]
     options: tuple = ()  # dropdown, buttons
     lo: float = 0.0  # slider, number
     hi: float = 0.0
     step: float = 0.0
     initial: object = None
 
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"control {self.key!r}: unknown kind {self.kind!r}; allowed: {', '.join(KINDS)}")
+        if not callable(self.command):
+            raise TypeError(f"control {self.key!r}: its command must be a callable value -> Command")
+
+
+def _run_button(value: str) -> cmd.Command:
+    return cmd.Reset() if value == "Reset" else cmd.Pause(value == "Pause")
+
+
+def _gain(name: str, lo: float, hi: float, step: float, label: str | None = None) -> Control:
+    return Control(name, "Gains", label or name, "slider", lambda v, n=name: cmd.SetGain(n, v), lo=lo, hi=hi,
+                   step=step, initial=0.0)
+
+
+def knob_controls() -> tuple[Control, ...]:
+    """One row per plant knob that the browser shows (plant.knobs.Knobs metadata: gui or choices)."""
+    rows = []
+    for f in knob_fields():
+        m, name = f.metadata, f.name
+        if "choices" in m:
+            rows.append(Control(name, "Model and plant", m["label"], "dropdown",
+                                lambda v, n=name: cmd.SetKnob(n, float(v)), options=tuple(m["choices"]),
+                                initial=m["choices"][0]))
+        elif "gui" in m:
+            lo, hi, step = m["gui"]
+            rows.append(Control(name, "Model and plant", m["label"], "number",
+                                lambda v, n=name: cmd.SetKnob(n, v), lo=lo, hi=hi, step=step, initial=0.0))
+    return tuple(rows)
+
 
 GAINS = ("Kp", "Kd", "Ko", "Ka", "alpha")
-KNOBS = ("model_error", "payload", "sensor_noise")
 
 CONTROLS: tuple[Control, ...] = (
-    Control("controller", "Run", "Controller", "dropdown", CONTROLLER_CHOICES, initial=CONTROLLER_CHOICES[4]),
-    Control("task", "Run", "Task", "dropdown", TASK_CHOICES, initial="figure8_slow"),
-    Control("setting", "Run", "Gain setting", "dropdown", ("high", "low"), initial="high"),
-    Control("speed", "Run", "Speed (x real time)", "slider", lo=0.1, hi=1.0, step=0.05, initial=1.0),
-    Control("run_buttons", "Run", "Sim", "buttons", RUN_BUTTONS),
-    Control("push", "Run", "Push the elbow (10 N, 0.5 s)", "button"),
-    Control("Kp", "Gains", "Kp", "slider", lo=0.0, hi=200.0, step=0.5, initial=0.0),
-    Control("Kd", "Gains", "Kd", "slider", lo=0.0, hi=50.0, step=0.1, initial=0.0),
-    Control("Ko", "Gains", "Ko", "slider", lo=0.0, hi=2000.0, step=5.0, initial=0.0),
-    Control("Ka", "Gains", "Ka", "slider", lo=0.0, hi=100.0, step=0.5, initial=0.0),
-    Control("alpha", "Gains", "alpha", "slider", lo=0.0, hi=50.0, step=0.1, initial=0.0),
-    Control("kqd_scale", "Gains", "Kqd x (null-space damping)", "slider", lo=0.0, hi=5.0, step=0.05, initial=1.0),
-    Control("drag_k", "Gains", "Drag stiffness [N/m]", "slider", lo=10.0, hi=2000.0, step=10.0, initial=300.0),
-    Control("preset", "Model and plant", "Preset", "dropdown", tuple(PRESETS), initial="ideal"),
-    Control("model", "Model and plant", "Controller's model", "dropdown", (), initial="preset's"),  # options: serve
-    Control("rate", "Model and plant", "Control rate [Hz]", "dropdown", CONTROL_RATES, initial="1080"),
-    Control("model_error", "Model and plant", "model_error", "number", lo=0.0, hi=1.0, step=0.001, initial=0.0),
-    Control("payload", "Model and plant", "payload", "number", lo=0.0, hi=5.0, step=0.005, initial=0.0),
-    Control("sensor_noise", "Model and plant", "sensor_noise", "number", lo=0.0, hi=0.01, step=1e-5, initial=0.0),
-    Control("record", "Recording", "Record (.rrd)", "checkbox", initial=True),
+    Control("arm", "Run", "Arm (controller, gains)", "dropdown", lambda v: cmd.SelectArm(int(v.split()[-1]) - 1),
+            (arm_choice(0),), initial=arm_choice(0)),  # options: one per arm (Lab)
+    Control("mirror", "Run", "A drag pushes every arm", "checkbox", cmd.SetMirror, initial=True),
+    Control("controller", "Run", "Controller", "dropdown", lambda v: cmd.SetController(controller_number(v)),
+            CONTROLLER_CHOICES, initial=CONTROLLER_CHOICES[4]),
+    Control("task", "Run", "Task", "dropdown", cmd.SetTask, TASK_CHOICES, initial="figure8_slow"),
+    Control("setting", "Run", "Gain setting", "dropdown", cmd.SetSetting, ("high", "low"), initial="high"),
+    Control("speed", "Run", "Speed (x real time)", "slider", cmd.SetSpeed, lo=0.1, hi=1.0, step=0.05, initial=1.0),
+    Control("run_buttons", "Run", "Sim", "buttons", _run_button, RUN_BUTTONS),
+    Control("push", "Run", "Push the elbow (10 N, 0.5 s)", "button", lambda v: cmd.Push()),
+    _gain("Kp", 0.0, 200.0, 0.5),
+    _gain("Kd", 0.0, 50.0, 0.1),
+    _gain("Ko", 0.0, 2000.0, 5.0),
+    _gain("Ka", 0.0, 100.0, 0.5),
+    _gain("alpha", 0.0, 50.0, 0.1),
+    Control("kqd_scale", "Gains", "Kqd x (null-space damping)", "slider", lambda v: cmd.SetGain("Kqd_scale", v),
+            lo=0.0, hi=5.0, step=0.05, initial=1.0),
+    Control("drag_k", "Gains", "Drag stiffness [N/m]", "slider", cmd.SetDragStiffness, lo=10.0, hi=2000.0,
+            step=10.0, initial=300.0),
+    Control("preset", "Model and plant", "Preset", "dropdown", cmd.SetPreset, tuple(PRESETS), initial="ideal"),
+    Control("model", "Model and plant", "Controller's model", "dropdown", cmd.SetParams, (),
+            initial="preset's"),  # options: the robot's sets and serve's files
+    *knob_controls(),
+    Control("record", "Recording", "Record (.rrd)", "checkbox", cmd.SetRecording, initial=True),
 )
 BY_KEY = {c.key: c for c in CONTROLS}
 
 
 def with_options(control: Control, options) -> Control:
-    """The control with its options set where they are known only at start (the model menu)."""
-    return Control(control.key, control.folder, control.label, control.kind, tuple(options), control.lo, control.hi,
-                   control.step, control.initial)
+    """The control with its options set where they are known only at start (the arm and model menus)."""
+    return replace(control, options=tuple(options))
 
 
 def check(control: Control, value) -> tuple[bool, object, str]:
@@ -90,6 +137,4 @@ def check(control: Control, value) -> tuple[bool, object, str]:
         if isinstance(value, bool):
             return True, value, ""
         return False, None, f"{control.label} = {value!r:.60}: on or off only"
-    if kind == "button":
-        return True, value, ""
-    raise ValueError(f"unknown control kind {kind!r}")
+    return True, value, ""  # a button: a press

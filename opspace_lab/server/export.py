@@ -18,9 +18,10 @@ from ..control.catalog import controller_info
 from ..control.tasks import get_task
 from ..model.robot import Robot, load_robot
 from ..plant.presets import get_preset
-from .lab import LabSettings, LiveLab
-from .scene import ArmRow, ArmScene, frame_arms
-from .sides import SideBySide
+from .arm import ArmSettings
+from .commands import Push
+from .lab import Lab
+from .scene import ArmRow
 
 FPS = 30.0
 
@@ -46,41 +47,24 @@ def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     robot = robot or load_robot()
-    if controllers:
-        lab = SideBySide(robot, controllers, recordings=None)
-        for a in lab.arms:
-            a.publish_period = 0.0  # stepped in sim time: a snapshot after every tick
-        for cmd in (("preset", preset), ("task", spec.name)):
-            lab.mailbox.post(*cmd)
-        lab.tick(0)
-        arms = lab.arms
-    else:
-        lab = LiveLab(robot, recordings=None, settings=LabSettings(controller=info.number, task=spec.name,
-                                                                   preset=preset, setting=spec.setting))
-        arms = [lab]
+    lab = Lab(robot, controllers or (info.number,), recordings=None,
+              settings=ArmSettings(task=spec.name, preset=preset, setting=spec.setting))
     server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
     try:
         recorders = (server.get_scene_serializer(), server.get_scene_serializer())  # one for each file
-        if controllers:
-            row = ArmRow(server, [a.runner.sim for a in arms], [a.settings.controller for a in arms])
-            draw = row.update
-        else:
-            frame_arms(server)
-            scene = ArmScene(server, lab.runner.sim)
-            draw = lambda snaps, trace: scene.update(snaps[0], trace)  # noqa: E731
-        first = arms[0].runner
-        steps = max(1, int(round(1.0 / (fps * first.sim.dt))))
-        pushed = False
-        frame = 0
-        while arms[0].runner.t < T:
-            if push_at is not None and not pushed and arms[0].runner.t >= push_at:
-                lab.mailbox.post("push")
+        row = ArmRow(server, [a.runner.sim for a in lab.arms], [a.settings.controller for a in lab.arms])
+        dt = lab.arms[0].runner.sim.dt
+        steps = max(1, int(round(1.0 / (fps * dt))))
+        pushed, frame = False, 0
+        while lab.t < T:
+            if push_at is not None and not pushed and lab.t >= push_at:
+                lab.post(Push())
                 pushed = True
-            lab.tick(steps)
+            lab.tick(steps)  # stepped in sim time: a snapshot after every tick
             with server.atomic():
-                draw([arm.snapshot() for arm in arms], frame % 3 == 0)
+                row.update(lab.snapshot().arms, frame % 3 == 0)
             for r in recorders:
-                r.insert_sleep(steps * first.sim.dt)
+                r.insert_sleep(steps * dt)
             frame += 1
         viser_path, html_path = out.with_suffix(".viser"), out.with_suffix(".html")
         viser_path.write_bytes(recorders[0].serialize())

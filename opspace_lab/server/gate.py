@@ -19,7 +19,7 @@ from urllib.parse import unquote, urlsplit
 from ._viser_compat import (GuiUpdateMessage, SceneNodeClickMessage, SceneNodeDragMessage, live_connection,
                             resend_value, wrap_dispatch)
 from .controls import Control, check
-from .lab import MAX_DRAG_REACH, drag_point_ok
+from .commands import MAX_DRAG_REACH, drag_point_ok
 
 DRIVE_PATH = "/drive/"  # the instructor's websocket path, followed by the token
 

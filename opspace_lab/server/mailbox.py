@@ -6,17 +6,17 @@ import threading
 
 
 class Mailbox:
-    """Commands posted by any thread, drained once per tick by the simulation thread, in order."""
+    """Commands (commands.py) posted by any thread, drained once per tick by the simulation thread, in order."""
 
     def __init__(self):
         self._lock = threading.Lock()
-        self._items: list[tuple] = []
+        self._items: list = []
 
-    def post(self, kind: str, *args) -> None:
+    def post(self, command) -> None:
         with self._lock:
-            self._items.append((kind, *args))
+            self._items.append(command)
 
-    def drain(self) -> list[tuple]:
+    def drain(self) -> list:
         with self._lock:
             items, self._items = self._items, []
         return items

@@ -1,5 +1,5 @@
 """The arm's 3D scene in viser: links, base, hand frame, target, desired path, hand trace, push arrow and the
-paper's cup. Shared by the live lab and the static-scene export; `update` takes a lab Snapshot."""
+paper's cup. Shared by the live lab and the static-scene export; `update` takes the arms' Snapshots."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def arm_label(arm: int, controller: int) -> str:
 
 
 class ArmRow:
-    """A side-by-side scene: the arms in a row, the first on the left as the camera sees them (frame_arms), each
+    """The lab's scene: the arms in a row, the first on the left as the camera sees them (frame_arms), each
     labelled (neighbours' labels at two heights, so that they never overlap); one ArmScene per arm for its base,
     hand, target, path, trace, push and cup, and the links of all the arms as one batched mesh per body with one
     instance per arm (`links`, instance i = arm i).
@@ -35,7 +35,7 @@ class ArmRow:
         n = len(sims)
         frame_arms(server, n, SPACING)
         self.arms = [ArmScene(server, sim, f"/arm{i + 1}", (((n - 1) / 2 - i) * SPACING, 0.0, 0.0), arm_label(i, c),
-                              floor=i == 0, label_height=0.45 + 0.15 * (i % 2), links=False)
+                              floor=i == 0, label_height=0.45 + 0.15 * (i % 2))
                      for i, (sim, c) in enumerate(zip(sims, controllers))]
         self.offsets = np.array([a.offset for a in self.arms])
         geoms = visual_geoms(sims[0].model)
@@ -72,28 +72,23 @@ def frame_arms(server: viser.ViserServer, arms: int = 1, spacing: float = 0.0) -
 
 
 class ArmScene:
-    """One arm's nodes. prefix: their common parent node ("" for a lab of one arm), placed at `offset` [m] in the
-    scene (the arms of a side-by-side lab stand in a row; each plant is its own); label: text shown above it;
-    links: False where an ArmRow draws the links of all the arms."""
+    """One arm's nodes but its links (the ArmRow draws every arm's links): base, hand, target, path, trace, push
+    arrow and cup. prefix: their common parent node, placed at `offset` [m] in the scene (the arms stand in a row;
+    each plant is its own); label: text shown above it."""
 
-    def __init__(self, server: viser.ViserServer, sim: Simulation, prefix: str = "", offset=(0.0, 0.0, 0.0),
-                 label: str | None = None, floor: bool = True, label_height: float = 0.45, links: bool = True):
+    def __init__(self, server: viser.ViserServer, sim: Simulation, prefix: str, offset=(0.0, 0.0, 0.0),
+                 label: str | None = None, floor: bool = True, label_height: float = 0.45):
         sc = self.server = server.scene
         self.prefix, self.offset = prefix, np.asarray(offset, float)
         if floor:
             sc.set_up_direction("+z")
             sc.add_grid("/floor", width=3.0, height=3.0, position=(0.0, 0.0, -1.0), cell_size=0.1)
-        if prefix:
-            sc.add_frame(prefix, position=tuple(self.offset), show_axes=False)
+        sc.add_frame(prefix, position=tuple(self.offset), show_axes=False)
         if label:
             self.label = sc.add_label(f"{prefix}/label", label, position=(0.0, 0.0, label_height))
         geoms = visual_geoms(sim.model)
         v, f, c = body_mesh([g for g in geoms if g.body == "world"])
         sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
-        self.links = {}
-        for body in sim.body_names if links else ():
-            v, f, c = body_mesh([g for g in geoms if g.body == body])
-            self.links[body] = sc.add_mesh_simple(f"{prefix}/arm/{body}", v, f, color=tuple(int(x) for x in c))
         self.hand = sc.add_frame(f"{prefix}/hand", axes_length=0.07, axes_radius=0.004)
         self.target = sc.add_icosphere(f"{prefix}/target", radius=0.018, color=(30, 190, 60))
         # the desired path as a wide light band, the hand's trace a thin line on it: both stay visible
@@ -109,10 +104,7 @@ class ArmScene:
         self._path = None
 
     def update(self, snap, trace: bool = True) -> None:
-        """Set every node from a lab Snapshot (call inside `server.atomic()` to send one message)."""
-        for i, h in enumerate(self.links.values()):
-            h.position = snap.xpos[i]
-            h.wxyz = snap.xquat[i]
+        """Set every node from an arm's Snapshot (call inside `server.atomic()` to send one message)."""
         self.hand.position, self.hand.wxyz = snap.hand, snap.hand_quat
         self.target.position = snap.target
         if self._path is not snap.path:

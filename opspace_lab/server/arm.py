@@ -1,0 +1,290 @@
+"""One arm of the live lab: its plant and controller (a run.Runner), its ring log, what the commands do to it, what
+happens when its law diverges, and the snapshot the page draws it from.
+
+Controller, gain-setting and task changes are bumpless (the run goes on, a new recording segment starts from the
+current state); a change of preset, model or knob rebuilds the plant, and a reset starts over at the default
+posture. A rebuild that fails (a value the plant cannot take, a parameter file gone) keeps the previous run and
+its recording going, and says why. Only the simulation thread calls an Arm.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..control.catalog import CONTROLLERS, controller_info
+from ..control.gains import paper_gains
+from ..control.tasks import get_task
+from ..model.robot import Robot
+from ..plant.presets import get_preset
+from ..run.runner import Runner, StepLog
+from ..studies.push import PUSH
+from .commands import MAX_DRAG_REACH, drag_point_ok
+from .scoring import CycleScore, History, PlotHistory
+from .session import ArmRecording, Session
+
+RING = 8192  # rows of the run's log kept for the recorder (7.6 s at 1080 Hz; sent every 0.15 s)
+SCORE_ROWS = 108  # log rows between two updates of the leaderboard (0.1 s)
+DIVERGE_AGAIN = 2.0  # [s] of sim time: an arm that diverges this soon after its divergence reset asks the lab for
+#                      its defaults (the gains were not it: the plant or the model is)
+SETTINGS = ("high", "low")
+SHOWN_GAINS = ("Kp", "Kd", "Ko", "Ka", "alpha")  # the panel's sliders (first value of a vector gain)
+
+
+@dataclass
+class ArmSettings:
+    """What the GUI controls of one arm. Gain overrides apply on top of the paper's gains at `setting`."""
+
+    controller: int = 5
+    task: str = "figure8_slow"
+    preset: str = "ideal"
+    params: str | None = None  # None: the preset's model
+    setting: str = "high"
+    gain_overrides: dict = field(default_factory=dict)
+    knobs: dict = field(default_factory=dict)
+    drag_stiffness: float = 300.0  # [N/m]
+    drag_max_force: float = 40.0  # [N]
+
+
+@dataclass
+class Snapshot:
+    """One arm as the page draws it (a copy: observers never touch the run)."""
+
+    t: float
+    xpos: np.ndarray  # (bodies, 3) in the arm's own frame
+    xquat: np.ndarray  # (bodies, 4) w x y z
+    hand: np.ndarray
+    hand_quat: np.ndarray
+    target: np.ndarray
+    target_quat: np.ndarray
+    elbow: np.ndarray
+    force: np.ndarray  # [N] the push or drag acting now
+    point: np.ndarray
+    trace: np.ndarray  # (K, 3) recent hand positions
+    path: np.ndarray  # (M, 3) the task's desired path
+    history: History
+    status: dict
+
+
+class Arm:
+    def __init__(self, robot: Robot, index: int, settings: ArmSettings, session: Session, record: bool, clock,
+                 notify):
+        """index: 0-based, in the lab's row; notify(text): the lab's notice; clock: the lab's wall clock."""
+        self.robot, self.index, self.settings, self.clock, self._notify = robot, index, settings, clock, notify
+        self.initial_controller = settings.controller
+        self.events: list[tuple[float, str]] = []  # what the current run's recording was told (tests read it)
+        self.runs = 0
+        self.drag_owner: int | None = None
+        self.recording = ArmRecording(session, self, record)
+        self.new_run("start")
+
+    @property
+    def label(self) -> str:
+        return f"{self.settings.controller} {CONTROLLERS[self.settings.controller].name.replace('_', ' ')}"
+
+    def notify(self, text: str) -> None:
+        self._notify(text)
+
+    def event(self, text: str, level: str = "INFO") -> None:
+        self.events.append((self.runner.t, text))
+        self.recording.event(self.runner.t, text, level)
+
+    # -- runs -------------------------------------------------------------------------------------------------
+    def gains(self, controller: int):
+        """The paper's gains at the current setting, with the GUI's overrides (Kqd_scale scales the paper's Kqd)."""
+        g = paper_gains(controller, self.settings.setting, self.robot)
+        over = dict(self.settings.gain_overrides)
+        if "Kqd_scale" in over:
+            over["Kqd"] = g.Kqd * over.pop("Kqd_scale")
+        return g.replace(**over) if over else g
+
+    def _runner(self, at: tuple[float, float] | None) -> Runner:
+        s = self.settings
+        preset = get_preset(s.preset).with_knobs(**s.knobs)
+        runner = Runner(self.robot, preset, s.controller, self.gains(s.controller), get_task(s.task), s.params)
+        if at is not None:
+            q0 = self.robot.q_default
+            runner.start_at(q0, np.zeros_like(q0), *at)
+        return runner
+
+    def new_run(self, reason: str, at: tuple[float, float] | None = None) -> None:
+        """The plant and controller built from the settings, at the default posture; a new recording segment.
+        at: (sim time, task start) to begin at instead of 0 (an arm restarting on the lab's clock)."""
+        runner = self._runner(at)  # raises before anything of the present run is touched
+        self.recording.close(f"end: {reason}")  # the previous run, with its own log
+        self.runner = runner
+        self.log, self.wall = StepLog(RING, self.robot.n), np.zeros(RING)
+        self.saturated = 0
+        self.plots = PlotHistory()
+        self.score = CycleScore(runner.k)
+        self.path = self._task_path()
+        self.drag_owner = None
+        self.runs += 1
+        self.events = []
+        self.started = runner.t
+        self._after_divergence = reason == "reset after divergence"
+        if self.recording.on:
+            self.recording.open(reason)
+        s = self.settings
+        self.event(f"{reason}: {get_task(s.task).label} under controller {s.controller} "
+                   f"({CONTROLLERS[s.controller].label}), preset {s.preset}")
+
+    def _task_path(self) -> np.ndarray:
+        r = self.runner
+        T = r.task.duration if r.task.loop or r.task.name == "step" else max(r.task.duration, 8.0)
+        return r.center + np.array([r.task.offset(t)[0] for t in np.arange(0.0, T, 0.02)])
+
+    def rebuild(self, reason: str, preset: str | None = None, params=..., knob: tuple | None = None) -> None:
+        """A new plant from changed settings (or the same, for a reset), at t = 0; if it cannot be built, the
+        settings and the run stay as they were and the error says why."""
+        s, old = self.settings, replace(self.settings, knobs=dict(self.settings.knobs))
+        if preset is not None:
+            s.preset = preset
+        if params is not ...:
+            s.params = params
+        if knob is not None:
+            s.knobs[knob[0]] = knob[1]
+        try:
+            self.new_run(reason)
+        except Exception as err:
+            self.settings = old
+            raise ValueError(f"{reason}: {err}; the run goes on as it was") from err
+
+    # -- commands (commands.py) -------------------------------------------------------------------------------
+    def set_controller(self, key) -> None:
+        """A switch starts from the paper's gains of the new controller."""
+        number = controller_info(key).number
+        s = self.settings
+        s.controller, s.gain_overrides = number, {}
+        self.runner.set_controller(number, self.gains(number))
+        self._bumpless(f"controller -> {number}", f"controller -> {number} ({CONTROLLERS[number].label})")
+
+    def set_setting(self, setting: str) -> None:
+        if setting not in SETTINGS:
+            raise ValueError(f"unknown gain setting {setting!r}; allowed: {', '.join(SETTINGS)}")
+        s = self.settings
+        s.setting, s.gain_overrides = setting, {}
+        self.runner.set_controller(s.controller, self.gains(s.controller))
+        self._bumpless(f"gain setting -> {setting}")
+
+    def set_gain(self, name: str, value: float) -> None:
+        s = self.settings
+        old, s.gain_overrides = s.gain_overrides, dict(s.gain_overrides, **{name: value})
+        try:
+            gains = self.gains(s.controller)  # validates (Gains raises on NaN or negative values)
+        except (ValueError, TypeError) as err:
+            s.gain_overrides = old
+            raise ValueError(str(err)) from None
+        self.runner.set_controller(s.controller, gains)
+        self.event(f"gain {name} -> {value}")
+
+    def set_task(self, name: str) -> None:
+        task = get_task(name)
+        s = self.settings
+        s.task, s.gain_overrides = task.name, {}
+        s.setting = task.setting if task.name != "hold" else s.setting
+        self.runner.set_controller(s.controller, self.gains(s.controller))
+        self.runner.set_task(task)
+        self.plots.clear_trace()  # the previous task's trace goes with it
+        self.path = self._task_path()
+        self._bumpless(f"task -> {task.name}")
+
+    def _bumpless(self, reason: str, text: str | None = None) -> None:
+        """After a bumpless change: the leaderboard starts over, a new segment from here."""
+        self.score.restart(self.runner.k)
+        self.recording.roll(reason)
+        self.event(text or reason)
+
+    def push(self) -> None:
+        self.runner.push = replace(PUSH, start=self.runner.t)
+        self.event(f"push start: {PUSH.force} N at {PUSH.body} for {PUSH.duration} s")
+
+    def drag_start(self, client: int, body: str, grab, pointer) -> None:
+        sim, s = self.runner.sim, self.settings
+        if body not in sim.body_names:
+            raise ValueError(f"drag on {body!r}: not one of the arm's links ({', '.join(sim.body_names)})")
+        if not (drag_point_ok(grab) and drag_point_ok(pointer)):
+            raise ValueError(f"drag positions must be finite and within {MAX_DRAG_REACH:g} m of the base")
+        b = sim.model.body(body).id
+        local = sim.data.xmat[b].reshape(3, 3).T @ (np.asarray(grab, float) - sim.data.xpos[b])
+        c = 2.0 * np.sqrt(s.drag_stiffness * 1.0)  # damping of a critically damped 1 kg point [N s/m]
+        sim.set_spring(body, local, pointer, s.drag_stiffness, c, s.drag_max_force)
+        self.drag_owner = client
+        self.event(f"drag start: {body} at ({local[0]:.3f}, {local[1]:.3f}, {local[2]:.3f}) m in its frame, "
+                   f"by client {client}")
+
+    def drag_update(self, client: int, pointer) -> None:
+        if client == self.drag_owner:
+            if not drag_point_ok(pointer):
+                raise ValueError(f"drag pointer must be finite and within {MAX_DRAG_REACH:g} m of the base")
+            self.runner.sim.move_spring(pointer)
+
+    def drag_end(self, client: int, why: str) -> None:
+        if client == self.drag_owner:
+            self.runner.sim.clear_push()
+            self.drag_owner = None
+            self.event(f"drag end ({why})")
+
+    def mirror_push(self, body: str, local, force) -> None:
+        """The same force as the dragged arm's, at the same point of the same link (a mirrored drag)."""
+        self.runner.sim.set_push(body, local, force)
+
+    def end_mirror(self, text: str) -> None:
+        self.runner.sim.clear_push()
+        self.event(text)
+
+    # -- the loop ---------------------------------------------------------------------------------------------
+    def step(self) -> str | None:
+        """One physics step; the divergence message if the law diverged (reported in the recording)."""
+        r = self.runner
+        row = r.k % RING
+        self.wall[row] = time.time()
+        bad, message = r.step(self.log, row)
+        if bad:
+            self.event(f"diverged: {message}", "ERROR")
+            return message
+        self.saturated += r.saturated_now
+        if self.plots.due(r.t):
+            self.plots.sample(self.log, row, r.t, r.task, r.task_start)
+            self.recording.pose()
+        return None
+
+    def restart_after_divergence(self, message: str) -> bool:
+        """The divergence policy: the arm starts over at the default posture with the paper's gains, on the lab's
+        clock. False where it diverged again within DIVERGE_AGAIN of such a restart: then the lab's defaults."""
+        r = self.runner
+        if self._after_divergence and r.t - self.started < DIVERGE_AGAIN:
+            return False
+        restored = " and the paper's gains restored" if self.settings.gain_overrides else ""
+        self.settings.gain_overrides = {}
+        self.notify(f"Arm {self.index + 1} ({self.label}) diverged ({message}); it starts over at the default "
+                    f"posture{restored}.")
+        self.new_run("reset after divergence", at=((r.k + 1) * r.sim.dt, r.task_start))
+        return True
+
+    def finish_tick(self) -> None:
+        """After a tick's steps: the leaderboard, the recorder's scene and rows."""
+        r = self.runner
+        if r.k - self.score.k >= SCORE_ROWS:
+            self.score.update(self.log, r.k, RING, r.task, r.task_start, r.sim.dt)
+        if self.recording.due():
+            self.recording.pose()
+            self.recording.send(r.k)
+
+    def snapshot(self) -> Snapshot:
+        r, sim = self.runner, self.runner.sim
+        xpos, xquat = sim.body_poses()
+        force, point = sim.push_state()
+        target = r.target(r.t)
+        s = self.settings
+        status = {"controller": s.controller, "label": self.label, "task": s.task, "preset": s.preset,
+                  "setting": s.setting, "recording": str(self.recording.path) if self.recording.path else None,
+                  "orientation": r.task.orientation, "dragging": self.drag_owner is not None,
+                  "cycle_rms": self.score.last, "runs": self.runs, "saturated": self.saturated,
+                  "gains": {n: float(np.atleast_1d(getattr(r.gains, n))[0]) for n in SHOWN_GAINS}
+                  | {"Kqd_scale": float(s.gain_overrides.get("Kqd_scale", 1.0))}}
+        return Snapshot(r.t, xpos, xquat, sim.hand_position(), sim.hand_quat(), target.p,
+                        target.quat if target.quat is not None else r.quat0, sim.elbow_position(), force, point,
+                        self.plots.trace_points(), self.path, self.plots.history(), status)

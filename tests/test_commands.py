@@ -1,0 +1,128 @@
+"""The live lab's commands and controls: every command declares where it acts, every control names the command
+it posts, floods coalesce, rebuilds are throttled, a failed rebuild leaves the run as it was, and one Lab serves
+one arm or eight alike."""
+
+import dataclasses
+import inspect
+import json
+
+import pytest
+
+import opspace_lab as osl
+from opspace_lab.server import commands
+from opspace_lab.server.commands import COMMANDS, REBUILD_INTERVAL, Command
+from opspace_lab.server.controls import CONTROLS, Control
+from opspace_lab.server.lab import Lab
+from opspace_lab.server.session import Session
+from tests.support import Clock
+
+
+def _lab(tmp_path=None, controllers=(5,)):
+    clock = Clock()
+    return Lab(osl.load_robot(), controllers, recordings=tmp_path, clock=clock), clock
+
+
+def test_every_command_is_registered_and_declares_its_scope():
+    defined = {c for _, c in inspect.getmembers(commands, inspect.isclass)
+               if issubclass(c, Command) and c is not Command}
+    assert defined == set(COMMANDS)
+    for c in COMMANDS:
+        assert dataclasses.is_dataclass(c) and c.__dataclass_params__.frozen, c
+        assert c.scope in ("lab", "arms", "selected"), c
+        assert c.apply is not Command.apply, c  # each says what it does
+
+
+def test_a_control_row_without_a_command_cannot_be_built():
+    with pytest.raises(TypeError):
+        Control("x", "Run", "X", "slider")  # noqa: the missing argument is the point
+    with pytest.raises(TypeError, match="command"):
+        Control("x", "Run", "X", "slider", "not callable")
+    with pytest.raises(ValueError, match="unknown kind"):
+        Control("x", "Run", "X", "knob", commands.Reset)
+
+
+def test_every_control_posts_a_command_for_its_values():
+    for c in CONTROLS:
+        values = c.options or ([c.lo, c.hi] if c.kind in ("slider", "number") else [True, False])
+        for v in values[:3]:
+            assert isinstance(c.command(v), Command), (c.key, v)
+
+
+def test_a_lab_takes_only_commands():
+    lab, _ = _lab()
+    with pytest.raises(TypeError, match="not a lab command"):
+        lab.post(("controller", 3))
+
+
+def test_a_flood_counts_as_its_last_value_and_rebuilds_are_throttled(tmp_path):
+    lab, clock = _lab(tmp_path)
+    for v in range(1, 201):
+        lab.post(commands.SetGain("Kp", float(v)))
+    lab.tick(1)
+    assert lab.arm.runner.gains.Kp[0] == 200.0
+    assert sum(text.startswith("gain Kp") for _, text in lab.arm.events) == 1
+    clock.t += REBUILD_INTERVAL
+    for k in range(10):
+        lab.post(commands.SetKnob("payload", 0.1 * k))
+        lab.post(commands.Reset())
+    lab.tick(1)
+    assert lab.arm.runs == 3 and lab.arm.settings.knobs == {"payload": pytest.approx(0.9)}  # a knob, a reset
+    lab.post(commands.Reset())
+    lab.tick(1)
+    assert lab.arm.runs == 3  # within the interval: pending
+    clock.t += REBUILD_INTERVAL
+    lab.tick(1)
+    assert lab.arm.runs == 4
+    lab.stop()
+
+
+def test_a_rebuild_that_fails_keeps_the_run_and_its_recording(tmp_path):
+    lab, clock = _lab(tmp_path)
+    lab.tick(200)
+    path, runs, t = lab.arm.recording.path, lab.arm.runs, lab.t
+    clock.t += REBUILD_INTERVAL
+    lab.post(commands.SetKnob("payload", -1.0))
+    lab.post(commands.SetPreset("no_such_preset"))
+    lab.tick(10)
+    assert any("payload" in m and "goes on as it was" in m for m in lab.messages), list(lab.messages)
+    clock.t += REBUILD_INTERVAL
+    lab.tick(10)
+    assert any("no_such_preset" in m for m in lab.messages), list(lab.messages)
+    assert lab.arm.runs == runs and lab.arm.recording.path == path and lab.t > t
+    assert lab.arm.settings.knobs == {} and lab.arm.settings.preset == "ideal"
+    clock.t += REBUILD_INTERVAL
+    lab.post(commands.Reset())  # and the next rebuild works
+    lab.tick(1)
+    assert lab.arm.runs == runs + 1
+    lab.stop()
+    index = json.loads((lab.session.dir / "index.json").read_text())["segments"]
+    assert [g["started_by"] for g in index] == ["start", "reset"] and not any(g["open"] for g in index)
+
+
+def test_one_lab_for_one_arm_or_eight():
+    """The same class, the same snapshot: eight arms in lockstep on one clock, one leaderboard row each."""
+    for controllers in ((5,), tuple(range(1, 9))):
+        lab, _ = _lab(None, controllers)
+        lab.post(commands.SetTask("figure8_fast"))
+        lab.tick(108)
+        snap = lab.snapshot()
+        assert len(snap.arms) == len(controllers) and {a.t for a in snap.arms} == {snap.t}
+        assert [a.status["controller"] for a in snap.arms] == list(controllers)
+        assert [a.status["task"] for a in snap.arms] == ["figure8_fast"] * len(controllers)
+        assert sorted(r[1] for r in snap.status["leaderboard"]) == sorted(controllers)
+        lab.stop()
+
+
+def test_the_session_index_is_rewritten_whole_and_the_budget_is_shared(tmp_path):
+    """Without a lab or a thread: the folder is made at the first segment, index.json is valid JSON after each
+    write, and open files count against the budget."""
+    s = Session(tmp_path, max_recording_gb=1e-6)  # 1 kB
+    assert s.dir is None and not s.full()
+    folder = s.folder()
+    s.segments.append({"file": "001_a1_x_c5.rrd"})
+    s.write_index()
+    assert json.loads((folder / "index.json").read_text())["segments"] == [{"file": "001_a1_x_c5.rrd"}]
+    (folder / "001_a1_x_c5.rrd").write_bytes(b"0" * 2000)
+    s.open_files[0] = folder / "001_a1_x_c5.rrd"
+    assert s.full() and "budget of 1e-06 GB" in s.budget_text()
+    assert not (folder / "index.json.tmp").exists()
