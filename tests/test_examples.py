@@ -159,8 +159,30 @@ def check_05(spawn, tmp_path, seconds: float = 4.0):
     assert 0 < rms < 1.0, out  # controller 6, ideal: 0.06 mm on figure8_slow (README); the paper's robot 21.8 mm
 
 
+def check_06(spawn, tmp_path):
+    """Three arms on one clock: a leaderboard sorted by the RMS of one whole figure-8 cycle, each the RMS that
+    run_experiment gives the same controller over that cycle (within 5 %, the live leaderboard's own test bound),
+    and the elbow pushed under every arm."""
+    out = run(spawn, tmp_path, "06_three_arms_headless.py", "--seconds", "4.5", "--push-at", "-1")
+    assert "4.50 s of sim time on one clock" in out
+    rows = re.findall(r"^\s+(\d)\s+(\d)\s+(\d) \w+\s+([\d.]+) mm", out, flags=re.M)
+    assert len(rows) == 3, out
+    rms = [float(r[3]) for r in rows]
+    assert rms == sorted(rms) and [r[0] for r in rows] == ["1", "2", "3"]
+    import opspace_lab as osl
+
+    task = osl.get_task("figure8_fast")
+    for _, _, c, shown in rows:  # the cycle from t = 2 s to 4 s of the task, as run_experiment's window [2, 4]
+        ref = osl.run_experiment("figure8_fast", controller=int(c), duration=task.window[1]).rms_position
+        assert float(shown) == pytest.approx(1000 * ref, rel=0.05), (c, shown, ref)
+    pushed = run(spawn, tmp_path, "06_three_arms_headless.py", "--seconds", "4.5")
+    elbows = [float(x) for x in re.findall(r"([\d.]+) mm\s*$", pushed, flags=re.M)]
+    assert len(elbows) == 3 and min(elbows) > 5.0, pushed  # a 10 N push moves every elbow by millimetres
+
+
 SMOKE = {"01_run_experiment.py": check_01, "02_table1_row.py": check_02, "03_push_and_record.py": check_03,
-         "04_fork_a_recording.py": check_04, "05_minimal_viser_arm.py": check_05}
+         "04_fork_a_recording.py": check_04, "05_minimal_viser_arm.py": check_05,
+         "06_three_arms_headless.py": check_06}
 
 
 @pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
