@@ -15,6 +15,7 @@ import numpy as np
 
 from ..control.tasks import FIGURE8
 from ..model.spatial import orientation_error
+from ..record.metrics import RunningRms
 
 HISTORY = 10.0  # [s] of the live plots
 PLOT_RATE = 30.0  # [Hz] samples of the live plots
@@ -40,30 +41,28 @@ class CycleScore:
     def restart(self, k: int) -> None:
         """Start over (a new task, controller or gain setting): the next whole cycle counts."""
         self.last: float | None = None
-        self._task, self._index, self._total, self._count, self.k = None, -1, 0.0, 0, k
+        self._task, self._index, self._cycle, self.k = None, -1, RunningRms(), k
 
     def update(self, log, k1: int, ring: int, task, task_start: float, dt: float) -> None:
         """Take in the log rows since the last call, up to step k1 (rows at k % ring)."""
         cycle = task_cycle(task)
         if self._task is not task or cycle is None or k1 <= self.k:
-            self._task, self._index, self._total, self._count, self.k = task, -1, 0.0, 0, k1
+            self._task, self._index, self._cycle, self.k = task, -1, RunningRms(), k1
             return
         start, length = cycle
         ks = np.arange(max(self.k, k1 - ring), k1)
         rows = ks % ring
-        e2 = np.sum((log["p_target"][rows] - log["p"][rows]) ** 2, axis=1)
+        e = log["p_target"][rows] - log["p"][rows]
         c = np.floor((ks * dt - task_start - start) / length + 1e-9).astype(int)
         whole = int(round(length / dt))
-        index, total, count = self._index, self._total, self._count
         for i in np.unique(c):
-            if i != index:
-                if index >= 0 and count >= whole - 1:  # the cycle just ended, seen from its start
-                    self.last = float(np.sqrt(total / count))
-                index, total, count = i, 0.0, 0
+            if i != self._index:
+                if self._index >= 0 and self._cycle.count >= whole - 1:  # the cycle just ended, seen from its start
+                    self.last = self._cycle.value
+                self._index, self._cycle = i, RunningRms()
             if i >= 0:
-                total += float(e2[c == i].sum())
-                count += int((c == i).sum())
-        self._index, self._total, self._count, self.k = index, total, count, k1
+                self._cycle.add(e[c == i])
+        self.k = k1
 
 
 @dataclass(frozen=True)
