@@ -69,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--allow-inconsistent", action="store_true",
                      help="take a physically inconsistent parameter file (e.g. an OLS estimate, Appendix B)")
     run.add_argument("--seed", type=int, default=0)
+    _add_family_flags(run)
     run.add_argument("--duration", type=float, default=None,
                      help="seconds of sim time (default: the task's; beyond it the star repeats, the figure 8 "
                           "goes on cycling and the step holds)")
@@ -85,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--plot", default=None, metavar="PATH", help="write a PNG like the paper's Figs. 3-6")
     bench.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR",
                        help="record every run to DIR (default ./recordings)")
+    _add_family_flags(bench)
+    bench.add_argument("--dask", default=None, metavar="ADDRESS",
+                       help="run on an existing Dask cluster (tcp://host:port)")
     bench.add_argument("--perf", action="store_true",
                        help="instead: each controller's closed-loop step cost against a bare mj_step")
     bench.set_defaults(func=cmd_bench)
@@ -119,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     eff.add_argument("--tasks", nargs="+", default=["figure8_slow"], choices=list(TASKS))
     eff.add_argument("--preset", default="sarcos", choices=list(PRESETS), help="the base every effect is added to")
     eff.add_argument("--seeds", type=int, nargs="+", default=[0])
+    eff.add_argument("--plant", default=None, metavar="NAME", help=PLANT_HELP)
     eff.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
     eff.add_argument("--dask", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
     eff.add_argument("--json", default=None, metavar="PATH")
@@ -221,6 +226,42 @@ def _add_recording_commands(sub) -> None:
     cmp.set_defaults(func=cmd_compare)
 
 
+PLANT_HELP = ("a family preset's plant member, a set of params/ (e.g. sl_oct2011_constrained): pinned instead of "
+              "drawn by the seed (the unknown physics is still the seed's)")
+
+
+def _add_family_flags(p) -> None:
+    p.add_argument("--plant", default=None, metavar="NAME", help=PLANT_HELP)
+    p.add_argument("--c1-anchored", action="store_true",
+                   help="controller 1 with SL's anchored reference (eq. (13) restarted at the measured q every tick, "
+                        "as in SL's 2019 impedance_test_task.c port): run (and in bench's tables its own column 1a)")
+
+
+def _is_controller_1(key) -> bool:
+    from .control.catalog import controller_info
+
+    try:
+        return controller_info(key).number == 1
+    except ValueError:  # not one of the eight (an own law)
+        return False
+
+
+def _preset(name: str | None, args, anchored: bool = False):
+    """The preset of the command: by name, with --plant's member pinned (plant.family.pin) and controller 1
+    anchored if asked (a Preset then, not a name)."""
+    from .plant.family import pin
+    from .plant.presets import get_preset
+
+    pre = name
+    if getattr(args, "plant", None):
+        pre = pin(get_preset(name), args.plant)
+    if anchored:
+        from .studies.family import anchored as anchor
+
+        pre = anchor(pre)
+    return pre
+
+
 def _add_knobs(p, knobs: type | None = None) -> None:
     """One flag per plant knob, generated from its field (plant.knobs.Knobs, or a class derived from it):
     --<name with dashes>, a float (or several, with the field's nargs), the field's help."""
@@ -264,8 +305,11 @@ def _controllers(args) -> list[int]:
 
 def cmd_bench(args) -> int:
     from .control.tasks import TASKS
-    from .run.parallel import grid_specs, run_all
+    from .plant.presets import get_preset
+    from .run.parallel import run_all
     from .studies.bench import FIGURE_TASKS, bench_json, plot, report
+    from .studies.family import add_steady_offsets, family_report
+    from .studies.family import specs as family_specs
 
     if args.perf:
         from .studies.costs import step_costs, step_stages
@@ -283,15 +327,20 @@ def cmd_bench(args) -> int:
         return 0
     controllers = _controllers(args)
     tasks = args.tasks or list(TASKS)
-    specs = grid_specs(args.preset, controllers, tasks, args.seeds, _knobs(args), args.record,
-                       trajectory_tasks=FIGURE_TASKS if args.plot else ())
-    rows = run_all(specs, workers=args.workers)
-    print(report(rows, controllers, args.preset))
+    preset = _preset(args.preset, args)
+    name = get_preset(preset).name
+    specs = family_specs(preset, controllers, tasks, args.seeds, _knobs(args), args.c1_anchored, args.record,
+                         trajectory_tasks=FIGURE_TASKS if args.plot else ())
+    rows = add_steady_offsets(run_all(specs, workers=args.workers, dask=args.dask), keep_trajectories=bool(args.plot))
+    print(report([r for r in rows if not r.get("c1_anchored")], controllers, name))
+    text, evidence = family_report(rows, preset)
+    print("\n" + text)
     if args.json:
-        settings = {"controllers": controllers, "tasks": tasks, "seeds": args.seeds, "knobs": _knobs(args)}
-        Path(args.json).write_text(json.dumps(bench_json(rows, args.preset, settings), indent=1))
+        settings = {"controllers": controllers, "tasks": tasks, "seeds": args.seeds, "knobs": _knobs(args),
+                    "plant": args.plant, "c1_anchored": args.c1_anchored}
+        Path(args.json).write_text(json.dumps(bench_json(rows, name, settings) | {"evidence": evidence}, indent=1))
     if args.plot:
-        plot(rows, args.plot, args.preset)
+        plot(rows, args.plot, name)
         print(f"figure: {args.plot}")
     return 0
 
@@ -338,7 +387,8 @@ def cmd_effects(args) -> int:
     if args.levels is not None and len(names) != 1:
         raise ValueError("--levels goes with a single --effects")
     chosen = {e: tuple(args.levels) if args.levels is not None else EFFECTS[e] for e in names}
-    result = effects(chosen, _controllers(args), args.tasks, args.seeds, args.preset, args.workers, args.dask)
+    result = effects(chosen, _controllers(args), args.tasks, args.seeds, _preset(args.preset, args), args.workers,
+                     args.dask)
     print(effects_table(result))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
@@ -404,16 +454,20 @@ def cmd_run(args) -> int:
         gains = Gains(**origin["gains"])  # the same controller goes on with the gains it was recorded with
     if args.params is not None and not args.allow_inconsistent:
         _check_param_file(args.params)
+    if args.c1_anchored and not _is_controller_1(controller):
+        raise ValueError(f"--c1-anchored is a variant of controller 1, not of controller {controller}")
+    if args.plant or args.c1_anchored:
+        preset = _preset(preset, args, anchored=args.c1_anchored)
     res = run_experiment(task, controller=controller, preset=preset, seed=args.seed, gains=gains,
                          params=args.params, record=args.record or False, duration=args.duration, start=start,
                          replay=replay, knobs=knobs)
     if args.json:
-        print(json.dumps(res.summary() | {"settings": res.settings}, indent=2))
+        print(json.dumps(res.summary() | {"preset": res.settings["preset"], "settings": res.settings}, indent=2))
         return 0
     info = CONTROLLERS[res.controller]
     print(f"task        {res.task} ({get_task(res.task).label})")
     print(f"controller  {info.number}: {info.label}")
-    print(f"preset      {res.preset} (controller model: {res.settings['params']})")
+    print(f"preset      {res.settings['preset']} (controller model: {res.settings['params']})")
     if res.settings.get("forked_from"):
         print(f"forked from {res.settings['forked_from']} (its state and task phase)")
     if res.settings.get("replayed_from"):

@@ -40,16 +40,22 @@ def test_bench_json_markdown_and_determinism(tmp_path, capsys):
     a = json.loads((tmp_path / "a.json").read_text())
     b = json.loads((tmp_path / "b.json").read_text())
     assert a["rows"] == b["rows"]  # deterministic for given seeds
-    assert a["preset"] == "sarcos" and set(a) == {"preset", "settings", "rows", "paper"}
+    assert a["preset"] == "sarcos" and set(a) == {"preset", "settings", "rows", "paper", "evidence"}
     assert len(a["rows"]) == 4
     for row in a["rows"]:
         assert set(row) == {"task", "controller", "seed", "rms_position_m", "rms_orientation", "saturated", "invalid",
-                            "diverged"}
+                            "diverged", "steady_offset_m"}  # a step row: its steady offset (Fig. 6)
+        assert isinstance(row["steady_offset_m"], float)
         assert isinstance(row["rms_position_m"], float) and row["rms_orientation"] is None
         assert isinstance(row["saturated"], int) and isinstance(row["diverged"], bool)
     seeds = {r["seed"]: r["rms_position_m"] for r in a["rows"] if r["controller"] == 5}
     assert seeds[0] != seeds[1]  # the noise draws differ by seed
     assert a["paper"]["table1"]["step"]["1"] == 0.0096
+    # beside the rank agreement, the paper's own predictors: the binary split and the figure8_slow column
+    step = a["evidence"]["evidence"]["table1"]["tasks"]["step"]
+    assert np.isnan(step["rho"]) and np.isnan(step["baseline_split"])  # over two controllers: not defined
+    assert "| step | n/a | n/a | n/a |" in md
+    assert set(a["evidence"]["fig6"]) == {"2", "5"} and a["evidence"]["members"] == {}
 
 
 def test_sweep_is_identical_on_a_process_pool_and_a_dask_cluster():

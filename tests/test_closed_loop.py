@@ -15,10 +15,15 @@ def _second_order_step(s, e0, Kp, Kd):
     return e0 * np.exp(-z * wn * s) * (np.cos(wd * s) + z * wn / wd * np.sin(wd * s))
 
 
+# How closely each law follows e'' + Kd e' + Kp e = 0 after the step, along x: every one of 3, 4, 6, 7 and 8 within
+# 0.134 mm of it (measured; the rest is the discrete-time loop at 1080 Hz), so 0.3 mm, 0.6 % of the 5 cm step.
+STEP_TOLERANCE = 3e-4  # [m]
+
+
 @pytest.mark.parametrize("number", [3, 4, 6, 7, 8])
 def test_step_follows_the_analytic_error_dynamics(number):
     """Eqs. (30), (41), (57), (61), (67) in closed loop: after the 5 cm step the simulated task error follows
-    e'' + Kd e' + Kp e = 0 to within 5 % of the step size, along x; y and z stay at zero."""
+    e'' + Kd e' + Kp e = 0 along x (to STEP_TOLERANCE); y and z stay at zero."""
     res = osl.run_experiment("step", controller=number, preset="ideal")
     assert not res.diverged and res.saturated == 0
     g = res.gains
@@ -27,7 +32,7 @@ def test_step_follows_the_analytic_error_dynamics(number):
     e = res.p_target - res.p
     analytic = _second_order_step(s[after], T.STEP_SIZE, g.Kp[0], g.Kd[0])
     dev = np.abs(e[after, 0] - analytic).max()
-    assert dev < 0.05 * T.STEP_SIZE, dev
+    assert dev < STEP_TOLERANCE, dev
     assert np.abs(e[after, 1:]).max() < 0.05 * T.STEP_SIZE
     assert np.abs(e[~after]).max() < 1e-3  # held still before the step
 

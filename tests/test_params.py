@@ -7,6 +7,7 @@ from opspace_lab.model.params import (
     from_com,
     load_params,
     make_physically_valid,
+    make_physically_valid_keeping_first_moment,
     save_params,
     second_moment,
 )
@@ -52,3 +53,46 @@ def test_save_load_round_trip(robot, tmp_path):
     for name in robot.joint_names:
         np.testing.assert_allclose(back[name].I_o, sl[name].I_o, atol=1e-15)
         assert back[name].m == sl[name].m
+
+
+SL_BLOCKS = {  # every identification of SL's LinkParameters.cf, by the block its file names
+    "sl_identified": "Jan 10, 2012 ... works the best",
+    "sl_jan2012_constrained": "Jan 10, 2012: SVD physically constraint with metric (second block)",
+    "sl_oct2011_constrained": "Oct 31, 2011: SVD physically constraint with metric",
+    "sl_oct2011_matlab": "Oct 31, 2011: SVD physically constraint with metric using matlab optimization",
+    "sl_oct2011_unconstrained": "Oct 31, 2011: SVD physically unconstraint",
+}
+
+
+def test_every_sl_identification_is_a_file_with_its_provenance(robot):
+    for name, block in SL_BLOCKS.items():
+        path = robot.params_dir / f"{name}.txt"
+        assert "Source: wonjsohn/sarcos, masterUser/config/LinkParameters.cf, block" in path.read_text()
+        assert f'"{block}' in path.read_text(), name
+        assert set(load_params(path, robot.joint_names)) == set(robot.joint_names)
+    oct1 = load_params(robot.params_dir / "sl_oct2011_constrained.txt", robot.joint_names)
+    assert oct1["R_HR"].m == 6.802438 and oct1["R_HR"].coulomb == 0.000334  # values read back
+    free = load_params(robot.params_dir / "sl_oct2011_unconstrained.txt", robot.joint_names)
+    assert free["R_HR"].viscous == -0.135977 and free["R_WR"].I_o[2, 2] == -0.016493
+
+
+def test_a_massless_link_keeps_its_first_moment(robot, rng):
+    """make_physically_valid_keeping_first_moment: a valid body with the same first moment (the gravity torque of
+    a link about a fixed point), where make_physically_valid drops it; a link with mass is projected as before."""
+    matlab = load_params(robot.params_dir / "sl_oct2011_matlab.txt", robot.joint_names)
+    for name in ("R_SFE", "R_SAA"):
+        p = matlab[name]
+        assert p.m == 0 and np.linalg.norm(p.mc) > 0.2
+        v = make_physically_valid_keeping_first_moment(p)
+        assert v.is_physically_valid() and v.m > 0
+        np.testing.assert_allclose(v.mc, p.mc, rtol=1e-12)
+        assert np.linalg.norm(make_physically_valid(p).mc) < 1e-12  # the lab's projection drops it
+    for _ in range(20):
+        h = rng.normal(size=3) * 0.1
+        A = rng.normal(size=(3, 3)) * 0.05
+        p = LinkParams(0.0, h, A @ A.T)
+        v = make_physically_valid_keeping_first_moment(p)
+        assert v.is_physically_valid()
+        np.testing.assert_allclose(v.mc, h, rtol=1e-10)
+    q = _random_valid(rng)
+    np.testing.assert_array_equal(make_physically_valid_keeping_first_moment(q).I_o, make_physically_valid(q).I_o)

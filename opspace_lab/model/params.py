@@ -77,6 +77,28 @@ def make_physically_valid(p: LinkParams) -> LinkParams:
     return from_com(m, c, 0.5 * (I_c + I_c.T), p.viscous, p.coulomb)
 
 
+def make_physically_valid_keeping_first_moment(p: LinkParams) -> LinkParams:
+    """make_physically_valid, except that a massless link with a first moment h != 0 keeps h.
+
+    SL's regrouped estimates leave R_SFE and R_SAA massless with first moments of up to 0.7 kg m (Oct 2011 matlab);
+    make_physically_valid puts 1 g at the joint origin and so drops h, which changes that set's R_SAA gravity torque
+    by 3.6 N m at the default posture. Here the inertia about the origin I_o is projected as make_physically_valid
+    projects it (its second moment Sigma_o = tr(I_o)/2 E - I_o with eigenvalues clipped at MIN_SIGMA_EIG), and the link
+    gets the mass m = max(MIN_MASS, 2 h^T Sigma_o^-1 h) at c = h / m, which makes the pseudo-inertia
+    [[Sigma_o, h], [h^T, m]] positive definite (the COM's second moment Sigma_o - h h^T / m keeps at least half of
+    Sigma_o in every direction of Sigma_o's metric). The mass can be large (a near-flat Sigma_o): it never acts
+    where the link's origin is a fixed point, as both shoulder links' is (plant.family checks it), since a body
+    turning about a fixed point moves by h and I_o alone."""
+    if p.m > 0 or not np.any(p.mc):
+        return make_physically_valid(p)
+    w, V = np.linalg.eigh(second_moment(0.5 * (p.I_o + p.I_o.T)))
+    sigma_o = (V * np.maximum(w, MIN_SIGMA_EIG)) @ V.T
+    h = p.mc
+    m = max(MIN_MASS, 2.0 * float(h @ np.linalg.solve(sigma_o, h)))
+    sigma_c = sigma_o - np.outer(h, h) / m
+    return make_physically_valid(from_com(m, h / m, np.trace(sigma_c) * np.eye(3) - sigma_c, p.viscous, p.coulomb))
+
+
 def perturb(p: LinkParams, eps: float, rng: np.random.Generator, tries: int = 20) -> LinkParams:
     """The link with a relative error of size eps in its linear parameters (m, m c, I_o about the joint origin,
     the identified quantities of eq. (80)): m (1 + eps xi), m c + eps |m c| / sqrt(3) xi, each entry of I_o

@@ -44,6 +44,8 @@ class Preset:
     gravity_error: float = 0.0  # diagnostic: a relative error of only the g the controller sees
     coulomb_scale: float = 1.0  # a scale on the plant's Coulomb friction (of plant_friction)
     anchored_reference: bool = False  # controller 1 integrates eq. (13) from the measured q each step (SL's task)
+    plant_members: tuple = ()  # a family of plants (plant.family): the sets of params/ a seed draws the plant from
+    unknown_physics: float = 0.0  # a family: how far the plant moves from its member into the sets' hull [0, 1]
 
     def with_knobs(self, **knobs) -> "Preset":
         """This preset with some knobs set (None = keep; `with_knobs(**Knobs(...).set())`). Unknown knobs are an
@@ -116,6 +118,22 @@ PRESETS = {
 SARCOS_FIT_WRIST_BIAS = 0.15  # [N m]
 PRESETS["sarcos_fit"] = replace(PRESETS["sarcos"], name="sarcos_fit",
                                 torque_bias=(0.0, 0.0, 0.0, 0.0) + (SARCOS_FIT_WRIST_BIAS,) * 3)
+
+
+# The family of plants `robot` (plant.family; docs/family.md). Every choice was made before any of its tables was
+# computed, from the sources alone, and none is fitted:
+# - the controller's model: `sl_identified`, the set SL's controllers ran with on the robot (as in `sarcos`);
+# - the members: every other identification in SL's LinkParameters.cf that was made under the physical
+#   constraints (Jan 2012 second block, Oct 2011 first block, Oct 2011 matlab); the unconstrained Oct 2011 block is
+#   no body (plant.family refuses it). No member is left out for what it does to a table;
+# - the unknown physics: lambda = 1/2, the plant at most halfway from its member toward a point of the hull of all
+#   four constrained identifications: the sets disagree by their spread (10-20 % in M(q)), so the truth is taken
+#   to lie within it, and the member stays the identification the plant is nearest to;
+# - sensing, actuation, rates and friction: those of `sarcos` (SL's SensorFilter.cf, SL_user.h, the Oct 2011
+#   matlab set's friction); controller 1 as printed (eq. (13) integrated from its own previous reference).
+PRESETS["robot"] = replace(
+    PRESETS["sarcos"], name="robot", plant_params=None, anchored_reference=False,
+    plant_members=("sl_jan2012_constrained", "sl_oct2011_constrained", "sl_oct2011_matlab"), unknown_physics=0.5)
 
 
 def get_preset(name: str) -> Preset:

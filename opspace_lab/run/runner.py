@@ -18,6 +18,7 @@ from ..model.params import load_params
 from ..model.robot import Robot
 from ..model.spatial import quat_from_rotation
 from ..plant.actuation import Actuator, DelayLine
+from ..plant.family import plant_params
 from ..plant.presets import Preset, Push, PushReplay
 from ..plant.sensing import Sensing
 from ..plant.simulation import Simulation
@@ -115,7 +116,7 @@ class Runner:
                  params: str | None = None, seed: int = 0, push: Push | None = None,
                  replay: PushReplay | None = None):
         self.robot, self.preset, self.seed, self.push, self.replay = robot, preset, seed, push, replay
-        self.sim = Simulation(robot, param_set(robot, preset.plant_params), preset.payload,
+        self.sim = Simulation(robot, plant_params(robot, preset, seed), preset.payload,
                               param_set(robot, preset.plant_friction),
                               preset.plant_bias(robot.n), preset.coulomb_scale)
         self.decim = decimation(preset.control_rate, self.sim.dt)

@@ -116,11 +116,15 @@ def report(rows: list[dict], controllers, preset: str) -> str:
     return "\n".join(text)
 
 
+ROW_KEYS = ("task", "controller", "seed", "rms_position_m", "rms_orientation", "saturated", "diverged", "invalid")
+OPTIONAL_ROW_KEYS = ("steady_offset_m", "member", "c1_anchored")  # the step's steady offset; a family's member;
+#                                                                   controller 1 with the anchored reference
+
+
 def bench_json(rows: list[dict], preset: str, settings: dict) -> dict:
     return {
         "preset": preset, "settings": settings,
-        "rows": [{k: r[k] for k in ("task", "controller", "seed", "rms_position_m", "rms_orientation",
-                                    "saturated", "diverged", "invalid")} for r in rows],
+        "rows": [{k: r[k] for k in ROW_KEYS + OPTIONAL_ROW_KEYS if k in r} for r in rows],
         "paper": {"table1": {t: dict(zip(range(1, 9), v)) for t, v in PAPER_TABLE1.items()},
                   "table2": {t: dict(zip(range(1, 9), v)) for t, v in PAPER_TABLE2.items()}},
     }

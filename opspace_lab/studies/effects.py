@@ -23,6 +23,7 @@ from ..control.catalog import CONTROLLERS
 from ..control.gains import paper_gains
 from ..control.tasks import TASKS
 from ..model.robot import Robot, load_robot
+from ..plant.family import plant_params
 from ..plant.presets import get_preset
 from ..plant.simulation import Simulation
 from ..run.parallel import run_all
@@ -71,14 +72,14 @@ def effect_specs(effects: dict[str, tuple[float, ...]], controllers, tasks, seed
     return specs
 
 
-def wrist_response(preset: str = "sarcos", robot: Robot | None = None) -> float:
+def wrist_response(preset: str = "sarcos", robot: Robot | None = None, seed: int = 0) -> float:
     """|J M^-1 d| [m/s^2] at the default posture for d = 1 N m on each wrist joint, with the plant's own M and hand
-    Jacobian (MuJoCo's, of the preset's plant)."""
+    Jacobian (MuJoCo's, of the preset's plant; a family's plant drawn by `seed`)."""
     import mujoco
 
     robot = robot or load_robot()
     pre = get_preset(preset)
-    sim = Simulation(robot, param_set(robot, pre.plant_params), pre.payload, param_set(robot, pre.plant_friction))
+    sim = Simulation(robot, plant_params(robot, pre, seed), pre.payload, param_set(robot, pre.plant_friction))
     sim.reset(robot.q_default)
     m, d = sim.model, sim.data
     M = np.zeros((m.nv, m.nv))
@@ -103,16 +104,17 @@ def predicted_offset(level: float, controller, preset: str = "sarcos", robot: Ro
 def effects(effects: dict[str, tuple[float, ...]] | None = None, controllers=tuple(CONTROLLERS), tasks=("figure8_slow",),
             seeds=(0,), preset: str = "sarcos", workers: int | None = None, dask: str | None = None,
             progress: bool = True) -> dict:
-    """Rows of every run, and for torque_bias the predicted steady offsets (controller -> level -> [m])."""
+    """Rows of every run, and for torque_bias the predicted steady offsets (controller -> level -> [m]). preset: a
+    name or a Preset (a family's member pinned, plant.family.pin); a family's plant is drawn by each seed."""
     effects = effects or EFFECTS
     rows = run_all(effect_specs(effects, controllers, tasks, seeds, preset), workers=workers, dask=dask,
                    progress=progress)
-    out = {"preset": preset, "tasks": list(tasks), "seeds": list(seeds), "effects": {k: list(v) for k, v in
-                                                                                     effects.items()},
+    out = {"preset": get_preset(preset).name, "tasks": list(tasks), "seeds": list(seeds),
+           "effects": {k: list(v) for k, v in effects.items()},
            "units": {k: UNITS[k] for k in effects}, "rows": rows, "predicted_offset_m": {}}
     if "torque_bias" in effects:
         robot = load_robot()
-        response = wrist_response(preset, robot)
+        response = wrist_response(preset, robot, seeds[0])
         out["predicted_offset_m"] = {c: {lv: predicted_offset(lv, c, preset, robot, TASKS[tasks[0]].setting,
                                                               response)
                                          for lv in effects["torque_bias"]} for c in controllers

@@ -1,0 +1,158 @@
+"""Evidence that can fail, beside every rank agreement with the paper's Tables 1 and 2 (issue 24).
+
+A Spearman rho between our ordering of the eight controllers and the paper's says little by itself: the paper's
+tables are dominated by one split, {1, 2, 5} good and {3, 4, 6, 7, 8} bad, which any model that separates those
+two groups reproduces. So beside each rho:
+
+    baseline_f8   rho of the paper's own figure8_slow column used as the prediction of another task's column
+                  (what a lab that got only figure8_slow right, and said nothing else, would score)
+    baseline_split  rho of the binary prediction {1, 2, 5} = 0, {3, ..., 8} = 1 (tied within each group)
+    rho_within    rho over {3, 4, 6, 7, 8} only: the order inside the bad group, which the split cannot predict
+    fast/slow     per controller, the fast task's error over the slow one's (the paper's speed dependence)
+    ours/paper    every cell's ratio
+
+All of it is computed from a `measured` table (task -> controller -> value [m]; inf: diverged), so the same
+functions serve a single preset's means and a family's medians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .bench import PAPER_TABLE1, PAPER_TABLE2, spearman
+
+GOOD, BAD = (1, 2, 5), (3, 4, 6, 7, 8)  # the paper's two groups (Section 6.2)
+SPLIT = {c: 0.0 if c in GOOD else 1.0 for c in range(1, 9)}
+FAST_SLOW = (("figure8_fast", "figure8_slow"), ("star_fast_high", "star_slow_high"),
+             ("star_fast_low", "star_slow_low"), ("figure8_orient_fast", "figure8_orient_slow"))
+
+
+def _rho(values: dict, reference: dict, controllers) -> float:
+    cs = [c for c in controllers if c in values and c in reference]
+    return spearman([values[c] for c in cs], [reference[c] for c in cs])
+
+
+def paper_column(paper: dict, task: str) -> dict[int, float]:
+    return dict(zip(range(1, 9), paper[task]))
+
+
+def task_evidence(measured: dict, paper: dict = PAPER_TABLE1, controllers=tuple(range(1, 9))) -> dict:
+    """task -> {rho, rho_within, baseline_f8, baseline_split, baseline_f8_within}: each over the `controllers`
+    the task's row has (the within-group ones over those in BAD); nan where undefined (fewer than three, a tie)."""
+    f8 = paper_column(PAPER_TABLE1, "figure8_slow")
+    out = {}
+    for task, row in measured.items():
+        if task not in paper:
+            continue
+        ref = paper_column(paper, task)
+        cs = [c for c in controllers if c in row]
+        within = [c for c in cs if c in BAD]
+        own = task == "figure8_slow" and paper is PAPER_TABLE1  # the predictor's own column: no baseline
+        out[task] = {
+            "rho": _rho(row, ref, cs),
+            "rho_within": _rho(row, ref, within),
+            "baseline_f8": float("nan") if own else _rho(f8, ref, cs),
+            "baseline_split": _rho(SPLIT, ref, cs),
+            "baseline_f8_within": float("nan") if own else _rho(f8, ref, within),
+            "split_held": _below([row[c] for c in cs if c in GOOD], [row[c] for c in within]),
+            "five_beats_bad": _below([row[5]] if 5 in row else [], [row[c] for c in within]),
+        }
+    return out
+
+
+def _below(a: list, b: list) -> bool | None:
+    """Every value of a below every value of b (None when either is empty)."""
+    return None if not a or not b else bool(max(a) < min(b))
+
+
+def fast_slow(measured: dict, paper: dict = PAPER_TABLE1, controllers=tuple(range(1, 9))) -> dict:
+    """'fast/slow' -> controller -> {ours, paper}: the fast task's error over the slow one's."""
+    out = {}
+    for fast, slow in FAST_SLOW:
+        if fast in measured and slow in measured and fast in paper:
+            out[f"{fast}/{slow}"] = {c: {"ours": measured[fast][c] / measured[slow][c],
+                                         "paper": paper[fast][c - 1] / paper[slow][c - 1]}
+                                     for c in controllers if c in measured[fast] and c in measured[slow]}
+    return out
+
+
+def ratios(measured: dict, paper: dict = PAPER_TABLE1) -> dict:
+    """task -> controller -> ours / paper."""
+    return {t: {c: v / paper[t][c - 1] for c, v in row.items() if isinstance(c, int)}
+            for t, row in measured.items() if t in paper}
+
+
+def mean_of(values) -> float:
+    """Mean over the defined values (nan if none)."""
+    v = [x for x in values if np.isfinite(x)]
+    return float(np.mean(v)) if v else float("nan")
+
+
+def _f(x: float, fmt: str = "+.2f") -> str:
+    return "n/a" if not np.isfinite(x) else format(x, fmt)
+
+
+def evidence_markdown(ev: dict, title: str) -> str:
+    """The per-task evidence table and the means over tasks."""
+    lines = [f"### {title}: rank agreement beside the trivial baselines", "",
+             "| task | rho | paper's figure8_slow as predictor | binary split | rho within {3,4,6,7,8} | "
+             "figure8_slow within | {1,2,5} all below {3,...,8} | 5 below {3,...,8} |",
+             "|---|---|---|---|---|---|---|---|"]
+    for task, e in ev.items():
+        lines.append(f"| {task} | {_f(e['rho'])} | {_f(e['baseline_f8'])} | {_f(e['baseline_split'])} | "
+                     f"{_f(e['rho_within'])} | {_f(e['baseline_f8_within'])} | {_yes(e['split_held'])} | "
+                     f"{_yes(e['five_beats_bad'])} |")
+    held = [t for t in ev if t != "figure8_slow"]
+    m = {k: mean_of([ev[t][k] for t in held]) for k in ("rho", "baseline_f8", "baseline_split", "rho_within",
+                                                         "baseline_f8_within")}
+    count = {k: f"{sum(bool(e[k]) for e in ev.values())} of {len(ev)} tasks" for k in ("split_held", "five_beats_bad")}
+    lines.append(f"| mean over the other tasks | {_f(m['rho'])} | {_f(m['baseline_f8'])} | "
+                 f"{_f(m['baseline_split'])} | {_f(m['rho_within'])} | {_f(m['baseline_f8_within'])} | "
+                 f"{count['split_held']} | {count['five_beats_bad']} |")
+    return "\n".join(lines)
+
+
+def _yes(v) -> str:
+    return "-" if v is None else ("yes" if v else "no")
+
+
+def fast_slow_markdown(fs: dict) -> str:
+    if not fs:
+        return ""
+    controllers = sorted({c for row in fs.values() for c in row})
+    lines = ["### The paper's speed dependence: fast / slow error, ours (paper's)", "",
+             "| tasks | " + " | ".join(f"({c})" for c in controllers) + " |", "|---|" + "---|" * len(controllers)]
+    for pair, row in fs.items():
+        lines.append(f"| {pair} | " + " | ".join(
+            f"{_f(row[c]['ours'], '.2f')} ({row[c]['paper']:.2f})" if c in row else "-" for c in controllers) + " |")
+    return "\n".join(lines)
+
+
+def ratio_markdown(rat: dict) -> str:
+    controllers = sorted({c for row in rat.values() for c in row})
+    lines = ["### Ours / paper, per cell", "", "| task | " + " | ".join(f"({c})" for c in controllers) + " |",
+             "|---|" + "---|" * len(controllers)]
+    for task, row in rat.items():
+        lines.append(f"| {task} | " + " | ".join(_f(row.get(c, np.nan), ".2f") for c in controllers) + " |")
+    return "\n".join(lines)
+
+
+def evidence(measured1: dict, measured2: dict | None = None, controllers=tuple(range(1, 9))) -> dict:
+    """The JSON of all of it, for Table 1 (and Table 2 where given)."""
+    out = {"table1": {"tasks": task_evidence(measured1, PAPER_TABLE1, controllers),
+                      "fast_slow": fast_slow(measured1, PAPER_TABLE1, controllers),
+                      "ours_over_paper": ratios(measured1, PAPER_TABLE1)}}
+    if measured2:
+        out["table2"] = {"tasks": task_evidence(measured2, PAPER_TABLE2, controllers),
+                         "fast_slow": fast_slow(measured2, PAPER_TABLE2, controllers),
+                         "ours_over_paper": ratios(measured2, PAPER_TABLE2)}
+    return out
+
+
+def evidence_text(ev: dict, label: str) -> str:
+    parts = [evidence_markdown(ev["table1"]["tasks"], f"Table 1, {label}"),
+             fast_slow_markdown(ev["table1"]["fast_slow"]), ratio_markdown(ev["table1"]["ours_over_paper"])]
+    if "table2" in ev:
+        parts += [evidence_markdown(ev["table2"]["tasks"], f"Table 2, {label}"),
+                  fast_slow_markdown(ev["table2"]["fast_slow"])]
+    return "\n\n".join(p for p in parts if p)
