@@ -5,6 +5,7 @@ Owns: catalog (one row per controller: number, name, the paper's name, family, e
 no numpy), law (the Controller base and `register`, which files each law class under its row), velocity /
 acceleration / force (one module per family), kernels and linalg (the laws' per-step arithmetic, compiled with
 numba, reading the packed gains and target by name), registry (LAWS, make_controller), gains (paper_gains from
-the rows), target, tasks.
+the rows), target, tasks; external and law_state: your own law from a file named on the command line (LawSpec,
+the contract's LawState and Law, the adapter that runs it on the same model pass: docs/own-controller.md).
 May import: model. Never plant, record, run or above: a law sees only its own model and the measured state.
 """

@@ -70,17 +70,28 @@ PATH_COLOR = (120, 120, 120)
 JOINT_SERIES = ("joints/q", "joints/qd", "joints/tau_cmd", "joints/tau", "nullspace/posture_error", "flags/saturated")
 
 
-def default_path(directory: str | Path, task: str, controller: int, preset: str) -> Path:
-    """recordings/<UTC timestamp>_<task>_c<controller>_<preset>.rrd, made unique."""
+def default_path(directory: str | Path, task: str, controller, preset: str) -> Path:
+    """recordings/<UTC timestamp>_<task>_c<controller>_<preset>.rrd (an own law "law:MyLaw": _law-MyLaw_), made
+    unique."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
-    path = directory / f"{stamp}_{task}_c{controller}_{preset}.rrd"
+    who = str(controller).replace(":", "-") if str(controller).startswith("law:") else f"c{controller}"
+    path = directory / f"{stamp}_{task}_{who}_{preset}.rrd"
     k = 1
     while path.exists():
         k += 1
-        path = directory / f"{stamp}_{task}_c{controller}_{preset}_{k}.rrd"
+        path = directory / f"{stamp}_{task}_{who}_{preset}_{k}.rrd"
     return path
+
+
+def _flat(values: dict) -> dict:
+    """The scalar fields of a dict, as a recording's property columns. An own law's "controller" ("law:Name", not
+    a number) goes in a column "law" of its own: a column keeps one type in a process (rerun drops the value)."""
+    flat = {k: v for k, v in values.items() if isinstance(v, (str, int, float, bool)) and v is not None}
+    if isinstance(flat.get("controller"), str):
+        flat["law"] = flat.pop("controller")
+    return flat
 
 
 def arm_eye(center) -> rrb.EyeControls3D:
@@ -287,8 +298,8 @@ class RunRecorder:
         self._flush()  # settings and statics first in the file: a file cut short still says what it holds
 
     def _send_settings(self, settings: dict) -> None:
-        flat = {k: v for k, v in settings.items() if isinstance(v, (str, int, float, bool)) and v is not None}
-        self.rec.send_property("settings", rr.AnyValues(json=json.dumps(settings, sort_keys=True), **flat))
+        json_text = json.dumps(settings, sort_keys=True)
+        self.rec.send_property("settings", rr.AnyValues(json=json_text, **_flat(settings)))
 
     # -- the run's rows ------------------------------------------------------------------------------------
     def due(self) -> bool:
@@ -429,8 +440,7 @@ class RunRecorder:
             if not self.failed:
                 self._send_scene()
                 if summary is not None:
-                    clean = {k: v for k, v in summary.items() if isinstance(v, (str, int, float, bool))}
-                    rec.send_property("summary", rr.AnyValues(**clean))
+                    rec.send_property("summary", rr.AnyValues(**_flat(summary)))
                 self._flush()
         except Exception:
             self.failed = True  # whatever failed, the stream is not waited on again

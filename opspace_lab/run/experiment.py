@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.catalog import controller_info
-from ..control.gains import Gains, paper_gains
+from ..control.external import controller_key, gains_for, tag_of
+from ..control.gains import Gains
 from ..control.tasks import Task, get_task
 from ..model.robot import Robot, load_robot
 from ..model.spatial import orientation_error, orientation_errors
@@ -31,7 +31,7 @@ WATCHDOG_SHARE = 0.05
 @dataclass(frozen=True, eq=False)
 class RunResult:
     task: str
-    controller: int
+    controller: int | str  # 1-8, or "law:ClassName" (control.external)
     preset: str
     seed: int
     gains: Gains
@@ -96,7 +96,8 @@ def run_experiment(
     start: dict | None = None,
     replay: PushReplay | None = None,
 ) -> RunResult:
-    """Run `task` under `controller` (1-8 or name) from the default posture and measure its errors.
+    """Run `task` under `controller` (1-8 or name, or a LawSpec: your own law, control.external) from the default
+    posture and measure its errors.
 
     preset: "ideal", "sarcos" or "sarcos_fit" (opspace_lab.plant); knobs (plant.knobs.Knobs, or a dict of its
     fields) override the preset's: model_error, payload [kg], control_rate [Hz] (a divisor of the 1080 Hz physics
@@ -144,13 +145,13 @@ class _Run:
 
 def _prepare(task, controller, preset, seed, gains, params, duration, robot, knobs, push, start, replay) -> _Run:
     """The plant, controller and task clock (Runner), the run's length and its settings."""
-    info = controller_info(controller)
+    key = controller_key(controller)  # 1-8, or a LawSpec (control.external: a law from a file)
     spec = get_task(task)
     knob_set = as_knobs(knobs).set()
     pre = get_preset(preset).with_knobs(**knob_set)
     robot = robot or load_robot()
-    gains = gains if gains is not None else paper_gains(info.number, spec.setting, robot)
-    runner = Runner(robot, pre, info.number, gains, spec, params, seed, push, replay)
+    gains = gains if gains is not None else gains_for(key, spec.setting, robot)
+    runner = Runner(robot, pre, key, gains, spec, params, seed, push, replay)
     t_start = 0.0
     if start is not None:
         runner.start_at(start["q"], start["qd"], start["t"], start["task_start"])
@@ -229,7 +230,8 @@ def _result(run: _Run, recorder) -> RunResult:
         rms_o = rms(orientation_errors(log["quat_target"][window], log["quat"][window])) if spec.orientation \
             else None
     return RunResult(
-        task=spec.name, controller=runner.controller, preset=run.preset, seed=run.seed, gains=run.gains, t=t_log,
+        task=spec.name, controller=tag_of(runner.controller), preset=run.preset, seed=run.seed, gains=run.gains,
+        t=t_log,
         p=log["p"], p_target=log["p_target"], quat=log["quat"], quat_target=log["quat_target"], q=log["q"],
         qd=log["qd"], tau_cmd=log["tau_cmd"], tau=log["tau"], elbow=log["elbow"], push_force=log["force"],
         push_point=log["point"], window=window, rms_position=rms_p, rms_orientation=rms_o,

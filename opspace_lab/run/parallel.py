@@ -22,7 +22,7 @@ GAIN_NAMES = ("Kp", "Kd", "Ko", "Ka", "Kqp", "Kqd", "alpha", "KN")
 
 def run_row(spec: dict) -> dict:
     """Run one spec; returns its row (the bench JSON schema) plus `trajectory` if spec["keep_trajectory"]."""
-    from ..control.gains import paper_gains
+    from ..control.external import controller_key, gains_for
     from ..control.tasks import get_task
     from .experiment import run_experiment
 
@@ -32,7 +32,7 @@ def run_row(spec: dict) -> dict:
     gain_changes = spec.pop("gain_changes", None)
     if gain_changes:
         setting = get_task(spec["task"]).setting
-        spec["gains"] = paper_gains(spec["controller"], setting).replace(**gain_changes)
+        spec["gains"] = gains_for(controller_key(spec["controller"]), setting).replace(**gain_changes)
     res = run_experiment(**spec)
     row = {
         "task": res.task, "controller": res.controller, "seed": res.seed,

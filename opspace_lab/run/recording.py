@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.catalog import controller_info
+from ..control.external import describe
 from ..plant.simulation import PHYSICS_RATE
 from ..record.metrics import RunningRms, rms
 
@@ -43,10 +43,10 @@ def run_settings(runner, *, preset: str, seed: int, setting: str | None, knobs: 
     say what ran; a comparison's label names a setting given); knobs: the knobs set (Knobs.set());
     window: [lo, hi] sim time [s] of the RMS errors. `extra` is merged last (a batch run's duration, push, fork
     and replay; a live segment's live, segment, started_by, t_origin, arm, gain_overrides)."""
-    info = controller_info(runner.controller)
     settings = {
-        "task": runner.task.name, "task_label": runner.task.label, "controller": info.number,
-        "controller_name": info.name, "controller_label": info.label, "preset": preset, "seed": seed,
+        "task": runner.task.name, "task_label": runner.task.label,
+        **describe(runner.controller),  # controller, controller_name, controller_label (and a law's file: law)
+        "preset": preset, "seed": seed,
         "params": runner.model.params_name, "control_rate": PHYSICS_RATE / runner.decim,
         "physics_rate": 1.0 / runner.sim.dt, "window": list(window), "gains": runner.gains.as_dict(),
         "plant": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(runner.preset).items()},

@@ -10,7 +10,8 @@ import numpy as np
 from numba import njit
 
 from ..control.gains import Gains
-from ..control.registry import make_controller
+from ..control.external import LawError
+from ..control.law_state import build_controller
 from ..control.target import Target
 from ..control.tasks import Task
 from ..model.dynamics import controller_model, resolve_params
@@ -110,9 +111,10 @@ def param_set(robot: Robot, name: str | None) -> dict | None:
 
 
 class Runner:
-    """A run's state: plant, sensing, delay line, actuator, controller and task clock."""
+    """A run's state: plant, sensing, delay line, actuator, controller and task clock. controller: a built-in's
+    number 1-8, or a LawSpec (control.external: a law from a file), run through the same step."""
 
-    def __init__(self, robot: Robot, preset: Preset, controller: int, gains: Gains, task: Task,
+    def __init__(self, robot: Robot, preset: Preset, controller, gains: Gains, task: Task,
                  params: str | None = None, seed: int = 0, push: Push | None = None,
                  replay: PushReplay | None = None):
         self.robot, self.preset, self.seed, self.push, self.replay = robot, preset, seed, push, replay
@@ -123,8 +125,8 @@ class Runner:
         self.model = controller_model(robot, params or preset.model_params, preset.model_error, seed,
                                       preset.mass_matrix_error, preset.gravity_error)
         self.controller, self.gains = controller, gains
-        self.ctrl = make_controller(controller, self.model, gains, preset.derivative_cutoff,
-                                    preset.anchored_reference)
+        self.ctrl = build_controller(controller, self.model, gains, preset.derivative_cutoff,
+                                     preset.anchored_reference, self._clock)
         self.task = task
         self.dt_control = self.sim.dt * self.decim
         self.x_d = np.zeros(19)  # the packed target of the present step (Task.vector_into)
@@ -164,12 +166,17 @@ class Runner:
     def t(self) -> float:
         return self.k * self.sim.dt
 
-    def set_controller(self, number: int, gains: Gains) -> None:
-        """Switch controller (or gains) bumplessly: the new one starts from the current measured state, and for
-        BLEND seconds the command cross-fades linearly from the old law to the new (the laws differ, e.g. in
-        the null-space gravity of controller 6, so a plain switch would step the torque)."""
-        ctrl = make_controller(number, self.model, gains, self.preset.derivative_cutoff,
-                               self.preset.anchored_reference)
+    def _clock(self) -> float:
+        """Sim time [s] of the present step: an external law's s.t (control.law_state)."""
+        return self.k * self.sim.dt
+
+    def set_controller(self, number, gains: Gains) -> None:
+        """Switch controller (a number, or a LawSpec: control.external) or gains bumplessly: the new one starts
+        from the current measured state, and for BLEND seconds the command cross-fades linearly from the old law
+        to the new (the laws differ, e.g. in the null-space gravity of controller 6, so a plain switch would step
+        the torque)."""
+        ctrl = build_controller(number, self.model, gains, self.preset.derivative_cutoff,
+                                self.preset.anchored_reference, self._clock)
         ctrl.reset(*self._last_meas)
         self._old = self.ctrl
         self._blend = 0
@@ -217,7 +224,7 @@ class Runner:
                                                                           self.dt_control)
                     if self._blend >= self._blend_n:
                         self._old = None
-            except (np.linalg.LinAlgError, FloatingPointError) as err:
+            except (np.linalg.LinAlgError, FloatingPointError, LawError) as err:  # LawError: an external law's
                 bad, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", self.tau
             if k == 0:  # the arm was being held: the actuator starts at this command
                 self.actuator.reset(tau_new)
