@@ -169,20 +169,20 @@ def test_the_diagnostic_knobs_perturb_only_the_m_or_only_the_g_the_controller_se
 
 
 def test_controller1_runs_every_task_with_the_robots_sensing_as_sl_ran_it():
-    """With SL's sensing (21.6 Hz filter on q and q-dot), controller 1 as SL's comparison task runs it (eq. (13)
-    restarted at the measured q every tick: `anchored_reference`, on in both robot presets) tracks all nine tasks
-    in `sarcos` and `sarcos_fit`, within 20 mm and without saturating. Eq. (13) as printed, integrating from its
-    own previous q_r, diverges on the orientation tasks with the same sensing: eq. (15)'s integral of the task
-    error acts through K_qp on filtered positions (the mechanism; README, "Controller 1 on the robot")."""
+    """With SL's sensing (21.6 Hz filter on q and q-dot), controller 1 as SL's 2019 comparison task runs it (eq. (13)
+    restarted at the measured q every tick: `anchored_reference`, a named option, off in every preset) tracks all
+    nine tasks in `sarcos` and `sarcos_fit`, within 20 mm and without saturating. Eq. (13) as printed, integrating
+    from its own previous q_r, diverges on the orientation tasks with the same sensing: eq. (15)'s integral of the
+    task error acts through K_qp on filtered positions (the mechanism; docs/family.md, "Controller 1")."""
     from dataclasses import replace
 
     from opspace_lab.control.tasks import TASKS
     from opspace_lab.plant.presets import PRESETS
 
     for preset in ("sarcos", "sarcos_fit"):
-        assert PRESETS[preset].anchored_reference
+        assert not PRESETS[preset].anchored_reference  # the printed law by default
         for task in TASKS:
-            res = osl.run_experiment(task, controller=1, preset=preset)
+            res = osl.run_experiment(task, controller=1, preset=replace(PRESETS[preset], anchored_reference=True))
             assert not res.diverged and not res.invalid, (preset, task, res.message)
             assert res.rms_position < 0.020, (preset, task, res.rms_position)
     literal = replace(PRESETS["sarcos"], anchored_reference=False)

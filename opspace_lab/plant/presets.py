@@ -43,7 +43,9 @@ class Preset:
     mass_matrix_error: float = 0.0  # diagnostic: a relative error of only the M the controller sees
     gravity_error: float = 0.0  # diagnostic: a relative error of only the g the controller sees
     coulomb_scale: float = 1.0  # a scale on the plant's Coulomb friction (of plant_friction)
-    anchored_reference: bool = False  # controller 1 integrates eq. (13) from the measured q each step (SL's task)
+    anchored_reference: bool = False  # controller 1 restarts eq. (13) at the measured q each step: the variant of
+    #                                   SL's impedance_test_task.c (sschaal2/panda4User, a 2019 port to the Panda arm),
+    #                                   not SL_go_cart_task.c's (the printed law); False in every preset
     plant_members: tuple = ()  # a family of plants (plant.family): the sets of params/ a seed draws the plant from
     unknown_physics: float = 0.0  # a family: how far the plant moves from its member into the sets' hull [0, 1]
 
@@ -106,8 +108,7 @@ PRESETS = {
         derivative_cutoff=10.8,  # [Hz] SensorFilter.cf: accelerations at 2 % of Nyquist (10.8 Hz at 1080 Hz)
         delay=1,  # one task-servo tick
         control_rate=540.0,  # SL_user.h: task servo at 540 Hz
-        anchored_reference=True,  # SL's comparison task: controller 1's eq. (13) restarts at joint_state each tick
-    ),
+    ),  # controller 1 as printed (anchored_reference False, as in every preset: docs/family.md)
 }
 
 
