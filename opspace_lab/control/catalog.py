@@ -3,7 +3,7 @@ family, the equations the law implements, its gains of Section 6.1, and its less
 
 The one place a controller is described. Everything else is derived from these rows: `CONTROLLERS`, `LESSONS`,
 `paper_gains` (gains.py), the law classes' registration (law.register checks each class against its row), and
-the README's controller table (`table_markdown`). A row is checked when it is built, so a row without a lesson,
+the gains table of docs/controllers.md (`table_markdown`). A row is checked when it is built, so a row without a lesson,
 gains or equations fails at import. A pure table (no numpy, numba or pinocchio): the CLI reads it at start."""
 
 from __future__ import annotations
@@ -20,13 +20,13 @@ VELOCITY_KP, VELOCITY_KO = 10.0, 50.0  # controllers 1-2 [1/s]
 ACCEL_KP, ACCEL_KO = 50.0, 1000.0  # controllers 3-8 [1/s^2]
 HSU_KO = 400.0  # footnote 4: controller 3 needed a lower orientation gain
 UNIFORM_NULL_GAIN = 50.0  # Section 6.1: null-space gain of the M-premultiplied null spaces (3, 4, 8) [1/s]
-# Our choice (the paper gives no alpha): see README, "Null-space gains".
+# Our choice (the paper gives no alpha): see docs/controllers.md, "Choices where the paper is open".
 ALPHA_VELOCITY = 1.0  # controllers 1-3: xi_1 = -alpha grad g is a velocity [1/s per unit weight]
 ALPHA_TORQUE = 1.0  # controllers 5-7: torque null space [N m/rad per unit weight]
 ALPHA_ACCEL = 20.0  # controllers 4, 8: acceleration null space premultiplied by M [1/s^2 per unit weight]
 
 # The three kinds of null-space command (Section 3): kind -> (alpha, K_qd or None for the robot's joint servo
-# damping, what the README says).
+# damping, what docs/controllers.md says).
 NULL_SPACES: dict[str, tuple[float, float | None, str]] = {
     "velocity": (ALPHA_VELOCITY, None, "a velocity, xi_1 = -alpha grad g: alpha = 1 [1/s]"),
     "torque": (ALPHA_TORQUE, None, "a torque: Kq,d = SL's [N m s/rad], alpha = 1 [N m/rad]"),
@@ -115,7 +115,7 @@ def catalog(*rows: ControllerInfo) -> dict[int, ControllerInfo]:
 _TORQUE = PaperGains(ACCEL_KP, ACCEL_KO, "torque")
 _ACCEL = PaperGains(ACCEL_KP, ACCEL_KO, "acceleration")
 
-# The lessons after README's table of the eight and the paper's Section 7.
+# The lessons after docs/controllers.md's table of the eight and the paper's Section 7.
 CONTROLLERS: dict[int, ControllerInfo] = catalog(
     ControllerInfo(
         1, "velocity_integrated", "Velocity-based control with joint velocity integration", "velocity",
@@ -192,7 +192,7 @@ def controller_info(key) -> ControllerInfo:
 
 
 def table_markdown() -> str:
-    """The README's controller table, from the rows: number, name, the paper's name, equations, gains."""
+    """The gains table of docs/controllers.md, from the rows: number, name, the paper's name, equations, gains."""
     lines = ["| # | name | the paper's name | equations | task gains (high; low = half) | null space |",
              "|---|---|---|---|---|---|"]
     for i in CONTROLLERS.values():

@@ -4,7 +4,7 @@ controller's catalog row (catalog.PaperGains: its Kp, Ko, kind of null space, K_
     Kp, Kd   task-space position stiffness [1/s^2] (velocity-based: [1/s]) and damping [1/s], per axis (3,)
     Ko, Ka   task-space orientation stiffness [1/s^2] (velocity-based: [1/s]) and damping [1/s], per axis (3,)
     Kqp, Kqd joint-space PD gains (n,): [N m/rad], [N m s/rad]; in an M-premultiplied null space Kqd is [1/s]
-    alpha    step size on the null-space cost gradient of eq. (9) (units: see the table in the README)
+    alpha    step size on the null-space cost gradient of eq. (9) (units: see docs/controllers.md, "Gains")
     Kw       diagonal of K_w in eq. (9) (n,), positive; q_rest its rest posture (n,) [rad]
     KN       Hsu et al.'s null-space velocity gain, eq. (28) (n,) [1/s]
 """

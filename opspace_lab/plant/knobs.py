@@ -2,7 +2,7 @@
 flags and the browser's knob controls are generated from (a new knob is one field here, and its check in
 `Preset.with_knobs`, the one validator of knob values).
 
-Each knob changes one effect of Sections 5, 6.2 and 7 on top of a preset (README, "Presets"); None keeps the
+Each knob changes one effect of Sections 5, 6.2 and 7 on top of a preset (docs/results.md, "Presets"); None keeps the
 preset's value. A field's metadata says how it is shown:
 
     unit     the SI unit, or what it is relative to

@@ -2,7 +2,7 @@
 
 The paper's controllers, all equal in its simulator, separated on the robot because of model error, noisy
 numerical derivatives and actuator dynamics. A `Preset` fixes each of those effects from a documented source
-(README, "Presets"); the knobs (knobs.Knobs: model_error, payload, control_rate, sensor_noise, the torque errors
+(docs/results.md, "Presets"); the knobs (knobs.Knobs: model_error, payload, control_rate, sensor_noise, the torque errors
 and the diagnostics) change one on top, checked here (`Preset.with_knobs`, their one validator).
 
     sensing.py    q + noise -> 2nd-order Butterworth (SL's SensorFilter.cf: 4 % of Nyquist); q-dot by backward
@@ -25,7 +25,7 @@ from .simulation import PHYSICS_RATE
 
 @dataclass(frozen=True)
 class Preset:
-    """A plant and the controller's model of it. Every value's source is in the README's preset table."""
+    """A plant and the controller's model of it. Every value's source is in the presets table of docs/results.md."""
 
     name: str
     model_params: str  # the controller model's parameter set ("exact" = the plant's own)
@@ -104,7 +104,7 @@ PRESETS = {
         plant_friction="sl_oct2011_matlab",  # the older set's realistic friction (viscous 0.03-0.23 N m s/rad)
         sensor_noise=1.8e-4,  # [rad] quantisation of a 12-bit reading over the ~2.5 rad joint range (LSB/sqrt(12))
         filter_cutoff=0.04,  # SensorFilter.cf: 4 % of Nyquist for q, qd (21.6 Hz at 1080 Hz)
-        actuator_tau=0.001,  # [s] hydraulic torque-loop lag; see README for how it was fixed
+        actuator_tau=0.001,  # [s] hydraulic torque-loop lag; see docs/results.md (and CHANGELOG.md for how it was fixed)
         derivative_cutoff=10.8,  # [Hz] SensorFilter.cf: accelerations at 2 % of Nyquist (10.8 Hz at 1080 Hz)
         delay=1,  # one task-servo tick
         control_rate=540.0,  # SL_user.h: task servo at 540 Hz
@@ -114,7 +114,7 @@ PRESETS = {
 
 # FITTED, not sourced: the size of a constant torque error on the three wrist joints (R_WR, R_WFE, R_WAA), chosen
 # by `opspace-lab fit-preset` (studies.fit_preset) to match the paper's Table 1 on ONE task, figure8_slow; the
-# other eight tasks are held out, and README ("What separates the controllers") gives their rho and our / paper
+# other eight tasks are held out, and docs/results.md ("A fitted preset") gives their rho and our / paper
 # ratio. No measurement of the Sarcos force loops' offsets is published.
 SARCOS_FIT_WRIST_BIAS = 0.15  # [N m]
 PRESETS["sarcos_fit"] = replace(PRESETS["sarcos"], name="sarcos_fit",

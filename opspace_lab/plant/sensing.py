@@ -1,5 +1,5 @@
 """Joint sensing at the physics rate: what the controller is told q and q-dot are (preset `sensor_noise`,
-`filter_cutoff`; see the README's preset table for their sources)."""
+`filter_cutoff`; see the presets table of docs/results.md for their sources)."""
 
 from __future__ import annotations
 

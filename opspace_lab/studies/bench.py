@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.catalog import CONTROLLERS
+from ..control.external import column, is_law, order_key
 from ..control.tasks import TASKS
 
 # Nakanishi et al. (2008), Table 1: RMS position error [m], mean of three runs on the robot; columns 1-8.
@@ -85,16 +85,17 @@ def _mark(values: list[float], invalid=None) -> list[str]:
 def markdown_table(measured: dict, paper: dict, title: str, controllers, invalid=frozenset()) -> str:
     """Rows: tasks; cells: measured (paper); marks on each by its own ranking; last column: Spearman rho.
     invalid: (task, controller) cells the watchdog flagged."""
-    head = "| " + title + " | " + " | ".join(f"({c}) {CONTROLLERS[c].name}" for c in controllers) + " | rho |"
+    head = "| " + title + " | " + " | ".join(column(c) for c in controllers) + " | rho |"
     lines = [head, "|" + "---|" * (len(controllers) + 2)]
+    eight = [c for c in controllers if not is_law(c)]  # the paper's columns (an own law has no paper value)
     for task, row in measured.items():
         vals = [row[c] for c in controllers]
         ours = _mark(vals, [(task, c) in invalid for c in controllers])
-        ref = [paper[task][c - 1] for c in controllers] if task in paper else None
+        ref = [paper[task][c - 1] for c in eight] if task in paper else None
         # the paper's marks are its own, over all eight controllers
-        theirs = [_mark(list(paper[task]))[c - 1] for c in controllers] if ref else ["-"] * len(controllers)
-        rho = spearman(vals, ref) if ref else float("nan")
-        cells = [f"{o} ({p})" for o, p in zip(ours, theirs)]
+        theirs = {c: _mark(list(paper[task]))[c - 1] for c in eight} if ref else {}
+        rho = spearman([row[c] for c in eight], ref) if ref else float("nan")
+        cells = [f"{o} ({theirs.get(c, '-')})" for o, c in zip(ours, controllers)]
         shown = "n/a" if np.isnan(rho) else f"{rho:+.2f}"
         lines.append(f"| {TASKS[task].label} | " + " | ".join(cells) + f" | {shown} |")
     return "\n".join(lines)
@@ -143,7 +144,7 @@ def plot(rows: list[dict], path, preset: str) -> None:
     if not tasks:
         raise ValueError("nothing to plot: none of the paper's figure tasks "
                          f"({', '.join(FIGURE_TASKS)}) was in the bench")
-    controllers = sorted({c for _, c in traj})
+    controllers = sorted({c for _, c in traj}, key=order_key)
     ncol = 4
     nrow_per = int(np.ceil(len(controllers) / ncol))
     fig, axes = plt.subplots(nrow_per * len(tasks), ncol, figsize=(3.4 * ncol, 3.1 * nrow_per * len(tasks)),
@@ -168,7 +169,7 @@ def plot(rows: list[dict], path, preset: str) -> None:
                 ax.set_aspect("equal")
                 ax.set_xlabel("x [cm]")
                 ax.set_ylabel("z [cm]")
-            ax.set_title(f"{TASKS[task].label}: ({c}) {CONTROLLERS[c].name}", fontsize=8)
+            ax.set_title(f"{TASKS[task].label}: {column(c)}", fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
         for j in range(len(controllers), nrow_per * ncol):

@@ -62,15 +62,17 @@ def recording_overhead(task: str = "figure8_slow", controller=5, repeats: int = 
             "attributed": c / a, "difference": (b - a) / a, "file_MB": size / 1e6}
 
 
-def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task: str = "figure8_slow") -> list[dict]:
+def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task: str = "figure8_slow",
+               laws=()) -> list[dict]:
     """Median wall time of one closed-loop step per controller (Runner.step: sensing, target, controller model,
     law, delay, torque limits, actuator, mj_step and the step's log row), beside a bare mj_step on the same plant
-    model. Measured interleaved in one process: each repeat times the bare step and then every controller, so
-    that a change in the machine's load falls on all of them alike. ratio = closed-loop / bare."""
+    model; laws: own laws (control.external.LawSpec) timed beside them. Measured interleaved in one process: each
+    repeat times the bare step and then every controller, so that a change in the machine's load falls on all of
+    them alike. ratio = closed-loop / bare."""
     import mujoco
 
     from ..control.catalog import CONTROLLERS
-    from ..control.gains import paper_gains
+    from ..control.external import gains_for, short_name, tag_of
     from ..control.tasks import get_task
     from ..model.robot import load_robot
     from ..plant.presets import get_preset
@@ -79,7 +81,8 @@ def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task
     robot = load_robot()
     pre = get_preset(preset)
     spec = get_task(task)
-    runners = {c: Runner(robot, pre, c, paper_gains(c, spec.setting, robot), spec) for c in CONTROLLERS}
+    runners = {tag_of(c): Runner(robot, pre, c, gains_for(c, spec.setting, robot), spec)
+               for c in (*CONTROLLERS, *laws)}
     log = StepLog(steps, robot.n)
     sim = runners[1].sim  # the bare step runs on a plant of the same preset
 
@@ -101,16 +104,16 @@ def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task
 
     for r in runners.values():  # compile and warm up
         closed_loop(r)
-    times = {c: [] for c in (0, *CONTROLLERS)}
+    times = {c: [] for c in (0, *runners)}
     for _ in range(repeats):
         times[0].append(bare())
         for c, r in runners.items():
             times[c].append(closed_loop(r))
     base = float(np.median(times[0]))
     rows = [{"controller": 0, "name": "bare mj_step", "step_us": base * 1e6, "ratio": 1.0}]
-    for c in CONTROLLERS:
+    for c in runners:
         cost = float(np.median(times[c]))
-        rows.append({"controller": c, "name": CONTROLLERS[c].name, "step_us": cost * 1e6, "ratio": cost / base})
+        rows.append({"controller": c, "name": short_name(c), "step_us": cost * 1e6, "ratio": cost / base})
     return rows
 
 

@@ -3,7 +3,7 @@ preset (`opspace-lab effects`). The effects are the knobs by which a simulated a
 
     model_error    relative error of the controller model's inertial parameters (seeded, physically valid)
     torque_bias    a constant torque error of the plant's three wrist joints [N m] (a force loop's offset, seal
-                   friction, hose torque: unsourced in size, see README "What separates the controllers")
+                   friction, hose torque: unsourced in size, see docs/results.md, "What separates the controllers")
     coulomb        a scale on the plant's Coulomb friction (the preset's, from SL's identified set)
     actuator_lag   the first-order lag of the plant's actuators [s]
     sensor_noise   the joint angle noise [rad]
@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.catalog import CONTROLLERS
+from ..control.external import column, is_law, order_key
 from ..control.gains import paper_gains
 from ..control.tasks import TASKS
 from ..model.robot import Robot, load_robot
@@ -135,9 +136,10 @@ def _mean_rms(rows, effect, task, c) -> tuple[list[float], list[float]]:
 def effects_table(result: dict) -> str:
     """Markdown: per effect and level, each controller's RMS position error [mm] on the first task."""
     task = result["tasks"][0]
-    controllers = sorted({r["controller"] for r in result["rows"]})
+    controllers = sorted({r["controller"] for r in result["rows"]}, key=order_key)
     lines = [f"RMS position error [mm], {TASKS[task].label}, preset `{result['preset']}`, one effect at a time",
-             "", "| effect | level | " + " | ".join(f"({c})" for c in controllers) + " |",
+             "", "| effect | level | " + " | ".join(column(c) if is_law(c) else f"({c})" for c in controllers)
+             + " |",
              "|---|---|" + "---|" * len(controllers)]
     for effect in result["effects"]:
         levels = result["effects"][effect]
@@ -147,7 +149,8 @@ def effects_table(result: dict) -> str:
                      for c in controllers]
             lines.append(f"| {effect} | {lv:g} | " + " | ".join(cells) + " |")
     lines += ["", "Paper's robot (Table 1): " + ", ".join(
-        f"({c}) {1000 * PAPER_TABLE1[task][c - 1]:.1f}" for c in controllers if task in PAPER_TABLE1)]
+        f"({c}) {1000 * PAPER_TABLE1[task][c - 1]:.1f}" for c in controllers
+        if task in PAPER_TABLE1 and not is_law(c))]
     return "\n".join(lines)
 
 
@@ -160,7 +163,7 @@ def effects_plot(result: dict, path) -> None:
     import matplotlib.pyplot as plt
 
     task = result["tasks"][0]
-    controllers = sorted({r["controller"] for r in result["rows"]})
+    controllers = sorted({r["controller"] for r in result["rows"]}, key=order_key)
     names = list(result["effects"])
     colours = plt.get_cmap("tab10")
     fig, axes = plt.subplots(1, len(names), figsize=(4.3 * len(names), 4.4), squeeze=False)
@@ -168,8 +171,10 @@ def effects_plot(result: dict, path) -> None:
         levels = result["effects"][effect]
         for c in controllers:
             xs, ys = _mean_rms(result["rows"], effect, task, c)
-            ax.plot(xs, [1000 * y for y in ys], "o-", color=colours(c - 1), lw=1.4, ms=3.5,
-                    label=f"({c}) {CONTROLLERS[c].name}")
+            colour = colours(8) if is_law(c) else colours(c - 1)  # an own law: the ninth colour
+            ax.plot(xs, [1000 * y for y in ys], "o-", color=colour, lw=1.4, ms=3.5, label=column(c))
+            if is_law(c):
+                continue
             if task in PAPER_TABLE1:  # the robot's value, at the right edge
                 ax.plot([levels[-1] * 1.04 if levels[-1] else 1.0], [1000 * PAPER_TABLE1[task][c - 1]], "<",
                         color=colours(c - 1), ms=7, clip_on=False)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.catalog import CONTROLLERS
+from ..control.external import column, is_law, tag_of
 from ..plant.knobs import as_knobs
 from ..plant.presets import Push
 from ..run.parallel import run_all
@@ -33,6 +34,11 @@ def push_pair(spec: dict) -> dict:
     push = spec.pop("push")
     free = run_experiment(TASK, **spec)
     pushed = run_experiment(TASK, push=push, **spec)
+    return push_metrics(free, pushed, push, spec["controller"])
+
+
+def push_metrics(free, pushed, push: Push, controller) -> dict:
+    """The push test's measures from the two runs (RunResults) of one controller, without and with `push`."""
     n = min(len(free.t), len(pushed.t))
     t = pushed.t[:n]
     d_elbow = np.linalg.norm(pushed.elbow[:n] - free.elbow[:n], axis=1)
@@ -45,8 +51,9 @@ def push_pair(spec: dict) -> dict:
     if len(above) and above[-1] == n - 1:
         recovery = float("inf")  # not recovered by the end of the run
     step = 10
+    peak_hand = float(d_hand[after].max()) if after.any() else 0.0
     return {
-        "controller": spec["controller"], "peak_elbow_m": peak_elbow, "peak_hand_m": float(d_hand[after].max()),
+        "controller": tag_of(controller), "peak_elbow_m": peak_elbow, "peak_hand_m": peak_hand,
         "recovery_s": recovery, "diverged": bool(free.diverged or pushed.diverged),
         "applied_force_N": float(np.linalg.norm(pushed.push_force, axis=1).max()),
         "trace": {"t": t[::step].tolist(), "elbow": d_elbow[::step].tolist(), "hand": d_hand[::step].tolist()},
@@ -73,7 +80,9 @@ def push_table(rows: list[dict]) -> str:
     for r in rows:
         rec = "not recovered" if not np.isfinite(r["recovery_s"]) else f"{r['recovery_s']:.2f}"
         div = " (diverged)" if r["diverged"] else ""
-        lines.append(f"| ({r['controller']}) {CONTROLLERS[r['controller']].label}{div} | "
+        c = r["controller"]
+        name = column(c) if is_law(c) else f"({c}) {CONTROLLERS[c].label}"
+        lines.append(f"| {name}{div} | "
                      f"{1000 * r['peak_elbow_m']:.1f} | {1000 * r['peak_hand_m']:.2f} | {rec} |")
     return "\n".join(lines)
 
@@ -87,7 +96,7 @@ def push_plot(rows: list[dict], path) -> None:
     fig, (a, b) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     for r in rows:
         tr = r["trace"]
-        name = f"({r['controller']}) {CONTROLLERS[r['controller']].name}"
+        name = column(r["controller"])
         a.plot(tr["t"], np.array(tr["elbow"]) * 1000, label=name, lw=1.3)
         b.plot(tr["t"], np.array(tr["hand"]) * 1000, label=name, lw=1.3)
     for ax in (a, b):

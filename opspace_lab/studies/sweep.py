@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.catalog import CONTROLLERS
+from ..control.external import column, order_key
 from ..control.tasks import TASKS
 from ..plant.presets import KNOBS, get_preset
 from ..run.parallel import GAIN_NAMES, run_all
@@ -53,14 +54,14 @@ def sweep_plot(rows: list[dict], path) -> None:
     param = rows[0]["param"]
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 4.2), squeeze=False)
     for ax, task in zip(axes[0], tasks):
-        for c in sorted({r["controller"] for r in rows}):
+        for c in sorted({r["controller"] for r in rows}, key=order_key):
             pts = {}
             for r in rows:
                 if r["task"] == task and r["controller"] == c:
                     v = np.nan if r["diverged"] or r["rms_position_m"] is None else r["rms_position_m"]
                     pts.setdefault(r["value"], []).append(v)
             xs = sorted(pts)
-            ax.plot(xs, [1000 * np.mean(pts[x]) for x in xs], "o-", label=f"({c}) {CONTROLLERS[c].name}", lw=1.2)
+            ax.plot(xs, [1000 * np.mean(pts[x]) for x in xs], "o-", label=column(c), lw=1.2)
         ax.set_title(TASKS[task].label)
         ax.set_xlabel(param)
         ax.set_ylabel("RMS position error [mm]")
