@@ -10,11 +10,11 @@ import time
 import numpy as np
 import viser
 
-from ..control.catalog import CONTROLLERS, LESSONS
+from ..control.external import display
 from ..model.dynamics import param_sets
 from . import commands as cmd
 from ._viser_compat import handle_uuid
-from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, Control, arm_choice, with_options
+from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, Control, arm_choice, controller_choice, with_options
 from .gate import Gate
 from .plots import LivePlots
 from .lab import Lab, LabSnapshot
@@ -130,10 +130,10 @@ class LabApp:
                          "the target, *red arrow* a push.")
         self.lesson = gui.add_markdown("")
         first = lab.arms[0].settings
-        initial = {"controller": CONTROLLER_CHOICES[first.controller - 1], "task": first.task,
+        initial = {"controller": controller_choice(first.controller), "task": first.task,
                    "setting": first.setting, "preset": first.preset, "drag_k": first.drag_stiffness,
                    "record": lab.arms[0].recording.on}
-        options = {"arm": [arm_choice(i) for i in range(n)],
+        options = {"arm": [arm_choice(i) for i in range(n)], "controller": (*CONTROLLER_CHOICES, *lab.laws.tags),
                    "model": ("preset's", *param_sets(lab.robot), *self.models)}
         self._handles = []
         folders: dict[str, list[Control]] = {}
@@ -230,7 +230,7 @@ class LabApp:
         notice = st["notice"]
         self.status.content = st["text"] + (f"  \n{notice}" if notice else "")
         self._show(snap)
-        rows = "\n".join(f"| {i + 1} | {c} {CONTROLLERS[c].name} | {'-' if rms is None else f'{1000 * rms:.2f}'} |"
+        rows = "\n".join(f"| {i + 1} | {display(c)} | {'-' if rms is None else f'{1000 * rms:.2f}'} |"
                          for i, c, rms in st["leaderboard"])
         self.leaderboard.content = ("**Leaderboard**: RMS hand error over the last whole task cycle\n\n"
                                     "| arm | controller | RMS [mm] |\n|---|---|---|\n" + rows)
@@ -242,7 +242,7 @@ class LabApp:
         stopped): each compared with what the panel last showed, so a user's own change is never fought."""
         st = snap.status
         arm = snap.arms[st["selected"]].status
-        now = {"arm": arm_choice(st["selected"]), "controller": CONTROLLER_CHOICES[arm["controller"] - 1],
+        now = {"arm": arm_choice(st["selected"]), "controller": controller_choice(arm["controller"]),
                "setting": arm["setting"], "speed": st["speed"], "record": st["recording"]}
         key = (st["selected"], arm["controller"], arm["setting"], arm["task"], arm["runs"])
         for name, value in now.items():
@@ -253,6 +253,5 @@ class LabApp:
                 c = BY_KEY[name]
                 handle.value = min(max(arm["gains"][name], c.lo), c.hi)
             self.kqd_scale.value = arm["gains"]["Kqd_scale"]
-            info, (does, tries) = CONTROLLERS[arm["controller"]], LESSONS[arm["controller"]]
-            self.lesson.content = f"**{arm['controller']}: {info.label}.** {does}  \n*Try:* {tries}"
+            self.lesson.content = arm["lesson"]  # the controller's, or an own law's (laws.LawTable.lesson)
         self._shown = dict(now, gains=key)

@@ -14,14 +14,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..control.catalog import CONTROLLERS, controller_info
-from ..control.gains import paper_gains
+from ..control.external import gains_for
 from ..control.tasks import get_task
 from ..model.robot import Robot
 from ..plant.presets import get_preset
 from ..run.runner import Runner, StepLog
 from ..studies.push import PUSH
 from .commands import MAX_DRAG_REACH, drag_point_ok
+from .laws import FALLBACK, LawTable, display, is_law
 from .scoring import CycleScore, History, PlotHistory
 from .session import ArmRecording, Session
 
@@ -37,7 +37,7 @@ SHOWN_GAINS = ("Kp", "Kd", "Ko", "Ka", "alpha")  # the panel's sliders (first va
 class ArmSettings:
     """What the GUI controls of one arm. Gain overrides apply on top of the paper's gains at `setting`."""
 
-    controller: int = 5
+    controller: int | str = 5  # 1-8, or a loaded law's tag "law:ClassName" (laws.LawTable)
     task: str = "figure8_slow"
     preset: str = "ideal"
     params: str | None = None  # None: the preset's model
@@ -70,10 +70,12 @@ class Snapshot:
 
 class Arm:
     def __init__(self, robot: Robot, index: int, settings: ArmSettings, session: Session, record: bool, clock,
-                 notify):
-        """index: 0-based, in the lab's row; notify(text): the lab's notice; clock: the lab's wall clock."""
+                 notify, laws: LawTable | None = None):
+        """index: 0-based, in the lab's row; notify(text): the lab's notice; clock: the lab's wall clock; laws:
+        the laws the operator loaded (serve --law), which settings.controller may name by tag."""
         self.robot, self.index, self.settings, self.clock, self._notify = robot, index, settings, clock, notify
         self.initial_controller = settings.controller
+        self.laws = laws or LawTable()
         self.events: list[tuple[float, str]] = []  # what the current run's recording was told (tests read it)
         self.runs = 0
         self.drag_owner: int | None = None
@@ -82,7 +84,7 @@ class Arm:
 
     @property
     def label(self) -> str:
-        return f"{self.settings.controller} {CONTROLLERS[self.settings.controller].name.replace('_', ' ')}"
+        return display(self.settings.controller).replace("_", " ")
 
     def notify(self, text: str) -> None:
         self._notify(text)
@@ -92,9 +94,9 @@ class Arm:
         self.recording.event(self.runner.t, text, level)
 
     # -- runs -------------------------------------------------------------------------------------------------
-    def gains(self, controller: int):
+    def gains(self, controller):
         """The paper's gains at the current setting, with the GUI's overrides (Kqd_scale scales the paper's Kqd)."""
-        g = paper_gains(controller, self.settings.setting, self.robot)
+        g = gains_for(self.laws.key(controller), self.settings.setting, self.robot)
         over = dict(self.settings.gain_overrides)
         if "Kqd_scale" in over:
             over["Kqd"] = g.Kqd * over.pop("Kqd_scale")
@@ -102,11 +104,10 @@ class Arm:
 
     def _runner(self, at: tuple[float, float] | None) -> Runner:
         s = self.settings
-        preset = get_preset(s.preset).with_knobs(**s.knobs)
-        runner = Runner(self.robot, preset, s.controller, self.gains(s.controller), get_task(s.task), s.params)
+        runner = Runner(self.robot, get_preset(s.preset).with_knobs(**s.knobs), self.laws.key(s.controller),
+                        self.gains(s.controller), get_task(s.task), s.params)
         if at is not None:
-            q0 = self.robot.q_default
-            runner.start_at(q0, np.zeros_like(q0), *at)
+            runner.start_at(self.robot.q_default, np.zeros(self.robot.n), *at)
         return runner
 
     def new_run(self, reason: str, at: tuple[float, float] | None = None) -> None:
@@ -128,8 +129,8 @@ class Arm:
         if self.recording.on:
             self.recording.open(reason)
         s = self.settings
-        self.event(f"{reason}: {get_task(s.task).label} under controller {s.controller} "
-                   f"({CONTROLLERS[s.controller].label}), preset {s.preset}")
+        self.event(f"{reason}: {get_task(s.task).label} under controller {self.laws.title(s.controller)}, "
+                   f"preset {s.preset}")
 
     def _task_path(self) -> np.ndarray:
         r = self.runner
@@ -154,19 +155,19 @@ class Arm:
 
     # -- commands (commands.py) -------------------------------------------------------------------------------
     def set_controller(self, key) -> None:
-        """A switch starts from the paper's gains of the new controller."""
-        number = controller_info(key).number
+        """A switch starts from the paper's gains of the new controller (a number, or a loaded law's tag)."""
+        c = self.laws.choose(key)
         s = self.settings
-        s.controller, s.gain_overrides = number, {}
-        self.runner.set_controller(number, self.gains(number))
-        self._bumpless(f"controller -> {number}", f"controller -> {number} ({CONTROLLERS[number].label})")
+        s.controller, s.gain_overrides = c, {}
+        self.runner.set_controller(self.laws.key(c), self.gains(c))
+        self._bumpless(f"controller -> {c}", f"controller -> {self.laws.title(c)}")
 
     def set_setting(self, setting: str) -> None:
         if setting not in SETTINGS:
             raise ValueError(f"unknown gain setting {setting!r}; allowed: {', '.join(SETTINGS)}")
         s = self.settings
         s.setting, s.gain_overrides = setting, {}
-        self.runner.set_controller(s.controller, self.gains(s.controller))
+        self.runner.set_controller(self.laws.key(s.controller), self.gains(s.controller))
         self._bumpless(f"gain setting -> {setting}")
 
     def set_gain(self, name: str, value: float) -> None:
@@ -177,7 +178,7 @@ class Arm:
         except (ValueError, TypeError) as err:
             s.gain_overrides = old
             raise ValueError(str(err)) from None
-        self.runner.set_controller(s.controller, gains)
+        self.runner.set_controller(self.laws.key(s.controller), gains)
         self.event(f"gain {name} -> {value}")
 
     def set_task(self, name: str) -> None:
@@ -185,7 +186,7 @@ class Arm:
         s = self.settings
         s.task, s.gain_overrides = task.name, {}
         s.setting = task.setting if task.name != "hold" else s.setting
-        self.runner.set_controller(s.controller, self.gains(s.controller))
+        self.runner.set_controller(self.laws.key(s.controller), self.gains(s.controller))
         self.runner.set_task(task)
         self.plots.clear_trace()  # the previous task's trace goes with it
         self.path = self._task_path()
@@ -253,10 +254,17 @@ class Arm:
 
     def restart_after_divergence(self, message: str) -> bool:
         """The divergence policy: the arm starts over at the default posture with the paper's gains, on the lab's
-        clock. False where it diverged again within DIVERGE_AGAIN of such a restart: then the lab's defaults."""
+        clock. Where it diverged again within DIVERGE_AGAIN of such a restart: a law arm runs laws.FALLBACK, any
+        other returns False (the lab's defaults)."""
         r = self.runner
         if self._after_divergence and r.t - self.started < DIVERGE_AGAIN:
-            return False
+            if not is_law(self.settings.controller):
+                return False
+            self.notify(f"Arm {self.index + 1}: {self.label} failed again ({message}); it runs controller "
+                        f"{FALLBACK} now (choose {self.label} in Controller to try it again).")
+            self.settings.controller, self.settings.gain_overrides = FALLBACK, {}
+            self.new_run("law failed again", at=((r.k + 1) * r.sim.dt, r.task_start))
+            return True
         restored = " and the paper's gains restored" if self.settings.gain_overrides else ""
         self.settings.gain_overrides = {}
         self.notify(f"Arm {self.index + 1} ({self.label}) diverged ({message}); it starts over at the default "
@@ -279,7 +287,8 @@ class Arm:
         force, point = sim.push_state()
         target = r.target(r.t)
         s = self.settings
-        status = {"controller": s.controller, "label": self.label, "task": s.task, "preset": s.preset,
+        status = {"controller": s.controller, "label": self.label, "lesson": self.laws.lesson(s.controller),
+                  "task": s.task, "preset": s.preset,
                   "setting": s.setting, "recording": str(self.recording.path) if self.recording.path else None,
                   "orientation": r.task.orientation, "dragging": self.drag_owner is not None,
                   "cycle_rms": self.score.last, "runs": self.runs, "saturated": self.saturated,

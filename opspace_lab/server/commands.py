@@ -54,8 +54,9 @@ class Command:
 # -- the selected arm ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SetController(Command):
-    """Switch to controller 1-8, bumpless, from the paper's gains of the new controller."""
-    controller: int
+    """Switch to controller 1-8 (or a law `serve --law` loaded, by its tag), bumpless, from the paper's gains of
+    the new controller."""
+    controller: int | str
     scope: ClassVar[str] = "selected"
 
     def apply(self, arm) -> None:

@@ -26,8 +26,14 @@ RUN_BUTTONS = ("Pause", "Resume", "Reset")
 KINDS = ("dropdown", "slider", "number", "checkbox", "buttons", "button")
 
 
-def controller_number(choice: str) -> int:
-    return int(str(choice).split(":", 1)[0])
+def controller_number(choice: str):
+    """A controller choice -> 1-8, or a loaded law's tag "law:ClassName" as it stands (laws.LawTable checks it)."""
+    return choice if str(choice).startswith("law:") else int(str(choice).split(":", 1)[0])
+
+
+def controller_choice(c) -> str:
+    """ArmSettings.controller -> its dropdown choice (a law's is its tag)."""
+    return c if isinstance(c, str) else CONTROLLER_CHOICES[c - 1]
 
 
 def arm_choice(i: int) -> str:
@@ -89,7 +95,7 @@ CONTROLS: tuple[Control, ...] = (
             (arm_choice(0),), initial=arm_choice(0)),  # options: one per arm (Lab)
     Control("mirror", "Run", "A drag pushes every arm", "checkbox", cmd.SetMirror, initial=True),
     Control("controller", "Run", "Controller", "dropdown", lambda v: cmd.SetController(controller_number(v)),
-            CONTROLLER_CHOICES, initial=CONTROLLER_CHOICES[4]),
+            CONTROLLER_CHOICES, initial=CONTROLLER_CHOICES[4]),  # options: the eight and serve --law's tags
     Control("task", "Run", "Task", "dropdown", cmd.SetTask, TASK_CHOICES, initial="figure8_slow"),
     Control("setting", "Run", "Gain setting", "dropdown", cmd.SetSetting, ("high", "low"), initial="high"),
     Control("speed", "Run", "Speed (x real time)", "slider", cmd.SetSpeed, lo=0.1, hi=1.0, step=0.05, initial=1.0),

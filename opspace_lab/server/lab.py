@@ -19,13 +19,14 @@ from collections import deque
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ..control.catalog import controller_info
+from ..control.external import controller_key, tag_of
 from ..model.robot import Robot
 from ..record.writer import MAX_RECORDING_GB
 from .arm import Arm, ArmSettings, Snapshot
 from .commands import REBUILD_INTERVAL, Command, Intake
 from .drags import Drags
 from .pacing import Pacing
+from .laws import LawTable
 from .session import Session
 
 MAX_ARMS = 8
@@ -36,15 +37,18 @@ TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque 
 log = logging.getLogger("opspace_lab.server")
 
 
-def parse_controllers(values) -> tuple[int, ...]:
-    """`serve --controllers`: numbers 1-8 (or names), each once, or "all"."""
+def parse_controllers(values) -> tuple:
+    """`serve --controllers`: numbers 1-8 (or names) and the laws of `serve --law` (control.external.LawSpec),
+    each once, at most MAX_ARMS, or "all"."""
     values = [values] if isinstance(values, (int, str)) else list(values)
     if values == ["all"]:
         return tuple(range(1, MAX_ARMS + 1))
-    numbers = tuple(controller_info(v).number for v in values)
-    if not numbers or len(set(numbers)) != len(numbers):
-        raise ValueError(f"--controllers takes each of 1-8 at most once (or all), got {' '.join(map(str, values))}")
-    return numbers
+    keys = tuple(controller_key(v) for v in values)
+    tags = [tag_of(k) for k in keys]
+    if not keys or len(set(tags)) != len(tags) or len(keys) > MAX_ARMS:
+        raise ValueError(f"--controllers takes each of 1-8 at most once (or all), and with the --law laws at most "
+                         f"{MAX_ARMS} arms, got {' '.join(map(str, values))}")
+    return keys
 
 
 @dataclass(frozen=True)
@@ -68,12 +72,13 @@ class Lab:
         self.robot, self.clock = robot, clock
         self.controllers = parse_controllers(controllers)
         self.intake = Intake()  # the mailbox, drained once per tick
+        self.laws = LawTable(c for c in self.controllers if not isinstance(c, int))  # serve --law
         self.session = Session(recordings, max_recording_gb)
         self.messages: deque = deque(maxlen=5)  # notices for the page, the latest last
         self._notice_at = -1e9
         base = settings or ArmSettings()
-        self.arms = [Arm(robot, i, replace(base, controller=c, gain_overrides={}, knobs=dict(base.knobs)),
-                         self.session, recordings is not None, clock, self.notify)
+        self.arms = [Arm(robot, i, replace(base, controller=tag_of(c), gain_overrides={}, knobs=dict(base.knobs)),
+                         self.session, recordings is not None, clock, self.notify, self.laws)
                      for i, c in enumerate(self.controllers)]
         self.selected, self.paused = 0, False
         self.drags = Drags(self.arms)

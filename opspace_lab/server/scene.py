@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from ..control.catalog import CONTROLLERS
+from ..control.external import display
 from ..model.geometry import visual_geoms
 from ..model.spatial import quat_conj, quat_mul
 from ..plant.simulation import Simulation
@@ -18,9 +18,10 @@ TRACE = (235, 90, 0)
 SPACING = 1.2  # [m] between two arms' bases along x, in a side-by-side scene (each arm's plant is its own)
 
 
-def arm_label(arm: int, controller: int) -> str:
-    """What stands above arm `arm` (0-based): its number and its controller's number and short name."""
-    return f"arm {arm + 1}: {controller} {CONTROLLERS[controller].name}"
+def arm_label(arm: int, controller) -> str:
+    """What stands above arm `arm` (0-based): its number and its controller's number and short name (an own
+    law's class name)."""
+    return f"arm {arm + 1}: {display(controller)}"
 
 
 class ArmRow:

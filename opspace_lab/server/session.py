@@ -21,7 +21,7 @@ import traceback
 from datetime import datetime, timezone
 from pathlib import Path
 
-from ..control.catalog import CONTROLLERS
+from ..control.external import file_part, short_name
 from ..record.writer import MAX_RECORDING_GB
 from ..run import recording
 
@@ -120,8 +120,7 @@ class ArmRecording:
             folder = sess.folder()
         except OSError as err:
             return self.failed(err)
-        path = folder / f"{number:03d}_a{arm.index + 1}_{s.task}_c{s.controller}.rrd"
-        info = CONTROLLERS[s.controller]
+        path = folder / f"{number:03d}_a{arm.index + 1}_{s.task}_{file_part(s.controller)}.rrd"  # c5, law-MyLaw
         settings = recording.run_settings(
             r, preset=s.preset, seed=0, setting=s.setting, knobs=dict(s.knobs), window=[r.t, 1e9],
             extra={"live": True, "segment": f"{sess.name}/{number:03d}", "started_by": reason, "t_origin": r.t,
@@ -135,7 +134,8 @@ class ArmRecording:
         self.path, self.k_sent = path, r.k
         sess.open_files[arm.index] = path
         self.segment = {"file": path.name, "number": number, "arm": arm.index + 1, "task": s.task,
-                        "controller": s.controller, "controller_name": info.name, "preset": s.preset,
+                        "controller": s.controller, "controller_name": short_name(s.controller),
+                        "preset": s.preset,
                         "params": r.model.params_name, "setting": s.setting,
                         "gain_overrides": dict(s.gain_overrides), "knobs": dict(s.knobs), "started_by": reason,
                         "t_start": r.t, "t_end": None, "wall_start": datetime.now(timezone.utc).isoformat(),
