@@ -55,6 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="benchmark task (Section 6.1; default figure8_slow, or the recording's with --from)")
     run.add_argument("--controller", default=None,
                      help=f"controller, by number or name (default 5, or the recording's): {_controllers_help()}")
+    run.add_argument("--law", default=None, metavar="FILE.py:CLASS",
+                     help="your own controller in place of --controller (docs/own-controller.md)")
     run.add_argument("--preset", default=None, choices=list(PRESETS),
                      help="plant/model preset (default ideal, or the recording's with --from / --replay-push)")
     run.add_argument("--from", dest="fork", default=None, metavar="REC.rrd@T",
@@ -95,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     push = sub.add_parser("push", help="the compliance push test (Extension 5) for each controller")
     push.add_argument("--controllers", nargs="+", default=None, help="controllers (default: all 8)")
+    _add_law(push)
     push.add_argument("--preset", default="ideal", choices=list(PRESETS))
     push.add_argument("--force", type=float, default=None, help="push magnitude [N] (default 10)")
     push.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
@@ -120,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "mass_matrix_error, gravity_error (default: all, each at its default levels)")
     eff.add_argument("--levels", type=float, nargs="+", default=None, help="levels, for a single --effects")
     eff.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
+    _add_law(eff)
     eff.add_argument("--tasks", nargs="+", default=["figure8_slow"], choices=list(TASKS))
     eff.add_argument("--preset", default="sarcos", choices=list(PRESETS), help="the base every effect is added to")
     eff.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -160,6 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--controllers", nargs="+", default=None, metavar="C",
                      help="side by side: one arm per controller (numbers 1-8 or names, each once; all: eight), the "
                           "same task on one clock (default: one arm)")
+    _add_law(srv, "an arm of its own beside --controllers' (alone: one arm of it)")
     srv.set_defaults(func=cmd_serve)
 
     exp = sub.add_parser("export-scene", help="record a run's 3D scene as NAME.viser and a self-contained NAME.html")
@@ -200,6 +205,12 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
     rep.add_argument("--json", default=None, metavar="PATH", help="also write the numbers as JSON")
     rep.set_defaults(func=cmd_identify_report)
+
+    chk = sub.add_parser("check-law", help="grade your own controller: the paper's properties, each PASS or FAIL with "
+                                           "its number (docs/own-controller.md)")
+    chk.add_argument("law", metavar="FILE.py:CLASS", help="the file and the class of your law")
+    chk.add_argument("--json", default=None, metavar="PATH", help="also write the card as JSON")
+    chk.set_defaults(func=cmd_check_law)
 
     ref = sub.add_parser("reference", help="print this command line's reference (the README's CLI section)")
     ref.set_defaults(func=cmd_reference)
@@ -294,13 +305,27 @@ def _add_selection(p, default_tasks=None) -> None:
     p.add_argument("--tasks", nargs="+", default=default_tasks, choices=list(TASKS), help="tasks (default: all)")
     p.add_argument("--preset", default="ideal", choices=list(PRESETS))
     p.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
+    _add_law(p)
     _add_knobs(p)
 
 
-def _controllers(args) -> list[int]:
+def _add_law(p, what: str = "a column of its own beside the controllers") -> None:
+    p.add_argument("--law", action="append", default=[], metavar="FILE.py:CLASS",
+                   help=f"your own controller (docs/own-controller.md): {what}; repeatable")
+
+
+def _laws(args) -> list:
+    """The --law laws (control.external.LawSpec), each file loaded and its class checked here."""
+    from .control.external import parse_law
+
+    return [parse_law(text) for text in getattr(args, "law", None) or []]
+
+
+def _controllers(args) -> list:
+    """--controllers' numbers (default: all eight), then the --law laws."""
     from .control.catalog import controller_info
 
-    return [controller_info(c).number for c in (args.controllers or CONTROLLERS)]
+    return [controller_info(c).number for c in (args.controllers or CONTROLLERS)] + _laws(args)
 
 
 def cmd_bench(args) -> int:
@@ -314,12 +339,13 @@ def cmd_bench(args) -> int:
     if args.perf:
         from .studies.costs import step_costs, step_stages
 
-        rows = step_costs(args.preset)
+        rows = step_costs(args.preset, laws=_laws(args))
         print(f"closed-loop step (Runner.step: sensing, target, model, law, delay, actuator, mj_step, log row), "
               f"preset {args.preset}, figure8_slow, medians of 15 x 1000 steps, interleaved with the bare mj_step")
         print("| controller | step [us] | ratio to bare mj_step |\n|---|---|---|")
         for r in rows:
-            print(f"| {r['controller'] or '-'} {r['name']} | {r['step_us']:.1f} | {r['ratio']:.1f} |")
+            who = r["name"] if str(r["controller"]).startswith("law:") else f"{r['controller'] or '-'} {r['name']}"
+            print(f"| {who} | {r['step_us']:.1f} | {r['ratio']:.1f} |")
         print(f"\nwhere a control step of controller 5 goes (preset {args.preset}, each stage timed alone):")
         print("| stage | us |\n|---|---|")
         for name, us in step_stages(5, preset=args.preset):
@@ -332,6 +358,7 @@ def cmd_bench(args) -> int:
     specs = family_specs(preset, controllers, tasks, args.seeds, _knobs(args), args.c1_anchored, args.record,
                          trajectory_tasks=FIGURE_TASKS if args.plot else ())
     rows = add_steady_offsets(run_all(specs, workers=args.workers, dask=args.dask), keep_trajectories=bool(args.plot))
+    controllers = [getattr(c, "tag", c) for c in controllers]  # an own law's column: "law:ClassName"
     print(report([r for r in rows if not r.get("c1_anchored")], controllers, name))
     text, evidence = family_report(rows, preset)
     print("\n" + text)
@@ -428,8 +455,8 @@ def _check_param_file(params: str) -> None:
 
 
 def cmd_run(args) -> int:
-    from .control.catalog import controller_info
-    from .control.gains import Gains, paper_gains
+    from .control.external import controller_key, gains_for, is_law, parse_law, tag_of
+    from .control.gains import Gains
     from .control.tasks import get_task
     from .plant.presets import KNOBS
     from .run.experiment import fork_start, push_replay, run_experiment
@@ -445,12 +472,17 @@ def cmd_run(args) -> int:
     if args.replay_push and task != origin["task"]:
         raise ValueError(f"--replay-push replays {origin['task']}'s pushes on the same task, not {task}")
     preset = args.preset or (origin["preset"] if origin else "ideal")
-    controller = args.controller or (origin["controller"] if origin else 5)
+    if args.law and args.controller:
+        raise ValueError("--law runs your own controller in place of --controller: give one of them")
+    controller = parse_law(args.law) if args.law else (args.controller or (origin["controller"] if origin else 5))
+    if is_law(controller) and not args.law:
+        raise ValueError(f"the recording ran your own law {controller}: give it with --law FILE.py:{controller[4:]}")
+    controller = controller_key(controller)
     knobs = _knobs(args) or {k: v for k, v in (origin or {}).get("knobs", {}).items() if k in KNOBS}
     gains = None
     if args.gains is not None:
-        gains = paper_gains(controller, args.gains)
-    elif origin and controller_info(controller).number == origin["controller"] and origin.get("gains"):
+        gains = gains_for(controller, args.gains)
+    elif origin and tag_of(controller) == origin["controller"] and origin.get("gains"):
         gains = Gains(**origin["gains"])  # the same controller goes on with the gains it was recorded with
     if args.params is not None and not args.allow_inconsistent:
         _check_param_file(args.params)
@@ -464,9 +496,8 @@ def cmd_run(args) -> int:
     if args.json:
         print(json.dumps(res.summary() | {"preset": res.settings["preset"], "settings": res.settings}, indent=2))
         return 0
-    info = CONTROLLERS[res.controller]
     print(f"task        {res.task} ({get_task(res.task).label})")
-    print(f"controller  {info.number}: {info.label}")
+    print(f"controller  {res.controller}: {res.settings['controller_label']}")
     print(f"preset      {res.settings['preset']} (controller model: {res.settings['params']})")
     if res.settings.get("forked_from"):
         print(f"forked from {res.settings['forked_from']} (its state and task phase)")
@@ -490,10 +521,29 @@ def cmd_run(args) -> int:
 def cmd_serve(args) -> int:
     from .server import serve
 
+    laws = _laws(args)
+    if laws and args.controllers == ["all"]:
+        raise ValueError("--controllers all fills the lab's eight arms: name at most seven beside --law")
+    controllers = [*(args.controllers or []), *laws] or None  # a law's arm after the built-ins'
     serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=args.token,
           allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent,
-          max_recording_gb=args.max_recording_gb, controllers=args.controllers)
+          max_recording_gb=args.max_recording_gb, controllers=controllers)
     return 0
+
+
+def cmd_check_law(args) -> int:
+    """The card printed; exit status 1 where a graded check failed."""
+    from dataclasses import asdict
+
+    from .control.external import parse_law
+    from .studies.law_card import card, card_text
+
+    spec = parse_law(args.law)
+    checks = card(spec)
+    print(card_text(spec, checks))
+    if args.json:
+        Path(args.json).write_text(json.dumps({"law": str(spec), "checks": [asdict(c) for c in checks]}, indent=1))
+    return 1 if any(c.passed is False for c in checks) else 0
 
 
 def cmd_export(args) -> int:

@@ -28,6 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
     parser.add_argument("--arms", type=int, default=1, help="live: arms side by side (controllers 1..ARMS), 1-8")
     parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
+    parser.add_argument("--law", default=None, metavar="FILE.py:CLASS",
+                        help="live: one arm of this own law (docs/own-controller.md) beside one arm of controller 5, "
+                             "each measured alone with the same browsers")
     parser.add_argument("--browser-priority", choices=("low", "chromium"), default="low",
                         help="live: the pages at nice 19 (low, default: they take what the lab leaves, as browsers on "
                              "a class's own machines) or as Chromium sets itself (its GPU threads at nice -8 when run "
@@ -66,10 +69,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.what == "live":
         if not 1 <= args.arms <= 8:
             parser.error(f"--arms takes 1 to 8, got {args.arms}")
-        for n in args.browsers:
-            r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority)
+        runs = [(None, "")]
+        if args.law:
+            from ..control.external import parse_law
+
+            law = parse_law(args.law)
+            runs = [([5], "controller 5: "), ([law], f"{law.class_name}: ")]
+        for n, (controllers, who) in ((n, run) for n in args.browsers for run in runs):
+            r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority,
+                         controllers=controllers)
             slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
-            print(f"{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients, priority "
+            print(f"{who}{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients, priority "
                   f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
                   f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, "
                   f"3D view at {r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s")

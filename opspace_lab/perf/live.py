@@ -56,13 +56,14 @@ def _stop_pages(pages) -> None:
 
 
 def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1,
-             browser_priority: str = "low", warmup: float = 10.0) -> dict:
+             browser_priority: str = "low", warmup: float = 10.0, controllers=None) -> dict:
     """The browser lab's real-time factor and the server process's CPU use with `browsers` headless Chromium
     pages connected (Debian's /usr/bin/chromium through playwright, driven from a process of their own, as a
     class's browsers would be) and recording on; arms > 1: side by side, one arm per controller 1..arms. rtf: sim
     time over wall time, over `seconds` after `warmup` seconds with the pages connected; speed: the clock's speed
     at the end (below 1 where the lab slowed it to keep up); browser_priority: see browser_command;
-    browser_cores: the pages' CPU over the window."""
+    browser_cores: the pages' CPU over the window; controllers: the arms' controllers in place of 1..arms (an own
+    law as a control.external.LawSpec)."""
     import subprocess
 
     from ..server import serve, shutdown
@@ -70,7 +71,7 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
     port = _free_port()
     with tempfile.TemporaryDirectory() as tmp:
         app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
-                                 controllers=list(range(1, arms + 1)))
+                                 controllers=list(controllers or range(1, arms + 1)))
         pages = subprocess.Popen(browser_command(browsers, port, browser_priority), stdout=subprocess.PIPE,
                                  text=True, start_new_session=True)
         try:
@@ -92,7 +93,7 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
             _stop_pages(pages)
             shutdown(app, lab, server)
     return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": (c1 - c0) / (w1 - w0),
-            "seconds": seconds, "arms": arms, "speed": speed, "browser_priority": browser_priority,
+            "seconds": seconds, "arms": len(lab.arms), "speed": speed, "browser_priority": browser_priority,
             "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0), "scene_rate": scene_rate}
 
 
