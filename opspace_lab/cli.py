@@ -216,7 +216,23 @@ def build_parser() -> argparse.ArgumentParser:
     ref.set_defaults(func=cmd_reference)
 
     _add_recording_commands(sub)
+    _add_lesson_commands(sub)
     return parser
+
+
+def _add_lesson_commands(sub) -> None:
+    """lesson list | run NAME | guide: the paper taught in steps, each claim measured (docs/lessons.md)."""
+    les = sub.add_parser("lesson", help="the paper taught in steps: list the lessons, run one headless with every "
+                                        "claim measured, or write the lecturer's guide")
+    lsub = les.add_subparsers(dest="lesson_command", required=True)
+    lsub.add_parser("list", help="the lessons, one a line").set_defaults(func=cmd_lesson_list)
+    lr = lsub.add_parser("run", help="every step in sim time: each claim with its number, PASS or FAIL (exit 0 "
+                                     "only when all hold)")
+    lr.add_argument("name", help="a lesson (opspace-lab lesson list), or all")
+    lr.set_defaults(func=cmd_lesson_run)
+    lg = lsub.add_parser("guide", help="the lecturer's guide from the definitions, with the numbers of a run")
+    lg.add_argument("-o", "--output", type=_out_file, default=None, help="write it here (default: print it)")
+    lg.set_defaults(func=cmd_lesson_guide)
 
 
 RECORDING_COMMANDS = ("inspect", "compare")
@@ -594,6 +610,41 @@ def cmd_identify_report(args) -> int:
     print(report_markdown(rep))
     if args.json:
         Path(args.json).write_text(json.dumps(rep, indent=2))
+    return 0
+
+
+def cmd_lesson_list(args) -> int:
+    from .lessons import LESSONS
+
+    for lesson in LESSONS:
+        print(f"{lesson.name:24s} {lesson.title} ({len(lesson.steps)} step{'s' if len(lesson.steps) > 1 else ''}; "
+              f"{lesson.section})")
+    return 0
+
+
+def cmd_lesson_run(args) -> int:
+    from .lessons import LESSONS, get_lesson
+    from .lessons.runner import run_lesson
+
+    lessons = LESSONS if args.name == "all" else (get_lesson(args.name),)
+    results = [c for lesson in lessons for step in run_lesson(lesson) for c in step]
+    failed = [c for c in results if not c.holds]
+    print(f"{len(results) - len(failed)} of {len(results)} claims hold")
+    return 0 if not failed else 1
+
+
+def cmd_lesson_guide(args) -> int:
+    from .lessons import LESSONS
+    from .lessons.guide import guide_markdown
+    from .lessons.runner import run_lesson
+
+    measured = {lesson.name: run_lesson(lesson, out=lambda _: None) for lesson in LESSONS}
+    text = guide_markdown(LESSONS, measured)
+    if args.output:
+        Path(args.output).write_text(text)
+        print(f"wrote {args.output}")
+    else:
+        print(text, end="")
     return 0
 
 

@@ -1,6 +1,6 @@
 """The house's layout: imports run one way between the parts, and there is no import circle anywhere.
 
-model <- control, plant, record <- run <- studies, identify <- server <- cli, perf (the package's top level).
+model <- control, plant, record <- run <- studies, identify <- server <- lessons <- cli, perf (the package's top level).
 A part may import itself and any part of a lower rank; parts of one rank do not import each other. Every import
 counts, also one inside a function: a deferred import hides a circle, it does not remove it."""
 
@@ -14,8 +14,9 @@ from pathlib import Path
 import opspace_lab as osl
 
 PACKAGE = Path(osl.__file__).resolve().parent
-RANK = {"model": 0, "control": 1, "plant": 1, "record": 1, "run": 2, "studies": 3, "identify": 3, "server": 4}
-TOP = 5  # cli.py, __main__.py, __init__.py and the perf package (the benchmarks)
+RANK = {"model": 0, "control": 1, "plant": 1, "record": 1, "run": 2, "studies": 3, "identify": 3, "server": 4,
+        "lessons": 5}
+TOP = 6  # cli.py, __main__.py, __init__.py and the perf package (the benchmarks)
 
 
 def modules(root: Path) -> dict[str, Path]:

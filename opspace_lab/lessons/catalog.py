@@ -1,0 +1,127 @@
+"""The lessons: the paper taught in steps, each claim a number the lab measures (`opspace-lab lesson run NAME`).
+
+Every bound was set from a run of this lab (ideal and sarcos presets, seed 0) with a margin, and is checked by
+tests/test_lessons.py; where the lab does not show what the paper says, the step says so (lessons robot_separates and model_error).
+"""
+
+from __future__ import annotations
+
+from ..server.commands import Push
+from .model import Action, Claim, Lesson, Pull, Release, Step, best, measure, ratio, worst
+
+ALL = (1, 2, 3, 4, 5, 6, 7, 8)
+ELBOW_LIFT = (0.0, 0.0, 0.15)  # [m] a held pull on the elbow: the spring's pointer above where the link was
+
+LESSONS = (
+    Lesson("all_equal", "In simulation all eight are equal", "With a perfect model the eight laws of Section 3 "
+           "all track the slow figure 8 to a fraction of a millimetre; controller 5 alone keeps a residual, the "
+           "interference of its torque null space with the task (eq. (48)).", "Sections 3, 7; eq. (48)", (
+        Step("Eight arms, the ideal plant", "Which controller tracks the figure 8 worst, and by how much?",
+             "the hand error plot and the leaderboard", ALL, (
+                 Claim("every controller but 5 tracks within 0.5 mm", worst("rms_position", (1, 2, 3, 4, 6, 7, 8),
+                                                                           (2, 10)), "<", 0.5),
+                 Claim("5's error is more than 10x the worst of the others: eq. (48)'s interference",
+                       ratio(measure("rms_position", 5, (2, 10)), worst("rms_position", (1, 2, 3, 4, 6, 7, 8),
+                                                                        (2, 10))), ">", 10.0)),
+             duration=10.0),)),
+    Lesson("robot_separates", "On the robot they separate", "The paper's Table 1: on the real arm 1, 2 and 5 beat "
+           "3, 4, 6, 7 and 8. SL's sensing and its identified model alone (sarcos) do not separate them; a plant "
+           "drawn from SL's other identifications (the robot family, nothing fitted: docs/family.md) does, through "
+           "a static gravity error; the fitted wrist torque error of sarcos_fit (fitted to Table 1's figure8_slow "
+           "column) does too, by construction.", "Sections 6, 7; Table 1", (
+        Step("The sourced sensing and model", "Do the controllers separate with SL's sensing and model alone?",
+             "the leaderboard", (2, 3, 4, 5, 6, 7, 8), (
+                 Claim("they do not: the worst is within 1.5x of the best", ratio(
+                     worst("rms_position", (2, 3, 4, 5, 6, 7, 8), (2, 10)),
+                     best("rms_position", (2, 3, 4, 5, 6, 7, 8), (2, 10))), "<", 1.5),),
+             preset="sarcos", duration=10.0),
+        Step("A plant from SL's other identifications", "The plant is another identification of the same arm: "
+             "which group wins?", "the leaderboard", ALL, (
+                 Claim("1, 2 and 5 beat 3, 4, 6, 7 and 8 by more than 1.5x", ratio(
+                     best("rms_position", (3, 4, 6, 7, 8), (2, 10)), worst("rms_position", (1, 2, 5), (2, 10))),
+                     ">", 1.5),),
+             preset="robot", duration=10.0),
+        Step("The fitted preset", "With a 0.15 N m wrist torque error, which group wins?", "the leaderboard",
+             (2, 3, 4, 5, 6, 7, 8), (
+                 Claim("2 and 5 beat 3, 4, 6, 7 and 8 by more than 2x (fitted on this task)", ratio(
+                     best("rms_position", (3, 4, 6, 7, 8), (2, 10)), worst("rms_position", (2, 5), (2, 10))),
+                     ">", 2.0),),
+             preset="sarcos_fit", duration=10.0))),
+    Lesson("null_space_compliance", "A compliant null space", "Push the elbow while the hand tracks the figure 8: "
+           "controller 1's joint servo holds its reference stiffly; 5 and 6 command the null space as a torque and "
+           "the elbow gives way (Extension 5).", "Sections 3.1, 3.2.2, 3.3; eqs. (14), (46), (56)", (
+        Step("The elbow push under 1, 5 and 6", "Under which controller does the elbow give way most?",
+             "the elbow plot and the red arrow", (1, 5, 6), (
+                 Claim("under 5 the elbow moves more than 3x as far as under 1",
+                       ratio(measure("elbow_pushed", 5), measure("elbow_pushed", 1)), ">", 3.0),
+                 Claim("under 6 too", ratio(measure("elbow_pushed", 6), measure("elbow_pushed", 1)), ">", 3.0)),
+             duration=6.0, actions=(Action(3.0, Push()),)),)),
+    Lesson("integrator_windup", "Controller 1's integrator winds up", "Eq. (13) integrates the joint reference, so "
+           "eq. (15) holds an integral of the task error: hold the arm off its path and the integral grows; let "
+           "go and the hand overshoots. Controller 2 has no integral.", "Section 3.1; eqs. (13), (15), (23)", (
+        Step("A held pull on the elbow, then let go", "After the release, does the hand go straight back?",
+             "the hand error plot after the release", (1, 2), (
+                 Claim("1's hand deviates more after the release than while held (the wound-up integral)",
+                       ratio(measure("hand_pushed", 1, (4, 7)), measure("hand_pushed", 1, (1, 4))), ">", 1.08),
+                 Claim("2's does not", ratio(measure("hand_pushed", 2, (4, 7)), measure("hand_pushed", 2, (1, 4))),
+                       "<", 1.02),
+                 Claim("while held, 1 is the stiffer by more than 3x",
+                       ratio(measure("hand_pushed", 2, (1, 4)), measure("hand_pushed", 1, (1, 4))), ">", 3.0)),
+             task="hold", duration=7.0,
+             actions=(Action(1.0, Pull("R_EB", ELBOW_LIFT), controller=1), Action(4.0, Release()))),)),
+    Lesson("gauss_gravity", "Gauss control compensates gravity in task space only", "Eq. (56): at rest the Gauss "
+           "controller's torque is J^T J-bar^T g, not g: gravity's null-space part is left to the null-space "
+           "spring, and the elbow sags until it balances. Controller 7 compensates g in joint space.",
+           "Section 3.3.1; eqs. (52), (56), (58)", (
+        Step("Holding still under 6 and 7", "The hand holds; what does the elbow do?", "the elbow plot", (6, 7), (
+            Claim("under 6 the elbow sags more than 2x as far as under 7",
+                  ratio(measure("elbow_drift", 6), measure("elbow_drift", 7)), ">", 2.0),
+            Claim("while the hand holds its place (6)", measure("offset", 6, (3, 4)), "<", 1.0)),
+             task="hold", duration=4.0),)),
+    Lesson("coupled_gains", "Controller 2 couples stiffness and damping", "Eq. (25): Kp multiplies e-dot too, so "
+           "raising the task stiffness raises the damping with it and the step does not get faster; controller 4 "
+           "has its own Kd (eq. (41)) and does.", "Section 3.1.2; eqs. (25), (41)", (
+        Step("The step at the paper's gains", "Which is faster, 2 or 4?", "the hand error plot", (2, 4), (
+            Claim("2 is still 20 mm off 0.5-1 s after the step", measure("offset", 2, (0.5, 1.0)), ">", 20.0),
+            Claim("and so is 4", measure("offset", 4, (0.5, 1.0)), ">", 20.0)), task="step", duration=3.0),
+        Step("Kp x4 on both", "Raise the stiffness four times: which gets faster?", "the hand error plot", (2, 4), (
+            Claim("2 is still 20 mm off: the damping rose with Kp", measure("offset", 2, (0.5, 1.0)), ">", 20.0),
+            Claim("4 is within 18 mm (its Kd = 2 sqrt(Kp) set apart)", measure("offset", 4, (0.5, 1.0)), "<",
+                  18.0)),
+             task="step", duration=3.0, gains={2: {"Kp": 40.0}, 4: {"Kp": 200.0, "Kd": 28.28}}))),
+    Lesson("orientation", "Orientation by quaternion feedback", "Section 4: the orientation error is eq. (72) of "
+           "the desired and the actual unit quaternion, with no singularity; the cup stays level to hundredths of "
+           "a degree. Controller 5's null-space torque leaks into it too (eq. (48)).", "Section 4; eq. (72)", (
+        Step("The figure 8 with the cup", "How level does the cup stay?", "the orientation plot and the cup",
+             (4, 5, 6), (
+                 Claim("4 and 6 hold the orientation within 0.05 deg",
+                       worst("rms_orientation", (4, 6), (2, 10)), "<", 0.05),
+                 Claim("5's orientation error is more than 10x theirs", ratio(
+                     measure("rms_orientation", 5, (2, 10)), worst("rms_orientation", (4, 6), (2, 10))), ">", 10.0)),
+             task="figure8_orient_slow", duration=10.0),)),
+    Lesson("model_error", "Model error hurts the controllers that need M", "Section 7: 4, 6 and 8 rely on an "
+           "accurate inertia matrix; 2 and 5 forgive its errors. On the sarcos preset a 20 % error of the "
+           "model's inertial parameters shows it; on the ideal plant (no sensing, no delay) the same error hurts "
+           "5 most, which the paper's account does not predict.", "Sections 3, 7", (
+        Step("The sarcos preset, the model as identified", "Which controllers track best?", "the leaderboard",
+             (2, 4, 5, 6, 8), (
+                 Claim("all alike: the worst within 1.6x of the best", ratio(
+                     worst("rms_position", (2, 4, 5, 6, 8), (2, 10)), best("rms_position", (2, 4, 5, 6, 8), (2, 10))),
+                     "<", 1.6),), preset="sarcos", duration=10.0),
+        Step("Model error 0.2", "Now with 20 % error in the model's inertias?", "the leaderboard", (2, 4, 5, 6, 8), (
+            Claim("4, 6 and 8 stray more than 1.8x as far as 2 and 5", ratio(
+                best("rms_position", (4, 6, 8), (2, 10)), worst("rms_position", (2, 5), (2, 10))), ">", 1.8),),
+             preset="sarcos", duration=10.0, knobs={"model_error": 0.2}),
+        Step("The same error on the ideal plant", "Without the robot's sensing and delay?", "the leaderboard",
+             (4, 5, 6, 8), (
+                 Claim("5 strays more than 1.5x as far as 4, 6 and 8", ratio(
+                     measure("rms_position", 5, (2, 8)), worst("rms_position", (4, 6, 8), (2, 8))), ">", 1.5),),
+             duration=8.0, knobs={"model_error": 0.2}))),
+)
+BY_NAME = {lesson.name: lesson for lesson in LESSONS}
+
+
+def get_lesson(name: str) -> Lesson:
+    if name not in BY_NAME:
+        raise ValueError(f"unknown lesson {name!r}; allowed: {', '.join(BY_NAME)}")
+    return BY_NAME[name]

@@ -1,0 +1,58 @@
+"""The lecturer's guide, generated from the lessons' definitions (docs/lessons.md), so that it never drifts from
+what `lesson run` checks: each lesson's goal, the paper's section, its steps (what the lab runs, the question, what
+to look at, the actions) and every claim with the number this lab measured for it."""
+
+from __future__ import annotations
+
+from .model import Lesson, Pull, Release
+
+
+def _action(a) -> str:
+    cmd = a.command
+    who = f" on controller {a.controller}'s arm" if a.controller is not None else ""
+    if isinstance(cmd, Pull):
+        what = f"a held pull on {cmd.body}, {1000 * max(map(abs, cmd.lift)):.0f} mm away"
+    elif isinstance(cmd, Release):
+        what = "let go"
+    else:
+        what = type(cmd).__name__
+    return f"at {a.at:g} s: {what}{who}"
+
+
+def lesson_markdown(lesson: Lesson, measured: list | None = None) -> str:
+    """One lesson's section; measured: per step, the ClaimResults of a run (None: claims without numbers)."""
+    lines = [f"## {lesson.title}", "", f"`opspace-lab lesson run {lesson.name}` · {lesson.section}", "",
+             lesson.goal, ""]
+    for i, step in enumerate(lesson.steps, start=1):
+        lines += [f"**Step {i}: {step.title}.** {step.preset} preset, task {step.task}, controllers "
+                  f"{', '.join(map(str, step.controllers))}, {step.duration:g} s"
+                  + (f", knobs {step.knobs}" if step.knobs else "")
+                  + (f", gains {step.gains}" if step.gains else "") + ".", "",
+                  f"- Ask: {step.question}", f"- Look at: {step.look_at}"]
+        lines += [f"- Then, {_action(a)}" for a in step.actions]
+        for j, claim in enumerate(step.claims):
+            got = ""
+            if measured is not None:
+                r = measured[i - 1][j]
+                got = f" Measured: {r.value:.3g} {r.unit}, {'PASS' if r.holds else 'FAIL'}."
+            lines.append(f"- Expect: {claim.text} ({claim.measure.label()} {claim.op} {claim.bound:g} "
+                         f"{claim.measure.unit}).{got}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def guide_markdown(lessons, measured: dict | None = None) -> str:
+    """The whole guide; measured: lesson name -> per-step ClaimResults."""
+    head = ["# Lessons: a lecturer's guide", "",
+            "Generated from `opspace_lab/lessons/catalog.py` by `opspace-lab lesson guide` (a test checks that this "
+            "page is what the definitions give). Each claim is checked by `opspace-lab lesson run NAME`, which "
+            "prints the number and PASS or FAIL, on this lab's Lab in sim time; the numbers below are from such a "
+            "run (seed 0). In the browser, `opspace-lab serve --lesson NAME` shows each step's question beside the "
+            "arms.", ""]
+    head += [f"- [{lesson.title}](#{_anchor(lesson.title)}): `{lesson.name}`" for lesson in lessons] + [""]
+    body = [lesson_markdown(lesson, (measured or {}).get(lesson.name)) for lesson in lessons]
+    return "\n".join(head + body).rstrip() + "\n"
+
+
+def _anchor(title: str) -> str:
+    return "".join(ch for ch in title.lower().replace(" ", "-") if ch.isalnum() or ch in "-_")

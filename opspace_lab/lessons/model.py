@@ -1,0 +1,201 @@
+"""What a lesson is made of, as data: steps that set the lab, actions at sim times, and claims with a number.
+
+    Lesson   a name, a title, the goal, the paper's section and its steps
+    Step     what the lab runs (controllers side by side, preset, task, knobs, gains per controller, how long),
+             the actions it schedules, the question for the class, what to look at, and the claims
+    Action   a lab command (server.commands) at a sim time of the step, for one controller's arm or all
+    Claim    the expected observation, written so that it can fail: a Measure, a comparison and a bound
+    Measure  a number the lab measures from the step's run: per controller, or a ratio of two
+
+A measure that needs the unperturbed motion (how far a push moved the elbow) compares the step's run with its
+twin, the same step without its actions, stepped beside it: the displacement the push caused and nothing else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.spatial import orientation_errors
+from ..record.metrics import rms
+
+OPS = {">": np.greater, "<": np.less}
+
+
+@dataclass(frozen=True)
+class Measure:
+    """kind: one of KINDS (per controller) or "ratio" (args: two Measures); window: [t0, t1] [s] of the step."""
+
+    kind: str
+    args: tuple
+    window: tuple[float, float] | None = None
+
+    def label(self) -> str:
+        if self.kind == "ratio":
+            a, b = self.args
+            return f"({a.label()}) / ({b.label()})"
+        if self.kind in ("worst", "best"):
+            kind, controllers = self.args
+            return f"{self.kind} of {Measure(kind, ('/'.join(map(str, controllers)),), self.window).label()}"
+        (c,) = self.args
+        when = "" if self.window is None else f" over {self.window[0]:g}-{self.window[1]:g} s"
+        return f"{KINDS[self.kind][0]} under {c}{when}"
+
+    @property
+    def unit(self) -> str:
+        if self.kind in ("worst", "best"):
+            return KINDS[self.args[0]][1]
+        return "x" if self.kind == "ratio" else KINDS[self.kind][1]
+
+    def of(self, result) -> float:
+        if self.kind == "ratio":
+            a, b = (m.of(result) for m in self.args)
+            return a / b if b > 0 else float("inf")
+        if self.kind in ("worst", "best"):
+            kind, controllers = self.args
+            values = [Measure(kind, (c,), self.window).of(result) for c in controllers]
+            return max(values) if self.kind == "worst" else min(values)
+        (c,) = self.args
+        run, twin = result.arms[c], result.twin.get(c) if result.twin else None
+        w = _window(run["t"] - run["t"][0], self.window)
+        return float(KINDS[self.kind][2](run, twin, w))
+
+
+def _window(t, window) -> np.ndarray:
+    if window is None:
+        return np.ones(len(t), bool)
+    return (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
+
+
+def _rms_position(run, twin, w):  # [mm] Table 1's measure over the window
+    return 1000 * rms(run["p_target"][w] - run["p"][w])
+
+
+def _rms_orientation(run, twin, w):  # [deg] the angle of eq. (72)'s |e_o| (= sin of half the error angle)
+    e = np.linalg.norm(orientation_errors(run["quat_target"][w], run["quat"][w]), axis=1)
+    return np.degrees(2 * np.arcsin(np.clip(np.sqrt(np.mean(e ** 2)), 0.0, 1.0)))
+
+
+def _pushed(name):  # [mm] the most the step's actions moved `name` away from its twin's motion
+    def measure(run, twin, w):
+        if twin is None:
+            raise ValueError("a push measure needs a step with actions (its twin runs without them)")
+        n = min(len(run["t"]), len(twin["t"]))
+        d = np.linalg.norm(run[name][:n] - twin[name][:n], axis=1)
+        return 1000 * d[w[:n]].max()
+    return measure
+
+
+def _drift(name):  # [mm] how far `name` moved over the window, start to end
+    def measure(run, twin, w):
+        x = run[name][w]
+        return 1000 * np.linalg.norm(x[-1] - x[0])
+    return measure
+
+
+def _offset(run, twin, w):  # [mm] the mean distance of the hand from its target over the window
+    return 1000 * np.linalg.norm(run["p_target"][w] - run["p"][w], axis=1).mean()
+
+
+KINDS = {  # kind -> (what it is, unit, the function of (run, twin, window))
+    "rms_position": ("RMS hand position error", "mm", _rms_position),
+    "rms_orientation": ("RMS orientation error", "deg", _rms_orientation),
+    "elbow_pushed": ("elbow displacement by the push", "mm", _pushed("elbow")),
+    "hand_pushed": ("hand displacement by the push", "mm", _pushed("p")),
+    "elbow_drift": ("elbow drift", "mm", _drift("elbow")),
+    "offset": ("mean hand offset from the target", "mm", _offset),
+}
+
+
+def measure(kind: str, controller: int, window: tuple[float, float] | None = None) -> Measure:
+    if kind not in KINDS:
+        raise ValueError(f"unknown measure {kind!r}; allowed: {', '.join(KINDS)}")
+    return Measure(kind, (controller,), window)
+
+
+def ratio(a: Measure, b: Measure) -> Measure:
+    return Measure("ratio", (a, b))
+
+
+def worst(kind: str, controllers, window=None) -> Measure:
+    """The largest of a measure over several controllers."""
+    return Measure("worst", (measure(kind, controllers[0]).kind, tuple(controllers)), window)
+
+
+def best(kind: str, controllers, window=None) -> Measure:
+    """The smallest of a measure over several controllers."""
+    return Measure("best", (measure(kind, controllers[0]).kind, tuple(controllers)), window)
+
+
+@dataclass(frozen=True)
+class Pull:
+    """A drag held on `body` of one arm: the spring to a pointer `lift` [m] from where the link is when the pull
+    starts (the runner makes it a DragStart there); Release ends it."""
+
+    body: str
+    lift: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Release:
+    """The end of a Pull."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """What the class should see, as a number that can fail: `measure` `op` `bound`."""
+
+    text: str
+    measure: Measure
+    op: str
+    bound: float
+
+    def __post_init__(self):
+        if self.op not in OPS:
+            raise ValueError(f"claim {self.text!r}: comparison {self.op!r}; allowed: {', '.join(OPS)}")
+
+    def check(self, result) -> tuple[float, bool]:
+        value = self.measure.of(result)
+        return value, bool(OPS[self.op](value, self.bound))
+
+
+@dataclass(frozen=True)
+class Action:
+    """A lab command at sim time `at` [s] of the step; `controller`: the arm it is for (a "selected" command),
+    None: as the command's scope says."""
+
+    at: float
+    command: object
+    controller: int | None = None
+
+
+@dataclass(frozen=True)
+class Step:
+    title: str
+    question: str  # for the class, before they look
+    look_at: str  # where on the page
+    controllers: tuple[int, ...]
+    claims: tuple[Claim, ...]
+    task: str = "figure8_slow"
+    preset: str = "ideal"
+    duration: float = 8.0  # [s] of sim time
+    knobs: dict = field(default_factory=dict)
+    gains: dict = field(default_factory=dict)  # controller -> {gain: value} on top of the paper's
+    actions: tuple[Action, ...] = ()
+
+    def __post_init__(self):
+        if not self.claims:
+            raise ValueError(f"step {self.title!r}: a step claims what the class will see (no claims given)")
+        for c in [*self.gains, *(a.controller for a in self.actions if a.controller is not None)]:
+            if c not in self.controllers:
+                raise ValueError(f"step {self.title!r}: controller {c} is not one of its arms {self.controllers}")
+
+
+@dataclass(frozen=True)
+class Lesson:
+    name: str  # on the command line: opspace-lab lesson run NAME
+    title: str
+    goal: str
+    section: str  # the paper's section and equations
+    steps: tuple[Step, ...]

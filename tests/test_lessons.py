@@ -1,0 +1,87 @@
+"""Lessons (issue 26): every lesson's claims hold when it runs on the lab's own Lab in sim time, the lecturer's
+guide is what the definitions and that run give, and a claim can fail."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import opspace_lab as osl
+from opspace_lab.cli import main
+from opspace_lab.lessons import LESSONS, get_lesson
+from opspace_lab.lessons.guide import guide_markdown
+from opspace_lab.lessons.model import Action, Claim, Step, measure, ratio, worst
+from opspace_lab.lessons.runner import StepResult, run_lesson
+from opspace_lab.server.commands import Push
+
+GUIDE = Path(__file__).resolve().parent.parent / "docs" / "lessons.md"
+
+
+@pytest.fixture(scope="module")
+def measured():
+    robot = osl.load_robot()
+    return {lesson.name: run_lesson(lesson, robot, out=lambda _: None) for lesson in LESSONS}
+
+
+def test_every_claim_of_every_lesson_holds(measured):
+    assert len(LESSONS) >= 8
+    failed = [(name, c.text, c.value) for name, steps in measured.items() for step in steps for c in step
+              if not c.holds]
+    assert not failed, failed
+    assert all(np.isfinite(c.value) for steps in measured.values() for step in steps for c in step)
+
+
+def test_the_guide_is_generated_from_the_definitions(measured):
+    """Regenerate with: opspace-lab lesson guide -o docs/lessons.md"""
+    assert GUIDE.read_text() == guide_markdown(LESSONS, measured)
+
+
+def _series(elbow_offset: float):
+    t = np.arange(0, 2.0, 0.001)
+    z = np.zeros((len(t), 3))
+    return {"t": t, "p": z, "p_target": z + [0.001, 0, 0], "elbow": z + [elbow_offset, 0, 0]}
+
+
+def test_a_claim_can_fail():
+    """Measures read what the arms did: an elbow the push moved 10 mm against one it moved 2 mm."""
+    result = StepResult({5: _series(0.010), 1: _series(0.002)}, {5: _series(0.0), 1: _series(0.0)})
+    m = ratio(measure("elbow_pushed", 5), measure("elbow_pushed", 1))
+    assert m.of(result) == pytest.approx(5.0)
+    assert Claim("x", m, ">", 3.0).check(result)[1] and not Claim("x", m, ">", 6.0).check(result)[1]
+    assert worst("rms_position", (1, 5)).of(result) == pytest.approx(1.0)  # [mm]
+    assert not Claim("x", measure("rms_position", 1), "<", 0.5).check(result)[1]
+
+
+def test_a_step_is_checked_when_it_is_written():
+    claim = Claim("x", measure("rms_position", 5), "<", 1.0)
+    with pytest.raises(ValueError, match="no claims"):
+        Step("s", "q", "l", (5,), ())
+    with pytest.raises(ValueError, match="not one of its arms"):
+        Step("s", "q", "l", (5,), (claim,), gains={6: {"Kp": 10.0}})
+    with pytest.raises(ValueError, match="not one of its arms"):
+        Step("s", "q", "l", (5,), (claim,), actions=(Action(1.0, Push(), controller=1),))
+    with pytest.raises(ValueError, match="unknown measure"):
+        measure("wobble", 5)
+    with pytest.raises(ValueError, match="comparison"):
+        Claim("x", measure("rms_position", 5), ">=", 1.0)
+    with pytest.raises(ValueError, match="unknown lesson"):
+        get_lesson("no_such_lesson")
+
+
+def test_lesson_list_names_every_lesson(capsys):
+    assert main(["lesson", "list"]) == 0
+    out = capsys.readouterr().out
+    assert all(lesson.name in out for lesson in LESSONS)
+
+
+def test_lesson_run_exits_1_when_a_claim_fails(monkeypatch, capsys):
+    from opspace_lab import lessons
+    from opspace_lab.lessons.model import Lesson
+
+    impossible = Lesson("impossible", "A claim the arm cannot meet", "goal", "none", (
+        Step("half a second", "q", "l", (5,), (Claim("tracks to a nanometre", measure("rms_position", 5), "<",
+                                                     1e-6),), duration=0.5),))
+    monkeypatch.setattr(lessons, "get_lesson", lambda name: impossible)
+    assert main(["lesson", "run", "impossible"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL  tracks to a nanometre" in out and "0 of 1 claims hold" in out
