@@ -47,8 +47,8 @@ def guide_markdown(lessons, measured: dict | None = None) -> str:
             "Generated from `opspace_lab/lessons/catalog.py` by `opspace-lab lesson guide` (a test checks that this "
             "page is what the definitions give). Each claim is checked by `opspace-lab lesson run NAME`, which "
             "prints the number and PASS or FAIL, on this lab's Lab in sim time; the numbers below are from such a "
-            "run (seed 0). In the browser, `opspace-lab serve --lesson NAME` shows each step's question beside the "
-            "arms.", ""]
+            "run (seed 0). To show a step in the browser, start the lab as the step says (e.g. `opspace-lab serve "
+            "--controllers 1 5 6`, then its preset, task and actions from the panel).", ""]
     head += [f"- [{lesson.title}](#{_anchor(lesson.title)}): `{lesson.name}`" for lesson in lessons] + [""]
     body = [lesson_markdown(lesson, (measured or {}).get(lesson.name)) for lesson in lessons]
     return "\n".join(head + body).rstrip() + "\n"
