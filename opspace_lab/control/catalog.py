@@ -123,8 +123,9 @@ CONTROLLERS: dict[int, ControllerInfo] = catalog(
         does="Eq. (11) turns the task error into joint velocities; their integral is a joint reference q_r (eq. "
              "(13)) that a joint PD servo with inverse dynamics follows (eq. (14)).",
         tries="push the elbow: the joint servo holds q_r, so the arm springs back stiffly (the paper's least "
-              "compliant null space). Compare with 5. (Under sarcos, as SL ran it on the robot, q_r restarts at "
-              "the measured q every tick: it then yields about as much as 2.)"),
+              "compliant null space). Compare with 5. Then set Controller 1's reference to anchored (q_r restarted "
+              "at the measured q every tick, as SL's 2019 port of the task does): no integral, and it yields about "
+              "as much as 2."),
     ControllerInfo(
         2, "velocity", "Velocity-based control without joint velocity integration", "velocity",
         "eqs. (10)-(12), (23)", PaperGains(VELOCITY_KP, VELOCITY_KO, "velocity", servo="Kq,d = SL's"),
