@@ -44,7 +44,8 @@ def test_the_examples_are_there():
               "05_minimal_viser_arm.py"):
         assert n in names
         assert f"python examples/{n}" in (EXAMPLES / "README.md").read_text()
-    assert "06_three_arms_headless.py" in (EXAMPLES / "README.md").read_text()
+    for n in ("06_three_arms_headless.py", "07_own_controller_5.py", "08_naive_law.py"):
+        assert n in (EXAMPLES / "README.md").read_text()
 
 
 @pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
@@ -180,9 +181,33 @@ def check_06(spawn, tmp_path):
     assert len(elbows) == 3 and min(elbows) > 5.0, pushed  # a 10 N push moves every elbow by millimetres
 
 
+def check_07(spawn, tmp_path):
+    """Controller 5 in plain numpy against the own-controller contract: on all of figure8_slow its hand within
+    1e-9 m of the built-in controller 5's, the two RMS errors equal to the printed digits and to run_experiment's."""
+    import opspace_lab as osl
+
+    out = run(spawn, tmp_path, "07_own_controller_5.py")
+    assert "figure8_slow, preset ideal, 12.00 s of sim time" in out
+    assert number(r"apart by at most (\S+) m", out) < 1e-9
+    mine, built_in = number(r"this file's law\s+RMS ([\d.]+) mm", out), number(r"controller 5 RMS ([\d.]+) mm", out)
+    assert mine == built_in == pytest.approx(1e3 * osl.run_experiment("figure8_slow", controller=5).rms_position,
+                                             abs=1e-6)
+
+
+def check_08(spawn, tmp_path):
+    """The naive J^T PD law's report card: it holds the arm (g), misses the figure 8 by more than Table 1's best
+    robot value (no M, no C) and its elbow never comes back from the push (no null space)."""
+    out = run(spawn, tmp_path, "08_naive_law.py", "--duration", "2")
+    assert re.search(r"^  PASS  holds the arm at rest against gravity", out, re.M), out
+    rms = number(r"  FAIL  tracks figure8_slow in ideal \(RMS\): ([\d.]+) mm", out)
+    assert rms > 8.0 and "the elbow does not come back" in out and "3 of 5 passed" in out
+    short = number(r"figure8_slow under law:NaiveJacobianTranspose\s+RMS\s+([\d.]+) mm", out)
+    assert 0 < short < rms  # 2 s of the ramp-up against the card's whole figure 8
+
+
 SMOKE = {"01_run_experiment.py": check_01, "02_table1_row.py": check_02, "03_push_and_record.py": check_03,
          "04_fork_a_recording.py": check_04, "05_minimal_viser_arm.py": check_05,
-         "06_three_arms_headless.py": check_06}
+         "06_three_arms_headless.py": check_06, "07_own_controller_5.py": check_07, "08_naive_law.py": check_08}
 
 
 @pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)

@@ -21,8 +21,8 @@ README_MAX_LINES = 150  # a lecturer reads it in five minutes; the rest is in do
 
 # The docs in reading order (docs/README.md's), then any other page: their commands run in this order, after the
 # README's (a page's commands may need the files its earlier commands wrote).
-DOCS_ORDER = ("lab", "controllers", "results", "recordings", "identification", "performance", "architecture", "cli",
-              "deployment", "README")
+DOCS_ORDER = ("lab", "controllers", "own-controller", "results", "recordings", "identification", "performance",
+              "architecture", "cli", "deployment", "README")
 
 
 def doc_pages() -> list[Path]:
@@ -41,6 +41,8 @@ def documents() -> list[Path]:
 NO_RUN = {
     "python -m opspace_lab.perf live --arms 8 --browsers 1 3 --seconds 30 --browser-priority chromium":
         "the measurement above it (which runs) with the pages at Chromium's own priority: one option more",
+    "opspace-lab check-law examples/08_naive_law.py:NaiveJacobianTranspose":
+        "exits 1 by design (its card has FAILs); tests/test_own_controller.py runs it and reads the card",
 }
 
 
@@ -131,7 +133,8 @@ def test_the_docs_give_the_commands_we_expect():
                    "opspace-lab effects", "opspace-lab fit-preset", "opspace-lab inspect", "opspace-lab compare",
                    "opspace-lab identify collect", "opspace-lab identify fit", "opspace-lab identify report",
                    "opspace-lab export-scene", "opspace-lab bench --perf", "python -m opspace_lab.perf live",
-                   "python -m opspace_lab.perf load", "python -m opspace_lab.perf soak"):
+                   "python -m opspace_lab.perf load", "python -m opspace_lab.perf soak", "opspace-lab check-law",
+                   "opspace-lab serve --controllers 5 --law", "opspace-lab run --law", "opspace-lab bench --perf --law"):
         assert any(c.startswith(needed) for c in cmds), needed
 
 
@@ -210,6 +213,7 @@ def test_every_documented_command_runs(tmp_path, dask_address, spawn):
     workers on a failure or a timeout."""
     env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
     (tmp_path / "static_scenes").mkdir()
+    (tmp_path / "examples").symlink_to(ROOT / "examples")  # the pages' laws (--law examples/...), as from the root
     for cmd in documented_commands():
         if cmd.startswith("python -m opspace_lab.perf live") and not shutil.which("/usr/bin/chromium"):
             if os.environ.get("OPSPACE_LAB_REQUIRE_BROWSER"):
