@@ -69,21 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.what == "live":
         if not 1 <= args.arms <= 8:
             parser.error(f"--arms takes 1 to 8, got {args.arms}")
-        runs = [(None, "")]
-        if args.law:
-            from ..control.external import parse_law
-
-            law = parse_law(args.law)
-            runs = [([5], "controller 5: "), ([law], f"{law.class_name}: ")]
-        for n, (controllers, who) in ((n, run) for n in args.browsers for run in runs):
-            r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority,
-                         controllers=controllers)
-            slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
-            print(f"{who}{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients, priority "
-                  f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
-                  f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, "
-                  f"3D view at {r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s")
-        return 0
+        return _live(args)
     r = recording_overhead(repeats=args.repeats)
     print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "
           f"medians of {args.repeats} interleaved runs")
@@ -93,6 +79,25 @@ def main(argv: list[str] | None = None) -> int:
     print(f"recording cost: attributed            {100 * r['attributed']:7.1f} % of a step")
     print(f"recording cost: difference of medians {100 * r['difference']:7.1f} % of a step   "
           f"(file {r['file_MB']:.1f} MB)")
+    return 0
+
+
+def _live(args) -> int:
+    """perf live: each --browsers count, and with --law one arm of controller 5 and one of the law, each alone."""
+    runs = [(None, "")]
+    if args.law:
+        from ..control.external import parse_law
+
+        law = parse_law(args.law)
+        runs = [([5], "controller 5: "), ([law], f"{law.class_name}: ")]
+    for n, (controllers, who) in ((n, run) for n in args.browsers for run in runs):
+        r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority,
+                     controllers=controllers)
+        slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
+        print(f"{who}{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients, priority "
+              f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
+              f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, "
+              f"3D view at {r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s")
     return 0
 
 
