@@ -10,6 +10,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import msgpack
 import numpy as np
 import pytest
 import rerun as rr
@@ -76,11 +77,12 @@ def test_every_private_name_viser_compat_relies_on_exists_on_a_live_server(viser
     slider = server.gui.add_slider("Kp", min=0.0, max=100.0, step=1.0, initial_value=50.0)
     node = server.scene.add_icosphere("/ball", radius=0.1)
     ws = getattr(server, "_websock_server")
+    infra = importlib.import_module("viser.infra._infra")
     live = {"viser.ViserServer": server, "viser.infra.WebsockServer": ws, "viser.GuiInputHandle": slider,
-            "viser.GuiApi": server.gui, "viser.SceneNodeHandle": node, "viser": viser}
+            "viser.GuiApi": server.gui, "viser.SceneNodeHandle": node, "viser": viser, "viser.infra._infra": infra}
     assert {where for where, _ in vc.PRIVATE} <= set(live), "each place PRIVATE names is checked here"
     for where, name in vc.PRIVATE:
-        assert live[where] is viser or isinstance(live[where], _resolve(where)), where
+        assert live[where] in (viser, infra) or isinstance(live[where], _resolve(where)), where
         assert hasattr(live[where], name), f"viser {viser.__version__}: {where}.{name} is gone"
     impl = getattr(slider, "_impl")
     assert all(hasattr(impl, a) for a in ("uuid", "value", "is_button", "gui_api"))
@@ -89,40 +91,68 @@ def test_every_private_name_viser_compat_relies_on_exists_on_a_live_server(viser
 
 
 def test_what_viser_compat_does_works_on_the_installed_viser(viser_server):
-    """The gate's hooks on a live server: a handler put in front of the dispatch sees a client's GUI update (as
-    the message class the gate tests for, naming the control by handle_uuid) and, forwarding it, the control
-    takes the value; the client's connection carries its handshake; resend_value sends the value again;
-    click_callbacks sees a click handler."""
+    """The door's hooks on the installed viser: click_callbacks sees a click handler; resend_value sends a value
+    again; handle_uuid names a control as its GUI updates do; parse_message reads a client's frame as the message
+    class the gate tests for; message_types lists the protocol's classes."""
     server = viser_server
     slider = server.gui.add_slider("Kp", min=0.0, max=100.0, step=1.0, initial_value=50.0)
     node = server.scene.add_icosphere("/ball", radius=0.1)
     assert vc.click_callbacks(node) == []
     node.on_click(lambda event: None)
     assert len(vc.click_callbacks(node)) == 1
-    seen = []
-
-    async def handler(client_id, message):
-        seen.append((client_id, message))
-        await dispatch(client_id, message)
-
-    dispatch = vc.wrap_dispatch(server, handler)
-    client = Client(server.get_port(), keep=True, headers={"Origin": "http://example.org"})
+    frame = msgpack.packb({"type": "GuiUpdateMessage", "uuid": vc.handle_uuid(slider), "updates": {"value": 75.0}})
+    message = vc.parse_message(frame)
+    assert isinstance(message, vc.GuiUpdateMessage) and message.updates == {"value": 75.0}
+    types = vc.message_types()
+    assert {"GuiUpdateMessage", "FileTransferPart", "ViewerCameraMessage"} <= set(types) and len(types) > 100
+    client = Client(server.get_port(), keep=True)
     try:
         assert wait_for(lambda: len(server.get_clients()) == 1, timeout=30)
         client.gui(slider, 75.0)
-        assert wait_for(lambda: slider.value == 75.0, timeout=30), "the update passed the handler to viser"
-        updates = [m for _, m in seen if isinstance(m, vc.GuiUpdateMessage)]
-        assert updates and updates[-1].uuid == vc.handle_uuid(slider) and updates[-1].updates == {"value": 75.0}
-        client_id = seen[-1][0]
-        conn = vc.live_connection(server, client_id)
-        assert conn.request.headers.get("Origin") == "http://example.org"
-        assert vc.live_connection(server, client_id + 1000) is None
+        assert wait_for(lambda: slider.value == 75.0, timeout=30)
         before = len(client.gui_values(slider))
         vc.resend_value(slider)
         assert wait_for(lambda: len(client.gui_values(slider)) > before, timeout=30)
         assert client.gui_values(slider)[-1] == 75.0
     finally:
         client.close()
+
+
+def test_open_server_puts_a_request_check_and_a_connection_class_before_viser():
+    """open_server on the installed viser: on_request sees every request first (its Response is what a refused
+    request gets), each websocket is the connection class (whose recv() viser reads), client_id_of finds the
+    viser client of a connection, and a frame over max_size closes the connection (1009)."""
+    from websockets.asyncio.server import ServerConnection
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    seen, frames = [], []
+
+    def on_request(connection, request):
+        seen.append(request.headers.get("X-Probe"))
+        return connection.respond(403, "no\n") if request.headers.get("X-Probe") == "refuse" else None
+
+    class Probe(ServerConnection):
+        async def recv(self, decode=None):
+            raw = await super().recv(decode)
+            frames.append(self)
+            return raw
+
+    server = vc.open_server("127.0.0.1", free_port(), on_request, Probe, 4096)
+    try:
+        port = server.get_port()
+        with pytest.raises(InvalidStatus) as refused:
+            connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
+                    additional_headers={"X-Probe": "refuse"})
+        assert refused.value.response.status_code == 403 and "refuse" in seen
+        client = Client(port, headers={"X-Probe": "take"})
+        assert wait_for(lambda: len(server.get_clients()) == 1 and frames, timeout=30)
+        assert vc.client_id_of(server, frames[0]) == next(iter(server.get_clients()))
+        assert vc.client_id_of(server, object()) is None
+        client.ws.send(b"\0" * 5000)
+        assert wait_for(lambda: client.ws.close_code is not None, timeout=30) and client.ws.close_code == 1009
+    finally:
+        server.stop()
 
 
 def _write(path, messages: int = 20, close: bool = True):

@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 import pytest
-from websockets.exceptions import ConnectionClosed
 
 import opspace_lab as osl
 from opspace_lab.server import commands
@@ -164,19 +163,21 @@ def test_a_failing_recorder_stops_recording_with_a_notice_and_the_run_goes_on(la
 
 
 def test_with_a_token_only_the_instructor_drives(tmp_path):
-    app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, token="s3cret")
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, token="s3cret-token")
     try:
         watcher, instructor = Client(server.get_port()), Client(server.get_port())
-        assert wait_for(lambda: len(app.token_fields) == 2)
-        ids = sorted(app.token_fields)
+        assert wait_for(lambda: len(app.instructor.fields) == 2)
+        ids = sorted(app.instructor.fields)
         watcher_id, instructor_id = ids
         watcher.gui(app.gains["Kp"], 60.0)
         assert wait_for(lambda: "only the instructor drives" in app.notice.content)
         sim = lab.arm.runner.sim
         grab = sim.data.xpos[sim.model.body("R_WR").id].copy()
         watcher.drag("start", "/arms/R_WR", grab, grab + 0.1, instance=0)
-        watcher.gui(app.token_fields[watcher_id], "wrong")
-        instructor.gui(app.token_fields[instructor_id], "s3cret")
+        for client, cid, token in ((watcher, watcher_id, "wrong"), (instructor, instructor_id, "s3cret-token")):
+            field, button, _ = app.instructor.fields[cid]
+            client.gui(field, token)
+            client.gui(button, True)
         assert wait_for(lambda: instructor_id in app.gate.drivers)
         assert watcher_id not in app.gate.drivers
         instructor.gui(app.gains["Kp"], 70.0)
@@ -188,54 +189,48 @@ def test_with_a_token_only_the_instructor_drives(tmp_path):
         shutdown(app, lab, server)
 
 
-def test_the_instructor_url_drives_without_typing_the_token(spawn):
-    from opspace_lab.server.launch import instructor_url
+def test_serve_prints_no_url_with_the_token_and_says_how_the_instructor_drives(spawn):
     from tests.conftest import LineReader
 
     port = _free_port()
-    proc = spawn([sys.executable, "-m", "opspace_lab", "serve", "--port", str(port), "--no-record", "--token", "a b/c"],
-                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = spawn([sys.executable, "-m", "opspace_lab", "serve", "--port", str(port), "--no-record", "--token",
+                  "a b/c-token"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     out = LineReader(proc.stdout)
-    assert out.wait_for("instructor (drives):"), out.text()
-    assert instructor_url("localhost", port, "a b/c") in out.text()
-    assert instructor_url("localhost", port, "a b/c").endswith(f"?websocket=ws://localhost:{port}/drive/a%20b%2Fc")
+    assert out.wait_for("instructor: open the lab's URL and enter the token"), out.text()
+    assert "a b/c-token" not in out.text() and "a%20b" not in out.text() and "drive/" not in out.text()
 
 
-def test_a_websocket_on_the_drive_path_with_the_token_drives():
+def test_a_websocket_path_carrying_the_token_is_no_credential():
     import viser
     from websockets.sync.client import connect
 
-    app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, token="s3cret")
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, token="s3cret-token")
     try:
         port = server.get_port()
         c = Client(port)
         c.ws.close()
-        for path, drives in (("/drive/wrong", False), ("/drive/s3cret", True)):
-            c.ws = connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[f"viser-v{viser.__version__}"])
-            c.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4], "fov": 1.0,
-                    "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0.3, 0.3, 0],
-                    "up_direction": [0, 0, 1]})
-            value = 70.0 if drives else 60.0
-            c.gui(app.gains["Kp"], value)
-            if drives:
-                assert wait_for(lambda: lab.arm.runner.gains.Kp[0] == 70.0)
-            else:
-                assert wait_for(lambda: "only the instructor drives" in app.notice.content)
-                assert lab.arm.runner.gains.Kp[0] == 50.0
-            c.ws.close()
+        c.ws = connect(f"ws://127.0.0.1:{port}/drive/s3cret-token", subprotocols=[f"viser-v{viser.__version__}"])
+        c.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4], "fov": 1.0,
+                "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0.3, 0.3, 0],
+                "up_direction": [0, 0, 1]})
+        c.gui(app.gains["Kp"], 60.0)
+        assert wait_for(lambda: "only the instructor drives" in app.notice.content)
+        assert lab.arm.runner.gains.Kp[0] == 50.0
+        c.ws.close()
     finally:
         shutdown(app, lab, server)
 
 
-def test_a_page_of_another_origin_is_turned_away(lab_server):
+def test_a_page_of_another_origin_is_turned_away_at_the_handshake(lab_server):
+    from websockets.exceptions import InvalidStatus
+
     app, lab, server = lab_server
     port = server.get_port()
-    evil = Client(port, headers={"Origin": "http://evil.example"})
+    with pytest.raises(InvalidStatus) as refused:  # before the websocket opens: it receives nothing of the lab
+        Client(port, headers={"Origin": "http://evil.example"})
+    assert refused.value.response.status_code == 403
     own = Client(port, headers={"Origin": f"http://127.0.0.1:{port}"})
     assert wait_for(lambda: len(server.get_clients()) == 1)
-    assert wait_for(lambda: evil.ws.close_code == 1008)  # closed at its first message, the camera's
-    with pytest.raises(ConnectionClosed):
-        evil.gui(app.gains["Kp"], 60.0)
     own.gui(app.gains["Kp"], 65.0)
     assert wait_for(lambda: lab.arm.runner.gains.Kp[0] == 65.0)
     own.close()

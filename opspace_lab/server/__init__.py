@@ -7,10 +7,14 @@
     scoring    the live leaderboard (RMS over each whole task cycle) and the plots' history
     pacing     Pacing: the real-time factor, the 3D view's rate, the clock's speed, the status line
     controls   the GUI's controls, one row each naming its command, and their validator
-    gate       the door every browser message passes (origin, instructor token, values, drags)
-    app        LabApp: the GUI and the scene thread; launch: serve() and shutdown()
+    door       what a browser reaches before viser: the handshake (Host, Origin), each connection's frames
+    gate       the judge of each admitted message by the sender's role (instructor token, values, drags);
+               instructor: each page's token field and Students connect; reach: addresses, URLs, QR code
+    intake     what a tick takes from the mailbox (floods coalesced, rebuilds and switches rate limited)
+    app        LabApp: the GUI and the scene thread; launch: serve() and shutdown(), preflight: its checks
     scene, meshes, export   the arms in viser, static scenes; _viser_compat: viser's private API, in one place
-May import: everything below it (model, control, plant, record, run, studies, identify) and viser. Only cli and
+May import: everything below it (model, control, plant, record, run, studies, identify), viser (and its websockets
+and msgspec), segno and psutil (the QR code, the interfaces). Only cli and
 perf import it.
 """
 

@@ -16,6 +16,7 @@ from . import commands as cmd
 from ._viser_compat import handle_uuid
 from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, Control, arm_choice, controller_choice, with_options
 from .gate import Gate
+from .instructor import Instructor, escape_markdown, literal
 from .plots import LivePlots
 from .lab import Lab, LabSnapshot
 from .scene import ArmRow, arm_label
@@ -29,16 +30,15 @@ class LabApp:
     """The viser server around a Lab: scene, GUI, drag-to-perturb, and the gate every incoming message passes."""
 
     def __init__(self, lab: Lab, server: viser.ViserServer, models: tuple[str, ...] = (), token: str | None = None,
-                 allow_origins=()):
+                 door=None, watch_urls=()):
         """models: parameter files (e.g. from `identify fit`) offered in the model menu beside the robot's sets;
-        token: the instructor token (None: every browser drives); allow_origins: other origins whose pages may
-        connect."""
+        token: the instructor token (None: every browser drives); door: the door.Door the server was opened
+        through (its judge becomes the gate); watch_urls: the URLs a class opens (Students connect)."""
         self.lab, self.server = lab, server
         self.models = tuple(str(m) for m in models)
         self._stop = threading.Event()
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
-        self.token_fields: dict[int, object] = {}  # client id -> that browser's own "Instructor token" field
         self._drag_arm: dict[int, int] = {}  # client -> the arm its present drag grabbed
         self._shown: dict = {}  # what the panel last showed of the lab's state (for the controls the lab changes)
         # the links of every arm as batched meshes, one instance per arm
@@ -48,31 +48,22 @@ class LabApp:
             self._make_draggable(handle, body)
             self._make_clickable(handle, body)  # viser outlines a clickable link under the pointer
         self._build_gui()
-        self.gate = Gate(server, {handle_uuid(h): (c, h) for c, h in self._handles},
-                         {h.name for h in self.row.links.values()}, self._refuse, token, allow_origins)
+        self.gate = Gate({handle_uuid(h): (c, h) for c, h in self._handles}, {h.name for h in self.row.links.values()},
+                         self._refuse, token, door.tally if door is not None else None)
+        if door is not None:  # door.Door: from now on it admits what the gate allows (until then: nothing)
+            door.judge = self.gate.allows
+        self.instructor = Instructor(self.gate, watch_urls)  # each page's token field, Students connect
         server.on_client_connect(self._client_connected)
         server.on_client_disconnect(self._client_gone)
 
     # -- browsers -----------------------------------------------------------------------------------------------
-    def _client_connected(self, client) -> None:
-        if not self.gate.origin_allowed(client.client_id):
-            return
+    def _client_connected(self, client) -> None:  # the door checked its Host and Origin at the handshake
         self.lab.post(cmd.ClientJoined())
-        if self.gate.token is None:
-            return
-        field = client.gui.add_text("Instructor token", "", hint="enter the token to drive the lab")
-        self.token_fields[client.client_id] = field
-
-        @field.on_update
-        def _(event) -> None:
-            if event.client_id is not None and self.gate.present_token(client.client_id, field.value):
-                field.disabled = True
-                field.value = "accepted: this browser drives the lab"
+        self.instructor.joined(client)
 
     def _client_gone(self, client) -> None:
         self._drag_arm.pop(client.client_id, None)
-        self.gate.forget(client.client_id)
-        self.token_fields.pop(client.client_id, None)
+        self.instructor.left(client.client_id)
         self.lab.post(cmd.ClientGone(client.client_id))
 
     def _arm_of(self, event) -> int | None:
@@ -184,7 +175,7 @@ class LabApp:
 
     def _refuse(self, text: str) -> None:
         """One notice per refusal (the latest), cleared by the next accepted change or after PANEL_NOTICE_LIFETIME."""
-        self.notice.content = f"**Refused:** {text}"
+        self.notice.content = f"**Refused:** {literal(text)}"  # it may echo a client's value: shown as text
         self._notice_time = time.monotonic()
 
     # -- the scene thread ---------------------------------------------------------------------------------------
@@ -228,7 +219,7 @@ class LabApp:
         """The status, the lesson, the leaderboard, and the controls whose values the lab changed itself."""
         st = snap.status
         notice = st["notice"]
-        self.status.content = st["text"] + (f"  \n{notice}" if notice else "")
+        self.status.content = st["text"] + (f"  \n{escape_markdown(notice)}" if notice else "")
         self._show(snap)
         rows = "\n".join(f"| {i + 1} | {display(c)} | {'-' if rms is None else f'{1000 * rms:.2f}'} |"
                          for i, c, rms in st["leaderboard"])

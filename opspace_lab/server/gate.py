@@ -1,12 +1,17 @@
-"""The one door from the network into the lab: every message a browser sends passes here before viser acts on it.
+"""The lab's judge of every message a browser sends, by the sender's role, once the door (door.py) has admitted it
+as one of the page's four kinds, well formed. Deny by default: what is not named here is dropped.
 
-    origin  a websocket opened from a page of another origin (a browser's Origin header that names neither this
-            server's own host nor one given with --allow-origin) is closed, its messages dropped
-    driver  with an instructor token set, only clients that presented it (in their panel's token field, or by
-            opening the instructor URL, whose websocket path carries it) may change controls or drag; the others
-            watch (their changes are refused and reverted)
-    values  a GUI update of one of the lab's controls must pass controls.check; a drag must name one of the arm's
-            links and carry finite positions within reach
+    camera   ViewerCameraMessage: anyone (it is what makes a connection a viser client)
+    controls GuiUpdateMessage of one of the lab's controls: its value only, from a driver, passing
+             controls.check; of one of the sender's own controls (gate.own: its instructor-token field and
+             button): a text of at most MAX_TEXT characters, a press. Any other uuid (the shared File field, ...)
+             is dropped
+    drags    SceneNodeDragMessage and SceneNodeClickMessage on one of the arms' links, from a driver, with
+             finite positions within reach
+    drivers  with an instructor token set, only clients that presented it (its field, then its Drive button)
+             drive; every other client watches. Token attempts: one check per TOKEN_INTERVAL per connection at
+             most (sooner ones are refused unchecked), failures counted and logged by count; the token itself is
+             never logged, shown or put in a URL
 A refused GUI value is never applied: the sending client's display is set back to the current value. Each refusal
 is reported once through `on_refuse`.
 """
@@ -14,78 +19,75 @@ is reported once through `on_refuse`.
 from __future__ import annotations
 
 import hmac
-from urllib.parse import unquote, urlsplit
+import time
 
-from ._viser_compat import (GuiUpdateMessage, SceneNodeClickMessage, SceneNodeDragMessage, live_connection,
-                            resend_value, wrap_dispatch)
-from .controls import Control, check
+from ._viser_compat import (GuiUpdateMessage, SceneNodeClickMessage, SceneNodeDragMessage, ViewerCameraMessage,
+                            resend_value)
 from .commands import MAX_DRAG_REACH, drag_point_ok
+from .controls import Control, check
+from .door import Tally
 
-DRIVE_PATH = "/drive/"  # the instructor's websocket path, followed by the token
+MAX_TEXT = 200  # [characters] of a client's own text field (its token attempt)
+TOKEN_INTERVAL = 1.0  # [s] between two token checks of one connection at least
+MIN_TOKEN = 8  # [characters] the shortest instructor token serve takes
 
 
 class Gate:
-    def __init__(self, server, controls: dict[str, tuple[Control, object]], draggable: set[str], on_refuse,
-                 token: str | None = None, allow_origins=()):
+    def __init__(self, controls: dict[str, tuple[Control, object]], draggable: set[str], on_refuse,
+                 token: str | None = None, tally: Tally | None = None, clock=time.monotonic):
         """controls: uuid -> (Control, handle); draggable: the scene node names of the arm's links."""
-        self.server, self.controls, self.draggable, self.on_refuse = server, controls, draggable, on_refuse
+        self.controls, self.draggable, self.on_refuse = controls, draggable, on_refuse
         self.token = token or None
-        self.allow_origins = {o.rstrip("/").lower() for o in allow_origins}
         self.drivers: set[int] = set()
-        self._dispatch = wrap_dispatch(server, self._handle)  # every incoming message passes _handle first
+        self.own: dict[int, dict[str, str]] = {}  # client id -> {uuid: "text" | "button"} of its own controls
+        self.tally, self.clock = tally or Tally(), clock
+        self._last_try: dict[int, float] = {}
 
-    # -- who may connect and drive --------------------------------------------------------------------------------
-    def origin_allowed(self, client_id: int) -> bool:
-        """No Origin header (not a browser, e.g. a script on this machine) or this server's own origin, or one
-        given with --allow-origin."""
-        conn = live_connection(self.server, client_id)
-        if conn is None or conn.request is None:
-            return True
-        origin = conn.request.headers.get("Origin")
-        if origin is None:
-            return True
-        if origin.rstrip("/").lower() in self.allow_origins:
-            return True
-        host = conn.request.headers.get("Host", "")
-        return urlsplit(origin).netloc.lower() == host.lower()
-
-    def present_token(self, client_id: int, token: str) -> bool:
-        ok = self.token is not None and hmac.compare_digest(str(token).encode(), self.token.encode())
-        if ok:
-            self.drivers.add(client_id)
-        return ok
-
+    # -- who drives -------------------------------------------------------------------------------------------
     def may_drive(self, client_id: int) -> bool:
-        """No token set, or this client presented it: in its panel field, or in its websocket's path
-        (DRIVE_PATH + token: the instructor URL's ?websocket= points the viser client there)."""
-        if self.token is None or client_id in self.drivers:
-            return True
-        conn = live_connection(self.server, client_id)
-        path = unquote(getattr(getattr(conn, "request", None), "path", "") or "")
-        if path.startswith(DRIVE_PATH) and self.present_token(client_id, path[len(DRIVE_PATH):]):
-            return True
-        return False
+        return self.token is None or client_id in self.drivers
+
+    def present_token(self, client_id: int, token) -> str:
+        """"accepted", "wrong" or "too soon" (within TOKEN_INTERVAL of this connection's last check)."""
+        now = self.clock()
+        if now - self._last_try.get(client_id, -1e9) < TOKEN_INTERVAL:
+            self.tally.count(f"client {client_id}", "instructor-token attempts refused unchecked (too soon)")
+            return "too soon"
+        self._last_try[client_id] = now
+        if self.token is not None and hmac.compare_digest(str(token).encode(), self.token.encode()):
+            self.drivers.add(client_id)
+            return "accepted"
+        self.tally.count(f"client {client_id}", "wrong instructor-token attempts")
+        return "wrong"
 
     def forget(self, client_id: int) -> None:
         self.drivers.discard(client_id)
+        self.own.pop(client_id, None)
+        self._last_try.pop(client_id, None)
 
-    # -- the door -----------------------------------------------------------------------------------------------
-    async def _handle(self, client_id, message) -> None:
-        if not self.origin_allowed(client_id):
-            conn = live_connection(self.server, client_id)
-            if conn is not None:
-                await conn.close(1008, "origin not allowed")
-            return
-        if isinstance(message, GuiUpdateMessage) and message.uuid in self.controls:
-            if not self._gui_update(client_id, message):
-                return
-        elif isinstance(message, SceneNodeDragMessage):
-            if not self._drag(client_id, message):
-                return
-        elif isinstance(message, SceneNodeClickMessage):  # selects an arm: a driver's action
-            if message.name not in self.draggable or not self.may_drive(client_id):
-                return
-        await self._dispatch(client_id, message)
+    # -- the judge --------------------------------------------------------------------------------------------
+    def allows(self, client_id, message) -> bool:
+        """Whether viser may act on this message (the door's judge); a refused value is set back and said."""
+        if isinstance(message, ViewerCameraMessage):
+            return True
+        if isinstance(message, GuiUpdateMessage):
+            if message.uuid in self.controls:
+                return self._gui_update(client_id, message)
+            return self._own_update(client_id, message)
+        if isinstance(message, SceneNodeDragMessage):
+            return self._drag(client_id, message)
+        if isinstance(message, SceneNodeClickMessage):  # selects an arm: a driver's action
+            return message.name in self.draggable and self.may_drive(client_id)
+        return False
+
+    def _own_update(self, client_id, message) -> bool:
+        kind = self.own.get(client_id, {}).get(message.uuid)
+        if kind is None or set(message.updates) != {"value"}:
+            return False
+        value = message.updates["value"]
+        if kind == "text":
+            return isinstance(value, str) and len(value) <= MAX_TEXT
+        return kind == "button"
 
     def _gui_update(self, client_id, message) -> bool:
         control, handle = self.controls[message.uuid]
@@ -108,8 +110,6 @@ class Gate:
             return False  # not one of the arm's links: nothing of the lab's
         if not self.may_drive(client_id):
             self.on_refuse("drag: this browser watches; only the instructor drives the lab")
-            return False
-        if message.phase not in ("start", "update", "end"):
             return False
         if message.phase != "end" and not (drag_point_ok(message.start_position)
                                            and drag_point_ok(message.end_position)):

@@ -1,22 +1,23 @@
-"""`opspace-lab serve`: the checks before the lab starts (port, recordings folder, parameter files, the address it
-binds), the Lab and its LabApp on a viser server, what the terminal says, and the orderly shutdown."""
+"""`opspace-lab serve`: the checks before the lab starts (port, token, origins, the address it binds: preflight;
+recordings folder, parameter files), the kernels loaded, the Lab and its LabApp on a viser server behind the door
+(door.py), what the terminal says (the URLs, the watchers' QR code; never the token), the orderly shutdown."""
 
 from __future__ import annotations
 
 import ipaddress
 import math
-import socket
 import threading
 from pathlib import Path
-from urllib.parse import quote
 
 import viser
 
 from ..model.robot import Robot, load_robot
 from ..record.writer import MAX_RECORDING_GB
 from .app import LabApp
-from .gate import DRIVE_PATH
+from .door import Door
 from .lab import Lab
+from .preflight import check_bind, check_origins, check_token, warm_up
+from .reach import interface_addresses, qr_text, served_hosts
 
 
 def is_loopback(host: str) -> bool:
@@ -35,19 +36,10 @@ def url(host: str, port: int) -> str:
     return f"http://[{h}]:{port}" if ":" in h else f"http://{h}:{port}"
 
 
-def instructor_url(host: str, port: int, token: str) -> str:
-    """The page whose websocket presents the token (viser's ?websocket= parameter names the socket to open)."""
-    ws = url(host, port).replace("http://", "ws://", 1) + DRIVE_PATH + quote(token, safe="")
-    return f"{url(host, port)}/?websocket={ws}"
-
-
-def network_addresses() -> list[str]:
-    """This machine's non-loopback IPv4 addresses (what another machine on the network would open)."""
-    try:
-        found = socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)
-    except OSError:
-        return []
-    return sorted({a[4][0] for a in found if not ipaddress.ip_address(a[4][0]).is_loopback})
+def network_addresses(ipv6: bool = False) -> list[str]:
+    """This machine's non-loopback addresses, read from its interfaces (what another machine on the network would
+    open; the host name's lookup often gives 127.0.0.1 only)."""
+    return interface_addresses(ipv6)
 
 
 def bind_warning(host: str, token: str | None = None) -> str | None:
@@ -107,42 +99,66 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
 
     robot = robot or load_robot()
     check_port(port)
+    token, allow_origins = check_token(token), check_origins(allow_origins)
+    check_bind(host, port)
     if recordings is not None:
         check_recordings(recordings)
     models = check_models(models, robot, allow_inconsistent)
+    if not (isinstance(max_recording_gb, (int, float)) and max_recording_gb > 0 and math.isfinite(max_recording_gb)):
+        raise ValueError(f"--max-recording-gb must be a positive number of GB, got {max_recording_gb!r}")
     warning = bind_warning(host, token)
     if warning:
         print(warning, flush=True)
-    if not (isinstance(max_recording_gb, (int, float)) and max_recording_gb > 0 and math.isfinite(max_recording_gb)):
-        raise ValueError(f"--max-recording-gb must be a positive number of GB, got {max_recording_gb!r}")
+    warm_up(robot, controllers or (5,))  # before the first segment and the page: no compile in the lab's time
+    done = threading.Event()
+    if block:  # from here a SIGTERM or Ctrl-C waits for the lab to be up, then shuts it down in order
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: done.set())
     lab = Lab(robot, controllers or (5,), recordings, max_recording_gb=max_recording_gb)
-    server = viser.ViserServer(host=host, port=port, verbose=False)
-    app = LabApp(lab, server, models, token=token, allow_origins=allow_origins)
+    try:
+        app, server = _open(lab, host, port, models, token, allow_origins)
+    except BaseException:
+        lab.stop()
+        raise
     lab.start()
     app.start()
+    if not block:
+        return app, lab, server
+    while not done.wait(0.5):
+        pass
+    shutdown(app, lab, server)
+    return None
+
+
+def _open(lab: Lab, host: str, port: int, models, token, allow_origins) -> tuple[LabApp, viser.ViserServer]:
+    """The viser server behind the door (Host pinned to the addresses it is bound to), the lab's GUI on it, and
+    what the terminal says: the URLs, the watchers' QR code, how the instructor drives (never the token)."""
+    everywhere = host in ("0.0.0.0", "::")
+    addresses = network_addresses(ipv6=host == "::") if everywhere else []
+    door = Door(served_hosts(host, addresses), allow_origins)
+    server = door.open(host, port)
     bound = server.get_port()
+    others = [] if is_loopback(host) else (addresses if everywhere else [host])
+    watch = [url(a, bound) for a in others]
+    app = LabApp(lab, server, models, token=token, door=door, watch_urls=watch)
     if host in ("0.0.0.0", "localhost") or (is_loopback(host) and ":" not in host):
         shown = "localhost"
     else:
         shown = "::1" if host == "::" else host
     print(f"opspace-lab serving at {url(shown, bound)}  (bound to {host}; Ctrl-C to stop)", flush=True)
-    others = [] if is_loopback(host) else (network_addresses() if host in ("0.0.0.0", "::") else [host])
-    for address in others:
-        print(f"  on the network: {url(address, bound)}", flush=True)
+    if bound != port:  # viser takes the next free port: say which, before anyone opens the one asked for
+        print(f"  port {port} is busy: the lab took port {bound}, the next free one", flush=True)
+    for u in watch:
+        print(f"  on the network: {u}", flush=True)
+    if everywhere and not watch:
+        print("  (no network address found on this machine's interfaces: only this machine reaches the lab)")
+    if watch:
+        print(f"  students open {watch[0]} (this QR code; it is on the instructor's page too):", flush=True)
+        print(qr_text(watch[0]), flush=True)
     if token:
-        for address in [shown, *others]:
-            print(f"  instructor (drives): {instructor_url(address, bound, token)}", flush=True)
-        print("  viewers (watch): the URLs above; a viewer becomes the instructor by entering the token in its "
-              "panel's 'Instructor token' field", flush=True)
-    if not block:
-        return app, lab, server
-    done = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: done.set())
-    while not done.wait(0.5):
-        pass
-    shutdown(app, lab, server)
-    return None
+        print("  instructor: open the lab's URL and enter the token in the panel's 'Instructor token' field, then "
+              "press Drive; every other browser watches", flush=True)
+    return app, server
 
 
 def shutdown(app: LabApp, lab: Lab, server: viser.ViserServer) -> None:
