@@ -6,8 +6,9 @@ Each command declares where it acts (`scope`):
     "arms"      every arm in the same tick, so at the same sim instant: the task, the plant, the scripted push
     "selected"  the selected arm only: its controller, gain setting and gains
 how a flood of it is coalesced within a tick (`coalesce_key`: of the commands with one key only the last
-counts), and whether it rebuilds the plant (`rebuilds`: at most one rebuild per REBUILD_INTERVAL, a burst kept as
-its last command per `rebuild_key`). `apply(target)` acts on an Arm (scopes "arms", "selected") or the Lab
+counts), and whether it rebuilds the plant (`rebuilds`) or ends the recording segment (`ends_segment`: a
+controller, gain-setting or task switch): either waits for the Intake (intake.py), at most one batch per
+REBUILD_INTERVAL, a burst kept as its last command per `rebuild_key`. `apply(target)` acts on an Arm (scopes "arms", "selected") or the Lab
 ("lab"); it raises ValueError for a value the lab cannot take, which the lab shows as a refusal. Values have
 passed the gate's check already (controls.check); what is checked here is what only the lab knows.
 """
@@ -18,8 +19,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-
-from .mailbox import Mailbox
 
 REBUILD_INTERVAL = 0.5  # [s] of wall time between two rebuilds (reset, plant change, recording on or off) at most
 MAX_DRAG_REACH = 5.0  # [m] from the base: a drag point or pointer beyond it is refused
@@ -39,6 +38,7 @@ def drag_point_ok(v) -> bool:
 class Command:
     scope: ClassVar[str] = "lab"
     rebuilds: ClassVar[bool] = False
+    ends_segment: ClassVar[bool] = False  # a bumpless change that starts a new recording segment
     coalesces: ClassVar[bool] = False  # a flood within one tick counts as its last
 
     def coalesce_key(self) -> tuple | None:
@@ -58,6 +58,7 @@ class SetController(Command):
     the new controller."""
     controller: int | str
     scope: ClassVar[str] = "selected"
+    ends_segment: ClassVar[bool] = True
 
     def apply(self, arm) -> None:
         arm.set_controller(self.controller)
@@ -68,6 +69,7 @@ class SetSetting(Command):
     """The paper's high or low gains (Section 6.1)."""
     setting: str
     scope: ClassVar[str] = "selected"
+    ends_segment: ClassVar[bool] = True
 
     def apply(self, arm) -> None:
         arm.set_setting(self.setting)
@@ -92,6 +94,7 @@ class SetGain(Command):
 class SetTask(Command):
     task: str
     scope: ClassVar[str] = "arms"
+    ends_segment: ClassVar[bool] = True
 
     def apply(self, arm) -> None:
         arm.set_task(self.task)
@@ -151,6 +154,19 @@ class SetKnob(Command):
 
     def apply(self, arm) -> None:
         arm.rebuild(f"knob -> {self.name} {self.value}", knob=(self.name, self.value))
+
+
+@dataclass(frozen=True)
+class SetC1Reference(Command):
+    """Controller 1's reference: eq. (13) as printed (False), or anchored at the measured q every tick as SL's
+    2019 Panda port of the comparison task does (impedance_test_task.c; docs/family.md)."""
+    anchored: bool
+    scope: ClassVar[str] = "arms"
+    rebuilds: ClassVar[bool] = True
+
+    def apply(self, arm) -> None:
+        arm.rebuild(f"controller 1's reference -> {'anchored' if self.anchored else 'printed'}",
+                    c1_anchored=bool(self.anchored))
 
 
 @dataclass(frozen=True)
@@ -258,39 +274,22 @@ def ClientGone(client: int) -> DragEnd:  # noqa: N802 (a command's name)
     return DragEnd(client, "client disconnected")
 
 
+@dataclass(frozen=True)
+class OnArm(Command):
+    """A selected-arm command the Intake held back (intake.py), bound to the arm selected when it came."""
+    command: Command
+    arm: int
+
+    def rebuild_key(self) -> tuple:
+        return (*self.command.rebuild_key(), self.arm)
+
+    def apply(self, lab) -> None:
+        if not 0 <= self.arm < len(lab.arms):
+            raise ValueError(f"arm {self.arm!r}: allowed 0 to {len(lab.arms) - 1}")
+        self.command.apply(lab.arms[self.arm])
+
+
 COMMANDS = (SetController, SetSetting, SetGain, SetTask, Push, SetDragStiffness, SetPreset, SetParams, SetKnob,
-            Reset, SetSpeed, Pause, SetRecording, SelectArm, SetMirror, DragStart, DragUpdate, DragEnd, ClientJoined)
-
-
-class Intake:
-    """The mailbox (any thread posts) and what a tick takes from it (the simulation thread): floods coalesced to
-    their last value, and rebuilds at most one per REBUILD_INTERVAL, a burst kept as its last command per rebuild
-    key (in the order of arrival) until the interval has passed; a recording toggle goes before a rebuild."""
-
-    def __init__(self):
-        self.mailbox = Mailbox()
-        self.pending: dict = {}  # rebuild key -> its latest command, waiting for REBUILD_INTERVAL
-        self._last_rebuild = -1e9
-
-    def post(self, cmd: Command) -> None:
-        self.mailbox.post(cmd)
-
-    def due(self, now: float) -> list[Command]:
-        cmds = self.mailbox.drain()
-        last = {c.coalesce_key(): i for i, c in enumerate(cmds) if c.coalesce_key() is not None}
-        due = []
-        for i, cmd in enumerate(cmds):
-            key = cmd.coalesce_key()
-            if key is not None and last[key] != i:
-                continue
-            if cmd.rebuilds:
-                self.pending.pop(cmd.rebuild_key(), None)
-                self.pending[cmd.rebuild_key()] = cmd
-            else:
-                due.append(cmd)
-        if self.pending and now - self._last_rebuild >= REBUILD_INTERVAL:
-            pending, self.pending = list(self.pending.values()), {}
-            pending.sort(key=lambda c: not isinstance(c, SetRecording))
-            due.extend(pending)
-            self._last_rebuild = now
-        return due
+            SetC1Reference,
+            Reset, SetSpeed, Pause, SetRecording, SelectArm, SetMirror, DragStart, DragUpdate, DragEnd, ClientJoined,
+            OnArm)

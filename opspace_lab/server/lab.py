@@ -23,7 +23,8 @@ from ..control.external import controller_key, tag_of
 from ..model.robot import Robot
 from ..record.writer import MAX_RECORDING_GB
 from .arm import Arm, ArmSettings, Snapshot
-from .commands import REBUILD_INTERVAL, Command, Intake
+from .commands import REBUILD_INTERVAL, Command
+from .intake import Intake
 from .drags import Drags
 from .pacing import Pacing
 from .laws import LawTable
@@ -150,7 +151,9 @@ class Lab:
     # -- the loop ---------------------------------------------------------------------------------------------
     def tick(self, steps: int | None = None) -> int:
         """Drain the mailbox, then advance every arm by the same `steps` (or as many as real time asks for)."""
-        for cmd in self.intake.due(self.clock()):
+        for cmd in self.intake.due(self.clock(), self.selected):
+            if self._stop.is_set():  # stopping: what is left of a burst is not applied
+                break
             self.dispatch(cmd)
         manual = steps is not None
         if not manual:
@@ -277,8 +280,11 @@ class Lab:
     def stop(self) -> None:
         """Stop the thread and finalise every arm's recording."""
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+        if self._thread is not None:  # its tick ends first (never closed under it: index.json stays whole)
+            self._thread.join(timeout=60)
+            if self._thread.is_alive():
+                log.error("the simulation thread did not stop within 60 s; its open segments are left as they are")
+                return
         for a in self.arms:
             a.recording.close("end: server stopped")
 
