@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -39,16 +40,91 @@ def _port(text: str) -> int:
     return v
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument error is one line naming the value (exit 2), with where the help is, not the usage text."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def _seconds(text: str) -> float:
+    """A duration or time [s]: a finite number, at least 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed a finite number of seconds, at least 0")
+    return v
+
+
+def _duration(text: str) -> float:
+    """A duration [s]: a finite number above 0."""
+    v = _seconds(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: a duration must be above 0 s")
+    return v
+
+
+def _out_file(text: str) -> str:
+    """A file to write (checked before the work, not after it): not a folder, in a folder that exists."""
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder; give a file path")
+    if not p.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: its folder {str(p.parent)!r} does not exist")
+    if not os.access(p.parent, os.W_OK):
+        raise argparse.ArgumentTypeError(f"{text!r}: its folder {str(p.parent)!r} cannot be written")
+    return text
+
+
+def _dask(text: str) -> str:
+    """A Dask scheduler's address (tcp://host:port) that answers now (not after a 30 s connect timeout)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(text if "://" in text else f"tcp://{text}")
+        host, port = parts.hostname, parts.port or 8786
+    except ValueError:
+        host = None
+    if not host:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a scheduler address; allowed: tcp://host:port")
+    try:
+        socket.create_connection((host, port), timeout=3).close()
+    except OSError as err:
+        raise argparse.ArgumentTypeError(f"no Dask scheduler answers at {text!r} ({err.strerror or err})") from None
+    return text
+
+
+def _add_version(parser: argparse.ArgumentParser) -> None:
+    """opspace-lab --version: the installed package's version (its metadata), before any command is required."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        number = version("opspace-lab")
+    except PackageNotFoundError:
+        number = "unknown (not installed: pip install -e .)"
+    parser.add_argument("--version", action="version", version=f"opspace-lab {number}")
+
+
+def _serve_has_no_controller(text: str) -> str:
+    """serve --controller: refused, naming the option serve takes (argparse would take it as --controllers)."""
+    raise argparse.ArgumentTypeError(f"serve takes --controllers (one arm per controller: --controllers {text}, or "
+                                     "--controllers all for eight), not --controller")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .control.tasks import TASKS
     from .identify.excitation import DEFAULT_DURATION
     from .plant.presets import PRESETS
     from .record.writer import MAX_RECORDING_GB
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="opspace-lab",
         description="Operational space control lab (Nakanishi et al., IJRR 2008) on the simulated Sarcos Master Arm.",
     )
+    _add_version(parser)
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run one benchmark task under one controller and print its errors")
     run.add_argument("--task", default=None, choices=list(TASKS),
@@ -72,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="take a physically inconsistent parameter file (e.g. an OLS estimate, Appendix B)")
     run.add_argument("--seed", type=int, default=0)
     _add_family_flags(run)
-    run.add_argument("--duration", type=float, default=None,
+    run.add_argument("--duration", type=_duration, default=None,
                      help="seconds of sim time (default: the task's; beyond it the star repeats, the figure 8 "
                           "goes on cycling and the step holds)")
     _add_knobs(run)
@@ -84,8 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="the 9 tasks x 8 controllers grid: Tables 1 and 2 beside the paper's")
     _add_selection(bench)
     bench.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (the paper averaged 3 runs)")
-    bench.add_argument("--json", default=None, metavar="PATH", help="write the rows and the paper's tables as JSON")
-    bench.add_argument("--plot", default=None, metavar="PATH", help="write a PNG like the paper's Figs. 3-6")
+    bench.add_argument("--json", type=_out_file, default=None, metavar="PATH", help="write the rows and the paper's tables as JSON")
+    bench.add_argument("--plot", type=_out_file, default=None, metavar="PATH", help="write a PNG like the paper's Figs. 3-6")
     bench.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR",
                        help="record every run to DIR (default ./recordings)")
     _add_family_flags(bench)
@@ -101,8 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
     push.add_argument("--preset", default="ideal", choices=list(PRESETS))
     push.add_argument("--force", type=float, default=None, help="push magnitude [N] (default 10)")
     push.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
-    push.add_argument("--plot", default=None, metavar="PATH", help="write the elbow and hand traces as a PNG")
-    push.add_argument("--json", default=None, metavar="PATH", help="write the metrics as JSON")
+    push.add_argument("--plot", type=_out_file, default=None, metavar="PATH", help="write the elbow and hand traces as a PNG")
+    push.add_argument("--json", type=_out_file, default=None, metavar="PATH", help="write the metrics as JSON")
     _add_knobs(push)
     push.set_defaults(func=cmd_push)
 
@@ -111,9 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--values", type=float, nargs="+", required=True)
     _add_selection(sw, default_tasks=["figure8_slow"])
     sw.add_argument("--seeds", type=int, nargs="+", default=[0])
-    sw.add_argument("--dask", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
-    sw.add_argument("--json", default=None, metavar="PATH")
-    sw.add_argument("--plot", default=None, metavar="PATH")
+    sw.add_argument("--dask", type=_dask, default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
+    sw.add_argument("--json", type=_out_file, default=None, metavar="PATH")
+    sw.add_argument("--plot", type=_out_file, default=None, metavar="PATH")
     sw.set_defaults(func=cmd_sweep)
 
     eff = sub.add_parser("effects", help="what separates the controllers: one plant or model effect at a time, "
@@ -129,9 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     eff.add_argument("--seeds", type=int, nargs="+", default=[0])
     eff.add_argument("--plant", default=None, metavar="NAME", help=PLANT_HELP)
     eff.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
-    eff.add_argument("--dask", default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
-    eff.add_argument("--json", default=None, metavar="PATH")
-    eff.add_argument("--plot", default=None, metavar="PATH")
+    eff.add_argument("--dask", type=_dask, default=None, metavar="ADDRESS", help="run on an existing Dask cluster (tcp://host:port)")
+    eff.add_argument("--json", type=_out_file, default=None, metavar="PATH")
+    eff.add_argument("--plot", type=_out_file, default=None, metavar="PATH")
     eff.set_defaults(func=cmd_effects)
 
     fit = sub.add_parser("fit-preset", help="reproduce sarcos_fit: a wrist torque bias fitted to Table 1 on "
@@ -140,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
     fit.add_argument("--no-held-out", action="store_true", help="only the search")
     fit.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
-    fit.add_argument("--json", default=None, metavar="PATH")
+    fit.add_argument("--json", type=_out_file, default=None, metavar="PATH")
     fit.set_defaults(func=cmd_fit_preset)
 
     srv = sub.add_parser("serve", help="the browser lab: the arm in 3D, GUI controls, drag-to-perturb, recording")
@@ -164,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--controllers", nargs="+", default=None, metavar="C",
                      help="side by side: one arm per controller (numbers 1-8 or names, each once; all: eight), the "
                           "same task on one clock (default: one arm)")
+    srv.add_argument("--controller", type=_serve_has_no_controller, default=None, help=argparse.SUPPRESS)
     _add_law(srv, "an arm of its own beside --controllers' (alone: one arm of it)")
     srv.set_defaults(func=cmd_serve)
 
@@ -171,8 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--task", default="figure8_slow", choices=list(TASKS) + ["hold"])
     exp.add_argument("--controller", default="5", help=f"controller, by number or name: {_controllers_help()}")
     exp.add_argument("--preset", default="ideal", choices=list(PRESETS))
-    exp.add_argument("--duration", type=float, default=None, help="seconds of sim time (default: the task's)")
-    exp.add_argument("--push-at", type=float, default=None, help="apply the scripted elbow push at this time [s]")
+    exp.add_argument("--duration", type=_duration, default=None, help="seconds of sim time (default: the task's)")
+    exp.add_argument("--push-at", type=_seconds, default=None, help="apply the scripted elbow push at this time [s]")
     exp.add_argument("--controllers", nargs="+", default=None, metavar="C",
                      help="side by side: one arm per controller (numbers or names, each once; all: eight), in place "
                           "of --controller")
@@ -183,11 +260,11 @@ def build_parser() -> argparse.ArgumentParser:
     isub = ident.add_subparsers(dest="step", required=True)
     col = isub.add_parser("collect", help="drive a preset's plant with exciting motion and log the readings")
     col.add_argument("--preset", default="sarcos", choices=list(PRESETS), help="plant (and its sensing) to excite")
-    col.add_argument("--duration", type=float, default=DEFAULT_DURATION, help="robot time [s] (the paper used 40 min = 2400)")
+    col.add_argument("--duration", type=_duration, default=DEFAULT_DURATION, help="robot time [s] (the paper used 40 min = 2400)")
     col.add_argument("--seed", type=int, default=0, help="the trajectory's and the noise's draw")
     col.add_argument("--sensor-noise", type=float, default=None, help="joint angle noise std [rad] (the preset's)")
     col.add_argument("--payload", type=float, default=None, help="mass at the hand, plant only [kg]")
-    col.add_argument("-o", "--output", default="excitation.npz", metavar="PATH", help="where the data go (.npz)")
+    col.add_argument("-o", "--output", type=_out_file, default="excitation.npz", metavar="PATH", help="where the data go (.npz)")
     col.set_defaults(func=cmd_identify_collect)
     fit = isub.add_parser("fit", help="OLS, the consistent NLS and the convex projection, as parameter files")
     fit.add_argument("data", help="the .npz of `identify collect`")
@@ -203,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: all)")
     rep.add_argument("--postures", type=int, default=2000, help="random postures for the min eigenvalue of M(q)")
     rep.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
-    rep.add_argument("--json", default=None, metavar="PATH", help="also write the numbers as JSON")
+    rep.add_argument("--json", type=_out_file, default=None, metavar="PATH", help="also write the numbers as JSON")
     rep.set_defaults(func=cmd_identify_report)
 
     chk = sub.add_parser("check-law", help="grade your own controller: the paper's properties, each PASS or FAIL with "
@@ -212,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--json", default=None, metavar="PATH", help="also write the card as JSON")
     chk.set_defaults(func=cmd_check_law)
 
-    ref = sub.add_parser("reference", help="print this command line's reference (the README's CLI section)")
+    ref = sub.add_parser("reference", help="print this command line's reference (docs/cli.md)")
     ref.set_defaults(func=cmd_reference)
 
     _add_recording_commands(sub)
@@ -649,7 +726,7 @@ def cmd_lesson_guide(args) -> int:
 
 
 def reference_markdown() -> str:
-    """Every subcommand's help, as the README's CLI reference (fixed width, so it is reproducible)."""
+    """Every subcommand's help, as docs/cli.md's reference (fixed width, so it is reproducible)."""
     import os
 
     old = os.environ.get("COLUMNS")
@@ -731,7 +808,8 @@ def _retry(_alarm, frame):
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] in RECORDING_COMMANDS:  # a light parser: reading a recording needs no pinocchio or MuJoCo
-        parser = argparse.ArgumentParser(prog="opspace-lab")
+        parser = _Parser(prog="opspace-lab")
+        _add_version(parser)
         _add_recording_commands(parser.add_subparsers(dest="command", required=True))
     else:
         parser = build_parser()
@@ -742,8 +820,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGINT, _terminate)
     try:
         return args.func(args)
-    except ValueError as err:
-        print(f"opspace-lab: error: {err}", file=sys.stderr)
+    except (ValueError, OSError, OverflowError) as err:  # a bad value or file: one line naming it, no traceback
+        print(f"opspace-lab: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
 
 

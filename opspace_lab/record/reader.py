@@ -171,8 +171,42 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
         if entity not in series and old in series:
             series[entity] = series.pop(old)
     events.sort(key=lambda e: e[0])
-    return Recording(path, json.loads(props["settings"]["json"]), props.get("summary", {}), series, walls, events,
-                     blueprint_views, finalised, {"torn": copy is not None})
+    return Recording(path, _settings(path, props["settings"]["json"]), props.get("summary", {}), series, walls,
+                     events, blueprint_views, finalised, {"torn": copy is not None})
+
+
+SETTINGS_KEYS = ("task", "controller", "preset", "seed")  # what inspect and compare read of every recording
+
+
+def _settings(path: Path, text) -> dict:
+    """A recording's settings, with the keys inspect and compare need; else a ValueError naming the file."""
+    try:
+        settings = json.loads(text)
+    except (TypeError, ValueError):
+        settings = None
+    missing = [k for k in SETTINGS_KEYS if not isinstance(settings, dict) or k not in settings]
+    if missing:
+        raise ValueError(f"{path}: its settings lack {', '.join(missing)}: not a recording the lab wrote, or "
+                         "one whose settings were edited")
+    return settings
+
+
+def _index_segments(index: Path) -> list[dict]:
+    """index.json's segments, each with the keys a session's table shows; else a ValueError naming the file."""
+    try:
+        doc = json.loads(index.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise ValueError(f"{index}: not a session index ({type(err).__name__}: {err})") from None
+    segs = doc.get("segments") if isinstance(doc, dict) else None
+    keys = ("file", "task", "controller", "preset")
+    if not isinstance(segs, list) or not all(isinstance(g, dict) and all(k in g for k in keys) for g in segs):
+        raise ValueError(f"{index}: not a session index of the lab (it needs a 'segments' list whose entries "
+                         f"name {', '.join(keys)})")
+    return segs
+
+
+def _num(v) -> float:
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else 0.0
 
 
 def _row_counts(reader, store, entities) -> dict[str, int]:
@@ -286,7 +320,7 @@ def inspect_text(rec: Recording) -> str:
         f"controller  {s['controller']}: {s.get('controller_label', s.get('controller_name', ''))}",
         f"preset      {s['preset']}   model: {s.get('params')}   seed: {s['seed']}"
         + (f"   knobs: {s['knobs']}" if s.get("knobs") else ""),
-        f"rates       control {s.get('control_rate')} Hz, physics {s.get('physics_rate'):.0f} Hz",
+        f"rates       control {s.get('control_rate')} Hz, physics {_num(s.get('physics_rate')):.0f} Hz",
         "gains       " + ", ".join(f"{k}={_fmt(g[k])}" for k in ("Kp", "Kd", "Ko", "Ka", "alpha") if k in g),
         f"samples     {len(rec.series.get('/errors/position', ([],))[0])} control steps to {m['sim_time_s']:.3f} s of "
         f"sim time, {m['samples']} in the RMS window"
@@ -330,7 +364,7 @@ def session_text(folder: str | Path) -> str:
     folder = Path(folder)
     index = folder / "index.json"
     if index.is_file():
-        segs = json.loads(index.read_text())["segments"]
+        segs = _index_segments(index)
     else:
         segs = []
         for f in sorted(folder.glob("*.rrd")):
@@ -348,8 +382,8 @@ def session_text(folder: str | Path) -> str:
     for g in segs:
         rms = g.get("rms_position_m")
         lines.append(f"| {g['file']} | {g['task']} | {g['controller']} {g.get('controller_name', '')} | {g['preset']} "
-                     f"| {g['t_start'] or 0:.3f} | {(g['t_end'] or 0):.3f} | "
-                     f"{'-' if rms is None else f'{1e3 * rms:.3f}'} | {g.get('started_by', '')} |")
+                     f"| {_num(g.get('t_start')):.3f} | {_num(g.get('t_end')):.3f} | "
+                     f"{'-' if rms is None else f'{1e3 * _num(rms):.3f}'} | {g.get('started_by', '')} |")
     return "\n".join(lines)
 
 
