@@ -179,7 +179,7 @@ def test_divergence_is_detected_and_reset_within_one_second_of_sim_time(lab_serv
     lab.post(commands.SetGain("Kp", 5e6))
     lab.post(commands.SetGain("Kd", 0.0))
     assert _wait(lambda: lab.arm.runs >= 2)
-    assert _wait(lambda: any("diverged" in m for m in lab.snapshot().status["messages"]))
+    assert _wait(lambda: any("its law went unstable" in m for m in lab.snapshot().status["messages"]))
     assert lab.arm.settings.gain_overrides == {}  # the paper's gains restored
     restarted = lab.arm.started  # on the lab's clock, the task from its start
     assert _wait(lambda: lab.snapshot().t > restarted + 0.5)

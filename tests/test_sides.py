@@ -122,6 +122,8 @@ def test_the_leaderboard_is_table_1s_rms_over_one_cycle(tmp_path):
 
 
 def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
+    """An unstable law (Kp far beyond stability) resets its arm on the shared clock, and the notice says which arm,
+    which law and what blew up."""
     sides, clock = _sides(tmp_path, (4, 5))
     _run(sides, clock, 0.2)
     sides.post(commands.SelectArm(0))
@@ -129,8 +131,9 @@ def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
     sides.post(commands.SetGain("Kd", 0.0))
     _run(sides, clock, 1.0)
     a, b = sides.arms
-    diverged = [m for m in sides.messages if "diverged" in m]
-    assert diverged and all(m.startswith("Arm 1 (4 simplified accel m) diverged") for m in diverged), diverged
+    diverged = [m for m in sides.messages if "unstable" in m]
+    assert diverged and all(m.startswith("Arm 1 (4 simplified accel m): its law went unstable (") for m in diverged)
+    assert all("joint speed" in m or "non-finite" in m or "controller failed" in m for m in diverged), diverged
     assert a.runner.t == b.runner.t and a.settings.gain_overrides == {}
     sides.stop()
 

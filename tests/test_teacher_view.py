@@ -1,13 +1,13 @@
-"""What the browser lab shows a class, on the lab's side: one fresh notice, the elbow's displacement from the
-start of the present task cycle, the trace cleared at a task switch, a lesson for every controller."""
+"""What the browser lab shows a class, on the lab's side: one fresh notice, how far a push moved the elbow (and
+nothing else), the trace cleared at a task switch, a lesson for every controller."""
 
 import numpy as np
+import pytest
 
 import opspace_lab as osl
 from opspace_lab.server import commands
 from opspace_lab.control.catalog import CONTROLLERS, LESSONS
 from opspace_lab.server.lab import NOTICE_LIFETIME, Lab
-from opspace_lab.server.scoring import task_cycle
 from tests.support import Clock
 
 
@@ -27,21 +27,59 @@ def test_one_notice_at_a_time_and_none_when_stale():
     assert lab.snapshot().status["notice"] is None
 
 
-def test_the_elbow_is_measured_from_the_start_of_each_task_cycle():
-    """figure8_fast (period 2 s, its cycles from t = 2 s): right after a cycle starts the plotted displacement is
-    about zero, though the elbow has moved by centimetres since t = 0."""
-    lab, clock = _lab()
-    lab.post(commands.SetTask("figure8_fast"))
-    start, length = task_cycle(osl.get_task("figure8_fast"))
-    assert (start, length) == (2.0, 2.0)
-    for _ in range(int(4.1 * 1080 / 54)):
-        lab.tick(54)
-    H = lab.snapshot().arms[0].history
-    t, elbow = H.t, H.elbow_displacement
-    just_after = (t > 4.0) & (t < 4.04)
-    assert just_after.any() and elbow[just_after].max() < 1e-3
-    assert elbow[(t > 3.0) & (t < 4.0)].max() > 5e-3
-    assert np.linalg.norm(lab.arm.runner.sim.elbow_position() - lab.snapshot().arms[0].elbow) < 1e-9
+def _twins(task: str, controller: int, push_at: float, seconds: float):
+    """Two one-arm labs in lockstep, the first pushed at `push_at` [s] (the lab's elbow push, 10 N for 0.5 s):
+    (its plot History, the sample times, |elbow - the unpushed twin's elbow| at each)."""
+    rob = osl.load_robot()
+    a, b = (Lab(rob, (controller,), recordings=None, clock=Clock()) for _ in range(2))
+    for lab in (a, b):
+        lab.post(commands.SetTask(task))
+    truth = []
+    for i in range(int(seconds * 30)):  # one plot sample (36 steps, 1/30 s) a tick
+        if i == int(push_at * 30):
+            a.post(commands.Push())
+        a.tick(36)
+        b.tick(36)
+        truth.append((a.t, np.linalg.norm(a.arm.runner.sim.elbow_position() - b.arm.runner.sim.elbow_position())))
+    t, d = np.array(truth).T
+    return a.snapshot().arms[0].history, t, d
+
+
+def test_the_elbow_plot_shows_how_far_the_push_moved_the_elbow_and_nothing_else():
+    """figure8_slow under 5: 0 before the push, across cycle boundaries; through the push, within 0.5 mm of the
+    elbow's distance from an unpushed twin's (how far the push moved it), its peak over 20 mm and at least 5x the
+    plot's unpushed fluctuation; no step between samples larger than the push's own motion allows."""
+    H, t, d = _twins("figure8_slow", 5, 20.0, 27.0)
+    truth = np.interp(H.t, t, d)
+    after = H.t > 20.0
+    assert np.abs(H.elbow_displacement[after] - truth[after]).max() < 5e-4
+    peak = H.elbow_displacement.max()
+    assert peak > 0.02 and peak == pytest.approx(d.max(), abs=5e-4)
+    before = H.elbow_displacement[~after]
+    assert len(before) > 90 and np.all(before == 0.0)  # three cycle boundaries (8, 12, 16 s) inside: no jump
+    settled = H.elbow_displacement[H.t > 24.0]  # the push's motion has died out: what remains is the residual
+    assert peak > 5 * max(settled.max(), 1e-6)
+    assert np.abs(np.diff(H.elbow_displacement)).max() < 0.3 * peak
+
+
+def test_a_change_ends_the_elbow_measurement_and_a_star_is_measured_from_its_own_cycle():
+    """star_fast_high (a loop of 8 s) under 6, pushed at 20 s, then switched to controller 7: the plot follows the
+    push (within 0.5 mm of the twin's distance) and reads 0 after the switch until the next push."""
+    H, t, d = _twins("star_fast_high", 6, 20.0, 23.0)
+    truth = np.interp(H.t, t, d)
+    after = H.t > 20.0
+    assert np.abs(H.elbow_displacement[after] - truth[after]).max() < 5e-4 and H.elbow_displacement.max() > 0.01
+    lab = Lab(osl.load_robot(), (6,), recordings=None, clock=Clock())
+    for _ in range(40):
+        lab.tick(36)
+    lab.post(commands.Push())
+    for _ in range(10):
+        lab.tick(36)
+    assert lab.snapshot().arms[0].history.elbow_displacement[-1] > 1e-3
+    lab.post(commands.SetController(7))
+    for _ in range(5):
+        lab.tick(36)
+    assert lab.snapshot().arms[0].history.elbow_displacement[-3:].max() == 0.0
 
 
 def test_a_task_switch_clears_the_trace():

@@ -114,6 +114,9 @@ class Runner:
     """A run's state: plant, sensing, delay line, actuator, controller and task clock. controller: a built-in's
     number 1-8, or a LawSpec (control.external: a law from a file), run through the same step."""
 
+    far_is_divergence = True  # a hand beyond MAX_TASK_ERROR of its target ends the run; the live lab's arms set
+    #                           False: an arm pulled that far by a drag is far, not unstable (server/arm.py)
+
     def __init__(self, robot: Robot, preset: Preset, controller, gains: Gains, task: Task,
                  params: str | None = None, seed: int = 0, push: Push | None = None,
                  replay: PushReplay | None = None):
@@ -236,7 +239,7 @@ class Runner:
                         self.quat0, sim.elbow_xpos, sim.perturbation())
         if bad:
             return True, message
-        if code:
+        if code and (code != 3 or self.far_is_divergence):
             return True, _divergence_message(code, t, qd, x_d[0:3], sim.hand_xpos)
         sim.step(applied)
         self.saturated_now = actuator.saturated and tick  # the command was clipped

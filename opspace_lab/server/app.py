@@ -15,6 +15,7 @@ from ..model.dynamics import param_sets
 from . import commands as cmd
 from ._viser_compat import handle_uuid
 from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, Control, arm_choice, controller_choice, with_options
+from .drags import scaled_pointer, view_scale
 from .gate import Gate
 from .instructor import Instructor, escape_markdown, literal
 from .plots import LivePlots
@@ -39,7 +40,7 @@ class LabApp:
         self._stop = threading.Event()
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
-        self._drag_arm: dict[int, int] = {}  # client -> the arm its present drag grabbed
+        self._drag_arm: dict[int, tuple] = {}  # client -> (arm, grab point, drags.view_scale) of its drag
         self._shown: dict = {}  # what the panel last showed of the lab's state (for the controls the lab changes)
         # the links of every arm as batched meshes, one instance per arm
         self.row = ArmRow(server, [a.runner.sim for a in lab.arms], [a.settings.controller for a in lab.arms])
@@ -93,15 +94,19 @@ class LabApp:
                 arm = self._arm_of(event)
                 if arm is None:
                     return
-                self._drag_arm[event.client_id] = arm
+                client = self.server.get_clients().get(event.client_id)  # the pull at the arm's own scale
+                scale = view_scale(client.camera.position, event.start_position) if client is not None else 1.0
+                self._drag_arm[event.client_id] = arm, event.start_position, scale
                 offset = self.scenes[arm].offset  # scene positions -> the arm's own (each stands at its offset)
+                end = scaled_pointer(event.start_position, event.end_position, scale)
                 self.lab.post(cmd.DragStart(event.client_id, body, tuple(np.array(event.start_position) - offset),
-                                            tuple(np.array(event.end_position) - offset), arm))
+                                            tuple(np.array(end) - offset), arm))
             elif event.client_id not in self._drag_arm:
                 return
             elif event.phase == "update":
-                offset = self.scenes[self._drag_arm[event.client_id]].offset
-                self.lab.post(cmd.DragUpdate(event.client_id, tuple(np.array(event.end_position) - offset)))
+                arm, start, scale = self._drag_arm[event.client_id]
+                end = scaled_pointer(start, event.end_position, scale)
+                self.lab.post(cmd.DragUpdate(event.client_id, tuple(np.array(end) - self.scenes[arm].offset)))
             else:
                 self._drag_arm.pop(event.client_id, None)
                 self.lab.post(cmd.DragEnd(event.client_id))

@@ -21,6 +21,7 @@ from ..plant.presets import get_preset
 from ..run.runner import Runner, StepLog
 from ..studies.push import PUSH
 from .commands import MAX_DRAG_REACH, drag_point_ok
+from .drags import PULL_GRACE, far_text
 from .laws import FALLBACK, LawTable, display, is_law
 from .scoring import CycleScore, History, PlotHistory
 from .session import ArmRecording, Session
@@ -122,6 +123,7 @@ class Arm:
         self.score = CycleScore(runner.k)
         self.path = self._task_path()
         self.drag_owner = None
+        self._pulled_until = -1.0  # [s] sim time until which the arm counts as pulled (step)
         self.runs += 1
         self.events = []
         self.started = runner.t
@@ -179,6 +181,7 @@ class Arm:
             s.gain_overrides = old
             raise ValueError(str(err)) from None
         self.runner.set_controller(self.laws.key(s.controller), gains)
+        self.plots.elbow.changed()
         self.event(f"gain {name} -> {value}")
 
     def set_task(self, name: str) -> None:
@@ -193,8 +196,10 @@ class Arm:
         self._bumpless(f"task -> {task.name}")
 
     def _bumpless(self, reason: str, text: str | None = None) -> None:
-        """After a bumpless change: the leaderboard starts over, a new segment from here."""
+        """After a bumpless change: the leaderboard starts over, a new segment from here, the elbow's push
+        measurement ends (the unpushed motion changes: scoring.PushDisplacement)."""
         self.score.restart(self.runner.k)
+        self.plots.elbow.changed()
         self.recording.roll(reason)
         self.event(text or reason)
 
@@ -242,6 +247,9 @@ class Arm:
         r = self.runner
         row = r.k % RING
         self.wall[row] = time.time()
+        if r.sim.push_active:  # pulled: a hand far from its target is shown (drags.far_text), not a divergence
+            self._pulled_until = r.t + PULL_GRACE
+        r.far_is_divergence = r.t > self._pulled_until
         bad, message = r.step(self.log, row)
         if bad:
             self.event(f"diverged: {message}", "ERROR")
@@ -267,8 +275,8 @@ class Arm:
             return True
         restored = " and the paper's gains restored" if self.settings.gain_overrides else ""
         self.settings.gain_overrides = {}
-        self.notify(f"Arm {self.index + 1} ({self.label}) diverged ({message}); it starts over at the default "
-                    f"posture{restored}.")
+        self.notify(f"Arm {self.index + 1} ({self.label}): its law went unstable ({message}); it starts over at "
+                    f"the default posture{restored}.")
         self.new_run("reset after divergence", at=((r.k + 1) * r.sim.dt, r.task_start))
         return True
 
@@ -292,6 +300,7 @@ class Arm:
                   "setting": s.setting, "recording": str(self.recording.path) if self.recording.path else None,
                   "orientation": r.task.orientation, "dragging": self.drag_owner is not None,
                   "cycle_rms": self.score.last, "runs": self.runs, "saturated": self.saturated,
+                  "far": far_text(float(np.linalg.norm(target.p - sim.hand_position())), bool(force.any())),
                   "gains": {n: float(np.atleast_1d(getattr(r.gains, n))[0]) for n in SHOWN_GAINS}
                   | {"Kqd_scale": float(s.gain_overrides.get("Kqd_scale", 1.0))}}
         return Snapshot(r.t, xpos, xquat, sim.hand_position(), sim.hand_quat(), target.p,

@@ -1,8 +1,8 @@
 """The live numbers of one arm: the leaderboard's score (Table 1, live) and the plots' history.
 
     CycleScore   the RMS of |p_d - p| over each whole task cycle (task_cycle), from the arm's ring log
-    PlotHistory  samples at PLOT_RATE of the hand's position error, orientation error and the elbow's displacement
-                 from the start of the task cycle, as named fields, and the hand's trace
+    PlotHistory  samples at PLOT_RATE of the hand's position error, orientation error and how far a push moved
+                 the elbow (PushDisplacement), as named fields, and the hand's trace
 Pure bookkeeping over arrays: no threads, no clock.
 """
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.tasks import FIGURE8
+from ..control.tasks import FIGURE8, STAR
 from ..model.spatial import orientation_error
 from ..record.metrics import RunningRms
 
@@ -72,10 +72,70 @@ class History:
     t: np.ndarray  # (H,) [s]
     position_error: np.ndarray  # (H,) [m] |p_d - p|
     orientation_error: np.ndarray  # (H,) |e_o| of eq. (72) (0 for position-only tasks)
-    elbow_displacement: np.ndarray  # (H,) [m] from the elbow's position at the start of the task cycle
+    elbow_displacement: np.ndarray  # (H,) [m] how far the latest push or drag moved the elbow (PushDisplacement;
+    #                                 0 before any)
 
     def __len__(self) -> int:
         return len(self.t)
+
+
+class PushDisplacement:
+    """How far a push (or drag) moved the elbow, and nothing else: |e(t) - e(t0) - (r(t) - r(t0))|, e the elbow's
+    position, t0 the last sample before the push began, r the elbow's own unpushed motion. On a periodic task (a
+    figure 8 after its ramp, a star) r is the elbow's path over the last whole task cycle before the push, in which
+    nothing pushed and nothing changed (the motion repeats: its unpushed residual is below 0.1 mm for every
+    controller, under ideal and sarcos); on hold and step, or where no such cycle was seen yet, r is constant
+    (from where the elbow was when the push began). 0 before the first push; a change (controller, gains, task)
+    ends the measurement, since the unpushed motion changes with it."""
+
+    def __init__(self):
+        self._seen: deque = deque(maxlen=int(17 * PLOT_RATE))  # (t, elbow): the longest cycle (16 s) and more
+        self._quiet_from = None  # sim time [s] since which nothing pushed and nothing changed
+        self._ref = None  # (cycle start [s], length [s], sample times (K,), elbows (K, 3)) or None: constant
+        self._t0 = None  # (elbow at t0, r(t0)) of the present push; None: no push measured
+        self._pushing = False
+
+    def changed(self, t: float | None = None) -> None:
+        """A change of the unpushed motion (controller, gains, task): the measurement ends, a new cycle is needed;
+        t: when (None: from the next sample without a force)."""
+        self._quiet_from, self._ref, self._t0 = t, None, None
+
+    def _r(self, t: float) -> np.ndarray:
+        if self._ref is None:
+            return np.zeros(3)
+        c0, T, ts, es = self._ref
+        x = (t - c0) % T
+        return np.array([np.interp(x, ts - c0, es[:, i], period=T) for i in range(3)])
+
+    def _cycle(self, t: float, task, task_start: float):
+        """The last whole quiet cycle before t on a periodic task, or None."""
+        cycle = task_cycle(task)
+        if cycle is None or task.pattern not in (FIGURE8, STAR) or self._quiet_from is None:
+            return None  # hold, step: the elbow's unpushed motion is rest
+        T = cycle[1]
+        c0 = t - T
+        if c0 < max(self._quiet_from, task_start + cycle[0]) or len(self._seen) < 2:
+            return None
+        a = np.array([(s, *e) for s, e in self._seen if s >= c0 - 1e-9])
+        return (c0, T, a[:, 0], a[:, 1:]) if len(a) >= 0.9 * T * PLOT_RATE else None
+
+    def sample(self, t: float, elbow: np.ndarray, pushed: bool, task, task_start: float) -> float:
+        """The plotted value [m] at this sample; pushed: a force acts on the arm now."""
+        if pushed and not self._pushing:  # a push begins: measured from the last sample before it
+            if self._ref is None:
+                self._ref = self._cycle(t, task, task_start)
+            t_prev, e_prev = self._seen[-1] if self._seen else (t, elbow)
+            self._t0 = (e_prev, self._r(t_prev))
+        self._pushing = pushed
+        if pushed:
+            self._quiet_from = None
+        elif self._quiet_from is None:
+            self._quiet_from = t
+        self._seen.append((t, elbow.copy()))
+        if self._t0 is None:
+            return 0.0
+        e0, r0 = self._t0
+        return float(np.linalg.norm(elbow - e0 - (self._r(t) - r0)))
 
 
 class PlotHistory:
@@ -85,27 +145,22 @@ class PlotHistory:
         self._rows: deque = deque(maxlen=int(HISTORY * PLOT_RATE))
         self.trace: deque = deque(maxlen=TRACE)
         self.next_t = 0.0
-        self._cycle = None
-        self._elbow0 = None
+        self.elbow = PushDisplacement()
 
-    def clear_trace(self) -> None:
-        """A new task: its predecessor's trace and elbow reference go."""
+    def clear_trace(self, t: float | None = None) -> None:
+        """A new task: its predecessor's trace goes, and the elbow's measurement ends."""
         self.trace.clear()
-        self._cycle = None
+        self.elbow.changed(t)
 
     def due(self, t: float) -> bool:
         return t >= self.next_t
 
     def sample(self, log, row: int, t: float, task, task_start: float) -> None:
         self.next_t = t + 1.0 / PLOT_RATE
-        cycle = task_cycle(task)
-        index = -1 if cycle is None else int((t - task_start - cycle[0]) // cycle[1])
-        if index != self._cycle or self._elbow0 is None:  # a new task cycle: the elbow is measured from here
-            self._cycle, self._elbow0 = index, log["elbow"][row].copy()
         p = log["p"][row]
         e_o = orientation_error(log["quat_target"][row], log["quat"][row]) if task.orientation else np.zeros(3)
-        self._rows.append((t, np.linalg.norm(log["p_target"][row] - p), np.linalg.norm(e_o),
-                           np.linalg.norm(log["elbow"][row] - self._elbow0)))
+        elbow = self.elbow.sample(t, log["elbow"][row], log["link"][row, 0] >= 0, task, task_start)
+        self._rows.append((t, np.linalg.norm(log["p_target"][row] - p), np.linalg.norm(e_o), elbow))
         self.trace.append(p.copy())
 
     def history(self) -> History:
