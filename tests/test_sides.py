@@ -196,8 +196,7 @@ def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
     app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False,
                              controllers=["1", "5", "6"])
     try:
-        assert [s.label.text for s in app.scenes] == ["arm 1: 1 velocity_integrated", "arm 2: 5 simplified_accel",
-                                                      "arm 3: 6 gauss"]
+        assert [s.label.text for s in app.scenes] == ["1 velocity integrated", "5 simplified accel", "6 gauss"]
         assert len({tuple(s.offset) for s in app.scenes}) == 3  # in a row, none on another
         c = Client(server.get_port())
         assert wait_for(lambda: len(server.get_clients()) == 1)

@@ -2,13 +2,17 @@
 small and indexed."""
 
 import base64
+import io
 import re
 from pathlib import Path
 
 import msgpack
+import numpy as np
 import zstandard
+from PIL import Image
 
 from opspace_lab.cli import main
+from opspace_lab.record.compare import PALETTE
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "static_scenes"
@@ -50,9 +54,12 @@ def test_export_scene_side_by_side_records_a_labelled_arm_per_controller(tmp_pat
     assert len([m for m in moves if "batched_positions" in m["updates"]]) > 5  # moved frame by frame
     bases = {m["name"] for _, m in msgs if m["type"] == "MeshMessage"}
     assert bases == {f"/arm{i}/base" for i in (1, 2, 3)}  # the fixed parts, one per arm
-    labels = [m for _, m in msgs if m["type"] == "LabelMessage" and m["name"].endswith("/label")]
-    assert sorted(m["props"]["text"] for m in labels) == ["arm 1: 1 velocity_integrated",
-                                                         "arm 2: 5 simplified_accel", "arm 3: 6 gauss"]
+    labels = {m["name"]: m for _, m in msgs if m["type"] == "ImageMessage" and m["name"].endswith("/label")}
+    assert sorted(labels) == ["/arm1/label", "/arm2/label", "/arm3/label"]  # a card per arm in its colour
+    for i, name in enumerate(sorted(labels)):
+        card = np.asarray(Image.open(io.BytesIO(labels[name]["props"]["_data"])).convert("RGBA")).astype(int)
+        ink = (card[..., 3] == 255) & (np.abs(card[..., :3] - PALETTE[i]).sum(axis=-1) < 10)
+        assert ink.mean() > 0.05, name
     frames = {m["name"]: m for _, m in msgs if m["type"] == "FrameMessage" and m["name"] in ("/arm1", "/arm2", "/arm3")}
     assert len(frames) == 3
     arrows = [m for _, m in msgs if m["type"] == "SetSceneNodeVisibilityMessage" and m["name"].endswith("/push")

@@ -20,7 +20,7 @@ from .gate import Gate
 from .instructor import Instructor, escape_markdown, literal
 from .plots import LivePlots
 from .lab import Lab, LabSnapshot
-from .scene import ArmRow, arm_label
+from .scene import ArmRow
 
 JOINT_MOTION = {"R_SFE": "shoulder flexion/extension", "R_SAA": "shoulder abduction/adduction",
                 "R_HR": "humeral rotation", "R_EB": "elbow flexion/extension", "R_WR": "wrist supination/pronation",
@@ -211,11 +211,7 @@ class LabApp:
         """Mirror one snapshot of the lab into the browser, in one batched message."""
         every = max(1, round(snap.status["scene_rate"] / 5))  # the panel at about 5 Hz
         with self.server.atomic():
-            self.row.update(snap.arms, trace=frame % 2 == 0)
-            for i, (scene, s) in enumerate(zip(self.scenes, snap.arms)):
-                text = arm_label(i, s.status["controller"])
-                if scene.label.text != text:
-                    scene.label.text = text
+            self.row.update(snap.arms, trace=frame % 2 == 0)  # the links, each arm's nodes and its label
             if frame % every == 0:
                 self.plots.draw(snap.arms)
                 self.show_status(snap)

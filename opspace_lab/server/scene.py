@@ -6,46 +6,60 @@ from __future__ import annotations
 import numpy as np
 import viser
 
-from ..control.external import display
 from ..model.geometry import visual_geoms
 from ..model.spatial import quat_conj, quat_mul
 from ..plant.simulation import Simulation
+from .labels import HEIGHT, ArmLabel, label_text
+from .layout import ROW, ROW_HEIGHT, SPACING, camera, offsets
 from .meshes import body_mesh
+from .plots import arm_color
 
 FIXED = (175, 175, 180)  # the pedestal and shoulder strut: fixed, neutral
 PATH = (185, 185, 185)
 TRACE = (235, 90, 0)
-SPACING = 1.2  # [m] between two arms' bases along x, in a side-by-side scene (each arm's plant is its own)
+TINT = 0.75  # an arm's links: this much of its plot colour, the rest white (light enough to show their shading)
 
 
 def arm_label(arm: int, controller) -> str:
-    """What stands above arm `arm` (0-based): its number and its controller's number and short name (an own
-    law's class name)."""
-    return f"arm {arm + 1}: {display(controller)}"
+    """What stands above arm `arm` (0-based): its controller's number and short name (an own law's class name);
+    the arm itself is told by its colour (labels.label_text)."""
+    return label_text(controller)
+
+
+def tint(arm: int) -> tuple[int, int, int]:
+    """Arm `arm`'s links: its plot colour (plots.arm_color), lightened."""
+    return tuple(int(round(TINT * c + (1 - TINT) * 255)) for c in arm_color(arm))
 
 
 class ArmRow:
-    """The lab's scene: the arms in a row, the first on the left as the camera sees them (frame_arms), each
-    labelled (neighbours' labels at two heights, so that they never overlap); one ArmScene per arm for its base,
-    hand, target, path, trace, push and cup, and the links of all the arms as one batched mesh per body with one
-    instance per arm (`links`, instance i = arm i).
+    """The lab's scene: the arms in rows of four (layout.offsets), the first on the left as the camera sees them
+    (frame_arms), each tinted in its plot colour and labelled centred over it in that colour (labels.ArmLabel);
+    one ArmScene per arm for its base, hand, target, path, trace, push and cup, and the links of all the arms as
+    one batched mesh per body with one instance per arm (`links`, instance i = arm i).
     Two messages per body and frame move every arm's link, where a node per link and arm would send two per link
     and arm: the scene's messages are what each browser costs the server."""
 
     def __init__(self, server: viser.ViserServer, sims, controllers):
         n = len(sims)
-        frame_arms(server, n, SPACING)
-        self.arms = [ArmScene(server, sim, f"/arm{i + 1}", (((n - 1) / 2 - i) * SPACING, 0.0, 0.0), arm_label(i, c),
-                              floor=i == 0, label_height=0.45 + 0.15 * (i % 2))
-                     for i, (sim, c) in enumerate(zip(sims, controllers))]
+        frame_arms(server, n)
+        self.arms = [ArmScene(server, sim, f"/arm{i + 1}", o, floor=n == 1)
+                     for i, (sim, o) in enumerate(zip(sims, offsets(n)))]
         self.offsets = np.array([a.offset for a in self.arms])
+        for i, (scene, c) in enumerate(zip(self.arms, controllers)):
+            scene.label = ArmLabel(server.scene, scene.prefix, arm_color(i), HEIGHT if n > 1 else HEIGHT / 2)
+            scene.label.show((arm_label(i, c),))
+        for z in sorted(set(self.offsets[:, 2])) if n > 1 else ():  # a floor under each row
+            server.scene.add_grid(f"/floor{int(round(z / ROW_HEIGHT))}", width=min(n, ROW) * SPACING + 0.6,
+                                  height=1.6, position=(float(self.offsets[:, 0].mean()) + 0.18, 0.2, z - 1.0),
+                                  cell_size=0.1)
         geoms = visual_geoms(sims[0].model)
         self.links = {}
         for body in sims[0].body_names:
             v, f, c = body_mesh([g for g in geoms if g.body == body])
             self.links[body] = server.scene.add_batched_meshes_simple(
                 f"/arms/{body}", v, f, batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
-                batched_positions=self.offsets.copy(), batched_colors=tuple(int(x) for x in c), lod="off")
+                batched_positions=self.offsets.copy(), batched_colors=np.array([tint(i) for i in range(n)]),
+                lod="off")
 
     def update(self, snaps, trace: bool = True) -> None:
         """Every arm from its Snapshot (call inside `server.atomic()` to send one message)."""
@@ -54,39 +68,33 @@ class ArmRow:
         for j, h in enumerate(self.links.values()):
             h.batched_positions = xpos[:, j] + self.offsets
             h.batched_wxyzs = xquat[:, j]
-        for scene, snap in zip(self.arms, snaps):
+        for i, (scene, snap) in enumerate(zip(self.arms, snaps)):
             scene.update(snap, trace)
+            far = snap.status.get("far")
+            scene.label.show((arm_label(i, snap.status["controller"]),) + ((far,) if far else ()))
 
 
-def frame_arms(server: viser.ViserServer, arms: int = 1, spacing: float = 0.0) -> None:
-    """The camera at load: in front of the arms (the first on the left), facing the task plane, all of them in
-    view left of the GUI panel."""
-    if arms == 1:  # the arm and its task plane fill the view left of the panel
-        server.initial_camera.position = (0.5, 1.2, 0.18)
-        server.initial_camera.look_at = (0.12, 0.3, -0.15)
-    else:
-        width = (arms - 1) * spacing
-        shift = -0.18 * width  # the row a little left of the view's centre: the panel covers its right part
-        server.initial_camera.position = (0.3 + shift, 1.9 + 0.6 * width, 0.35 + 0.1 * width)
-        server.initial_camera.look_at = (0.3 + shift, 0.3, -0.1)
+def frame_arms(server: viser.ViserServer, arms: int = 1) -> None:
+    """The camera at load (layout.camera): in front of the arms (the first on the left), facing the task plane,
+    all of them in view left of the GUI panel."""
+    server.initial_camera.position, server.initial_camera.look_at = camera(arms)
     server.initial_camera.up_direction = (0.0, 0.0, 1.0)
 
 
 class ArmScene:
     """One arm's nodes but its links (the ArmRow draws every arm's links): base, hand, target, path, trace, push
     arrow and cup. prefix: their common parent node, placed at `offset` [m] in the scene (the arms stand in a row;
-    each plant is its own); label: text shown above it."""
+    each plant is its own); `label` (labels.ArmLabel) is set by the ArmRow."""
 
     def __init__(self, server: viser.ViserServer, sim: Simulation, prefix: str, offset=(0.0, 0.0, 0.0),
-                 label: str | None = None, floor: bool = True, label_height: float = 0.45):
+                 floor: bool = True):
         sc = self.server = server.scene
         self.prefix, self.offset = prefix, np.asarray(offset, float)
         if floor:
-            sc.set_up_direction("+z")
             sc.add_grid("/floor", width=3.0, height=3.0, position=(0.0, 0.0, -1.0), cell_size=0.1)
+        sc.set_up_direction("+z")
         sc.add_frame(prefix, position=tuple(self.offset), show_axes=False)
-        if label:
-            self.label = sc.add_label(f"{prefix}/label", label, position=(0.0, 0.0, label_height))
+        self.label: ArmLabel | None = None
         geoms = visual_geoms(sim.model)
         v, f, c = body_mesh([g for g in geoms if g.body == "world"])
         sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
