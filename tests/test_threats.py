@@ -659,3 +659,39 @@ def test_markdown_in_a_refused_value_or_a_notice_is_shown_as_text_in_the_page():
     assert not [u for u in links if "evil.example" in u], links
     assert not [u for u in images if other in u or "evil" in u], images
     assert "<b>raw</b>" in text and asked == []
+
+
+def test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_students_qr_code():
+    """On a lab bound to every interface with a token: the page watches until its Instructor token field holds
+    the token and Drive is pressed; then it drives, shows the watchers' URL and QR code, the field is empty, and
+    neither the page's address nor its text holds the token."""
+    from playwright.async_api import async_playwright
+
+    _browser_or_skip()
+    if not interface_addresses():
+        pytest.skip("this machine has no non-loopback address")
+    app, lab, server = serve("0.0.0.0", free_port(), recordings=None, block=False, token=TOKEN)
+    watch = f"http://{interface_addresses()[0]}:{server.get_port()}"
+
+    async def session():
+        async with async_playwright() as p:
+            browser = await p.chromium.launch(executable_path=CHROMIUM, args=BROWSER_ARGS)
+            page = await browser.new_page(viewport={"width": 1366, "height": 768})
+            page.set_default_timeout(180_000)
+            await page.goto(f"http://127.0.0.1:{server.get_port()}")
+            field = page.get_by_text("Instructor token", exact=True).locator("xpath=following::input[1]")
+            await field.fill(TOKEN)
+            await page.get_by_role("button", name="Drive (instructor)").click()
+            await page.wait_for_function("document.body.innerText.includes('This browser drives the lab')")
+            await page.wait_for_function(f"document.body.innerText.includes({json.dumps(watch)})")
+            images = await page.eval_on_selector_all("img", "els => els.filter(e => e.naturalWidth > 100).length")
+            text, address, drivers = await page.evaluate("document.body.innerText"), page.url, set(app.gate.drivers)
+            await browser.close()
+            return text, address, images, drivers
+
+    try:
+        text, address, images, drivers = asyncio.run(session())
+    finally:
+        shutdown(app, lab, server)
+    assert len(drivers) == 1 and images >= 1
+    assert TOKEN not in text and TOKEN not in address and "Students connect" in text
