@@ -126,3 +126,23 @@ def test_the_session_index_is_rewritten_whole_and_the_budget_is_shared(tmp_path)
     s.open_files[0] = folder / "001_a1_x_c5.rrd"
     assert s.full() and "budget of 1e-06 GB" in s.budget_text()
     assert not (folder / "index.json.tmp").exists()
+
+
+def test_controller_1s_anchored_reference_is_a_named_option_of_the_lab(tmp_path):
+    """Issue 24 item 5: the printed eq. (13) by default; the anchored variant one control away, and recorded as
+    such (in the segment's settings and its plant)."""
+    lab, clock = _lab(tmp_path, (1,))
+    assert lab.arm.runner.preset.anchored_reference is False
+    lab.tick(540)
+    clock.t += REBUILD_INTERVAL
+    lab.post(commands.SetC1Reference(True))
+    lab.tick(540)
+    assert lab.arm.runner.preset.anchored_reference is True and lab.arm.settings.c1_anchored
+    lab.stop()
+    index = json.loads((lab.session.dir / "index.json").read_text())["segments"]
+    assert index[-1]["started_by"] == "controller 1's reference -> anchored"
+    from opspace_lab.record.reader import read_recording
+
+    first, second = (read_recording(lab.session.dir / g["file"]) for g in index)
+    assert second.settings["c1_anchored"] is True and first.settings["c1_anchored"] is False
+    assert second.settings["plant"]["anchored_reference"] is True

@@ -47,6 +47,7 @@ class ArmSettings:
     knobs: dict = field(default_factory=dict)
     drag_stiffness: float = 300.0  # [N/m]
     drag_max_force: float = 40.0  # [N]
+    c1_anchored: bool = False  # controller 1's reference restarted at the measured q each tick (Preset.anchored_reference)
 
 
 @dataclass
@@ -105,7 +106,8 @@ class Arm:
 
     def _runner(self, at: tuple[float, float] | None) -> Runner:
         s = self.settings
-        runner = Runner(self.robot, get_preset(s.preset).with_knobs(**s.knobs), self.laws.key(s.controller),
+        preset = replace(get_preset(s.preset).with_knobs(**s.knobs), anchored_reference=s.c1_anchored)
+        runner = Runner(self.robot, preset, self.laws.key(s.controller),
                         self.gains(s.controller), get_task(s.task), s.params)
         if at is not None:
             runner.start_at(self.robot.q_default, np.zeros(self.robot.n), *at)
@@ -139,7 +141,8 @@ class Arm:
         T = r.task.duration if r.task.loop or r.task.name == "step" else max(r.task.duration, 8.0)
         return r.center + np.array([r.task.offset(t)[0] for t in np.arange(0.0, T, 0.02)])
 
-    def rebuild(self, reason: str, preset: str | None = None, params=..., knob: tuple | None = None) -> None:
+    def rebuild(self, reason: str, preset: str | None = None, params=..., knob: tuple | None = None,
+                c1_anchored: bool | None = None) -> None:
         """A new plant from changed settings (or the same, for a reset), at t = 0; if it cannot be built, the
         settings and the run stay as they were and the error says why."""
         s, old = self.settings, replace(self.settings, knobs=dict(self.settings.knobs))
@@ -149,6 +152,8 @@ class Arm:
             s.params = params
         if knob is not None:
             s.knobs[knob[0]] = knob[1]
+        if c1_anchored is not None:
+            s.c1_anchored = c1_anchored
         try:
             self.new_run(reason)
         except Exception as err:

@@ -23,6 +23,7 @@ from . import commands as cmd
 TASK_CHOICES = (*TASKS, "hold")
 CONTROLLER_CHOICES = tuple(f"{i.number}: {i.name}" for i in CONTROLLERS.values())  # full names: the lesson
 RUN_BUTTONS = ("Pause", "Resume", "Reset")
+C1_REFERENCES = ("printed: eq. (13)", "anchored: SL's 2019 port")  # Preset.anchored_reference, docs/family.md
 KINDS = ("dropdown", "slider", "number", "checkbox", "buttons", "button")
 
 
@@ -113,6 +114,8 @@ CONTROLS: tuple[Control, ...] = (
     Control("preset", "Model and plant", "Preset", "dropdown", cmd.SetPreset, tuple(PRESETS), initial="ideal"),
     Control("model", "Model and plant", "Controller's model", "dropdown", cmd.SetParams, (),
             initial="preset's"),  # options: the robot's sets and serve's files
+    Control("c1_reference", "Model and plant", "Controller 1's reference", "dropdown",
+            lambda v: cmd.SetC1Reference(v == C1_REFERENCES[1]), C1_REFERENCES, initial=C1_REFERENCES[0]),
     *knob_controls(),
     Control("record", "Recording", "Record (.rrd)", "checkbox", cmd.SetRecording, initial=True),
 )

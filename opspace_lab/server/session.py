@@ -124,7 +124,7 @@ class ArmRecording:
         settings = recording.run_settings(
             r, preset=s.preset, seed=0, setting=s.setting, knobs=dict(s.knobs), window=[r.t, 1e9],
             extra={"live": True, "segment": f"{sess.name}/{number:03d}", "started_by": reason, "t_origin": r.t,
-                   "gain_overrides": dict(s.gain_overrides), "arm": arm.index + 1})
+                   "gain_overrides": dict(s.gain_overrides), "arm": arm.index + 1, "c1_anchored": s.c1_anchored})
         try:
             self.recorder = recording.open_recorder(path, r, settings, robot=arm.robot, target_path=arm.path,
                                                     clock=arm.clock)
