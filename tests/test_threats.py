@@ -267,7 +267,9 @@ def test_allow_origin_adds_a_page_and_a_name():
         port = server.get_port()
         assert _raw_request(port, f"127.0.0.1:{port}", "http://lecture.example:9000")[0] == 101
         assert _raw_request(port, f"127.0.0.1:{port}", "http://lecture.example:9001")[0] == 403
-        assert _raw_request(port, "lecture.example:9000", websocket=False)[0] == 403  # its port is not ours
+        assert _raw_request(port, "lecture.example:9000", websocket=False)[0] == 200  # a proxy of that name
+        assert _raw_request(port, "lecture.example:9001", websocket=False)[0] == 403
+        assert _raw_request(port, f"lecture.example:{port}", websocket=False)[0] == 403
     finally:
         shutdown(app, lab, server)
 
@@ -443,8 +445,8 @@ def test_throttle_slows_a_flood_to_its_rate_after_the_burst():
     t = Throttle(100.0, BURST, clock=lambda: clock[0])
     waits = [t.take() for _ in range(BURST + 50)]
     assert waits[:BURST] == [0.0] * BURST and waits[-1] == pytest.approx(0.5)
-    clock[0] += 1.0
-    assert t.take() == 0.0 or t.take() < 0.5
+    clock[0] += 1.0  # 100 tokens back: the 50 owed, then 50 more without a wait
+    assert [t.take() for _ in range(50)] == [0.0] * 50 and t.take() > 0.0
 
 
 # -- the command line: every bad invocation exits 2 with one line naming the file or value ------------------------

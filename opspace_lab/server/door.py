@@ -101,11 +101,14 @@ def well_formed(cls: type, mapping: dict) -> bool:
 
 class Door:
     """hosts: the names and addresses this server answers to (lowercase, IPv6 without brackets);
-    allow_origins: other pages (scheme://host[:port]) whose websocket is taken, their hosts answered to too."""
+    allow_origins: other pages (scheme://host[:port]) whose websocket is taken, each host at its port answered to
+    too (a name or address the lab is reached by through a proxy or a container's published port)."""
 
     def __init__(self, hosts, allow_origins=()):
         self.allow_origins = {o.rstrip("/").lower() for o in allow_origins}
-        self.hosts = {h.lower().strip("[]") for h in hosts} | {urlsplit(o).hostname for o in self.allow_origins}
+        self.hosts = {h.lower().strip("[]") for h in hosts}
+        self.named = {(u.hostname, u.port or {"http": 80, "https": 443}[u.scheme])
+                      for u in map(urlsplit, self.allow_origins)}  # (host, port) of --allow-origin
         self.port: int | None = None  # the bound port, once the server listens
         self.judge = None  # (client id, message) -> bool: gate.Gate.allows, once the lab's GUI exists
         self.server = None
@@ -136,7 +139,7 @@ class Door:
             port = parts.port or default_port or {"http": 80, "https": 443}.get(parts.scheme)
         except ValueError:
             return False
-        return parts.hostname in self.hosts and port == self.port
+        return (parts.hostname in self.hosts and port == self.port) or (parts.hostname, port) in self.named
 
     def on_request(self, connection, request):
         reason = self.refusal(request.headers, request.headers.get("Upgrade", "").lower() == "websocket")
