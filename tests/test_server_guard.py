@@ -26,6 +26,11 @@ def lab_server(tmp_path):
     shutdown(app, lab, server)
 
 
+def _refused(app, text: str) -> bool:
+    """The refusal is shown: in the panel's notice, or on the refused page's own part of the panel."""
+    return text in app.notice.content or any(text in note.content for _, _, note in app.instructor.fields.values())
+
+
 def _advancing(lab, seconds: float = 0.5) -> bool:
     """The sim clock moves on by `seconds` of sim time (waited for, not slept)."""
     t0 = lab.snapshot().t
@@ -170,7 +175,7 @@ def test_with_a_token_only_the_instructor_drives(tmp_path):
         ids = sorted(app.instructor.fields)
         watcher_id, instructor_id = ids
         watcher.gui(app.gains["Kp"], 60.0)
-        assert wait_for(lambda: "only the instructor drives" in app.notice.content)
+        assert wait_for(lambda: _refused(app, "only the instructor drives"))
         sim = lab.arm.runner.sim
         grab = sim.data.xpos[sim.model.body("R_WR").id].copy()
         watcher.drag("start", "/arms/R_WR", grab, grab + 0.1, instance=0)
@@ -214,7 +219,7 @@ def test_a_websocket_path_carrying_the_token_is_no_credential():
                 "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0.3, 0.3, 0],
                 "up_direction": [0, 0, 1]})
         c.gui(app.gains["Kp"], 60.0)
-        assert wait_for(lambda: "only the instructor drives" in app.notice.content)
+        assert wait_for(lambda: _refused(app, "only the instructor drives"))
         assert lab.arm.runner.gains.Kp[0] == 50.0
         c.ws.close()
     finally:

@@ -28,7 +28,7 @@ from websockets.exceptions import ConnectionClosed
 import opspace_lab as osl
 from opspace_lab.record.reader import read_recording
 from opspace_lab.server import commands, serve, shutdown
-from opspace_lab.server._viser_compat import handle_uuid, message_types
+from opspace_lab.server._viser_compat import handle_uuid, live_connection, message_types
 from opspace_lab.server.door import BURST, MAX_MESSAGE, PAGE_MESSAGES, Throttle
 from opspace_lab.server.gate import TOKEN_INTERVAL, Gate
 from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
@@ -126,6 +126,11 @@ def test_every_message_type_viser_defines_sent_by_a_watcher_leaves_the_lab_untou
     other.close()
 
 
+def _refused(app, text: str) -> bool:
+    """The refusal is shown: in the panel's notice, or on the refused page's own part of the panel."""
+    return text in app.notice.content or any(text in note.content for _, _, note in app.instructor.fields.values())
+
+
 def _advancing(lab, seconds: float = 0.3) -> bool:
     t0 = lab.snapshot().t
     return wait_for(lambda: lab.snapshot().t > t0 + seconds)
@@ -161,6 +166,7 @@ def test_malformed_messages_are_one_log_line_each_kind_counted_and_the_connectio
     caplog.set_level(logging.WARNING)
     c = Client(server.get_port())
     assert wait_for(lambda: len(app.instructor.fields) == 1)
+    ours = {live_connection(server, cid) for cid in server.get_clients()}  # (another server's teardown is not it)
     kinds = [b"\xc1\xc1", msgpack.packb([1, 2]), msgpack.packb({"type": "NoSuchMessage"}),
              msgpack.packb({"type": "GuiUpdateMessage", "uuid": "u", "updates": "x"}),
              msgpack.packb({"type": "ViewerCameraMessage", "wxyz": "a", "position": "b", "fov": "c", "near": 0,
@@ -174,8 +180,9 @@ def test_malformed_messages_are_one_log_line_each_kind_counted_and_the_connectio
     c.gui(field, TOKEN)
     c.gui(button, True)
     assert wait_for(lambda: len(app.gate.drivers) == 1)
-    records = [r for r in caplog.records if r.name.startswith(("opspace_lab", "websockets", "asyncio"))]
-    assert not any(r.exc_info for r in records) and "Traceback" not in caplog.text
+    records = [r for r in caplog.records if r.name.startswith(("opspace_lab", "asyncio"))
+               or getattr(r, "websocket", None) in ours]  # websockets' records name their connection
+    assert not any(r.exc_info for r in records) and not any("Traceback" in r.getMessage() for r in records)
     lines = [r.getMessage() for r in records if "malformed" in r.getMessage() or "NoSuch" in r.getMessage()]
     kinds = {line.rsplit(" (", 1)[0] for line in lines}  # not msgpack or a list (200 frames), text, unknown, ...
     assert len(kinds) == 5 and len(lines) == 3 * len(kinds), lines
@@ -207,7 +214,7 @@ def test_a_watcher_becomes_the_instructor_with_the_token_in_its_field_and_drive_
     assert wait_for(lambda: "" in c.gui_values(field))  # the typed value was taken off the page
     assert wait_for(lambda: app.gate.tally.total("wrong") == 1, timeout=5 + TOKEN_INTERVAL)
     c.gui(app.gains["Kp"], 60.0)
-    assert wait_for(lambda: "only the instructor drives" in app.notice.content)
+    assert wait_for(lambda: _refused(app, "only the instructor drives"))
     assert wait_for(lambda: app.gate.clock() - app.gate._last_try[cid] >= TOKEN_INTERVAL)
     c.gui(field, TOKEN)
     c.gui(button, True)
