@@ -10,7 +10,6 @@ import time
 import numpy as np
 import viser
 
-from ..control.external import display
 from ..model.dynamics import param_sets
 from . import commands as cmd
 from ._viser_compat import handle_uuid
@@ -18,6 +17,7 @@ from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, Control, arm_
 from .drags import scaled_pointer, view_scale
 from .gate import Gate
 from .instructor import Instructor, escape_markdown, literal
+from .panel import INTRO, PANEL_CSS, REALISTIC, WATCHING, expectation, gain_label, leaderboard
 from .plots import LivePlots
 from .lab import Lab, LabSnapshot
 from .scene import ArmRow
@@ -40,6 +40,7 @@ class LabApp:
         self._stop = threading.Event()
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
+        self._judging: int | None = None  # the client whose message the gate judges now (_judge)
         self._drag_arm: dict[int, tuple] = {}  # client -> (arm, grab point, drags.view_scale) of its drag
         self._shown: dict = {}  # what the panel last showed of the lab's state (for the controls the lab changes)
         # the links of every arm as batched meshes, one instance per arm
@@ -52,7 +53,7 @@ class LabApp:
         self.gate = Gate({handle_uuid(h): (c, h) for c, h in self._handles}, {h.name for h in self.row.links.values()},
                          self._refuse, token, door.tally if door is not None else None)
         if door is not None:  # door.Door: from now on it admits what the gate allows (until then: nothing)
-            door.judge = self.gate.allows
+            door.judge = self._judge
         self.instructor = Instructor(self.gate, watch_urls)  # each page's token field, Students connect
         server.on_client_connect(self._client_connected)
         server.on_client_disconnect(self._client_gone)
@@ -61,6 +62,17 @@ class LabApp:
     def _client_connected(self, client) -> None:  # the door checked its Host and Origin at the handshake
         self.lab.post(cmd.ClientJoined())
         self.instructor.joined(client)
+        mine = self.instructor.fields.get(client.client_id)  # (token field, Drive button, note): at the top
+        for order, handle in zip((-2.0, -1.0, -3.0), mine or ()):  # of the page, where a watcher looks
+            handle.order = order
+
+    def _judge(self, client_id, message) -> bool:
+        """The gate's judgement of one message, noting whose it is (a refusal goes to that page: _refuse)."""
+        self._judging = client_id
+        try:
+            return self.gate.allows(client_id, message)
+        finally:
+            self._judging = None
 
     def _client_gone(self, client) -> None:
         self._drag_arm.pop(client.client_id, None)
@@ -115,16 +127,10 @@ class LabApp:
     def _build_gui(self) -> None:
         gui, lab, n = self.server.gui, self.lab, len(self.lab.arms)
         gui.configure_theme(control_width="large")
-        gui.add_markdown("**opspace-lab**: Nakanishi et al. (IJRR 2008) on the Sarcos Master Arm. One arm per "
-                         "controller, the same task on one clock. **Drag a link of an arm** (its light parts; the "
-                         "grey pedestal is fixed) to push it.")
+        gui.add_html(PANEL_CSS)  # one screen at 1366x768: the status, the plots, then the demo's controls (Run)
         self.status = gui.add_markdown("starting ...")
         self.notice = gui.add_markdown("")
-        self.plots = LivePlots(gui, n)
-        self.leaderboard = gui.add_markdown("")
-        gui.add_markdown("Scene: *grey band* the desired path, *orange* the hand's trace (last 8 s), *green ball* "
-                         "the target, *red arrow* a push.")
-        self.lesson = gui.add_markdown("")
+        self.plots = LivePlots(gui, n, [a.settings.controller for a in lab.arms])
         first = lab.arms[0].settings
         initial = {"controller": controller_choice(first.controller), "task": first.task,
                    "setting": first.setting, "preset": first.preset, "drag_k": first.drag_stiffness,
@@ -143,6 +149,11 @@ class LabApp:
                     self._handles.append((c, handle))
                     if c.key == "record":
                         self.record_file = gui.add_text("File", "", disabled=True)
+            if folder == "Run":  # below the demo's controls: what to expect, the leaderboard, the lesson
+                self.expect = gui.add_markdown(expectation(first.preset))
+                self.leaderboard = gui.add_html("")
+                self.lesson = gui.add_markdown("")
+                gui.add_markdown(INTRO)
         self.arm.visible = self.mirror.visible = n > 1  # with one arm there is nothing to choose
         self.gains = {name: getattr(self, name) for name in GAINS}
         for c, handle in self._handles:
@@ -179,7 +190,12 @@ class LabApp:
             self.notice.content, self._notice_time = "", 0.0
 
     def _refuse(self, text: str) -> None:
-        """One notice per refusal (the latest), cleared by the next accepted change or after PANEL_NOTICE_LIFETIME."""
+        """One notice per refusal (the latest), cleared by the next accepted change or after PANEL_NOTICE_LIFETIME;
+        a watcher's on its own page, at the top under "You are watching" (no other page sees it)."""
+        mine = self.instructor.fields.get(self._judging) if self._judging is not None else None
+        if mine is not None and mine[1].visible:  # a page that watches (its Drive button still shown)
+            mine[2].content = f"{WATCHING}  \n**Refused:** {literal(text)}"
+            return
         self.notice.content = f"**Refused:** {literal(text)}"  # it may echo a client's value: shown as text
         self._notice_time = time.monotonic()
 
@@ -222,10 +238,7 @@ class LabApp:
         notice = st["notice"]
         self.status.content = st["text"] + (f"  \n{escape_markdown(notice)}" if notice else "")
         self._show(snap)
-        rows = "\n".join(f"| {i + 1} | {display(c)} | {'-' if rms is None else f'{1000 * rms:.2f}'} |"
-                         for i, c, rms in st["leaderboard"])
-        self.leaderboard.content = ("**Leaderboard**: RMS hand error over the last whole task cycle\n\n"
-                                    "| arm | controller | RMS [mm] |\n|---|---|---|\n" + rows)
+        self.leaderboard.content = leaderboard(st["leaderboard"])
         path = snap.arms[st["selected"]].status["recording"]  # its session folder and name (the log has all)
         self.record_file.value = "/".join(path.split("/")[-2:]) if path else "(not recording)"
 
@@ -235,7 +248,7 @@ class LabApp:
         st = snap.status
         arm = snap.arms[st["selected"]].status
         now = {"arm": arm_choice(st["selected"]), "controller": controller_choice(arm["controller"]),
-               "setting": arm["setting"], "speed": st["speed"], "record": st["recording"]}
+               "setting": arm["setting"], "preset": arm["preset"], "speed": st["speed"], "record": st["recording"]}
         key = (st["selected"], arm["controller"], arm["setting"], arm["task"], arm["runs"])
         for name, value in now.items():
             if self._shown.get(name) != value:
@@ -246,4 +259,8 @@ class LabApp:
                 handle.value = min(max(arm["gains"][name], c.lo), c.hi)
             self.kqd_scale.value = arm["gains"]["Kqd_scale"]
             self.lesson.content = arm["lesson"]  # the controller's, or an own law's (laws.LawTable.lesson)
+            for name, handle in self.gains.items():  # the units of the selected controller's gains
+                handle.label = gain_label(name, arm["controller"])
+            self.expect.content, self.realistic.visible = expectation(arm["preset"]), arm["preset"] != REALISTIC
+            self.plots.name(snap.arms)
         self._shown = dict(now, gains=key)

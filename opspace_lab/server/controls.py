@@ -68,8 +68,9 @@ def _run_button(value: str) -> cmd.Command:
     return cmd.Reset() if value == "Reset" else cmd.Pause(value == "Pause")
 
 
-def _gain(name: str, lo: float, hi: float, step: float, label: str | None = None) -> Control:
-    return Control(name, "Gains", label or name, "slider", lambda v, n=name: cmd.SetGain(n, v), lo=lo, hi=hi,
+def _gain(name: str, lo: float, hi: float, step: float, label: str | None = None, folder: str = "Gains") -> Control:
+    """A gain's slider (its label with the unit under the selected controller: panel.gain_label)."""
+    return Control(name, folder, label or name, "slider", lambda v, n=name: cmd.SetGain(n, v), lo=lo, hi=hi,
                    step=step, initial=0.0)
 
 
@@ -92,26 +93,28 @@ def knob_controls() -> tuple[Control, ...]:
 GAINS = ("Kp", "Kd", "Ko", "Ka", "alpha")
 
 CONTROLS: tuple[Control, ...] = (
-    Control("arm", "Run", "Arm (controller, gains)", "dropdown", lambda v: cmd.SelectArm(int(v.split()[-1]) - 1),
+    Control("arm", "Run", "Selected arm", "dropdown", lambda v: cmd.SelectArm(int(v.split()[-1]) - 1),
             (arm_choice(0),), initial=arm_choice(0)),  # options: one per arm (Lab)
-    Control("mirror", "Run", "A drag pushes every arm", "checkbox", cmd.SetMirror, initial=True),
     Control("controller", "Run", "Controller", "dropdown", lambda v: cmd.SetController(controller_number(v)),
             CONTROLLER_CHOICES, initial=CONTROLLER_CHOICES[4]),  # options: the eight and serve --law's tags
     Control("task", "Run", "Task", "dropdown", cmd.SetTask, TASK_CHOICES, initial="figure8_slow"),
-    Control("setting", "Run", "Gain setting", "dropdown", cmd.SetSetting, ("high", "low"), initial="high"),
-    Control("speed", "Run", "Speed (x real time)", "slider", cmd.SetSpeed, lo=0.1, hi=1.0, step=0.05, initial=1.0),
-    Control("run_buttons", "Run", "Sim", "buttons", _run_button, RUN_BUTTONS),
+    Control("preset", "Run", "Preset", "dropdown", cmd.SetPreset, tuple(PRESETS), initial="ideal"),
+    Control("realistic", "Run", "Realistic preset: sarcos", "button", lambda v: cmd.SetPreset("sarcos")),
+    _gain("Kp", 0.0, 200.0, 0.5, folder="Run"),
+    _gain("Kd", 0.0, 50.0, 0.1, folder="Run"),
     Control("push", "Run", "Push the elbow (10 N, 0.5 s)", "button", lambda v: cmd.Push()),
-    _gain("Kp", 0.0, 200.0, 0.5),
-    _gain("Kd", 0.0, 50.0, 0.1),
+    Control("setting", "Gains", "Gain setting", "dropdown", cmd.SetSetting, ("high", "low"), initial="high"),
     _gain("Ko", 0.0, 2000.0, 5.0),
     _gain("Ka", 0.0, 100.0, 0.5),
     _gain("alpha", 0.0, 50.0, 0.1),
-    Control("kqd_scale", "Gains", "Kqd x (null-space damping)", "slider", lambda v: cmd.SetGain("Kqd_scale", v),
-            lo=0.0, hi=5.0, step=0.05, initial=1.0),
-    Control("drag_k", "Gains", "Drag stiffness [N/m]", "slider", cmd.SetDragStiffness, lo=10.0, hi=2000.0,
-            step=10.0, initial=300.0),
-    Control("preset", "Model and plant", "Preset", "dropdown", cmd.SetPreset, tuple(PRESETS), initial="ideal"),
+    Control("kqd_scale", "Gains", "Kqd x (scales the null-space damping)", "slider",
+            lambda v: cmd.SetGain("Kqd_scale", v), lo=0.0, hi=5.0, step=0.05, initial=1.0),
+    Control("run_buttons", "Clock and drags", "Sim", "buttons", _run_button, RUN_BUTTONS),
+    Control("speed", "Clock and drags", "Speed (x real time)", "slider", cmd.SetSpeed, lo=0.1, hi=1.0, step=0.05,
+            initial=1.0),
+    Control("mirror", "Clock and drags", "A drag pushes every arm", "checkbox", cmd.SetMirror, initial=True),
+    Control("drag_k", "Clock and drags", "Drag stiffness [N/m]", "slider", cmd.SetDragStiffness, lo=10.0,
+            hi=2000.0, step=10.0, initial=300.0),
     Control("model", "Model and plant", "Controller's model", "dropdown", cmd.SetParams, (),
             initial="preset's"),  # options: the robot's sets and serve's files
     Control("c1_reference", "Model and plant", "Controller 1's reference", "dropdown",

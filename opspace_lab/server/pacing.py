@@ -21,6 +21,7 @@ SPEED_UP_ABOVE = 0.98  # a slowed clock kept this well goes back up by half (at 
 SLOW_BELOW = 0.9  # below this at two checks running, the clock is slowed to what the machine keeps (below 0.98 the
 #                  page warns, and the 3D view is sent less often first; the margin keeps jitter from ratcheting it)
 VIEW_DOWN_BELOW, VIEW_UP_ABOVE = 0.97, 0.99  # real-time factors at which the view's rate goes down, and up
+SPEED_HINT = "Fewer arms, or close other tabs."  # what helps: each page renders on some machine's cores
 
 log = logging.getLogger("opspace_lab.server")
 
@@ -100,21 +101,24 @@ class Pacing:
         return True
 
     def speed_text(self) -> str:
-        """The one message about speed, or "" while the lab keeps up."""
+        """The one message about speed (the clock slowed, else behind, else the 3D view sent less often), with
+        what to do about it; "" while the lab keeps up at the view's full rate."""
         if self.slowed:
-            return (f"This machine cannot keep {self.arms} arm{'s' if self.arms > 1 else ''} at {self.asked:g}x real "
+            text = (f"This machine cannot keep {self.arms} arm{'s' if self.arms > 1 else ''} at {self.asked:g}x real "
                     f"time: the lab runs its clock at {self.speed:.2f}x.")
-        if self.rtf < 0.98:
-            return f"Behind: the clock keeps {self.rtf:.2f} of the speed asked for."
-        return ""
+        elif self.rtf < 0.98:
+            text = f"Behind: the clock keeps {self.rtf:.2f} of the speed asked for."
+        elif self.scene_rate < self.max_rate:
+            text = f"3D view at {self.scene_rate:.0f} Hz to keep the physics in real time."
+        else:
+            return ""
+        return f"{text} {SPEED_HINT}"
 
     def status(self, t: float, paused: bool, dragging: bool, saturated: int) -> str:
-        """The status line of the page."""
+        """The status line of the page: the clock, then the one speed message (speed_text) where there is one."""
         clock = (f"real-time factor {self.rtf:.2f}" if not self.slowed else
-                 f"the clock slowed to {self.speed:.2f}x real time and kept at {self.rtf:.2f} of that")
-        view = "" if self.scene_rate >= self.max_rate else \
-            f" 3D view at {self.scene_rate:.0f} Hz to keep the physics in real time."
+                 f"clock at {self.speed:.2f}x real time, kept at {self.rtf:.2f} of that")
         warn = self.speed_text() if not paused else ""
         return (f"t = {t:.1f} s, {clock}, {self.arms} arm{'s' if self.arms > 1 else ''}, saturated steps "
-                f"{saturated}{', paused' if paused else ''}{', dragging' if dragging else ''}.{view}"
+                f"{saturated}{', paused' if paused else ''}{', dragging' if dragging else ''}."
                 + (f" **{warn}**" if warn else ""))

@@ -1,5 +1,6 @@
-"""The page's live plots: one uPlot per quantity (hand position error, orientation error, elbow displacement),
-each on its own axis, one line per arm in that arm's colour, the newest values in the legend."""
+"""The page's live plots: one uPlot per quantity (hand position error, orientation error, how far a push moved
+the elbow), each on its own axis, one line per arm in that arm's colour named by its controller's number (one
+numbering: the label over the arm says the same), the newest values in the legend."""
 
 from __future__ import annotations
 
@@ -7,41 +8,63 @@ import numpy as np
 import viser
 import viser.uplot
 
+from ..control.external import display, is_law
 from ..record.compare import PALETTE
 
 PLOTS = (("hand position error [mm]", "position_error", 1000.0), ("orientation error [deg]", "orientation_error", None),
-         ("elbow displacement [mm] from the start of this task cycle", "elbow_displacement", 1000.0))
+         ("elbow moved by the push [mm]", "elbow_displacement", 1000.0))  # scoring.PushDisplacement
+ASPECT = 4.2  # width / height of a plot: two plots and the demo's controls on one 1366x768 screen
 # A live plot's legend shows its newest sample: uPlot's cursor starts far right of the plot (so on every data push
 # the legend reads the last index), and the plot area takes no pointer events, since a hover would move the cursor
 # and leaving the plot would blank the legend ("--") until the chart is made anew.
 LIVE_CURSOR = {"left": 100_000, "top": 0}
 LIVE_LEGEND_CSS = ("<style>.uplot .u-over { pointer-events: none; } "
-                   ".uplot .u-legend .u-value { font-size: 15px; font-weight: 600; color: #222; }</style>")
+                   ".uplot .u-legend .u-value { font-size: 14px; font-weight: 600; color: #222; }</style>")
 
 
 def arm_color(arm: int) -> tuple[int, int, int]:
     return PALETTE[arm % len(PALETTE)]
 
 
+def series_name(controller) -> str:
+    """A line's name: its controller's number (an own law's class name)."""
+    return display(controller) if is_law(controller) else str(controller)
+
+
 class LivePlots:
-    def __init__(self, gui, arms: int):
+    def __init__(self, gui, arms: int, controllers=()):
         gui.add_html(LIVE_LEGEND_CSS)
+        self.names = tuple(series_name(c) for c in controllers) or tuple(str(i + 1) for i in range(arms))
         self.plots = []
         for title, _, _ in PLOTS:
-            series = (viser.uplot.Series(label="t [s]"),) + tuple(
-                viser.uplot.Series(label=f"arm {i + 1}", stroke="#%02x%02x%02x" % arm_color(i), width=2.0)
-                for i in range(arms))
             self.plots.append(gui.add_uplot(
-                data=tuple(np.zeros(2) for _ in range(arms + 1)), series=series,
+                data=tuple(np.zeros(2) for _ in range(arms + 1)), series=self._series(),
                 scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-                cursor=LIVE_CURSOR, title=title, aspect=3.0))
+                cursor=LIVE_CURSOR, title=title, aspect=ASPECT))
+
+    def _series(self) -> tuple:
+        return (viser.uplot.Series(label="t [s]"),) + tuple(
+            viser.uplot.Series(label=name, stroke="#%02x%02x%02x" % arm_color(i), width=2.0)
+            for i, name in enumerate(self.names))
+
+    def name(self, arms) -> None:
+        """Each line named by its arm's controller now (after a switch), from the arms' Snapshots."""
+        names = tuple(series_name(s.status["controller"]) for s in arms)
+        if names != self.names:
+            self.names = names
+            for plot in self.plots:
+                plot.series = self._series()
 
     def draw(self, arms) -> None:
-        """The arms' histories (Snapshots) on the plots, on the first arm's sample times; the orientation plot
-        only for an orientation task."""
+        """The arms' histories (Snapshots) on the plots, on the first arm's sample times from the latest start of
+        any arm's history (an arm that started over has no samples before it: nothing is drawn for it there, and
+        the others are drawn from there too); the orientation plot only for an orientation task."""
         if not all(len(s.history) > 1 for s in arms):
             return
         t = arms[0].history.t
+        t = t[t >= max(s.history.t[0] for s in arms)]
+        if len(t) < 2:
+            return
         for (_, name, scale), plot in zip(PLOTS, self.plots):
             lines = []
             for s in arms:

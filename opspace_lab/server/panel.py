@@ -1,0 +1,67 @@
+"""What the panel says, as pure functions of the lab's snapshot: the preset that runs and what a class should see
+under it, the gains' units for the selected controller, the leaderboard in the arms' colours, and the styles
+that keep the plots and the demo's controls on one 1366x768 screen. app.py puts them on the page."""
+
+from __future__ import annotations
+
+import html
+
+from ..control.external import display, is_law
+from .plots import arm_color
+
+REALISTIC = "sarcos"  # the realistic preset the page offers in one click (plant.presets)
+WATCHING = "You are watching: the instructor drives the lab."  # instructor.Instructor's note, with a refusal
+INTRO = ("**opspace-lab**: Nakanishi et al. (IJRR 2008) on the Sarcos Master Arm. **Drag a link of an arm** (its "
+         "coloured parts; the grey pedestal is fixed) to push it. Scene: *grey band* the desired path, *orange* the "
+         "hand's trace (last 8 s), *green ball* the target, *red arrow* a push.")
+EXPECT = {  # docs/results.md (the tables) and docs/lab.md (the Kp runs: run_experiment, figure8_slow, seed 0)
+    "ideal": ("**Preset `ideal`**: the controllers' model is the plant itself. As the paper says of its simulator, "
+              "every controller does excellently (about 0.05 mm on the slow figure 8) and the gains barely matter "
+              "(Kp 50 -> 10 under 6: 0.06 -> 0.14 mm); 5 ranks last (1.7 mm) by its range/null-space interference, "
+              f"eq. (48). What the robot adds: the realistic preset, **{REALISTIC}** (the button above)."),
+    "sarcos": ("**Preset `sarcos`**: SL's identified model of the arm, friction, sensor noise, 540 Hz with a tick "
+               "of delay, a 1 ms actuator lag. Errors of 4-6 mm on the slow figure 8, and the gains show (Kp 50 -> "
+               "10 under 6: 5.6 -> 21.7 mm). The simulator's view: Preset `ideal`."),
+    "sarcos_fit": ("**Preset `sarcos_fit`**: `sarcos` with a fitted wrist torque bias (docs/results.md): errors of "
+                   "several mm, and the gains show."),
+}
+# The plots' legends in a grid and smaller type, the folders' rows closer: the plots and the demo's controls
+# (controller, task, preset, gains, push) on one 1366x768 screen with eight arms.
+PANEL_CSS = ("<style>.uplot .u-title { font-size: 13px; } "
+             ".uplot .u-legend { font-size: 12px; line-height: 1.15; } "
+             ".uplot .u-legend.u-inline tr { margin-right: 5px; } "
+             ".uplot .u-legend th, .uplot .u-legend td { padding: 0 1px; } "
+             ".uplot .u-legend th { font-weight: 400; } "
+             ".uplot .u-legend .u-marker { width: 0.7em; height: 0.7em; margin-right: 2px; } </style>")
+_PER_SECOND = "1/s"
+
+
+def expectation(preset: str) -> str:
+    """Which preset runs and what the class should expect from it."""
+    return EXPECT.get(preset, f"**Preset `{preset}`**.")
+
+
+def gain_label(name: str, controller) -> str:
+    """A gain slider's label with its unit under `controller` (docs/controllers.md's table): the velocity-based
+    1-2 take Kp and Ko in 1/s, the others in 1/s^2; alpha is 1/s (1-3), 1/s^2 (4, 8) or N m/rad (5-7); the
+    damping gains Kd, Ka are 1/s."""
+    c = None if is_law(controller) else int(controller)
+    if name in ("Kp", "Ko"):
+        unit = _PER_SECOND if c in (1, 2) else "1/s²"
+    elif name in ("Kd", "Ka"):
+        unit = _PER_SECOND
+    else:
+        unit = {1: _PER_SECOND, 2: _PER_SECOND, 3: _PER_SECOND, 4: "1/s²", 8: "1/s²"}.get(c, "N m/rad")
+    return f"{name} [{unit}]"
+
+
+def leaderboard(rows) -> str:
+    """HTML: (arm, controller, RMS [m] or None) best first, each row in its arm's colour."""
+    cells = []
+    for i, c, rms in rows:
+        r, g, b = arm_color(i)
+        value = "-" if rms is None else f"{1000 * rms:.2f}"
+        cells.append(f'<tr><td style="color:rgb({r},{g},{b});font-weight:700">&#9632; '
+                     f"{html.escape(display(c).replace('_', ' '))}</td><td style=\"text-align:right\">{value}</td></tr>")
+    return ('<div style="font-size:13px"><b>Leaderboard</b>: RMS hand error [mm] over the last whole task cycle'
+            '<table style="width:100%">' + "".join(cells) + "</table></div>")

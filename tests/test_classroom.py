@@ -1,0 +1,180 @@
+"""A lecture with the lab (issue 25), on the lab's side: eight arms laid out to be read at a distance, a drag that
+pulls at the arm's own scale, a pulled arm shown as pulled (never reset), a reset arm's plot history started over,
+the page's words (units, the preset and what to expect, one speed message). The browser's side, measured in
+Chromium at 1366x768 and 1920x1080, is in tests/test_classroom_browser.py."""
+
+import math
+
+import numpy as np
+import pytest
+
+import opspace_lab as osl
+from opspace_lab.server import commands, layout
+from opspace_lab.server.drags import VIEW_DISTANCE, far_text, scaled_pointer, view_scale
+from opspace_lab.server.lab import Lab
+from opspace_lab.server.labels import MAX_WIDTH, card, label_text
+from opspace_lab.server.panel import expectation, gain_label
+from opspace_lab.server.pacing import SPEED_HINT, Pacing
+from tests.support import Clock
+
+
+def _px_per_m(n: int, height: int = 768) -> float:
+    """Pixels per metre at the arms' plane from the camera at load (viser's 75 deg vertical field of view)."""
+    position, look = layout.camera(n)
+    d = np.linalg.norm(np.subtract(position, look))
+    return height / (2 * d * math.tan(math.radians(layout.FOV) / 2))
+
+
+def test_eight_arms_stand_in_two_rows_of_four_each_over_150_px_and_inside_the_view():
+    """Rows of four, arm 1 on the left (+x) of the top row, arm 5 under it; each arm (1.35 m, pedestal foot to
+    shoulder) over 150 px tall at 1366x768, the box of arms and labels inside the window left of the panel."""
+    o = layout.offsets(8)
+    assert len({tuple(x) for x in o}) == 8 and len(set(o[:, 2])) == 2
+    assert o[0, 0] > o[1, 0] > o[2, 0] > o[3, 0] and o[0, 2] > o[4, 2] and o[0, 0] == o[4, 0]
+    k = _px_per_m(8)
+    assert (layout.ARM_Z[1] - layout.ARM_Z[0]) * k > 150
+    (x0, z0), (x1, z1) = layout.bounds(8)
+    position, look = layout.camera(8)
+    d = position[1] - look[1]
+    half_h = d * math.tan(math.radians(layout.FOV) / 2)
+    half_w = half_h * layout.ASPECT
+    assert look[2] - half_h < z0 and z1 < look[2] + half_h
+    left, right = look[0] + half_w, look[0] + half_w - 2 * half_w * (1 - layout.PANEL)  # +x is the view's left
+    assert x1 < left and x0 > right
+
+
+def test_labels_are_one_numbering_in_the_arms_colour_never_wider_than_an_arms_spacing():
+    assert label_text(5) == "5 simplified accel" and label_text(1) == "1 velocity integrated"
+    img = card((label_text(8),), (127, 127, 127))
+    ink = (img[..., 3] == 255) & np.all(img[..., :3] == (127, 127, 127), axis=-1)
+    assert ink.mean() > 0.05  # the text and border are drawn in the arm's colour
+    assert MAX_WIDTH < layout.SPACING
+
+
+def test_a_typical_drag_in_the_eight_arm_view_pulls_with_10_to_40_newtons():
+    """A 50 x 30 px drag at 1366x768 from the eight-arm camera: its pointer moves 0.25 m at the arms, three times
+    what the same pixels are in the one-arm view; scaled to the arm's own scale (drags.view_scale) the spring pulls
+    the forearm with a peak force of 10-40 N over 1 s (unscaled it would be the 40 N cap)."""
+    lab = Lab(osl.load_robot(), "all", recordings=None, clock=Clock())
+    lab.tick(108)
+    sim = lab.arms[4].runner.sim
+    grab = 0.5 * (sim.data.xpos[sim.model.body("R_EB").id] + sim.data.xpos[sim.model.body("R_WR").id])
+    scene_grab = grab + layout.offsets(8)[4]
+    metres = math.hypot(50, 30) / _px_per_m(8)
+    scale = view_scale(layout.camera(8)[0], scene_grab)
+    assert metres > 0.2 and scale == pytest.approx(VIEW_DISTANCE / np.linalg.norm(layout.camera(8)[0] - scene_grab))
+    pointer = scaled_pointer(grab, grab + np.array([50.0, 0.0, 30.0]) / math.hypot(50, 30) * metres, scale)
+    lab.post(commands.DragStart(1, "R_WR", tuple(grab), pointer, 4))
+    peak = 0.0
+    for _ in range(10):
+        lab.tick(108)
+        peak = max(peak, float(np.linalg.norm(sim.push_state()[0])))
+    assert 10.0 < peak < 40.0, peak  # measured 23 N
+    assert view_scale((0.5, 1.2, 0.18), grab) == 1.0  # the one-arm view: the pointer as it goes
+
+
+def test_an_arm_pulled_far_is_shown_so_and_not_reset():
+    """A drag that takes the hand over 0.5 m from its target (before: a divergence, and a reset): no reset, no
+    notice; the arm's status says "pulled far"; released, it comes back and the mark goes."""
+    lab = Lab(osl.load_robot(), (5,), recordings=None, clock=Clock())
+    lab.arms[0].settings.drag_stiffness, lab.arms[0].settings.drag_max_force = 1000.0, 200.0
+    lab.tick(108)
+    sim = lab.arm.runner.sim
+    grab = sim.data.xpos[sim.model.body("R_WAA").id].copy()
+    lab.post(commands.DragStart(1, "R_WAA", tuple(grab), tuple(grab + np.array([0.0, -0.5, -1.0])), 0))
+    far, errors = [], []
+    for _ in range(20):
+        lab.tick(108)
+        far.append(lab.snapshot().arms[0].status["far"])
+        errors.append(np.linalg.norm(lab.arm.runner.target(lab.t).p - sim.hand_position()))
+    assert max(errors) > 0.5, errors  # beyond the batch runs' divergence limit (run.runner.MAX_TASK_ERROR)
+    assert lab.arm.runs == 1 and not lab.messages, list(lab.messages)
+    assert all(f.startswith("pulled far") for f in far[2:]), far
+    lab.post(commands.DragEnd(1))
+    for _ in range(40):
+        lab.tick(108)
+    assert lab.snapshot().arms[0].status["far"] is None and lab.arm.runs == 1
+    assert far_text(0.3, False) is None and far_text(0.6, False).startswith("far from its target")
+
+
+def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it():
+    """After one arm's reset its history begins at the reset, and the plots' lines start there for every arm
+    (no value held flat over the time before it)."""
+    from opspace_lab.server.plots import LivePlots
+
+    lab = Lab(osl.load_robot(), (5, 6), recordings=None, clock=Clock())
+    for _ in range(60):
+        lab.tick(36)
+    arm = lab.arms[1]
+    arm.new_run("reset after divergence", at=((arm.runner.k + 1) * arm.runner.sim.dt, arm.runner.task_start))
+    for _ in range(30):
+        lab.tick(36)
+    snaps = lab.snapshot().arms
+    start = snaps[1].history.t[0]
+    assert start > 1.9 and snaps[0].history.t[0] < 0.1
+
+    class Plot:
+        visible, data, series = True, None, ()
+
+    class Gui:
+        def add_html(self, _):
+            return None
+
+        def add_uplot(self, **_):
+            return Plot()
+
+    plots = LivePlots(Gui(), 2, (5, 6))
+    plots.draw(snaps)
+    t = plots.plots[0].data[0]
+    assert t[0] >= start and len(t) > 20
+    np.testing.assert_allclose(plots.plots[0].data[2], 1000 * np.interp(t, snaps[1].history.t,
+                                                                        snaps[1].history.position_error))
+
+
+def test_the_page_names_units_the_preset_and_one_speed_message_with_a_hint():
+    assert gain_label("Kp", 1) == "Kp [1/s]" and gain_label("Kp", 6) == "Kp [1/s²]"
+    assert gain_label("Kd", 5) == "Kd [1/s]" and gain_label("alpha", 5) == "alpha [N m/rad]"
+    ideal = expectation("ideal")
+    assert "excellently" in ideal and "eq. (48)" in ideal and "sarcos" in ideal
+    assert "sarcos" in expectation("sarcos")
+    p = Pacing(8, 0.0)
+    p.rtf, p.scene_rate = 0.95, 10.0  # behind, and the view sent less often: one message, the clock's
+    text = p.status(1.0, False, False, 0)
+    assert text.count("**") == 2 and "Behind" in text and "3D view" not in text and SPEED_HINT in text
+    p.rtf = 1.0
+    assert "3D view at 10 Hz" in p.status(1.0, False, False, 0) and SPEED_HINT == "Fewer arms, or close other tabs."
+    p.scene_rate = p.max_rate
+    assert "**" not in p.status(1.0, False, False, 0)
+
+
+def test_version_and_a_serve_controller_refused_with_the_flag_it_takes(capsys):
+    from importlib.metadata import version
+
+    from opspace_lab.cli import main
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.strip() == f"opspace-lab {version('opspace-lab')}"
+    with pytest.raises(SystemExit) as done:
+        main(["serve", "--controller", "6"])  # argparse alone would take it for --controllers 6
+    err = capsys.readouterr().err
+    assert done.value.code == 2 and "serve takes --controllers" in err and "--controllers 6" in err
+
+
+def test_a_busy_port_says_which_port_the_lab_took(capsys):
+    import socket
+
+    from opspace_lab.server import serve, shutdown
+    from tests.support import free_port
+
+    port = free_port()
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", port))
+        busy.listen()
+        app, lab, server = serve("127.0.0.1", port, recordings=None, block=False)
+        try:
+            took = server.get_port()
+        finally:
+            shutdown(app, lab, server)
+    assert took != port
+    assert f"port {port} is busy: the lab took port {took}" in capsys.readouterr().out
