@@ -178,3 +178,47 @@ def test_a_busy_port_says_which_port_the_lab_took(capsys):
             shutdown(app, lab, server)
     assert took != port
     assert f"port {port} is busy: the lab took port {took}" in capsys.readouterr().out
+
+
+def test_compare_of_an_eight_arm_session_has_short_labels_every_segment_and_its_pushes_marked(tmp_path):
+    """A live session of eight arms (a push, a mirrored drag, a switch on arm 8: nine segments): compare names
+    each line briefly ("c6 a8" where two share a controller), every segment has its line, the push and the drag
+    are marks at their times, and the error plot's range (y_top) holds the drag's peak."""
+    from opspace_lab.record.compare import compare, short_labels, y_top
+    from opspace_lab.record.reader import NORM, read_recording
+    from tests.support import merged_series
+
+    clock = Clock()
+    lab = Lab(osl.load_robot(), "all", recordings=tmp_path, clock=clock)
+
+    def run(seconds):
+        for _ in range(int(seconds * 10)):
+            clock.t += 0.1
+            lab.tick(108)
+
+    run(1.5)
+    lab.post(commands.Push())
+    run(1.0)
+    sim = lab.arms[0].runner.sim
+    grab = sim.data.xpos[sim.model.body("R_WR").id].copy()
+    lab.post(commands.DragStart(1, "R_WR", tuple(grab), tuple(grab + np.array([0.05, 0.0, 0.06])), 0))
+    run(0.5)
+    lab.post(commands.DragEnd(1))
+    run(0.5)
+    lab.post(commands.SelectArm(7))
+    lab.post(commands.SetController(6))
+    run(0.5)
+    lab.stop()
+    files = sorted(lab.session.dir.glob("*.rrd"))
+    assert len(files) == 9
+    heads = [read_recording(f, entities=(), views=False) for f in files]
+    labels = short_labels([h.settings for h in heads])
+    assert labels == ["c1", "c2", "c3", "c4", "c5", "c6 a6", "c7", "c8", "c6 a8"]
+    out = tmp_path / "m.rrd"
+    compare([lab.session.dir], out)
+    series, styles = merged_series(out)
+    assert [styles[f"/position_error/run{i:02d}"][0] for i in range(9)] == labels
+    assert np.allclose(series["/position_error/push"][0], [1.5]) and np.allclose(series["/position_error/drag"][0], [2.5])
+    drag = max(1e3 * read_recording(f, entities=("/errors/position",), norms_only=True)
+               .series["/errors/position"][1][:, NORM].max() for f in files)
+    assert drag <= y_top(files, heads) <= 1.2 * drag

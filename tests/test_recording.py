@@ -145,14 +145,14 @@ def test_compare_overlays_labelled_runs_in_mm_each_in_its_colour(tmp_path, capsy
     out = tmp_path / "merged.rrd"
     assert main(["compare", str(a.recording), str(b.recording), "-o", str(out)]) == 0
     table = capsys.readouterr().out
-    assert "| run00 | c6 gauss · ideal · seed 0 |" in table and "| run01 | c2 velocity · ideal · seed 0 |" in table
+    assert "| run00 | c6 | 6 gauss | ideal |" in table and "| run01 | c2 | 2 velocity | ideal |" in table
     assert f"{1e3 * a.rms_position:.3f}" in table
     series, styles = _merged_series(out)
     for key, res in (("run00", a), ("run01", b)):
         t, mm = series[f"/position_error/{key}"]
         np.testing.assert_allclose(t, res.t, atol=1e-9)
         np.testing.assert_allclose(mm, 1e3 * res.position_error, rtol=1e-12)  # in mm
-    assert styles["/position_error/run00"][0] == "c6 gauss · ideal · seed 0"
+    assert styles["/position_error/run00"][0] == "c6"  # short: compare.short_labels
     assert styles["/position_error/run00"][1] != styles["/position_error/run01"][1]  # distinct colours
     views = read_views(out)
     assert ("TimeSeries", "hand position error |p_d - p| [mm]", "/position_error") in views

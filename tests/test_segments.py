@@ -290,7 +290,7 @@ def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
     out = tmp_path / "m.rrd"
     assert main(["compare", str(lab.session.dir), "--task", "figure8_slow", "-o", str(out)]) == 0
     table = capsys.readouterr().out
-    assert "c5 simplified_accel · ideal · seg " in table and "c6 gauss · ideal · seg " in table
+    assert "| c5 | 5 simplified_accel | ideal |" in table and "| c6 | 6 gauss | ideal |" in table
     assert "star" not in table.split("\n", 1)[1]
     from tests.support import merged_series as _merged_series
 
@@ -298,7 +298,7 @@ def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
     t0, _ = series["/position_error/run00"]
     t1, _ = series["/position_error/run01"]
     assert t0[0] == 0.0 and t1[0] == 0.0  # each segment on its own clock: they overlay from their starts
-    assert styles["/position_error/run01"][0].startswith("c6 gauss")
+    assert styles["/position_error/run01"][0] == "c6"  # short labels (compare.short_labels)
 
 
 def test_two_sessions_started_in_the_same_second_keep_their_own_folders(tmp_path, monkeypatch):

@@ -46,6 +46,55 @@ def gather(inputs: list[str | Path], task: str | None = None) -> list[Path]:
     return files
 
 
+def short_labels(settings: list[dict]) -> list[str]:
+    """What each line is called in the legend: "c5", and where several runs share a controller only what tells
+    them apart (their arm "a8", preset, gain setting, knobs, seed, segment "#009", fork), so that every run of an
+    eight-arm session has a legend entry of its own that fits beside the plot at 1366x768."""
+    labels = [f"c{s['controller']}" for s in settings]
+    for base in set(labels):
+        group = [i for i, label in enumerate(labels) if label == base]
+        if len(group) < 2:
+            continue
+        for key, show in (("arm", lambda v: f"a{v}"), ("preset", str), ("setting", str),
+                          ("knobs", lambda v: ",".join(f"{k}={x}" for k, x in (v or {}).items())),
+                          ("seed", lambda v: f"seed {v}"), ("forked_from", lambda v: "fork" if v else ""),
+                          ("segment", lambda v: f"#{str(v).rsplit('/', 1)[-1]}")):
+            values = [settings[i].get(key) for i in group]
+            if len({json.dumps(v, sort_keys=True) for v in values}) > 1:
+                for i, v in zip(group, values):
+                    labels[i] = f"{labels[i]} {show(v)}".strip()
+            if len({labels[i] for i in group}) == len(group):
+                break
+    return labels
+
+
+def perturbations(rec: Recording) -> list[tuple[float, str]]:
+    """The pushes and drags a run was told of (its events, mirrored drags too): (sim time [s], "push" or "drag")."""
+    kinds = (("push start", "push"), ("drag start", "drag"))
+    return [(float(t), kind) for t, _, text in rec.events for start, kind in kinds if str(text).startswith(start)]
+
+
+def y_top(files: list[Path], heads: list[Recording]) -> float | None:
+    """The error plot's top [mm]: the largest error within 2 s after a push or drag began, or the 99th percentile
+    of all errors if that is larger, plus 15 %: the pushes show, a start-up transient (a reset arm starting far
+    from its path) does not squash them; None: no push or drag anywhere, the plot scales itself."""
+    if not any(perturbations(h) for h in heads):
+        return None
+    top = 0.0
+    for f, head in zip(files, heads):
+        rec = read_recording(f, entities=("/errors/position",), views=False, norms_only=True)
+        if "/errors/position" not in rec.series:
+            continue
+        t, v = rec.series["/errors/position"]
+        e = 1e3 * v[:, NORM]
+        top = max(top, float(np.percentile(e, 99)))
+        for t0, _ in perturbations(head):
+            window = (t >= t0) & (t <= t0 + 2.0)
+            top = max(top, float(e[window].max(initial=0.0)))
+        del rec
+    return 1.15 * top if top > 0 else None
+
+
 def run_label(rec: Recording) -> str:
     """What a line in the comparison is called: controller number and short name, preset, and what tells
     this run from the others (segment, seed, gain setting, knobs, fork)."""
@@ -66,12 +115,14 @@ def run_label(rec: Recording) -> str:
     return " · ".join(parts)
 
 
-def compare_blueprint(keys: list[str], orientation: bool, center) -> rrb.Blueprint:
+def compare_blueprint(keys: list[str], orientation: bool, center, top: float | None = None) -> rrb.Blueprint:
     """The merged file's layout: the traces square onto the task plane beside one error plot per quantity (the
-    legend at the top right, off the start-up transients), the runs' table across the bottom."""
+    legend at the top right, off the start-up transients; the position error's range up to `top` [mm] where
+    given: y_top), the runs' table across the bottom."""
     legend = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
-    plots = [rrb.TimeSeriesView(origin="/position_error", name="hand position error |p_d - p| [mm]",
-                                plot_legend=legend)]
+    axis = rrb.ScalarAxis(range=(0.0, top)) if top else None
+    name = "hand position error |p_d - p| [mm]" + ("  (marks: ▼ push, ◆ drag)" if top else "")
+    plots = [rrb.TimeSeriesView(origin="/position_error", name=name, plot_legend=legend, axis_y=axis)]
     if orientation:
         plots.append(rrb.TimeSeriesView(origin="/orientation_error", plot_legend=legend,
                                         name="orientation error [deg] (2 asin |e_o|, eq. (72))"))
@@ -106,17 +157,18 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
         out.parent.mkdir(parents=True, exist_ok=True)
         center = heads[0].settings.get("task_center") or [0.404, 0.363, 0.011]
         keys = [f"run{i:02d}" for i in range(len(files))]
-        merged = open_stream(out, f"compare_{out.stem}", compare_blueprint(keys, orientation, center))
+        top = y_top(files, heads)
+        merged = open_stream(out, f"compare_{out.stem}", compare_blueprint(keys, orientation, center, top))
     rows = ["| run | label | controller | preset | model | from [s] | to [s] | RMS position [mm] | RMS orientation "
             "| saturated | diverged | invalid |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    labels = []
+    labels, short = [], short_labels([h.settings for h in heads])
     try:
         for i, f in enumerate(files):
             key, color = f"run{i:02d}", PALETTE[i % len(PALETTE)]
             entities = METRICS + ("/hand/position",) + (("/world/target_path",) if i == 0 else ())
             rec = read_recording(f, entities=entities, views=False, norms_only=True)
-            label = run_label(rec)
-            labels.append(label)
+            label = short[i]
+            labels.append(run_label(rec))
             s, m = rec.settings, rec.metrics()
             t = rec.series.get("/errors/position", (np.zeros(1),))[0]
             o = "-" if m["rms_orientation"] is None else f"{m['rms_orientation']:.6f}"
@@ -125,6 +177,7 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
                         f"| {m['saturated']} | {m['diverged']} | {m['invalid']} |")
             if merged is not None:
                 _send_run(merged, rec, key, label, color, i == 0)
+                _send_marks(merged, rec, top)
             del rec
     finally:
         table = f"task: {heads[0].settings['task']}\n" + "\n".join(rows)
@@ -162,3 +215,20 @@ def _send_run(merged: rr.RecordingStream, rec: Recording, key: str, label: str, 
     if first and "/world/target_path" in rec.series:
         merged.log("traces/desired", rr.LineStrips3D([rec.series["/world/target_path"][1]], colors=[(200, 200, 200)],
                                                      radii=[rr.Radius.ui_points(4.0)]), static=True)
+
+
+MARKS = {"push": ("down", (20, 20, 20)), "drag": ("diamond", (20, 20, 20))}  # marker shape, colour (no run's)
+
+
+def _send_marks(merged: rr.RecordingStream, rec: Recording, top: float | None) -> None:
+    """A run's pushes and drags as marks along the top of the error plot (one series per kind for all runs: a
+    mirrored drag marks once), on the run's own clock."""
+    if top is None:
+        return
+    for kind, (shape, color) in MARKS.items():
+        t = np.array(sorted({round(t0 - rec.t_origin, 3) for t0, k in perturbations(rec) if k == kind}))
+        if len(t):
+            merged.log(f"position_error/{kind}", rr.SeriesPoints(names=[kind], colors=[color], markers=[shape],
+                                                               marker_sizes=[6.0]), static=True)
+            merged.send_columns(f"position_error/{kind}", indexes=[rr.TimeColumn("sim_time", duration=t)],
+                                columns=rr.Scalars.columns(scalars=np.full(len(t), 0.96 * top)))
