@@ -99,7 +99,7 @@ def test_an_arm_pulled_far_is_shown_so_and_not_reset():
 
 def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it():
     """After one arm's reset its history begins at the reset, and the plots' lines start there for every arm
-    (no value held flat over the time before it)."""
+    (no value held flat over the time before it); after a rebuild (the clock back at 0) the plots are made anew."""
     from opspace_lab.server.plots import LivePlots
 
     lab = Lab(osl.load_robot(), (5, 6), recordings=None, clock=Clock())
@@ -114,14 +114,20 @@ def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it()
     assert start > 1.9 and snaps[0].history.t[0] < 0.1
 
     class Plot:
-        visible, data, series = True, None, ()
+        visible, data, series, removed = True, None, (), False
+
+        def __init__(self, order):
+            self.order = order
+
+        def remove(self):
+            self.removed = True
 
     class Gui:
         def add_html(self, _):
             return None
 
-        def add_uplot(self, **_):
-            return Plot()
+        def add_uplot(self, order=None, **_):
+            return Plot(order if order is not None else 7.0)
 
     plots = LivePlots(Gui(), 2, (5, 6))
     plots.draw(snaps)
@@ -129,6 +135,13 @@ def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it()
     assert t[0] >= start and len(t) > 20
     np.testing.assert_allclose(plots.plots[0].data[2], 1000 * np.interp(t, snaps[1].history.t,
                                                                         snaps[1].history.position_error))
+    first = list(plots.plots)
+    lab.post(commands.SetPreset("sarcos"))  # a rebuild: the clock starts over at 0
+    for _ in range(5):
+        lab.tick(36)
+    plots.draw(lab.snapshot().arms)  # made anew in their places (viser's client loses a plot whose time goes back)
+    assert all(p.removed for p in first) and all(p.order == 7.0 and not p.removed for p in plots.plots)
+    assert plots.plots[0].data[0][-1] < 1.0
 
 
 def test_the_page_names_units_the_preset_and_one_speed_message_with_a_hint():

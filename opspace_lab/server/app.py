@@ -145,6 +145,8 @@ class LabApp:
             with gui.add_folder(folder, expand_by_default=folder in ("Run", "Recording")):  # the plots in view
                 for c in controls:
                     handle = self._add(c, initial.get(c.key, c.initial))
+                    if hasattr(self, c.key):  # a row's key names its handle on the app: never one already there
+                        raise ValueError(f"control key {c.key!r} is taken on LabApp; choose another")
                     setattr(self, c.key, handle)
                     self._handles.append((c, handle))
                     if c.key == "record":
@@ -191,10 +193,14 @@ class LabApp:
 
     def _refuse(self, text: str) -> None:
         """One notice per refusal (the latest), cleared by the next accepted change or after PANEL_NOTICE_LIFETIME;
-        a watcher's on its own page, at the top under "You are watching" (no other page sees it)."""
+        a watcher's on its own page only: at the top of its panel under "You are watching", and as a note over its
+        view for 8 s."""
         mine = self.instructor.fields.get(self._judging) if self._judging is not None else None
         if mine is not None and mine[1].visible:  # a page that watches (its Drive button still shown)
             mine[2].content = f"{WATCHING}  \n**Refused:** {literal(text)}"
+            client = self.server.get_clients().get(self._judging)
+            if client is not None:  # and where it looks, whatever it scrolled to: a note over its view (as text)
+                client.add_notification("Refused: you are watching", text, auto_close_seconds=8.0, color="red")
             return
         self.notice.content = f"**Refused:** {literal(text)}"  # it may echo a client's value: shown as text
         self._notice_time = time.monotonic()

@@ -76,8 +76,8 @@ class Arm:
         """index: 0-based, in the lab's row; notify(text): the lab's notice; clock: the lab's wall clock; laws:
         the laws the operator loaded (serve --law), which settings.controller may name by tag."""
         self.robot, self.index, self.settings, self.clock, self._notify = robot, index, settings, clock, notify
-        self.initial_controller = settings.controller
         self.laws = laws or LawTable()
+        self.initial_controller = settings.controller
         self.events: list[tuple[float, str]] = []  # what the current run's recording was told (tests read it)
         self.runs = 0
         self.drag_owner: int | None = None

@@ -86,7 +86,8 @@ def knob_controls() -> tuple[Control, ...]:
         elif "gui" in m:
             lo, hi, step = m["gui"]
             rows.append(Control(name, "Model and plant", m["label"], "number",
-                                lambda v, n=name: cmd.SetKnob(n, v), lo=lo, hi=hi, step=step, initial=0.0))
+                                lambda v, n=name: cmd.SetKnob(n, v), lo=lo, hi=hi, step=step,
+                                initial=m.get("initial", 0.0)))  # what the panel shows at start: the knob's off
     return tuple(rows)
 
 

@@ -26,8 +26,8 @@ from .arm import Arm, ArmSettings, Snapshot
 from .commands import REBUILD_INTERVAL, Command
 from .intake import Intake
 from .drags import Drags
-from .pacing import Pacing
 from .laws import LawTable
+from .pacing import Pacing
 from .session import Session
 
 MAX_ARMS = 8
@@ -72,8 +72,8 @@ class Lab:
         from `controllers`)."""
         self.robot, self.clock = robot, clock
         self.controllers = parse_controllers(controllers)
-        self.intake = Intake()  # the mailbox, drained once per tick
         self.laws = LawTable(c for c in self.controllers if not isinstance(c, int))  # serve --law
+        self.intake = Intake()  # the mailbox, drained once per tick
         self.session = Session(recordings, max_recording_gb)
         self.messages: deque = deque(maxlen=5)  # notices for the page, the latest last
         self._notice_at = -1e9

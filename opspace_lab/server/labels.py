@@ -15,7 +15,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from ..control.external import display
-from .layout import LABEL_X, LABEL_Z, SPACING
+from .layout import LABEL_X, LABEL_Z, MID_Y, SPACING
 
 HEIGHT = 0.15  # [m] a one-line label's card (about 30 px on a 1366x768 window with eight arms: layout.camera)
 MAX_WIDTH = SPACING - 0.15  # [m] the widest card: a gap to the neighbour's
@@ -78,10 +78,10 @@ class ArmLabel:
         self.size = (w, h)
         if self.handle is None:
             self.handle = self.scene.add_image(f"{self.prefix}/label", img, render_width=w, render_height=h,
-                                               format="png", wxyz=FACING, position=(LABEL_X, 0.0, LABEL_Z + h / 2))
+                                               format="png", wxyz=FACING, position=(LABEL_X, MID_Y, LABEL_Z + h / 2))
             return
         h0 = self.handle  # the same node, its picture, size and place anew (call inside server.atomic())
-        h0.image, h0.render_width, h0.render_height, h0.position = img, w, h, (LABEL_X, 0.0, LABEL_Z + h / 2)
+        h0.image, h0.render_width, h0.render_height, h0.position = img, w, h, (LABEL_X, MID_Y, LABEL_Z + h / 2)
 
     @property
     def text(self) -> str:

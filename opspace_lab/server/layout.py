@@ -24,6 +24,7 @@ ROW_HEIGHT = 1.8  # [m] between two rows' bases along z: an arm (1.35 m, pedesta
 ARM_X, ARM_Z = (-0.16, 0.58), (-1.0, 0.35)
 LABEL_Z = 0.5  # [m] above the base: the label's foot, over the shoulder and the figure 8's top (0.12)
 LABEL_X = 0.5 * (ARM_X[0] + ARM_X[1])  # the label stands centred over the arm's drawn width
+MID_Y = 0.2  # [m] the arms' middle depth (bases at 0, hands at 0.36-0.45): the labels stand there, centred in view
 FOV = 75.0  # [deg] viser's vertical field of view at load
 PANEL = 400.0 / 1366.0  # the share of a 1366 px wide window the GUI panel covers (control_width "large")
 ASPECT = 1366.0 / 768.0
@@ -62,5 +63,4 @@ def camera(n: int) -> tuple[tuple, tuple]:
     width = 2 * half * ASPECT * d  # [m] the window's width at the arms
     cx = 0.5 * (x0 + x1) - 0.5 * PANEL * width  # the view's centre right of the box (-x is right)
     cz = 0.5 * (z0 + z1)
-    y = 0.2  # the arms' middle depth (bases at 0, hands at 0.36)
-    return (cx, y + d, cz), (cx, y, cz)
+    return (cx, MID_Y + d, cz), (cx, MID_Y, cz)

@@ -116,9 +116,8 @@ class Pacing:
 
     def status(self, t: float, paused: bool, dragging: bool, saturated: int) -> str:
         """The status line of the page: the clock, then the one speed message (speed_text) where there is one."""
-        clock = (f"real-time factor {self.rtf:.2f}" if not self.slowed else
-                 f"clock at {self.speed:.2f}x real time, kept at {self.rtf:.2f} of that")
+        clock = "" if self.slowed else f", real-time factor {self.rtf:.2f}"  # slowed: the message says the speed
         warn = self.speed_text() if not paused else ""
-        return (f"t = {t:.1f} s, {clock}, {self.arms} arm{'s' if self.arms > 1 else ''}, saturated steps "
+        return (f"t = {t:.1f} s{clock}, {self.arms} arm{'s' if self.arms > 1 else ''}, saturated steps "
                 f"{saturated}{', paused' if paused else ''}{', dragging' if dragging else ''}."
                 + (f" **{warn}**" if warn else ""))

@@ -34,13 +34,25 @@ def series_name(controller) -> str:
 class LivePlots:
     def __init__(self, gui, arms: int, controllers=()):
         gui.add_html(LIVE_LEGEND_CSS)
+        self.gui, self.arms = gui, arms
         self.names = tuple(series_name(c) for c in controllers) or tuple(str(i + 1) for i in range(arms))
-        self.plots = []
-        for title, _, _ in PLOTS:
-            self.plots.append(gui.add_uplot(
-                data=tuple(np.zeros(2) for _ in range(arms + 1)), series=self._series(),
-                scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-                cursor=LIVE_CURSOR, title=title, aspect=ASPECT))
+        self.plots = [self._plot(title) for title, _, _ in PLOTS]
+        self._t_last = -np.inf  # the newest time drawn
+
+    def _plot(self, title: str, order: float | None = None):
+        return self.gui.add_uplot(
+            data=tuple(np.zeros(2) for _ in range(self.arms + 1)), series=self._series(),
+            scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
+            cursor=LIVE_CURSOR, title=title, aspect=ASPECT, order=order)
+
+    def _anew(self) -> None:
+        """Every plot made anew in its place: the lab's clock went back (a rebuild starts at t = 0), and viser's
+        client keeps a plot's x range relative to its last data, which a jump back throws off the plot."""
+        for i, ((title, _, _), plot) in enumerate(zip(PLOTS, self.plots)):
+            order, visible = plot.order, plot.visible
+            plot.remove()
+            self.plots[i] = self._plot(title, order)
+            self.plots[i].visible = visible
 
     def _series(self) -> tuple:
         return (viser.uplot.Series(label="t [s]"),) + tuple(
@@ -65,6 +77,9 @@ class LivePlots:
         t = t[t >= max(s.history.t[0] for s in arms)]
         if len(t) < 2:
             return
+        if t[-1] < self._t_last:
+            self._anew()
+        self._t_last = t[-1]
         for (_, name, scale), plot in zip(PLOTS, self.plots):
             lines = []
             for s in arms:
