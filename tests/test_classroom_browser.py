@@ -73,8 +73,9 @@ async def _until(cond, timeout_s: float = 180.0) -> bool:
 
 # What each live plot draws, read from viser's client through its E2E testpoint (window.__viserTestpoints, which the
 # client registers for tests: each chart and its data arrays): [(title, [t, line 1, line 2, ...]), ...]
-DRAWN = ("() => Object.values((window.__viserTestpoints || {}).uplots || {}).map(p => "
-         "[p.chart.root.querySelector('.u-title').textContent, p.chart.data.map(a => Array.from(a))])")
+DRAWN = ("() => Object.values((window.__viserTestpoints || {}).uplots || {}).filter(p => p.chart.root.isConnected)"
+         ".map(p => [p.chart.root.querySelector('.u-title').textContent, p.chart.data.map(a => Array.from(a)), "
+         "[p.chart.scales.x.min, p.chart.scales.x.max]])")
 
 
 def _boxes(lab, app, camera, size):
@@ -99,7 +100,8 @@ def test_eight_arms_read_at_a_distance_and_a_push_shows_in_the_elbow_plot(size):
     overlapping no other, its text in the arm's colour; the plots and the demo's controls (controller, task,
     preset, the realistic preset, Kp, Kd, the push) inside the window together; after the push pressed on the
     page, the elbow plot's line for controller 5, as the page draws it, reads at least 5 mm and 5x its largest
-    value before the push (0: nothing pushed it), and the lab's own peak."""
+    value before the push (0: nothing pushed it), and the lab's own peak; after a switch on the page, each plot's x
+    range still holds its newest sample."""
     from PIL import Image
     from playwright.async_api import async_playwright
 
@@ -142,17 +144,28 @@ def test_eight_arms_read_at_a_distance_and_a_push_shows_in_the_elbow_plot(size):
             end, drawn = loop.time() + 60.0, None
             while loop.time() < end:  # what the elbow plot draws, once it holds 3 s after the push
                 drawn = await page.evaluate(DRAWN)
-                elbow = [d for title, d in drawn if title.startswith("elbow")]
+                elbow = [d for title, d, _ in drawn if title.startswith("elbow")]
                 if elbow and len(elbow[0][0]) and elbow[0][0][-1] > t_push + 3.0:
                     break
                 await page.wait_for_timeout(250)
+            truth = 1000 * lab.snapshot().arms[4].history.elbow_displacement.max()  # the lab's own samples
+            await page.get_by_label("Controller", exact=True).click()  # arm 1 to 6: its lines renamed
+            await page.get_by_role("option", name="6: gauss").click()
+            await _until(lambda: lab.arms[0].settings.controller == 6, 60)
+            t_switch = lab.t
+            end, ranges = loop.time() + 60.0, []
+            while loop.time() < end:  # every plot still shows its newest samples, after the switch
+                drawn = await page.evaluate(DRAWN)
+                ranges = [(d[0][-1], x) for _, d, x in drawn if len(d[0])]
+                if ranges and all(t > t_switch + 1.0 for t, _ in ranges):
+                    break
+                await page.wait_for_timeout(250)
             await browser.close()
-            return shot, camera, controls, plots, t_push, elbow[0]
+            return shot, camera, controls, plots, t_push, elbow[0], ranges, truth
 
     try:
-        shot, camera, controls, plots, t_push, elbow = asyncio.run(session())
+        shot, camera, controls, plots, t_push, elbow, ranges, truth = asyncio.run(session())
         arms, labels = _boxes(lab, app, camera, size)
-        truth = 1000 * lab.snapshot().arms[4].history.elbow_displacement.max()
     finally:
         shutdown(app, lab, server)
     ARTIFACTS.mkdir(exist_ok=True)
@@ -182,6 +195,7 @@ def test_eight_arms_read_at_a_distance_and_a_push_shows_in_the_elbow_plot(size):
     assert len(before) > 30 and len(after) > 30
     assert after.max() >= 5.0 and after.max() >= 5 * before.max(), (before.max(), after.max())
     assert after.max() == pytest.approx(truth, abs=0.01)  # the lab's own samples, drawn
+    assert len(ranges) == 2 and all(lo <= t <= hi + 0.5 and hi - lo > 5.0 for t, (lo, hi) in ranges), ranges
 
 
 def test_a_watcher_sees_that_it_watches_and_its_refusal_at_the_top():

@@ -122,7 +122,10 @@ def compare_blueprint(keys: list[str], orientation: bool, center, top: float | N
     legend = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
     axis = rrb.ScalarAxis(range=(0.0, top)) if top else None
     name = "hand position error |p_d - p| [mm]" + ("  (marks: ▼ push, ◆ drag)" if top else "")
-    plots = [rrb.TimeSeriesView(origin="/position_error", name=name, plot_legend=legend, axis_y=axis)]
+    whole = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                  end=rrb.TimeRangeBoundary.infinite()))  # every run, whole
+    plots = [rrb.TimeSeriesView(origin="/position_error", name=name, plot_legend=legend, axis_y=axis,
+                                axis_x=whole)]
     if orientation:
         plots.append(rrb.TimeSeriesView(origin="/orientation_error", plot_legend=legend,
                                         name="orientation error [deg] (2 asin |e_o|, eq. (72))"))
@@ -161,7 +164,7 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
         merged = open_stream(out, f"compare_{out.stem}", compare_blueprint(keys, orientation, center, top))
     rows = ["| run | label | controller | preset | model | from [s] | to [s] | RMS position [mm] | RMS orientation "
             "| saturated | diverged | invalid |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    labels, short = [], short_labels([h.settings for h in heads])
+    labels, short, marked = [], short_labels([h.settings for h in heads]), set()
     try:
         for i, f in enumerate(files):
             key, color = f"run{i:02d}", PALETTE[i % len(PALETTE)]
@@ -177,7 +180,7 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
                         f"| {m['saturated']} | {m['diverged']} | {m['invalid']} |")
             if merged is not None:
                 _send_run(merged, rec, key, label, color, i == 0)
-                _send_marks(merged, rec, top)
+                _send_marks(merged, rec, top, marked)
             del rec
     finally:
         table = f"task: {heads[0].settings['task']}\n" + "\n".join(rows)
@@ -220,13 +223,15 @@ def _send_run(merged: rr.RecordingStream, rec: Recording, key: str, label: str, 
 MARKS = {"push": ("down", (20, 20, 20)), "drag": ("diamond", (20, 20, 20))}  # marker shape, colour (no run's)
 
 
-def _send_marks(merged: rr.RecordingStream, rec: Recording, top: float | None) -> None:
+def _send_marks(merged: rr.RecordingStream, rec: Recording, top: float | None, marked: set) -> None:
     """A run's pushes and drags as marks along the top of the error plot (one series per kind for all runs: a
-    mirrored drag marks once), on the run's own clock."""
+    mirrored drag marks once; `marked` holds the (kind, time) already sent), on the run's own clock."""
     if top is None:
         return
     for kind, (shape, color) in MARKS.items():
-        t = np.array(sorted({round(t0 - rec.t_origin, 3) for t0, k in perturbations(rec) if k == kind}))
+        t = np.array(sorted({round(t0 - rec.t_origin, 3) for t0, k in perturbations(rec) if k == kind}
+                            - {t for k, t in marked if k == kind}))
+        marked.update((kind, x) for x in t)
         if len(t):
             merged.log(f"position_error/{kind}", rr.SeriesPoints(names=[kind], colors=[color], markers=[shape],
                                                                marker_sizes=[6.0]), static=True)

@@ -41,6 +41,7 @@ class LabApp:
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
         self._judging: int | None = None  # the client whose message the gate judges now (_judge)
+        self._toasts: dict[int, tuple] = {}  # client -> (its refusal's note over the view, when)
         self._drag_arm: dict[int, tuple] = {}  # client -> (arm, grab point, drags.view_scale) of its drag
         self._shown: dict = {}  # what the panel last showed of the lab's state (for the controls the lab changes)
         # the links of every arm as batched meshes, one instance per arm
@@ -76,6 +77,7 @@ class LabApp:
 
     def _client_gone(self, client) -> None:
         self._drag_arm.pop(client.client_id, None)
+        self._toasts.pop(client.client_id, None)
         self.instructor.left(client.client_id)
         self.lab.post(cmd.ClientGone(client.client_id))
 
@@ -194,13 +196,17 @@ class LabApp:
     def _refuse(self, text: str) -> None:
         """One notice per refusal (the latest), cleared by the next accepted change or after PANEL_NOTICE_LIFETIME;
         a watcher's on its own page only: at the top of its panel under "You are watching", and as a note over its
-        view for 8 s."""
+        view, for as long."""
         mine = self.instructor.fields.get(self._judging) if self._judging is not None else None
         if mine is not None and mine[1].visible:  # a page that watches (its Drive button still shown)
-            mine[2].content = f"{WATCHING}  \n**Refused:** {literal(text)}"
+            mine[2].content = f"{WATCHING}  \n**Refused:** {escape_markdown(text)}"  # as text, in two lines
             client = self.server.get_clients().get(self._judging)
             if client is not None:  # and where it looks, whatever it scrolled to: a note over its view (as text)
-                client.add_notification("Refused: you are watching", text, auto_close_seconds=8.0, color="red")
+                old = self._toasts.pop(self._judging, None)
+                if old is not None:
+                    old[0].remove()
+                self._toasts[self._judging] = (client.add_notification("Refused: you are watching", text,
+                                                                       color="red"), time.monotonic())
             return
         self.notice.content = f"**Refused:** {literal(text)}"  # it may echo a client's value: shown as text
         self._notice_time = time.monotonic()
@@ -226,6 +232,10 @@ class LabApp:
                 self.notice.content = f"scene update failed: {type(err).__name__}: {err}"
             if self._notice_time and time.monotonic() - self._notice_time > PANEL_NOTICE_LIFETIME:
                 self.clear_notice()
+            for client, (toast, at) in list(self._toasts.items()):  # closed here: a busy page's own timer is not
+                if time.monotonic() - at > PANEL_NOTICE_LIFETIME:  # kept (measured: 2.5 s of 8 with eight arms)
+                    self._toasts.pop(client, None)
+                    toast.remove()
             frame += 1
             self._stop.wait(max(0.0, 1.0 / snap.status["scene_rate"] - (time.monotonic() - t0)))
 

@@ -46,8 +46,9 @@ class LivePlots:
             cursor=LIVE_CURSOR, title=title, aspect=ASPECT, order=order)
 
     def _anew(self) -> None:
-        """Every plot made anew in its place: the lab's clock went back (a rebuild starts at t = 0), and viser's
-        client keeps a plot's x range relative to its last data, which a jump back throws off the plot."""
+        """Every plot made anew in its place: the lab's clock went back (a rebuild starts at t = 0) or the lines were
+        renamed (a switch), and viser's client keeps a plot's x range relative to its last data, which either
+        throws off the plot (measured in Chromium: an empty plot over t = 9.2-10 s at t = 304 s)."""
         for i, ((title, _, _), plot) in enumerate(zip(PLOTS, self.plots)):
             order, visible = plot.order, plot.visible
             plot.remove()
@@ -62,10 +63,9 @@ class LivePlots:
     def name(self, arms) -> None:
         """Each line named by its arm's controller now (after a switch), from the arms' Snapshots."""
         names = tuple(series_name(s.status["controller"]) for s in arms)
-        if names != self.names:
+        if names != self.names:  # made anew: viser's client loses a live plot's x range when its series change
             self.names = names
-            for plot in self.plots:
-                plot.series = self._series()
+            self._anew()
 
     def draw(self, arms) -> None:
         """The arms' histories (Snapshots) on the plots, on the first arm's sample times from the latest start of
