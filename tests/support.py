@@ -102,3 +102,16 @@ def merged_series(path):
                                       rb.column("SeriesLines:colors").to_pylist()[0][0])
     return {e: (np.concatenate([a for a, _ in x]), np.concatenate([b for _, b in x])) for e, x in series.items()}, \
         styles
+
+
+async def until(cond, timeout_s: float = 180.0) -> bool:
+    """In a browser test's event loop: wait until cond() holds, True, or timeout_s of the loop's time passes."""
+    import asyncio
+
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while not cond():
+        if loop.time() > deadline:
+            return False
+        await asyncio.sleep(0.05)
+    return True

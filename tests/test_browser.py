@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from opspace_lab.server import commands
+from tests.support import until
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 CHROMIUM = "/usr/bin/chromium"
@@ -49,16 +50,6 @@ async def _until_drawn(page, timeout_s: float = 180.0) -> bytes:
         await page.wait_for_timeout(250)
 
 
-async def _until(cond, timeout_s: float = 120.0) -> bool:
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    while not cond():
-        if loop.time() > deadline:
-            return False
-        await asyncio.sleep(0.05)
-    return True
-
-
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -89,7 +80,7 @@ def test_page_renders_the_arm_and_its_dropdown_drives_the_server(tmp_path):
             shown = await dropdown.input_value()
             await dropdown.click()
             await page.get_by_role("option", name="6: gauss").click()
-            await _until(lambda: lab.arm.settings.controller == 6)
+            await until(lambda: lab.arm.settings.controller == 6)
             await browser.close()
             return errors, shot, canvas, shown
 
@@ -157,7 +148,7 @@ def test_side_by_side_page_shows_one_label_per_arm(tmp_path):
             page.set_default_timeout(TIMEOUT_MS)
             await page.goto(url)
             await _until_drawn(page)
-            await _until(lambda: lab.paused)
+            await until(lambda: lab.paused)
             canvas = page.locator("canvas").first
             await page.wait_for_timeout(1000)  # the paused pose reached the page
             shown = await canvas.screenshot()
@@ -230,7 +221,7 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
             page.set_default_timeout(TIMEOUT_MS)
             await page.goto(url)
             await _until_drawn(page)
-            await _until(lambda: len(lab.snapshot().arms[0].history) > 90)  # three seconds of plot samples
+            await until(lambda: len(lab.snapshot().arms[0].history) > 90)  # three seconds of plot samples
             plots = page.locator(".uplot canvas")
             await plots.first.wait_for(state="visible")
             await page.wait_for_timeout(1500)  # the plots drawn with the history
@@ -241,7 +232,7 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
                     pngs.append(await plots.nth(i).screenshot())
             shot = await page.screenshot()
             lab.post(commands.Pause(True))  # a still arm to aim at
-            await _until(lambda: lab.paused)
+            await until(lambda: lab.paused)
             await page.wait_for_timeout(1000)
             h = lab.snapshot().arms[0].history  # paused: the newest sample, which every legend shows
             last = (h.t[-1], h.position_error[-1], h.orientation_error[-1], h.elbow_displacement[-1])
@@ -262,12 +253,12 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
                 over = await canvas.screenshot()
             await page.mouse.down()
             await page.mouse.move(u, v - 60, steps=12)
-            await _until(lambda: lab.arm.drag_owner is not None, 30)
+            await until(lambda: lab.arm.drag_owner is not None, 30)
             t_grab = lab.arm.runner.t
             lab.post(commands.Pause(False))
-            await _until(lambda: lab.arm.runner.t > t_grab + 0.5, 60)  # half a second of sim time held
+            await until(lambda: lab.arm.runner.t > t_grab + 0.5, 60)  # half a second of sim time held
             await page.mouse.up()
-            await _until(lambda: lab.arm.drag_owner is None, 30)
+            await until(lambda: lab.arm.drag_owner is None, 30)
             await browser.close()
             return boxes, pngs, shot, (u, v), last, legend, away, over
 

@@ -15,7 +15,7 @@ import pytest
 from opspace_lab.server import commands, layout
 from opspace_lab.server.plots import arm_color
 from opspace_lab.server.scene import tint
-from tests.support import free_port
+from tests.support import free_port, until
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
@@ -59,16 +59,6 @@ def _hued(img: np.ndarray, colour, box) -> int:
     size = np.linalg.norm(chroma, axis=1)
     cos = chroma @ c / np.maximum(size * np.linalg.norm(c), 1e-9)
     return int(((size > 12) & (cos > 0.95)).sum())
-
-
-async def _until(cond, timeout_s: float = 180.0) -> bool:
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    while not cond():
-        if loop.time() > deadline:
-            return False
-        await asyncio.sleep(0.05)
-    return True
 
 
 # What each live plot draws, read from viser's client through its E2E testpoint (window.__viserTestpoints, which the
@@ -120,9 +110,9 @@ def test_eight_arms_read_at_a_distance_and_a_push_shows_in_the_elbow_plot(size):
             close = page.locator(".mantine-Notification-closeButton")  # headless Chromium's software-WebGL note
             if await close.count():
                 await close.first.click()
-            await _until(lambda: len(server.get_clients()) == 1 and lab.t > 9.0)  # a whole quiet cycle seen
+            await until(lambda: len(server.get_clients()) == 1 and lab.t > 9.0)  # a whole quiet cycle seen
             lab.post(commands.Pause(True))
-            await _until(lambda: lab.paused)
+            await until(lambda: lab.paused)
             await page.wait_for_timeout(2500)  # the paused pose and the labels reached the page
             shot = await page.screenshot()
             camera = next(iter(server.get_clients().values())).camera
@@ -137,7 +127,7 @@ def test_eight_arms_read_at_a_distance_and_a_push_shows_in_the_elbow_plot(size):
             plots = [await shown.nth(i).bounding_box() for i in range(await shown.count())]
             lab.post(commands.Pause(False))
             await page.get_by_role("button", name="Push the elbow (10 N, 0.5 s)").click()
-            await _until(lambda: any(a.runner.push is not None and a.runner.t > a.runner.push.start + 3.0
+            await until(lambda: any(a.runner.push is not None and a.runner.t > a.runner.push.start + 3.0
                                      for a in lab.arms), 120)
             t_push = lab.arms[4].runner.push.start
             loop = asyncio.get_running_loop()
@@ -151,7 +141,7 @@ def test_eight_arms_read_at_a_distance_and_a_push_shows_in_the_elbow_plot(size):
             truth = 1000 * lab.snapshot().arms[4].history.elbow_displacement.max()  # the lab's own samples
             await page.get_by_label("Controller", exact=True).click()  # arm 1 to 6: its lines renamed
             await page.get_by_role("option", name="6: gauss").click()
-            await _until(lambda: lab.arms[0].settings.controller == 6, 60)
+            await until(lambda: lab.arms[0].settings.controller == 6, 60)
             t_switch = lab.t
             end, ranges = loop.time() + 60.0, []
             while loop.time() < end:  # every plot still shows its newest samples, after the switch
