@@ -38,6 +38,7 @@ class LivePlots:
         self.names = tuple(series_name(c) for c in controllers) or tuple(str(i + 1) for i in range(arms))
         self.plots = [self._plot(title) for title, _, _ in PLOTS]
         self._t_last = -np.inf  # the newest time drawn
+        self._retired: list = []  # plots made anew, to remove at the next draw
 
     def _plot(self, title: str, order: float | None = None):
         return self.gui.add_uplot(
@@ -51,7 +52,8 @@ class LivePlots:
         throws off the plot (measured in Chromium: an empty plot over t = 9.2-10 s at t = 304 s)."""
         for i, ((title, _, _), plot) in enumerate(zip(PLOTS, self.plots)):
             order, visible = plot.order, plot.visible
-            plot.remove()
+            plot.visible = False  # removed at the next draw, in a later message than its last update: a page that
+            self._retired.append(plot)  # got both in one batch logged an update to a non-existent component
             self.plots[i] = self._plot(title, order)
             self.plots[i].visible = visible
 
@@ -71,6 +73,8 @@ class LivePlots:
         """The arms' histories (Snapshots) on the plots, on the first arm's sample times from the latest start of
         any arm's history (an arm that started over has no samples before it: nothing is drawn for it there, and
         the others are drawn from there too); the orientation plot only for an orientation task."""
+        while self._retired:
+            self._retired.pop().remove()
         if not all(len(s.history) > 1 for s in arms):
             return
         t = arms[0].history.t
