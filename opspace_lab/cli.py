@@ -242,6 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "same task on one clock (default: one arm)")
     srv.add_argument("--controller", type=_serve_has_no_controller, default=None, help=argparse.SUPPRESS)
     _add_law(srv, "an arm of its own beside --controllers' (alone: one arm of it)")
+    srv.add_argument("--lesson", default=None, metavar="NAME", type=_lesson_name,
+                     help="open at a lesson's first step (opspace-lab lesson list); the panel's Lesson folder "
+                          "steps through it (Back, Again, Next) and offers every lesson")
     srv.set_defaults(func=cmd_serve)
 
     exp = sub.add_parser("export-scene", help="record a run's 3D scene as NAME.viser and a self-contained NAME.html")
@@ -295,6 +298,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_recording_commands(sub)
     _add_lesson_commands(sub)
     return parser
+
+
+def _lesson_name(value: str) -> str:
+    from .lessons import get_lesson
+
+    try:
+        return get_lesson(value).name
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _add_lesson_commands(sub) -> None:
@@ -618,9 +630,15 @@ def cmd_serve(args) -> int:
     if laws and args.controllers == ["all"]:
         raise ValueError("--controllers all fills the lab's eight arms: name at most seven beside --law")
     controllers = [*(args.controllers or []), *laws] or None  # a law's arm after the built-ins'
+    if args.lesson and controllers:
+        raise ValueError("--lesson sets the arms of each step itself: leave out --controllers and --law")
+    from .lessons import LESSONS
+    from .lessons.live import syllabus
+
     serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=args.token,
           allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent,
-          max_recording_gb=args.max_recording_gb, controllers=controllers)
+          max_recording_gb=args.max_recording_gb, controllers=controllers, syllabus=syllabus(LESSONS),
+          lesson=args.lesson)
     return 0
 
 

@@ -51,7 +51,7 @@ def _settle_selected(lab: Lab, controller: int, cmd) -> None:
     lab.post(cmd)
 
 
-def _act(lab: Lab, a: Action) -> None:
+def act(lab: Lab, a: Action) -> None:
     """An action's command now; a Pull becomes a drag grabbing its link where it is (a Release, its end)."""
     cmd = a.command
     if isinstance(cmd, Pull):
@@ -68,12 +68,17 @@ def _act(lab: Lab, a: Action) -> None:
         lab.post(cmd)
 
 
+def step_settings(step: Step) -> ArmSettings:
+    """What every arm of a step starts with (its controller its own): the step's task at the task's gain setting,
+    preset and knobs."""
+    return ArmSettings(task=step.task, preset=step.preset, setting=get_task(step.task).setting,
+                       knobs=dict(step.knobs))
+
+
 def start_step(robot: Robot, step: Step, recordings=None, lab: Lab | None = None) -> Lab:
     """A Lab set as the step says (a fresh one, or `lab` set anew: the browser's case), at t = 0."""
     if lab is None:
-        lab = Lab(robot, step.controllers, recordings=recordings,
-                  settings=ArmSettings(task=step.task, preset=step.preset, setting=get_task(step.task).setting,
-                                      knobs=dict(step.knobs)))
+        lab = Lab(robot, step.controllers, recordings=recordings, settings=step_settings(step))
         lab.tick(0)
     for controller, gains in step.gains.items():
         for name, value in gains.items():
@@ -92,7 +97,7 @@ def run_step(robot: Robot, step: Step, actions: bool = True) -> dict:
     k = 0
     while k < n_steps:
         while due and due[0].at <= lab.t + 1e-9:
-            _act(lab, due.pop(0))
+            act(lab, due.pop(0))
         k0 = arms[0].runner.k
         lab.tick(min(STEPS, n_steps - k))
         k1 = arms[0].runner.k

@@ -70,6 +70,15 @@ class Snapshot:
     status: dict
 
 
+@dataclass(frozen=True)
+class LabSnapshot:
+    """What the page shows: every arm's Snapshot and the lab's status (a copy, made in the simulation thread)."""
+
+    t: float
+    arms: tuple[Snapshot, ...]
+    status: dict
+
+
 class Arm:
     def __init__(self, robot: Robot, index: int, settings: ArmSettings, session: Session, record: bool, clock,
                  notify, laws: LawTable | None = None):

@@ -275,6 +275,35 @@ def ClientGone(client: int) -> DragEnd:  # noqa: N802 (a command's name)
 
 
 @dataclass(frozen=True)
+class StartLesson(Command):
+    """Teach a lesson of the lab's syllabus (serve's lesson menu) from its first step; None: end the lesson (the
+    arms go on as they are)."""
+    name: str | None
+    rebuilds: ClassVar[bool] = True
+
+    def apply(self, lab) -> None:
+        if self.name is None:
+            lab.course, lab.schedule, lab.session.step = None, [], {}
+            return
+        if self.name not in lab.syllabus:
+            raise ValueError(f"lesson {self.name!r}: allowed {', '.join(lab.syllabus) or 'none (no syllabus)'}")
+        lab.course = lab.syllabus[self.name]
+        lab.course.enter(lab, 0)
+
+
+@dataclass(frozen=True)
+class LessonStep(Command):
+    """The lesson's next (+1) or previous (-1) step, or the same step again from its start (0)."""
+    delta: int
+    rebuilds: ClassVar[bool] = True
+
+    def apply(self, lab) -> None:
+        if lab.course is None:
+            raise ValueError("no lesson is taught: choose one in the Lesson menu")
+        lab.course.go(lab, self.delta)
+
+
+@dataclass(frozen=True)
 class OnArm(Command):
     """A selected-arm command the Intake held back (intake.py), bound to the arm selected when it came."""
     command: Command
@@ -292,4 +321,4 @@ class OnArm(Command):
 COMMANDS = (SetController, SetSetting, SetGain, SetTask, Push, SetDragStiffness, SetPreset, SetParams, SetKnob,
             SetC1Reference,
             Reset, SetSpeed, Pause, SetRecording, SelectArm, SetMirror, DragStart, DragUpdate, DragEnd, ClientJoined,
-            OnArm)
+            StartLesson, LessonStep, OnArm)

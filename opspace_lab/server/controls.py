@@ -24,6 +24,8 @@ TASK_CHOICES = (*TASKS, "hold")
 CONTROLLER_CHOICES = tuple(f"{i.number}: {i.name}" for i in CONTROLLERS.values())  # full names: the lesson
 RUN_BUTTONS = ("Pause", "Resume", "Reset")
 C1_REFERENCES = ("printed: eq. (13)", "anchored: SL's 2019 port")  # Preset.anchored_reference, docs/family.md
+NO_LESSON = "(no lesson)"
+LESSON_STEPS = {"Back": -1, "Again": 0, "Next": 1}  # the lesson's previous step, this one from its start, the next
 KINDS = ("dropdown", "slider", "number", "checkbox", "buttons", "button")
 
 
@@ -122,6 +124,10 @@ CONTROLS: tuple[Control, ...] = (
             lambda v: cmd.SetC1Reference(v == C1_REFERENCES[1]), C1_REFERENCES, initial=C1_REFERENCES[0]),
     *knob_controls(),
     Control("record", "Recording", "Record (.rrd)", "checkbox", cmd.SetRecording, initial=True),
+    Control("course", "Lesson", "Lesson", "dropdown", lambda v: cmd.StartLesson(None if v == NO_LESSON else v),
+            (NO_LESSON,), initial=NO_LESSON),  # options: serve's syllabus (lessons.live)
+    Control("course_steps", "Lesson", "Step", "buttons", lambda v: cmd.LessonStep(LESSON_STEPS[v]),
+            tuple(LESSON_STEPS)),
 )
 BY_KEY = {c.key: c for c in CONTROLS}
 

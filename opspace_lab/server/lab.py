@@ -16,49 +16,25 @@ import threading
 import time
 import traceback
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
-from ..control.external import controller_key, tag_of
+from ..control.external import tag_of
 from ..model.robot import Robot
 from ..record.writer import MAX_RECORDING_GB
-from .arm import Arm, ArmSettings, Snapshot
-from .commands import REBUILD_INTERVAL, Command
+from .arm import Arm, ArmSettings, LabSnapshot
+from .commands import REBUILD_INTERVAL, Command, StartLesson
 from .intake import Intake
 from .drags import Drags
-from .laws import LawTable
+from .laws import MAX_ARMS, LawTable, parse_controllers
 from .pacing import Pacing
 from .session import Session
 
-MAX_ARMS = 8
 MAX_CATCH_UP = 0.1  # [s] of sim time run in one tick at most; beyond it the lab falls behind and says so
 NOTICE_LIFETIME = 12.0  # [s] of wall time a notice stays on the page
 TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque from one step to the next
 
 log = logging.getLogger("opspace_lab.server")
-
-
-def parse_controllers(values) -> tuple:
-    """`serve --controllers`: numbers 1-8 (or names) and the laws of `serve --law` (control.external.LawSpec),
-    each once, at most MAX_ARMS, or "all"."""
-    values = [values] if isinstance(values, (int, str)) else list(values)
-    if values == ["all"]:
-        return tuple(range(1, MAX_ARMS + 1))
-    keys = tuple(controller_key(v) for v in values)
-    tags = [tag_of(k) for k in keys]
-    if not keys or len(set(tags)) != len(tags) or len(keys) > MAX_ARMS:
-        raise ValueError(f"--controllers takes each of 1-8 at most once (or all), and with the --law laws at most "
-                         f"{MAX_ARMS} arms, got {' '.join(map(str, values))}")
-    return keys
-
-
-@dataclass(frozen=True)
-class LabSnapshot:
-    """What the page shows: every arm's Snapshot and the lab's status (a copy, made in the simulation thread)."""
-
-    t: float
-    arms: tuple[Snapshot, ...]
-    status: dict
 
 
 class Lab:
@@ -67,9 +43,10 @@ class Lab:
 
     def __init__(self, robot: Robot, controllers=(5,), recordings: str | Path | None = "recordings",
                  clock=time.monotonic, max_recording_gb: float = MAX_RECORDING_GB,
-                 settings: ArmSettings | None = None):
+                 settings: ArmSettings | None = None, syllabus: dict | None = None, lesson: str | None = None):
         """controllers: one arm per controller, in a row; settings: what every arm starts with (its controller
-        from `controllers`)."""
+        from `controllers`); syllabus: name -> the lessons it may teach (lessons.live.Course); lesson: one of
+        them to start with (its first step's arms in place of `controllers`, recorded from their start)."""
         self.robot, self.clock = robot, clock
         self.controllers = parse_controllers(controllers)
         self.laws = LawTable(c for c in self.controllers if not isinstance(c, int))  # serve --law
@@ -77,19 +54,41 @@ class Lab:
         self.session = Session(recordings, max_recording_gb)
         self.messages: deque = deque(maxlen=5)  # notices for the page, the latest last
         self._notice_at = -1e9
-        base = settings or ArmSettings()
-        self.arms = [Arm(robot, i, replace(base, controller=tag_of(c), gain_overrides={}, knobs=dict(base.knobs)),
-                         self.session, recordings is not None, clock, self.notify, self.laws)
-                     for i, c in enumerate(self.controllers)]
-        self.selected, self.paused = 0, False
-        self.drags = Drags(self.arms)
-        self.pacing = Pacing(len(self.arms), clock())
-        self.publish_period = 0.5 / self.pacing.max_rate  # [s] of wall time between two snapshots at least
+        self.paused, self.course, self.syllabus = False, None, dict(syllabus or {})  # course: the lesson taught
+        self.schedule: list[tuple[float, object]] = []  # (sim time, fn(lab)): a lesson step's actions, in order
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self._reanchor()
+        self.arms, self._record = [], recordings is not None
+        if lesson is None:
+            self._make_arms(self.controllers, settings or ArmSettings(), self._record)
+        else:
+            StartLesson(lesson).apply(self)
         self._publish()
+
+    def _make_arms(self, controllers, base: ArmSettings, record: bool) -> None:
+        """One arm per controller, each from `base` (its controller its own), at t = 0."""
+        self.arms = [Arm(self.robot, i, replace(base, controller=tag_of(c), gain_overrides={},
+                                                knobs=dict(base.knobs)),
+                         self.session, record, self.clock, self.notify, self.laws)
+                     for i, c in enumerate(controllers)]
+        self.controllers, self.selected = tuple(controllers), 0
+        self.generation = getattr(self, "generation", 0) + 1  # the page draws these arms anew (app.rearm)
+        self.drags = Drags(self.arms)
+        self.pacing = Pacing(len(self.arms), self.clock())
+        self.publish_period = 0.5 / self.pacing.max_rate  # [s] of wall time between two snapshots at least
+        self._reanchor()
+
+    def set_arms(self, controllers, settings: ArmSettings) -> None:
+        """Start over with one arm per controller (their number may change: a lesson's step), every arm from
+        `settings`, at t = 0; each old arm's segment ends, each new one starts its own. Recording stays as it
+        was."""
+        controllers = parse_controllers(controllers)
+        record = any(a.recording.on for a in self.arms) if self.arms else self._record
+        for a in self.arms:  # their drags end with them (a new Drags)
+            a.recording.close("end: the lab's arms were set anew")
+        self.schedule = []
+        self._make_arms(controllers, settings, record)
 
     @property
     def arm(self) -> Arm:
@@ -151,6 +150,8 @@ class Lab:
     # -- the loop ---------------------------------------------------------------------------------------------
     def tick(self, steps: int | None = None) -> int:
         """Drain the mailbox, then advance every arm by the same `steps` (or as many as real time asks for)."""
+        while self.schedule and self.schedule[0][0] <= self.t + 1e-9:  # a lesson's actions due by now
+            self.schedule.pop(0)[1](self)
         for cmd in self.intake.due(self.clock(), self.selected):
             if self._stop.is_set():  # stopping: what is left of a burst is not applied
                 break
@@ -237,7 +238,9 @@ class Lab:
                   "controller": arm.settings.controller, "setting": arm.settings.setting,
                   "lesson_for": arm.settings.controller, "recording": any(a.recording.on for a in self.arms),
                   "session_dir": str(self.session.dir) if self.session.dir else None,
-                  "messages": list(self.messages), "notice": self.notice(), "leaderboard": self.leaderboard()}
+                  "messages": list(self.messages), "notice": self.notice(), "leaderboard": self.leaderboard(),
+                  "course": self.course.status() if self.course is not None else None,
+                  "generation": self.generation}
         snap = LabSnapshot(self.t, tuple(a.snapshot() for a in self.arms), status)
         with self._lock:
             self._snapshot = snap

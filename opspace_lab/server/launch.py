@@ -89,12 +89,14 @@ def check_models(paths, robot: Robot, allow_inconsistent: bool = False) -> tuple
 
 def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | None = "recordings",
           robot: Robot | None = None, block: bool = True, models=(), token: str | None = None, allow_origins=(),
-          allow_inconsistent: bool = False, max_recording_gb: float = MAX_RECORDING_GB, controllers=None):
+          allow_inconsistent: bool = False, max_recording_gb: float = MAX_RECORDING_GB, controllers=None,
+          syllabus: dict | None = None, lesson: str | None = None):
     """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM. models: extra
     parameter files for the model menu; token: the instructor token (None: every browser drives); allow_origins:
     other origins (scheme://host:port) whose pages may open the lab's websocket; max_recording_gb: the disk
     budget of the session's recordings; controllers: one arm per controller, side by side (None: one arm of
-    controller 5)."""
+    controller 5); syllabus: the lessons the page's menu offers (lessons.live.syllabus); lesson: one of them to
+    open at (its first step's arms in place of `controllers`)."""
     import signal
 
     robot = robot or load_robot()
@@ -109,12 +111,15 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
     warning = bind_warning(host, token)
     if warning:
         print(warning, flush=True)
+    if lesson is not None and lesson not in (syllabus or {}):
+        raise ValueError(f"lesson {lesson!r}: allowed {', '.join(syllabus or {}) or 'none (no syllabus given)'}")
     warm_up(robot, controllers or (5,))  # before the first segment and the page: no compile in the lab's time
     done = threading.Event()
     if block:  # from here a SIGTERM or Ctrl-C waits for the lab to be up, then shuts it down in order
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: done.set())
-    lab = Lab(robot, controllers or (5,), recordings, max_recording_gb=max_recording_gb)
+    lab = Lab(robot, controllers or (5,), recordings, max_recording_gb=max_recording_gb, syllabus=syllabus,
+              lesson=lesson)
     try:
         app, server = _open(lab, host, port, models, token, allow_origins)
     except BaseException:

@@ -9,10 +9,25 @@ can make the lab open a file. A law arm whose law fails again right after its re
 from __future__ import annotations
 
 from ..control.catalog import CONTROLLERS, controller_info
-from ..control.external import LawSpec, display, is_law, law_label, short_name
+from ..control.external import LawSpec, controller_key, display, is_law, law_label, short_name, tag_of
 
+MAX_ARMS = 8  # arms side by side at most
 FALLBACK = 5  # what a law arm runs after its law failed twice in a row (the paper's recommendation, Section 7)
 
+
+
+def parse_controllers(values) -> tuple:
+    """`serve --controllers`: numbers 1-8 (or names) and the laws of `serve --law` (control.external.LawSpec),
+    each once, at most MAX_ARMS, or "all"."""
+    values = [values] if isinstance(values, (int, str)) else list(values)
+    if values == ["all"]:
+        return tuple(range(1, MAX_ARMS + 1))
+    keys = tuple(controller_key(v) for v in values)
+    tags = [tag_of(k) for k in keys]
+    if not keys or len(set(tags)) != len(tags) or len(keys) > MAX_ARMS:
+        raise ValueError(f"--controllers takes each of 1-8 at most once (or all), and with the --law laws at most "
+                         f"{MAX_ARMS} arms, got {' '.join(map(str, values))}")
+    return keys
 
 class LawTable:
     """The loaded laws, tag -> LawSpec, in the order given."""

@@ -1,6 +1,7 @@
 """What the panel says, as pure functions of the lab's snapshot: the preset that runs and what a class should see
-under it, the gains' units for the selected controller, the leaderboard in the arms' colours, and the styles
-that keep the plots and the demo's controls on one 1366x768 screen. app.py puts them on the page."""
+under it, the gains' units for the selected controller, the leaderboard in the arms' colours, the lesson's
+step (its question, what to look at, what the class should see), and the styles that keep the plots and the
+demo's controls on one 1366x768 screen. app.py puts them on the page (add_control: a row's widget)."""
 
 from __future__ import annotations
 
@@ -34,6 +35,9 @@ PANEL_CSS = ("<style>.uplot .u-title { font-size: 13px; } "
              ".uplot .u-legend th { font-weight: 400; } "
              ".uplot .u-legend .u-marker { width: 0.7em; height: 0.7em; margin-right: 2px; } </style>")
 _PER_SECOND = "1/s"
+JOINT_MOTION = {"R_SFE": "shoulder flexion/extension", "R_SAA": "shoulder abduction/adduction",
+                "R_HR": "humeral rotation", "R_EB": "elbow flexion/extension", "R_WR": "wrist supination/pronation",
+                "R_WFE": "wrist flexion/extension", "R_WAA": "wrist abduction/adduction"}  # robots/.../README.md
 
 
 def expectation(preset: str) -> str:
@@ -65,3 +69,31 @@ def leaderboard(rows) -> str:
                      f"{html.escape(display(c).replace('_', ' '))}</td><td style=\"text-align:right\">{value}</td></tr>")
     return ('<div style="font-size:13px"><b>Leaderboard</b>: RMS hand error [mm] over the last whole task cycle'
             '<table style="width:100%">' + "".join(cells) + "</table></div>")
+
+
+def course_card(course: dict | None) -> str:
+    """The step of the lesson being taught (lessons.live.Course.status), for every page; "" without a lesson."""
+    if not course:
+        return ""
+    claims = "".join(f"\n- {c}" for c in course["claims"])
+    actions = "; ".join(f"{what} at {at:g} s" for at, what in course["actions"])
+    return (f"**Lesson: {course['title']}** ({course['section']}), step {course['step']} of {course['steps']}: "
+            f"*{course['step_title']}*  \n**Question:** {course['question']}  \n**Look at:** {course['look_at']}"
+            + (f"  \n**Scheduled:** {actions}" if actions else "")
+            + f"\n\n**What the class should see** (`opspace-lab lesson run {course['lesson']}` measures it):"
+            + claims)
+
+
+def add_control(gui, c, value):
+    """A control row's widget on the page (controls.Control), at `value`."""
+    if c.kind == "dropdown":
+        return gui.add_dropdown(c.label, c.options, initial_value=value)
+    if c.kind == "slider":
+        return gui.add_slider(c.label, c.lo, c.hi, c.step, value)
+    if c.kind == "number":
+        return gui.add_number(c.label, value, min=c.lo, max=c.hi, step=c.step)
+    if c.kind == "checkbox":
+        return gui.add_checkbox(c.label, bool(value))
+    if c.kind == "buttons":
+        return gui.add_button_group(c.label, c.options)
+    return gui.add_button(c.label)

@@ -63,10 +63,11 @@ class LivePlots:
             for i, name in enumerate(self.names))
 
     def name(self, arms) -> None:
-        """Each line named by its arm's controller now (after a switch), from the arms' Snapshots."""
+        """Each line named by its arm's controller now (after a switch, or a lesson's step of another number of
+        arms), from the arms' Snapshots."""
         names = tuple(series_name(s.status["controller"]) for s in arms)
         if names != self.names:  # made anew: viser's client loses a live plot's x range when its series change
-            self.names = names
+            self.names, self.arms = names, len(names)
             self._anew()
 
     def draw(self, arms) -> None:

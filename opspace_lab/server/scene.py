@@ -48,10 +48,11 @@ class ArmRow:
         for i, (scene, c) in enumerate(zip(self.arms, controllers)):
             scene.label = ArmLabel(server.scene, scene.prefix, arm_color(i), HEIGHT if n > 1 else HEIGHT / 2)
             scene.label.show((arm_label(i, c),))
+        self.floors = []
         for z in sorted(set(self.offsets[:, 2])) if n > 1 else ():  # a floor under each row
-            server.scene.add_grid(f"/floor{int(round(z / ROW_HEIGHT))}", width=min(n, ROW) * SPACING + 0.6,
+            self.floors.append(server.scene.add_grid(f"/floor{int(round(z / ROW_HEIGHT))}", width=min(n, ROW) * SPACING + 0.6,
                                   height=1.6, position=(float(self.offsets[:, 0].mean()) + 0.18, 0.2, z - 1.0),
-                                  cell_size=0.1)
+                                  cell_size=0.1))
         geoms = visual_geoms(sims[0].model)
         self.links = {}
         for body in sims[0].body_names:
@@ -60,6 +61,13 @@ class ArmRow:
                 f"/arms/{body}", v, f, batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
                 batched_positions=self.offsets.copy(), batched_colors=np.array([tint(i) for i in range(n)]),
                 lod="off")
+
+    def remove(self) -> None:
+        """Every node of the row, for a row of another number of arms (a lesson's step: app.LabApp.rearm)."""
+        for h in [*self.links.values(), *self.floors]:
+            h.remove()
+        for a in self.arms:
+            a.remove()
 
     def update(self, snaps, trace: bool = True) -> None:
         """Every arm from its Snapshot (call inside `server.atomic()` to send one message)."""
@@ -90,14 +98,14 @@ class ArmScene:
                  floor: bool = True):
         sc = self.server = server.scene
         self.prefix, self.offset = prefix, np.asarray(offset, float)
-        if floor:
-            sc.add_grid("/floor", width=3.0, height=3.0, position=(0.0, 0.0, -1.0), cell_size=0.1)
+        self.floor = (sc.add_grid("/floor", width=3.0, height=3.0, position=(0.0, 0.0, -1.0), cell_size=0.1)
+                      if floor else None)
         sc.set_up_direction("+z")
-        sc.add_frame(prefix, position=tuple(self.offset), show_axes=False)
+        self.frame = sc.add_frame(prefix, position=tuple(self.offset), show_axes=False)
         self.label: ArmLabel | None = None
         geoms = visual_geoms(sim.model)
         v, f, c = body_mesh([g for g in geoms if g.body == "world"])
-        sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
+        self.base = sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
         self.hand = sc.add_frame(f"{prefix}/hand", axes_length=0.07, axes_radius=0.004)
         self.target = sc.add_icosphere(f"{prefix}/target", radius=0.018, color=(30, 190, 60))
         # the desired path as a wide light band, the hand's trace a thin line on it: both stay visible
@@ -111,6 +119,13 @@ class ArmScene:
         self.cup_goal = sc.add_frame(f"{prefix}/cup_goal", axes_length=0.05, axes_radius=0.002, visible=False)
         self.cup_label = sc.add_label(f"{prefix}/cup_goal/tilt", "", position=(0.0, 0.0, 0.09), visible=False)
         self._path = None
+
+    def remove(self) -> None:
+        nodes = (self.hand, self.target, self.path, self.trace, self.arrow, self.cup, self.cup_goal, self.cup_label,
+                 self.base, self.frame, self.floor, self.label.handle if self.label else None)
+        for h in nodes:
+            if h is not None:
+                h.remove()
 
     def update(self, snap, trace: bool = True) -> None:
         """Set every node from an arm's Snapshot (call inside `server.atomic()` to send one message)."""

@@ -3,9 +3,10 @@
     Session       the folder (`<recordings>/<UTC start>/`, made at the first segment), the segments of every arm in
                   the order they began (index.json's entries, rewritten atomically at each change), and the disk
                   budget they share
-    ArmRecording  one arm's open segment `NNN_a<arm>_<task>_c<k>.rrd`: opened from the arm's current state (sim
-                  time, posture, task phase) through run.recording, the batch runs' one recording path; events,
-                  poses and the ring log's rows go in; closing writes its summary into the index. A recorder that
+    ArmRecording  one arm's open segment `NNN_a<arm>_<task>_c<k>.rrd` (`NNN_<lesson>_s<step>_a<arm>_...` while a
+                  lesson is taught): opened from the arm's current state (sim time, posture, task phase)
+                  through run.recording, the batch runs' one recording path; events, poses and the ring log's
+                  rows go in; closing writes its summary into the index. A recorder that
                   fails (disk full, folder gone) stops recording with a notice, the run goes on, what was written
                   stays; the budget and a nearly full disk stop it while the file can still be closed whole.
 No threads here: the simulation thread calls every method.
@@ -53,6 +54,7 @@ class Session:
         self.written = 0  # bytes of the closed segments
         self.over_budget = False
         self.open_files: dict[int, Path] = {}  # arm index -> its open segment's file
+        self.step: dict = {}  # a lesson's step being taught: {"lesson", "step", "step_title"}, named in each segment
 
     def folder(self) -> Path:
         """The session's own folder, made now if need be: never one that another server started."""
@@ -120,11 +122,13 @@ class ArmRecording:
             folder = sess.folder()
         except OSError as err:
             return self.failed(err)
-        path = folder / f"{number:03d}_a{arm.index + 1}_{s.task}_{file_part(s.controller)}.rrd"  # c5, law-MyLaw
+        step = f"{sess.step['lesson']}_s{sess.step['step']}_" if sess.step else ""  # a lesson's step: its name
+        path = folder / f"{number:03d}_{step}a{arm.index + 1}_{s.task}_{file_part(s.controller)}.rrd"  # c5, law-MyLaw
         settings = recording.run_settings(
             r, preset=s.preset, seed=0, setting=s.setting, knobs=dict(s.knobs), window=[r.t, 1e9],
             extra={"live": True, "segment": f"{sess.name}/{number:03d}", "started_by": reason, "t_origin": r.t,
-                   "gain_overrides": dict(s.gain_overrides), "arm": arm.index + 1, "c1_anchored": s.c1_anchored})
+                   "gain_overrides": dict(s.gain_overrides), "arm": arm.index + 1, "c1_anchored": s.c1_anchored,
+                   **sess.step})
         try:
             self.recorder = recording.open_recorder(path, r, settings, robot=arm.robot, target_path=arm.path,
                                                     clock=arm.clock)
@@ -140,7 +144,7 @@ class ArmRecording:
                         "gain_overrides": dict(s.gain_overrides), "knobs": dict(s.knobs), "started_by": reason,
                         "t_start": r.t, "t_end": None, "wall_start": datetime.now(timezone.utc).isoformat(),
                         "wall_end": None, "rms_position_m": None, "rms_orientation": None, "events": 0,
-                        "bytes": 0, "open": True}
+                        "bytes": 0, "open": True, **sess.step}
         sess.segments.append(self.segment)
         sess.write_index()
 

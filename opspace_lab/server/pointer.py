@@ -1,0 +1,70 @@
+"""A browser's pointer on the arms' links (the gate has let the message through): a click selects the arm and
+names the link; a drag pulls the link with a spring toward the pointer, at the view's scale (drags.view_scale),
+in the arm's own frame (each arm is drawn at its offset in the row). Only commands come out (the lab's mailbox)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import commands as cmd
+from .drags import scaled_pointer, view_scale
+from .panel import JOINT_MOTION
+
+
+class Pointer:
+    def __init__(self, lab, server, say):
+        """say(text): the panel's notice (a click names the link)."""
+        self.lab, self.server, self.say = lab, server, say
+        self.row = None
+        self.drags: dict[int, tuple] = {}  # client -> (arm, grab point, view scale) of its drag
+
+    def wire(self, row) -> None:
+        """Every link of `row` (scene.ArmRow) clickable and draggable; drags of an earlier row end here."""
+        self.row = row
+        self.drags.clear()
+        for body, handle in row.links.items():
+            self._clickable(handle, body)  # viser outlines a clickable link under the pointer
+            self._draggable(handle, body)
+
+    def forget(self, client_id: int) -> None:
+        self.drags.pop(client_id, None)
+
+    def _arm_of(self, event) -> int | None:
+        """The arm of a link event: its batched mesh's instance (None: not one of the arms')."""
+        i = event.instance_index
+        return i if isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(self.row.arms) else None
+
+    def _clickable(self, handle, body: str) -> None:
+        @handle.on_click
+        def _(event) -> None:
+            arm = self._arm_of(event)
+            if arm is None:
+                return
+            self.lab.post(cmd.SelectArm(arm))
+            motion = JOINT_MOTION.get(body)
+            what = f"**{body}**, the link its {motion} joint turns" if motion else f"**{body}**"
+            self.say(f"Arm {arm + 1}, {what}: press on it and drag to push the arm (a spring pulls it along).")
+
+    def _draggable(self, handle, body: str) -> None:
+        @handle.on_drag
+        async def _(event) -> None:  # async: viser keeps the phases of one drag in order
+            if event.phase == "start":
+                arm = self._arm_of(event)
+                if arm is None:
+                    return
+                client = self.server.get_clients().get(event.client_id)  # the pull at the arm's own scale
+                scale = view_scale(client.camera.position, event.start_position) if client is not None else 1.0
+                self.drags[event.client_id] = arm, event.start_position, scale
+                offset = self.row.arms[arm].offset  # scene positions -> the arm's own (each stands at its offset)
+                end = scaled_pointer(event.start_position, event.end_position, scale)
+                self.lab.post(cmd.DragStart(event.client_id, body, tuple(np.array(event.start_position) - offset),
+                                            tuple(np.array(end) - offset), arm))
+            elif event.client_id not in self.drags:
+                return
+            elif event.phase == "update":
+                arm, start, scale = self.drags[event.client_id]
+                end = scaled_pointer(start, event.end_position, scale)
+                self.lab.post(cmd.DragUpdate(event.client_id, tuple(np.array(end) - self.row.arms[arm].offset)))
+            else:
+                self.drags.pop(event.client_id, None)
+                self.lab.post(cmd.DragEnd(event.client_id))
