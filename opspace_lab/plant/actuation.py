@@ -39,8 +39,8 @@ class Actuator:
         self.saturated = False  # whether the last command was clipped
 
     def reset(self, tau: np.ndarray) -> None:
-        """Start at the torque tau (clipped)."""
-        self.tau = np.clip(tau, -self.tau_max, self.tau_max)
+        """Start at the torque tau (clipped), in place (the compiled step reads this buffer: run.kernel)."""
+        self.tau[:] = np.clip(tau, -self.tau_max, self.tau_max)
 
     def __call__(self, tau_cmd: np.ndarray) -> np.ndarray:
         """The applied torque after this step (a buffer the next call overwrites)."""

@@ -34,8 +34,8 @@ class Sensing:
         self.mem = np.zeros((9, n))
         self.out = np.zeros((3, n))  # q, q-dot as measured, and the raw joint angle reading (noise included)
         self._measured = (self.out[0], self.out[1])
-        self._noise = np.zeros((0, n))
-        self._row = 0
+        self.noise = np.zeros((NOISE_BLOCK, n))  # the drawn block of joint noise, refilled in place (refill)
+        self._row = NOISE_BLOCK  # the next row of it to read (none drawn yet)
 
     @property
     def reading(self) -> np.ndarray:
@@ -48,16 +48,20 @@ class Sensing:
         self.mem[1:5] = q
         self.mem[5:9] = qd
 
+    def refill(self) -> None:
+        """The next NOISE_BLOCK rows of joint noise, drawn into `noise` in place (the same stream as fresh arrays);
+        the compiled step (run.kernel.sense_stage) reads the same block."""
+        self.rng.standard_normal(out=self.noise)
+        self._row = 0
+
     def measure(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.ideal:  # exact readings: q and qd themselves
             self.out[2] = q
             return q, qd
-        noise = self._noise
         if self.sigma:
-            if self._row == len(noise):
-                noise = self._noise = self.rng.standard_normal((NOISE_BLOCK, self.n))
-                self._row = 0
-            row = noise[self._row]
+            if self._row == NOISE_BLOCK:
+                self.refill()
+            row = self.noise[self._row]
             self._row += 1
         else:
             row = self.mem[0]  # unread

@@ -240,6 +240,12 @@ class Simulation:
         clipped."""
         saturated = actuate(tau, self.tau_max, self._ctrl, self._qvel, self.viscous, self.coulomb,
                                      self.torque_bias, self._qfrc, self._passive)
+        self.advance()
+        return saturated
+
+    def advance(self) -> None:
+        """One physics step of what `actuate` wrote into MjData (the runner's compiled step writes it there
+        itself), with the present push."""
         if self._push_body >= 0:
             self._apply_push()
         # mj_step in its two halves, shifted: mj_step2 (actuation, acceleration, integration) of this state, whose
@@ -248,4 +254,3 @@ class Simulation:
         mujoco.mj_step2(self.model, self.data)
         self._fresh = False
         mujoco.mj_step1(self.model, self.data)
-        return saturated

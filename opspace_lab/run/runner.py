@@ -7,26 +7,23 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-
 from ..control.gains import Gains
 from ..control.external import LawError
+from ..control.law import Controller
 from ..control.law_state import build_controller
 from ..control.target import Target
 from ..control.tasks import Task
 from ..model.dynamics import controller_model, resolve_params
 from ..model.params import load_params
 from ..model.robot import Robot
-from ..model.spatial import quat_from_rotation
-from ..plant.actuation import Actuator, DelayLine
+from ..plant.actuation import Actuator
 from ..plant.family import plant_params
 from ..plant.presets import Preset, Push, PushReplay
 from ..plant.sensing import Sensing
 from ..plant.simulation import Simulation
+from . import kernel
+from .kernel import MAX_JOINT_SPEED, MAX_TASK_ERROR, finish_stage, log_row as _log_row, sense_stage
 
-# Divergence: the run is stopped and reported, never left spinning in NaN.
-MAX_JOINT_SPEED = 50.0  # [rad/s] far beyond the arm's hydraulics
-MAX_TASK_ERROR = 0.5  # [m] beyond any tracking error of a working controller
 BLEND = 0.2  # [s] cross-fade of a controller switch
 
 
@@ -63,24 +60,6 @@ def decimation(control_rate: float, dt: float) -> int:
     return k
 
 
-@njit(cache=True, nogil=True)
-def _divergence(q, qd, tau, p_target, p) -> int:
-    """0: fine; 1: a non-finite state or torque; 2: a joint speed beyond MAX_JOINT_SPEED; 3: a hand error beyond
-    MAX_TASK_ERROR."""
-    s = 0.0
-    for i in range(q.shape[0]):
-        s += q[i] + qd[i] + tau[i]
-    if not np.isfinite(s):  # NaN or inf anywhere
-        return 1
-    for i in range(qd.shape[0]):
-        if abs(qd[i]) > MAX_JOINT_SPEED:
-            return 2
-    e2 = 0.0
-    for i in range(3):
-        e2 += (p_target[i] - p[i]) ** 2
-    return 3 if np.sqrt(e2) > MAX_TASK_ERROR else 0
-
-
 def _divergence_message(code: int, t: float, qd, p_target, p) -> str:
     if code == 1:
         return f"non-finite state or torque at t = {t:.3f} s"
@@ -89,33 +68,17 @@ def _divergence_message(code: int, t: float, qd, p_target, p) -> str:
     return f"hand error {np.linalg.norm(p_target - p):.3f} m > {MAX_TASK_ERROR} m at t = {t:.3f} s"
 
 
-@njit(cache=True, nogil=True)
-def _log_row(rows, row, q, qd, tau, applied, hand_xpos, hand_xmat, x_d, orientation, quat0, elbow,
-             perturbation) -> int:
-    """The step's row of LOG_FIELDS (q, qd, tau_cmd, tau, p, p_target, quat, quat_target, elbow, force, point,
-    link, local) into rows[row]; returns the divergence code (_divergence) of the state and the command."""
-    n = q.shape[0]
-    r = rows[row]
-    r[0:n], r[n:2 * n], r[2 * n:3 * n], r[3 * n:4 * n] = q, qd, tau, applied
-    c = 4 * n
-    r[c:c + 3], r[c + 3:c + 6] = hand_xpos, x_d[0:3]
-    r[c + 6:c + 10] = quat_from_rotation(hand_xmat.reshape(3, 3))
-    r[c + 10:c + 14] = x_d[9:13] if orientation else quat0
-    r[c + 14:c + 17] = elbow
-    r[c + 17:c + 27] = perturbation
-    return _divergence(q, qd, tau, x_d[0:3], hand_xpos)
-
-
 def param_set(robot: Robot, name: str | None) -> dict | None:
     return load_params(resolve_params(robot, name), robot.joint_names) if name else None
 
 
 class Runner:
     """A run's state: plant, sensing, delay line, actuator, controller and task clock. controller: a built-in's
-    number 1-8, or a LawSpec (control.external: a law from a file), run through the same step."""
+    number 1-8, or a LawSpec (control.external: a law from a file), run through the same step.
 
-    far_is_divergence = True  # a hand beyond MAX_TASK_ERROR of its target ends the run; the live lab's arms set
-    #                           False: an arm pulled that far by a drag is far, not unstable (server/arm.py)
+    The step's arithmetic is compiled (run.kernel): the arrays it reads and writes are bound once into its tables
+    (`_bind`, again after a reset, a switch, a new task or another log), and its state (the delay line, the
+    actuator, the sensors' filters and noise) lives in preallocated arrays."""
 
     def __init__(self, robot: Robot, preset: Preset, controller, gains: Gains, task: Task,
                  params: str | None = None, seed: int = 0, push: Push | None = None,
@@ -132,8 +95,25 @@ class Runner:
                                      preset.anchored_reference, self._clock)
         self.task = task
         self.dt_control = self.sim.dt * self.decim
+        n = robot.n
         self.x_d = np.zeros(19)  # the packed target of the present step (Task.vector_into)
+        self.tau = np.zeros(n)  # the command the delay line hands the actuator [N m]
+        self.tau_new = np.zeros(n)  # the command of the present control tick, before the delay line [N m]
+        self._reference = np.zeros((3, n))  # controller 1: q_r-dot, q_r-ddot and RNEA's torque at the reference
+        self._perturbation = self.sim.perturbation().copy()  # what the step's log row records of a push
+        self.par = kernel.blank_par()  # the bound run's constants (kernel.PARS); far_is_divergence's flag
+        self._log = None  # the log the tables are bound to (None: bind at the next step)
         self.reset()
+
+    @property
+    def far_is_divergence(self) -> bool:
+        """A hand beyond MAX_TASK_ERROR of its target ends the run; the live lab's arms set False: an arm pulled
+        that far by a drag is far, not unstable (server/arm.py)."""
+        return self.par[kernel.FAR] != 0.0
+
+    @far_is_divergence.setter
+    def far_is_divergence(self, far: bool) -> None:
+        self.par[kernel.FAR] = 1.0 if far else 0.0
 
     def reset(self) -> None:
         """Back to the default posture at rest, sim time 0, fresh sensing, actuator and delay line."""
@@ -143,8 +123,11 @@ class Runner:
         self.sensing.reset(sim.q(), sim.qd())
         self.actuator = Actuator(self.preset.actuator_tau, n, sim.dt, sim.tau_max)
         self.center, self.quat0 = sim.hand_position(), sim.hand_quat()
-        self.delay = DelayLine(self.preset.delay)  # commands computed but not yet applied
-        self.tau = np.zeros(n)
+        self._pending = np.zeros((max(self.preset.delay, 1), n))  # the delay line: commands not yet applied
+        self.counters = np.zeros(kernel.COUNTERS, np.int64)  # noise row, the delay line's head and start
+        if self.sensing.sigma:
+            self.sensing.refill()  # the first block of noise (the step reads it from row 0)
+        self.tau[:] = 0.0
         self.k = 0
         self.task_start = 0.0
         self.saturated_now = False
@@ -152,6 +135,7 @@ class Runner:
         self._old = None  # the previous controller while a switch cross-fades
         self._last_meas = (sim.q(), sim.qd())
         self.ctrl.reset(sim.q(), sim.qd())
+        self._log = None
 
     def start_at(self, q: np.ndarray, qd: np.ndarray, t: float, task_start: float = 0.0) -> None:
         """Start from a recorded state (a fork): joint positions and velocities at sim time t, the task begun at
@@ -164,6 +148,7 @@ class Runner:
         self.sensing.reset(sim.q(), sim.qd())
         self._last_meas = (sim.q(), sim.qd())
         self.ctrl.reset(sim.q(), sim.qd())
+        self._log = None
 
     @property
     def t(self) -> float:
@@ -185,10 +170,12 @@ class Runner:
         self._blend = 0
         self._blend_n = max(1, int(round(BLEND / (self.sim.dt * self.decim))))
         self.ctrl, self.controller, self.gains = ctrl, number, gains
+        self._log = None
 
     def set_task(self, task: Task) -> None:
         """Start `task` now, centred where the current task is centred."""
         self.task, self.task_start = task, self.t
+        self._log = None
 
     def _phase(self, t: float) -> float:
         """Task time at sim time t."""
@@ -200,12 +187,75 @@ class Runner:
 
     def step(self, log: StepLog, row: int) -> tuple[bool, str]:
         """One physics step; writes the row's values (LOG_FIELDS) into `log`; returns divergence."""
-        sim, k, task = self.sim, self.k, self.task
-        t = k * sim.dt
-        q, qd = sim.q_now, sim.qd_now  # this instant's state (live views)
-        q_meas, qd_meas = self._last_meas = self.sensing.measure(q, qd)
-        x_d = self.x_d
-        task.vector_into(x_d, self._phase(t), self.center, self.quat0)
+        if log is not self._log:
+            self._bind(log)
+        sim, k = self.sim, self.k
+        if self.push is not None or self.replay is not None or sim.push_active or self._perturbed:
+            self._perturb(k * sim.dt)
+        self._last_meas = self._meas
+        if k % self.decim == 0:
+            status = self._tick(k, row)
+        else:
+            status = finish_stage(self._ptr, self.par, self.counters, k, row, kernel.NO_LAW)
+        if status & kernel.REFILL:
+            self.sensing.refill()
+            self.counters[kernel.NOISE_ROW] = 0
+        code = status & 15
+        if status & kernel.LAW_FAILED:
+            return True, self._failure
+        if code and (code != 3 or self.par[kernel.FAR] != 0.0):
+            return True, _divergence_message(code, k * sim.dt, sim.qd_now, self.x_d[0:3], sim.hand_xpos)
+        sim.advance()
+        self.saturated_now = status & kernel.SATURATED != 0  # the command was clipped
+        self.k = k + 1
+        return False, ""
+
+    def _tick(self, k: int, row: int) -> int:
+        """A control tick: the sensors (if the preset has a sensing model), the pass, the law and the rest of the
+        step (kernel.finish_stage); a law that raises gives the present command again and stops the run."""
+        ptr, par, iv = self._ptr, self.par, self.counters
+        sensed = 0 if self.sensing.ideal else kernel.SENSED
+        status = sense_stage(ptr, par, iv) if sensed else 0
+        try:
+            if self._mode == kernel.LAW:
+                self._pass(k)
+            else:
+                self.task.vector_into(self.x_d, self._phase(k * self.sim.dt), self.center, self.quat0)
+                self.tau_new[:] = self._given()
+            return status | finish_stage(ptr, par, iv, k, row, self._mode | sensed)
+        except (np.linalg.LinAlgError, FloatingPointError, LawError) as err:  # LawError: an external law's
+            self._failure = f"controller failed at t = {k * self.sim.dt:.3f} s: {err}"
+            return status | finish_stage(ptr, par, iv, k, row, kernel.FAILED | sensed)
+
+    def _pass(self, k: int) -> None:
+        """The pinocchio pass of the bound built-in law at the measured state: controller 1's kinematics, its
+        reference (kernel.reference_stage) and RNEA at it; the others' computeAllTerms."""
+        q, qd = self._meas
+        if self.ctrl.number != 1:
+            self.model.update(q, qd)
+            return
+        self.model.update_kinematics(q)
+        kernel.reference_stage(self._ptr, self.par, k)
+        qd_r, qdd_r, tau_id = self._reference
+        tau_id[:] = self.model.inverse_dynamics(self.ctrl.q_r, qd_r, qdd_r)
+
+    def _given(self) -> np.ndarray:
+        """The command of a law stepped from Python (an own law), or of a switch's cross-fade."""
+        q_meas, qd_meas = self._meas
+        x_d, m, dt = self.x_d, self.task.m, self.dt_control
+        tau_new = self.ctrl.command(q_meas, qd_meas, x_d, m, dt)
+        if self._old is not None:  # cross-fade after a switch
+            self._blend += 1
+            w = self._blend / self._blend_n
+            tau_new = w * tau_new + (1.0 - w) * self._old.command(q_meas, qd_meas, x_d, m, dt)
+            if self._blend >= self._blend_n:
+                self._old = None
+                self._log = None  # the new law alone from the next tick: bound again
+        return tau_new
+
+    def _perturb(self, t: float) -> None:
+        """A scripted push or a replay acts on the plant; the log row records what the coming step applies."""
+        sim = self.sim
         if self.push is not None:
             active = self.push.active(t)
             if active and not self._pushing:
@@ -215,33 +265,49 @@ class Runner:
             self._pushing = active
         if self.replay is not None:
             self.replay.apply(sim, t)
-        bad, message = False, ""
-        tick = k % self.decim == 0
-        if tick:
-            try:
-                tau_new = self.ctrl.command(q_meas, qd_meas, x_d, task.m, self.dt_control)
-                if self._old is not None:  # cross-fade after a switch
-                    self._blend += 1
-                    w = self._blend / self._blend_n
-                    tau_new = w * tau_new + (1.0 - w) * self._old.command(q_meas, qd_meas, x_d, task.m,
-                                                                          self.dt_control)
-                    if self._blend >= self._blend_n:
-                        self._old = None
-            except (np.linalg.LinAlgError, FloatingPointError, LawError) as err:  # LawError: an external law's
-                bad, message, tau_new = True, f"controller failed at t = {t:.3f} s: {err}", self.tau
-            if k == 0:  # the arm was being held: the actuator starts at this command
-                self.actuator.reset(tau_new)
-            self.tau = self.delay(tau_new)
-        tau = self.tau
-        actuator = self.actuator
-        applied = actuator(tau)  # clipped to the DAC's range, then lagged: what the step applies
-        code = _log_row(log.rows, row, q, qd, tau, applied, sim.hand_xpos, sim.hand_xmat, x_d, task.orientation,
-                        self.quat0, sim.elbow_xpos, sim.perturbation())
-        if bad:
-            return True, message
-        if code and (code != 3 or self.far_is_divergence):
-            return True, _divergence_message(code, t, qd, x_d[0:3], sim.hand_xpos)
-        sim.step(applied)
-        self.saturated_now = actuator.saturated and tick  # the command was clipped
-        self.k = k + 1
-        return False, ""
+        self._perturbation[:] = sim.perturbation()
+        self._perturbed = sim.push_active
+
+    def _bind(self, log: StepLog) -> None:
+        """The compiled step's tables (run.kernel) for the present plant, sensing, law, task and `log`."""
+        self._perturbation[:] = self.sim.perturbation()
+        self._perturbed = self.sim.push_active
+        tables, self._mode, self._meas = bind(self, log)
+        self._ptr, self._tables, self._log, self._failure = tables.ptr, tables, log, ""
+
+
+def bind(runner: Runner, log: StepLog):
+    """(kernel.StepTables, finish_stage's mode for a tick, the measured q and q-dot arrays) of `runner`: its arrays
+    by slot, its constants into runner.par."""
+    K = kernel
+    sim, sensing, ctrl, task, model, n = runner.sim, runner.sensing, runner.ctrl, runner.task, runner.model, runner.robot.n
+    built_in = isinstance(ctrl, Controller) and runner._old is None
+    size = n * task.m if ctrl.number == 3 else n
+    mem, conf = ctrl.derivative.buffers(size, runner.dt_control) if built_in else (None, None)
+    M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame = model.raw
+    qd_r, qdd_r, tau_id = runner._reference
+    if built_in and ctrl.number == 1:
+        ctrl.qd_r = qd_r  # what its command leaves there (VelocityIntegrated.command)
+    arrays = {K.Q: sim.q_now, K.QD: sim.qd_now, K.HAND_XPOS: sim.hand_xpos, K.HAND_XMAT: sim.hand_xmat,
+              K.ELBOW: sim.elbow_xpos, K.CTRL: sim._ctrl, K.QFRC: sim._qfrc, K.TAU_MAX: sim.tau_max,
+              K.VISCOUS: sim.viscous, K.COULOMB: sim.coulomb, K.BIAS: sim.torque_bias,
+              K.M_UPPER: M_upper, K.NLE: nle, K.J_WORLD: J_world, K.DJ_WORLD: dJ_world, K.R_JOINT: R_joint,
+              K.P_JOINT: p_joint, K.R_FRAME: R_frame, K.P_FRAME: p_frame,
+              K.S_CONF: sensing.conf, K.S_MEM: sensing.mem, K.S_OUT: sensing.out, K.NOISE: sensing.noise,
+              K.X_D: runner.x_d, K.CENTER: runner.center, K.QUAT0: runner.quat0,
+              K.GAINS: ctrl.gain_vector if built_in else None, K.D_MEM: mem, K.D_CONF: conf,
+              K.Q_R: getattr(ctrl, "q_r", None) if built_in else None, K.QD_R: qd_r, K.QDD_R: qdd_r,
+              K.TAU_ID: tau_id, K.PENDING: runner._pending, K.TAU: runner.tau, K.TAU_NEW: runner.tau_new,
+              K.ACT_TAU: runner.actuator.tau, K.PERTURBATION: runner._perturbation, K.ROWS: log.rows}
+    par = runner.par
+    for slot, value in ((K.N, n), (K.DT, sim.dt), (K.DECIM, runner.decim), (K.NUMBER, ctrl.number or 0),
+                        (K.M, task.m), (K.DT_CONTROL, runner.dt_control), (K.DURATION, task.duration),
+                        (K.LOOP, task.loop), (K.PATTERN, task.pattern), (K.PARAM, task.param),
+                        (K.TASK_START, runner.task_start), (K.ORIENTATION, task.orientation),
+                        (K.ACT_K, runner.actuator.k), (K.DELAY, runner.preset.delay), (K.IDEAL, sensing.ideal),
+                        (K.SIGMA, sensing.sigma), (K.PASSIVE, sim._passive),
+                        (K.ANCHORED, getattr(ctrl, "anchored_reference", False)), (K.D_SIZE, size),
+                        (K.LOG_ROWS, log.rows.shape[0])):
+        par[slot] = float(value)
+    meas = (sim.q_now, sim.qd_now) if sensing.ideal else (sensing.out[0], sensing.out[1])
+    return K.table(arrays, par, runner.counters), (K.LAW if built_in else K.GIVEN), meas

@@ -121,7 +121,7 @@ def step_stages(controller=5, preset: str = "ideal", task: str = "figure8_slow",
                 repeats: int = 5) -> list[tuple[str, float]]:
     """Where one control step's time goes: each stage of Runner.step timed alone [us] (best of `repeats` hot loops
     of `number` calls, on a runner 1000 steps into `task`; each stage carries its own Python call), their sum, and
-    the whole step at a control tick."""
+    the whole step at a control tick, beside a bare mj_step."""
     import timeit
 
     import mujoco
@@ -130,44 +130,48 @@ def step_stages(controller=5, preset: str = "ideal", task: str = "figure8_slow",
     from ..control.tasks import get_task
     from ..model.robot import load_robot
     from ..plant.presets import get_preset
-    from ..plant.simulation import actuate
-    from ..run.runner import Runner, StepLog, _log_row
+    from ..run import kernel
+    from ..run.runner import Runner, StepLog
 
     robot, spec = load_robot(), get_task(task)
     r = Runner(robot, get_preset(preset), controller, paper_gains(controller, spec.setting, robot), spec)
     log = StepLog(1001, robot.n)
     for k in range(1000):
         r.step(log, k)
-    sim, ctrl, model, x_d = r.sim, r.ctrl, r.model, r.x_d
-    q, qd = sim.q_now, sim.qd_now
-    q_meas, qd_meas = (a.copy() for a in r.sensing.measure(q, qd))
-    tau = r.tau.copy()
+    sim, ptr, par, iv = r.sim, r._ptr, r.par, r.counters
+    mode = kernel.LAW | kernel.SENSED  # the law on the pass, the sensors already read
 
     def whole():
         r.k = 1000
         r.step(log, 1000)
 
+    def law_on_pass():
+        iv[kernel.DELAY_STARTED] = 1
+        kernel.finish_stage(ptr, par, iv, 1000, 1000, mode)
+
+    def sense():
+        if iv[kernel.NOISE_ROW] == kernel.NOISE_BLOCK - 1:
+            iv[kernel.NOISE_ROW] = 0
+        kernel.sense_stage(ptr, par, iv)
+
+    def no_law():
+        kernel.finish_stage(ptr, par, iv, 1000, 1000, kernel.NO_LAW | kernel.SENSED)
+
     calls = {
-        "sensing (Sensing.measure)": lambda: r.sensing.measure(q, qd),
-        "task target (Task.vector_into)": lambda: spec.vector_into(x_d, 1.0, r.center, r.quat0),
-        "pinocchio pass (ControllerModel.update)": lambda: model.update(q_meas, qd_meas),
-        "controller (pass + compiled law: Controller.command)": lambda: ctrl.command(q_meas, qd_meas, x_d, spec.m,
-                                                                                      r.dt_control),
-        "delay line": lambda: r.delay(tau),
-        "actuator (clip, lag)": lambda: r.actuator(tau),
-        "log row and divergence check": lambda: _log_row(log.rows, 0, q, qd, tau, tau, sim.hand_xpos, sim.hand_xmat,
-                                                         x_d, spec.orientation, r.quat0, sim.elbow_xpos,
-                                                         sim.perturbation()),
-        "torque and friction into MjData (actuate)": lambda: actuate(tau, sim.tau_max, sim._ctrl, sim._qvel,
-                                                                     sim.viscous, sim.coulomb, sim.torque_bias,
-                                                                     sim._qfrc, sim._passive),
-        "mj_step2 + mj_step1": lambda: (mujoco.mj_step2(sim.model, sim.data), mujoco.mj_step1(sim.model, sim.data)),
-        "Runner.step, whole": whole,
+        "sensing (kernel.sense_stage)": sense,
+        "pinocchio pass (Runner._pass: ControllerModel.update)": lambda: r._pass(1000),
+        "the rest, compiled (kernel.finish_stage: target, law, delay, actuator, log row, divergence, torque)":
+            law_on_pass,
+        "  of which the law (finish_stage with the law - without)": no_law,
+        "mj_step2 + mj_step1 (Simulation.advance)": sim.advance,
+        "Runner.step, whole (a control tick)": whole,
+        "bare mj_step": lambda: mujoco.mj_step(sim.model, sim.data),
     }
-    us = {name: min(timeit.repeat(f, number=number, repeat=repeats)) / number * 1e6 for name, f in calls.items()}
-    law = us["controller (pass + compiled law: Controller.command)"] - us["pinocchio pass (ControllerModel.update)"]
-    parts = [name for name in calls if name not in ("Runner.step, whole",
-                                                    "controller (pass + compiled law: Controller.command)")]
-    rows = [(name, us[name]) for name in parts[:3]] + [("compiled law (command - pass)", law)] + \
-        [(name, us[name]) for name in parts[3:]]
-    return rows + [("sum of the stages", sum(v for _, v in rows)), ("Runner.step, whole", us["Runner.step, whole"])]
+    us = {}
+    for name, f in calls.items():
+        us[name] = min(timeit.repeat(f, number=number, repeat=repeats)) / number * 1e6
+    names = list(calls)
+    us[names[3]] = us[names[2]] - us[names[3]]
+    parts = names[:3] + [names[4]]
+    rows = [(name, us[name]) for name in names[:5]]
+    return rows + [("sum of the stages", sum(us[name] for name in parts))] + [(name, us[name]) for name in names[5:]]
