@@ -256,7 +256,11 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--controllers", nargs="+", default=None, metavar="C",
                      help="side by side: one arm per controller (numbers or names, each once; all: eight), in place "
                           "of --controller")
-    exp.add_argument("-o", "--output", required=True, help="path without extension, e.g. static_scenes/figure8_c5")
+    exp.add_argument("--lesson", default=None, metavar="NAME",
+                     help="a lesson's steps one after another (opspace-lab lesson list, or all): -o is then the "
+                          "folder (default static_scenes) for lesson_NAME.html and the lessons' index lessons.html")
+    exp.add_argument("-o", "--output", default=None,
+                     help="path without extension, e.g. static_scenes/figure8_c5 (required but with --lesson)")
     exp.set_defaults(func=cmd_export)
 
     ident = sub.add_parser("identify", help="physically consistent parameter identification (Appendix B)")
@@ -660,10 +664,25 @@ def cmd_check_law(args) -> int:
 def cmd_export(args) -> int:
     from .server.export import export_scene
 
+    if args.lesson is not None:
+        return _export_lessons(args)
+    if args.output is None:
+        raise ValueError("export-scene needs -o PATH (a path without extension, e.g. static_scenes/figure8_c5)")
     viser_path, html_path = export_scene(args.task, args.controller, args.output, args.preset, args.duration,
                                          args.push_at, controllers=args.controllers)
     for p in (viser_path, html_path):
         print(f"{p}  ({p.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+def _export_lessons(args) -> int:
+    from .lessons import LESSONS, get_lesson
+    from .lessons.export import export_lesson
+
+    for lesson in LESSONS if args.lesson == "all" else (get_lesson(args.lesson),):
+        for p in export_lesson(lesson, args.output or "static_scenes"):
+            print(f"{p}  ({p.stat().st_size / 1e6:.1f} MB)")
+    print(f"{Path(args.output or 'static_scenes') / 'lessons.html'}  (the lessons' index)")
     return 0
 
 

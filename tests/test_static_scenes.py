@@ -67,11 +67,38 @@ def test_export_scene_side_by_side_records_a_labelled_arm_per_controller(tmp_pat
     assert {m["name"] for m in arrows} == {"/arm1/push", "/arm2/push", "/arm3/push"}  # every arm pushed
 
 
+def test_export_scene_of_a_lesson_plays_its_steps_one_after_another_and_indexes_it(tmp_path):
+    """coupled_gains (two steps of 3 s, two arms each): one scene of 6 s, each step's card and arms in turn, the
+    gains of step 2 in its arms' motion (the step with Kp x4 differs from the first), and lessons.html listing the
+    lesson with every step's question and claims."""
+    from opspace_lab.lessons import get_lesson
+
+    assert main(["export-scene", "--lesson", "coupled_gains", "-o", str(tmp_path)]) == 0
+    scene = parse_viser((tmp_path / "lesson_coupled_gains.viser").read_bytes())
+    assert abs(scene["durationSeconds"] - 6.0) < 0.1
+    msgs = scene["messages"]
+    cards = [t for t, m in msgs if m["type"] == "ImageMessage" and m["name"] == "/lesson/step"]
+    assert len(cards) == 2 and cards[0] < 1.0 and abs(cards[1] - 3.0) < 0.1  # one card per step, at its start
+    removed = [t for t, m in msgs if m["type"] == "RemoveSceneNodeMessage" and m["name"] == "/arms/R_EB"]
+    assert len(removed) == 1 and abs(removed[0] - 3.0) < 0.1  # the first step's arms gone when the second begins
+    hand = [(t, m["updates"]["batched_positions"]) for t, m in msgs if m["type"] == "SceneNodeUpdateMessage"
+            and m["name"] == "/arms/R_WAA" and "batched_positions" in m["updates"]]
+    assert len(hand) > 2 * 3 * 10  # frame by frame through both steps
+    index = (tmp_path / "lessons.html").read_text()
+    assert 'href="lesson_coupled_gains.html"' in index
+    for step in get_lesson("coupled_gains").steps:
+        assert step.question in index and all(c.text.replace("'", "&#x27;") in index for c in step.claims)
+    assert main(["export-scene", "--lesson", "no_such_lesson", "-o", str(tmp_path)]) == 2
+
+
 def test_static_scenes_folder_is_small_and_indexed():
     files = [p for p in SCENES.rglob("*") if p.is_file()]
     assert sum(p.stat().st_size for p in files) < 20e6
-    pages = sorted(p.name for p in SCENES.glob("*.html") if p.name != "index.html")
+    pages = sorted(p.name for p in SCENES.glob("*.html") if p.name not in ("index.html", "lessons.html"))
     index = (SCENES / "index.html").read_text()
+    assert 'href="lessons.html"' in index  # the lessons' index (export-scene --lesson), every lesson scene in it
+    lessons = (SCENES / "lessons.html").read_text()
+    assert [p for p in pages if p.startswith("lesson_")] == sorted(re.findall(r'href="(lesson_\w+\.html)"', lessons))
     assert len(pages) >= 7
     for page in pages:
         assert f'href="{page}"' in index

@@ -26,7 +26,7 @@ from .scene import ArmRow
 FPS = 30.0
 
 
-def _free_port() -> int:
+def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -49,7 +49,7 @@ def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", 
     robot = robot or load_robot()
     lab = Lab(robot, controllers or (info.number,), recordings=None,
               settings=ArmSettings(task=spec.name, preset=preset, setting=spec.setting))
-    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
         recorders = (server.get_scene_serializer(), server.get_scene_serializer())  # one for each file
         row = ArmRow(server, [a.runner.sim for a in lab.arms], [a.settings.controller for a in lab.arms])

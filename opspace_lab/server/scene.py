@@ -105,7 +105,7 @@ class ArmScene:
         self.label: ArmLabel | None = None
         geoms = visual_geoms(sim.model)
         v, f, c = body_mesh([g for g in geoms if g.body == "world"])
-        self.base = sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
+        sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
         self.hand = sc.add_frame(f"{prefix}/hand", axes_length=0.07, axes_radius=0.004)
         self.target = sc.add_icosphere(f"{prefix}/target", radius=0.018, color=(30, 190, 60))
         # the desired path as a wide light band, the hand's trace a thin line on it: both stay visible
@@ -121,9 +121,8 @@ class ArmScene:
         self._path = None
 
     def remove(self) -> None:
-        nodes = (self.hand, self.target, self.path, self.trace, self.arrow, self.cup, self.cup_goal, self.cup_label,
-                 self.base, self.frame, self.floor, self.label.handle if self.label else None)
-        for h in nodes:
+        """Every node of the arm's (viser removes a node's children with it: all stand under `prefix`)."""
+        for h in (self.frame, self.floor):
             if h is not None:
                 h.remove()
 
