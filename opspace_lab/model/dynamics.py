@@ -15,6 +15,7 @@ the g, that the controller sees (from a perturbed copy of the model); no real mo
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -128,13 +129,23 @@ def _set_inertias(model, params: dict[str, LinkParams]) -> None:
         model.inertias[model.getJointId(name)] = inertia
 
 
+@lru_cache(maxsize=8)
+def _parsed_mjcf(path: str) -> pin.Model:
+    return pin.buildModelFromMJCF(path)
+
+
+def _mjcf_model(path: Path) -> pin.Model:
+    """A pinocchio model of the MJCF (a copy of the one parsed earlier in this process: its inertias get set)."""
+    return _parsed_mjcf(str(path)).copy()
+
+
 class ControllerModel:
     """A pinocchio model of the robot with a chosen inertial parameter set."""
 
     def __init__(self, robot: Robot, params: str | Path = "exact", model_error: float = 0.0, seed: int = 0,
                  mass_matrix_error: float = 0.0, gravity_error: float = 0.0):
         self.robot = robot
-        self.model = pin.buildModelFromMJCF(str(robot.mjcf_path))
+        self.model = _mjcf_model(robot.mjcf_path)
         if tuple(self.model.names[1:]) != robot.joint_names:
             raise ValueError(f"pinocchio joint order {tuple(self.model.names[1:])} != {robot.joint_names}")
         path = resolve_params(robot, params)
@@ -152,7 +163,7 @@ class ControllerModel:
             self._diag_M, self._diag_g = mass_matrix_error > 0, gravity_error > 0
             rng = np.random.default_rng([seed, 8])
             e = mass_matrix_error or gravity_error
-            self._diag = pin.buildModelFromMJCF(str(robot.mjcf_path))
+            self._diag = _mjcf_model(robot.mjcf_path)
             _set_inertias(self._diag, {name: perturb(lp, e, rng) for name, lp in self.link_params().items()})
             self._diag_data = self._diag.createData()
             self.params_name += (f" (diagnostic: only M perturbed by {mass_matrix_error:g})" if self._diag_M

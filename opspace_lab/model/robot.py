@@ -7,6 +7,7 @@ only resolves them into arrays so that nothing downstream hard-codes a joint cou
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import mujoco
@@ -48,9 +49,14 @@ class Robot:
 
 
 def load_robot(name: str = "sarcos_master_arm") -> Robot:
-    """Load a robot of robots/ by name."""
+    """Load a robot of robots/ by name (once per process: a Robot is frozen, so every caller shares it)."""
     if name not in ROBOTS:
         raise ValueError(f"unknown robot {name!r}; allowed: {', '.join(ROBOTS)}")
+    return _load_robot(name)
+
+
+@lru_cache(maxsize=None)
+def _load_robot(name: str) -> Robot:
     folder = ROBOTS_DIR / name
     mjcf = folder / f"{name}.xml"
     m = mujoco.MjModel.from_xml_path(str(mjcf))

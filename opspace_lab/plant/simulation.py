@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import mujoco
 import numpy as np
 from numba import njit
@@ -14,7 +17,20 @@ PHYSICS_RATE = 1080.0  # [Hz] SL's motor servo and simulation rate (SL_user.h)
 
 
 def build_plant_model(robot: Robot, params: dict | None = None, payload: float = 0.0) -> mujoco.MjModel:
-    """The scene's MjModel, with other inertial parameters (made physically valid) and a payload at the hand."""
+    """The scene's MjModel, with other inertial parameters (made physically valid) and a payload at the hand: a
+    copy of the one compiled for the same scene, parameters and payload earlier in this process (compiling the
+    scene, its meshes included, costs more than a short run's steps)."""
+    key = (str(robot.scene_path), pickle.dumps(sorted((params or {}).items())), float(payload))
+    model = _PLANT_MODELS.get(key)
+    if model is None:
+        model = _PLANT_MODELS[key] = _compile_plant_model(robot, params, payload)
+    return copy.copy(model)
+
+
+_PLANT_MODELS: dict = {}  # (scene, parameters, payload) -> the compiled MjModel, never handed out itself
+
+
+def _compile_plant_model(robot: Robot, params: dict | None, payload: float) -> mujoco.MjModel:
     if not params and not payload:
         return mujoco.MjModel.from_xml_path(str(robot.scene_path))
     from ..model.params import make_physically_valid

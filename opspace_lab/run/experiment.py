@@ -185,7 +185,9 @@ def _simulate(run: _Run, recorder) -> None:
             recorder.event(run.t_start, f"start: {s['task_label']} under controller {s['controller']} "
                                         f"({s['controller_label']}), preset {run.preset}"
                                         + (f", forked from {origin}" if origin else ""))
-        for k in range(N):
+        if not recorder:  # the loop alone (a batch run's set-up and result are the rest of its cost)
+            k = _steps(run, log, N)
+        for k in range(N if recorder else 0):
             t = (k0 + k) * sim.dt
             if recorder:
                 wall[k] = time.time()
@@ -210,6 +212,19 @@ def _simulate(run: _Run, recorder) -> None:
         raise
     run.end = k + 1
     run.log = {key: v[:run.end] for key, v in log.items()}
+
+
+def _steps(run: _Run, log, N: int) -> int:
+    """Steps 0..N-1 of an unrecorded run, to the end or a divergence; the last step run."""
+    step, runner, saturated = run.runner.step, run.runner, 0
+    for k in range(N):
+        diverged, message = step(log, k)
+        if diverged:
+            run.diverged, run.message = diverged, message
+            break
+        saturated += runner.saturated_now
+    run.saturated += saturated
+    return k
 
 
 def _result(run: _Run, recorder) -> RunResult:

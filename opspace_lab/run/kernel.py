@@ -319,3 +319,40 @@ def blank_par() -> np.ndarray:
     par[FAR] = 1.0
     return par
 
+
+
+STAGES = (sense_stage, finish_stage, reference_stage)
+_SIGNATURES = ("int64(int64[::1], float64[::1], int64[::1])",
+               "int64(int64[::1], float64[::1], int64[::1], int64, int64, int64)",
+               "none(int64[::1], float64[::1], int64)")
+first_use: dict | None = None  # what the process's first bind loaded or compiled, and how long it took
+
+
+def ensure_compiled() -> dict:
+    """The stages ready in this process (once: their tables' types never change, so one signature each): loaded
+    from numba's cache, or compiled where the cache has none (minutes, once per installation: said on stderr).
+    Returns, and keeps in `first_use`, what was loaded and what compiled and the seconds it took; logged at INFO."""
+    global first_use
+    if first_use is None:
+        import logging
+        import sys
+        import time
+
+        t0 = time.perf_counter()
+        loaded, compiled = [], []
+        for f, sig in zip(STAGES, _SIGNATURES):
+            misses = sum(f.stats.cache_misses.values())
+            f.compile(sig)
+            (compiled if sum(f.stats.cache_misses.values()) > misses else loaded).append(f.__name__)
+        first_use = {"loaded": loaded, "compiled": compiled, "seconds": time.perf_counter() - t0}
+        if compiled:
+            print(f"opspace-lab: the closed-loop step {describe_first_use()}", file=sys.stderr)
+        logging.getLogger("opspace_lab").info("the closed-loop step: %s", describe_first_use())
+    return first_use
+
+
+def describe_first_use() -> str:
+    """One line: what this process's first run loaded or compiled of the step, and in how many seconds."""
+    u = first_use or {}
+    parts = [f"{what} {', '.join(u[what])}" for what in ("compiled", "loaded") if u.get(what)]
+    return (" and ".join(parts) + f" (numba) in {u['seconds']:.2f} s") if u else "not bound yet"

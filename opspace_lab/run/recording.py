@@ -14,6 +14,7 @@ recording starts with, the recorder, the 3D poses and the control-step rows hand
 from __future__ import annotations
 
 from dataclasses import asdict
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,12 @@ from ..record.metrics import RunningRms, rms
 
 
 def package_versions() -> dict:
-    """Versions of the lab and of the libraries that shape its numbers."""
+    """Versions of the lab and of the libraries that shape its numbers (read once per process)."""
+    return dict(_versions())
+
+
+@lru_cache(maxsize=1)
+def _versions() -> tuple:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {}
@@ -33,7 +39,7 @@ def package_versions() -> dict:
             out[pkg] = version(pkg)
         except PackageNotFoundError:
             out[pkg] = "not installed"
-    return out
+    return tuple(out.items())
 
 
 def run_settings(runner, *, preset: str, seed: int, setting: str | None, knobs: dict, window,

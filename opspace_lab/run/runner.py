@@ -269,7 +269,9 @@ class Runner:
         self._perturbed = sim.push_active
 
     def _bind(self, log: StepLog) -> None:
-        """The compiled step's tables (run.kernel) for the present plant, sensing, law, task and `log`."""
+        """The compiled step's tables (run.kernel) for the present plant, sensing, law, task and `log`; the
+        process's first bind loads (or compiles) the stages: kernel.first_use says which and how long it took."""
+        kernel.ensure_compiled()
         self._perturbation[:] = self.sim.perturbation()
         self._perturbed = self.sim.push_active
         tables, self._mode, self._meas = bind(self, log)
