@@ -1,11 +1,13 @@
 """Benchmarks, reported as ratios from one run (the tests assert none of them):
 
     python -m opspace_lab.perf        the cost of recording, as a fraction of a closed-loop step
-    python -m opspace_lab.perf live   the browser lab's real-time factor and CPU with 1 and 3 browsers
+    python -m opspace_lab.perf live   the browser lab's real-time factor and CPU with 1 and 3 browsers (--twins:
+                                      each arm also steps an unpushed copy of itself)
     python -m opspace_lab.perf load   the same with 25 websocket clients changing a gain 5 times a second each
     python -m opspace_lab.perf soak   a 10-minute live session with recording on: RSS, threads, disk per minute
     python -m opspace_lab.perf recordings   200 recorded runs in one process: threads and RSS
     python -m opspace_lab.perf readers      inspect and compare on an hour of live session: peak RSS and time
+    python -m opspace_lab.perf runs   whole runs against their steps and bare mj_steps: the set-up's bill
 
 (`opspace-lab bench --perf` gives each controller's closed-loop step against a bare mj_step.) This package sits at
 the command line's level: it drives the server as well as the studies. Its modules: live (browsers and websocket

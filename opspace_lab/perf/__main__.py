@@ -4,7 +4,7 @@ docstring, each printed as one report."""
 from __future__ import annotations
 
 from .. import perf
-from ..studies.costs import recording_overhead
+from ..studies.costs import recording_overhead, run_costs
 from .live import live_rtf, load
 from .memory import many_recordings, soak
 from .reading import readers
@@ -14,12 +14,13 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m opspace_lab.perf", description=perf.__doc__.split("\n\n")[0])
-    parser.add_argument("what", nargs="?", choices=("recording", "live", "load", "soak", "recordings", "readers"),
+    parser.add_argument("what", nargs="?", choices=("recording", "live", "load", "soak", "recordings", "readers", "runs"),
                         default="recording",
                         help="recording: its cost per step (default); live: the browser lab's real-time factor with "
                              "browsers; load: the same with many websocket clients; soak: a live session's memory, "
                              "threads and disk; recordings: threads over many recorded runs; readers: inspect and "
-                             "compare on an hour of session")
+                             "compare on an hour of session; runs: whole runs against their steps and bare mj_steps (the set-up's "
+                             "bill)")
     parser.add_argument("--minutes", type=float, default=None,
                         help="soak: the session's length (default 10); readers: the file's (default 60)")
     parser.add_argument("--runs", type=int, default=200, help="recordings: recorded runs")
@@ -28,6 +29,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
     parser.add_argument("--arms", type=int, default=1, help="live: arms side by side (controllers 1..ARMS), 1-8")
     parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
+    parser.add_argument("--twins", action="store_true",
+                        help="live: each arm also steps an unpushed copy of itself (16 plants for 8 arms)")
     parser.add_argument("--law", default=None, metavar="FILE.py:CLASS",
                         help="live: one arm of this own law (docs/own-controller.md) beside one arm of controller 5, "
                              "each measured alone with the same browsers")
@@ -46,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['rss_MB_per_min']:+.2f} MB/min after the first minute; threads {r['threads'][0]} at start, "
               f"{r['threads'][1]} at most, {r['threads'][2]} at the end; disk {r['disk_GB_per_hour']:.2f} GB per hour")
         return 0
+    if args.what == "runs":
+        return _runs(args)
     if args.what == "recordings":
         r = many_recordings(args.runs)
         print(f"{r['runs']} recorded runs in one process: " + ", ".join(
@@ -82,6 +87,22 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _runs(args) -> int:
+    """perf runs: whole runs of figure8_slow against their steps, then many short runs, for ideal and sarcos."""
+    for preset in ("ideal", "sarcos"):
+        r = run_costs(preset=preset, repeats=args.repeats)
+        if preset == "ideal":
+            print(f"first run of this process: {r['first_run_s']:.2f} s; the step's kernels: {r['first_use']}")
+        print(f"{r['preset']}, {r['task']}, controller {r['controller']}, {r['steps']} steps, medians of "
+              f"{r['repeats']} interleaved repeats: whole run_experiment {1e3 * r['whole_s']:.1f} ms, its steps "
+              f"{1e3 * r['steps_s']:.1f} ms, bare mj_steps {1e3 * r['bare_s']:.1f} ms: whole / steps "
+              f"{r['whole_over_steps']:.3f}, steps / bare {r['steps_over_bare']:.2f}, set-up and result "
+              f"{r['setup_ms']:.1f} ms a run")
+        print(f"  {r['short_runs']} runs of {r['short']:g} s ({r['short_steps']} steps): "
+              f"{r['short_whole_ms']:.1f} ms each (median), {r['short_over_steps']:.2f} x their steps")
+    return 0
+
+
 def _live(args) -> int:
     """perf live: each --browsers count, and with --law one arm of controller 5 and one of the law, each alone."""
     runs = [(None, "")]
@@ -92,9 +113,9 @@ def _live(args) -> int:
         runs = [([5], "controller 5: "), ([law], f"{law.class_name}: ")]
     for n, (controllers, who) in ((n, run) for n in args.browsers for run in runs):
         r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority,
-                     controllers=controllers)
+                     controllers=controllers, twins=args.twins)
         slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
-        print(f"{who}{r['arms']} arm(s), {r['browsers']} browser(s) ({r['clients']} clients, priority "
+        print(f"{who}{r['arms']} arm(s){' and their twins' if r['twins'] else ''}, {r['browsers']} browser(s) ({r['clients']} clients, priority "
               f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
               f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, "
               f"3D view at {r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s")

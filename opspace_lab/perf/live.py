@@ -55,8 +55,26 @@ def _stop_pages(pages) -> None:
     pages.wait()
 
 
+def add_twins(lab) -> None:
+    """An unpushed copy of each arm (a classroom's ghost twin): a Runner of the arm's settings, stepped in the
+    simulation thread right after its arm, each physics step, with a log of its own (nothing records it)."""
+    from ..run.runner import StepLog
+
+    for arm in lab.arms:
+        twin, log, step = arm._runner(None), StepLog(8192, arm.robot.n), arm.step
+
+        def both(step=step, twin=twin, log=log):
+            message = step()
+            bad, _ = twin.step(log, twin.k % 8192)
+            if bad:
+                twin.reset()
+            return message
+
+        arm.step = both
+
+
 def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1,
-             browser_priority: str = "low", warmup: float = 10.0, controllers=None) -> dict:
+             browser_priority: str = "low", warmup: float = 10.0, controllers=None, twins: bool = False) -> dict:
     """The browser lab's real-time factor and the server process's CPU use with `browsers` headless Chromium
     pages connected (Debian's /usr/bin/chromium through playwright, driven from a process of their own, as a
     class's browsers would be) and recording on; arms > 1: side by side, one arm per controller 1..arms. rtf: sim
@@ -72,6 +90,8 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
     with tempfile.TemporaryDirectory() as tmp:
         app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False,
                                  controllers=list(controllers or range(1, arms + 1)))
+        if twins:
+            add_twins(lab)
         pages = subprocess.Popen(browser_command(browsers, port, browser_priority), stdout=subprocess.PIPE,
                                  text=True, start_new_session=True)
         try:
@@ -93,7 +113,7 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
             _stop_pages(pages)
             shutdown(app, lab, server)
     return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": (c1 - c0) / (w1 - w0),
-            "seconds": seconds, "arms": len(lab.arms), "speed": speed, "browser_priority": browser_priority,
+            "seconds": seconds, "arms": len(lab.arms), "twins": twins, "speed": speed, "browser_priority": browser_priority,
             "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0), "scene_rate": scene_rate}
 
 

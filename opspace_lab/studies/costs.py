@@ -175,3 +175,54 @@ def step_stages(controller=5, preset: str = "ideal", task: str = "figure8_slow",
     parts = names[:3] + [names[4]]
     rows = [(name, us[name]) for name in names[:5]]
     return rows + [("sum of the stages", sum(us[name] for name in parts))] + [(name, us[name]) for name in names[5:]]
+
+
+def run_costs(task: str = "figure8_slow", controller=5, preset: str = "ideal", repeats: int = 5,
+              short_runs: int = 20, short: float = 1.0) -> dict:
+    """What a whole run costs beyond its steps, from interleaved repeats in one process (the first run of the
+    process comes before them: it loads the set-up, kernel.first_use): each repeat times one whole run_experiment
+    of `task` (set-up, steps, result), the same number of Runner.step calls on a runner built beforehand, and as
+    many bare mj_steps; then `short_runs` runs of `short` seconds each. Medians; whole / steps is the set-up's
+    bill, setup_ms the whole run's time beyond its steps."""
+    import mujoco
+
+    from ..control.external import gains_for
+    from ..control.tasks import get_task
+    from ..model.robot import load_robot
+    from ..plant.presets import get_preset
+    from ..run import kernel
+    from ..run.runner import Runner, StepLog
+
+    t0 = time.perf_counter()
+    run_experiment(task, controller=controller, preset=preset, duration=0.01)  # the process's first run
+    first = (time.perf_counter() - t0, kernel.describe_first_use())
+    robot, spec = load_robot(), get_task(task)
+    n_steps = len(run_experiment(task, controller=controller, preset=preset).t)
+    runner = Runner(robot, get_preset(preset), controller, gains_for(controller, spec.setting, robot), spec)
+    log = StepLog(n_steps, robot.n)
+    sim = runner.sim
+    whole, steps, bare, short_whole = [], [], [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run_experiment(task, controller=controller, preset=preset)
+        t1 = time.perf_counter()
+        runner.reset()
+        for k in range(n_steps):
+            runner.step(log, k)
+        t2 = time.perf_counter()
+        for _ in range(n_steps):
+            mujoco.mj_step(sim.model, sim.data)
+        t3 = time.perf_counter()
+        whole.append(t1 - t0), steps.append(t2 - t1), bare.append(t3 - t2)
+    n_short = int(round(short / sim.dt)) + 1
+    for _ in range(short_runs):
+        t0 = time.perf_counter()
+        run_experiment(task, controller=controller, preset=preset, duration=short)
+        short_whole.append(time.perf_counter() - t0)
+    w, s, b = (float(np.median(x)) for x in (whole, steps, bare))
+    step_s = s / n_steps
+    return {"task": task, "controller": controller, "preset": preset, "steps": n_steps, "whole_s": w, "steps_s": s,
+            "bare_s": b, "whole_over_steps": w / s, "steps_over_bare": s / b, "setup_ms": (w - s) * 1e3,
+            "short": short, "short_steps": n_short, "short_whole_ms": float(np.median(short_whole)) * 1e3,
+            "short_over_steps": float(np.median(short_whole)) / (n_short * step_s), "first_run_s": first[0],
+            "first_use": first[1], "repeats": repeats, "short_runs": short_runs}
