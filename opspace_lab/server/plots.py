@@ -4,6 +4,8 @@ numbering: the label over the arm says the same), the newest values in the legen
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import viser
 import viser.uplot
@@ -13,6 +15,10 @@ from ..record.compare import PALETTE
 
 PLOTS = (("hand position error [mm]", "position_error", 1000.0), ("orientation error [deg]", "orientation_error", None),
          ("elbow moved by the push [mm]", "elbow_displacement", 1000.0))  # scoring.PushDisplacement
+# A plot made anew is hidden at once and removed this long [s] after: viser drops a pending create and its remove
+# together but not a pending data update, which then reaches a page that lags as an update of a component it
+# never had (measured in Chromium: a lesson's step changing the arms' number, two plots anew in one frame).
+RETIRE_AFTER = 5.0
 ASPECT = 4.2  # width / height of a plot: two plots and the demo's controls on one 1366x768 screen
 # A live plot's legend shows its newest sample: uPlot's cursor starts far right of the plot (so on every data push
 # the legend reads the last index), and the plot area takes no pointer events, since a hover would move the cursor
@@ -38,7 +44,7 @@ class LivePlots:
         self.names = tuple(series_name(c) for c in controllers) or tuple(str(i + 1) for i in range(arms))
         self.plots = [self._plot(title) for title, _, _ in PLOTS]
         self._t_last = -np.inf  # the newest time drawn
-        self._retired: list = []  # plots made anew, to remove at the next draw
+        self._retired: list = []  # (plot, when) made anew: removed RETIRE_AFTER later
 
     def _plot(self, title: str, order: float | None = None):
         return self.gui.add_uplot(
@@ -50,12 +56,14 @@ class LivePlots:
         """Every plot made anew in its place: the lab's clock went back (a rebuild starts at t = 0) or the lines were
         renamed (a switch), and viser's client keeps a plot's x range relative to its last data, which either
         throws off the plot (measured in Chromium: an empty plot over t = 9.2-10 s at t = 304 s)."""
+        now = time.monotonic()
         for i, ((title, _, _), plot) in enumerate(zip(PLOTS, self.plots)):
             order, visible = plot.order, plot.visible
-            plot.visible = False  # removed at the next draw, in a later message than its last update: a page that
-            self._retired.append(plot)  # got both in one batch logged an update to a non-existent component
+            plot.visible = False
+            self._retired.append((plot, now))
             self.plots[i] = self._plot(title, order)
             self.plots[i].visible = visible
+        self._t_last = -np.inf
 
     def _series(self) -> tuple:
         return (viser.uplot.Series(label="t [s]"),) + tuple(
@@ -74,8 +82,9 @@ class LivePlots:
         """The arms' histories (Snapshots) on the plots, on the first arm's sample times from the latest start of
         any arm's history (an arm that started over has no samples before it: nothing is drawn for it there, and
         the others are drawn from there too); the orientation plot only for an orientation task."""
-        while self._retired:
-            self._retired.pop().remove()
+        while self._retired and time.monotonic() - self._retired[0][1] > RETIRE_AFTER:
+            self._retired.pop(0)[0].remove()
+        self.name(arms)  # one plot anew for a rename and a clock gone back in the same frame
         if not all(len(s.history) > 1 for s in arms):
             return
         t = arms[0].history.t
