@@ -65,7 +65,7 @@ def test_a_steps_gains_are_set_on_its_own_arms(robot):
 
 
 def test_the_live_step_is_the_run_that_lesson_run_measures(robot):
-    """null_space_compliance's push at 3 s, taught live in ticks of the live thread's size: bit for bit the
+    """null_space_compliance's push at 9 s, taught live in ticks of the live thread's size: bit for bit the
     headless run (lesson run's numbers are what the class sees)."""
     step = get_lesson("null_space_compliance").steps[0]
     lab = _lab(robot, lesson="null_space_compliance")
@@ -77,7 +77,7 @@ def test_the_live_step_is_the_run_that_lesson_run_measures(robot):
         for arm, c in zip(lab.arms, step.controllers):
             elbows[c].append(arm.log["elbow"][np.arange(k0, arm.runner.k) % RING].copy())
     pushes = [t for t, text in lab.arms[1].events if text.startswith("push start")]
-    assert pushes == [pytest.approx(3.0, abs=1e-9)]
+    assert pushes == [pytest.approx(step.actions[0].at, abs=1e-9)]
     headless = run_step(robot, step)
     for c in step.controllers:
         assert np.array_equal(np.concatenate(elbows[c]), headless[c]["elbow"]), c

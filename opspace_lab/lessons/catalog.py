@@ -10,6 +10,8 @@ from ..server.commands import Push
 from .model import Action, Claim, Lesson, Pull, Release, Step, best, measure, ratio, worst
 
 ALL = (1, 2, 3, 4, 5, 6, 7, 8)
+PUSH_AT = 9.0  # [s] the elbow push on the slow figure 8: after its ramp (4 s) and a whole quiet cycle (4-8 s), so
+#               that the page's elbow plot shows the push's doing alone (server.scoring.PushDisplacement)
 ELBOW_LIFT = (0.0, 0.0, 0.15)  # [m] a held pull on the elbow: the spring's pointer above where the link was
 
 LESSONS = (
@@ -55,7 +57,7 @@ LESSONS = (
                  Claim("under 5 the elbow moves more than 3x as far as under 1",
                        ratio(measure("elbow_pushed", 5), measure("elbow_pushed", 1)), ">", 3.0),
                  Claim("under 6 too", ratio(measure("elbow_pushed", 6), measure("elbow_pushed", 1)), ">", 3.0)),
-             duration=6.0, actions=(Action(3.0, Push()),)),)),
+             duration=13.0, actions=(Action(PUSH_AT, Push()),)),)),
     Lesson("integrator_windup", "Controller 1's integrator winds up", "Eq. (13) integrates the joint reference, so "
            "eq. (15) holds an integral of the task error: hold the arm off its path and the integral grows; let "
            "go and the hand overshoots. Controller 2 has no integral.", "Section 3.1; eqs. (13), (15), (23)", (
