@@ -84,6 +84,13 @@ class Clock:
         return self.t
 
 
+def tick(lab, clock: Clock, seconds: float) -> None:
+    """Run a Lab on a hand-set clock for `seconds` of its wall time: 0.1 s ticks of 108 steps (real time)."""
+    for _ in range(int(seconds * 10)):
+        clock.t += 0.1
+        lab.tick(108)
+
+
 def merged_series(path):
     """entity -> (t, values) and entity -> its SeriesLines (names, colors) of a merged file."""
     from rerun.chunk import RrdReader

@@ -15,7 +15,7 @@ from opspace_lab.server.lab import Lab
 from opspace_lab.server.labels import MAX_WIDTH, card, label_text
 from opspace_lab.server.panel import expectation, gain_label
 from opspace_lab.server.pacing import SPEED_HINT, Pacing
-from tests.support import Clock
+from tests.support import Clock, tick
 
 
 def _px_per_m(n: int, height: int = 768) -> float:
@@ -205,9 +205,7 @@ def test_compare_of_an_eight_arm_session_has_short_labels_every_segment_and_its_
     lab = Lab(osl.load_robot(), "all", recordings=tmp_path, clock=clock)
 
     def run(seconds):
-        for _ in range(int(seconds * 10)):
-            clock.t += 0.1
-            lab.tick(108)
+        tick(lab, clock, seconds)
 
     run(1.5)
     lab.post(commands.Push())
@@ -235,3 +233,41 @@ def test_compare_of_an_eight_arm_session_has_short_labels_every_segment_and_its_
     drag = max(1e3 * read_recording(f, entities=("/errors/position",), norms_only=True)
                .series["/errors/position"][1][:, NORM].max() for f in files)
     assert drag <= y_top(files, heads) <= 1.2 * drag
+
+
+def test_a_watchers_refusal_is_said_in_its_one_line_and_over_its_view_for_the_notices_lifetime():
+    """With a token, a watcher's press of Push: its top line (one line, "You are watching: ...") says what was
+    refused, on its page only; the note over its view closes on the page's own clock after the panel notice's
+    lifetime (from when the page shows it: a busy page shows it late, so the server does not take it away); once
+    the server's lifetime has passed the line says "You are watching" again; nothing was pushed."""
+    from opspace_lab.server import serve, shutdown
+    from opspace_lab.server._viser_compat import handle_uuid
+    from opspace_lab.server.app import PANEL_NOTICE_LIFETIME
+    from opspace_lab.server.instructor import FOLDER
+    from opspace_lab.server.panel import WATCHING
+    from tests.conftest import wait_for
+    from tests.support import Client, free_port
+
+    app, lab, server = serve("127.0.0.1", free_port(), recordings=None, block=False, controllers=["5", "6"],
+                             token="lecture-7")
+    try:
+        watcher = Client(server.get_port(), keep=True)
+        assert wait_for(lambda: len(app.instructor.fields) == 1)
+        cid = next(iter(app.instructor.fields))
+        field, button, note = app.instructor.fields[cid]
+        folder = app.instructor.folders[cid]
+        assert note.content == WATCHING and folder.label == FOLDER and not folder.expand_by_default
+        assert note.order < app.status.order and app.expect.order - 1 < folder.order < app.expect.order
+        watcher.send({"type": "GuiUpdateMessage", "uuid": handle_uuid(app.push), "updates": {"value": True}})
+        assert wait_for(lambda: "Refused" in note.content)
+        assert note.content.startswith("**You are watching. Refused:** Push the elbow") and "Refused" not in (
+            app.notice.content)
+        assert wait_for(lambda: any(m.get("type") == "NotificationShowMessage" for m in watcher.received))
+        shown = [m for m in watcher.received if m.get("type") == "NotificationShowMessage"]
+        assert len(shown) == 1 and shown[0]["props"]["auto_close_seconds"] == PANEL_NOTICE_LIFETIME
+        assert wait_for(lambda: note.content == WATCHING, 3 * PANEL_NOTICE_LIFETIME)  # the line, after its life
+        assert not any(m.get("type") == "RemoveNotificationMessage" for m in watcher.received)
+        assert not any(arm.runner.push is not None for arm in lab.arms)
+        watcher.close()
+    finally:
+        shutdown(app, lab, server)

@@ -1,7 +1,11 @@
-"""A lecture with the lab in Debian's Chromium (issue 25): eight arms at 1366x768 and 1920x1080, measured on the page
-(arm heights and label boxes through the browser's own camera, and the arms' and labels' colours in those boxes),
-the plots and the demo's controls on one screen, the elbow plot's line read through a push pressed on the page;
-and a watcher's page that says so, and shows its refusal, at the top. Needs /usr/bin/chromium (CI installs it)."""
+"""A lecture with the lab in Debian's Chromium (issue 25), as one lecture: `serve --controllers all --token`, the
+instructor's page (which types the token and drives) at 1366x768 and then resized to 1920x1080, and a watcher's
+page at 1366x768, on one server and one browser (each page load of eight arms costs minutes of a loaded two-core
+machine's time). Measured on the pages: arm heights and label boxes through the browser's own camera, and the arms'
+and labels' colours in those boxes; the plots and the demo's controls on one screen, on both pages; the elbow
+plot's line read through a push pressed on the page; a watcher's one-line "You are watching" and its refusal, on
+its own page only. Every wait is on a condition (a rendered frame that holds still, a value the page draws, the
+lab's state), asserted, never a fixed time. Needs /usr/bin/chromium (CI installs it)."""
 
 import asyncio
 import io
@@ -13,6 +17,7 @@ import numpy as np
 import pytest
 
 from opspace_lab.server import commands, layout
+from opspace_lab.server.instructor import FOLDER
 from opspace_lab.server.plots import arm_color
 from opspace_lab.server.scene import tint
 from tests.support import free_port, until
@@ -20,7 +25,8 @@ from tests.support import free_port, until
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
         "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader"]
-TIMEOUT_MS = 180_000
+TIMEOUT_MS = 300_000
+WAIT_S = 300.0  # [s] the most any condition is waited for (a machine under a load of 10-15 renders slowly)
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 PANEL_LEFT = {1366: 966, 1920: 1520}  # [px] where the GUI panel begins (measured: its card's left edge)
 
@@ -83,84 +89,190 @@ def _boxes(lab, app, camera, size):
     return [box(p) for p in arms], [box(p) for p in labels]
 
 
-@pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)], ids=["1366x768", "1920x1080"])
-def test_eight_arms_read_at_a_distance_and_a_push_shows_in_the_elbow_plot(size):
-    """serve --controllers all in Chromium: every arm at least 150 px tall and inside the view left of the panel,
-    its links drawn in its tint; every label box at least 20 px tall, centred over its own arm, inside the view,
-    overlapping no other, its text in the arm's colour; the plots and the demo's controls (controller, task,
-    preset, the realistic preset, Kp, Kd, the push) inside the window together; after the push pressed on the
-    page, the elbow plot's line for controller 5, as the page draws it, reads at least 5 mm and 5x its largest
-    value before the push (0: nothing pushed it), and the lab's own peak; after a switch on the page, each plot's x
-    range still holds its newest sample."""
+
+async def _poll(page, cond, timeout_s: float = WAIT_S):
+    """What the page's plots draw (DRAWN), read every 0.25 s until cond(drawn) holds: (held, the last reading)."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while True:
+        drawn = await page.evaluate(DRAWN)
+        if cond(drawn) or loop.time() > deadline:
+            return cond(drawn), drawn
+        await page.wait_for_timeout(250)
+
+
+async def _still(page, box, timeout_s: float = WAIT_S):
+    """Screenshots until two in a row agree inside box (x0, y0, x1, y1), all but 0.2 % of its pixels within 8 of 255
+    (software WebGL's rasteriser is not bit-exact from frame to frame): the paused scene, drawn. (held, png)"""
     from PIL import Image
+
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    crop = lambda png: np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))[box[1]:box[3], box[0]:box[2]]  # noqa: E731
+    last = await page.screenshot()
+    while loop.time() < deadline:
+        png = await page.screenshot()
+        if (np.abs(crop(png).astype(int) - crop(last)).max(axis=2) > 8).mean() < 0.002:
+            return True, png
+        last = png
+    return False, last
+
+
+async def _close_notes(page) -> None:
+    """Close headless Chromium's software-WebGL note (it would cover arm 1's label): viser shows it as the page
+    mounts, before its panel, so it is there once the panel is."""
+    note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
+    if await note.count():
+        await note.first.locator(".mantine-Notification-closeButton").click()
+        await note.first.wait_for(state="detached")
+
+
+async def _controls(page, kp: str) -> dict:
+    """The boxes of the demo's controls on a page (None: not shown)."""
+    boxes = {}
+    for name in ("Controller", "Task", "Preset"):
+        boxes[name] = await page.get_by_label(name, exact=True).bounding_box()
+    for name in (kp, "Kd [1/s]"):
+        boxes[name] = await page.get_by_text(name, exact=True).bounding_box()
+    for name in ("Realistic preset: sarcos", PUSH):
+        boxes[name] = await page.get_by_role("button", name=name).bounding_box()
+    return boxes
+
+
+async def _plots(page) -> list:
+    shown = page.locator(".uplot")  # the orientation plot is not in the page on a position task
+    return [await shown.nth(i).bounding_box() for i in range(await shown.count())]
+
+
+PUSH = "Push the elbow (10 N, 0.5 s)"
+TOKEN = "lecture-7"
+# A watcher's refusal as its page first shows it (the line for the panel notice's lifetime of wall time, which a
+# page rendering at a tenth of its pace may spend before a test's next look): the boxes of its top line saying
+# "Refused", of the note over its view and of the Push button, each when it first appears (a MutationObserver)
+SEEN = """() => { const box = e => { const r = e.getBoundingClientRect();
+    return {x: r.x, y: r.y, width: r.width, height: r.height}; };
+  window.__refusal = {};
+  const look = () => { const seen = window.__refusal;
+    const line = [...document.querySelectorAll('p')].find(e => e.textContent.startsWith('You are watching. Refused'));
+    const note = [...document.querySelectorAll('.mantine-Notification-root')]
+      .find(e => e.textContent.includes('Refused: you are watching'));
+    if (line && !seen.line) { seen.line = box(line);
+      seen.push = box([...document.querySelectorAll('button')].find(e => e.textContent.includes('Push the elbow'))); }
+    if (note && !seen.note) seen.note = box(note); };
+  new MutationObserver(look).observe(document.body, {childList: true, subtree: true, characterData: true}); }"""
+
+
+@pytest.fixture(scope="module")
+def lecture():
+    """One lecture in Chromium; what the tests below assert, measured on its pages."""
     from playwright.async_api import async_playwright
 
     from opspace_lab.server import serve, shutdown
 
-    width, height = size
-    app, lab, server = serve("127.0.0.1", free_port(), recordings=None, block=False, controllers=["all"])
+    app, lab, server = serve("127.0.0.1", free_port(), recordings=None, block=False, controllers=["all"],
+                             token=TOKEN)
+    m: dict = {}
 
     async def session():
         async with async_playwright() as p:
             browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-            page = await browser.new_page(viewport={"width": width, "height": height})
-            page.set_default_timeout(TIMEOUT_MS)
-            await page.goto(f"http://127.0.0.1:{server.get_port()}")
-            await page.locator(".uplot canvas").first.wait_for(state="visible")
-            close = page.locator(".mantine-Notification-closeButton")  # headless Chromium's software-WebGL note
-            if await close.count():
-                await close.first.click()
-            await until(lambda: len(server.get_clients()) == 1 and lab.t > 9.0)  # a whole quiet cycle seen
+            teacher = await browser.new_page(viewport={"width": 1366, "height": 768})
+            student = await browser.new_page(viewport={"width": 1366, "height": 768})
+            for page in (teacher, student):
+                page.set_default_timeout(TIMEOUT_MS)
+                await page.goto(f"http://127.0.0.1:{server.get_port()}")
+                await page.get_by_text("You are watching", exact=False).first.wait_for(state="visible")
+                await _close_notes(page)
+            m["student_id"] = max(app.instructor.fields)  # the later page
+            # the instructor opens the folded token folder, types the token, drives
+            await teacher.get_by_text(FOLDER, exact=True).click()
+            field = teacher.get_by_text("Instructor token", exact=True).locator("xpath=following::input[1]")
+            await field.fill(TOKEN)
+            await teacher.get_by_role("button", name="Drive (instructor)").click()
+            await teacher.get_by_text("This browser drives the lab.").wait_for(state="visible")
+            assert await until(lambda: len(server.get_clients()) == 2 and lab.t > 9.0, WAIT_S)  # a quiet cycle
             lab.post(commands.Pause(True))
-            await until(lambda: lab.paused)
-            await page.wait_for_timeout(2500)  # the paused pose and the labels reached the page
-            shot = await page.screenshot()
-            camera = next(iter(server.get_clients().values())).camera
-            controls = {}
-            for name in ("Controller", "Task", "Preset"):
-                controls[name] = await page.get_by_label(name, exact=True).bounding_box()
-            for name in ("Kp [1/s]", "Kd [1/s]"):  # the selected arm runs controller 1: velocity-based units
-                controls[name] = await page.get_by_text(name, exact=True).bounding_box()
-            for name in ("Realistic preset: sarcos", "Push the elbow (10 N, 0.5 s)"):
-                controls[name] = await page.get_by_role("button", name=name).bounding_box()
-            shown = page.locator(".uplot")  # the orientation plot is not in the page on a position task
-            plots = [await shown.nth(i).bounding_box() for i in range(await shown.count())]
+            assert await until(lambda: lab.paused, WAIT_S)
+            await teacher.get_by_text("paused", exact=False).first.wait_for(state="visible")
+            view = (0, 0, PANEL_LEFT[1366], 768)
+            held, m["shot_1366"] = await _still(teacher, view)  # the paused pose and the labels, drawn
+            assert held, "the paused scene never held still on the instructor's page"
+            m["camera_1366"] = next(c for i, c in server.get_clients().items() if i != m["student_id"]).camera
+            m["boxes_1366"] = _boxes(lab, app, m["camera_1366"], (1366, 768))
+            m["controls_1366"] = await _controls(teacher, "Kp [1/s]")  # the selected arm runs 1: velocity units
+            m["plots_1366"] = await _plots(teacher)
+            # the watcher's page: one line at the top, the plots and the demo's controls on its screen
+            m["w_note"] = await student.get_by_text("You are watching", exact=False).first.bounding_box()
+            m["w_status"] = await student.get_by_text("t = ", exact=False).first.bounding_box()
+            m["w_controls"] = await _controls(student, "Kp [1/s]")
+            m["w_plots"] = await _plots(student)
+            m["w_field"] = await student.get_by_text("Instructor token", exact=True).is_visible()
             lab.post(commands.Pause(False))
-            await page.get_by_role("button", name="Push the elbow (10 N, 0.5 s)").click()
-            await until(lambda: any(a.runner.push is not None and a.runner.t > a.runner.push.start + 3.0
-                                     for a in lab.arms), 120)
-            t_push = lab.arms[4].runner.push.start
-            loop = asyncio.get_running_loop()
-            end, drawn = loop.time() + 60.0, None
-            while loop.time() < end:  # what the elbow plot draws, once it holds 3 s after the push
-                drawn = await page.evaluate(DRAWN)
-                elbow = [d for title, d, _ in drawn if title.startswith("elbow")]
-                if elbow and len(elbow[0][0]) and elbow[0][0][-1] > t_push + 3.0:
-                    break
-                await page.wait_for_timeout(250)
-            truth = 1000 * lab.snapshot().arms[4].history.elbow_displacement.max()  # the lab's own samples
-            await page.get_by_label("Controller", exact=True).click()  # arm 1 to 6: its lines renamed
-            await page.get_by_role("option", name="6: gauss").click()
-            await until(lambda: lab.arms[0].settings.controller == 6, 60)
+            await student.evaluate(SEEN)  # what the page shows of the refusal, as it first shows it
+            await student.get_by_role("button", name=PUSH).click()  # a watcher's push: refused, on its page
+            seen = await (await student.wait_for_function("window.__refusal.line && window.__refusal.note && "
+                                                          "window.__refusal", polling=250)).json_value()
+            m["w_refused"], m["w_toast"], m["w_push_after"] = seen["line"], seen["note"], seen["push"]
+            m["w_shot"] = await student.screenshot()
+            m["on_teacher"] = await teacher.get_by_text("Refused", exact=False).count()
+            m["pushed_by_watcher"] = any(arm.runner.push is not None for arm in lab.arms)
+            assert await until(lambda: m["student_id"] not in app._toasts, WAIT_S)  # its lifetime on the server
+            back = student.get_by_text("You are watching: the instructor drives the lab.", exact=True)
+            await back.wait_for(state="visible")  # the line says "watching" again, after it
+            # the instructor's push, read in the elbow plot as the page draws it
+            await teacher.get_by_role("button", name=PUSH).click()
+            assert await until(lambda: any(a.runner.push is not None and a.runner.t > a.runner.push.start + 3.0
+                                           for a in lab.arms), WAIT_S)
+            m["t_push"] = t_push = lab.arms[4].runner.push.start
+            held, drawn = await _poll(teacher, lambda d: any(
+                title.startswith("elbow") and len(x[0]) and x[0][-1] > t_push + 3.0 for title, x, _ in d))
+            assert held, "the elbow plot never drew 3 s past the push"
+            m["elbow"] = next(x for title, x, _ in drawn if title.startswith("elbow"))
+            m["truth"] = 1000 * lab.snapshot().arms[4].history.elbow_displacement.max()  # the lab's own samples
+            # a switch on the page (arm 1 to 6: its lines renamed): every plot goes on showing its newest samples
+            await teacher.get_by_label("Controller", exact=True).click()
+            await teacher.get_by_role("option", name="6: gauss").click()
+            assert await until(lambda: lab.arms[0].settings.controller == 6, WAIT_S)
             t_switch = lab.t
-            end, ranges = loop.time() + 60.0, []
-            while loop.time() < end:  # every plot still shows its newest samples, after the switch
-                drawn = await page.evaluate(DRAWN)
-                ranges = [(d[0][-1], x) for _, d, x in drawn if len(d[0])]
-                if ranges and all(t > t_switch + 1.0 for t, _ in ranges):
-                    break
-                await page.wait_for_timeout(250)
+            held, drawn = await _poll(teacher, lambda d: len([x for _, x, _ in d if len(x[0])]) == 2 and all(
+                x[0][-1] > t_switch + 1.0 for _, x, _ in d if len(x[0])))
+            assert held, "the plots never drew 1 s past the switch"
+            m["ranges"] = [(x[0][-1], r) for _, x, r in drawn if len(x[0])]
+            # the same page on a 1920x1080 screen
+            await teacher.set_viewport_size({"width": 1920, "height": 1080})
+            lab.post(commands.Pause(True))
+            assert await until(lambda: lab.paused and any(
+                c.camera.image_width == 1920 for c in server.get_clients().values()), WAIT_S)
+            held, m["shot_1920"] = await _still(teacher, (0, 0, PANEL_LEFT[1920], 1080))
+            assert held, "the paused scene never held still at 1920x1080"
+            m["camera_1920"] = next(c for i, c in server.get_clients().items() if i != m["student_id"]).camera
+            m["boxes_1920"] = _boxes(lab, app, m["camera_1920"], (1920, 1080))
+            m["controls_1920"] = await _controls(teacher, "Kp [1/s²]")  # arm 1 now runs 6
+            m["plots_1920"] = await _plots(teacher)
             await browser.close()
-            return shot, camera, controls, plots, t_push, elbow[0], ranges, truth
 
     try:
-        shot, camera, controls, plots, t_push, elbow, ranges, truth = asyncio.run(session())
-        arms, labels = _boxes(lab, app, camera, size)
+        asyncio.run(session())
     finally:
         shutdown(app, lab, server)
     ARTIFACTS.mkdir(exist_ok=True)
-    (ARTIFACTS / f"classroom_{width}x{height}.png").write_bytes(shot)
-    img = np.asarray(Image.open(io.BytesIO(shot)).convert("RGB"))
+    for name in ("shot_1366", "shot_1920", "w_shot"):
+        if name in m:
+            (ARTIFACTS / f"classroom_{name}.png").write_bytes(m[name])
+    return m
+
+
+@pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)], ids=["1366x768", "1920x1080"])
+def test_eight_arms_read_at_a_distance_with_the_plots_and_controls_on_one_screen(lecture, size):
+    """serve --controllers all on the instructor's page: every arm at least 150 px tall and inside the view left of
+    the panel, its links drawn in its tint; every label box at least 20 px tall, centred over its own arm, inside
+    the view, overlapping no other, its text in the arm's colour; the plots and the demo's controls (controller,
+    task, preset, the realistic preset, Kp, Kd, the push) inside the window together."""
+    from PIL import Image
+
+    width, height = size
+    img = np.asarray(Image.open(io.BytesIO(lecture[f"shot_{width}"])).convert("RGB"))
+    arms, labels = lecture[f"boxes_{width}"]
     right = PANEL_LEFT[width]
     for i, (x0, y0, x1, y1) in enumerate(arms):
         assert y1 - y0 >= 150, (i, y1 - y0)
@@ -176,58 +288,43 @@ def test_eight_arms_read_at_a_distance_and_a_push_shows_in_the_elbow_plot(size):
         for j in range(i):
             b = labels[j]
             assert x1 <= b[0] or b[2] <= x0 or y1 <= b[1] or b[3] <= y0, (i, j)  # never over another
-    for name, box in controls.items():
+    for name, box in lecture[f"controls_{width}"].items():
         assert box is not None and box["y"] + box["height"] <= height and box["x"] >= right, (name, box)
-    shown = [b for b in plots if b is not None and b["height"] > 0]
+    shown = [b for b in lecture[f"plots_{width}"] if b is not None and b["height"] > 0]
     assert len(shown) == 2 and all(b["y"] + b["height"] <= height for b in shown), shown
+
+
+def test_a_push_pressed_on_the_page_shows_in_the_elbow_plot_and_a_switch_keeps_the_plots_current(lecture):
+    """After the push pressed on the instructor's page, the elbow plot's line for controller 5, as the page draws
+    it, reads at least 5 mm and 5x its largest value before the push (0: nothing pushed it), and the lab's own
+    peak; after a switch on the page, each plot's x range still holds its newest sample."""
+    elbow, t_push = lecture["elbow"], lecture["t_push"]
     t, five = np.asarray(elbow[0]), np.asarray(elbow[5])  # the plot's time and controller 5's line, as drawn
     before, after = five[t < t_push], five[(t >= t_push) & (t < t_push + 3.0)]
     assert len(before) > 30 and len(after) > 30
     assert after.max() >= 5.0 and after.max() >= 5 * before.max(), (before.max(), after.max())
-    assert after.max() == pytest.approx(truth, abs=0.01)  # the lab's own samples, drawn
+    assert after.max() == pytest.approx(lecture["truth"], abs=0.01)  # the lab's own samples, drawn
+    ranges = lecture["ranges"]
     assert len(ranges) == 2 and all(lo <= t <= hi + 0.5 and hi - lo > 5.0 for t, (lo, hi) in ranges), ranges
 
 
-def test_a_watcher_sees_that_it_watches_and_its_refusal_at_the_top():
-    """With a token, at 1366x768: the instructor's page drives once the token is entered; a watcher's page has
-    "You are watching" and its token field at the top of its panel, and a change it tries is set back and said
-    there ("Refused"), on its page only."""
-    from playwright.async_api import async_playwright
-
-    from opspace_lab.server import serve, shutdown
-
-    app, lab, server = serve("127.0.0.1", free_port(), recordings=None, block=False, controllers=["5", "6"],
-                             token="lecture-7")
-    url = f"http://127.0.0.1:{server.get_port()}"
-
-    async def session():
-        async with async_playwright() as p:
-            browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-            teacher = await browser.new_page(viewport={"width": 1366, "height": 768})
-            student = await browser.new_page(viewport={"width": 1366, "height": 768})
-            for page in (teacher, student):
-                page.set_default_timeout(TIMEOUT_MS)
-                await page.goto(url)
-                await page.get_by_text("You are watching", exact=False).first.wait_for(state="visible")
-            token = 'xpath=following::input[1]'  # the text field after its label (viser's inputs carry no aria label)
-            await teacher.get_by_text("Instructor token", exact=True).locator(token).fill("lecture-7")
-            await teacher.get_by_role("button", name="Drive (instructor)").click()
-            await teacher.get_by_text("This browser drives the lab.").wait_for(state="visible")
-            note = await student.get_by_text("You are watching", exact=False).first.bounding_box()
-            field = await student.get_by_text("Instructor token", exact=True).locator(token).bounding_box()
-            status = await student.get_by_text("t = ", exact=False).first.bounding_box()
-            await student.get_by_role("button", name="Push the elbow (10 N, 0.5 s)").click()
-            await student.get_by_text("Refused", exact=False).first.wait_for(state="visible")
-            refused = await student.get_by_text("Refused", exact=False).first.bounding_box()
-            on_teacher = await teacher.get_by_text("Refused", exact=False).count()
-            await browser.close()
-            return note, field, status, refused, on_teacher
-
-    try:
-        note, field, status, refused, on_teacher = asyncio.run(session())
-        pushed = any(arm.runner.push is not None for arm in lab.arms)
-    finally:
-        shutdown(app, lab, server)
-    assert note["y"] < status["y"] and field["y"] < status["y"]  # above the status line and the plots
-    assert field["y"] + field["height"] <= 768 and refused["y"] < status["y"] + 30
-    assert on_teacher == 0 and not pushed
+def test_a_watcher_sees_one_line_that_it_watches_its_refusal_there_and_the_demo_on_one_screen(lecture):
+    """At 1366x768 with eight arms, a watcher's page: "You are watching" in one line at the top of its panel, above
+    the status; the plots and the demo's controls inside its window, as on the instructor's (the token field
+    folded below them); its press of Push is refused, said in that line and over its view on the same screen
+    (nothing scrolled), on its page only, pushes nothing, and the line says "watching" again after the refusal's
+    lifetime."""
+    note, status = lecture["w_note"], lecture["w_status"]
+    assert note["y"] < status["y"] and note["height"] < 30, note  # one line, above the status and the plots
+    for name, box in lecture["w_controls"].items():
+        assert box is not None and box["y"] + box["height"] <= 768 and box["x"] >= PANEL_LEFT[1366], (name, box)
+    shown = [b for b in lecture["w_plots"] if b is not None and b["height"] > 0]
+    assert len(shown) == 2 and all(status["y"] < b["y"] and b["y"] + b["height"] <= 768 for b in shown), shown
+    assert not lecture["w_field"]  # folded: not in the way
+    refused, toast, push = lecture["w_refused"], lecture["w_toast"], lecture["w_push_after"]
+    before = lecture["w_controls"][PUSH]  # the press scrolled nothing (the line grew by at most its second line):
+    assert before["y"] <= push["y"] <= before["y"] + refused["height"] and push["y"] + push["height"] <= 768, (
+        push, before)  # the refusal and the button pressed on one screen
+    assert 0 <= refused["y"] < status["y"] and refused["y"] + refused["height"] <= status["y"] + 30, refused
+    assert 0 <= toast["y"] and toast["y"] + toast["height"] <= 768 and toast["x"] + toast["width"] <= PANEL_LEFT[1366]
+    assert lecture["on_teacher"] == 0 and not lecture["pushed_by_watcher"]

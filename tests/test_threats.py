@@ -31,6 +31,7 @@ from opspace_lab.server import commands, serve, shutdown
 from opspace_lab.server._viser_compat import handle_uuid, live_connection, message_types
 from opspace_lab.server.door import BURST, MAX_MESSAGE, PAGE_MESSAGES, Throttle
 from opspace_lab.server.gate import TOKEN_INTERVAL, Gate
+from opspace_lab.server.instructor import FOLDER
 from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
 from opspace_lab.server.reach import interface_addresses
 from tests.conftest import LineReader, wait_for
@@ -688,6 +689,7 @@ def test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_s
             page = await browser.new_page(viewport={"width": 1366, "height": 768})
             page.set_default_timeout(180_000)
             await page.goto(f"http://127.0.0.1:{server.get_port()}")
+            await page.get_by_text(FOLDER, exact=True).click()  # the folded token folder
             field = page.get_by_text("Instructor token", exact=True).locator("xpath=following::input[1]")
             await field.fill(TOKEN)
             await page.get_by_role("button", name="Drive (instructor)").click()

@@ -17,7 +17,7 @@ from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, Control, arm_
 from .drags import scaled_pointer, view_scale
 from .gate import Gate
 from .instructor import Instructor, escape_markdown, literal
-from .panel import INTRO, PANEL_CSS, REALISTIC, WATCHING, expectation, gain_label, leaderboard
+from .panel import INTRO, PANEL_CSS, REALISTIC, expectation, gain_label, leaderboard
 from .plots import LivePlots
 from .lab import Lab, LabSnapshot
 from .scene import ArmRow
@@ -41,7 +41,7 @@ class LabApp:
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
         self._judging: int | None = None  # the client whose message the gate judges now (_judge)
-        self._toasts: dict[int, tuple] = {}  # client -> (its refusal's note over the view, when)
+        self._toasts: dict[int, tuple] = {}  # client -> (its refusal: instructor.Refusal, when)
         self._drag_arm: dict[int, tuple] = {}  # client -> (arm, grab point, drags.view_scale) of its drag
         self._shown: dict = {}  # what the panel last showed of the lab's state (for the controls the lab changes)
         # the links of every arm as batched meshes, one instance per arm
@@ -62,10 +62,7 @@ class LabApp:
     # -- browsers -----------------------------------------------------------------------------------------------
     def _client_connected(self, client) -> None:  # the door checked its Host and Origin at the handshake
         self.lab.post(cmd.ClientJoined())
-        self.instructor.joined(client)
-        mine = self.instructor.fields.get(client.client_id)  # (token field, Drive button, note): at the top
-        for order, handle in zip((-2.0, -1.0, -3.0), mine or ()):  # of the page, where a watcher looks
-            handle.order = order
+        self.instructor.joined(client, self.expect.order - 0.5)  # its token folder under the demo's controls
 
     def _judge(self, client_id, message) -> bool:
         """The gate's judgement of one message, noting whose it is (a refusal goes to that page: _refuse)."""
@@ -195,18 +192,15 @@ class LabApp:
 
     def _refuse(self, text: str) -> None:
         """One notice per refusal (the latest), cleared by the next accepted change or after PANEL_NOTICE_LIFETIME;
-        a watcher's on its own page only: at the top of its panel under "You are watching", and as a note over its
-        view, for as long."""
+        a watcher's on its own page only: in its top line and as a note over its view, for as long (instructor)."""
         mine = self.instructor.fields.get(self._judging) if self._judging is not None else None
         if mine is not None and mine[1].visible:  # a page that watches (its Drive button still shown)
-            mine[2].content = f"{WATCHING}  \n**Refused:** {escape_markdown(text)}"  # as text, in two lines
-            client = self.server.get_clients().get(self._judging)
-            if client is not None:  # and where it looks, whatever it scrolled to: a note over its view (as text)
-                old = self._toasts.pop(self._judging, None)
-                if old is not None:
-                    old[0].remove()
-                self._toasts[self._judging] = (client.add_notification("Refused: you are watching", text,
-                                                                       color="red"), time.monotonic())
+            old = self._toasts.pop(self._judging, None)
+            if old is not None:
+                old[0].remove()
+            self._toasts[self._judging] = (self.instructor.refused(
+                self._judging, self.server.get_clients().get(self._judging), text, PANEL_NOTICE_LIFETIME),
+                time.monotonic())
             return
         self.notice.content = f"**Refused:** {literal(text)}"  # it may echo a client's value: shown as text
         self._notice_time = time.monotonic()
@@ -232,8 +226,8 @@ class LabApp:
                 self.notice.content = f"scene update failed: {type(err).__name__}: {err}"
             if self._notice_time and time.monotonic() - self._notice_time > PANEL_NOTICE_LIFETIME:
                 self.clear_notice()
-            for client, (toast, at) in list(self._toasts.items()):  # closed here: a busy page's own timer is not
-                if time.monotonic() - at > PANEL_NOTICE_LIFETIME:  # kept (measured: 2.5 s of 8 with eight arms)
+            for client, (toast, at) in list(self._toasts.items()):  # a watcher's refusal: its line back to
+                if time.monotonic() - at > PANEL_NOTICE_LIFETIME:  # "watching" (instructor.Refusal)
                     self._toasts.pop(client, None)
                     toast.remove()
             frame += 1

@@ -30,6 +30,7 @@ from .door import Tally
 MAX_TEXT = 200  # [characters] of a client's own text field (its token attempt)
 TOKEN_INTERVAL = 1.0  # [s] between two token checks of one connection at least
 MIN_TOKEN = 8  # [characters] the shortest instructor token serve takes
+WATCHES = "this browser watches; only the instructor drives the lab"  # why a watcher's change is refused
 
 
 class Gate:
@@ -97,7 +98,7 @@ class Gate:
             return False
         if not self.may_drive(client_id):
             self._revert(handle)
-            self.on_refuse(f"{control.label}: this browser watches; only the instructor drives the lab")
+            self.on_refuse(f"{control.label}: {WATCHES}")
             return False
         ok, _, reason = check(control, message.updates["value"])
         if not ok:
@@ -109,7 +110,7 @@ class Gate:
         if message.name not in self.draggable:
             return False  # not one of the arm's links: nothing of the lab's
         if not self.may_drive(client_id):
-            self.on_refuse("drag: this browser watches; only the instructor drives the lab")
+            self.on_refuse(f"drag: {WATCHES}")
             return False
         if message.phase != "end" and not (drag_point_ok(message.start_position)
                                            and drag_point_ok(message.end_position)):

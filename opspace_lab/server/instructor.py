@@ -1,16 +1,22 @@
-"""Each browser's own part of the panel (client-scoped: no other page sees it): with an instructor token, its
-*Instructor token* field and *Drive* button, checked by the gate when the button is pressed (the field is
-emptied at once, so the typed token does not stay on a projected page); on a page that drives, bound beyond
-loopback, *Students connect*: the watchers' URLs and the first one's QR code. And the one way client-influenced
-text goes into markdown: `literal` (a code span, shown as typed, never a link, image or HTML)."""
+"""Each browser's own part of the panel (client-scoped: no other page sees it): with an instructor token, a
+one-line "You are watching" at the top of the panel, where a refusal of what this page tried is said too (and
+over its view), and a folded *Instructor: drive the lab* folder under the demo's controls with the token field and *Drive*
+button, checked by the gate when the button is pressed (the field is emptied at once, so the typed token does not
+stay on a projected page): the plots and the demo's controls stay on one 1366x768 screen on a watcher's page as
+on the instructor's. On a page that drives, bound beyond loopback, *Students connect*: the watchers' URLs and the
+first one's QR code. And the one way client-influenced text goes into markdown: `literal` (a code span, shown as
+typed, never a link, image or HTML)."""
 
 from __future__ import annotations
 
 import re
 
 from ._viser_compat import handle_uuid
-from .gate import TOKEN_INTERVAL, Gate
+from .gate import TOKEN_INTERVAL, WATCHES, Gate
+from .panel import WATCHING
 from .reach import qr_image
+
+FOLDER = "Instructor: drive the lab"  # the folded folder of a watching page's token field and Drive button
 
 
 def literal(text: str) -> str:
@@ -29,22 +35,42 @@ def escape_markdown(text: str) -> str:
     return re.sub(r"([\\`*_{}\[\]()#+\-.!|<>~&:=\"'])", r"\\\1", text)
 
 
+class Refusal:
+    """What a watcher's page shows of one refusal: its top line says it until `remove()` (the panel's notice
+    lifetime, or the next refusal) sets it back to "You are watching"; the note over its view closes on the page's
+    own clock after as long, from when the page shows it (a busy page may show it seconds late)."""
+
+    def __init__(self, note, content: str):
+        self.note, self.content = note, content
+
+    def remove(self) -> None:
+        if self.note.content == self.content:  # not a later refusal's, nor "This browser drives the lab."
+            self.note.content = WATCHING
+
+
 class Instructor:
     """gate: who drives; watch_urls: the URLs a class opens (empty: bound to loopback, nothing to show)."""
 
     def __init__(self, gate: Gate, watch_urls=()):
         self.gate, self.watch_urls = gate, tuple(watch_urls)
         self.fields: dict[int, tuple] = {}  # client id -> (token field, Drive button, its note)
+        self.folders: dict[int, object] = {}  # client id -> its folded FOLDER
+        self._toasts: dict[int, object] = {}  # client id -> its latest refusal's note over the view
 
-    def joined(self, client) -> None:
+    def joined(self, client, token_order: float | None = None) -> None:
+        """A page joined: with a token, its one line at the top (order -3, above the status) and its folded token
+        folder at `token_order` (the app's: under the demo's controls)."""
         if self.gate.token is None:
             self._connect_panel(client)
             return
         gui = client.gui
-        field = gui.add_text("Instructor token", "", hint="type the token, then press Drive")
-        button = gui.add_button("Drive (instructor)")
-        note = gui.add_markdown("You are watching: the instructor drives the lab.")
+        note = gui.add_markdown(WATCHING, order=-3.0)
+        folder = gui.add_folder(FOLDER, order=token_order, expand_by_default=False)
+        with folder:
+            field = gui.add_text("Instructor token", "", hint="type the token, then press Drive")
+            button = gui.add_button("Drive (instructor)")
         self.fields[client.client_id] = (field, button, note)
+        self.folders[client.client_id] = folder
         self.gate.own[client.client_id] = {handle_uuid(field): "text", handle_uuid(button): "button"}
 
         @button.on_click
@@ -52,7 +78,7 @@ class Instructor:
             result = self.gate.present_token(client.client_id, field.value)
             field.value = ""  # the typed token leaves the page, whatever the result
             if result == "accepted":
-                field.visible = button.visible = False
+                field.visible = button.visible = folder.visible = False
                 note.content = "**This browser drives the lab.**"
                 self._connect_panel(client)
             elif result == "wrong":
@@ -62,7 +88,24 @@ class Instructor:
 
     def left(self, client_id: int) -> None:
         self.fields.pop(client_id, None)
+        self.folders.pop(client_id, None)
+        self._toasts.pop(client_id, None)
         self.gate.forget(client_id)
+
+    def refused(self, client_id: int, client, text: str, lifetime: float) -> Refusal:
+        """A refusal of what a watching page tried, on that page only: its top line says what was refused (two
+        lines at 1366x768 for a short control label; as typed, never markdown), and a note over its view, wherever
+        the panel is scrolled, closing `lifetime` s after the page shows it."""
+        note = self.fields[client_id][2]
+        what = text.replace(WATCHES, "only the instructor drives")  # the line already says this page watches
+        note.content = f"**You are watching. Refused:** {escape_markdown(what)}"
+        old = self._toasts.pop(client_id, None)
+        if old is not None:
+            old.remove()
+        if client is not None:
+            self._toasts[client_id] = client.add_notification("Refused: you are watching", text, color="red",
+                                                              auto_close_seconds=lifetime)
+        return Refusal(note, note.content)
 
     def _connect_panel(self, client) -> None:
         """The watchers' URLs and the first one's QR code, on this page only."""
