@@ -46,9 +46,9 @@ def _colour_pixels(png: bytes, colour, box) -> int:
 W, H = 1600, 900  # the browser window
 
 
-def _screenshot_until(url: str, shown, timeout_s: float = 240.0) -> bytes:
-    """Screenshots of rerun's web viewer at `url` in Chromium, once a second, until `shown(png)` holds or the
-    timeout passes (a busy machine renders late); the last one."""
+def _screenshot_until(url: str, shown, timeout_s: float = 240.0, size=(W, H)) -> bytes:
+    """Screenshots of rerun's web viewer at `url` in Chromium (a window of `size`), once a second, until
+    `shown(png)` holds or the timeout passes (a busy machine renders late); the last one."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
@@ -56,7 +56,8 @@ def _screenshot_until(url: str, shown, timeout_s: float = 240.0) -> bytes:
             "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
             "--disable-background-networking", "--no-first-run"])
         try:
-            page = browser.new_page(viewport={"width": W, "height": H})
+            page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+            page.set_default_timeout(int(1000 * timeout_s))
             page.goto(url)
             deadline = time.monotonic() + timeout_s
             while True:
@@ -124,3 +125,86 @@ def test_a_single_run_opens_with_the_arm_and_its_trace_in_view(tmp_path, viewer)
     dark = (img[y0:y1, x0:x1].sum(axis=2) < 3 * 90).mean()
     assert trace > 150, f"trace pixels in the 3D view: {trace}"
     assert dark < 0.3, f"{100 * dark:.0f} % of the 3D view is dark: the pedestal fills it"
+
+
+def _legend_dots(png: bytes, box, colours) -> list[tuple[float, float, int]]:
+    """The filled dots of one of `colours` inside box (x0, y0, x1, y1), as rerun's legend draws one per line:
+    (x, y, colour index), each a round blob 4-14 px across filled over half its box (a line's stretch is long or
+    thin)."""
+    from PIL import Image
+
+    x0, y0, x1, y1 = box
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)[y0:y1, x0:x1]
+    dots = []
+    for k, colour in enumerate(colours):
+        mask = np.abs(img - np.array(colour)).sum(axis=2) < 40
+        seen = np.zeros_like(mask)
+        for start in zip(*np.nonzero(mask)):
+            if seen[start]:
+                continue
+            seen[start], stack, blob = True, [start], []
+            while stack:  # the blob's pixels (4-connected)
+                y, x = stack.pop()
+                blob.append((y, x))
+                for n in ((y + 1, x), (y - 1, x), (y, x + 1), (y, x - 1)):
+                    if 0 <= n[0] < mask.shape[0] and 0 <= n[1] < mask.shape[1] and mask[n] and not seen[n]:
+                        seen[n] = True
+                        stack.append(n)
+            ys, xs = np.array(blob).T
+            h, w = np.ptp(ys) + 1, np.ptp(xs) + 1
+            if 4 <= h <= 14 and 4 <= w <= 14 and len(blob) >= 0.5 * h * w:
+                dots.append((x0 + xs.mean(), y0 + ys.mean(), k))
+    return dots
+
+
+def _legend_column(dots) -> list[int]:
+    """The colour indices of the dots in the legend's column (the x most dots share, within 2 px), top to bottom."""
+    if not dots:
+        return []
+    x = max((d[0] for d in dots), key=lambda c: sum(abs(d[0] - c) <= 2 for d in dots))
+    return [k for _, _, k in sorted((d for d in dots if abs(d[0] - x) <= 2), key=lambda d: d[1])]
+
+
+def test_compare_of_a_seventeen_segment_session_lists_every_segment_in_a_legend_at_1366x768(tmp_path, viewer):
+    """compare of a live eight-arm session with nine switches (17 segments) in rerun's web viewer at 1366x768:
+    every segment's line has its dot in a legend on the screen, in the segment's colour, the arms 1-4 in the
+    upper position-error plot and 5-8 in the lower (rerun's legend box holds 13 rows and scrolls: one plot of 17
+    would hide four)."""
+    from opspace_lab.record.compare import legend_groups
+    from opspace_lab.record.reader import read_recording
+    from opspace_lab.server import commands
+    from opspace_lab.server.lab import Lab
+    from tests.support import Clock, tick
+
+    clock = Clock()
+    lab = Lab(osl.load_robot(), "all", recordings=tmp_path / "rec", clock=clock)
+
+    def run(seconds):
+        tick(lab, clock, seconds)
+
+    run(1.5)
+    lab.post(commands.Push())
+    run(1.0)
+    for arm, c in [(0, 6), (1, 5), (2, 4), (3, 2), (4, 1), (5, 7), (6, 3), (7, 6), (0, 2)]:
+        lab.post(commands.SelectArm(arm))
+        lab.post(commands.SetController(c))
+        run(0.6)
+    lab.stop()
+    files = sorted(lab.session.dir.glob("*.rrd"))
+    assert len(files) == 17
+    groups = legend_groups([read_recording(f, entities=(), views=False).settings for f in files])
+    assert sorted(i for g in groups for i in g) == list(range(17)) and len(groups) == 2
+    out = tmp_path / "m.rrd"
+    compare([lab.session.dir], out)
+    url = viewer(out)
+    w, h = 1366, 768
+    halves = [(int(0.4 * w), 60, w, h // 2 + 20), (int(0.4 * w), h // 2 + 20, w, h - 30)]  # the two plots
+
+    def listed(png):
+        return [_legend_column(_legend_dots(png, box, PALETTE)) for box in halves]
+
+    want = [[i % len(PALETTE) for i in g] for g in groups]  # each run's colour, in the order it is listed
+    png = _screenshot_until(url, lambda png: listed(png) == want, size=(w, h))
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / "compare_17_segments_1366x768.png").write_bytes(png)
+    assert listed(png) == want, f"legend dots (colour indices) per plot: {listed(png)}, every segment's: {want}"

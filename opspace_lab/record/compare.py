@@ -20,6 +20,8 @@ PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 1
            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 TRACE_POINTS = 20000  # the most points of one run's hand trace in the merged file
 SEND_ROWS = 200_000  # rows of a series per send to the merged file
+LEGEND_ROWS = 9  # the most runs one position-error plot lists: rerun's legend box holds 13 rows at 1366x768
+#                  (308 px, measured; it scrolls beyond, hiding the rest), less the two marks' rows and a spare
 
 
 def gather(inputs: list[str | Path], task: str | None = None) -> list[Path]:
@@ -115,25 +117,62 @@ def run_label(rec: Recording) -> str:
     return " · ".join(parts)
 
 
-def compare_blueprint(keys: list[str], orientation: bool, center, top: float | None = None) -> rrb.Blueprint:
-    """The merged file's layout: the traces square onto the task plane beside one error plot per quantity (the
-    legend at the top right, off the start-up transients; the position error's range up to `top` [mm] where
-    given: y_top), the runs' table across the bottom."""
-    legend = rrb.PlotLegend(corner=rrb.Corner2D.RightTop)
+def legend_groups(settings: list[dict]) -> list[list[int]]:
+    """The runs of each position-error plot, so that every run's line is listed in a plot's legend: all in one up
+    to LEGEND_ROWS; beyond, a session of several arms by the lab's rows of four arms (1-4, 5-8), others in
+    consecutive runs, each plot at most LEGEND_ROWS."""
+    n = len(settings)
+    if n <= LEGEND_ROWS:
+        return [list(range(n))]
+    rows: dict[int, list[int]] = {}
+    for i, s in enumerate(settings):
+        rows.setdefault((int(s["arm"]) - 1) // 4 if s.get("arm") else 0, []).append(i)
+    groups = []
+    for row in (rows[k] for k in sorted(rows)):
+        size = -(-len(row) // -(-len(row) // LEGEND_ROWS))  # balanced, none over LEGEND_ROWS
+        groups += [row[j:j + size] for j in range(0, len(row), size)]
+    return groups
+
+
+def compare_blueprint(keys: list[str], orientation: bool, center, top: float | None = None,
+                      groups: list[list[int]] | None = None, titles: list[str] | None = None) -> rrb.Blueprint:
+    """The merged file's layout: the traces square onto the task plane over the runs' table on the left, the error
+    plots the window's height on the right: one position-error plot per group of runs (legend_groups, titled by
+    `titles`), its legend at the top right (off the start-up transients), the range up to `top` [mm] where given
+    (y_top), the pushes and drags marked in each; on the orientation tasks the orientation error under them with
+    no legend of its own (the same runs in the same colours)."""
+    groups = groups or [list(range(len(keys)))]
+    titles = titles or [""] * len(groups)
     axis = rrb.ScalarAxis(range=(0.0, top)) if top else None
-    name = "hand position error |p_d - p| [mm]" + ("  (marks: ▼ push, ◆ drag)" if top else "")
     whole = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
                                                   end=rrb.TimeRangeBoundary.infinite()))  # every run, whole
-    plots = [rrb.TimeSeriesView(origin="/position_error", name=name, plot_legend=legend, axis_y=axis,
-                                axis_x=whole)]
+    marks = ["+ /position_error/push", "+ /position_error/drag"] if top else []
+    plots = [rrb.TimeSeriesView(origin="/position_error", axis_y=axis, axis_x=whole,
+                                name="hand position error |p_d - p| [mm]" + (f", {title}" if title else "")
+                                + ("  (marks: ▼ push, ◆ drag)" if top else ""),
+                                contents=[f"+ /position_error/{keys[i]}" for i in group] + marks,
+                                plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop))
+             for group, title in zip(groups, titles)]
     if orientation:
-        plots.append(rrb.TimeSeriesView(origin="/orientation_error", plot_legend=legend,
-                                        name="orientation error [deg] (2 asin |e_o|, eq. (72))"))
+        plots.append(rrb.TimeSeriesView(origin="/orientation_error", plot_legend=rrb.PlotLegend(visible=False),
+                                        name="orientation error [deg] (2 asin |e_o|, eq. (72))", axis_x=whole))
     traces = rrb.Spatial3DView(origin="/traces", name="hand traces on the task plane (grey band: desired)",
                                eye_controls=plane_eye(center), line_grid=rrb.LineGrid3D(visible=False))
     table = rrb.TextDocumentView(origin="/table", name="runs")
-    return rrb.Blueprint(rrb.Vertical(rrb.Horizontal(traces, rrb.Vertical(*plots), column_shares=[2, 3]), table,
-                                      row_shares=[3, 1]), collapse_panels=True)
+    shares = [2] * len(groups) + [1] * orientation
+    return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(traces, table, row_shares=[3, 2]),
+                                        rrb.Vertical(*plots, row_shares=shares), column_shares=[2, 3]),
+                         collapse_panels=True)
+
+
+def _group_title(settings: list[dict], group: list[int], several: bool) -> str:
+    """What a position-error plot of several holds: its arms ("arms 1-4") or its runs ("runs 1-9")."""
+    if not several:
+        return ""
+    if all(settings[i].get("arm") for i in group):
+        arms = sorted({int(settings[i]["arm"]) for i in group})
+        return f"arms {arms[0]}-{arms[-1]}" if len(arms) > 1 else f"arm {arms[0]}"
+    return f"runs {group[0] + 1}-{group[-1] + 1}"
 
 
 def compare(inputs: list[str | Path], out: str | Path | None = None, task: str | None = None
@@ -161,7 +200,11 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
         center = heads[0].settings.get("task_center") or [0.404, 0.363, 0.011]
         keys = [f"run{i:02d}" for i in range(len(files))]
         top = y_top(files, heads)
-        merged = open_stream(out, f"compare_{out.stem}", compare_blueprint(keys, orientation, center, top))
+        settings = [h.settings for h in heads]
+        groups = legend_groups(settings)
+        titles = [_group_title(settings, g, len(groups) > 1) for g in groups]
+        merged = open_stream(out, f"compare_{out.stem}", compare_blueprint(keys, orientation, center, top, groups,
+                                                                          titles))
     rows = ["| run | label | controller | preset | model | from [s] | to [s] | RMS position [mm] | RMS orientation "
             "| saturated | diverged | invalid |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     labels, short, marked = [], short_labels([h.settings for h in heads]), set()
