@@ -21,7 +21,7 @@ def _action(a) -> str:
 
 def lesson_markdown(lesson: Lesson, measured: list | None = None) -> str:
     """One lesson's section; measured: per step, the ClaimResults of a run (None: claims without numbers)."""
-    lines = [f"## {lesson.title}", "", f"`opspace-lab lesson run {lesson.name}` · `opspace-lab serve --lesson "
+    lines = [f"## {lesson.title}", "", f"`opspace-lab lesson run {lesson.name}` · in the browser: `serve --lesson "
              f"{lesson.name}` · {lesson.section}", "",
              lesson.goal, ""]
     for i, step in enumerate(lesson.steps, start=1):
@@ -49,14 +49,14 @@ def guide_markdown(lessons, measured: dict | None = None) -> str:
             "page is what the definitions give). Each claim is checked by `opspace-lab lesson run NAME`, which "
             "prints the number and PASS or FAIL, on this lab's Lab in sim time; the numbers below are from such a "
             "run (seed 0).", "",
-            "To teach one in the browser: `opspace-lab serve --lesson NAME` opens the lab at the lesson's first "
+            "To teach one in the browser: `serve --lesson NAME` opens the lab at the lesson's first "
             "step (the panel's Lesson menu offers every lesson). Every page shows the step's question, what to "
             "look at and what the class should see; the instructor steps with Back, Again and Next (with "
             "`--token`, a watcher's press is refused) and every page follows. Each step starts the lab over with "
             "its own arms (their number may change), preset, task, knobs and gains, fires its actions at their "
             "sim times as `lesson run` does, and is recorded as its own segments, "
             "`NNN_<lesson>_s<step>_a<arm>_<task>_c<k>.rrd` (index.json names the lesson and the step). "
-            "`opspace-lab export-scene --lesson NAME` writes the lesson as a static scene, listed in "
+            "`export-scene --lesson NAME` writes the lesson as a static scene, listed in "
             "`static_scenes/lessons.html`.", ""]
     head += [f"- [{lesson.title}](#{_anchor(lesson.title)}): `{lesson.name}`" for lesson in lessons] + [""]
     body = [lesson_markdown(lesson, (measured or {}).get(lesson.name)) for lesson in lessons]
