@@ -7,24 +7,23 @@ from __future__ import annotations
 import threading
 import time
 
-import numpy as np
 import viser
 
 from ..model.dynamics import param_sets
 from . import commands as cmd
 from ._viser_compat import handle_uuid
-from .controls import BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, Control, arm_choice, controller_choice, with_options
-from .drags import scaled_pointer, view_scale
+from .controls import (BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, NO_LESSON, Control, arm_choice,
+                       controller_choice, with_options)
 from .gate import Gate
 from .instructor import Instructor, escape_markdown, literal
-from .panel import INTRO, PANEL_CSS, REALISTIC, expectation, gain_label, leaderboard
+from .panel import (INTRO, PANEL_CSS, REALISTIC, add_control, course_card, expectation,
+                    gain_label, leaderboard)
 from .plots import LivePlots
 from .lab import Lab, LabSnapshot
+from .layout import camera
+from .pointer import Pointer
 from .scene import ArmRow
 
-JOINT_MOTION = {"R_SFE": "shoulder flexion/extension", "R_SAA": "shoulder abduction/adduction",
-                "R_HR": "humeral rotation", "R_EB": "elbow flexion/extension", "R_WR": "wrist supination/pronation",
-                "R_WFE": "wrist flexion/extension", "R_WAA": "wrist abduction/adduction"}  # robots/.../README.md
 PANEL_NOTICE_LIFETIME = 10.0  # [s] the panel's notice (a refusal, a clicked link) stays this long, or until the
 #                               next accepted change (the lab's own notices: lab.NOTICE_LIFETIME)
 class LabApp:
@@ -42,15 +41,13 @@ class LabApp:
         self._notice_time = 0.0
         self._judging: int | None = None  # the client whose message the gate judges now (_judge)
         self._toasts: dict[int, tuple] = {}  # client -> (its refusal: instructor.Refusal, when)
-        self._drag_arm: dict[int, tuple] = {}  # client -> (arm, grab point, drags.view_scale) of its drag
+        self.pointer = Pointer(lab, server, self._say)  # a click selects an arm, a drag pulls a link
         self._shown: dict = {}  # what the panel last showed of the lab's state (for the controls the lab changes)
-        # the links of every arm as batched meshes, one instance per arm
-        self.row = ArmRow(server, [a.runner.sim for a in lab.arms], [a.settings.controller for a in lab.arms])
-        self.scenes = self.row.arms
-        for body, handle in self.row.links.items():
-            self._make_draggable(handle, body)
-            self._make_clickable(handle, body)  # viser outlines a clickable link under the pointer
+        self._sim = lab.arms[0].runner.sim  # the arm's geometry (every arm's is the same)
+        self._new_row([a.settings.controller for a in lab.arms])
+        self._generation = lab.generation
         self._build_gui()
+        self._lesson_order = self.lesson_folder.order
         self.gate = Gate({handle_uuid(h): (c, h) for c, h in self._handles}, {h.name for h in self.row.links.values()},
                          self._refuse, token, door.tally if door is not None else None)
         if door is not None:  # door.Door: from now on it admits what the gate allows (until then: nothing)
@@ -73,54 +70,22 @@ class LabApp:
             self._judging = None
 
     def _client_gone(self, client) -> None:
-        self._drag_arm.pop(client.client_id, None)
+        self.pointer.forget(client.client_id)
         self._toasts.pop(client.client_id, None)
         self.instructor.left(client.client_id)
         self.lab.post(cmd.ClientGone(client.client_id))
 
-    def _arm_of(self, event) -> int | None:
-        """The arm of a link event: its batched mesh's instance (None: not one of the arms')."""
-        i = event.instance_index
-        return i if isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(self.scenes) else None
+    def _new_row(self, controllers) -> None:
+        """The arms' row (every arm's links as batched meshes, one instance per arm), its links under the pointer."""
+        self.row = ArmRow(self.server, [self._sim] * len(controllers), controllers)
+        self.pointer.wire(self.row)
 
-    def _make_clickable(self, handle, body: str) -> None:
-        """A click on a link selects its arm (controller and gains on the panel) and names the link."""
+    @property
+    def scenes(self):
+        return self.row.arms
 
-        @handle.on_click
-        def _(event) -> None:
-            arm = self._arm_of(event)
-            if arm is None:
-                return
-            self.lab.post(cmd.SelectArm(arm))
-            motion = JOINT_MOTION.get(body)
-            what = f"**{body}**, the link its {motion} joint turns" if motion else f"**{body}**"
-            self.notice.content = (f"Arm {arm + 1}, {what}: press on it and drag to push the arm (a spring pulls "
-                                   "it along).")
-            self._notice_time = time.monotonic()
-
-    def _make_draggable(self, handle, body: str) -> None:
-        @handle.on_drag
-        async def _(event) -> None:  # async: viser keeps the phases of one drag in order
-            if event.phase == "start":
-                arm = self._arm_of(event)
-                if arm is None:
-                    return
-                client = self.server.get_clients().get(event.client_id)  # the pull at the arm's own scale
-                scale = view_scale(client.camera.position, event.start_position) if client is not None else 1.0
-                self._drag_arm[event.client_id] = arm, event.start_position, scale
-                offset = self.scenes[arm].offset  # scene positions -> the arm's own (each stands at its offset)
-                end = scaled_pointer(event.start_position, event.end_position, scale)
-                self.lab.post(cmd.DragStart(event.client_id, body, tuple(np.array(event.start_position) - offset),
-                                            tuple(np.array(end) - offset), arm))
-            elif event.client_id not in self._drag_arm:
-                return
-            elif event.phase == "update":
-                arm, start, scale = self._drag_arm[event.client_id]
-                end = scaled_pointer(start, event.end_position, scale)
-                self.lab.post(cmd.DragUpdate(event.client_id, tuple(np.array(end) - self.scenes[arm].offset)))
-            else:
-                self._drag_arm.pop(event.client_id, None)
-                self.lab.post(cmd.DragEnd(event.client_id))
+    def _say(self, text: str) -> None:
+        self.notice.content, self._notice_time = text, time.monotonic()
 
     # -- GUI ----------------------------------------------------------------------------------------------------
     def _build_gui(self) -> None:
@@ -129,50 +94,49 @@ class LabApp:
         gui.add_html(PANEL_CSS)  # one screen at 1366x768: the status, the plots, then the demo's controls (Run)
         self.status = gui.add_markdown("starting ...")
         self.notice = gui.add_markdown("")
-        self.plots = LivePlots(gui, n, [a.settings.controller for a in lab.arms])
+        self.course_card = gui.add_markdown("")  # a lesson's step, on every page (panel.course_card)
         first = lab.arms[0].settings
-        initial = {"controller": controller_choice(first.controller), "task": first.task,
-                   "setting": first.setting, "preset": first.preset, "drag_k": first.drag_stiffness,
-                   "record": lab.arms[0].recording.on}
+        self._initial = {"controller": controller_choice(first.controller), "task": first.task,
+                         "setting": first.setting, "preset": first.preset, "drag_k": first.drag_stiffness,
+                         "record": lab.arms[0].recording.on,
+                         "course": lab.course.lesson.name if lab.course else NO_LESSON}
         options = {"arm": [arm_choice(i) for i in range(n)], "controller": (*CONTROLLER_CHOICES, *lab.laws.tags),
-                   "model": ("preset's", *param_sets(lab.robot), *self.models)}
+                   "model": ("preset's", *param_sets(lab.robot), *self.models), "course": (NO_LESSON, *lab.syllabus)}
         self._handles = []
         folders: dict[str, list[Control]] = {}
         for c in CONTROLS:
             folders.setdefault(c.folder, []).append(with_options(c, options[c.key]) if c.key in options else c)
+        lesson = folders.pop("Lesson")
+        if lab.course is not None:  # serve --lesson: the step's card and its Back / Next above the plots
+            self._folder("Lesson", lesson, True)
+        self.plots = LivePlots(gui, n, [a.settings.controller for a in lab.arms])
         for folder, controls in folders.items():
-            with gui.add_folder(folder, expand_by_default=folder in ("Run", "Recording")):  # the plots in view
-                for c in controls:
-                    handle = self._add(c, initial.get(c.key, c.initial))
-                    if hasattr(self, c.key):  # a row's key names its handle on the app: never one already there
-                        raise ValueError(f"control key {c.key!r} is taken on LabApp; choose another")
-                    setattr(self, c.key, handle)
-                    self._handles.append((c, handle))
-                    if c.key == "record":
-                        self.record_file = gui.add_text("File", "", disabled=True)
-            if folder == "Run":  # below the demo's controls: what to expect, the leaderboard, the lesson
-                self.expect = gui.add_markdown(expectation(first.preset))
-                self.leaderboard = gui.add_html("")
-                self.lesson = gui.add_markdown("")
-                gui.add_markdown(INTRO)
+            self._folder(folder, controls, folder in ("Run", "Recording"))  # the plots and the demo in view
+        if lab.course is None:  # a lesson menu at the end (a lesson chosen there moves it up: show_status)
+            self._folder("Lesson", lesson, False)
         self.arm.visible = self.mirror.visible = n > 1  # with one arm there is nothing to choose
         self.gains = {name: getattr(self, name) for name in GAINS}
         for c, handle in self._handles:
             self._on_accept(c, handle)
 
-    def _add(self, c: Control, value):
+    def _folder(self, folder: str, controls, expand: bool) -> None:
         gui = self.server.gui
-        if c.kind == "dropdown":
-            return gui.add_dropdown(c.label, c.options, initial_value=value)
-        if c.kind == "slider":
-            return gui.add_slider(c.label, c.lo, c.hi, c.step, value)
-        if c.kind == "number":
-            return gui.add_number(c.label, value, min=c.lo, max=c.hi, step=c.step)
-        if c.kind == "checkbox":
-            return gui.add_checkbox(c.label, bool(value))
-        if c.kind == "buttons":
-            return gui.add_button_group(c.label, c.options)
-        return gui.add_button(c.label)
+        with gui.add_folder(folder, expand_by_default=expand) as box:
+            if folder == "Lesson":
+                self.lesson_folder = box
+            for c in controls:
+                handle = add_control(gui, c, self._initial.get(c.key, c.initial))
+                if hasattr(self, c.key):  # a row's key names its handle on the app: never one already there
+                    raise ValueError(f"control key {c.key!r} is taken on LabApp; choose another")
+                setattr(self, c.key, handle)
+                self._handles.append((c, handle))
+                if c.key == "record":
+                    self.record_file = gui.add_text("File", "", disabled=True)
+        if folder == "Run":  # below the demo's controls: what to expect, the leaderboard, the lesson
+            self.expect = gui.add_markdown(expectation(self._initial["preset"]))
+            self.leaderboard = gui.add_html("")
+            self.lesson = gui.add_markdown("")
+            gui.add_markdown(INTRO)
 
     def _on_accept(self, c: Control, handle) -> None:
         """An accepted value posts the row's command (the gate has checked the value already). A value the server
@@ -202,8 +166,7 @@ class LabApp:
                 self._judging, self.server.get_clients().get(self._judging), text, PANEL_NOTICE_LIFETIME),
                 time.monotonic())
             return
-        self.notice.content = f"**Refused:** {literal(text)}"  # it may echo a client's value: shown as text
-        self._notice_time = time.monotonic()
+        self._say(f"**Refused:** {literal(text)}")  # it may echo a client's value: shown as text
 
     # -- the scene thread ---------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -237,10 +200,29 @@ class LabApp:
         """Mirror one snapshot of the lab into the browser, in one batched message."""
         every = max(1, round(snap.status["scene_rate"] / 5))  # the panel at about 5 Hz
         with self.server.atomic():
+            if snap.status["generation"] != self._generation:
+                self.rearm(snap)
             self.row.update(snap.arms, trace=frame % 2 == 0)  # the links, each arm's nodes and its label
             if frame % every == 0:
                 self.plots.draw(snap.arms)
                 self.show_status(snap)
+
+    def rearm(self, snap: LabSnapshot) -> None:
+        """The lab's arms were set anew (a lesson's step): the arms' row, the arm menu (and the gate's check of it)
+        for them, every page's camera framing them if their number changed; the plots follow from their names
+        (plots.name)."""
+        n, self._generation = len(snap.arms), snap.status["generation"]
+        if n != len(self.scenes):
+            position, look_at = camera(n)
+            for client in self.server.get_clients().values():
+                client.camera.position, client.camera.look_at = position, look_at  # (a new page: ArmRow)
+        self.row.remove()
+        self._new_row([s.status["controller"] for s in snap.arms])
+        choices = [arm_choice(i) for i in range(n)]
+        self.arm.options = choices
+        self.gate.controls[handle_uuid(self.arm)] = (with_options(BY_KEY["arm"], choices), self.arm)
+        self.arm.visible = self.mirror.visible = n > 1
+        self._shown = {}  # every control shows the new arms' state
 
     def show_status(self, snap: LabSnapshot) -> None:
         """The status, the lesson, the leaderboard, and the controls whose values the lab changed itself."""
@@ -249,6 +231,10 @@ class LabApp:
         self.status.content = st["text"] + (f"  \n{escape_markdown(notice)}" if notice else "")
         self._show(snap)
         self.leaderboard.content = leaderboard(st["leaderboard"])
+        card = course_card(st["course"])
+        if card != self.course_card.content:  # a lesson's step on every page; Back and Next under it
+            self.course_card.content = card
+            self.lesson_folder.order = self.course_card.order + 0.5 if card else self._lesson_order
         path = snap.arms[st["selected"]].status["recording"]  # its session folder and name (the log has all)
         self.record_file.value = "/".join(path.split("/")[-2:]) if path else "(not recording)"
 
@@ -258,7 +244,8 @@ class LabApp:
         st = snap.status
         arm = snap.arms[st["selected"]].status
         now = {"arm": arm_choice(st["selected"]), "controller": controller_choice(arm["controller"]),
-               "setting": arm["setting"], "preset": arm["preset"], "speed": st["speed"], "record": st["recording"]}
+               "setting": arm["setting"], "preset": arm["preset"], "speed": st["speed"], "record": st["recording"],
+               "course": st["course"]["lesson"] if st["course"] else NO_LESSON}
         key = (st["selected"], arm["controller"], arm["setting"], arm["task"], arm["runs"])
         for name, value in now.items():
             if self._shown.get(name) != value:
