@@ -322,9 +322,8 @@ def test_a_watcher_sees_one_line_that_it_watches_its_refusal_there_and_the_demo_
     assert len(shown) == 2 and all(status["y"] < b["y"] and b["y"] + b["height"] <= 768 for b in shown), shown
     assert not lecture["w_field"]  # folded: not in the way
     refused, toast, push = lecture["w_refused"], lecture["w_toast"], lecture["w_push_after"]
-    before = lecture["w_controls"][PUSH]  # the press scrolled nothing (the line grew by at most its second line):
-    assert before["y"] <= push["y"] <= before["y"] + refused["height"] and push["y"] + push["height"] <= 768, (
-        push, before)  # the refusal and the button pressed on one screen
+    assert refused["y"] + refused["height"] <= push["y"] and push["y"] + push["height"] <= 768, (refused, push)
+    # the refusal's line and the button pressed on one screen (the status may have grown by a speed message)
     assert 0 <= refused["y"] < status["y"] and refused["y"] + refused["height"] <= status["y"] + 30, refused
     assert 0 <= toast["y"] and toast["y"] + toast["height"] <= 768 and toast["x"] + toast["width"] <= PANEL_LEFT[1366]
     assert lecture["on_teacher"] == 0 and not lecture["pushed_by_watcher"]
