@@ -64,12 +64,12 @@ def test_a_lesson_steps_through_on_every_page_and_each_step_is_its_own_segments(
             for i, step in enumerate(lesson.steps):
                 if i:
                     await teacher.get_by_role("button", name="Next", exact=True).click()
-                    await until(lambda: lab.snapshot().status["course"]["step"] == i + 1, 120)
+                    assert await until(lambda: lab.snapshot().status["course"]["step"] == i + 1, 120)
                 for page in pages:
                     await _shows(page, f"step {i + 1} of {len(lesson.steps)}")
                     await _shows(page, step.question)
                     await _shows(page, step.claims[0].text)
-                await until(lambda: len(app.scenes) == len(step.controllers) and lab.t > 1.0, 120)
+                assert await until(lambda: len(app.scenes) == len(step.controllers) and lab.t > 1.0, 120)
                 question = await student.get_by_text(step.question, exact=False).first.bounding_box()
                 nxt = await teacher.get_by_role("button", name="Next", exact=True).bounding_box()
                 seen[i] = (question, nxt, len(lab.arms), len(app.gate.controls[handle_uuid(app.arm)][0].options))
