@@ -92,6 +92,29 @@ def test_a_held_pull_starts_and_ends_at_its_times(robot):
     assert lab.arms[1].events and lab.drags.mirror  # controller 2's arm: the same force, mirrored (drags.py)
 
 
+def test_a_drag_given_in_class_is_replayed_on_every_arm_at_its_time(robot):
+    """null_space_compliance's step 2: the recorded drag's forces, the same on every arm (whatever each arm does
+    under it), from the action's time, on the link and with the peak force the recording holds."""
+    from opspace_lab.lessons.runner import replayed
+
+    lab = _lab(robot, lesson="null_space_compliance")
+    _post(lab, commands.LessonStep(1))
+    at = lab.course.step.actions[0].at
+    recorded = replayed(lab.course.step.actions[0].command.recording, at)
+    forces = []
+    while lab.t < recorded.t[-1] + 0.2:
+        lab.tick(STEPS)
+        forces.append([a.runner.sim.push_state()[0].copy() for a in lab.arms])
+    forces = np.array(forces)  # (ticks, arms, 3)
+    t = np.arange(1, len(forces) + 1) * STEPS * lab.arms[0].runner.sim.dt
+    assert not forces[t < at - 0.05].any()  # nothing before the action's time
+    during = (t > at + 0.1) & (t < recorded.t[-1] - 0.1)
+    assert np.abs(forces[during]).max() > 5.0
+    assert np.array_equal(forces[:, 0], forces[:, 1]) and np.array_equal(forces[:, 0], forces[:, 2])
+    assert np.abs(forces).max() <= np.abs(recorded.force).max() + 1e-9
+    assert all(any(text.startswith("replay of drag_elbow.rrd") for _, text in a.events) for a in lab.arms)
+
+
 def test_every_step_is_its_own_segments_named_after_the_lesson_and_the_step(robot, tmp_path):
     lab = _lab(robot, tmp_path, lesson="model_error")
     lab.tick(STEPS)

@@ -7,12 +7,15 @@ tests/test_lessons.py; where the lab does not show what the paper says, the step
 from __future__ import annotations
 
 from ..server.commands import Push
-from .model import Action, Claim, Lesson, Pull, Release, Step, best, measure, ratio, worst
+from .model import Action, Claim, Lesson, Pull, Release, Replay, Step, best, measure, ratio, worst
 
 ALL = (1, 2, 3, 4, 5, 6, 7, 8)
 PUSH_AT = 9.0  # [s] the elbow push on the slow figure 8: after its ramp (4 s) and a whole quiet cycle (4-8 s), so
 #               that the page's elbow plot shows the push's doing alone (server.scoring.PushDisplacement)
-ELBOW_LIFT = (0.0, 0.0, 0.15)  # [m] a held pull on the elbow: the spring's pointer above where the link was
+ELBOW_LIFT = (0.0, 0.0, 0.15)
+# A drag on the elbow as a class gives it, recorded in the live lab (a Lab, controller 5, ideal: the pointer moved
+# 120 mm up and out over 0.6 s, held 0.4 s, let go; up to 24 N): replayed as its forces (Replay)
+CLASS_DRAG = "drag_elbow.rrd"  # [m] a held pull on the elbow: the spring's pointer above where the link was
 
 LESSONS = (
     Lesson("all_equal", "In simulation all eight are equal", "With a perfect model the eight laws of Section 3 "
@@ -57,7 +60,13 @@ LESSONS = (
                  Claim("under 5 the elbow moves more than 3x as far as under 1",
                        ratio(measure("elbow_pushed", 5), measure("elbow_pushed", 1)), ">", 3.0),
                  Claim("under 6 too", ratio(measure("elbow_pushed", 6), measure("elbow_pushed", 1)), ">", 3.0)),
-             duration=13.0, actions=(Action(PUSH_AT, Push()),)),)),
+             duration=13.0, actions=(Action(PUSH_AT, Push()),)),
+        Step("A drag given in class, replayed on each arm", "The same hand pulls each elbow: which gives way?",
+             "the elbow plot", (1, 5, 6), (
+                 Claim("under 5 the elbow moves more than 3x as far as under 1",
+                       ratio(measure("elbow_pushed", 5), measure("elbow_pushed", 1)), ">", 3.0),
+                 Claim("under 6 too", ratio(measure("elbow_pushed", 6), measure("elbow_pushed", 1)), ">", 3.0)),
+             duration=12.0, actions=(Action(PUSH_AT, Replay(CLASS_DRAG)),)))),
     Lesson("integrator_windup", "Controller 1's integrator winds up", "Eq. (13) integrates the joint reference, so "
            "eq. (15) holds an integral of the task error: hold the arm off its path and the integral grows; let "
            "go and the hand overshoots. Controller 2 has no integral.", "Section 3.1; eqs. (13), (15), (23)", (

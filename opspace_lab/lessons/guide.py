@@ -4,7 +4,7 @@ to look at, the actions) and every claim with the number this lab measured for i
 
 from __future__ import annotations
 
-from .model import Lesson, Pull, Release
+from .model import Lesson, Pull, Release, Replay
 
 
 def _action(a) -> str:
@@ -14,6 +14,8 @@ def _action(a) -> str:
         what = f"a held pull on {cmd.body}, {1000 * max(map(abs, cmd.lift)):.0f} mm away"
     elif isinstance(cmd, Release):
         what = "let go"
+    elif isinstance(cmd, Replay):
+        what = f"a drag given in class, replayed from its recording ({cmd.recording})"
     else:
         what = type(cmd).__name__
     return f"at {a.at:g} s: {what}{who}"

@@ -143,6 +143,15 @@ class Release:
 
 
 @dataclass(frozen=True)
+class Replay:
+    """A drag given in class, replayed from its recording (a file beside the lessons, `recording`): the same force
+    at the same point of the same link, step by step as recorded (plant.presets.PushReplay), on every arm of the
+    step (or on `Action.controller`'s), its first recorded push at the action's time."""
+
+    recording: str
+
+
+@dataclass(frozen=True)
 class Claim:
     """What the class should see, as a number that can fail: `measure` `op` `bound`."""
 

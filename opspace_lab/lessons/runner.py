@@ -6,7 +6,9 @@ in the browser), beside its twin without the step's actions where a claim needs 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -15,7 +17,10 @@ from ..model.robot import Robot, load_robot
 from ..server import commands
 from ..server.arm import RING, ArmSettings
 from ..server.lab import Lab
-from .model import Action, Lesson, Pull, Release, Step
+from ..plant.presets import PushReplay
+from .model import Action, Lesson, Pull, Release, Replay, Step
+
+HERE = Path(__file__).resolve().parent
 
 STEPS = 54  # physics steps a tick, as the live lab's thread takes them (0.05 s at 1080 Hz)
 PULL_CLIENT = -1  # the drags a lesson holds are no browser's
@@ -62,10 +67,29 @@ def act(lab: Lab, a: Action) -> None:
         lab.post(cmd)
     elif isinstance(cmd, Release):
         lab.post(commands.DragEnd(PULL_CLIENT))
+    elif isinstance(cmd, Replay):
+        replay = replayed(cmd.recording, lab.t)
+        if a.controller is not None:
+            lab.post(commands.OnArm(commands.ReplayPushes(replay), lab.controllers.index(a.controller)))
+        else:
+            lab.post(commands.ReplayPushes(replay))
     elif a.controller is not None:
         _settle_selected(lab, a.controller, cmd)
     else:
         lab.post(cmd)
+
+
+@lru_cache(maxsize=8)
+def _recorded(name: str):
+    from ..run.experiment import push_replay
+
+    return push_replay(HERE / name)[0]
+
+
+def replayed(name: str, t: float) -> PushReplay:
+    """The pushes and drags of recording `name` (beside the lessons), their first at sim time t."""
+    r = _recorded(name)
+    return replace(r, t=r.t - r.t[0] + t)
 
 
 def step_settings(step: Step) -> ArmSettings:

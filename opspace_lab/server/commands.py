@@ -110,6 +110,18 @@ class Push(Command):
 
 
 @dataclass(frozen=True)
+class ReplayPushes(Command):
+    """Recorded pushes and drags applied again from now (plant.presets.PushReplay, its times in the run's sim
+    time): the same forces at the same points of the same links (a lesson's replayed drag)."""
+    replay: object
+    scope: ClassVar[str] = "arms"
+
+    def apply(self, arm) -> None:
+        arm.runner.replay = self.replay
+        arm.event(f"replay of {self.replay.source}: {len(self.replay.t)} rows from t = {self.replay.t[0]:.3f} s")
+
+
+@dataclass(frozen=True)
 class SetDragStiffness(Command):
     stiffness: float  # [N/m]
     scope: ClassVar[str] = "arms"
@@ -318,7 +330,7 @@ class OnArm(Command):
         self.command.apply(lab.arms[self.arm])
 
 
-COMMANDS = (SetController, SetSetting, SetGain, SetTask, Push, SetDragStiffness, SetPreset, SetParams, SetKnob,
+COMMANDS = (SetController, SetSetting, SetGain, SetTask, Push, ReplayPushes, SetDragStiffness, SetPreset, SetParams, SetKnob,
             SetC1Reference,
             Reset, SetSpeed, Pause, SetRecording, SelectArm, SetMirror, DragStart, DragUpdate, DragEnd, ClientJoined,
             StartLesson, LessonStep, OnArm)
