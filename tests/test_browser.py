@@ -14,6 +14,8 @@ import pytest
 from opspace_lab.server import commands
 from tests.support import until
 
+pytestmark = pytest.mark.browser  # run alone, after the rest (pyproject.toml: markers)
+
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",

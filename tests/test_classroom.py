@@ -97,10 +97,12 @@ def test_an_arm_pulled_far_is_shown_so_and_not_reset():
     assert far_text(0.3, False) is None and far_text(0.6, False).startswith("far from its target")
 
 
-def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it():
+def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it(monkeypatch):
     """After one arm's reset its history begins at the reset, and the plots' lines start there for every arm
-    (no value held flat over the time before it); after a rebuild (the clock back at 0) the plots are made anew."""
-    from opspace_lab.server.plots import LivePlots
+    (no value held flat over the time before it); after a rebuild (the clock back at 0) the plots are made anew:
+    the old ones hidden at once, removed RETIRE_AFTER later (a lagging page still has them)."""
+    from opspace_lab.server import plots as plots_module
+    from opspace_lab.server.plots import RETIRE_AFTER, LivePlots
 
     lab = Lab(osl.load_robot(), (5, 6), recordings=None, clock=Clock())
     for _ in range(60):
@@ -140,8 +142,13 @@ def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it()
     for _ in range(5):
         lab.tick(36)
     plots.draw(lab.snapshot().arms)  # made anew in their places (viser's client loses a plot whose time goes back)
-    assert all(p.removed for p in first) and all(p.order == 7.0 and not p.removed for p in plots.plots)
+    assert all(not p.visible and not p.removed for p in first)
+    assert all(p.order == 7.0 and not p.removed for p in plots.plots)
     assert plots.plots[0].data[0][-1] < 1.0
+    later = plots_module.time.monotonic() + RETIRE_AFTER + 1.0
+    monkeypatch.setattr(plots_module.time, "monotonic", lambda: later)
+    plots.draw(lab.snapshot().arms)
+    assert all(p.removed for p in first) and not any(p.removed for p in plots.plots)
 
 
 def test_the_page_names_units_the_preset_and_one_speed_message_with_a_hint():

@@ -22,6 +22,8 @@ from opspace_lab.server.plots import arm_color
 from opspace_lab.server.scene import tint
 from tests.support import free_port, until
 
+pytestmark = pytest.mark.browser  # run alone, after the rest (pyproject.toml: markers)
+
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
         "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader"]

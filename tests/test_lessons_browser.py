@@ -17,6 +17,8 @@ from opspace_lab.lessons.live import syllabus
 from opspace_lab.server._viser_compat import handle_uuid
 from tests.support import free_port, until
 
+pytestmark = pytest.mark.browser  # run alone, after the rest (pyproject.toml: markers)
+
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
         "--disable-sync", "--no-first-run", "--enable-unsafe-swiftshader"]

@@ -16,9 +16,10 @@ from ..record.compare import PALETTE
 PLOTS = (("hand position error [mm]", "position_error", 1000.0), ("orientation error [deg]", "orientation_error", None),
          ("elbow moved by the push [mm]", "elbow_displacement", 1000.0))  # scoring.PushDisplacement
 # A plot made anew is hidden at once and removed this long [s] after: viser drops a pending create and its remove
-# together but not a pending data update, which then reaches a page that lags as an update of a component it
-# never had (measured in Chromium: a lesson's step changing the arms' number, two plots anew in one frame).
-RETIRE_AFTER = 5.0
+# together but not a pending update (data, visibility), which then reaches a page that lags as an update of a
+# component it never had (measured in Chromium: a lesson's step changing the arms' number; 5 s was too short for a
+# page software-rendered beside another test, which lagged up to 48 s)
+RETIRE_AFTER = 60.0
 ASPECT = 4.2  # width / height of a plot: two plots and the demo's controls on one 1366x768 screen
 # A live plot's legend shows its newest sample: uPlot's cursor starts far right of the plot (so on every data push
 # the legend reads the last index), and the plot area takes no pointer events, since a hover would move the cursor
