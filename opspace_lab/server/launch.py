@@ -161,8 +161,9 @@ def _open(lab: Lab, host: str, port: int, models, token, allow_origins) -> tuple
         print(f"  students open {watch[0]} (this QR code; it is on the instructor's page too):", flush=True)
         print(qr_text(watch[0]), flush=True)
     if token:
-        print("  instructor: open the lab's URL and enter the token in the panel's 'Instructor token' field, then "
-              "press Drive; every other browser watches", flush=True)
+        print("  instructor: open the lab's URL, unfold the panel's 'Instructor: drive the lab' folder (under Run), "
+              "enter the token in its 'Instructor token' field and press Drive; every other browser watches",
+              flush=True)
     return app, server
 
 
