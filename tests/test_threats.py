@@ -412,6 +412,7 @@ def test_bound_to_every_interface_it_prints_each_address_and_a_qr_code_and_never
     if not addresses:
         pytest.skip("this machine has no non-loopback address")
     proc, out, port = _serve(spawn, tmp_path, "--host", "0.0.0.0", "--token", TOKEN, "--recordings", str(tmp_path))
+    assert wait_for(lambda: "instructor: open the lab's URL" in out.text())  # printed after the QR code's lines
     text = out.text()
     for a in addresses:
         assert f"on the network: http://{a}:{port}" in text
