@@ -201,7 +201,8 @@ def test_serve_prints_no_url_with_the_token_and_says_how_the_instructor_drives(s
     proc = spawn([sys.executable, "-m", "opspace_lab", "serve", "--port", str(port), "--no-record", "--token",
                   "a b/c-token"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     out = LineReader(proc.stdout)
-    assert out.wait_for("instructor: open the lab's URL and enter the token"), out.text()
+    assert out.wait_for("instructor: open the lab's URL"), out.text()
+    assert "'Instructor: drive the lab' folder" in out.text() and "enter the token" in out.text()
     assert "a b/c-token" not in out.text() and "a%20b" not in out.text() and "drive/" not in out.text()
 
 
