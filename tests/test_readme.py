@@ -207,7 +207,6 @@ def dask_address():
         yield cluster.scheduler_address
 
 
-@pytest.mark.browser  # perf live opens pages of the lab in Chromium
 def test_every_documented_command_runs(tmp_path, dask_address, spawn):
     """Each command of README.md and docs/*.md, in their order and with the smallest arguments that exercise it,
     exits 0; `serve` starts serving and stops on SIGTERM. Each runs in its own process group, killed with its

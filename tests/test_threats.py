@@ -672,7 +672,6 @@ def test_markdown_in_a_refused_value_or_a_notice_is_shown_as_text_in_the_page():
     assert "<b>raw</b>" in text and asked == []
 
 
-@pytest.mark.browser
 def test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_students_qr_code():
     """On a lab bound to every interface with a token: the page watches until its Instructor token field holds
     the token and Drive is pressed; then it drives, shows the watchers' URL and QR code, the field is empty, and

@@ -17,8 +17,6 @@ import pytest
 import opspace_lab as osl
 from opspace_lab.record.compare import PALETTE, compare
 
-pytestmark = pytest.mark.browser  # run alone, after the rest (pyproject.toml: markers)
-
 CHROMIUM = "/usr/bin/chromium"
 RERUN = Path(sys.executable).with_name("rerun")
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
