@@ -46,6 +46,7 @@ class LabApp:
         self._sim = lab.arms[0].runner.sim  # the arm's geometry (every arm's is the same)
         self._new_row([a.settings.controller for a in lab.arms])
         self._generation = lab.generation
+        self._drawn = (None, None)  # what the arms' scene and the plots last showed (update_scene)
         self._build_gui()
         self._lesson_order = self.lesson_folder.order
         self.gate = Gate({handle_uuid(h): (c, h) for c, h in self._handles}, {h.name for h in self.row.links.values()},
@@ -197,14 +198,24 @@ class LabApp:
             self._stop.wait(max(0.0, 1.0 / snap.status["scene_rate"] - (time.monotonic() - t0)))
 
     def update_scene(self, snap: LabSnapshot, frame: int = 0) -> None:
-        """Mirror one snapshot of the lab into the browser, in one batched message."""
+        """Mirror one snapshot of the lab into the browser, in one batched message. The arms and the plots are
+        sent only when they changed (a paused lab sends neither: each message costs every page a frame, and a
+        page without a GPU seconds of it); the status at about 5 Hz."""
         every = max(1, round(snap.status["scene_rate"] / 5))  # the panel at about 5 Hz
+        shown = (snap.status["generation"], tuple((s.t, s.status["controller"], s.status["task"],
+                                                   s.force.tobytes()) for s in snap.arms))
         with self.server.atomic():
             if snap.status["generation"] != self._generation:
                 self.rearm(snap)
-            self.row.update(snap.arms, trace=frame % 2 == 0)  # the links, each arm's nodes and its label
+            if shown != self._drawn[0]:
+                trace = frame % 2 == 0
+                self.row.update(snap.arms, trace=trace)  # the links, each arm's nodes and its label
+                if trace:  # the trace drawn to this pose too: nothing left to send until the arms change
+                    self._drawn = (shown, self._drawn[1])
             if frame % every == 0:
-                self.plots.draw(snap.arms)
+                if shown != self._drawn[1]:
+                    self.plots.draw(snap.arms)
+                    self._drawn = (self._drawn[0], shown)
                 self.show_status(snap)
 
     def rearm(self, snap: LabSnapshot) -> None:
