@@ -94,7 +94,7 @@ def test_compare_in_rerun_web_viewer_shows_one_distinct_line_per_run(tmp_path, v
     out = tmp_path / "merged.rrd"
     compare([r.recording for r in runs], out)
     url = viewer(out)
-    plot = (int(0.42 * W), 60, W - 20, int(0.7 * H))  # the error plot: the right 3/5 above the runs table
+    plot = (int(0.42 * W), 60, W - 20, H - 60)  # the error plot: the right 3/5, its whole height (compare.py)
 
     def counts(png):
         return [_colour_pixels(png, PALETTE[i], plot) for i in range(len(runs))]
