@@ -9,6 +9,15 @@ import pytest
 
 import opspace_lab as osl
 
+# The longest files, first: under `-n 2 --dist loadfile` a file runs whole on one worker, in the order collected, and
+# the README's commands (about 10 min of a busy two-core machine) collected last left the other worker idle at the end.
+LONGEST_FIRST = ("test_readme.py", "test_viewer.py", "test_threats.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
 
 @pytest.fixture(scope="session")
 def robot():

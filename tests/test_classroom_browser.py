@@ -173,6 +173,9 @@ def lecture():
 
     app, lab, server = serve("127.0.0.1", free_port(), recordings=None, block=False, controllers=["all"],
                              token=TOKEN)
+    # paused while the pages load and the instructor takes the token: a paused lab sends the pages no frames (with
+    # eight arms, a page on software WebGL draws about one a second and answers a click as slowly)
+    lab.post(commands.Pause(True))
     m: dict = {}
 
     async def session():
@@ -192,6 +195,7 @@ def lecture():
             await field.fill(TOKEN)
             await teacher.get_by_role("button", name="Drive (instructor)").click()
             await teacher.get_by_text("This browser drives the lab.").wait_for(state="visible")
+            lab.post(commands.Pause(False))
             assert await until(lambda: len(server.get_clients()) == 2 and lab.t > 9.0, WAIT_S)  # a quiet cycle
             lab.post(commands.Pause(True))
             assert await until(lambda: lab.paused, WAIT_S)
@@ -221,6 +225,7 @@ def lecture():
             assert await until(lambda: m["student_id"] not in app._toasts, WAIT_S)  # its lifetime on the server
             back = student.get_by_text("You are watching: the instructor drives the lab.", exact=True)
             await back.wait_for(state="visible")  # the line says "watching" again, after it
+            await student.close()  # all its page is asked is measured: the instructor's page alone from here on
             # the instructor's push, read in the elbow plot as the page draws it
             await teacher.get_by_role("button", name=PUSH).click()
             assert await until(lambda: any(a.runner.push is not None and a.runner.t > a.runner.push.start + 3.0

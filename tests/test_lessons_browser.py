@@ -14,6 +14,7 @@ import pytest
 
 from opspace_lab.lessons import LESSONS, get_lesson
 from opspace_lab.lessons.live import syllabus
+from opspace_lab.server import commands
 from opspace_lab.server._viser_compat import handle_uuid
 from tests.support import free_port, until
 
@@ -53,6 +54,7 @@ def test_a_lesson_steps_through_on_every_page_and_each_step_is_its_own_segments(
     app, lab, server = serve("127.0.0.1", free_port(), recordings=tmp_path, block=False,
                              syllabus=syllabus(LESSONS), lesson=lesson.name)
     errors, seen = [], {}
+    lab.post(commands.Pause(True))  # while the pages load: a paused lab sends them no frames (server.app)
 
     async def session():
         async with async_playwright() as p:
@@ -71,6 +73,7 @@ def test_a_lesson_steps_through_on_every_page_and_each_step_is_its_own_segments(
                     await _shows(page, f"step {i + 1} of {len(lesson.steps)}")
                     await _shows(page, step.question)
                     await _shows(page, step.claims[0].text)
+                lab.post(commands.Pause(False))
                 assert await until(lambda: len(app.scenes) == len(step.controllers) and lab.t > 1.0, 120)
                 question = await student.get_by_text(step.question, exact=False).first.bounding_box()
                 nxt = await teacher.get_by_role("button", name="Next", exact=True).bounding_box()
