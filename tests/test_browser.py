@@ -202,9 +202,11 @@ def _outline_pixels(png: bytes) -> int:
     return int(((r > 200) & (g > 200) & (b < 170) & (r - b > 60)).sum())
 
 
-@pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)])
+# At 1366x768 only: 1920x1080 (93 s of CI's 29 min) is the lecture's second window size in
+# test_classroom_browser.py, with eight arms, its plots and controls
+@pytest.mark.parametrize("size", [(1366, 768)])
 def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size):
-    """At both window sizes: the plot canvases lie inside the viewport, not blank, their legends read the newest
+    """At a laptop's window size: the plot canvases lie inside the viewport, not blank, their legends read the newest
     sample; the forearm is outlined under the pointer; a real mouse drag on it, at its projected screen position,
     pushes the arm (a drag force in the recording, on that link)."""
     from playwright.async_api import async_playwright
