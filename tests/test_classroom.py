@@ -278,3 +278,42 @@ def test_a_watchers_refusal_is_said_in_its_one_line_and_over_its_view_for_the_no
         watcher.close()
     finally:
         shutdown(app, lab, server)
+
+
+def test_a_paused_lab_sends_its_arms_and_plots_once_then_nothing_until_they_move():
+    """update_scene over a paused lab's snapshots sends the arms' scene and the plots once (the trace with them,
+    on an even frame), then nothing however many frames pass (each message costs every page a frame: seconds on
+    software WebGL); the first frame after the lab runs again sends both."""
+    import viser
+
+    from opspace_lab.server.app import LabApp
+    from tests.support import free_port
+
+    clock = Clock()
+    lab = Lab(osl.load_robot(), (5, 6), recordings=None, clock=clock)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        app = LabApp(lab, server)
+        sent = {"arms": 0, "plots": 0}
+
+        def counted(name, send):
+            def call(*args, **kwargs):
+                sent[name] += 1
+                return send(*args, **kwargs)
+            return call
+
+        app.row.update = counted("arms", app.row.update)
+        app.plots.draw = counted("plots", app.plots.draw)
+        tick(lab, clock, 1.0)
+        lab.post(commands.Pause(True))
+        tick(lab, clock, 0.3)
+        assert lab.paused
+        for frame in range(1, 41):  # an odd frame first: the arms without their trace, then once more with it
+            app.update_scene(lab.snapshot(), frame)
+        assert sent == {"arms": 2, "plots": 1}, sent
+        lab.post(commands.Pause(False))
+        tick(lab, clock, 0.3)
+        app.update_scene(lab.snapshot(), 0)
+        assert sent == {"arms": 3, "plots": 2}, sent
+    finally:
+        server.stop()
