@@ -46,7 +46,7 @@ class LabApp:
         self._sim = lab.arms[0].runner.sim  # the arm's geometry (every arm's is the same)
         self._new_row([a.settings.controller for a in lab.arms])
         self._generation = lab.generation
-        self._drawn = (None, None)  # what the arms' scene and the plots last showed (update_scene)
+        self._arms_shown = self._plots_shown = None  # what the arms' scene and the plots last showed (update_scene)
         self._build_gui()
         self._lesson_order = self.lesson_folder.order
         self.gate = Gate({handle_uuid(h): (c, h) for c, h in self._handles}, {h.name for h in self.row.links.values()},
@@ -207,15 +207,15 @@ class LabApp:
         with self.server.atomic():
             if snap.status["generation"] != self._generation:
                 self.rearm(snap)
-            if shown != self._drawn[0]:
+            if shown != self._arms_shown:
                 trace = frame % 2 == 0
                 self.row.update(snap.arms, trace=trace)  # the links, each arm's nodes and its label
                 if trace:  # the trace drawn to this pose too: nothing left to send until the arms change
-                    self._drawn = (shown, self._drawn[1])
+                    self._arms_shown = shown
             if frame % every == 0:
-                if shown != self._drawn[1]:
+                if shown != self._plots_shown:
                     self.plots.draw(snap.arms)
-                    self._drawn = (self._drawn[0], shown)
+                    self._plots_shown = shown
                 self.show_status(snap)
 
     def rearm(self, snap: LabSnapshot) -> None:
