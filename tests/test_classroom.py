@@ -14,7 +14,7 @@ from opspace_lab.server.drags import VIEW_DISTANCE, far_text, scaled_pointer, vi
 from opspace_lab.server.lab import Lab
 from opspace_lab.server.labels import MAX_WIDTH, card, label_text
 from opspace_lab.server.panel import expectation, gain_label
-from opspace_lab.server.pacing import SPEED_HINT, Pacing
+from opspace_lab.server.pacing import SPEED_HINT, STATUS_LINE_CHARS, Pacing
 from tests.support import Clock, tick
 
 
@@ -160,11 +160,32 @@ def test_the_page_names_units_the_preset_and_one_speed_message_with_a_hint():
     p = Pacing(8, 0.0)
     p.rtf, p.scene_rate = 0.95, 10.0  # behind, and the view sent less often: one message, the clock's
     text = p.status(1.0, False, False, 0)
-    assert text.count("**") == 2 and "Behind" in text and "3D view" not in text and SPEED_HINT in text
+    assert text.count("**") == 2 and "Behind (0.95 of 1x)" in text and "3D view" not in text and SPEED_HINT in text
     p.rtf = 1.0
-    assert "3D view at 10 Hz" in p.status(1.0, False, False, 0) and SPEED_HINT == "Fewer arms, or close other tabs."
+    assert "3D view at 10 Hz" in p.status(1.0, False, False, 0) and "**" not in p.status(1.0, False, False, 0)
     p.scene_rate = p.max_rate
-    assert "**" not in p.status(1.0, False, False, 0)
+    assert "kept 1.00; 3D view 15 Hz" in p.status(1.0, False, False, 0)
+
+
+def test_the_status_is_two_lines_of_the_panel_whatever_it_says():
+    """Every state the status can say, at its longest (16 arms, t = 9999.9 s, 99999 saturated steps, dragging, a
+    slowed clock at 0.15x or a user's 0.35x): two lines, each at most STATUS_LINE_CHARS shown, so that the plots and
+    the demo's controls under it do not move when the lab falls behind (tests/test_classroom_browser.py measures
+    them on one screen with the lab paused, when it says the most it says there)."""
+    seen = set()
+    for asked, speed, slowed, rtf, rate in [(1.0, 1.0, False, 1.0, 15.0), (0.35, 0.35, False, 0.999, 15.0),
+                                            (1.0, 1.0, False, 0.973, 15.0), (1.0, 1.0, False, 1.0, 8.0),
+                                            (1.0, 0.15, True, 0.41, 8.0), (0.35, 0.15, True, 1.0, 15.0)]:
+        p = Pacing(16, 0.0)
+        p.asked, p.speed, p.slowed, p.rtf, p.scene_rate = asked, speed, slowed, rtf, rate
+        for paused in (False, True):
+            text = p.status(9999.94, paused, True, 99999)
+            lines = text.split("  \n")
+            assert len(lines) == 2 and "\n" not in "".join(lines), text
+            for line in lines:
+                assert len(line.replace("**", "")) <= STATUS_LINE_CHARS, (line, len(line.replace("**", "")))
+            seen.add(lines[1].split(" ")[0])
+    assert seen == {"Clock", "**Behind", "3D", "**Clock", "Paused;"}, seen  # every kind of second line was tried
 
 
 def test_version_and_a_serve_controller_refused_with_the_flag_it_takes(capsys):

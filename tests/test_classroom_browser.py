@@ -150,7 +150,8 @@ PUSH = "Push the elbow (10 N, 0.5 s)"
 TOKEN = "lecture-7"
 # A watcher's refusal as its page first shows it (the line for the panel notice's lifetime of wall time, which a
 # page rendering at a tenth of its pace may spend before a test's next look): the boxes of its top line saying
-# "Refused", of the note over its view and of the Push button, each when it first appears (a MutationObserver)
+# "Refused", of the note over its view, of the status and of the Push button, each when it first appears (a
+# MutationObserver)
 SEEN = """() => { const box = e => { const r = e.getBoundingClientRect();
     return {x: r.x, y: r.y, width: r.width, height: r.height}; };
   window.__refusal = {};
@@ -159,7 +160,8 @@ SEEN = """() => { const box = e => { const r = e.getBoundingClientRect();
     const note = [...document.querySelectorAll('.mantine-Notification-root')]
       .find(e => e.textContent.includes('Refused: you are watching'));
     if (line && !seen.line) { seen.line = box(line);
-      seen.push = box([...document.querySelectorAll('button')].find(e => e.textContent.includes('Push the elbow'))); }
+      seen.push = box([...document.querySelectorAll('button')].find(e => e.textContent.includes('Push the elbow')));
+      seen.status = box([...document.querySelectorAll('p')].find(e => e.textContent.startsWith('t = '))); }
     if (note && !seen.note) seen.note = box(note); };
   new MutationObserver(look).observe(document.body, {childList: true, subtree: true, characterData: true}); }"""
 
@@ -219,6 +221,7 @@ def lecture():
             seen = await (await student.wait_for_function("window.__refusal.line && window.__refusal.note && "
                                                           "window.__refusal", polling=250)).json_value()
             m["w_refused"], m["w_toast"], m["w_push_after"] = seen["line"], seen["note"], seen["push"]
+            m["w_status_running"] = seen["status"]
             m["w_shot"] = await student.screenshot()
             m["on_teacher"] = await teacher.get_by_text("Refused", exact=False).count()
             m["pushed_by_watcher"] = any(arm.runner.push is not None for arm in lab.arms)
@@ -330,7 +333,11 @@ def test_a_watcher_sees_one_line_that_it_watches_its_refusal_there_and_the_demo_
     assert not lecture["w_field"]  # folded: not in the way
     refused, toast, push = lecture["w_refused"], lecture["w_toast"], lecture["w_push_after"]
     assert refused["y"] + refused["height"] <= push["y"] and push["y"] + push["height"] <= 768, (refused, push)
-    # the refusal's line and the button pressed on one screen (the status may have grown by a speed message)
+    # the refusal's line and the button pressed on one screen; the status, running now (and saying how fast, or
+    # that it is behind), as tall as it was paused: two lines whatever it says (the speed message of a busy machine
+    # made it four, and the button pressed went below the fold)
+    running = lecture["w_status_running"]
+    assert abs(running["height"] - status["height"]) < 1 and 30 < status["height"] < 50, (status, running)
     assert 0 <= refused["y"] < status["y"] and refused["y"] + refused["height"] <= status["y"] + 30, refused
     assert 0 <= toast["y"] and toast["y"] + toast["height"] <= 768 and toast["x"] + toast["width"] <= PANEL_LEFT[1366]
     assert lecture["on_teacher"] == 0 and not lecture["pushed_by_watcher"]

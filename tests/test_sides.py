@@ -159,7 +159,7 @@ def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
     clock.t += SLOW_CHECK + 0.1
     sides.tick()
     assert sides.pacing.speed == 0.6
-    assert "cannot keep 2 arms at 1x real time" in sides.pacing.speed_text() and "0.60x" in sides.pacing.speed_text()
+    assert "Clock slowed to 0.60x" in sides.pacing.speed_text()
     clock.t += SLOW_CHECK + 0.1
     sides.pacing.rtf = 0.95  # behind by a little: the page warns, the clock stays
     sides.tick()

@@ -21,7 +21,8 @@ SPEED_UP_ABOVE = 0.98  # a slowed clock kept this well goes back up by half (at 
 SLOW_BELOW = 0.9  # below this at two checks running, the clock is slowed to what the machine keeps (below 0.98 the
 #                  page warns, and the 3D view is sent less often first; the margin keeps jitter from ratcheting it)
 VIEW_DOWN_BELOW, VIEW_UP_ABOVE = 0.97, 0.99  # real-time factors at which the view's rate goes down, and up
-SPEED_HINT = "Fewer arms, or close other tabs."  # what helps: each page renders on some machine's cores
+SPEED_HINT = "fewer arms or tabs help."  # what helps: each page renders on some machine's cores
+STATUS_LINE_CHARS = 56  # [characters] of one line of the panel at 1366x768 (342 px of about 5.9 px each, less a margin)
 
 log = logging.getLogger("opspace_lab.server")
 
@@ -97,27 +98,27 @@ class Pacing:
         else:
             return False
         self.speed, self.slowed, self.rtf = new, new < self.asked, 1.0
-        log.warning(self.speed_text() or f"the clock is back at {new:g}x")
+        log.warning(f"the clock {'is slowed to' if self.slowed else 'is back at'} {new:g}x real time with "
+                    f"{self.arms} arm{'s' if self.arms > 1 else ''}" + (f": {SPEED_HINT}" if self.slowed else ""))
         return True
 
     def speed_text(self) -> str:
-        """The one message about speed (the clock slowed, else behind, else the 3D view sent less often), with
-        what to do about it; "" while the lab keeps up at the view's full rate."""
+        """The status's second line: the clock's speed, kept or not, and the 3D view's rate; bold, with what helps,
+        where the machine cannot keep up. At most STATUS_LINE_CHARS: one line of the panel, so that the demo's
+        controls under it stay where they are at 1366x768 whatever it says."""
         if self.slowed:
-            text = (f"This machine cannot keep {self.arms} arm{'s' if self.arms > 1 else ''} at {self.asked:g}x real "
-                    f"time: the lab runs its clock at {self.speed:.2f}x.")
-        elif self.rtf < 0.98:
-            text = f"Behind: the clock keeps {self.rtf:.2f} of the speed asked for."
-        elif self.scene_rate < self.max_rate:
-            text = f"3D view at {self.scene_rate:.0f} Hz to keep the physics in real time."
-        else:
-            return ""
-        return f"{text} {SPEED_HINT}"
+            return f"**Clock slowed to {self.speed:.2f}x: {SPEED_HINT}**"
+        if self.rtf < 0.98:
+            return f"**Behind ({self.rtf:.2f} of {self.speed:g}x): {SPEED_HINT}**"
+        if self.scene_rate < self.max_rate:
+            return f"3D view at {self.scene_rate:.0f} Hz to keep the physics in real time."
+        return f"Clock at {self.speed:g}x real time, kept {self.rtf:.2f}; 3D view {self.scene_rate:.0f} Hz."
 
     def status(self, t: float, paused: bool, dragging: bool, saturated: int) -> str:
-        """The status line of the page: the clock, then the one speed message (speed_text) where there is one."""
-        clock = "" if self.slowed else f", real-time factor {self.rtf:.2f}"  # slowed: the message says the speed
-        warn = self.speed_text() if not paused else ""
-        return (f"t = {t:.1f} s{clock}, {self.arms} arm{'s' if self.arms > 1 else ''}, saturated steps "
-                f"{saturated}{', paused' if paused else ''}{', dragging' if dragging else ''}."
-                + (f" **{warn}**" if warn else ""))
+        """The status of the page, always two lines of the panel: the clock and the arms, then the speed
+        (speed_text; paused, what the clock will do when it goes on)."""
+        clock = (f"t = {t:.1f} s, {self.arms} arm{'s' if self.arms > 1 else ''}, saturated steps {saturated}"
+                 f"{', dragging' if dragging else ''}.")
+        slowed = " (slowed)" if self.slowed else " real time"
+        speed = f"Paused; the clock goes on at {self.speed:g}x{slowed}." if paused else self.speed_text()
+        return f"{clock}  \n{speed}"
