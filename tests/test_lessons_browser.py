@@ -78,6 +78,8 @@ def test_a_lesson_steps_through_on_every_page_and_each_step_is_its_own_segments(
                 question = await student.get_by_text(step.question, exact=False).first.bounding_box()
                 nxt = await teacher.get_by_role("button", name="Next", exact=True).bounding_box()
                 seen[i] = (question, nxt, len(lab.arms), len(app.gate.controls[handle_uuid(app.arm)][0].options))
+                lab.post(commands.Pause(True))  # paused again for the next step's pages (five arms running on
+                assert await until(lambda: lab.paused, 120)  # software WebGL draw about a frame a second)
             await teacher.wait_for_timeout(1500)
             ARTIFACTS.mkdir(exist_ok=True)
             await student.screenshot(path=str(ARTIFACTS / "lesson_model_error_step3.png"))
