@@ -22,7 +22,7 @@ from ..plant.presets import Preset, Push, PushReplay
 from ..plant.sensing import Sensing
 from ..plant.simulation import Simulation
 from . import kernel
-from .kernel import MAX_JOINT_SPEED, MAX_TASK_ERROR, finish_stage, log_row as _log_row, sense_stage
+from .kernel import MAX_JOINT_SPEED, MAX_TASK_ERROR, finish_stage, sense_stage
 
 BLEND = 0.2  # [s] cross-fade of a controller switch
 
@@ -35,13 +35,13 @@ LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3),
 
 class StepLog(dict):
     """The per-step log: name -> (rows, width) array, as LOG_FIELDS. The arrays are column views of one buffer
-    `rows` (rows, total width), so that a step writes its row in one call (_log_row)."""
+    `rows` (rows, total width), so that a step writes its row in one call (kernel.log_row)."""
 
     def __init__(self, rows: int, n: int, fill: float = np.nan):
         widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}
         self.rows = np.full((rows, sum(widths.values())), fill)
         if self.rows.shape[1] != 4 * n + 27:
-            raise AssertionError("_log_row writes the columns of LOG_FIELDS: keep the two in step")
+            raise AssertionError("kernel.log_row writes the columns of LOG_FIELDS: keep the two in step")
         start = 0
         for name, _ in LOG_FIELDS:
             super().__setitem__(name, self.rows[:, start:start + widths[name]])
@@ -100,6 +100,7 @@ class Runner:
         self.tau = np.zeros(n)  # the command the delay line hands the actuator [N m]
         self.tau_new = np.zeros(n)  # the command of the present control tick, before the delay line [N m]
         self._reference = np.zeros((3, n))  # controller 1: q_r-dot, q_r-ddot and RNEA's torque at the reference
+        self._rnea_in_place = False  # controller 1's RNEA torque left in pinocchio's data.tau (bind)
         self._perturbation = self.sim.perturbation().copy()  # what the step's log row records of a push
         self.par = kernel.blank_par()  # the bound run's constants (kernel.PARS); far_is_divergence's flag
         self._log = None  # the log the tables are bound to (None: bind at the next step)
@@ -237,7 +238,10 @@ class Runner:
         self.model.update_kinematics(q)
         kernel.reference_stage(self._ptr, self.par, k)
         qd_r, qdd_r, tau_id = self._reference
-        tau_id[:] = self.model.inverse_dynamics(self.ctrl.q_r, qd_r, qdd_r)
+        if self._rnea_in_place:  # into pinocchio's data.tau, bound as TAU_ID (bind)
+            self.model.inverse_dynamics_in_place(self.ctrl.q_r, qd_r, qdd_r)
+        else:
+            tau_id[:] = self.model.inverse_dynamics(self.ctrl.q_r, qd_r, qdd_r)
 
     def _given(self) -> np.ndarray:
         """The command of a law stepped from Python (an own law), or of a switch's cross-fade."""
@@ -290,6 +294,9 @@ def bind(runner: Runner, log: StepLog):
     qd_r, qdd_r, tau_id = runner._reference
     if built_in and ctrl.number == 1:
         ctrl.qd_r = qd_r  # what its command leaves there (VelocityIntegrated.command)
+    runner._rnea_in_place = model.rnea_tau is not None  # RNEA's torque read where pinocchio leaves it
+    if runner._rnea_in_place:
+        tau_id = model.rnea_tau
     arrays = {K.Q: sim.q_now, K.QD: sim.qd_now, K.HAND_XPOS: sim.hand_xpos, K.HAND_XMAT: sim.hand_xmat,
               K.ELBOW: sim.elbow_xpos, K.CTRL: sim._ctrl, K.QFRC: sim._qfrc, K.TAU_MAX: sim.tau_max,
               K.VISCOUS: sim.viscous, K.COULOMB: sim.coulomb, K.BIAS: sim.torque_bias,
