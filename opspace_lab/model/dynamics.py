@@ -231,16 +231,19 @@ class ControllerModel:
         g0 = pin.computeGeneralizedGravity(self.model, self._gravity_data, q).copy()
         self.data.nle[:] = self.data.nle - g0 + pin.computeGeneralizedGravity(self._diag, self._diag_data, q)
 
-    @property
-    def rnea_tau(self) -> np.ndarray | None:
-        """Where inverse_dynamics_in_place leaves its torque: pinocchio's data.tau, a view that stays in place;
-        None with a diagnostic, whose M or g inverse_dynamics adds."""
-        return self.data.tau if self._diag is None else None
+    def terms_pass(self):
+        """update's pinocchio call for the compiled step to bind once (run.runner): (computeAllTerms, model, data),
+        called as f(model, data, q, qd); None with a diagnostic (update then writes its M or g over the pass)."""
+        return (pin.computeAllTerms, self.model, self.data) if self._diag is None else None
 
-    def inverse_dynamics_in_place(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
-        """inverse_dynamics without a diagnostic, into rnea_tau: no array made (controller 1's second pass in the
-        compiled step, run.runner)."""
-        pin.rnea(self.model, self.data, q, qd, qdd)
+    def reference_pass(self):
+        """Controller 1's two pinocchio calls, for the compiled step to bind once (run.runner): (kinematics, rnea,
+        model, data, tau) where kinematics(model, data, q) is update_kinematics and rnea(model, data, q, qd, qdd)
+        inverse_dynamics without a diagnostic, leaving its torque in `tau` (pinocchio's data.tau, a view that
+        stays in place); rnea and tau None with a diagnostic, whose M or g inverse_dynamics adds."""
+        plain = self._diag is None
+        return (pin.computeJointJacobians, pin.rnea if plain else None, self.model, self.data,
+                self.data.tau if plain else None)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """M(q) qdd + C(q, qd) + g(q) by Newton-Euler (RNEA), O(n); with a diagnostic, its M or its g."""

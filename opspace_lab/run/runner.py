@@ -100,7 +100,8 @@ class Runner:
         self.tau = np.zeros(n)  # the command the delay line hands the actuator [N m]
         self.tau_new = np.zeros(n)  # the command of the present control tick, before the delay line [N m]
         self._reference = np.zeros((3, n))  # controller 1: q_r-dot, q_r-ddot and RNEA's torque at the reference
-        self._rnea_in_place = False  # controller 1's RNEA torque left in pinocchio's data.tau (bind)
+        self._c1 = None  # controller 1's pass, bound (bind): its two pinocchio calls and their arrays
+        self._terms = None  # the others' pass, bound (bind): computeAllTerms and its model and data
         self._perturbation = self.sim.perturbation().copy()  # what the step's log row records of a push
         self.par = kernel.blank_par()  # the bound run's constants (kernel.PARS); far_is_divergence's flag
         self._log = None  # the log the tables are bound to (None: bind at the next step)
@@ -232,16 +233,20 @@ class Runner:
         """The pinocchio pass of the bound built-in law at the measured state: controller 1's kinematics, its
         reference (kernel.reference_stage) and RNEA at it; the others' computeAllTerms."""
         q, qd = self._meas
-        if self.ctrl.number != 1:
-            self.model.update(q, qd)
+        if self._c1 is None:
+            if self._terms is None:  # a diagnostic model
+                self.model.update(q, qd)
+            else:
+                terms, model, data = self._terms  # ControllerModel.update, bound once (bind)
+                terms(model, data, q, qd)
             return
-        self.model.update_kinematics(q)
+        kinematics, rnea, model, data, q_r, qd_r, qdd_r, tau_id = self._c1  # bound once (bind)
+        kinematics(model, data, q)
         kernel.reference_stage(self._ptr, self.par, k)
-        qd_r, qdd_r, tau_id = self._reference
-        if self._rnea_in_place:  # into pinocchio's data.tau, bound as TAU_ID (bind)
-            self.model.inverse_dynamics_in_place(self.ctrl.q_r, qd_r, qdd_r)
-        else:
-            tau_id[:] = self.model.inverse_dynamics(self.ctrl.q_r, qd_r, qdd_r)
+        if rnea is not None:
+            rnea(model, data, q_r, qd_r, qdd_r)  # into pinocchio's data.tau, bound as TAU_ID
+        else:  # a diagnostic model: its M or its g
+            tau_id[:] = self.model.inverse_dynamics(q_r, qd_r, qdd_r)
 
     def _given(self) -> np.ndarray:
         """The command of a law stepped from Python (an own law), or of a switch's cross-fade."""
@@ -294,9 +299,11 @@ def bind(runner: Runner, log: StepLog):
     qd_r, qdd_r, tau_id = runner._reference
     if built_in and ctrl.number == 1:
         ctrl.qd_r = qd_r  # what its command leaves there (VelocityIntegrated.command)
-    runner._rnea_in_place = model.rnea_tau is not None  # RNEA's torque read where pinocchio leaves it
-    if runner._rnea_in_place:
-        tau_id = model.rnea_tau
+    runner._c1, runner._terms = None, model.terms_pass()
+    if built_in and ctrl.number == 1:  # its pinocchio calls and their arrays, bound once (Runner._pass)
+        kinematics, rnea, pin_model, pin_data, tau = model.reference_pass()
+        runner._c1 = (kinematics, rnea, pin_model, pin_data, ctrl.q_r, qd_r, qdd_r, tau_id)
+        tau_id = tau_id if tau is None else tau  # RNEA's torque read where pinocchio leaves it
     arrays = {K.Q: sim.q_now, K.QD: sim.qd_now, K.HAND_XPOS: sim.hand_xpos, K.HAND_XMAT: sim.hand_xmat,
               K.ELBOW: sim.elbow_xpos, K.CTRL: sim._ctrl, K.QFRC: sim._qfrc, K.TAU_MAX: sim.tau_max,
               K.VISCOUS: sim.viscous, K.COULOMB: sim.coulomb, K.BIAS: sim.torque_bias,
