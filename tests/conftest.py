@@ -9,8 +9,9 @@ import pytest
 
 import opspace_lab as osl
 
-# The longest files, first: under `-n 2 --dist loadfile` a file runs whole on one worker, in the order collected, and
-# the README's commands (about 10 min of a busy two-core machine) collected last left the other worker idle at the end.
+# The longest files, first: under `-n 2 --dist loadfile` a file runs whole on one worker, and the README's commands
+# (about 10 min of a busy two-core machine) handed out late leave the other worker idle at the end. pytest-xdist
+# hands out files in the order collected only with --no-loadscope-reorder (by default, the most tests first).
 LONGEST_FIRST = ("test_readme.py", "test_viewer.py", "test_threats.py")
 
 
