@@ -297,11 +297,10 @@ def bind(runner: Runner, log: StepLog):
     mem, conf = ctrl.derivative.buffers(size, runner.dt_control) if built_in else (None, None)
     M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame = model.raw
     qd_r, qdd_r, tau_id = runner._reference
+    runner._c1, runner._terms = None, model.terms_pass()
     if built_in and ctrl.number == 1:
         ctrl.qd_r = qd_r  # what its command leaves there (VelocityIntegrated.command)
-    runner._c1, runner._terms = None, model.terms_pass()
-    if built_in and ctrl.number == 1:  # its pinocchio calls and their arrays, bound once (Runner._pass)
-        kinematics, rnea, pin_model, pin_data, tau = model.reference_pass()
+        kinematics, rnea, pin_model, pin_data, tau = model.reference_pass()  # bound once (Runner._pass)
         runner._c1 = (kinematics, rnea, pin_model, pin_data, ctrl.q_r, qd_r, qdd_r, tau_id)
         tau_id = tau_id if tau is None else tau  # RNEA's torque read where pinocchio leaves it
     arrays = {K.Q: sim.q_now, K.QD: sim.qd_now, K.HAND_XPOS: sim.hand_xpos, K.HAND_XMAT: sim.hand_xmat,
