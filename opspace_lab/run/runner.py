@@ -22,7 +22,8 @@ from ..plant.presets import Preset, Push, PushReplay
 from ..plant.sensing import Sensing
 from ..plant.simulation import Simulation
 from . import kernel
-from .kernel import MAX_JOINT_SPEED, MAX_TASK_ERROR, finish_stage, sense_stage
+from .kernel import (FAILED, LAW, LAW_FAILED, MAX_JOINT_SPEED, MAX_TASK_ERROR, NO_LAW, REFILL, SATURATED, SENSED,
+                     finish_stage, sense_stage)  # the step's flags as names of this module: no lookup per step
 
 BLEND = 0.2  # [s] cross-fade of a controller switch
 
@@ -198,17 +199,17 @@ class Runner:
         if k % self.decim == 0:
             status = self._tick(k, row)
         else:
-            status = finish_stage(self._ptr, self.par, self.counters, k, row, kernel.NO_LAW)
-        if status & kernel.REFILL:
+            status = finish_stage(self._ptr, self.par, self.counters, k, row, NO_LAW)
+        if status & REFILL:
             self.sensing.refill()
             self.counters[kernel.NOISE_ROW] = 0
         code = status & 15
-        if status & kernel.LAW_FAILED:
+        if status & LAW_FAILED:
             return True, self._failure
         if code and (code != 3 or self.par[kernel.FAR] != 0.0):
             return True, _divergence_message(code, k * sim.dt, sim.qd_now, self.x_d[0:3], sim.hand_xpos)
         sim.advance()
-        self.saturated_now = status & kernel.SATURATED != 0  # the command was clipped
+        self.saturated_now = status & SATURATED != 0  # the command was clipped
         self.k = k + 1
         return False, ""
 
@@ -216,10 +217,10 @@ class Runner:
         """A control tick: the sensors (if the preset has a sensing model), the pass, the law and the rest of the
         step (kernel.finish_stage); a law that raises gives the present command again and stops the run."""
         ptr, par, iv = self._ptr, self.par, self.counters
-        sensed = 0 if self.sensing.ideal else kernel.SENSED
+        sensed = 0 if self.sensing.ideal else SENSED
         status = sense_stage(ptr, par, iv) if sensed else 0
         try:
-            if self._mode == kernel.LAW:
+            if self._mode == LAW:
                 self._pass(k)
             else:
                 self.task.vector_into(self.x_d, self._phase(k * self.sim.dt), self.center, self.quat0)
@@ -227,7 +228,7 @@ class Runner:
             return status | finish_stage(ptr, par, iv, k, row, self._mode | sensed)
         except (np.linalg.LinAlgError, FloatingPointError, LawError) as err:  # LawError: an external law's
             self._failure = f"controller failed at t = {k * self.sim.dt:.3f} s: {err}"
-            return status | finish_stage(ptr, par, iv, k, row, kernel.FAILED | sensed)
+            return status | finish_stage(ptr, par, iv, k, row, FAILED | sensed)
 
     def _pass(self, k: int) -> None:
         """The pinocchio pass of the bound built-in law at the measured state: controller 1's kinematics, its
