@@ -38,6 +38,6 @@ def test_the_scene_thread_reads_only_snapshots():
     methods = {f.name: f for f in app.body if isinstance(f, ast.FunctionDef)}
     assert set(SCENE_THREAD) <= set(methods)
     for name in SCENE_THREAD:
-        assert _lab_uses(methods[name]) <= {"snapshot"}, (name, _lab_uses(methods[name]))
+        assert _lab_uses(methods[name]) <= {"snapshot", "fresh_snapshot"}, (name, _lab_uses(methods[name]))
     planted = ast.parse("def f(self):\n    return self.lab.arms[0].runner.t\n").body[0]
     assert _lab_uses(planted) == {"arms"}  # the check sees a read past the snapshot

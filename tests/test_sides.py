@@ -2,6 +2,7 @@
 per arm in one session; a live leaderboard that is Table 1's RMS."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -266,3 +267,45 @@ def test_the_3d_view_is_sent_less_often_before_the_clock_is_slowed():
         check(1.0)
     assert p.scene_rate == SIDE_SCENE_RATE
     assert "3D view at" not in p.status(1.0, False, False, 0)
+
+
+def test_arms_stepped_in_blocks_run_as_arms_stepped_in_turn(tmp_path):
+    """Without a mirrored drag a tick runs each arm's steps in one go (Lab._step_all); the arms are independent, so
+    every row of every arm's log equals, bit for bit, the lab that steps them in turn, one step a tick."""
+    blocks, _ = _sides(tmp_path / "a", (1, 3, 6))
+    turns, _ = _sides(tmp_path / "b", (1, 3, 6))
+    for lab in (blocks, turns):
+        lab.post(commands.Push())  # the scripted elbow push, from the first tick on
+    for _ in range(4):
+        blocks.tick(90)
+    for _ in range(360):
+        turns.tick(1)
+    for a, b in zip(blocks.arms, turns.arms):
+        assert a.runner.k == b.runner.k == 360
+        np.testing.assert_array_equal(a.log.rows[:360], b.log.rows[:360])
+    assert np.abs(blocks.arms[1].log["force"][:360]).max() > 0.0  # the push acted within the blocks
+
+
+def test_the_lab_makes_a_snapshot_when_one_is_wanted(tmp_path):
+    """The simulation thread publishes a snapshot when the page asks (fresh_snapshot: one made after the call) and
+    otherwise every PUBLISH_PERIOD at most often; a paused lab still answers."""
+    from opspace_lab.server.published import PUBLISH_PERIOD
+
+    sides = Lab(osl.load_robot(), (5, 6), recordings=None)
+    made = []
+    publish = sides._publish
+    sides._publish = lambda: (made.append(time.monotonic()), publish())
+    sides.start()
+    try:
+        before = sides.snapshot()
+        fresh = sides.fresh_snapshot(timeout=30.0)
+        assert fresh is not before and fresh.t >= before.t
+        made.clear()
+        time.sleep(1.0)  # nobody asks: at most one a PUBLISH_PERIOD (a busy machine makes fewer, not more)
+        assert len(made) <= 1.0 / PUBLISH_PERIOD + 1
+        sides.paused = True
+        t_paused = sides.fresh_snapshot(timeout=30.0).t
+        again = sides.fresh_snapshot(timeout=30.0)
+        assert again.t == t_paused and again.status["paused"]
+    finally:
+        sides.stop()

@@ -95,3 +95,21 @@ def test_every_controller_has_a_lesson_that_names_its_equations():
     assert set(LESSONS) == set(CONTROLLERS)
     for number, (does, tries) in LESSONS.items():
         assert "eq" in does.lower() and len(tries) > 20, number
+
+
+def test_the_plots_ring_keeps_the_last_rows_in_order():
+    """scoring.Ring: what a deque of the same length holds, oldest first, before and after it wraps, and empty
+    after clear (the plots' history and the hand's trace)."""
+    from collections import deque
+
+    from opspace_lab.server.scoring import Ring
+
+    ring, ref = Ring(5, 2), deque(maxlen=5)
+    assert ring.array().shape == (0, 2)
+    for i in range(13):
+        ring.append((i, -i))
+        ref.append((i, -i))
+        np.testing.assert_array_equal(ring.array(), np.array(ref, float))
+        assert len(ring) == len(ref)
+    ring.clear()
+    assert len(ring) == 0 and ring.array().shape == (0, 2)

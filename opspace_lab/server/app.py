@@ -183,7 +183,7 @@ class LabApp:
         frame = 0
         while not self._stop.is_set():
             t0 = time.monotonic()
-            snap = self.lab.snapshot()
+            snap = self.lab.fresh_snapshot()
             try:
                 self.update_scene(snap, frame)
             except Exception as err:  # a glitch in drawing must never stop the lab

@@ -135,6 +135,8 @@ class Arm:
         self.path = self._task_path()
         self.drag_owner = None
         self._pulled_until = -1.0  # [s] sim time until which the arm counts as pulled (step)
+        self._shown = None  # (Gains, the panel's values of them): _shown_gains
+        self._far = None  # the runner's far_is_divergence as last set (step)
         self.runs += 1
         self.events = []
         self.started = runner.t
@@ -260,10 +262,13 @@ class Arm:
         """One physics step; the divergence message if the law diverged (reported in the recording)."""
         r = self.runner
         row = r.k % RING
+        t = r.k * r.sim.dt  # r.t
         self.wall[row] = time.time()
         if r.sim.push_active:  # pulled: a hand far from its target is shown (drags.far_text), not a divergence
-            self._pulled_until = r.t + PULL_GRACE
-        r.far_is_divergence = r.t > self._pulled_until
+            self._pulled_until = t + PULL_GRACE
+        far = t > self._pulled_until
+        if far is not self._far:
+            r.far_is_divergence = self._far = far
         bad, message = r.step(self.log, row)
         if bad:
             self.event(f"diverged: {message}", "ERROR")
@@ -303,6 +308,14 @@ class Arm:
             self.recording.pose()
             self.recording.send(r.k)
 
+    def _shown_gains(self, gains) -> dict:
+        """The panel's gains of the running law, made anew only when its Gains are (a switch, a gain change)."""
+        if self._shown is None or self._shown[0] is not gains:
+            shown = {n: float(np.atleast_1d(getattr(gains, n))[0]) for n in SHOWN_GAINS}
+            shown["Kqd_scale"] = float(self.settings.gain_overrides.get("Kqd_scale", 1.0))
+            self._shown = (gains, shown)
+        return dict(self._shown[1])
+
     def snapshot(self) -> Snapshot:
         r, sim = self.runner, self.runner.sim
         xpos, xquat = sim.body_poses()
@@ -315,8 +328,7 @@ class Arm:
                   "orientation": r.task.orientation, "dragging": self.drag_owner is not None,
                   "cycle_rms": self.score.last, "runs": self.runs, "saturated": self.saturated,
                   "far": far_text(float(np.linalg.norm(target.p - sim.hand_position())), bool(force.any())),
-                  "gains": {n: float(np.atleast_1d(getattr(r.gains, n))[0]) for n in SHOWN_GAINS}
-                  | {"Kqd_scale": float(s.gain_overrides.get("Kqd_scale", 1.0))}}
+                  "gains": self._shown_gains(r.gains)}
         return Snapshot(r.t, xpos, xquat, sim.hand_position(), sim.hand_quat(), target.p,
                         target.quat if target.quat is not None else r.quat0, sim.elbow_position(), force, point,
                         self.plots.trace_points(), self.path, self.plots.history(), status)

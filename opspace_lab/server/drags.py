@@ -76,6 +76,23 @@ class Drags:
                     a.end_mirror(text)
             self.dragged = None
 
+    def step_mirrored(self, steps: int, advance) -> bool:
+        """`steps` physics steps of every arm under a mirrored drag, step by step, the dragged arm first: its
+        spring's force of each step, from its own state, pushes the others in the same step. advance(arm, 1):
+        one step of one arm, False where the lab started over (then so does this)."""
+        d = self.dragged
+        for _ in range(steps):
+            if not advance(self.arms[d], 1):
+                return False
+            force = self.force_after(self.arms[d])
+            for j, a in enumerate(self.arms):
+                if j != d:
+                    if force is not None and a.runner.sim.push_active:
+                        a.runner.sim.set_push_force(force)
+                    if not advance(a, 1):
+                        return False
+        return True
+
     def force_after(self, dragged) -> object:
         """After the dragged arm's step: its spring's force, for the others' step (None: no drag goes on)."""
         if dragged.drag_owner is None:

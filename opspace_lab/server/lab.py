@@ -28,9 +28,11 @@ from .intake import Intake
 from .drags import Drags
 from .laws import MAX_ARMS, LawTable, parse_controllers
 from .pacing import Pacing
+from .published import Published
 from .session import Session
 
 MAX_CATCH_UP = 0.1  # [s] of sim time run in one tick at most; beyond it the lab falls behind and says so
+TICK_PERIOD = 0.002  # [s] of wall time: the simulation thread's tick at most this often (the mailbox, then steps)
 NOTICE_LIFETIME = 12.0  # [s] of wall time a notice stays on the page
 TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque from one step to the next
 
@@ -56,7 +58,7 @@ class Lab:
         self._notice_at = -1e9
         self.paused, self.course, self.syllabus = False, None, dict(syllabus or {})  # course: the lesson taught
         self.schedule: list[tuple[float, object]] = []  # (sim time, fn(lab)): a lesson step's actions, in order
-        self._lock = threading.Lock()
+        self.published = Published()  # the snapshots, to the page and every other reader
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.arms, self._record = [], recordings is not None
@@ -76,7 +78,6 @@ class Lab:
         self.generation = getattr(self, "generation", 0) + 1  # the page draws these arms anew (app.rearm)
         self.drags = Drags(self.arms)
         self.pacing = Pacing(len(self.arms), self.clock())
-        self.publish_period = 0.5 / self.pacing.max_rate  # [s] of wall time between two snapshots at least
         self._reanchor()
 
     def set_arms(self, controllers, settings: ArmSettings) -> None:
@@ -161,14 +162,12 @@ class Lab:
             if self.pacing.adapt(self.clock(), self.paused):
                 self._reanchor()
             steps = self.steps_due()
-        for _ in range(steps):
-            if not self._step_all():
-                break
+        self._step_all(steps)
         for a in self.arms:
             a.finish_tick()
         now = self.clock()
         self.pacing.measure(now, self.t, self.paused)
-        if manual or now - self._published >= self.publish_period:
+        if self.published.due(now) or manual:
             self._publish()
         return steps
 
@@ -185,28 +184,25 @@ class Lab:
             self._reanchor()
         return steps
 
-    def _step_all(self) -> bool:
-        """One physics step of every arm; False where the lab started over (its clock with it)."""
-        d, force = self.drags.dragged, None
-        if d is not None:  # the dragged arm first: its spring's force for this step, from its own state
-            if self._step(self.arms[d]) is False:
-                return False
-            force = self.drags.force_after(self.arms[d])
-        for j, a in enumerate(self.arms):
-            if j != d:
-                if force is not None and a.runner.sim.push_active:
-                    a.runner.sim.set_push_force(force)
-                if self._step(a) is False:
-                    return False
-        return True
+    def _step_all(self, steps: int) -> bool:
+        """`steps` physics steps of every arm; False where the lab started over (its clock with it). The arms are
+        independent but for a mirrored drag (Drags.step_mirrored): without one, each arm runs its steps in one go
+        (its data stays in the cache)."""
+        if self.drags.dragged is not None:
+            return self.drags.step_mirrored(steps, self._advance)
+        return all(self._advance(a, steps) for a in self.arms)
 
-    def _step(self, arm: Arm) -> bool | None:
-        message = arm.step()
-        if message is None or arm.restart_after_divergence(message):
-            return None
-        self.restore_defaults(f"Arm {arm.index + 1} diverged again right after a reset ({message}); the lab's "
-                              "defaults were restored (preset, model, knobs, controllers and task).")
-        return False
+    def _advance(self, arm: Arm, steps: int) -> bool:
+        """`steps` physics steps of one arm, restarted where its law diverged (Arm.restart_after_divergence);
+        False where it diverged again and the lab started over at its defaults."""
+        step = arm.step
+        for _ in range(steps):
+            message = step()
+            if message is not None and not arm.restart_after_divergence(message):
+                self.restore_defaults(f"Arm {arm.index + 1} diverged again right after a reset ({message}); the "
+                                      "lab's defaults were restored (preset, model, knobs, controllers and task).")
+                return False
+        return True
 
     def restore_defaults(self, text: str, reason: str = "reset after divergence") -> None:
         """Every arm at its first controller, the lab's default task and ideal plant, from t = 0."""
@@ -229,7 +225,6 @@ class Lab:
         return sorted(rows, key=lambda r: (r[2] is None, r[2] or 0.0))
 
     def _publish(self) -> None:
-        self._published = self.clock()
         p, arm = self.pacing, self.arm
         dragging = any(a.drag_owner is not None for a in self.arms)
         status = {"t": self.t, "rtf": p.rtf, "speed": p.speed, "slowed": p.slowed, "scene_rate": p.scene_rate,
@@ -241,14 +236,16 @@ class Lab:
                   "messages": list(self.messages), "notice": self.notice(), "leaderboard": self.leaderboard(),
                   "course": self.course.status() if self.course is not None else None,
                   "generation": self.generation}
-        snap = LabSnapshot(self.t, tuple(a.snapshot() for a in self.arms), status)
-        with self._lock:
-            self._snapshot = snap
+        self.published.put(LabSnapshot(self.t, tuple(a.snapshot() for a in self.arms), status), self.clock())
 
     def snapshot(self) -> LabSnapshot:
         """The latest published state."""
-        with self._lock:
-            return self._snapshot
+        return self.published.latest()
+
+    def fresh_snapshot(self, timeout: float = 0.05) -> LabSnapshot:
+        """A snapshot made after this call (at the simulation thread's next tick) or, after `timeout` [s], the
+        latest: what the page draws, so that snapshots are made at the 3D view's rate (published.Published)."""
+        return self.published.fresh(timeout)
 
     # -- the thread -------------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -264,7 +261,7 @@ class Lab:
                 self.tick()
             except Exception as err:  # never let the simulation thread die: report, start over
                 self.recover(err)
-            time.sleep(max(0.0, 0.002 - (self.clock() - t0)))
+            time.sleep(max(0.0, TICK_PERIOD - (self.clock() - t0)))
 
     def recover(self, err: Exception) -> None:
         """After an exception in a tick: log it with its traceback, say so on the page, and start over at the

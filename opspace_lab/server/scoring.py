@@ -138,12 +138,34 @@ class PushDisplacement:
         return float(np.linalg.norm(elbow - e0 - (self._r(t) - r0)))
 
 
+class Ring:
+    """The last `size` rows of width `width` appended, in a preallocated array; `array()` copies them out, oldest
+    first (two slices: a snapshot of the plots costs the same whatever their length)."""
+
+    def __init__(self, size: int, width: int):
+        self._a, self._n = np.zeros((size, width)), 0
+
+    def append(self, row) -> None:
+        self._a[self._n % len(self._a)] = row
+        self._n += 1
+
+    def clear(self) -> None:
+        self._n = 0
+
+    def __len__(self) -> int:
+        return min(self._n, len(self._a))
+
+    def array(self) -> np.ndarray:
+        size, i = len(self._a), self._n % len(self._a)
+        return self._a[:self._n].copy() if self._n <= size else np.concatenate((self._a[i:], self._a[:i]))
+
+
 class PlotHistory:
     """Samples for the plots and the trace, taken from the arm's log rows at PLOT_RATE of sim time."""
 
     def __init__(self):
-        self._rows: deque = deque(maxlen=int(HISTORY * PLOT_RATE))
-        self.trace: deque = deque(maxlen=TRACE)
+        self._rows = Ring(int(HISTORY * PLOT_RATE), 4)  # t, |p_d - p|, |e_o|, the elbow's displacement
+        self.trace = Ring(TRACE, 3)
         self.next_t = 0.0
         self.elbow = PushDisplacement()
 
@@ -161,11 +183,11 @@ class PlotHistory:
         e_o = orientation_error(log["quat_target"][row], log["quat"][row]) if task.orientation else np.zeros(3)
         elbow = self.elbow.sample(t, log["elbow"][row], log["link"][row, 0] >= 0, task, task_start)
         self._rows.append((t, np.linalg.norm(log["p_target"][row] - p), np.linalg.norm(e_o), elbow))
-        self.trace.append(p.copy())
+        self.trace.append(p)
 
     def history(self) -> History:
-        a = np.array(self._rows) if self._rows else np.zeros((0, 4))
+        a = self._rows.array()
         return History(a[:, 0], a[:, 1], a[:, 2], a[:, 3])
 
     def trace_points(self) -> np.ndarray:
-        return np.array(self.trace) if self.trace else np.zeros((0, 3))
+        return self.trace.array()
