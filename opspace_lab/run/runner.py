@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 from ..control.gains import Gains
 from ..control.external import LawError
@@ -26,6 +28,7 @@ from .kernel import (FAILED, LAW, LAW_FAILED, MAX_JOINT_SPEED, MAX_TASK_ERROR, N
                      finish_stage, sense_stage)  # the step's flags as names of this module: no lookup per step
 
 BLEND = 0.2  # [s] cross-fade of a controller switch
+UNUSUAL = REFILL | LAW_FAILED | 15  # a step's status bits beyond SATURATED: Runner._unusual
 
 
 # The run's log, one row per physics step: (name, width), "n" = joints. The recorder reads the same names.
@@ -103,6 +106,8 @@ class Runner:
         self._reference = np.zeros((3, n))  # controller 1: q_r-dot, q_r-ddot and RNEA's torque at the reference
         self._c1 = None  # controller 1's pass, bound (bind): its two pinocchio calls and their arrays
         self._terms = None  # the others' pass, bound (bind): computeAllTerms and its model and data
+        self._law_pass = None  # that pass as one call, where step may call it itself (bind): a built-in law of
+        #                        2-8 on exact readings
         self._perturbation = self.sim.perturbation().copy()  # what the step's log row records of a push
         self.par = kernel.blank_par()  # the bound run's constants (kernel.PARS); far_is_divergence's flag
         self._log = None  # the log the tables are bound to (None: bind at the next step)
@@ -196,22 +201,37 @@ class Runner:
         if self.push is not None or self.replay is not None or sim.push_active or self._perturbed:
             self._perturb(k * sim.dt)
         self._last_meas = self._meas
-        if k % self.decim == 0:
-            status = self._tick(k, row)
-        else:
+        if k % self.decim:
             status = finish_stage(self._ptr, self.par, self.counters, k, row, NO_LAW)
-        if status & REFILL:
-            self.sensing.refill()
-            self.counters[kernel.NOISE_ROW] = 0
-        code = status & 15
-        if status & LAW_FAILED:
-            return True, self._failure
-        if code and (code != 3 or self.par[kernel.FAR] != 0.0):
-            return True, _divergence_message(code, k * sim.dt, sim.qd_now, self.x_d[0:3], sim.hand_xpos)
+        elif self._law_pass is not None:  # a built-in law on exact readings, controllers 2-8: the pass, the rest
+            try:
+                self._law_pass()
+                status = finish_stage(self._ptr, self.par, self.counters, k, row, LAW)
+            except (np.linalg.LinAlgError, FloatingPointError) as err:
+                status = self._failed(err, k, row, 0)  # (LawError: only from an own law, in _tick)
+        else:
+            status = self._tick(k, row)
+        if status & UNUSUAL:
+            bad = self._unusual(status, k)
+            if bad is not None:
+                return True, bad
         sim.advance()
         self.saturated_now = status & SATURATED != 0  # the command was clipped
         self.k = k + 1
         return False, ""
+
+    def _unusual(self, status: int, k: int) -> str | None:
+        """A step's status with more than a clipped command: the noise block refilled; the divergence message if
+        the law failed or the run diverged (a hand beyond MAX_TASK_ERROR only where far_is_divergence)."""
+        if status & REFILL:
+            self.sensing.refill()
+            self.counters[kernel.NOISE_ROW] = 0
+        code, sim = status & 15, self.sim
+        if status & LAW_FAILED:
+            return self._failure
+        if code and (code != 3 or self.par[kernel.FAR] != 0.0):
+            return _divergence_message(code, k * sim.dt, sim.qd_now, self.x_d[0:3], sim.hand_xpos)
+        return None
 
     def _tick(self, k: int, row: int) -> int:
         """A control tick: the sensors (if the preset has a sensing model), the pass, the law and the rest of the
@@ -227,8 +247,12 @@ class Runner:
                 self.tau_new[:] = self._given()
             return status | finish_stage(ptr, par, iv, k, row, self._mode | sensed)
         except (np.linalg.LinAlgError, FloatingPointError, LawError) as err:  # LawError: an external law's
-            self._failure = f"controller failed at t = {k * self.sim.dt:.3f} s: {err}"
-            return status | finish_stage(ptr, par, iv, k, row, FAILED | sensed)
+            return status | self._failed(err, k, row, sensed)
+
+    def _failed(self, err: Exception, k: int, row: int, sensed: int) -> int:
+        """The law raised at step k: the present command again, and the run stops (LAW_FAILED)."""
+        self._failure = f"controller failed at t = {k * self.sim.dt:.3f} s: {err}"
+        return finish_stage(self._ptr, self.par, self.counters, k, row, FAILED | sensed)
 
     def _pass(self, k: int) -> None:
         """The pinocchio pass of the bound built-in law at the measured state: controller 1's kinematics, its
@@ -326,4 +350,7 @@ def bind(runner: Runner, log: StepLog):
                         (K.LOG_ROWS, log.rows.shape[0])):
         par[slot] = float(value)
     meas = (sim.q_now, sim.qd_now) if sensing.ideal else (sensing.out[0], sensing.out[1])
+    terms = runner._terms
+    runner._law_pass = (partial(terms[0], terms[1], terms[2], *meas)
+                        if built_in and sensing.ideal and runner._c1 is None and terms is not None else None)
     return K.table(arrays, par, runner.counters), (K.LAW if built_in else K.GIVEN), meas
