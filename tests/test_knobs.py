@@ -92,7 +92,9 @@ def test_rms_is_the_tables_measure_batched_or_not():
 
 
 class _Rows:
-    """A recorder that keeps what it is sent."""
+    """A recorder that keeps what it is sent: every column of the log (RunRecorder.FIELDS names those it reads)."""
+
+    FIELDS = tuple(name for name, _ in LOG_FIELDS)
 
     def __init__(self):
         self.sent = []

@@ -294,3 +294,32 @@ def test_a_recording_of_the_earlier_layout_still_reads(tmp_path, capsys):
     back = read_recording(path)
     assert back.metrics()["rms_position_m"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-12)
     assert main(["inspect", str(path)]) == 0 and "100 control steps" in capsys.readouterr().out
+
+
+def test_an_arrow_batch_is_the_one_pyarrow_builds_from_lists():
+    """writer.arrow_batch (a cached schema, arrays over the values' buffers) against the same columns built with
+    pyarrow's own list constructors: equal schema with rerun's metadata, equal values, valid; one row and many."""
+    import pyarrow as pa
+
+    from opspace_lab.record.writer import arrow_batch
+
+    rng = np.random.default_rng(3)
+    for k in (1, 162):
+        t = np.arange(k) / 1080.0
+        wall = 1.7e9 + t
+        e, xyz = rng.normal(size=(k, 4)), rng.normal(size=(k, 3))
+        cols = [("errors/position", "Scalars", "Scalars:scalars", "Scalar", e, False),
+                ("world/hand", "Points3D", "Points3D:positions", "Position3D", xyz, True)]
+        got = arrow_batch(t, cols, wall=wall)
+        got.validate(full=True)
+        ns = lambda x: np.round(x * 1e9).astype(np.int64)  # noqa: E731
+        scalars = pa.ListArray.from_arrays(pa.array(np.arange(0, 4 * k + 1, 4, dtype=np.int32)), pa.array(e.ravel()))
+        vec = pa.FixedSizeListArray.from_arrays(pa.array(xyz.astype(np.float32).ravel()),
+                                                type=pa.list_(pa.field("item", pa.float32(), nullable=False), 3))
+        points = pa.ListArray.from_arrays(pa.array(np.arange(k + 1, dtype=np.int32)), vec)
+        assert got.column(0).equals(pa.array(ns(t), type=pa.duration("ns")))
+        assert got.column(1).equals(pa.array(ns(wall), type=pa.timestamp("ns")))
+        assert got.column(2).equals(scalars) and got.column(3).equals(points)
+        meta = got.schema.field(3).metadata
+        assert meta[b"rerun:entity_path"] == b"/world/hand" and meta[b"rerun:archetype"] == b"rerun.archetypes.Points3D"
+        assert got.schema.field(1).metadata[b"rerun:index_name"] == b"wall_time"

@@ -34,6 +34,7 @@ from __future__ import annotations
 import json
 import time
 from datetime import datetime, timezone
+from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -175,30 +176,45 @@ def arrow_batch(t: np.ndarray, columns, wall: np.ndarray | None = None) -> pa.Re
 
     columns: (entity, archetype, component, component type, values (K, w), vector) with `vector` False for
     Scalars (w float64 values per row) and True for one w-vector per row (float32, e.g. a translation).
-    Timelines: sim_time [s], and wall_time [s since the epoch] if given.
+    Timelines: sim_time [s], and wall_time [s since the epoch] if given. The schema of a set of columns is made
+    once (_schema), the arrays over the values' own buffers: a send of the errors costs tens of us, not hundreds.
     """
     k = len(t)
-    idx = {b"rerun:kind": b"index"}
-    fields = [pa.field("sim_time", pa.duration("ns"), metadata={**idx, b"rerun:index_name": b"sim_time"})]
-    arrays = [pa.array(_ns(t), type=pa.duration("ns"))]
+    schema = _schema(tuple((e, a, c, ct, v.shape[1], vec) for e, a, c, ct, v, vec in columns), wall is not None)
+    fields = iter(schema)
+    arrays = [pa.Array.from_buffers(next(fields).type, k, [None, pa.py_buffer(_ns(t))])]
     if wall is not None:
-        fields.append(pa.field("wall_time", pa.timestamp("ns"), metadata={**idx, b"rerun:index_name": b"wall_time"}))
-        arrays.append(pa.array(_ns(wall), type=pa.timestamp("ns")))
-    for entity, archetype, component, ctype, values, vector in columns:
+        arrays.append(pa.Array.from_buffers(next(fields).type, k, [None, pa.py_buffer(_ns(wall))]))
+    for (_, _, _, _, values, vector), field in zip(columns, fields):
         w = values.shape[1]
         flat = np.ascontiguousarray(values, dtype=np.float32 if vector else np.float64).ravel()
+        inner = pa.Array.from_buffers(field.type.value_type if not vector else field.type.value_type.value_type,
+                                      len(flat), [None, pa.py_buffer(flat)])
         if vector:
-            inner = pa.FixedSizeListArray.from_arrays(
-                pa.array(flat), type=pa.list_(pa.field("item", pa.float32(), nullable=False), w))
-            arr = pa.ListArray.from_arrays(pa.array(np.arange(k + 1, dtype=np.int32)), inner)
+            inner = pa.Array.from_buffers(field.type.value_type, k, [None], children=[inner])
+            offsets = np.arange(k + 1, dtype=np.int32)
         else:
-            arr = pa.ListArray.from_arrays(pa.array(np.arange(0, k * w + 1, w, dtype=np.int32)), pa.array(flat))
-        arrays.append(arr)
-        fields.append(pa.field(f"/{entity}:{component}", arr.type, metadata={
+            offsets = np.arange(0, k * w + 1, w, dtype=np.int32)
+        arrays.append(pa.Array.from_buffers(field.type, k, [None, pa.py_buffer(offsets)], children=[inner]))
+    return pa.RecordBatch.from_arrays(arrays, schema=schema)
+
+
+@lru_cache(maxsize=256)
+def _schema(columns: tuple, wall: bool) -> pa.Schema:
+    """arrow_batch's schema: the timelines, then one list column per (entity, archetype, component, component
+    type, width, vector) with rerun's metadata."""
+    idx = {b"rerun:kind": b"index"}
+    fields = [pa.field("sim_time", pa.duration("ns"), metadata={**idx, b"rerun:index_name": b"sim_time"})]
+    if wall:
+        fields.append(pa.field("wall_time", pa.timestamp("ns"), metadata={**idx, b"rerun:index_name": b"wall_time"}))
+    for entity, archetype, component, ctype, w, vector in columns:
+        kind = (pa.list_(pa.list_(pa.field("item", pa.float32(), nullable=False), w)) if vector
+                else pa.list_(pa.float64()))
+        fields.append(pa.field(f"/{entity}:{component}", kind, metadata={
             b"rerun:kind": b"data", b"rerun:archetype": f"rerun.archetypes.{archetype}".encode(),
             b"rerun:component": component.encode(), b"rerun:component_type": f"rerun.components.{ctype}".encode(),
             b"rerun:entity_path": f"/{entity}".encode()}))
-    return pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
+    return pa.schema(fields)
 
 
 def _scalars(entity: str, values: np.ndarray):
@@ -235,6 +251,9 @@ def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
 class RunRecorder:
     """Writes one run (or one segment of a live session). Use as a context manager, or call close(): the file is
     finalised (footer) on close, and close() returns the segment's summary (rows, sim times, RMS errors)."""
+
+    FIELDS = ("p", "p_target", "quat", "quat_target", "q", "qd", "tau_cmd", "tau", "elbow", "link", "force", "point",
+              "local")  # the log's columns that `send` reads (run.recording.send_rows copies only these)
 
     def __init__(self, path: str | Path, settings: dict, *, joint_names, q_rest: np.ndarray, tau_max: np.ndarray,
                  bodies: list[str], geoms: list[VisualGeom], target_path: np.ndarray | None = None,

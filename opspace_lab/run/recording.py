@@ -107,7 +107,7 @@ def send_rows(recorder, log, wall: np.ndarray, *, dt: float, decim: int, k_from:
     ks = ks[ks % decim == 0]
     if len(ks):
         rows = ks % ring if ring is not None else ks - k0
-        recorder.send(ks * dt, wall[rows], {name: v[rows] for name, v in log.items()})
+        recorder.send(ks * dt, wall[rows], {name: log[name][rows] for name in recorder.FIELDS})
     return k_to
 
 
