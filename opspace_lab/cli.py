@@ -454,7 +454,7 @@ def cmd_bench(args) -> int:
         print("| controller | step [us] | ratio to bare mj_step |\n|---|---|---|")
         for r in rows:
             who = r["name"] if str(r["controller"]).startswith("law:") else f"{r['controller'] or '-'} {r['name']}"
-            print(f"| {who} | {r['step_us']:.1f} | {r['ratio']:.1f} |")
+            print(f"| {who} | {r['step_us']:.1f} | {r['ratio']:.2f} |")
         print(f"\nwhere a control step of controller 5 goes (preset {args.preset}, each stage timed alone):")
         print("| stage | us |\n|---|---|")
         for name, us in step_stages(5, preset=args.preset):

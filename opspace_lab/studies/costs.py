@@ -62,6 +62,35 @@ def recording_overhead(task: str = "figure8_slow", controller=5, repeats: int = 
             "attributed": c / a, "difference": (b - a) / a, "file_MB": size / 1e6}
 
 
+def _floor(r, log, steps: int) -> float:
+    """[s] per step of the calls every step of runner `r` (controller 5) makes, in a loop of their own: at a
+    control tick the sensors (a preset with a sensing model), the pinocchio pass and the compiled rest
+    (kernel.finish_stage), between ticks the compiled rest alone; then mj_step2 + mj_step1: what a step driven
+    from Python can reach (Runner.step adds its checks and bookkeeping)."""
+    import mujoco
+
+    from ..run import kernel
+
+    r.reset()
+    r.step(log, 0)  # bound
+    ptr, par, iv, decim, sensed = r._ptr, r.par, r.counters, r.decim, not r.sensing.ideal
+    law_pass = r._law_pass or (lambda: r._pass(0))
+    mode = kernel.LAW | (kernel.SENSED if sensed else 0)
+    m, d, step2, step1 = r.sim.model, r.sim.data, mujoco.mj_step2, mujoco.mj_step1
+    t0 = time.perf_counter()
+    for k in range(1, steps):  # fewer than a noise block (kernel.NOISE_BLOCK): no refill
+        if k % decim:
+            kernel.finish_stage(ptr, par, iv, k, k, kernel.NO_LAW)
+        else:
+            if sensed:
+                kernel.sense_stage(ptr, par, iv)
+            law_pass()
+            kernel.finish_stage(ptr, par, iv, k, k, mode)
+        step2(m, d)
+        step1(m, d)
+    return (time.perf_counter() - t0) / (steps - 1)
+
+
 def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task: str = "figure8_slow",
                laws=()) -> list[dict]:
     """Median wall time of one closed-loop step per controller (Runner.step: sensing, target, controller model,
@@ -104,13 +133,19 @@ def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task
 
     for r in runners.values():  # compile and warm up
         closed_loop(r)
-    times = {c: [] for c in (0, *runners)}
+    floor = lambda: _floor(runners[5], log, steps)  # noqa: E731
+    floor()
+    times = {c: [] for c in (0, "floor", *runners)}
     for _ in range(repeats):
         times[0].append(bare())
+        times["floor"].append(floor())
         for c, r in runners.items():
             times[c].append(closed_loop(r))
     base = float(np.median(times[0]))
     rows = [{"controller": 0, "name": "bare mj_step", "step_us": base * 1e6, "ratio": 1.0}]
+    cost = float(np.median(times["floor"]))
+    rows.append({"controller": 0, "name": "floor: controller 5's pass, compiled rest and mj_step2 + mj_step1 alone",
+                 "step_us": cost * 1e6, "ratio": cost / base})
     for c in runners:
         cost = float(np.median(times[c]))
         rows.append({"controller": c, "name": short_name(c), "step_us": cost * 1e6, "ratio": cost / base})
