@@ -105,9 +105,8 @@ class Runner:
         self.tau_new = np.zeros(n)  # the command of the present control tick, before the delay line [N m]
         self._reference = np.zeros((3, n))  # controller 1: q_r-dot, q_r-ddot and RNEA's torque at the reference
         self._c1 = None  # controller 1's pass, bound (bind): its two pinocchio calls and their arrays
-        self._terms = None  # the others' pass, bound (bind): computeAllTerms and its model and data
-        self._law_pass = None  # that pass as one call, where step may call it itself (bind): a built-in law of
-        #                        2-8 on exact readings
+        self._terms = None  # the others' pass, bound (bind): computeAllTerms on its model, data and the measurement
+        self._law_pass = None  # the same, where step calls it itself (bind): a built-in law of 2-8 on exact readings
         self._perturbation = self.sim.perturbation().copy()  # what the step's log row records of a push
         self.par = kernel.blank_par()  # the bound run's constants (kernel.PARS); far_is_divergence's flag
         self._log = None  # the log the tables are bound to (None: bind at the next step)
@@ -262,8 +261,7 @@ class Runner:
             if self._terms is None:  # a diagnostic model
                 self.model.update(q, qd)
             else:
-                terms, model, data = self._terms  # ControllerModel.update, bound once (bind)
-                terms(model, data, q, qd)
+                self._terms()  # ControllerModel.update at the measured state, bound once (bind)
             return
         kinematics, rnea, model, data, q_r, qd_r, qdd_r, tau_id = self._c1  # bound once (bind)
         kinematics(model, data, q)
@@ -322,7 +320,7 @@ def bind(runner: Runner, log: StepLog):
     mem, conf = ctrl.derivative.buffers(size, runner.dt_control) if built_in else (None, None)
     M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame = model.raw
     qd_r, qdd_r, tau_id = runner._reference
-    runner._c1, runner._terms = None, model.terms_pass()
+    runner._c1, terms = None, model.terms_pass()
     if built_in and ctrl.number == 1:
         ctrl.qd_r = qd_r  # what its command leaves there (VelocityIntegrated.command)
         kinematics, rnea, pin_model, pin_data, tau = model.reference_pass()  # bound once (Runner._pass)
@@ -350,7 +348,6 @@ def bind(runner: Runner, log: StepLog):
                         (K.LOG_ROWS, log.rows.shape[0])):
         par[slot] = float(value)
     meas = (sim.q_now, sim.qd_now) if sensing.ideal else (sensing.out[0], sensing.out[1])
-    terms = runner._terms
-    runner._law_pass = (partial(terms[0], terms[1], terms[2], *meas)
-                        if built_in and sensing.ideal and runner._c1 is None and terms is not None else None)
+    runner._terms = partial(terms[0], terms[1], terms[2], *meas) if terms is not None else None
+    runner._law_pass = runner._terms if built_in and sensing.ideal and runner._c1 is None else None
     return K.table(arrays, par, runner.counters), (K.LAW if built_in else K.GIVEN), meas

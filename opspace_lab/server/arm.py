@@ -136,7 +136,6 @@ class Arm:
         self.drag_owner = None
         self._pulled_until = -1.0  # [s] sim time until which the arm counts as pulled (step)
         self._shown = None  # (Gains, the panel's values of them): _shown_gains
-        self._far = None  # the runner's far_is_divergence as last set (step)
         self.runs += 1
         self.events = []
         self.started = runner.t
@@ -266,9 +265,7 @@ class Arm:
         self.wall[row] = time.time()
         if r.sim.push_active:  # pulled: a hand far from its target is shown (drags.far_text), not a divergence
             self._pulled_until = t + PULL_GRACE
-        far = t > self._pulled_until
-        if far is not self._far:
-            r.far_is_divergence = self._far = far
+        r.far_is_divergence = t > self._pulled_until
         bad, message = r.step(self.log, row)
         if bad:
             self.event(f"diverged: {message}", "ERROR")
