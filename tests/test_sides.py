@@ -12,6 +12,7 @@ from opspace_lab.server import commands
 from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording, recorded_pushes
 from opspace_lab.server.lab import REBUILD_INTERVAL, Lab, parse_controllers
+from tests.conftest import wait_for
 from tests.support import Clock
 
 
@@ -191,7 +192,6 @@ def test_a_drag_over_the_websocket_pushes_all_three_arms(tmp_path):
     """In process, viser's protocol: one drag on arm 1's elbow link; every arm's recording holds the same force
     series on the same link, and the page's scene has one label per arm; a click on an arm selects it."""
     from opspace_lab.server import serve, shutdown
-    from tests.conftest import wait_for
     from tests.support import Client, free_port as _free_port
 
     app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False,
@@ -300,9 +300,9 @@ def test_the_lab_makes_a_snapshot_when_one_is_wanted(tmp_path):
         before = sides.snapshot()
         fresh = sides.fresh_snapshot(timeout=30.0)
         assert fresh is not before and fresh.t >= before.t
-        made.clear()
-        time.sleep(1.0)  # nobody asks: at most one a PUBLISH_PERIOD (a busy machine makes fewer, not more)
-        assert len(made) <= 1.0 / PUBLISH_PERIOD + 1
+        made.clear()  # nobody asks now: one a PUBLISH_PERIOD at most (a busy machine makes them further apart)
+        assert wait_for(lambda: len(made) >= 4, timeout=60.0)
+        assert min(np.diff(made[:4])) >= PUBLISH_PERIOD
         sides.paused = True
         t_paused = sides.fresh_snapshot(timeout=30.0).t
         again = sides.fresh_snapshot(timeout=30.0)
