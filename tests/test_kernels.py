@@ -9,6 +9,7 @@ import opspace_lab as osl
 from opspace_lab.control import kernels as K
 from opspace_lab.control import linalg as L
 from opspace_lab.control import target as T
+from opspace_lab.control import work as W
 from opspace_lab.model import spatial
 from opspace_lab.model.filters import FilteredDerivative
 from tests import numpy_laws as N
@@ -112,8 +113,9 @@ def test_each_law_4_to_8_equals_its_numpy_form(number, robot, exact, rng):
     for t, target, g, gv, q, qd in _cases(robot, exact, rng, 10, number):
         m, x = target.m, target.vector()
         expected = N.SHARED_PASS_LAWS[number](t, target, g, q, qd)
-        np.testing.assert_allclose(kernel(t.M, t.h, t.J[:m], t.dJdq[:m], t.p, t.twist, t.quat, x, gv, q, qd),
-                                   expected, **TOL)
+        buf = np.zeros(W.work_size(7))  # held here while the workspace's views are read
+        w = W.terms_work(buf, t.M, t.h, t.J, t.dJdq, t.p, t.quat, t.twist, m)
+        np.testing.assert_allclose(kernel(w, x, gv, q, qd), expected, **TOL)
         exact.update(q, qd)
         np.testing.assert_allclose(K.law_on_pass(number, *exact.raw, x, m, gv, q, qd), expected, **TOL)
 
@@ -166,8 +168,11 @@ def test_hsu_equals_its_numpy_form(robot, exact, rng):
         m, x = target.m, target.vector()
         J = t.J[:m]
         Jp_dot = rng.normal(size=(7, m))
-        np.testing.assert_allclose(K.hsu_acceleration(J, t.dJdq[:m], t.p, t.twist, t.quat, x, gv, q, qd, L.pinv(J),
-                                                      Jp_dot), N.hsu_acceleration(t, target, g, q, qd, Jp_dot), **TOL)
+        buf = np.zeros(W.work_size(7))  # held here while the workspace's views are read
+        w = W.terms_work(buf, t.M, t.h, t.J, t.dJdq, t.p, t.quat, t.twist, m)
+        w.Jp[:, :] = L.pinv(J)
+        np.testing.assert_allclose(K.hsu_acceleration(w, x, gv, q, qd, Jp_dot),
+                                   N.hsu_acceleration(t, target, g, q, qd, Jp_dot), **TOL)
         mem, conf = FilteredDerivative(None).buffers(7 * m, 1 / 540)
         exact.update(q, qd)
         tau = K.hsu_on_pass(*exact.raw, x, m, gv, q, qd, 1 / 540, mem, conf)

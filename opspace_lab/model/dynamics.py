@@ -24,7 +24,8 @@ from numba import njit
 
 from .params import LinkParams, load_params, perturb
 from .robot import Robot
-from .spatial import quat_from_rotation
+from .spatial import quat_from_rotation_into
+from .compiled import refresh
 
 
 def param_sets(robot: Robot) -> tuple[str, ...]:
@@ -64,58 +65,72 @@ class RigidBodyTerms:
         return self._g
 
 
-@njit(cache=True, nogil=True)
-def hand_kinematics(J_world, R_joint, p_joint, R_frame, p_frame):
-    """The hand's pose and Jacobian from pinocchio's joint placements and world-frame joint Jacobians:
-    p = p_joint + R_joint p_frame, R = R_joint R_frame (eq. (2); quaternion w x y z, w >= 0), and J (6, n) at the
-    hand, world-aligned (eq. (3)): a column [v_O; omega] of J_world is the twist at the world origin, so the hand
-    point moves at v_O + omega x p."""
+@njit(cache=True, nogil=True, inline="always")
+def hand_kinematics_into(J_world, R_joint, p_joint, R_frame, p_frame, J, p, R, quat):
+    """The hand's pose and Jacobian from pinocchio's joint placements and world-frame joint Jacobians, into J (6,
+    n), p (3,), R (3, 3) and quat (4,): p = p_joint + R_joint p_frame, R = R_joint R_frame (eq. (2); quaternion
+    w x y z, w >= 0), and J at the hand, world-aligned (eq. (3)): a column [v_O; omega] of J_world is the twist
+    at the world origin, so the hand point moves at v_O + omega x p."""
     n = J_world.shape[1]
-    p = np.empty(3)
-    R = np.empty((3, 3))
     for i in range(3):
         p[i] = p_joint[i] + R_joint[i, 0] * p_frame[0] + R_joint[i, 1] * p_frame[1] + R_joint[i, 2] * p_frame[2]
         for j in range(3):
             R[i, j] = R_joint[i, 0] * R_frame[0, j] + R_joint[i, 1] * R_frame[1, j] + R_joint[i, 2] * R_frame[2, j]
-    J = np.empty((6, n))
     for j in range(n):
         wx, wy, wz = J_world[3, j], J_world[4, j], J_world[5, j]
         J[0, j] = J_world[0, j] + wy * p[2] - wz * p[1]
         J[1, j] = J_world[1, j] + wz * p[0] - wx * p[2]
         J[2, j] = J_world[2, j] + wx * p[1] - wy * p[0]
         J[3, j], J[4, j], J[5, j] = wx, wy, wz
-    return J, p, quat_from_rotation(R)
+    quat_from_rotation_into(R, quat)
+
+
+@njit(cache=True, nogil=True)
+def hand_kinematics(J_world, R_joint, p_joint, R_frame, p_frame):
+    """J (6, n), p (3,), quat (4,) of hand_kinematics_into, on fresh arrays."""
+    J, p, quat = np.empty((6, J_world.shape[1])), np.empty(3), np.empty(4)
+    hand_kinematics_into(J_world, R_joint, p_joint, R_frame, p_frame, J, p, np.empty((3, 3)), quat)
+    return J, p, quat
+
+
+@njit(cache=True, nogil=True, inline="always")
+def hand_terms_into(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, qd, M, h, J, dJdq, p,
+                    quat, twist, R, acc):
+    """Eq. (1) and eqs. (2)-(4) at the hand, from one pinocchio pass (computeAllTerms), into M (n, n), h (n,),
+    J (6, n), dJdq (6,), p (3,), quat (4,), twist (6,) as RigidBodyTerms holds them (R (3, 3) and acc (6,)
+    scratch): M (CRBA fills its upper triangle), h = C + g (RNEA's nle), J, p, quat (hand_kinematics_into), the
+    twist J q-dot and J-dot q-dot, the hand's classical acceleration at zero q-ddot: with the world-origin
+    spatial acceleration [a_O; alpha] = J_world-dot q-dot and velocity [v_O; omega] = J_world q-dot,
+    J-dot q-dot = [a_O + alpha x p + omega x p-dot; alpha] (eq. (4))."""
+    n = M_upper.shape[0]
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = M_upper[i, j] if j >= i else M_upper[j, i]
+        h[i] = nle[i]
+    hand_kinematics_into(J_world, R_joint, p_joint, R_frame, p_frame, J, p, R, quat)
+    for i in range(6):
+        twist[i] = 0.0
+        acc[i] = 0.0  # [a_O; alpha]
+        for j in range(n):
+            twist[i] += J[i, j] * qd[j]
+            acc[i] += dJ_world[i, j] * qd[j]
+    a, al, v = acc[:3], acc[3:], twist[:3]
+    wx, wy, wz = twist[3], twist[4], twist[5]  # omega
+    dJdq[0] = a[0] + al[1] * p[2] - al[2] * p[1] + wy * v[2] - wz * v[1]
+    dJdq[1] = a[1] + al[2] * p[0] - al[0] * p[2] + wz * v[0] - wx * v[2]
+    dJdq[2] = a[2] + al[0] * p[1] - al[1] * p[0] + wx * v[1] - wy * v[0]
+    dJdq[3:] = al
 
 
 @njit(cache=True, nogil=True)
 def hand_terms(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, qd):
-    """Eq. (1) and eqs. (2)-(4) at the hand, from one pinocchio pass (computeAllTerms), as RigidBodyTerms holds
-    them: M (CRBA fills its upper triangle), h = C + g (RNEA's nle), J, p, quat (hand_kinematics), the twist
-    J q-dot and J-dot q-dot, the hand's classical acceleration at zero q-ddot: with the world-origin spatial
-    acceleration [a_O; alpha] = J_world-dot q-dot and velocity [v_O; omega] = J_world q-dot,
-    J-dot q-dot = [a_O + alpha x p + omega x p-dot; alpha] (eq. (4))."""
+    """M, h, J, dJdq, p, quat, twist of hand_terms_into, on fresh arrays."""
     n = M_upper.shape[0]
-    M = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            M[i, j] = M_upper[i, j] if j >= i else M_upper[j, i]
-    J, p, quat = hand_kinematics(J_world, R_joint, p_joint, R_frame, p_frame)
-    twist = np.zeros(6)
-    acc = np.zeros(6)  # [a_O; alpha]
-    omega = np.zeros(3)
-    for i in range(6):
-        for j in range(n):
-            twist[i] += J[i, j] * qd[j]
-            acc[i] += dJ_world[i, j] * qd[j]
-    for i in range(3):
-        omega[i] = twist[3 + i]
-    a, al, w, v = acc[:3], acc[3:], omega, twist[:3]
-    dJdq = np.empty(6)
-    dJdq[0] = a[0] + al[1] * p[2] - al[2] * p[1] + w[1] * v[2] - w[2] * v[1]
-    dJdq[1] = a[1] + al[2] * p[0] - al[0] * p[2] + w[2] * v[0] - w[0] * v[2]
-    dJdq[2] = a[2] + al[0] * p[1] - al[1] * p[0] + w[0] * v[1] - w[1] * v[0]
-    dJdq[3:] = al
-    return M, nle.copy(), J, dJdq, p, quat, twist
+    M, h, J, dJdq, p, quat, twist = (np.empty((n, n)), np.empty(n), np.empty((6, n)), np.empty(6), np.empty(3),
+                                     np.empty(4), np.empty(6))
+    hand_terms_into(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, qd, M, h, J, dJdq, p, quat,
+                    twist, np.empty((3, 3)), np.empty(6))
+    return M, h, J, dJdq, p, quat, twist
 
 
 def _set_inertias(model, params: dict[str, LinkParams]) -> None:
@@ -262,3 +277,6 @@ def controller_model(robot: Robot, params: str | Path = "exact", model_error: fl
                      mass_matrix_error: float = 0.0, gravity_error: float = 0.0) -> ControllerModel:
     """The controller's own model of `robot` with the inertial parameters `params` (see the module docstring)."""
     return ControllerModel(robot, params, model_error, seed, mass_matrix_error, gravity_error)
+
+
+refresh(__name__, "opspace_lab.model.spatial")  # numba's cache follows these sources (model.compiled)

@@ -41,7 +41,12 @@ class Butterworth2:
 def _biquad(b, a, xh, yh, x):
     """One step of y_k = b0 x_k + b1 x_k-1 + b2 x_k-2 - a1 y_k-1 - a2 y_k-2 per channel; shifts the histories
     xh, yh (2, n) in place."""
-    y = np.empty_like(x)
+    return _biquad_into(b, a, xh, yh, x, np.empty_like(x))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _biquad_into(b, a, xh, yh, x, y):
+    """_biquad's output into y (an array other than x); returns y."""
     for i in range(x.shape[0]):
         y[i] = b[0] * x[i] + b[1] * xh[0, i] + b[2] * xh[1, i] - a[0] * yh[0, i] - a[1] * yh[1, i]
         xh[1, i], xh[0, i] = xh[0, i], x[i]
@@ -85,18 +90,26 @@ class FilteredDerivative:
         return derivative_step(np.ascontiguousarray(x, dtype=float).ravel(), dt, mem, conf).reshape(x.shape)
 
 
-@njit(cache=True, nogil=True)
-def derivative_step(x, dt, mem, conf):
+@njit(cache=True, nogil=True, inline="always")
+def derivative_step_into(x, dt, mem, conf, d, y):
     """One sample of FilteredDerivative: x (size,) flat; mem (5, size): x_prev, the filter's input history (2 rows)
     and output history (2 rows); conf (7,): b0 b1 b2 a1 a2 (butterworth2), filtered (1 or 0), started (1 or 0,
-    set here). The first sample gives 0 and starts the filter at rest."""
+    set here). The first sample gives 0 and starts the filter at rest. d and y (size,): where the difference and
+    the filter's output go; returns the derivative (d unfiltered, y filtered)."""
     if conf[6] == 0.0:
-        d = np.zeros_like(x)
+        d[:] = 0.0
         mem[:] = 0.0
         conf[6] = 1.0
     else:
-        d = (x - mem[0]) / dt
+        for i in range(x.shape[0]):
+            d[i] = (x[i] - mem[0, i]) / dt
     mem[0] = x
     if conf[5] == 0.0:
         return d
-    return _biquad(conf[0:3], conf[3:5], mem[1:3], mem[3:5], d)
+    return _biquad_into(conf[0:3], conf[3:5], mem[1:3], mem[3:5], d, y)
+
+
+@njit(cache=True, nogil=True)
+def derivative_step(x, dt, mem, conf):
+    """derivative_step_into on fresh arrays."""
+    return derivative_step_into(x, dt, mem, conf, np.empty_like(x), np.empty_like(x))

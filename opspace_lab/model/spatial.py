@@ -30,11 +30,10 @@ def xyzw_from_wxyz(q: np.ndarray) -> np.ndarray:
     return np.array([q[1], q[2], q[3], q[0]])
 
 
-@njit(cache=True, nogil=True)
-def quat_from_rotation(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) -> unit quaternion (w x y z) with w >= 0 (Shepperd's method: the largest of the
-    four squared components is taken first, numerically safe)."""
-    q = np.empty(4)
+@njit(cache=True, nogil=True, inline="always")
+def quat_from_rotation_into(R: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """q <- the unit quaternion (w x y z, w >= 0) of the rotation matrix R (3, 3) (Shepperd's method: the largest
+    of the four squared components is taken first, numerically safe); returns q."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > 0.0:
         s = 2.0 * np.sqrt(tr + 1.0)
@@ -51,8 +50,19 @@ def quat_from_rotation(R: np.ndarray) -> np.ndarray:
         q[1 + i] = 0.25 * s
         q[1 + j] = (R[j, i] + R[i, j]) / s
         q[1 + k] = (R[k, i] + R[i, k]) / s
-    q /= np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    return q if q[0] >= 0.0 else -q
+    norm = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    for c in range(4):
+        q[c] /= norm
+    if q[0] < 0.0:
+        for c in range(4):
+            q[c] = -q[c]
+    return q
+
+
+@njit(cache=True, nogil=True)
+def quat_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) -> unit quaternion (w x y z) with w >= 0 (quat_from_rotation_into)."""
+    return quat_from_rotation_into(R, np.empty(4))
 
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:

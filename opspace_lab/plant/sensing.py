@@ -8,6 +8,7 @@ from numba import njit
 
 from ..model.filters import _biquad, butterworth2
 from .presets import Preset
+from ..model.compiled import refresh
 
 NOISE_BLOCK = 1080  # rows of joint noise drawn at once (the same stream as one draw per step)
 
@@ -82,3 +83,6 @@ def sense(q, qd, noise, mem, conf, out):
         return
     out[0] = _biquad(conf[3:6], conf[6:8], mem[1:3], mem[3:5], out[2])
     out[1] = _biquad(conf[3:6], conf[6:8], mem[5:7], mem[7:9], out[1])
+
+
+refresh(__name__, "opspace_lab.model.filters")  # numba's cache follows these sources (model.compiled)

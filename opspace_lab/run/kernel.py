@@ -22,13 +22,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import carray, farray, njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import carray, farray, njit
 
-from ..control.kernels import hsu_on_pass, joint_pd, law_on_pass, velocity_on_pass, integrated_reference
+from ..control.kernels import (hsu_on_pass_in, integrated_reference_in, joint_pd_into, law_on_pass_in,
+                               velocity_on_pass_in)
 from ..control.tasks import target_vector
-from ..model.spatial import quat_from_rotation
+from ..control.work import pointer, work_size
+from ..model.compiled import refresh
+from ..model.spatial import quat_from_rotation_into
 from ..plant.sensing import sense
 from ..plant.simulation import actuate, clip
 
@@ -42,7 +43,8 @@ _OPT = dict(cache=True, nogil=True)
  X_D, CENTER, QUAT0,  # the packed target (19,), the task's centre and start orientation
  GAINS, D_MEM, D_CONF, Q_R, QD_R, QDD_R, TAU_ID,  # the law's gains, derivative state, controller 1's reference
  PENDING, TAU, TAU_NEW, ACT_TAU, PERTURBATION, ROWS,  # delay line, its output, the law's command, actuator, log
- SLOTS) = range(40)
+ WORK,  # the law's workspace (control.work): what it computes during a step
+ SLOTS) = range(41)
 
 # -- par: the constants of the bound run (float64) ---------------------------------------------------------------
 (N, DT, DECIM, NUMBER, M, DT_CONTROL, DURATION, LOOP, PATTERN, PARAM, TASK_START, ORIENTATION, ACT_K, DELAY,
@@ -93,37 +95,29 @@ def log_row(rows, row, q, qd, tau, applied, hand_xpos, hand_xmat, x_d, orientati
     r[0:n], r[n:2 * n], r[2 * n:3 * n], r[3 * n:4 * n] = q, qd, tau, applied
     c = 4 * n
     r[c:c + 3], r[c + 3:c + 6] = hand_xpos, x_d[0:3]
-    r[c + 6:c + 10] = quat_from_rotation(hand_xmat.reshape(3, 3))
+    quat_from_rotation_into(hand_xmat.reshape(3, 3), r[c + 6:c + 10])
     r[c + 10:c + 14] = x_d[9:13] if orientation else quat0
     r[c + 14:c + 17] = elbow
     r[c + 17:c + 27] = perturbation
     return divergence(q, qd, tau, x_d[0:3], hand_xpos)
 
 
-@intrinsic
-def _pointer(typingctx, address):
-    """An int64 address as a void pointer (the one cast from a number to memory)."""
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], cgutils.voidptr_t)
-    return types.voidptr(types.int64), codegen
-
-
 @njit(**_OPT)
 def vec(ptr, slot, size):
     """The float64 vector (size,) at ptr[slot]."""
-    return carray(_pointer(ptr[slot]), (size,), dtype=np.float64)
+    return carray(pointer(ptr[slot]), (size,), dtype=np.float64)
 
 
 @njit(**_OPT)
 def mat(ptr, slot, rows, cols):
     """The C-ordered float64 matrix (rows, cols) at ptr[slot]."""
-    return carray(_pointer(ptr[slot]), (rows, cols), dtype=np.float64)
+    return carray(pointer(ptr[slot]), (rows, cols), dtype=np.float64)
 
 
 @njit(**_OPT)
 def fmat(ptr, slot, rows, cols):
     """The Fortran-ordered float64 matrix (rows, cols) at ptr[slot] (pinocchio's Eigen buffers)."""
-    return farray(_pointer(ptr[slot]), (rows, cols), dtype=np.float64)
+    return farray(pointer(ptr[slot]), (rows, cols), dtype=np.float64)
 
 
 @njit(**_OPT)
@@ -168,21 +162,22 @@ def task_target(ptr, par, k) -> None:
 
 @njit(**_OPT)
 def law(ptr, par):
-    """tau of the bound controller on the pass (its `command` without the pass): 4-8 law_on_pass, 2 and 3 their
-    own kernels, 1 its eq. (14) on the inverse dynamics at the reference (reference_stage, then RNEA)."""
+    """tau of the bound controller on the pass (its `command` without the pass), a view of the law's workspace:
+    4-8 law_on_pass_in, 2 and 3 their own kernels, 1 its eq. (14) on the inverse dynamics at the reference
+    (reference_stage, then RNEA)."""
     n, m, number = int(par[N]), int(par[M]), int(par[NUMBER])
     q, qd = measured(ptr, par)
-    x_d, gains = vec(ptr, X_D, 19), vec(ptr, GAINS, 13 + 5 * n)
+    x_d, gains, work = vec(ptr, X_D, 19), vec(ptr, GAINS, 13 + 5 * n), vec(ptr, WORK, work_size(n))
     if number == 1:
-        return joint_pd(vec(ptr, TAU_ID, n), vec(ptr, Q_R, n), vec(ptr, QD_R, n), q, qd, gains)
+        return joint_pd_into(vec(ptr, TAU_ID, n), vec(ptr, Q_R, n), vec(ptr, QD_R, n), q, qd, gains, work[:n])
     raw = (fmat(ptr, M_UPPER, n, n), vec(ptr, NLE, n), fmat(ptr, J_WORLD, 6, n), fmat(ptr, DJ_WORLD, 6, n),
            fmat(ptr, R_JOINT, 3, 3), vec(ptr, P_JOINT, 3), mat(ptr, R_FRAME, 3, 3), vec(ptr, P_FRAME, 3))
     if number >= 4:
-        return law_on_pass(number, *raw, x_d, m, gains, q, qd)
+        return law_on_pass_in(work, number, *raw, x_d, m, gains, q, qd)
     mem, conf = mat(ptr, D_MEM, 5, int(par[D_SIZE])), vec(ptr, D_CONF, 7)
     if number == 2:
-        return velocity_on_pass(*raw, x_d, m, gains, q, qd, par[DT_CONTROL], mem, conf)
-    return hsu_on_pass(*raw, x_d, m, gains, q, qd, par[DT_CONTROL], mem, conf)
+        return velocity_on_pass_in(work, *raw, x_d, m, gains, q, qd, par[DT_CONTROL], mem, conf)
+    return hsu_on_pass_in(work, *raw, x_d, m, gains, q, qd, par[DT_CONTROL], mem, conf)
 
 
 @njit(**_OPT)
@@ -198,8 +193,9 @@ def reference_stage(ptr, par, k) -> None:
         q_r[:] = q
     raw = (fmat(ptr, J_WORLD, 6, n), fmat(ptr, R_JOINT, 3, 3), vec(ptr, P_JOINT, 3), mat(ptr, R_FRAME, 3, 3),
            vec(ptr, P_FRAME, 3))
-    qd_r, qdd_r = integrated_reference(*raw, vec(ptr, X_D, 19), m, vec(ptr, GAINS, 13 + 5 * n), q,
-                                       par[DT_CONTROL], q_r, mat(ptr, D_MEM, 5, n), vec(ptr, D_CONF, 7))
+    qd_r, qdd_r = integrated_reference_in(vec(ptr, WORK, work_size(n)), *raw, vec(ptr, X_D, 19), m,
+                                          vec(ptr, GAINS, 13 + 5 * n), q, par[DT_CONTROL], q_r,
+                                          mat(ptr, D_MEM, 5, n), vec(ptr, D_CONF, 7))
     vec(ptr, QD_R, n)[:] = qd_r
     vec(ptr, QDD_R, n)[:] = qdd_r
 
@@ -356,3 +352,9 @@ def describe_first_use() -> str:
     u = first_use or {}
     parts = [f"{what} {', '.join(u[what])}" for what in ("compiled", "loaded") if u.get(what)]
     return (" and ".join(parts) + f" (numba) in {u['seconds']:.2f} s") if u else "not bound yet"
+
+
+# numba's cache follows the sources the stages compile in (model.compiled)
+refresh(__name__, *(f"opspace_lab.{m}" for m in ("control.kernels", "control.linalg", "control.work", "control.tasks",
+                                                  "model.dynamics", "model.filters", "model.spatial", "plant.sensing",
+                                                  "plant.simulation")))

@@ -15,6 +15,7 @@ from ..control.law import Controller
 from ..control.law_state import build_controller
 from ..control.target import Target
 from ..control.tasks import Task
+from ..control.work import work_size
 from ..model.dynamics import controller_model, resolve_params
 from ..model.params import load_params
 from ..model.robot import Robot
@@ -336,7 +337,8 @@ def bind(runner: Runner, log: StepLog):
               K.GAINS: ctrl.gain_vector if built_in else None, K.D_MEM: mem, K.D_CONF: conf,
               K.Q_R: getattr(ctrl, "q_r", None) if built_in else None, K.QD_R: qd_r, K.QDD_R: qdd_r,
               K.TAU_ID: tau_id, K.PENDING: runner._pending, K.TAU: runner.tau, K.TAU_NEW: runner.tau_new,
-              K.ACT_TAU: runner.actuator.tau, K.PERTURBATION: runner._perturbation, K.ROWS: log.rows}
+              K.ACT_TAU: runner.actuator.tau, K.PERTURBATION: runner._perturbation, K.ROWS: log.rows,
+              K.WORK: np.zeros(work_size(n)) if built_in else None}
     par = runner.par
     for slot, value in ((K.N, n), (K.DT, sim.dt), (K.DECIM, runner.decim), (K.NUMBER, ctrl.number or 0),
                         (K.M, task.m), (K.DT_CONTROL, runner.dt_control), (K.DURATION, task.duration),

@@ -1,0 +1,45 @@
+"""numba's cache keys a compiled function on its own file only; model.compiled.refresh makes a module's cached
+functions follow the files they compile in (the laws inline control.linalg, model.dynamics, ...)."""
+
+import subprocess
+import sys
+import textwrap
+
+CALLER = """
+from numba import njit
+from helper import value
+from opspace_lab.model.compiled import refresh
+
+@njit(cache=True)
+def read():
+    return value()
+
+refresh(__name__, "helper")
+print(read())
+"""
+
+
+def _run(folder) -> str:
+    out = subprocess.run([sys.executable, "-c", "import caller"], cwd=folder, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def _helper(folder, value: int) -> None:
+    (folder / "helper.py").write_text(textwrap.dedent(f"""
+        from numba import njit
+
+        @njit(cache=True)
+        def value():
+            return {value}
+        """))
+
+
+def test_a_cached_function_follows_an_edited_helper_in_another_file(tmp_path):
+    (tmp_path / "caller.py").write_text(CALLER)
+    _helper(tmp_path, 1)
+    assert _run(tmp_path) == "1"
+    assert _run(tmp_path) == "1"  # from the cache: the stamp matches
+    _helper(tmp_path, 2)  # caller.py untouched: numba alone would load the cached read() that returns 1
+    assert _run(tmp_path) == "2"
