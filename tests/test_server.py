@@ -34,6 +34,25 @@ def test_starts_moving_figure8_slow_under_controller_5(lab_server):
     assert np.linalg.norm(snap.hand - snap.target) < 0.01
 
 
+
+def test_the_arms_are_drawn_only_while_a_page_is_connected(lab_server):
+    """With no page the scene thread leaves the 3D nodes as they were (it drew them for nobody); a page that
+    connects gets the arm where the lab has it, and the panel's clock runs with or without one."""
+    app, lab, server = lab_server
+    hand = app.scenes[0].hand
+    t0 = lab.snapshot().t
+    assert _wait(lambda: lab.snapshot().t > t0 + 1.0)  # the hand moved along the figure 8 meanwhile
+    before = np.array(hand.position)
+    assert _wait(lambda: lab.snapshot().t > t0 + 1.5)
+    np.testing.assert_array_equal(hand.position, before)  # not drawn
+    assert np.linalg.norm(lab.snapshot().arms[0].hand - before) > 1e-3  # (the node is in the arm's frame)
+    c = Client(server.get_port())
+    try:
+        assert _wait(lambda: np.linalg.norm(np.array(hand.position) - before) > 1e-3)  # drawn again
+        assert _wait(lambda: np.linalg.norm(np.array(hand.position) - lab.snapshot().arms[0].hand) < 0.02)
+    finally:
+        c.close()
+
 def test_gui_switches_controller_and_task_bumplessly_and_records_events(lab_server):
     app, lab, server = lab_server
     c = Client(server.get_port())

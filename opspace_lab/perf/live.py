@@ -73,6 +73,35 @@ def add_twins(lab) -> None:
         arm.step = both
 
 
+PROBE_STEPS = 100  # bare mj_steps the probe times each PROBE_PERIOD, in the simulation thread
+PROBE_PERIOD = 1.0  # [s] wall
+
+
+def add_probe(lab) -> list[float]:
+    """A bare mj_step timer in the simulation thread: every PROBE_PERIOD, after a tick, PROBE_STEPS bare mj_steps of
+    a private MjData of the first arm's model, timed with the thread's CPU clock (the list returned gets one
+    cost [s] a step per probe). What a plant-step costs the lab, read in these units, is a ratio that the machine's
+    speed (which moves from minute to minute here) mostly cancels out of, as bench --perf's do. The probe's own
+    cost (about 0.1 % of a core) is in the server's CPU."""
+    import mujoco
+
+    model = lab.arms[0].runner.sim.model
+    data, costs, tick, due = mujoco.MjData(model), [], lab.tick, [time.monotonic()]
+
+    def probed(*args, **kwargs):
+        out = tick(*args, **kwargs)
+        if time.monotonic() >= due[0]:
+            due[0] += PROBE_PERIOD
+            t0 = time.thread_time()
+            for _ in range(PROBE_STEPS):
+                mujoco.mj_step(model, data)
+            costs.append((time.thread_time() - t0) / PROBE_STEPS)
+        return out
+
+    lab.tick = probed
+    return costs
+
+
 def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1,
              browser_priority: str = "low", warmup: float = 10.0, controllers=None, twins: bool = False) -> dict:
     """The browser lab's real-time factor and the server process's CPU use with `browsers` headless Chromium
@@ -81,7 +110,9 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
     time over wall time, over `seconds` after `warmup` seconds with the pages connected; speed: the clock's speed
     at the end (below 1 where the lab slowed it to keep up); browser_priority: see browser_command;
     browser_cores: the pages' CPU over the window; controllers: the arms' controllers in place of 1..arms (an own
-    law as a control.external.LawSpec)."""
+    law as a control.external.LawSpec); bare_us: a bare mj_step in the simulation thread over the window (median
+    of add_probe's); per_plant_step: the server's CPU per plant-step (each arm and each twin a plant) in those bare
+    steps."""
     import subprocess
 
     from ..server import serve, shutdown
@@ -92,6 +123,7 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
                                  controllers=list(controllers or range(1, arms + 1)))
         if twins:
             add_twins(lab)
+        probe = add_probe(lab)
         pages = subprocess.Popen(browser_command(browsers, port, browser_priority), stdout=subprocess.PIPE,
                                  text=True, start_new_session=True)
         try:
@@ -101,20 +133,24 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
             if browser_priority == "low":
                 lower(group)
             time.sleep(warmup)  # connected and rendering
-            b0 = cpu_ticks(group)
+            b0, p0 = cpu_ticks(group), len(probe)
             c0, w0, s0 = time.process_time(), time.monotonic(), lab.snapshot().t
             time.sleep(seconds)
             c1, w1, s1 = time.process_time(), time.monotonic(), lab.snapshot().t
-            b1 = cpu_ticks(group)
+            b1, bare = cpu_ticks(group), sorted(probe[p0:])
             clients = len(server.get_clients())
             status = lab.snapshot().status
             speed, scene_rate = status["speed"], status["scene_rate"]
         finally:
             _stop_pages(pages)
             shutdown(app, lab, server)
-    return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": (c1 - c0) / (w1 - w0),
+    cpu, plants = (c1 - c0) / (w1 - w0), len(lab.arms) * (2 if twins else 1)
+    bare_s = bare[len(bare) // 2] if bare else float("nan")
+    plant_steps = plants * (s1 - s0) / lab.arms[0].runner.sim.dt / (w1 - w0)  # per second of wall
+    return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": cpu,
             "seconds": seconds, "arms": len(lab.arms), "twins": twins, "speed": speed, "browser_priority": browser_priority,
-            "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0), "scene_rate": scene_rate}
+            "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0), "scene_rate": scene_rate,
+            "plants": plants, "bare_us": 1e6 * bare_s, "per_plant_step": cpu / (plant_steps * bare_s)}
 
 
 def _client(port: int, kp: str, stop) -> None:

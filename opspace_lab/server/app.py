@@ -183,9 +183,10 @@ class LabApp:
         frame = 0
         while not self._stop.is_set():
             t0 = time.monotonic()
-            snap = self.lab.fresh_snapshot()
+            watched = bool(self.server.get_clients())
+            snap = self.lab.fresh_snapshot() if watched else self.lab.snapshot()
             try:
-                self.update_scene(snap, frame)
+                self.update_scene(snap, frame, watched)
             except Exception as err:  # a glitch in drawing must never stop the lab
                 self.notice.content = f"scene update failed: {type(err).__name__}: {err}"
             if self._notice_time and time.monotonic() - self._notice_time > PANEL_NOTICE_LIFETIME:
@@ -197,23 +198,24 @@ class LabApp:
             frame += 1
             self._stop.wait(max(0.0, 1.0 / snap.status["scene_rate"] - (time.monotonic() - t0)))
 
-    def update_scene(self, snap: LabSnapshot, frame: int = 0) -> None:
+    def update_scene(self, snap: LabSnapshot, frame: int = 0, watched: bool = True) -> None:
         """Mirror one snapshot of the lab into the browser, in one batched message. The arms and the plots are
         sent only when they changed (a paused lab sends neither: each message costs every page a frame, and a
-        page without a GPU seconds of it); the status at about 5 Hz."""
+        page without a GPU seconds of it), and only while a page is connected (`watched`: the next page's first
+        frame comes 1 / scene_rate after it joins); the status and the controls at about 5 Hz."""
         every = max(1, round(snap.status["scene_rate"] / 5))  # the panel at about 5 Hz
         shown = (snap.status["generation"], tuple((s.t, s.status["controller"], s.status["task"],
                                                    s.force.tobytes()) for s in snap.arms))
         with self.server.atomic():
             if snap.status["generation"] != self._generation:
                 self.rearm(snap)
-            if shown != self._arms_shown:
+            if watched and shown != self._arms_shown:
                 trace = frame % 2 == 0
                 self.row.update(snap.arms, trace=trace)  # the links, each arm's nodes and its label
                 if trace:  # the trace drawn to this pose too: nothing left to send until the arms change
                     self._arms_shown = shown
             if frame % every == 0:
-                if shown != self._plots_shown:
+                if watched and shown != self._plots_shown:
                     self.plots.draw(snap.arms)
                     self._plots_shown = shown
                 self.show_status(snap)
