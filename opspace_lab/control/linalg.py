@@ -4,8 +4,8 @@ Section 2 and eq. (50) and the null-space projection.
 Solves use LU with partial pivoting (as LAPACK's gesv does), so an indefinite model M (an inconsistent identified
 set, Appendix B) is solved as before, not refused; a singular one raises LinAlgError. Each function has an `_into`
 form that writes into arrays it is given (the compiled step's law workspace: no allocation per step) and a form
-that allocates them, with the same arithmetic in the same order (bit for bit the same numbers). The readable numpy forms
-these equal are in tests/numpy_laws.py (tests/test_kernels.py compares them).
+that allocates them, with the same arithmetic in the same order (bit for bit the same numbers). The readable
+numpy forms these equal are in tests/numpy_laws.py (tests/test_kernels.py compares them).
 """
 
 from __future__ import annotations

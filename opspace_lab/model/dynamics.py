@@ -22,10 +22,10 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from .compiled import refresh
 from .params import LinkParams, load_params, perturb
 from .robot import Robot
 from .spatial import quat_from_rotation_into
-from .compiled import refresh
 
 
 def param_sets(robot: Robot) -> tuple[str, ...]:

@@ -119,8 +119,8 @@ def _live(args) -> int:
               f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
               f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, "
               f"3D view at {r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s; a bare mj_step in the "
-              f"simulation thread {r['bare_us']:.1f} us: the server's CPU per plant-step {r['per_plant_step']:.2f} bare "
-              f"mj_steps ({r['plants']} plants)")
+              f"simulation thread {r['bare_us']:.1f} us: the server's CPU per plant-step "
+              f"{r['per_plant_step']:.2f} bare mj_steps ({r['plants']} plants)")
     return 0
 
 
