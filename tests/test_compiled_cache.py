@@ -43,3 +43,34 @@ def test_a_cached_function_follows_an_edited_helper_in_another_file(tmp_path):
     assert _run(tmp_path) == "1"  # from the cache: the stamp matches
     _helper(tmp_path, 2)  # caller.py untouched: numba alone would load the cached read() that returns 1
     assert _run(tmp_path) == "2"
+
+
+class _SlowStage:
+    """A stage that takes a while to compile (as a fresh install's do, about 90 s here) and counts a cache miss."""
+
+    def __init__(self, name: str, seconds: float):
+        self.__name__, self.seconds = name, seconds
+        self.stats = type("Stats", (), {"cache_misses": {}})()
+
+    def compile(self, sig):
+        import time
+
+        time.sleep(self.seconds)
+        self.stats.cache_misses[sig] = 1
+
+
+def test_a_first_bind_that_compiles_says_so_while_it_waits_and_what_it_compiled_after(monkeypatch, capsys):
+    from opspace_lab.run import kernel
+
+    monkeypatch.setattr(kernel, "first_use", None)
+    monkeypatch.setattr(kernel, "SAY_COMPILING", 0.05)
+    monkeypatch.setattr(kernel, "STAGES", (_SlowStage("slow_stage", 0.5),))
+    used = kernel.ensure_compiled()
+    err = capsys.readouterr().err
+    assert "compiling the closed-loop step" in err  # said while it compiled
+    assert "compiled slow_stage (numba) in" in err  # and what, after
+    assert used["compiled"] == ["slow_stage"] and used["seconds"] >= 0.5
+    monkeypatch.setattr(kernel, "first_use", None)
+    monkeypatch.setattr(kernel, "STAGES", (_SlowStage("quick_stage", 0.0),))
+    kernel.ensure_compiled()
+    assert "compiling" not in capsys.readouterr().err  # nothing while a load is quick

@@ -322,6 +322,7 @@ _SIGNATURES = ("int64(int64[::1], float64[::1], int64[::1])",
                "int64(int64[::1], float64[::1], int64[::1], int64, int64, int64)",
                "none(int64[::1], float64[::1], int64)")
 first_use: dict | None = None  # what the process's first bind loaded or compiled, and how long it took
+SAY_COMPILING = 3.0  # [s] a first bind still busy after this long is compiling: it says so on stderr
 
 
 def ensure_compiled() -> dict:
@@ -334,12 +335,21 @@ def ensure_compiled() -> dict:
         import sys
         import time
 
+        import threading
+
         t0 = time.perf_counter()
         loaded, compiled = [], []
-        for f, sig in zip(STAGES, _SIGNATURES):
-            misses = sum(f.stats.cache_misses.values())
-            f.compile(sig)
-            (compiled if sum(f.stats.cache_misses.values()) > misses else loaded).append(f.__name__)
+        notice = threading.Timer(SAY_COMPILING, print, ("opspace-lab: compiling the closed-loop step (once per "
+                                                        "installation, a minute or two)...",), {"file": sys.stderr})
+        notice.daemon = True
+        notice.start()  # said only if loading from numba's cache takes longer than that
+        try:
+            for f, sig in zip(STAGES, _SIGNATURES):
+                misses = sum(f.stats.cache_misses.values())
+                f.compile(sig)
+                (compiled if sum(f.stats.cache_misses.values()) > misses else loaded).append(f.__name__)
+        finally:
+            notice.cancel()
         first_use = {"loaded": loaded, "compiled": compiled, "seconds": time.perf_counter() - t0}
         if compiled:
             print(f"opspace-lab: the closed-loop step {describe_first_use()}", file=sys.stderr)
