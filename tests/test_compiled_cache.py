@@ -64,13 +64,14 @@ def test_a_first_bind_that_compiles_says_so_while_it_waits_and_what_it_compiled_
 
     monkeypatch.setattr(kernel, "first_use", None)
     monkeypatch.setattr(kernel, "SAY_COMPILING", 0.05)
-    monkeypatch.setattr(kernel, "STAGES", (_SlowStage("slow_stage", 0.5),))
+    monkeypatch.setattr(kernel, "STAGES", (_SlowStage("slow_stage", 2.0),))
     used = kernel.ensure_compiled()
     err = capsys.readouterr().err
     assert "compiling the closed-loop step" in err  # said while it compiled
     assert "compiled slow_stage (numba) in" in err  # and what, after
-    assert used["compiled"] == ["slow_stage"] and used["seconds"] >= 0.5
+    assert used["compiled"] == ["slow_stage"] and used["seconds"] >= 2.0
     monkeypatch.setattr(kernel, "first_use", None)
+    monkeypatch.setattr(kernel, "SAY_COMPILING", 60.0)  # a load that ends before the threshold, however busy the machine
     monkeypatch.setattr(kernel, "STAGES", (_SlowStage("quick_stage", 0.0),))
     kernel.ensure_compiled()
     assert "compiling" not in capsys.readouterr().err  # nothing while a load is quick

@@ -194,3 +194,11 @@ def test_quaternion_from_rotation_round_trips(rng):
         R = np.array([spatial.quat_mul(spatial.quat_mul(qt, np.r_[0.0, e]), spatial.quat_conj(qt))[1:]
                       for e in np.eye(3)]).T  # columns: the rotated unit vectors
         np.testing.assert_allclose(spatial.quat_from_rotation(R), qt, atol=1e-12)
+
+
+def test_the_workspace_refuses_a_buffer_shorter_than_its_views():
+    """The law workspace's views are unchecked pointers: work() refuses a buffer shorter than work_size(n)."""
+    for n, m in ((7, 3), (7, 6), (4, 6)):
+        W.work(np.zeros(W.work_size(n)), n, m)  # the size work_size gives is enough for every m
+        with pytest.raises(ValueError, match="shorter than work_size"):
+            W.work(np.zeros(W.work_size(n) - 1), n, 6)

@@ -92,6 +92,8 @@ def work(buf, n, m):
     tau, o = take(o, n)
     d, o = take(o, n * m)
     dd, o = take(o, n * m)
+    if o > buf.shape[0]:  # the views are unchecked pointers: never past the buffer (work_size and the takes agree)
+        raise ValueError("the law workspace is shorter than work_size(n)")
     return Work(M, h, J6, dJdq6, p, quat, twist, J6[:m], dJdq6[:m], R, acc, xr, e, e_o, JJt, X, Jp, a, MinvJt, JMJ,
                 Jbar, Mbar, F, y, y2, u, v, z, tau, d, dd)
 
