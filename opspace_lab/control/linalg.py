@@ -67,12 +67,6 @@ def matvec_into(A, x, out):
     return out
 
 
-@njit(**_OPT)
-def matvec(A, x):
-    """A x."""
-    return matvec_into(A, x, np.zeros(A.shape[0]))
-
-
 @njit(**_INLINE)
 def matvec_t_into(A, x, out):
     """out <- A^T x; returns out."""

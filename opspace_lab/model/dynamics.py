@@ -85,14 +85,6 @@ def hand_kinematics_into(J_world, R_joint, p_joint, R_frame, p_frame, J, p, R, q
     quat_from_rotation_into(R, quat)
 
 
-@njit(cache=True, nogil=True)
-def hand_kinematics(J_world, R_joint, p_joint, R_frame, p_frame):
-    """J (6, n), p (3,), quat (4,) of hand_kinematics_into, on fresh arrays."""
-    J, p, quat = np.empty((6, J_world.shape[1])), np.empty(3), np.empty(4)
-    hand_kinematics_into(J_world, R_joint, p_joint, R_frame, p_frame, J, p, np.empty((3, 3)), quat)
-    return J, p, quat
-
-
 @njit(cache=True, nogil=True, inline="always")
 def hand_terms_into(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_frame, qd, M, h, J, dJdq, p,
                     quat, twist, R, acc):
@@ -192,7 +184,7 @@ class ControllerModel:
         frame = self.model.frames[self.frame_id]
         joint = self.data.oMi[frame.parentJoint]
         # views of pinocchio's data (its buffers stay in place: each pass overwrites them) and the hand frame's
-        # fixed placement on its joint: the arguments of hand_terms and hand_kinematics
+        # fixed placement on its joint: the arguments of hand_terms and hand_kinematics_into
         self.raw = (self.data.M, self.data.nle, self.data.J, self.data.dJ, joint.rotation, joint.translation,
                     frame.placement.rotation.copy(), frame.placement.translation.copy())
         self.kinematics = (self.data.J, joint.rotation, joint.translation) + self.raw[6:]
@@ -221,7 +213,7 @@ class ControllerModel:
             self._diagnostic(q)
 
     def update_kinematics(self, q: np.ndarray) -> None:
-        """Joint placements and Jacobians only (what hand_kinematics reads): controller 1's pass."""
+        """Joint placements and Jacobians only (what hand_kinematics_into reads): controller 1's pass."""
         pin.computeJointJacobians(self.model, self.data, q)
 
     def terms(self, q: np.ndarray, qd: np.ndarray) -> RigidBodyTerms:
