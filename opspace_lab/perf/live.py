@@ -57,20 +57,22 @@ def _stop_pages(pages) -> None:
 
 def add_twins(lab) -> None:
     """An unpushed copy of each arm (a classroom's ghost twin): a Runner of the arm's settings, stepped in the
-    simulation thread right after its arm, each physics step, with a log of its own (nothing records it)."""
+    simulation thread right after its arm, as many physics steps as the arm took, with a log of its own (nothing
+    records it)."""
     from ..run.runner import StepLog
 
     for arm in lab.arms:
-        twin, log, step = arm._runner(None), StepLog(8192, arm.robot.n), arm.step
+        twin, log, run = arm._runner(None), StepLog(8192, arm.robot.n), arm.run
 
-        def both(step=step, twin=twin, log=log):
-            message = step()
-            bad, _ = twin.step(log, twin.k % 8192)
-            if bad:
-                twin.reset()
-            return message
+        def both(steps, run=run, twin=twin, log=log):
+            taken, message = run(steps)
+            step = twin.step
+            for _ in range(taken):
+                if step(log, twin.k % 8192)[0]:
+                    twin.reset()
+            return taken, message
 
-        arm.step = both
+        arm.run = both
 
 
 PROBE_STEPS = 100  # bare mj_steps the probe times each PROBE_PERIOD, in the simulation thread

@@ -257,24 +257,30 @@ class Arm:
         self.event(text)
 
     # -- the loop ---------------------------------------------------------------------------------------------
-    def step(self) -> str | None:
-        """One physics step; the divergence message if the law diverged (reported in the recording)."""
-        r = self.runner
-        row = r.k % RING
-        t = r.k * r.sim.dt  # r.t
-        self.wall[row] = time.time()
-        if r.sim.push_active:  # pulled: a hand far from its target is shown (drags.far_text), not a divergence
-            self._pulled_until = t + PULL_GRACE
-        r.far_is_divergence = t > self._pulled_until
-        bad, message = r.step(self.log, row)
-        if bad:
-            self.event(f"diverged: {message}", "ERROR")
-            return message
-        self.saturated += r.saturated_now
-        if self.plots.due(r.t):
-            self.plots.sample(self.log, row, r.t, r.task, r.task_start)
-            self.recording.pose()
-        return None
+    def run(self, steps: int) -> tuple[int, str | None]:
+        """Up to `steps` physics steps in one go (the tick's, or one under a mirrored drag): (the steps taken, the
+        divergence message of the last one or None). The run stops at a divergence (reported in the recording)."""
+        r, plots, log, wall = self.runner, self.plots, self.log, self.wall
+        sim, step, dt, clock = r.sim, r.step, r.sim.dt, time.time
+        far = None  # the runner's far_is_divergence as last set here
+        for i in range(steps):
+            k = r.k
+            t, row = k * dt, k % RING
+            wall[row] = clock()
+            if sim.push_active:  # pulled: a hand far from its target is shown (drags.far_text), not a divergence
+                self._pulled_until = t + PULL_GRACE
+            if (t > self._pulled_until) is not far:
+                r.far_is_divergence = far = t > self._pulled_until
+            bad, message = step(log, row)
+            if bad:
+                self.event(f"diverged: {message}", "ERROR")
+                return i + 1, message
+            if r.saturated_now:
+                self.saturated += 1
+            if (k + 1) * dt >= plots.next_t:  # plots.due(r.t)
+                plots.sample(log, row, r.t, r.task, r.task_start)
+                self.recording.pose()
+        return steps, None
 
     def restart_after_divergence(self, message: str) -> bool:
         """The divergence policy: the arm starts over at the default posture with the paper's gains, on the lab's
@@ -296,12 +302,13 @@ class Arm:
         self.new_run("reset after divergence", at=((r.k + 1) * r.sim.dt, r.task_start))
         return True
 
-    def finish_tick(self) -> None:
-        """After a tick's steps: the leaderboard, the recorder's scene and rows."""
+    def finish_tick(self, send: bool) -> None:
+        """After a tick's steps: the leaderboard; the recorder's scene and rows where `send` (the lab sends every
+        arm's in the same tick, once one of them is due: their code and tables are then warm in the caches)."""
         r = self.runner
         if r.k - self.score.k >= SCORE_ROWS:
             self.score.update(self.log, r.k, RING, r.task, r.task_start, r.sim.dt)
-        if self.recording.due():
+        if send:
             self.recording.pose()
             self.recording.send(r.k)
 

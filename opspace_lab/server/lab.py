@@ -163,8 +163,9 @@ class Lab:
                 self._reanchor()
             steps = self.steps_due()
         self._step_all(steps)
+        send = any(a.recording.due() for a in self.arms)
         for a in self.arms:
-            a.finish_tick()
+            a.finish_tick(send)
         now = self.clock()
         self.pacing.measure(now, self.t, self.paused)
         if self.published.due(now) or manual:
@@ -193,11 +194,11 @@ class Lab:
         return all(self._advance(a, steps) for a in self.arms)
 
     def _advance(self, arm: Arm, steps: int) -> bool:
-        """`steps` physics steps of one arm, restarted where its law diverged (Arm.restart_after_divergence);
-        False where it diverged again and the lab started over at its defaults."""
-        step = arm.step
-        for _ in range(steps):
-            message = step()
+        """`steps` physics steps of one arm (Arm.run), restarted where its law diverged
+        (Arm.restart_after_divergence); False where it diverged again and the lab started over at its defaults."""
+        while steps > 0:
+            taken, message = arm.run(steps)
+            steps -= taken
             if message is not None and not arm.restart_after_divergence(message):
                 self.restore_defaults(f"Arm {arm.index + 1} diverged again right after a reset ({message}); the "
                                       "lab's defaults were restored (preset, model, knobs, controllers and task).")
