@@ -327,7 +327,8 @@ class RunRecorder:
 
     def send(self, t: np.ndarray, wall: np.ndarray, rows: dict[str, np.ndarray]) -> None:
         """Send control-step rows (K,) of the run's log (names as in run.runner.LOG_FIELDS): the errors now,
-        the rest with the 3D scene every SCENE_PERIOD; flush the file."""
+        the rest with the 3D scene every SCENE_PERIOD; flush the file. The rows may be views of the log: what is
+        kept for later is copied."""
         t = np.asarray(t, float)
         K = len(t)
         if K == 0:

@@ -103,11 +103,15 @@ def send_rows(recorder, log, wall: np.ndarray, *, dt: float, decim: int, k_from:
     k dt) to the recorder. The log's row of step k: k % ring in a ring log of `ring` rows (the live lab); k - k0
     when ring is None (a batch run's log, which starts at step k0). wall: each row's wall clock [s]. Returns k_to
     (the next step to send)."""
-    ks = np.arange(k_from, k_to)
-    ks = ks[ks % decim == 0]
-    if len(ks):
-        rows = ks % ring if ring is not None else ks - k0
-        recorder.send(ks * dt, wall[rows], {name: log[name][rows] for name in recorder.FIELDS})
+    first = k_from + (-k_from) % decim  # the first control step at or after k_from
+    if first >= k_to:
+        return k_to
+    ks = np.arange(first, k_to, decim)
+    r0 = first % ring if ring is not None else first - k0
+    r1 = r0 + (len(ks) - 1) * decim
+    # rows in one stretch of the log (all but a ring's wrap): views, of which the recorder copies what it keeps
+    rows = slice(r0, r1 + 1, decim) if ring is None or r1 < ring else ks % ring
+    recorder.send(ks * dt, wall[rows], {name: log[name][rows] for name in recorder.FIELDS})
     return k_to
 
 
