@@ -118,7 +118,8 @@ class ArmScene:
                                    position=(0.0, 0.0, 0.05), visible=False)
         self.cup_goal = sc.add_frame(f"{prefix}/cup_goal", axes_length=0.05, axes_radius=0.002, visible=False)
         self.cup_label = sc.add_label(f"{prefix}/cup_goal/tilt", "", position=(0.0, 0.0, 0.09), visible=False)
-        self._path = None
+        self._path, self._trace_n = None, 0  # the path drawn, the trace's segments coloured
+        self._shown = (False, False)  # (push arrow, cup) visible, as made above
 
     def remove(self) -> None:
         """Every node of the arm's (viser removes a node's children with it: all stand under `prefix`)."""
@@ -136,14 +137,18 @@ class ArmScene:
             self.path.colors = np.tile(np.array(PATH, np.uint8), (len(P) - 1, 2, 1))
         if trace and len(snap.trace) > 1:
             T = snap.trace
+            if len(T) - 1 != self._trace_n:  # the colours once per length: the trace's length is mostly its ring's
+                self._trace_n = len(T) - 1
+                self.trace.colors = np.tile(np.array(TRACE, np.uint8), (self._trace_n, 2, 1))
             self.trace.points = np.stack([T[:-1], T[1:]], axis=1).astype(np.float32)
-            self.trace.colors = np.tile(np.array(TRACE, np.uint8), (len(T) - 1, 2, 1))
         pushing = bool(snap.force.any())
         if pushing:
             self.arrow.points = np.array([[snap.point, snap.point + 0.01 * snap.force]], dtype=np.float32)
-        self.arrow.visible = pushing
         orient = snap.status["orientation"]
-        self.cup.visible = self.cup_goal.visible = self.cup_label.visible = orient
+        if (pushing, orient) != self._shown:  # set where they change (viser's own check costs more than this)
+            self._shown = (pushing, orient)
+            self.arrow.visible = pushing
+            self.cup.visible = self.cup_goal.visible = self.cup_label.visible = orient
         if orient:
             self.cup_goal.position, self.cup_goal.wxyz = snap.hand + np.array([0, 0, 0.12]), snap.target_quat
             self.cup_label.text = f"cup tilt {tilt_degrees(snap.hand_quat, snap.target_quat):.2f} deg"
