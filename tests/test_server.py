@@ -39,17 +39,21 @@ def test_the_arms_are_drawn_only_while_a_page_is_connected(lab_server):
     """With no page the scene thread leaves the 3D nodes as they were (it drew them for nobody); a page that
     connects gets the arm where the lab has it, and the panel's clock runs with or without one."""
     app, lab, server = lab_server
-    hand = app.scenes[0].hand
+    hands, offset = app.row.hands, app.scenes[0].offset  # every arm's hand frame, instance 0 the first arm's
+
+    def hand():  # in the arm's frame, as the snapshot has it
+        return np.array(hands.batched_positions[0]) - offset
+
     t0 = lab.snapshot().t
     assert _wait(lambda: lab.snapshot().t > t0 + 1.0)  # the hand moved along the figure 8 meanwhile
-    before = np.array(hand.position)
+    before = hand()
     assert _wait(lambda: lab.snapshot().t > t0 + 1.5)
-    np.testing.assert_array_equal(hand.position, before)  # not drawn
-    assert np.linalg.norm(lab.snapshot().arms[0].hand - before) > 1e-3  # (the node is in the arm's frame)
+    np.testing.assert_array_equal(hand(), before)  # not drawn
+    assert np.linalg.norm(lab.snapshot().arms[0].hand - before) > 1e-3
     c = Client(server.get_port())
     try:
-        assert _wait(lambda: np.linalg.norm(np.array(hand.position) - before) > 1e-3)  # drawn again
-        assert _wait(lambda: np.linalg.norm(np.array(hand.position) - lab.snapshot().arms[0].hand) < 0.02)
+        assert _wait(lambda: np.linalg.norm(hand() - before) > 1e-3)  # drawn again
+        assert _wait(lambda: np.linalg.norm(hand() - lab.snapshot().arms[0].hand) < 0.02)
     finally:
         c.close()
 

@@ -11,10 +11,15 @@ from ..model.spatial import quat_conj, quat_mul
 from ..plant.simulation import Simulation
 from .labels import HEIGHT, ArmLabel, label_text
 from .layout import ROW, ROW_HEIGHT, SPACING, camera, offsets
-from .meshes import body_mesh
+from .meshes import body_mesh, lathe
 from .plots import arm_color
 
 FIXED = (175, 175, 180)  # the pedestal and shoulder strut: fixed, neutral
+TARGET = (30, 190, 60)
+CUP = (90, 150, 230)
+CUP_Z = 0.05  # [m] the cup's centre along the hand's z axis
+GOAL_Z = 0.12  # [m] the cup's goal frame above the hand (in the world's z)
+LABEL_UP = 0.09  # [m] the tilt label along the goal frame's z axis
 PATH = (185, 185, 185)
 TRACE = (235, 90, 0)
 TINT = 0.75  # an arm's links: this much of its plot colour, the rest white (light enough to show their shading)
@@ -34,10 +39,12 @@ def tint(arm: int) -> tuple[int, int, int]:
 class ArmRow:
     """The lab's scene: the arms in rows of four (layout.offsets), the first on the left as the camera sees them
     (frame_arms), each tinted in its plot colour and labelled centred over it in that colour (labels.ArmLabel);
-    one ArmScene per arm for its base, hand, target, path, trace, push and cup, and the links of all the arms as
-    one batched mesh per body with one instance per arm (`links`, instance i = arm i).
+    one ArmScene per arm for its base, path, trace, push and cup label; the links of all the arms as one batched
+    mesh per body with one instance per arm (`links`, instance i = arm i), and so their hand frames, targets and
+    cups (`hands`, `targets`, `cups`, `cup_goals`).
     Two messages per body and frame move every arm's link, where a node per link and arm would send two per link
-    and arm: the scene's messages are what each browser costs the server."""
+    and arm: the scene's messages are what each browser costs the server (and each node's update costs the
+    scene thread about 60 us of viser's checks)."""
 
     def __init__(self, server: viser.ViserServer, sims, controllers):
         n = len(sims)
@@ -54,17 +61,29 @@ class ArmRow:
                                   height=1.6, position=(float(self.offsets[:, 0].mean()) + 0.18, 0.2, z - 1.0),
                                   cell_size=0.1))
         geoms = visual_geoms(sims[0].model)
+        sc, rest = server.scene, np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         self.links = {}
         for body in sims[0].body_names:
             v, f, c = body_mesh([g for g in geoms if g.body == body])
-            self.links[body] = server.scene.add_batched_meshes_simple(
-                f"/arms/{body}", v, f, batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
-                batched_positions=self.offsets.copy(), batched_colors=np.array([tint(i) for i in range(n)]),
-                lod="off")
+            self.links[body] = sc.add_batched_meshes_simple(
+                f"/arms/{body}", v, f, batched_wxyzs=rest, batched_positions=self.offsets.copy(),
+                batched_colors=np.array([tint(i) for i in range(n)]), lod="off")
+        # every arm's hand frame, target and cup as one node each, one instance per arm (as the links)
+        self.hands = sc.add_batched_axes("/arms/hands", rest, self.offsets.copy(), axes_length=0.07,
+                                         axes_radius=0.004)
+        self.targets = sc.add_batched_meshes_simple("/arms/targets", *sphere(0.018), rest, self.offsets.copy(),
+                                                    batched_colors=instance_colors(TARGET, n), lod="off")
+        # The paper's cup of water (Extension 4) on each hand, with a frame at the desired orientation: shown
+        # for the arms whose task has an orientation (the others' instances at scale 0)
+        self.cups = sc.add_batched_meshes_simple("/arms/cups", *cylinder(0.03, 0.07),
+                                                 rest, self.offsets.copy(), batched_scales=np.zeros(n),
+                                                 batched_colors=instance_colors(CUP, n), lod="off", visible=False)
+        self.cup_goals = sc.add_batched_axes("/arms/cup_goals", rest, self.offsets.copy(), np.zeros(n),
+                                             axes_length=0.05, axes_radius=0.002, visible=False)
 
     def remove(self) -> None:
         """Every node of the row, for a row of another number of arms (a lesson's step: app.LabApp.rearm)."""
-        for h in [*self.links.values(), *self.floors]:
+        for h in [*self.links.values(), *self.floors, self.hands, self.targets, self.cups, self.cup_goals]:
             h.remove()
         for a in self.arms:
             a.remove()
@@ -76,6 +95,18 @@ class ArmRow:
         for j, h in enumerate(self.links.values()):
             h.batched_positions = xpos[:, j] + self.offsets
             h.batched_wxyzs = xquat[:, j]
+        hand, quat = np.stack([s.hand for s in snaps]) + self.offsets, np.stack([s.hand_quat for s in snaps])
+        self.hands.batched_positions, self.hands.batched_wxyzs = hand, quat
+        self.targets.batched_positions = np.stack([s.target for s in snaps]) + self.offsets
+        orient = np.array([s.status["orientation"] for s in snaps])
+        if orient.any():
+            shown = orient.astype(float)
+            self.cups.batched_positions, self.cups.batched_wxyzs = hand + along_z(quat, CUP_Z), quat
+            self.cup_goals.batched_positions = hand + (0.0, 0.0, GOAL_Z)
+            self.cup_goals.batched_wxyzs = np.stack([s.target_quat for s in snaps])
+            self.cups.batched_scales = self.cup_goals.batched_scales = shown
+        if self.cups.visible != orient.any():
+            self.cups.visible = self.cup_goals.visible = bool(orient.any())
         for i, (scene, snap) in enumerate(zip(self.arms, snaps)):
             scene.update(snap, trace)
             far = snap.status.get("far")
@@ -106,18 +137,12 @@ class ArmScene:
         geoms = visual_geoms(sim.model)
         v, f, c = body_mesh([g for g in geoms if g.body == "world"])
         sc.add_mesh_simple(f"{prefix}/base", v, f, color=FIXED)  # neutral: the fixed parts cannot be dragged
-        self.hand = sc.add_frame(f"{prefix}/hand", axes_length=0.07, axes_radius=0.004)
-        self.target = sc.add_icosphere(f"{prefix}/target", radius=0.018, color=(30, 190, 60))
         # the desired path as a wide light band, the hand's trace a thin line on it: both stay visible
         self.path = sc.add_line_segments(f"{prefix}/path", np.zeros((1, 2, 3)), PATH, thickness=0.008)
         self.trace = sc.add_line_segments(f"{prefix}/trace", np.zeros((1, 2, 3)), TRACE, thickness=0.0025)
         self.arrow = sc.add_arrows(f"{prefix}/push", np.zeros((1, 2, 3)), (220, 30, 30), shaft_radius=0.006,
                                    head_radius=0.016, head_length=0.03, visible=False)
-        # The paper's cup of water (Extension 4): on the hand, with a frame at the desired orientation.
-        self.cup = sc.add_cylinder(f"{prefix}/hand/cup", radius=0.03, height=0.07, color=(90, 150, 230),
-                                   position=(0.0, 0.0, 0.05), visible=False)
-        self.cup_goal = sc.add_frame(f"{prefix}/cup_goal", axes_length=0.05, axes_radius=0.002, visible=False)
-        self.cup_label = sc.add_label(f"{prefix}/cup_goal/tilt", "", position=(0.0, 0.0, 0.09), visible=False)
+        self.cup_label = sc.add_label(f"{prefix}/tilt", "", visible=False)  # the cup's tilt (ArmRow's cups)
         self._path, self._trace_n = None, 0  # the path drawn, the trace's segments coloured
         self._shown = (False, False)  # (push arrow, cup) visible, as made above
 
@@ -128,9 +153,8 @@ class ArmScene:
                 h.remove()
 
     def update(self, snap, trace: bool = True) -> None:
-        """Set every node from an arm's Snapshot (call inside `server.atomic()` to send one message)."""
-        self.hand.position, self.hand.wxyz = snap.hand, snap.hand_quat
-        self.target.position = snap.target
+        """Set the arm's own nodes from its Snapshot (call inside `server.atomic()` to send one message); its
+        links, hand, target and cup are the ArmRow's."""
         if self._path is not snap.path:
             self._path = P = snap.path
             self.path.points = np.stack([P[:-1], P[1:]], axis=1).astype(np.float32)
@@ -148,10 +172,37 @@ class ArmScene:
         if (pushing, orient) != self._shown:  # set where they change (viser's own check costs more than this)
             self._shown = (pushing, orient)
             self.arrow.visible = pushing
-            self.cup.visible = self.cup_goal.visible = self.cup_label.visible = orient
-        if orient:
-            self.cup_goal.position, self.cup_goal.wxyz = snap.hand + np.array([0, 0, 0.12]), snap.target_quat
+            self.cup_label.visible = orient
+        if orient:  # above the cup's goal frame, along its z axis
+            self.cup_label.position = snap.hand + (0.0, 0.0, GOAL_Z) + along_z(snap.target_quat[None], LABEL_UP)[0]
             self.cup_label.text = f"cup tilt {tilt_degrees(snap.hand_quat, snap.target_quat):.2f} deg"
+
+
+def along_z(quat: np.ndarray, d: float) -> np.ndarray:
+    """d times the z axis of each rotation (K, 4) w x y z: (K, 3), the third column of its matrix."""
+    w, x, y, z = quat.T
+    return d * np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)
+
+
+def instance_colors(rgb, n: int) -> np.ndarray:
+    """n instances of a batched mesh in the colour `rgb` (0-255) as a single node shows it: viser's client reads
+    instance colours as linear and shows them sRGB-encoded (paler), so they go in decoded (IEC 61966-2-1)."""
+    c = np.asarray(rgb, float) / 255.0
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return np.tile(np.round(255 * lin).astype(np.uint8), (n, 1))
+
+
+def cylinder(radius: float, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """A cylinder about z, centred, with sharp rims: each rim's ring twice (one for the cap, one for the side), so
+    that the side's vertex normals are not averaged with the caps'."""
+    r, h = radius, height / 2
+    return lathe(np.array([[0.0, -h], [r, -h], [r, -h], [r, h], [r, h], [0.0, h]]))
+
+
+def sphere(radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """A sphere's vertices and faces (meshes.lathe of a half circle)."""
+    th = np.linspace(-np.pi / 2, np.pi / 2, 12)[1:-1]
+    return lathe(np.column_stack([radius * np.cos(th), radius * np.sin(th)]), segments=16)
 
 
 def tilt_degrees(quat: np.ndarray, quat_d: np.ndarray) -> float:
