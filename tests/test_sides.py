@@ -309,3 +309,39 @@ def test_the_lab_makes_a_snapshot_when_one_is_wanted(tmp_path):
         assert again.t == t_paused and again.status["paused"]
     finally:
         sides.stop()
+
+
+def test_every_arm_is_drawn_by_its_instance_of_the_batched_hands_targets_and_cups(tmp_path):
+    """The row draws all arms' hand frames, targets and cups as one node each (scene.ArmRow): instance i is arm i's,
+    where its snapshot has it plus the arm's place in the row; a cup shows only on an arm whose task has an
+    orientation, at 0.05 m along its hand's z axis, and its goal frame 0.12 m above the hand."""
+    import viser
+
+    from opspace_lab.server.scene import ArmRow
+
+    lab, _ = _sides(tmp_path, (1, 5, 6))
+    lab.arms[1].set_task("figure8_orient_slow")  # one arm of three with an orientation task
+    lab.tick(300)
+    server = viser.ViserServer(host="127.0.0.1", port=0)
+    try:
+        row = ArmRow(server, [a.runner.sim for a in lab.arms], [1, 5, 6])
+        snaps = lab.snapshot().arms
+        row.update(snaps)
+        for i, (scene, s) in enumerate(zip(row.arms, snaps)):
+            np.testing.assert_allclose(row.hands.batched_positions[i], s.hand + scene.offset, atol=1e-6)
+            np.testing.assert_allclose(np.abs(row.hands.batched_wxyzs[i] @ s.hand_quat), 1.0, atol=1e-6)
+            np.testing.assert_allclose(row.targets.batched_positions[i], s.target + scene.offset, atol=1e-6)
+        assert row.cups.visible and row.cup_goals.visible
+        np.testing.assert_array_equal(row.cups.batched_scales, [0.0, 1.0, 0.0])
+        s, o = snaps[1], row.arms[1].offset
+        hand_z = lab.arms[1].runner.sim.hand_xmat.reshape(3, 3)[:, 2]  # MuJoCo's, at the snapshot's step
+        np.testing.assert_allclose(row.cups.batched_positions[1], s.hand + o + 0.05 * hand_z, atol=1e-6)
+        np.testing.assert_allclose(row.cup_goals.batched_positions[1], s.hand + o + (0, 0, 0.12), atol=1e-6)
+        assert row.arms[1].cup_label.visible and not row.arms[0].cup_label.visible
+        lab.arms[1].set_task("figure8_slow")
+        lab.tick(10)
+        row.update(lab.snapshot().arms)
+        assert not row.cups.visible and not row.cup_goals.visible
+    finally:
+        server.stop()
+        lab.stop()
