@@ -345,3 +345,19 @@ def test_every_arm_is_drawn_by_its_instance_of_the_batched_hands_targets_and_cup
     finally:
         server.stop()
         lab.stop()
+
+
+def test_the_task_menu_shows_a_task_the_lab_set_itself(tmp_path):
+    """A task set by the lab, not by this page's menu (a lesson's step, another page): the menu follows, as the
+    controller's does."""
+    from opspace_lab.server import serve, shutdown
+    from tests.support import free_port as _free_port
+
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, controllers=["1", "5"])
+    try:
+        assert wait_for(lambda: app.task.value == "figure8_slow")
+        lab.post(commands.SetTask("star_slow_high"))
+        assert wait_for(lambda: app.task.value == "star_slow_high")
+        assert wait_for(lambda: [a.settings.task for a in lab.arms] == ["star_slow_high"] * 2)
+    finally:
+        shutdown(app, lab, server)

@@ -257,7 +257,8 @@ class LabApp:
         st = snap.status
         arm = snap.arms[st["selected"]].status
         now = {"arm": arm_choice(st["selected"]), "controller": controller_choice(arm["controller"]),
-               "setting": arm["setting"], "preset": arm["preset"], "speed": st["speed"], "record": st["recording"],
+               "setting": arm["setting"], "task": arm["task"], "preset": arm["preset"], "speed": st["speed"],
+               "record": st["recording"],
                "course": st["course"]["lesson"] if st["course"] else NO_LESSON}
         key = (st["selected"], arm["controller"], arm["setting"], arm["task"], arm["runs"])
         for name, value in now.items():
