@@ -373,3 +373,36 @@ def test_serve_exits_0_on_sigterm_after_another_program_filled_its_disk(small_di
     assert out.wait_for("Recording stopped", timeout=300), out.text()
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(120) == 0, out.text()
+
+
+def test_a_live_segment_holds_the_link_poses_at_pose_rate_and_they_are_the_plant_kinematics(tmp_path):
+    """The live lab records the 3D scene at the recorder's POSE_RATE, as its settings say (it recorded them at the
+    plots' 30 Hz before), and each pose is MuJoCo's forward kinematics of the joint angles at that step."""
+    import mujoco
+    from rerun.chunk import RrdReader
+
+    from opspace_lab.record.writer import POSE_RATE
+
+    lab, clock = _lab(tmp_path)
+    _run(lab, clock, 2.0)
+    q_log = {k: lab.arm.log["q"][k % len(lab.arm.wall)].copy() for k in range(lab.arm.runner.k)}
+    lab.stop()
+    (path,) = lab.session.dir.glob("*.rrd")
+    assert read_recording(path).settings["series_rates"]["world"] == POSE_RATE  # what the file says it holds
+    m = mujoco.MjModel.from_xml_path(str(lab.robot.scene_path))
+    d = mujoco.MjData(m)
+    reader = RrdReader(str(path))
+    times = []
+    for ch in reader.stream(store=reader.recordings()[0]):
+        rb = ch.to_record_batch()
+        if ch.entity_path != "/world/arm/R_WAA" or "Transform3D:translation" not in rb.schema.names:
+            continue
+        t = rb.column("sim_time").cast("int64").to_numpy() * 1e-9
+        for ti, p in zip(t, np.array(rb.column("Transform3D:translation").to_pylist())[:, 0]):
+            d.qpos[:] = q_log[int(round(ti * 1080))]
+            mujoco.mj_kinematics(m, d)
+            np.testing.assert_allclose(p, d.body("R_WAA").xpos, atol=1e-6)
+        times += list(t)
+    times = np.sort(times)
+    rate = (len(times) - 1) / (times[-1] - times[0])
+    assert abs(rate - POSE_RATE) < 0.02 * POSE_RATE, (rate, POSE_RATE)

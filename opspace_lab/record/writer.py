@@ -372,7 +372,12 @@ class RunRecorder:
         self._last_send = self._clock()
 
     def pose_due(self, t: float) -> bool:
-        return t >= self._next_pose - 1e-12
+        return t >= self.next_pose - 1e-12
+
+    @property
+    def next_pose(self) -> float:
+        """[s] sim time from which the next link poses are due (POSE_RATE)."""
+        return self._next_pose
 
     def log_pose(self, t: float, xpos: np.ndarray, xquat: np.ndarray, hand: np.ndarray, elbow: np.ndarray,
                  push: tuple | None = None) -> None:

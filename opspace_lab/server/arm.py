@@ -263,6 +263,7 @@ class Arm:
         r, plots, log, wall = self.runner, self.plots, self.log, self.wall
         sim, step, dt, clock = r.sim, r.step, r.sim.dt, time.time
         far = None  # the runner's far_is_divergence as last set here
+        pose_at = self.recording.next_pose()  # the recorder's link poses at its POSE_RATE
         for i in range(steps):
             k = r.k
             t, row = k * dt, k % RING
@@ -277,9 +278,12 @@ class Arm:
                 return i + 1, message
             if r.saturated_now:
                 self.saturated += 1
-            if (k + 1) * dt >= plots.next_t:  # plots.due(r.t)
-                plots.sample(log, row, r.t, r.task, r.task_start)
+            t = (k + 1) * dt  # r.t
+            if t >= plots.next_t:  # plots.due(r.t)
+                plots.sample(log, row, t, r.task, r.task_start)
+            if t >= pose_at - 1e-12:  # the recorder's pose_due(r.t)
                 self.recording.pose()
+                pose_at = self.recording.next_pose()
         return steps, None
 
     def restart_after_divergence(self, message: str) -> bool:

@@ -217,6 +217,10 @@ class ArmRecording:
         except Exception as err:
             self.failed(err)
 
+    def next_pose(self) -> float:
+        """[s] sim time from which the recorder's next link poses are due; infinity while nothing records."""
+        return self.recorder.next_pose if self.recorder is not None else float("inf")
+
     def due(self) -> bool:
         return self.recorder is not None and self.recorder.due()
 
