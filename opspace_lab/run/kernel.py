@@ -333,9 +333,8 @@ def ensure_compiled() -> dict:
     if first_use is None:
         import logging
         import sys
-        import time
-
         import threading
+        import time
 
         t0 = time.perf_counter()
         loaded, compiled = [], []

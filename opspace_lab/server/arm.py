@@ -278,10 +278,10 @@ class Arm:
                 return i + 1, message
             if r.saturated_now:
                 self.saturated += 1
-            t = (k + 1) * dt  # r.t
-            if t >= plots.next_t:  # plots.due(r.t)
-                plots.sample(log, row, t, r.task, r.task_start)
-            if t >= pose_at - 1e-12:  # the recorder's pose_due(r.t)
+            t_next = (k + 1) * dt  # r.t after the step
+            if t_next >= plots.next_t:  # plots.due(r.t)
+                plots.sample(log, row, t_next, r.task, r.task_start)
+            if t_next >= pose_at - 1e-12:  # the recorder's pose_due(r.t)
                 self.recording.pose()
                 pose_at = self.recording.next_pose()
         return steps, None

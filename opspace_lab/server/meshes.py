@@ -38,6 +38,21 @@ def lathe(profile: np.ndarray, segments: int = 24) -> tuple[np.ndarray, np.ndarr
     return verts, np.array(faces, dtype=np.int32)
 
 
+def sphere(radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """A sphere about the origin (lathe of a half circle)."""
+    th = np.linspace(-np.pi / 2, np.pi / 2, 10)[1:-1]
+    return lathe(np.column_stack([radius * np.cos(th), radius * np.sin(th)]))
+
+
+def cylinder(radius: float, half_length: float, sharp: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """A cylinder about z, centred. sharp: each rim's ring twice (one for the cap, one for the side), so that the
+    side's vertex normals are not averaged with the caps' (a cup; the links keep their softer look)."""
+    r, h = radius, half_length
+    if not sharp:
+        return lathe(np.array([[r, -h], [r, h]]))
+    return lathe(np.array([[0.0, -h], [r, -h], [r, -h], [r, h], [r, h], [0.0, h]]))
+
+
 def primitive(g: VisualGeom) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (in the geom's own frame) and faces of one geom."""
     if g.kind == "box":
@@ -47,12 +62,9 @@ def primitive(g: VisualGeom) -> tuple[np.ndarray, np.ndarray]:
                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]], dtype=np.int32)
         return v.astype(float), f
     if g.kind == "cylinder":
-        r, h = g.size
-        return lathe(np.array([[r, -h], [r, h]]))
+        return cylinder(*g.size)
     if g.kind == "sphere":
-        r = g.size[0]
-        th = np.linspace(-np.pi / 2, np.pi / 2, 10)[1:-1]
-        return lathe(np.column_stack([r * np.cos(th), r * np.sin(th)]))
+        return sphere(g.size[0])
     if g.kind == "capsule":
         r, h = g.size
         th = np.linspace(0, np.pi / 2, 6)

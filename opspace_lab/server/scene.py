@@ -11,7 +11,7 @@ from ..model.spatial import quat_conj, quat_mul
 from ..plant.simulation import Simulation
 from .labels import HEIGHT, ArmLabel, label_text
 from .layout import ROW, ROW_HEIGHT, SPACING, camera, offsets
-from .meshes import body_mesh, lathe
+from .meshes import body_mesh, cylinder, sphere
 from .plots import arm_color
 
 FIXED = (175, 175, 180)  # the pedestal and shoulder strut: fixed, neutral
@@ -75,7 +75,7 @@ class ArmRow:
                                                     batched_colors=instance_colors(TARGET, n), lod="off")
         # The paper's cup of water (Extension 4) on each hand, with a frame at the desired orientation: shown
         # for the arms whose task has an orientation (the others' instances at scale 0)
-        self.cups = sc.add_batched_meshes_simple("/arms/cups", *cylinder(0.03, 0.07),
+        self.cups = sc.add_batched_meshes_simple("/arms/cups", *cylinder(0.03, 0.035, sharp=True),
                                                  rest, self.offsets.copy(), batched_scales=np.zeros(n),
                                                  batched_colors=instance_colors(CUP, n), lod="off", visible=False)
         self.cup_goals = sc.add_batched_axes("/arms/cup_goals", rest, self.offsets.copy(), np.zeros(n),
@@ -190,19 +190,6 @@ def instance_colors(rgb, n: int) -> np.ndarray:
     c = np.asarray(rgb, float) / 255.0
     lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
     return np.tile(np.round(255 * lin).astype(np.uint8), (n, 1))
-
-
-def cylinder(radius: float, height: float) -> tuple[np.ndarray, np.ndarray]:
-    """A cylinder about z, centred, with sharp rims: each rim's ring twice (one for the cap, one for the side), so
-    that the side's vertex normals are not averaged with the caps'."""
-    r, h = radius, height / 2
-    return lathe(np.array([[0.0, -h], [r, -h], [r, -h], [r, h], [r, h], [0.0, h]]))
-
-
-def sphere(radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """A sphere's vertices and faces (meshes.lathe of a half circle)."""
-    th = np.linspace(-np.pi / 2, np.pi / 2, 12)[1:-1]
-    return lathe(np.column_stack([radius * np.cos(th), radius * np.sin(th)]), segments=16)
 
 
 def tilt_degrees(quat: np.ndarray, quat_d: np.ndarray) -> float:
