@@ -2,7 +2,7 @@
 
 The browser lab's own `Lab`, without a browser: three of the paper's controllers side by side on one sim clock,
 the same task, the same scripted elbow push at the same instant, stepped in sim time as fast as the machine goes.
-Commands are what the GUI would post (`opspace_lab.server.commands`); the leaderboard is the lab's live Table 1,
+Commands are what the GUI would post (`opspace_lab.live.commands`); the leaderboard is the lab's live Table 1,
 the RMS hand error over the last whole task cycle. Under `ideal` every controller tracks to a few millimetres
 (controller 5's residual is eq. (48)); the push shows whose null space gives way.
 
@@ -17,8 +17,8 @@ import argparse
 import numpy as np
 
 import opspace_lab as osl
-from opspace_lab.server import commands
-from opspace_lab.server.lab import Lab
+from opspace_lab.live import commands
+from opspace_lab.live.lab import Lab
 
 STEPS = 54  # physics steps a tick (0.05 s at 1080 Hz), as the live lab's thread would take them
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from opspace_lab.server import commands
+from opspace_lab.live import commands
 from tests.support import until
 
 pytestmark = pytest.mark.browser  # run alone, after the rest (pyproject.toml: markers)

@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.server import commands, layout
-from opspace_lab.server.drags import VIEW_DISTANCE, far_text, scaled_pointer, view_scale
-from opspace_lab.server.lab import Lab
+from opspace_lab.live import commands
+from opspace_lab.server import layout
+from opspace_lab.live.drags import far_text
+from opspace_lab.server.pointer import VIEW_DISTANCE, scaled_pointer, view_scale
+from opspace_lab.live.lab import Lab
 from opspace_lab.server.labels import MAX_WIDTH, card, label_text
 from opspace_lab.server.panel import expectation, gain_label
-from opspace_lab.server.pacing import SPEED_HINT, STATUS_LINE_CHARS, Pacing
+from opspace_lab.live.pacing import SPEED_HINT, STATUS_LINE_CHARS, Pacing
 from tests.support import Clock, tick
 
 

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from opspace_lab.server import commands, layout
+from opspace_lab.live import commands
+from opspace_lab.server import layout
 from opspace_lab.server.instructor import FOLDER
 from opspace_lab.server.plots import arm_color
 from opspace_lab.server.scene import tint

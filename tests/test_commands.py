@@ -9,11 +9,11 @@ import json
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.server import commands
-from opspace_lab.server.commands import COMMANDS, REBUILD_INTERVAL, Command
+from opspace_lab.live import commands
+from opspace_lab.live.commands import COMMANDS, REBUILD_INTERVAL, Command
 from opspace_lab.server.controls import CONTROLS, Control
-from opspace_lab.server.lab import Lab
-from opspace_lab.server.session import Session
+from opspace_lab.live.lab import Lab
+from opspace_lab.live.session import Session
 from tests.support import Clock
 
 

@@ -10,9 +10,9 @@ SCENE_THREAD = ("_scene_loop", "update_scene", "show_status", "_show")
 
 
 def test_the_live_server_is_small():
-    for name in ("lab.py", "app.py"):
-        lines = len((PKG / "server" / name).read_text().splitlines())
-        assert lines < 300, f"server/{name}: {lines} lines"
+    for name in ("live/lab.py", "server/app.py"):
+        lines = len((PKG / name).read_text().splitlines())
+        assert lines < 300, f"{name}: {lines} lines"
 
 
 def test_no_function_is_over_80_lines():

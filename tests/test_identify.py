@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.server import commands
+from opspace_lab.live import commands
 from opspace_lab.identify.regression import (
     ordinary_least_squares,
     params_to_vector,
@@ -253,7 +253,7 @@ def test_identify_cli_collect_fit_report(tmp_path, capsys):
 
 
 def test_fitted_files_load_in_the_model_and_the_lab(robot, noisy_fit, tmp_path):
-    from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
+    from opspace_lab.live.lab import REBUILD_INTERVAL, Lab
 
     _, summary = noisy_fit
     for path in summary["files"].values():

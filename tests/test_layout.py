@@ -1,6 +1,7 @@
 """The house's layout: imports run one way between the parts, and there is no import circle anywhere.
 
-model <- control, plant, record <- run <- studies, identify <- server <- lessons <- cli, perf (the package's top level).
+model <- control, plant, record <- run <- studies, identify <- live <- server <- lessons <- cli, perf (the package's top
+level).
 A part may import itself and any part of a lower rank; parts of one rank do not import each other. Every import
 counts, also one inside a function: a deferred import hides a circle, it does not remove it."""
 
@@ -8,15 +9,17 @@ import ast
 import functools
 import importlib.util
 import re
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
 import opspace_lab as osl
 
 PACKAGE = Path(osl.__file__).resolve().parent
-RANK = {"model": 0, "control": 1, "plant": 1, "record": 1, "run": 2, "studies": 3, "identify": 3, "server": 4,
-        "lessons": 5}
-TOP = 6  # cli.py, __main__.py, __init__.py and the perf package (the benchmarks)
+RANK = {"model": 0, "control": 1, "plant": 1, "record": 1, "run": 2, "studies": 3, "identify": 3, "live": 4,
+        "server": 5, "lessons": 6}
+TOP = 7  # cli.py, __main__.py, __init__.py and the perf package (the benchmarks)
 
 
 def modules(root: Path) -> dict[str, Path]:
@@ -113,6 +116,19 @@ def test_imports_run_one_way_between_the_parts():
 
 def test_no_import_circle_between_or_inside_the_parts():
     assert circles(import_graph(PACKAGE, "opspace_lab")) == []
+
+
+def test_the_headless_lab_lessons_and_the_headless_example_load_no_viser():
+    """live/ is the lab without its page: importing it, the lessons (run headless in sim time) or example 06 loads
+    neither viser nor segno (the QR code); server/ does (the check can fail)."""
+    code = ("import sys, runpy; import opspace_lab.live, opspace_lab.lessons, opspace_lab.lessons.runner; "
+            "runpy.run_path(sys.argv[1], run_name='not_main'); "
+            "print(sorted(m for m in ('viser', 'segno') if m in sys.modules)); import opspace_lab.server; "
+            "print(sorted(m for m in ('viser', 'segno') if m in sys.modules))")
+    example = ROOT / "examples" / "06_three_arms_headless.py"
+    out = subprocess.run([sys.executable, "-c", code, str(example)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:2] == ["[]", "['segno', 'viser']"]
 
 
 def test_the_top_level_holds_the_command_line_and_the_subpackages_only():

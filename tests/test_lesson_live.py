@@ -12,10 +12,10 @@ import opspace_lab as osl
 from opspace_lab.lessons import LESSONS, get_lesson
 from opspace_lab.lessons.live import syllabus
 from opspace_lab.lessons.runner import STEPS, run_step
-from opspace_lab.server import commands
-from opspace_lab.server.arm import RING
+from opspace_lab.live import commands
+from opspace_lab.live.arm import RING
 from opspace_lab.server.controls import BY_KEY, check
-from opspace_lab.server.lab import Lab
+from opspace_lab.live.lab import Lab
 from tests.support import Clock
 
 

@@ -12,7 +12,7 @@ from opspace_lab.lessons import LESSONS, get_lesson
 from opspace_lab.lessons.guide import guide_markdown
 from opspace_lab.lessons.model import Action, Claim, Step, measure, ratio, worst
 from opspace_lab.lessons.runner import StepResult, run_lesson
-from opspace_lab.server.commands import Push
+from opspace_lab.live.commands import Push
 
 GUIDE = Path(__file__).resolve().parent.parent / "docs" / "lessons.md"
 

@@ -14,7 +14,7 @@ import pytest
 
 from opspace_lab.lessons import LESSONS, get_lesson
 from opspace_lab.lessons.live import syllabus
-from opspace_lab.server import commands
+from opspace_lab.live import commands
 from opspace_lab.server._viser_compat import handle_uuid
 from tests.support import free_port, until
 

@@ -14,8 +14,8 @@ import pytest
 import opspace_lab as osl
 from opspace_lab.control.external import LawError, LawSpec, parse_law
 from opspace_lab.control.law_state import ExternalController
-from opspace_lab.server import commands
-from opspace_lab.server.lab import REBUILD_INTERVAL, TAU_JUMP_LIMIT, Lab
+from opspace_lab.live import commands
+from opspace_lab.live.lab import REBUILD_INTERVAL, TAU_JUMP_LIMIT, Lab
 from opspace_lab.studies import law_card
 from tests.conftest import wait_for
 from tests.support import Client, Clock, free_port

@@ -17,9 +17,9 @@ import opspace_lab as osl
 from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording
 from opspace_lab.record.writer import SERIES_RATE
-from opspace_lab.server import commands
-from opspace_lab.server.commands import REBUILD_INTERVAL
-from opspace_lab.server.lab import Lab
+from opspace_lab.live import commands
+from opspace_lab.live.commands import REBUILD_INTERVAL
+from opspace_lab.live.lab import Lab
 from tests.conftest import LineReader, wait_for
 from tests.support import Clock
 
@@ -302,7 +302,7 @@ def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
 
 
 def test_two_sessions_started_in_the_same_second_keep_their_own_folders(tmp_path, monkeypatch):
-    from opspace_lab.server import session as lab_module
+    from opspace_lab.live import session as lab_module
 
     made = []
     real = lab_module.new_folder

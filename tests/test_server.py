@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.server import commands
+from opspace_lab.live import commands
 from opspace_lab.server import serve, shutdown
 from opspace_lab.server._viser_compat import click_callbacks
 from tests.conftest import LineReader, wait_for
@@ -91,7 +91,7 @@ def test_bumpless_switch_torque_jump_is_bounded():
     """Switching from 5 to any other controller mid-figure: from one step to the next the commanded torque
     changes by less than TAU_JUMP_LIMIT, through the switch and its cross-fade, though the two laws differ by
     several N m (controller 6 leaves the null-space gravity uncompensated)."""
-    from opspace_lab.server.lab import TAU_JUMP_LIMIT, Lab
+    from opspace_lab.live.lab import TAU_JUMP_LIMIT, Lab
 
     worst_gap = 0.0
     for number in (1, 2, 3, 4, 6, 7, 8):
@@ -211,7 +211,7 @@ def test_divergence_is_detected_and_reset_within_one_second_of_sim_time(lab_serv
 
 def test_lab_reports_divergence_time_in_sim_time():
     """Stepped by hand: from the unstable change to the reset, less than 1 s of sim time passes."""
-    from opspace_lab.server.lab import Lab
+    from opspace_lab.live.lab import Lab
 
     lab = Lab(osl.load_robot(), recordings=None)
     lab.tick(540)
@@ -267,7 +267,7 @@ def test_sigterm_stops_the_server_and_finalises_the_last_recording(tmp_path, spa
 
 def test_plant_changes_start_a_new_run_and_recording(tmp_path):
     """Preset, model and knob changes rebuild the plant: a new run at the default posture, a new file."""
-    from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
+    from opspace_lab.live.lab import REBUILD_INTERVAL, Lab
 
     clock = [0.0]
     lab = Lab(osl.load_robot(), recordings=tmp_path, clock=lambda: clock[0])

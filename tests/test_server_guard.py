@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.server import commands
+from opspace_lab.live import commands
 from opspace_lab.record.reader import read_recording
 from opspace_lab.server import serve, shutdown
 from opspace_lab.server.launch import bind_warning, is_loopback, url
-from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
+from opspace_lab.live.lab import REBUILD_INTERVAL, Lab
 from tests.conftest import wait_for
 from tests.support import Client, free_port as _free_port
 

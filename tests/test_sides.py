@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.server import commands
+from opspace_lab.live import commands
 from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording, recorded_pushes
-from opspace_lab.server.lab import REBUILD_INTERVAL, Lab, parse_controllers
+from opspace_lab.live.lab import REBUILD_INTERVAL, Lab, parse_controllers
 from tests.conftest import wait_for
 from tests.support import Clock
 
@@ -143,7 +143,7 @@ def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
 def test_the_clock_slows_down_where_the_machine_cannot_keep_up(tmp_path):
     """A real-time factor below SLOW_BELOW at two checks running lowers every arm's speed to what was kept, with a
     notice; one low check (a burst) does not, nor any in the CONNECT_GRACE after a browser connects."""
-    from opspace_lab.server.pacing import CONNECT_GRACE, SLOW_CHECK
+    from opspace_lab.live.pacing import CONNECT_GRACE, SLOW_CHECK
 
     sides, clock = _sides(tmp_path, (5, 6))
     sides.post(commands.ClientJoined())  # a browser's first scene: no slow-down for a while
@@ -239,7 +239,7 @@ def test_the_3d_view_is_sent_less_often_before_the_clock_is_slowed():
     """Physics first: a real-time factor below 0.97 lowers the side-by-side scene rate (by 0.7 at each check, to
     MIN_SCENE_RATE at least) and the status says so; kept up (0.99), it goes back up 2 Hz a check, to
     SIDE_SCENE_RATE at most; a paused lab changes nothing. One arm's view starts at SCENE_RATE."""
-    from opspace_lab.server.pacing import MIN_SCENE_RATE, RATE_CHECK, SCENE_RATE, SIDE_SCENE_RATE, Pacing
+    from opspace_lab.live.pacing import MIN_SCENE_RATE, RATE_CHECK, SCENE_RATE, SIDE_SCENE_RATE, Pacing
 
     assert Pacing(1, 0.0).scene_rate == SCENE_RATE
     p, now = Pacing(2, 0.0), [0.0]
@@ -289,7 +289,7 @@ def test_arms_stepped_in_blocks_run_as_arms_stepped_in_turn(tmp_path):
 def test_the_lab_makes_a_snapshot_when_one_is_wanted(tmp_path):
     """The simulation thread publishes a snapshot when the page asks (fresh_snapshot: one made after the call) and
     otherwise every PUBLISH_PERIOD at most often; a paused lab still answers."""
-    from opspace_lab.server.published import PUBLISH_PERIOD
+    from opspace_lab.live.published import PUBLISH_PERIOD
 
     sides = Lab(osl.load_robot(), (5, 6), recordings=None)
     made = []

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.server import commands
+from opspace_lab.live import commands
 from opspace_lab.control.catalog import CONTROLLERS, LESSONS
-from opspace_lab.server.lab import NOTICE_LIFETIME, Lab
+from opspace_lab.live.lab import NOTICE_LIFETIME, Lab
 from tests.support import Clock
 
 
@@ -102,7 +102,7 @@ def test_the_plots_ring_keeps_the_last_rows_in_order():
     after clear (the plots' history and the hand's trace)."""
     from collections import deque
 
-    from opspace_lab.server.scoring import Ring
+    from opspace_lab.live.scoring import Ring
 
     ring, ref = Ring(5, 2), deque(maxlen=5)
     assert ring.array().shape == (0, 2)

@@ -27,12 +27,13 @@ from websockets.exceptions import ConnectionClosed
 
 import opspace_lab as osl
 from opspace_lab.record.reader import read_recording
-from opspace_lab.server import commands, serve, shutdown
+from opspace_lab.live import commands
+from opspace_lab.server import serve, shutdown
 from opspace_lab.server._viser_compat import handle_uuid, live_connection, message_types
 from opspace_lab.server.door import BURST, MAX_MESSAGE, PAGE_MESSAGES, Throttle
 from opspace_lab.server.gate import TOKEN_INTERVAL, Gate
 from opspace_lab.server.instructor import FOLDER
-from opspace_lab.server.lab import REBUILD_INTERVAL, Lab
+from opspace_lab.live.lab import REBUILD_INTERVAL, Lab
 from opspace_lab.server.reach import interface_addresses
 from tests.conftest import LineReader, wait_for
 from tests.support import Client, free_port

@@ -172,8 +172,8 @@ def test_compare_of_a_seventeen_segment_session_lists_every_segment_in_a_legend_
     would hide four)."""
     from opspace_lab.record.compare import legend_groups
     from opspace_lab.record.reader import read_recording
-    from opspace_lab.server import commands
-    from opspace_lab.server.lab import Lab
+    from opspace_lab.live import commands
+    from opspace_lab.live.lab import Lab
     from tests.support import Clock, tick
 
     clock = Clock()

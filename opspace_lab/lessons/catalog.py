@@ -6,7 +6,7 @@ tests/test_lessons.py; where the lab does not show what the paper says, the step
 
 from __future__ import annotations
 
-from ..server.commands import Push
+from ..live.commands import Push
 from .model import Action, Claim, Lesson, Pull, Release, Replay, Step, best, measure, ratio, worst
 
 ALL = (1, 2, 3, 4, 5, 6, 7, 8)

@@ -18,7 +18,7 @@ import viser
 from ..model.robot import Robot, load_robot
 from ..server.export import FPS, free_port
 from ..server.labels import FACING, card
-from ..server.lab import Lab
+from ..live.lab import Lab
 from ..server.layout import LABEL_Z, MID_Y, camera, offsets
 from ..server.scene import ArmRow
 from .catalog import LESSONS

@@ -14,7 +14,7 @@ instructor's: the Lesson controls are controls, and a watcher's press is refused
 
 from __future__ import annotations
 
-from ..server.lab import Lab
+from ..live.lab import Lab
 from .model import Lesson
 from .runner import act, step_settings
 

@@ -14,9 +14,9 @@ import numpy as np
 
 from ..control.tasks import get_task
 from ..model.robot import Robot, load_robot
-from ..server import commands
-from ..server.arm import RING, ArmSettings
-from ..server.lab import Lab
+from ..live import commands
+from ..live.arm import RING, ArmSettings
+from ..live.lab import Lab
 from ..plant.presets import PushReplay
 from .model import Action, Lesson, Pull, Release, Replay, Step
 

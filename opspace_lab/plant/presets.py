@@ -160,6 +160,11 @@ class Push:
         return self.start <= t < self.start + self.duration
 
 
+# The scripted push of the paper's compliance test (Extension 5; studies.push, the lab's Push button): 10 N
+# lateral (+x, away from the body) at the elbow joint, for 0.5 s, mid-figure.
+PUSH = Push(body="R_EB", point=(0.0, 0.0, 0.0), force=(10.0, 0.0, 0.0), start=6.0, duration=0.5)
+
+
 @dataclass(frozen=True, eq=False)
 class PushReplay:
     """The pushes and drags of a recording, applied again as forces: each recorded row (sim time t [s], link,

@@ -116,7 +116,7 @@ class Runner:
     @property
     def far_is_divergence(self) -> bool:
         """A hand beyond MAX_TASK_ERROR of its target ends the run; the live lab's arms set False: an arm pulled
-        that far by a drag is far, not unstable (server/arm.py)."""
+        that far by a drag is far, not unstable (live/arm.py)."""
         return self.par[kernel.FAR] != 0.0
 
     @far_is_divergence.setter

@@ -10,7 +10,7 @@ import time
 import viser
 
 from ..model.dynamics import param_sets
-from . import commands as cmd
+from ..live import commands as cmd
 from ._viser_compat import handle_uuid
 from .controls import (BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, NO_LESSON, Control, arm_choice,
                        controller_choice, with_options)
@@ -19,7 +19,7 @@ from .instructor import Instructor, escape_markdown, literal
 from .panel import (INTRO, PANEL_CSS, REALISTIC, add_control, course_card, expectation,
                     gain_label, leaderboard)
 from .plots import LivePlots
-from .lab import Lab, LabSnapshot
+from ..live.lab import Lab, LabSnapshot
 from .layout import camera
 from .pointer import Pointer
 from .scene import ArmRow

@@ -18,7 +18,7 @@ from ..control.catalog import CONTROLLERS
 from ..control.tasks import TASKS
 from ..plant.knobs import knob_fields
 from ..plant.presets import PRESETS
-from . import commands as cmd
+from ..live import commands as cmd
 
 TASK_CHOICES = (*TASKS, "hold")
 CONTROLLER_CHOICES = tuple(f"{i.number}: {i.name}" for i in CONTROLLERS.values())  # full names: the lesson

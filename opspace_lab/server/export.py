@@ -18,9 +18,9 @@ from ..control.catalog import controller_info
 from ..control.tasks import get_task
 from ..model.robot import Robot, load_robot
 from ..plant.presets import get_preset
-from .arm import ArmSettings
-from .commands import Push
-from .lab import Lab
+from ..live.arm import ArmSettings
+from ..live.commands import Push
+from ..live.lab import Lab
 from .scene import ArmRow
 
 FPS = 30.0

@@ -23,7 +23,7 @@ import time
 
 from ._viser_compat import (GuiUpdateMessage, SceneNodeClickMessage, SceneNodeDragMessage, ViewerCameraMessage,
                             resend_value)
-from .commands import MAX_DRAG_REACH, drag_point_ok
+from ..live.commands import MAX_DRAG_REACH, drag_point_ok
 from .controls import Control, check
 from .door import Tally
 

@@ -15,7 +15,7 @@ from ..model.robot import Robot, load_robot
 from ..record.writer import MAX_RECORDING_GB
 from .app import LabApp
 from .door import Door
-from .lab import Lab
+from ..live.lab import Lab
 from .preflight import check_bind, check_origins, check_token, warm_up
 from .reach import interface_addresses, qr_text, served_hosts
 

@@ -1,14 +1,32 @@
 """A browser's pointer on the arms' links (the gate has let the message through): a click selects the arm and
-names the link; a drag pulls the link with a spring toward the pointer, at the view's scale (drags.view_scale),
-in the arm's own frame (each arm is drawn at its offset in the row). Only commands come out (the lab's mailbox)."""
+names the link; a drag pulls the link with a spring toward the pointer, at the view's scale (view_scale),
+in the arm's own frame (each arm is drawn at its offset in the row). Only commands come out (the lab's mailbox).
+
+A drag pulls at the arm's own scale (view_scale): the spring's end moves with the pointer as it would seen from the
+one-arm view's distance, so that a drag of so many pixels pulls about as hard in the eight-arm view (a pixel
+there is three times as many metres) as beside one arm; 50 x 30 px gives the lessons' 10-40 N at 300 N/m."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import commands as cmd
-from .drags import scaled_pointer, view_scale
+from ..live import commands as cmd
 from .panel import JOINT_MOTION
+
+VIEW_DISTANCE = 1.25  # [m] the one-arm view's camera to the arm's links (layout.camera): there a drag is unscaled
+
+
+def view_scale(camera_position, grab) -> float:
+    """The factor from the pointer's displacement (at the grabbed point, seen from `camera_position`) to the
+    spring's: VIEW_DISTANCE / distance, at most 1 (a closer view pulls as the pointer goes)."""
+    d = float(np.linalg.norm(np.asarray(camera_position, float) - np.asarray(grab, float)))
+    return VIEW_DISTANCE / d if np.isfinite(d) and d > VIEW_DISTANCE else 1.0
+
+
+def scaled_pointer(grab, pointer, scale: float) -> tuple[float, float, float]:
+    """Where the spring pulls: the grabbed point plus the pointer's displacement times `scale`."""
+    g = np.asarray(grab, float)
+    return tuple(float(x) for x in g + scale * (np.asarray(pointer, float) - g))
 
 
 class Pointer:

@@ -17,11 +17,9 @@ import numpy as np
 from ..control.catalog import CONTROLLERS
 from ..control.external import column, is_law, tag_of
 from ..plant.knobs import as_knobs
-from ..plant.presets import Push
+from ..plant.presets import PUSH, Push
 from ..run.parallel import run_all
 
-# The scripted push: 10 N lateral (+x, away from the body) at the elbow joint, for 0.5 s, mid-figure.
-PUSH = Push(body="R_EB", point=(0.0, 0.0, 0.0), force=(10.0, 0.0, 0.0), start=6.0, duration=0.5)
 TASK = "figure8_slow"
 RECOVERED = 0.1  # fraction of the peak elbow displacement
 

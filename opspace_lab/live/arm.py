@@ -17,9 +17,8 @@ import numpy as np
 from ..control.external import gains_for
 from ..control.tasks import get_task
 from ..model.robot import Robot
-from ..plant.presets import get_preset
+from ..plant.presets import PUSH, get_preset
 from ..run.runner import Runner, StepLog
-from ..studies.push import PUSH
 from .commands import MAX_DRAG_REACH, drag_point_ok
 from .drags import PULL_GRACE, far_text
 from .laws import FALLBACK, LawTable, display, is_law

@@ -36,7 +36,7 @@ TICK_PERIOD = 0.002  # [s] of wall time: the simulation thread's tick at most th
 NOTICE_LIFETIME = 12.0  # [s] of wall time a notice stays on the page
 TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque from one step to the next
 
-log = logging.getLogger("opspace_lab.server")
+log = logging.getLogger("opspace_lab.live")
 
 
 class Lab:
@@ -102,7 +102,7 @@ class Lab:
 
     def post(self, cmd: Command) -> None:
         if not isinstance(cmd, Command):
-            raise TypeError(f"{cmd!r} is not a lab command (opspace_lab.server.commands)")
+            raise TypeError(f"{cmd!r} is not a lab command (opspace_lab.live.commands)")
         self.intake.post(cmd)
 
     def notify(self, text: str) -> None:

@@ -24,7 +24,7 @@ VIEW_DOWN_BELOW, VIEW_UP_ABOVE = 0.97, 0.99  # real-time factors at which the vi
 SPEED_HINT = "fewer arms or tabs help."  # what helps: each page renders on some machine's cores
 STATUS_LINE_CHARS = 56  # [characters] of one line of the panel at 1366x768 (342 px of about 5.9 px each, less a margin)
 
-log = logging.getLogger("opspace_lab.server")
+log = logging.getLogger("opspace_lab.live")
 
 
 def max_scene_rate(arms: int) -> float:

@@ -28,7 +28,7 @@ from ..run import recording
 
 MIN_FREE_BYTES = 1e6  # recording stops while this much is still free on its disk: room for the last send and the
 #                      footer, so that the file closes whole (a write cut off by a full disk leaves a torn frame)
-log = logging.getLogger("opspace_lab.server")
+log = logging.getLogger("opspace_lab.live")
 
 
 def new_folder(parent: Path, name: str) -> Path:

@@ -2,9 +2,7 @@
 pushes every other arm with the dragged arm's spring force of that same step, the same force in world
 coordinates, at the same point of the same link in that link's coordinates: one push, N laws' answers.
 
-A drag pulls at the arm's own scale (view_scale): the spring's end moves with the pointer as it would seen from the
-one-arm view's distance, so that a drag of so many pixels pulls about as hard in the eight-arm view (a pixel
-there is three times as many metres) as beside one arm; 50 x 30 px gives the lessons' 10-40 N at 300 N/m. An arm
+(The page scales a pointer to the arm's own scale before it posts a drag: server.pointer.view_scale.) An arm
 pulled far from its target is shown so (far_text), not reset: only a law that blows up resets, or one that leaves
 the hand beyond FAR with nothing pulling it (arm.py)."""
 
@@ -12,23 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-VIEW_DISTANCE = 1.25  # [m] the one-arm view's camera to the arm's links (layout.camera): there a drag is unscaled
 PULLED_FAR = 0.1  # [m] a hand this far from its target under a force is "pulled far"
 FAR = 0.5  # [m] (run.runner.MAX_TASK_ERROR) and this far without one: "far from its target"
 PULL_GRACE = 2.0  # [s] after a push or drag ends, a hand beyond FAR is still the pull's doing; then a divergence
-
-
-def view_scale(camera_position, grab) -> float:
-    """The factor from the pointer's displacement (at the grabbed point, seen from `camera_position`) to the
-    spring's: VIEW_DISTANCE / distance, at most 1 (a closer view pulls as the pointer goes)."""
-    d = float(np.linalg.norm(np.asarray(camera_position, float) - np.asarray(grab, float)))
-    return VIEW_DISTANCE / d if np.isfinite(d) and d > VIEW_DISTANCE else 1.0
-
-
-def scaled_pointer(grab, pointer, scale: float) -> tuple[float, float, float]:
-    """Where the spring pulls: the grabbed point plus the pointer's displacement times `scale`."""
-    g = np.asarray(grab, float)
-    return tuple(float(x) for x in g + scale * (np.asarray(pointer, float) - g))
 
 
 def far_text(error: float, pushed: bool) -> str | None:
