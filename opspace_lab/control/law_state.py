@@ -5,6 +5,8 @@ controller's own model, and checks what it returns."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..model.dynamics import hand_terms
@@ -12,6 +14,10 @@ from .external import DEFAULT_GAINS_FROM, LawError, LawSpec, failure, load_law
 from .kernels import orientation_error
 from .registry import make_controller
 from .target import A_D, OMEGA_D, OMEGADOT_D, P_D, QUAT_D, V_D
+
+if TYPE_CHECKING:
+    from ..model.dynamics import ControllerModel
+    from .gains import Gains
 
 
 class LawState:
@@ -42,6 +48,32 @@ class LawState:
     __slots__ = ("t", "dt", "m", "n", "q", "qd", "x", "xd", "quat", "omega", "x_d", "xd_d", "xdd_d", "quat_d",
                  "omega_d", "omegadot_d", "e_o", "J", "Jdot_qd", "M", "h", "gains", "null_cost_grad", "_g",
                  "_model")
+
+    t: float
+    dt: float
+    m: int
+    n: int
+    q: np.ndarray
+    qd: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    quat: np.ndarray
+    omega: np.ndarray
+    x_d: np.ndarray
+    xd_d: np.ndarray
+    xdd_d: np.ndarray
+    quat_d: np.ndarray | None
+    omega_d: np.ndarray | None
+    omegadot_d: np.ndarray | None
+    e_o: np.ndarray
+    J: np.ndarray
+    Jdot_qd: np.ndarray
+    M: np.ndarray
+    h: np.ndarray
+    gains: Gains
+    null_cost_grad: np.ndarray
+    _g: np.ndarray | None
+    _model: ControllerModel
 
     @property
     def g(self) -> np.ndarray:
