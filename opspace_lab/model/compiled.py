@@ -12,8 +12,15 @@ from __future__ import annotations
 import hashlib
 import sys
 from pathlib import Path
+from types import ModuleType
 
 STAMP = "sources.sha256"
+
+
+def _source(mod: ModuleType) -> bytes:
+    """The bytes of a module's source file (every module refresh hashes is one of the lab's, from a file)."""
+    assert mod.__file__ is not None, f"{mod.__name__} has no source file"
+    return Path(mod.__file__).read_bytes()
 
 
 def refresh(module: str, *others: str) -> bool:
@@ -22,7 +29,7 @@ def refresh(module: str, *others: str) -> bool:
     from numba.core.registry import CPUDispatcher
 
     mods = [sys.modules[name] for name in (module, *others)]
-    digest = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in mods)).hexdigest()
+    digest = hashlib.sha256(b"".join(_source(m) for m in mods)).hexdigest()
     cached = [f for f in vars(mods[0]).values()
               if isinstance(f, CPUDispatcher) and f.__module__ == module and f._cache.cache_path]
     if not cached:

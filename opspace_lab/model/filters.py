@@ -71,8 +71,8 @@ class FilteredDerivative:
         self.reset()
 
     def reset(self) -> None:
-        self.mem = None
-        self._key = None
+        self.mem: np.ndarray | None = None
+        self._key: tuple[int, float] | None = None
 
     def buffers(self, size: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(mem, conf) of derivative_step for x of `size` values sampled every dt [s]."""
@@ -83,6 +83,7 @@ class FilteredDerivative:
                 conf[0:3], conf[3:5] = butterworth2(min(self.cutoff_hz / nyquist, 0.99))
                 conf[5] = 1.0
             self.mem, self.conf, self._key = np.zeros((5, size)), conf, (size, dt)
+        assert self.mem is not None  # set with _key
         return self.mem, self.conf
 
     def __call__(self, x: np.ndarray, dt: float) -> np.ndarray:
