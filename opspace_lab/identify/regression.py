@@ -12,6 +12,7 @@ files from `fit` and the report from `report`. Pure functions.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -34,14 +35,14 @@ def regressor(model: ControllerModel, q: np.ndarray, qd: np.ndarray, qdd: np.nda
 
 
 def link_vector(p: LinkParams) -> np.ndarray:
-    I = p.I_o
-    return np.array([p.m, *p.mc, I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2], p.viscous])
+    I_o = p.I_o
+    return np.array([p.m, *p.mc, I_o[0, 0], I_o[0, 1], I_o[1, 1], I_o[0, 2], I_o[1, 2], I_o[2, 2], p.viscous])
 
 
 def link_params(phi_link: np.ndarray) -> LinkParams:
     m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz, visc = phi_link
-    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    return LinkParams(float(m), np.array([hx, hy, hz]), I, float(visc))
+    I_o = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return LinkParams(float(m), np.array([hx, hy, hz]), I_o, float(visc))
 
 
 def params_to_vector(params: dict[str, LinkParams], joint_names) -> np.ndarray:
@@ -79,10 +80,16 @@ def regression(model: ControllerModel, q, qd, qdd, tau, chunk: int = 1000) -> Re
     for k0 in range(0, len(q), chunk):
         rows = [np.hstack((regressor(model, *x), t[:, None]))
                 for *x, t in zip(q[k0:k0 + chunk], qd[k0:k0 + chunk], qdd[k0:k0 + chunk], tau[k0:k0 + chunk])]
-        Rz = np.linalg.qr(np.vstack([Rz] + rows), mode="r")
+        Rz = _r_factor(np.vstack([Rz] + rows))
     if Rz.shape[0] < P + 1:
         raise ValueError(f"{len(q)} samples give {len(q) * model.n} torque values: need at least {P + 1}")
     return _compressed(Rz, len(q) * model.n)
+
+
+def _r_factor(A: np.ndarray) -> np.ndarray:
+    """The R factor of A's QR: np.linalg.qr(A, mode="r"), which returns R alone (numpy's stubs type every mode's
+    result as a QRResult of Q and R)."""
+    return cast(np.ndarray, np.linalg.qr(A, mode="r"))
 
 
 def _compressed(Rz: np.ndarray, rows: int) -> Regression:
@@ -95,7 +102,7 @@ def regression_from_rows(Y: np.ndarray, tau: np.ndarray) -> Regression:
     """The same from an explicit stacked Y (K n, P) and tau (K n,)."""
     if Y.ndim != 2 or tau.shape != (Y.shape[0],) or Y.shape[0] <= Y.shape[1]:
         raise ValueError(f"regressor {Y.shape} and torques {tau.shape} do not match: need (K, P), (K,), K > P")
-    return _compressed(np.linalg.qr(np.hstack((Y, tau[:, None])), mode="r"), Y.shape[0])
+    return _compressed(_r_factor(np.hstack((Y, tau[:, None]))), Y.shape[0])
 
 
 @dataclass(frozen=True, eq=False)

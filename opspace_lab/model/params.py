@@ -167,7 +167,8 @@ def load_params(path: str | Path, joint_names: tuple[str, ...]) -> dict[str, Lin
         rows[name] = LinkParams(float(v[0]), v[1:4].copy(), I_o, float(v[10]), float(v[11]) if len(v) > 11 else 0.0)
     missing = [n for n in joint_names if n not in rows]
     if missing:
-        raise ValueError(f"{path.name}: missing rows for joints {', '.join(missing)} (every joint needs {' '.join(FIELDS)})")
+        raise ValueError(f"{path.name}: missing rows for joints {', '.join(missing)} "
+                         f"(every joint needs {' '.join(FIELDS)})")
     return {n: rows[n] for n in joint_names}
 
 
@@ -192,7 +193,7 @@ def save_params(path: str | Path, params: dict[str, LinkParams], header: str = "
     """Write a set in the format `load_params` reads."""
     lines = [f"# {h}" for h in header.splitlines()] + ["# name " + " ".join(FIELDS + OPTIONAL)]
     for name, p in params.items():
-        I = p.I_o
-        vals = [p.m, *p.mc, I[0, 0], I[0, 1], I[0, 2], I[1, 1], I[1, 2], I[2, 2], p.viscous, p.coulomb]
+        I_o = p.I_o
+        vals = [p.m, *p.mc, I_o[0, 0], I_o[0, 1], I_o[0, 2], I_o[1, 1], I_o[1, 2], I_o[2, 2], p.viscous, p.coulomb]
         lines.append(name + " " + " ".join(f"{x: .9e}" for x in vals))
     Path(path).write_text("\n".join(lines) + "\n")
