@@ -112,7 +112,7 @@ def consistent_start(phi: np.ndarray, min_friction: float = 1e-6, max_com: float
         lp = link_params(p)
         m = max(lp.m, MIN_MASS)
         c = lp.mc / m
-        c *= min(1.0, max_com / max(np.linalg.norm(c), 1e-300))
+        c *= min(1.0, max_com / max(float(np.linalg.norm(c)), 1e-300))
         w, U = np.linalg.eigh(LinkParams(m, m * c, lp.I_o).I_c)
         w = np.maximum(w, max(min_eig * w.max(), 1e-9))
         out.append(link_vector(from_com(m, c, (U * w) @ U.T, max(lp.viscous, min_friction))))

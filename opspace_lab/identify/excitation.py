@@ -111,7 +111,7 @@ def plant_truth(sim: Simulation) -> dict[str, LinkParams]:
     m = sim.model
     names = sim.robot.joint_names
     ids = {m.body(n).id: n for n in names}
-    acc = {n: [0.0, np.zeros(3), np.zeros((3, 3))] for n in names}  # mass, first moment, inertia about origin
+    acc = {n: LinkParams(0.0, np.zeros(3), np.zeros((3, 3))) for n in names}  # the sums over each joint's bodies
     for b in range(1, m.nbody):
         owner, R, p = b, np.eye(3), np.zeros(3)  # pose of body b in its owner's frame
         while owner not in ids and owner > 0:
@@ -127,10 +127,8 @@ def plant_truth(sim: Simulation) -> dict[str, LinkParams]:
         Ri = R @ Ri.reshape(3, 3)
         lp = from_com(m.body_mass[b], p + R @ m.body_ipos[b], Ri @ np.diag(m.body_inertia[b]) @ Ri.T)
         a = acc[ids[owner]]
-        a[0] += lp.m
-        a[1] = a[1] + lp.mc
-        a[2] = a[2] + lp.I_o
-    return {n: LinkParams(a[0], a[1], a[2], float(sim.viscous[i])) for i, (n, a) in enumerate(acc.items())}
+        acc[ids[owner]] = LinkParams(a.m + lp.m, a.mc + lp.mc, a.I_o + lp.I_o)
+    return {n: LinkParams(a.m, a.mc, a.I_o, float(sim.viscous[i])) for i, (n, a) in enumerate(acc.items())}
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,7 +149,7 @@ def collect(preset: str | Preset = "sarcos", duration: float = DEFAULT_DURATION,
     if not np.isfinite(duration) or duration < MIN_DURATION:
         raise ValueError(f"duration must be a number of seconds >= {MIN_DURATION}, got {duration!r}")
     robot = robot or load_robot()
-    pre = get_preset(preset).with_knobs(**knobs)
+    pre = (preset if isinstance(preset, Preset) else get_preset(preset)).with_knobs(**knobs)
     sim = Simulation(robot, param_set(robot, pre.plant_params), pre.payload, param_set(robot, pre.plant_friction),
                      pre.plant_bias(robot.n), pre.coulomb_scale)
     model = controller_model(robot, pre.model_params, pre.model_error, seed)
@@ -237,7 +235,7 @@ class Samples:
     qdd: np.ndarray
     tau: np.ndarray
 
-    def split(self, fraction: float) -> tuple["Samples", "Samples"]:
+    def split(self, fraction: float) -> tuple[Samples, Samples]:
         """The first `fraction` of the samples in time, and the rest (held out)."""
         k = int(round(fraction * len(self.t)))
         head = Samples(self.t[:k], self.q[:k], self.qd[:k], self.qdd[:k], self.tau[:k])

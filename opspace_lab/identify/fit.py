@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -26,7 +27,7 @@ DEFAULT_CUTOFF = 10.0  # [Hz] zero-phase low-pass for noisy data (below SL's 21.
 UNSEEN_MASS = 1.0  # [kg] given to a link whose mass no torque depends on, so that its first moment has a COM
 
 
-def fit(data: str | Path, out: str | Path, cutoff: float | None | str = "auto", holdout: float = 0.25,
+def fit(data: str | Path, out: str | Path, cutoff: float | None | Literal["auto"] = "auto", holdout: float = 0.25,
         robot: Robot | None = None) -> dict:
     """Fit the three estimates to the first (1 - holdout) of `data` (identify collect's .npz); write them to
     `out`/<estimate>.txt and `out`/fit.json. cutoff [Hz]: "auto" = none for noise-free data, else DEFAULT_CUTOFF."""
