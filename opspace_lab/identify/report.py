@@ -93,7 +93,7 @@ def report_markdown(rep: dict) -> str:
     lines = [f"## Identification report: preset `{rep['preset']}`, {rep['held_out_samples']} held-out samples", "",
              "| model | held-out torque RMS [N m] | base-parameter error | min eig M(q) [kg m^2] | consistent links "
              "| density-realisable links |", "|---|---|---|---|---|---|"]
-    for key, e in est.items():
+    for e in est.values():
         lines.append(f"| {e['label']} | {e['held_out_rms']:.4f} | {100 * e['base_param_error']:.1f} % | "
                      f"{e['min_eig_M']:.3g} | {len(e['consistent_links'])}/{e['links']} | "
                      f"{len(e['density_links'])}/{e['links']} |")
@@ -103,7 +103,7 @@ def report_markdown(rep: dict) -> str:
         lines += ["", f"### Bench: {task}, RMS position error [m] with each model as the controllers' (div. = "
                       "diverged)", "", "| model | " + " | ".join(f"({c})" for c in ctrls) + " |",
                   "|---|" + "---|" * len(ctrls)]
-        for key, e in est.items():
+        for e in est.values():
             cells = {b["controller"]: ("div." if b["diverged"] else f"{b['rms_position_m']:.4f}")
                      for b in e["bench"] if b["task"] == task}
             lines.append(f"| {e['label']} | " + " | ".join(cells.get(c, "") for c in ctrls) + " |")
