@@ -3,24 +3,29 @@ docstring, each printed as one report."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .. import perf
 from ..studies.costs import recording_overhead, run_costs
 from .live import live_rtf, load
 from .memory import many_recordings, soak
 from .reading import readers
 
+if TYPE_CHECKING:
+    from ..control.external import LawSpec
+
 
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m opspace_lab.perf", description=perf.__doc__.split("\n\n")[0])
-    parser.add_argument("what", nargs="?", choices=("recording", "live", "load", "soak", "recordings", "readers", "runs"),
-                        default="recording",
+    parser.add_argument("what", nargs="?", default="recording",
+                        choices=("recording", "live", "load", "soak", "recordings", "readers", "runs"),
                         help="recording: its cost per step (default); live: the browser lab's real-time factor with "
                              "browsers; load: the same with many websocket clients; soak: a live session's memory, "
                              "threads and disk; recordings: threads over many recorded runs; readers: inspect and "
-                             "compare on an hour of session; runs: whole runs against their steps and bare mj_steps (the set-up's "
-                             "bill)")
+                             "compare on an hour of session; runs: whole runs against their steps and bare mj_steps "
+                             "(the set-up's bill)")
     parser.add_argument("--minutes", type=float, default=None,
                         help="soak: the session's length (default 10); readers: the file's (default 60)")
     parser.add_argument("--runs", type=int, default=200, help="recordings: recorded runs")
@@ -57,13 +62,12 @@ def main(argv: list[str] | None = None) -> int:
             f"after {k}: {th} threads, RSS {mb:.0f} MB" for k, (th, mb) in r["marks"].items()))
         return 0
     if args.what == "readers":
-        r = readers(args.minutes or 60.0)
-        print(f"{r['minutes']:g} min of live session (orientation task, 1080 Hz): {r['file_GB']:.3f} GB, written "
-              f"in {r['write_s']:.0f} s")
-        for name in ("inspect", "compare"):
-            wall, peak, code = r[name]
+        rep = readers(args.minutes or 60.0)
+        print(f"{rep['minutes']:g} min of live session (orientation task, 1080 Hz): {rep['file_GB']:.3f} GB, "
+              f"written in {rep['write_s']:.0f} s")
+        for name, (wall, peak, code) in (("inspect", rep["inspect"]), ("compare", rep["compare"])):
             print(f"opspace-lab {name:8s} {wall:6.1f} s, peak RSS {peak:6.0f} MB (exit {code})")
-        print(f"merged file {r['merged_GB']:.3f} GB")
+        print(f"merged file {rep['merged_GB']:.3f} GB")
         return 0
     if args.what == "load":
         r = load(args.clients, args.seconds)
@@ -105,7 +109,7 @@ def _runs(args) -> int:
 
 def _live(args) -> int:
     """perf live: each --browsers count, and with --law one arm of controller 5 and one of the law, each alone."""
-    runs = [(None, "")]
+    runs: list[tuple[list[int | LawSpec] | None, str]] = [(None, "")]
     if args.law:
         from ..control.external import parse_law
 
@@ -115,12 +119,12 @@ def _live(args) -> int:
         r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority,
                      controllers=controllers, twins=args.twins)
         slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
-        print(f"{who}{r['arms']} arm(s){' and their twins' if r['twins'] else ''}, {r['browsers']} browser(s) ({r['clients']} clients, priority "
-              f"{r['browser_priority']}), recording on: real-time factor {r['rtf']:.3f}{slowed}, server process "
-              f"CPU {100 * r['cpu_cores']:.0f} % of one core, the pages {100 * r['browser_cores']:.0f} %, "
-              f"3D view at {r['scene_rate']:.0f} Hz at the end, over {r['seconds']:.0f} s; a bare mj_step in the "
-              f"simulation thread {r['bare_us']:.1f} us: the server's CPU per plant-step "
-              f"{r['per_plant_step']:.2f} bare mj_steps ({r['plants']} plants)")
+        print(f"{who}{r['arms']} arm(s){' and their twins' if r['twins'] else ''}, {r['browsers']} browser(s) "
+              f"({r['clients']} clients, priority {r['browser_priority']}), recording on: real-time factor "
+              f"{r['rtf']:.3f}{slowed}, server process CPU {100 * r['cpu_cores']:.0f} % of one core, the pages "
+              f"{100 * r['browser_cores']:.0f} %, 3D view at {r['scene_rate']:.0f} Hz at the end, over "
+              f"{r['seconds']:.0f} s; a bare mj_step in the simulation thread {r['bare_us']:.1f} us: the server's CPU "
+              f"per plant-step {r['per_plant_step']:.2f} bare mj_steps ({r['plants']} plants)")
     return 0
 
 

@@ -128,6 +128,7 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
         probe = add_probe(lab)
         pages = subprocess.Popen(browser_command(browsers, port, browser_priority), stdout=subprocess.PIPE,
                                  text=True, start_new_session=True)
+        assert pages.stdout is not None  # stdout=PIPE
         try:
             if pages.stdout.readline().strip() != "ready":
                 raise RuntimeError("the browsers did not start")
@@ -150,9 +151,10 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
     bare_s = bare[len(bare) // 2] if bare else float("nan")
     plant_steps = plants * (s1 - s0) / lab.arms[0].runner.sim.dt / (w1 - w0)  # per second of wall
     return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": cpu,
-            "seconds": seconds, "arms": len(lab.arms), "twins": twins, "speed": speed, "browser_priority": browser_priority,
-            "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0), "scene_rate": scene_rate,
-            "plants": plants, "bare_us": 1e6 * bare_s, "per_plant_step": cpu / (plant_steps * bare_s)}
+            "seconds": seconds, "arms": len(lab.arms), "twins": twins, "speed": speed,
+            "browser_priority": browser_priority, "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0),
+            "scene_rate": scene_rate, "plants": plants, "bare_us": 1e6 * bare_s,
+            "per_plant_step": cpu / (plant_steps * bare_s)}
 
 
 def _client(port: int, kp: str, stop) -> None:
@@ -163,8 +165,9 @@ def _client(port: int, kp: str, stop) -> None:
     import msgpack
     import viser
     from websockets.sync.client import connect
+    from websockets.typing import Subprotocol
 
-    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None)
+    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[Subprotocol(f"viser-v{viser.__version__}")], max_size=None)
     ws.send(msgpack.packb({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4],
                            "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
                            "look_at": [0.3, 0.3, 0], "up_direction": [0, 0, 1]}))

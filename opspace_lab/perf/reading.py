@@ -6,6 +6,19 @@ from __future__ import annotations
 import tempfile
 import time
 from pathlib import Path
+from typing import TypedDict
+
+
+class ReadersReport(TypedDict):
+    """What `readers` measures: the file's size, the minutes of session it holds and the seconds it took to write;
+    inspect's and compare's (wall seconds, peak RSS MB, exit code); the size of compare's merged file."""
+
+    file_GB: float
+    minutes: float
+    write_s: float
+    inspect: tuple[float, float, int]
+    compare: tuple[float, float, int]
+    merged_GB: float
 
 
 def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict:
@@ -64,7 +77,7 @@ def _child_peak(cmd: list[str]) -> tuple[float, float, int]:
     return time.monotonic() - t0, usage.ru_maxrss / 1024.0, os.waitstatus_to_exitcode(status)
 
 
-def readers(minutes: float = 60.0) -> dict:
+def readers(minutes: float = 60.0) -> ReadersReport:
     """`opspace-lab inspect` and `compare` on the file `minutes` of live session write (one segment)."""
     import subprocess
     import sys
@@ -76,8 +89,9 @@ def readers(minutes: float = 60.0) -> dict:
                         f"hour_file({str(path)!r}, {minutes!r})"], check=True)
         write_s = time.monotonic() - t0
         exe = [sys.executable, "-m", "opspace_lab.cli"]
-        out = {"file_GB": path.stat().st_size / 1e9, "minutes": minutes, "write_s": write_s}
-        out["inspect"] = _child_peak(exe + ["inspect", str(path)])
-        out["compare"] = _child_peak(exe + ["compare", str(path), "-o", str(Path(tmp) / "merged.rrd")])
-        out["merged_GB"] = (Path(tmp) / "merged.rrd").stat().st_size / 1e9
-    return out
+        file_GB = path.stat().st_size / 1e9
+        inspect = _child_peak(exe + ["inspect", str(path)])
+        compare = _child_peak(exe + ["compare", str(path), "-o", str(Path(tmp) / "merged.rrd")])
+        merged_GB = (Path(tmp) / "merged.rrd").stat().st_size / 1e9
+    return {"file_GB": file_GB, "minutes": minutes, "write_s": write_s, "inspect": inspect, "compare": compare,
+            "merged_GB": merged_GB}
