@@ -20,8 +20,8 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
 
     import numpy as np
 
-    from ..server import serve, shutdown
     from ..live.commands import SetController, SetTask
+    from ..server import serve, shutdown
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
