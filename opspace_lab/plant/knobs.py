@@ -55,7 +55,7 @@ class Knobs:
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self) if getattr(self, f.name) is not None}
 
     @classmethod
-    def from_dict(cls, d: Mapping) -> "Knobs":
+    def from_dict(cls, d: Mapping) -> Knobs:
         """Knobs from name -> value (None = the preset's); an unknown name is an error naming the allowed ones."""
         if not isinstance(d, Mapping):
             raise TypeError(f"knobs must be a mapping of knob name to value, got {type(d).__name__}")
@@ -66,12 +66,12 @@ class Knobs:
         return cls(**d)
 
 
-def knob_fields(cls: type = Knobs) -> tuple:
+def knob_fields(cls: type[Knobs] = Knobs) -> tuple:
     """The knobs' dataclass fields, in their declared order (of Knobs, or of a class derived from it)."""
     return fields(cls)
 
 
-def as_knobs(knobs, cls: type = Knobs) -> Knobs:
+def as_knobs(knobs, cls: type[Knobs] = Knobs) -> Knobs:
     """Knobs from a Knobs, a mapping of name -> value, or None (none set)."""
     if knobs is None:
         return cls()

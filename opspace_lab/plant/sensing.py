@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..model.compiled import refresh
 from ..model.filters import _biquad, butterworth2
 from .presets import Preset
-from ..model.compiled import refresh
 
 NOISE_BLOCK = 1080  # rows of joint noise drawn at once (the same stream as one draw per step)
 
