@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     pushed = args.push_at < 0
     while lab.t < args.seconds:
         if not pushed and lab.t >= args.push_at:
-            lab.post(commands.Push())
+            lab.post(commands.Push(arm=commands.EVERY_ARM))
             elbow0, pushed = [a.runner.sim.elbow_position() for a in lab.arms], True
         lab.tick(STEPS)
         if pushed and args.push_at >= 0:
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     lab.stop()
     print(f"{args.task}, preset ideal, {snap.t:.2f} s of sim time on one clock")
     print(" rank  arm  controller              RMS over the last cycle  elbow after the push")
-    for rank, (i, c, rms) in enumerate(snap.status["leaderboard"], start=1):
+    for rank, (i, c, rms) in enumerate(snap.status.leaderboard, start=1):
         name = osl.CONTROLLERS[c].name
         shown = "(no whole cycle yet)" if rms is None else f"{1000 * rms:8.3f} mm"
         print(f" {rank:>4}  {i + 1:>3}  {c} {name:<20}  {shown:>22}  {1000 * peak[i]:8.2f} mm")

@@ -9,8 +9,13 @@ import os
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .control.catalog import CONTROLLERS  # a table of names: light
+
+if TYPE_CHECKING:  # for the type checker only: the command line imports the heavy parts when a command runs
+    from .plant.knobs import Knobs
+    from .plant.presets import Preset, PushReplay
 
 # The lab's models (pinocchio, MuJoCo, numba) are imported where a command needs them, so that `inspect` and
 # `compare`, which only read files, start without them (about 135 MB less).
@@ -160,8 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="the 9 tasks x 8 controllers grid: Tables 1 and 2 beside the paper's")
     _add_selection(bench)
     bench.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (the paper averaged 3 runs)")
-    bench.add_argument("--json", type=_out_file, default=None, metavar="PATH", help="write the rows and the paper's tables as JSON")
-    bench.add_argument("--plot", type=_out_file, default=None, metavar="PATH", help="write a PNG like the paper's Figs. 3-6")
+    bench.add_argument("--json", type=_out_file, default=None, metavar="PATH",
+                       help="write the rows and the paper's tables as JSON")
+    bench.add_argument("--plot", type=_out_file, default=None, metavar="PATH",
+                       help="write a PNG like the paper's Figs. 3-6")
     bench.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR",
                        help="record every run to DIR (default ./recordings)")
     _add_family_flags(bench)
@@ -177,13 +184,15 @@ def build_parser() -> argparse.ArgumentParser:
     push.add_argument("--preset", default="ideal", choices=list(PRESETS))
     push.add_argument("--force", type=float, default=None, help="push magnitude [N] (default 10)")
     push.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
-    push.add_argument("--plot", type=_out_file, default=None, metavar="PATH", help="write the elbow and hand traces as a PNG")
+    push.add_argument("--plot", type=_out_file, default=None, metavar="PATH",
+                      help="write the elbow and hand traces as a PNG")
     push.add_argument("--json", type=_out_file, default=None, metavar="PATH", help="write the metrics as JSON")
     _add_knobs(push)
     push.set_defaults(func=cmd_push)
 
     sw = sub.add_parser("sweep", help="RMS error against one knob or gain, per controller (a robustness map)")
-    sw.add_argument("--param", required=True, help="a knob (model_error, payload, control_rate, sensor_noise) or a gain")
+    sw.add_argument("--param", required=True,
+                    help="a knob (model_error, payload, control_rate, sensor_noise) or a gain")
     sw.add_argument("--values", type=float, nargs="+", required=True)
     _add_selection(sw, default_tasks=["figure8_slow"])
     sw.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -267,11 +276,13 @@ def build_parser() -> argparse.ArgumentParser:
     isub = ident.add_subparsers(dest="step", required=True)
     col = isub.add_parser("collect", help="drive a preset's plant with exciting motion and log the readings")
     col.add_argument("--preset", default="sarcos", choices=list(PRESETS), help="plant (and its sensing) to excite")
-    col.add_argument("--duration", type=_duration, default=DEFAULT_DURATION, help="robot time [s] (the paper used 40 min = 2400)")
+    col.add_argument("--duration", type=_duration, default=DEFAULT_DURATION,
+                     help="robot time [s] (the paper used 40 min = 2400)")
     col.add_argument("--seed", type=int, default=0, help="the trajectory's and the noise's draw")
     col.add_argument("--sensor-noise", type=float, default=None, help="joint angle noise std [rad] (the preset's)")
     col.add_argument("--payload", type=float, default=None, help="mass at the hand, plant only [kg]")
-    col.add_argument("-o", "--output", type=_out_file, default="excitation.npz", metavar="PATH", help="where the data go (.npz)")
+    col.add_argument("-o", "--output", type=_out_file, default="excitation.npz", metavar="PATH",
+                     help="where the data go (.npz)")
     col.set_defaults(func=cmd_identify_collect)
     fit = isub.add_parser("fit", help="OLS, the consistent NLS and the convex projection, as parameter files")
     fit.add_argument("data", help="the .npz of `identify collect`")
@@ -366,13 +377,13 @@ def _is_controller_1(key) -> bool:
         return False
 
 
-def _preset(name: str | None, args, anchored: bool = False):
+def _preset(name: str, args, anchored: bool = False) -> str | Preset:
     """The preset of the command: by name, with --plant's member pinned (plant.family.pin) and controller 1
     anchored if asked (a Preset then, not a name)."""
     from .plant.family import pin
     from .plant.presets import get_preset
 
-    pre = name
+    pre: str | Preset = name
     if getattr(args, "plant", None):
         pre = pin(get_preset(name), args.plant)
     if anchored:
@@ -382,7 +393,7 @@ def _preset(name: str | None, args, anchored: bool = False):
     return pre
 
 
-def _add_knobs(p, knobs: type | None = None) -> None:
+def _add_knobs(p, knobs: type[Knobs] | None = None) -> None:
     """One flag per plant knob, generated from its field (plant.knobs.Knobs, or a class derived from it):
     --<name with dashes>, a float (or several, with the field's nargs), the field's help."""
     from .plant.knobs import Knobs, knob_fields
@@ -392,7 +403,7 @@ def _add_knobs(p, knobs: type | None = None) -> None:
         p.add_argument(f"--{f.name.replace('_', '-')}", type=float, default=None, help=f.metadata["help"], **extra)
 
 
-def _knobs(args, knobs: type | None = None) -> dict:
+def _knobs(args, knobs: type[Knobs] | None = None) -> dict:
     """The knobs given on the command line, name -> value (Knobs.set()); one value of a many-valued knob (the
     torque bias) stands for every joint."""
     from .plant.knobs import Knobs, knob_fields
@@ -572,20 +583,23 @@ def cmd_run(args) -> int:
 
     if args.fork and args.replay_push:
         raise ValueError("--from and --replay-push start a run in two different ways: give one")
-    start = replay = origin = None
+    start: dict | None = None
+    replay: PushReplay | None = None
+    origin: dict | None = None
     if args.fork:
         start, origin, replay = fork_start(args.fork, args.task)
     elif args.replay_push:
         replay, start, origin = push_replay(args.replay_push)
     task = args.task or (origin["task"] if origin else "figure8_slow")
-    if args.replay_push and task != origin["task"]:
+    if args.replay_push and origin is not None and task != origin["task"]:
         raise ValueError(f"--replay-push replays {origin['task']}'s pushes on the same task, not {task}")
     preset = args.preset or (origin["preset"] if origin else "ideal")
     if args.law and args.controller:
         raise ValueError("--law runs your own controller in place of --controller: give one of them")
     controller = parse_law(args.law) if args.law else (args.controller or (origin["controller"] if origin else 5))
     if is_law(controller) and not args.law:
-        raise ValueError(f"the recording ran your own law {controller}: give it with --law FILE.py:{controller[4:]}")
+        raise ValueError(f"the recording ran your own law {controller}: give it with "
+                         f"--law FILE.py:{str(controller)[4:]}")
     controller = controller_key(controller)
     knobs = _knobs(args) or {k: v for k, v in (origin or {}).get("knobs", {}).items() if k in KNOBS}
     gains = None
@@ -844,6 +858,7 @@ def _retry(_alarm, frame):
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    parser: argparse.ArgumentParser
     if argv and argv[0] in RECORDING_COMMANDS:  # a light parser: reading a recording needs no pinocchio or MuJoCo
         parser = _Parser(prog="opspace-lab")
         _add_version(parser)

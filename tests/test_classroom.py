@@ -87,7 +87,7 @@ def test_an_arm_pulled_far_is_shown_so_and_not_reset():
     far, errors = [], []
     for _ in range(20):
         lab.tick(108)
-        far.append(lab.snapshot().arms[0].status["far"])
+        far.append(lab.snapshot().arms[0].status.far)
         errors.append(np.linalg.norm(lab.arm.runner.target(lab.t).p - sim.hand_position()))
     assert max(errors) > 0.5, errors  # beyond the batch runs' divergence limit (run.runner.MAX_TASK_ERROR)
     assert lab.arm.runs == 1 and not lab.messages, list(lab.messages)
@@ -95,7 +95,7 @@ def test_an_arm_pulled_far_is_shown_so_and_not_reset():
     lab.post(commands.DragEnd(1))
     for _ in range(40):
         lab.tick(108)
-    assert lab.snapshot().arms[0].status["far"] is None and lab.arm.runs == 1
+    assert lab.snapshot().arms[0].status.far is None and lab.arm.runs == 1
     assert far_text(0.3, False) is None and far_text(0.6, False).startswith("far from its target")
 
 
@@ -238,7 +238,7 @@ def test_compare_of_an_eight_arm_session_has_short_labels_every_segment_and_its_
         tick(lab, clock, seconds)
 
     run(1.5)
-    lab.post(commands.Push())
+    lab.post(commands.Push(arm=commands.EVERY_ARM))
     run(1.0)
     sim = lab.arms[0].runner.sim
     grab = sim.data.xpos[sim.model.body("R_WR").id].copy()
@@ -247,7 +247,7 @@ def test_compare_of_an_eight_arm_session_has_short_labels_every_segment_and_its_
     lab.post(commands.DragEnd(1))
     run(0.5)
     lab.post(commands.SelectArm(7))
-    lab.post(commands.SetController(6))
+    lab.post(commands.SetController(6, arm=7))
     run(0.5)
     lab.stop()
     files = sorted(lab.session.dir.glob("*.rrd"))

@@ -22,14 +22,47 @@ def _lab(tmp_path=None, controllers=(5,)):
     return Lab(osl.load_robot(), controllers, recordings=tmp_path, clock=clock), clock
 
 
-def test_every_command_is_registered_and_declares_its_scope():
+def test_every_command_is_registered_and_names_what_it_acts_on():
+    """Each command is a frozen dataclass of one kind (the lab, every arm, or one arm by its index); an ArmCommand
+    cannot be made without naming its arm."""
     defined = {c for _, c in inspect.getmembers(commands, inspect.isclass)
-               if issubclass(c, Command) and c is not Command}
+               if issubclass(c, Command) and c not in (Command, *commands.KINDS)}
     assert defined == set(COMMANDS)
     for c in COMMANDS:
         assert dataclasses.is_dataclass(c) and c.__dataclass_params__.frozen, c
-        assert c.scope in ("lab", "arms", "selected"), c
-        assert c.apply is not Command.apply, c  # each says what it does
+        assert sum(issubclass(c, kind) for kind in commands.KINDS) == 1, c
+        base = next(kind for kind in commands.KINDS if issubclass(c, kind))
+        assert c.apply is not base.apply, c  # each says what it does
+    with pytest.raises(TypeError, match="arm"):
+        commands.SetGain("Kp", 40.0)  # noqa: the missing arm is the point
+    assert commands.SetGain("Kp", 40.0, arm=1).coalesce_key() != commands.SetGain("Kp", 40.0, arm=2).coalesce_key()
+
+
+def test_commands_for_several_arms_in_one_tick_land_on_the_arms_they_name():
+    """Per-arm gains, controllers and settings for three arms posted in one tick, interleaved with the panel's
+    selection of yet another arm (which routes nothing): each arm's settings read back as its commands said, an
+    EVERY_ARM command reaches all, and a flood of one gain on one arm keeps another arm's value of it."""
+    lab = Lab(osl.load_robot(), (2, 4, 5, 6), recordings=None, clock=Clock())
+    lab.post(commands.SelectArm(3))
+    lab.post(commands.SetGain("Kp", 40.0, arm=0))
+    lab.post(commands.SetGain("Kp", 200.0, arm=1))
+    lab.post(commands.SetGain("Kd", 28.28, arm=1))
+    lab.post(commands.SelectArm(0))
+    lab.post(commands.SetGain("alpha", 3.0, arm=commands.EVERY_ARM))
+    for v in (10.0, 20.0, 30.0):
+        lab.post(commands.SetGain("Kp", v, arm=2))
+    lab.tick(1)
+    over = [a.settings.gain_overrides for a in lab.arms]
+    assert over == [{"Kp": 40.0, "alpha": 3.0}, {"Kp": 200.0, "Kd": 28.28, "alpha": 3.0},
+                    {"alpha": 3.0, "Kp": 30.0}, {"alpha": 3.0}], over
+    assert [float(a.runner.gains.Kp[0]) for a in lab.arms[:3]] == [40.0, 200.0, 30.0]
+    assert lab.selected == 0
+    lab.post(commands.SetSetting("low", arm=3))
+    lab.post(commands.SetController(8, arm=1))
+    lab.tick(1)
+    assert [a.settings.controller for a in lab.arms] == [2, 8, 5, 6]
+    assert [a.settings.setting for a in lab.arms] == ["high", "high", "high", "low"]
+    lab.stop()
 
 
 def test_a_control_row_without_a_command_cannot_be_built():
@@ -45,7 +78,7 @@ def test_every_control_posts_a_command_for_its_values():
     for c in CONTROLS:
         values = c.options or ([c.lo, c.hi] if c.kind in ("slider", "number") else [True, False])
         for v in values[:3]:
-            assert isinstance(c.command(v), Command), (c.key, v)
+            assert isinstance(c.command(v, 0), Command), (c.key, v)
 
 
 def test_a_lab_takes_only_commands():
@@ -57,7 +90,7 @@ def test_a_lab_takes_only_commands():
 def test_a_flood_counts_as_its_last_value_and_rebuilds_are_throttled(tmp_path):
     lab, clock = _lab(tmp_path)
     for v in range(1, 201):
-        lab.post(commands.SetGain("Kp", float(v)))
+        lab.post(commands.SetGain("Kp", float(v), arm=0))
     lab.tick(1)
     assert lab.arm.runner.gains.Kp[0] == 200.0
     assert sum(text.startswith("gain Kp") for _, text in lab.arm.events) == 1
@@ -107,9 +140,9 @@ def test_one_lab_for_one_arm_or_eight():
         lab.tick(108)
         snap = lab.snapshot()
         assert len(snap.arms) == len(controllers) and {a.t for a in snap.arms} == {snap.t}
-        assert [a.status["controller"] for a in snap.arms] == list(controllers)
-        assert [a.status["task"] for a in snap.arms] == ["figure8_fast"] * len(controllers)
-        assert sorted(r[1] for r in snap.status["leaderboard"]) == sorted(controllers)
+        assert [a.status.controller for a in snap.arms] == list(controllers)
+        assert [a.status.task for a in snap.arms] == ["figure8_fast"] * len(controllers)
+        assert sorted(r[1] for r in snap.status.leaderboard) == sorted(controllers)
         lab.stop()
 
 

@@ -33,8 +33,18 @@ def modules(root: Path) -> dict[str, Path]:
     return out
 
 
-def import_graph(root: Path, name: str) -> dict[str, set[str]]:
-    """module -> the modules of package `name` it imports (relative and absolute, at any depth of the file)."""
+def type_only(tree: ast.AST) -> set[ast.AST]:
+    """The import nodes under `if TYPE_CHECKING:`: read by the type checker, never run."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            out |= {n for stmt in node.body for n in ast.walk(stmt) if isinstance(n, (ast.Import, ast.ImportFrom))}
+    return out
+
+
+def import_graph(root: Path, name: str, typing: bool = True) -> dict[str, set[str]]:
+    """module -> the modules of package `name` it imports (relative and absolute, at any depth of the file);
+    typing=False leaves out the type-only imports (under `if TYPE_CHECKING:`)."""
     mods = modules(root)
     graph = {}
     for mod, path in mods.items():
@@ -42,7 +52,11 @@ def import_graph(root: Path, name: str) -> dict[str, set[str]]:
         here = mod.split(".") if mod else []
         package = here if is_pkg else here[:-1]
         deps = set()
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        tree = ast.parse(path.read_text(), str(path))
+        skip = set() if typing else type_only(tree)
+        for node in ast.walk(tree):
+            if node in skip:
+                continue
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
                 bases = [t.split(".")[1:] if t.split(".")[0] == name else None for t in targets]
@@ -115,7 +129,9 @@ def test_imports_run_one_way_between_the_parts():
 
 
 def test_no_import_circle_between_or_inside_the_parts():
-    assert circles(import_graph(PACKAGE, "opspace_lab")) == []
+    """No circle among the imports that run; a type-only import (a command's `apply(self, lab: Lab)`) may point
+    back, since it never runs (it still counts for the order between parts)."""
+    assert circles(import_graph(PACKAGE, "opspace_lab", typing=False)) == []
 
 
 def test_the_headless_lab_lessons_and_the_headless_example_load_no_viser():
@@ -156,12 +172,17 @@ def test_the_checks_catch_a_reversed_import_and_a_circle(tmp_path):
         "control/__init__.py": "",
         "control/gains.py": "def g():\n    from .registry import y\n",
         "control/registry.py": "from . import gains\n",
+        "control/law.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .target import T\n",
+        "control/target.py": "from . import law\n",
     }.items():
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
         (root / rel).write_text(text)
     graph = import_graph(root, "pkg")
     assert order_violations(graph) == ["model.robot (model) imports run.runner (run)"]
-    assert sorted(circles(graph)) == [["control.gains", "control.registry"], ["model.robot", "run.runner"]]
+    assert sorted(circles(graph)) == [["control.gains", "control.registry"], ["control.law", "control.target"],
+                                      ["model.robot", "run.runner"]]
+    assert sorted(circles(import_graph(root, "pkg", typing=False))) == [["control.gains", "control.registry"],
+                                                                       ["model.robot", "run.runner"]]
 
 
 

@@ -43,16 +43,16 @@ def test_steps_set_the_arms_their_number_and_the_plant(robot):
     for delta in (0, 1, 1, 1, -1, -1, -1):  # Next past the last step and Back past the first stay at the ends
         if delta:
             _post(lab, commands.LessonStep(delta))
-        st = lab.snapshot().status["course"]
-        step = lesson.steps[st["step"] - 1]
+        st = lab.snapshot().status.course
+        step = lesson.steps[st.step - 1]
         assert lab.controllers == step.controllers and len(lab.arms) == len(step.controllers)
         assert {a.settings.preset for a in lab.arms} == {step.preset} and lab.t == 0.0
-        assert st["question"] == step.question and st["claims"] == [c.text for c in step.claims]
-        seen.append(st["step"])
+        assert st.question == step.question and st.claims == tuple(c.text for c in step.claims)
+        seen.append(st.step)
     assert seen == [1, 2, 3, 3, 2, 1, 1]
     assert [len(lesson.steps[i - 1].controllers) for i in (1, 2, 3)] == [7, 8, 7]  # the number changes
     _post(lab, commands.StartLesson(None))
-    assert lab.course is None and lab.snapshot().status["course"] is None and lab.session.step == {}
+    assert lab.course is None and lab.snapshot().status.course is None and lab.session.step == {}
 
 
 def test_a_steps_gains_are_set_on_its_own_arms(robot):

@@ -12,7 +12,8 @@ from opspace_lab.lessons import LESSONS, get_lesson
 from opspace_lab.lessons.guide import guide_markdown
 from opspace_lab.lessons.model import Action, Claim, Step, measure, ratio, worst
 from opspace_lab.lessons.runner import StepResult, run_lesson
-from opspace_lab.live.commands import Push
+from opspace_lab.live.commands import EVERY_ARM, Push
+from opspace_lab.live.lab import Lab
 
 GUIDE = Path(__file__).resolve().parent.parent / "docs" / "lessons.md"
 
@@ -42,6 +43,26 @@ def _series(elbow_offset: float):
     return {"t": t, "p": z, "p_target": z + [0.001, 0, 0], "elbow": z + [elbow_offset, 0, 0]}
 
 
+def test_a_step_gives_each_arm_its_own_gains_headless_and_live():
+    """coupled_gains step 2 sets Kp 40 on 2 and Kp 200, Kd 28.28 on 4: the headless run (commands posted in one
+    tick, each naming its arm) and the live course (the browser's) give each arm its own gains; posted as the
+    selected arm's gains, the two Kp's coalesced and 2 ran at its paper's Kp 10."""
+    from opspace_lab.lessons.live import Course
+    from opspace_lab.lessons.runner import start_step
+
+    robot, lesson = osl.load_robot(), get_lesson("coupled_gains")
+    step = lesson.steps[1]
+    assert step.gains == {2: {"Kp": 40.0}, 4: {"Kp": 200.0, "Kd": 28.28}}
+    headless = start_step(robot, step)
+    live = Lab(robot, (5,), recordings=None)
+    Course(lesson).enter(live, 1)
+    for lab in (headless, live):
+        assert [a.settings.controller for a in lab.arms] == [2, 4]
+        assert [a.settings.gain_overrides for a in lab.arms] == [{"Kp": 40.0}, {"Kp": 200.0, "Kd": 28.28}]
+        assert [float(a.runner.gains.Kp[0]) for a in lab.arms] == [40.0, 200.0]
+        lab.stop()
+
+
 def test_a_claim_can_fail():
     """Measures read what the arms did: an elbow the push moved 10 mm against one it moved 2 mm."""
     result = StepResult({5: _series(0.010), 1: _series(0.002)}, {5: _series(0.0), 1: _series(0.0)})
@@ -59,7 +80,7 @@ def test_a_step_is_checked_when_it_is_written():
     with pytest.raises(ValueError, match="not one of its arms"):
         Step("s", "q", "l", (5,), (claim,), gains={6: {"Kp": 10.0}})
     with pytest.raises(ValueError, match="not one of its arms"):
-        Step("s", "q", "l", (5,), (claim,), actions=(Action(1.0, Push(), controller=1),))
+        Step("s", "q", "l", (5,), (claim,), actions=(Action(1.0, Push(arm=EVERY_ARM), controller=1),))
     with pytest.raises(ValueError, match="unknown measure"):
         measure("wobble", 5)
     with pytest.raises(ValueError, match="comparison"):

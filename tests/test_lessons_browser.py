@@ -68,7 +68,7 @@ def test_a_lesson_steps_through_on_every_page_and_each_step_is_its_own_segments(
             for i, step in enumerate(lesson.steps):
                 if i:
                     await teacher.get_by_role("button", name="Next", exact=True).click()
-                    assert await until(lambda: lab.snapshot().status["course"]["step"] == i + 1, 120)
+                    assert await until(lambda: lab.snapshot().status.course.step == i + 1, 120)
                 for page in pages:
                     await _shows(page, f"step {i + 1} of {len(lesson.steps)}")
                     await _shows(page, step.question)

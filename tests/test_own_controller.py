@@ -292,7 +292,7 @@ def test_serve_runs_a_law_arm_beside_controller_5_and_records_it(tmp_path):
     app, lab, server = serve("127.0.0.1", free_port(), recordings=tmp_path, block=False,
                              controllers=["5", parse_law(LAW5)])
     try:
-        assert [a.status["label"] for a in lab.snapshot().arms] == ["5 simplified accel", "SimplifiedAcceleration"]
+        assert [a.status.label for a in lab.snapshot().arms] == ["5 simplified accel", "SimplifiedAcceleration"]
         assert app.controller.options[-1] == "law:SimplifiedAcceleration"
         c = Client(server.get_port())
         assert wait_for(lambda: len(server.get_clients()) == 1)
@@ -336,10 +336,10 @@ def test_no_browser_value_names_a_file(tmp_path):
             c.gui(app.controller, value)
             assert wait_for(lambda: "not one of its 9 options" in app.notice.content), value
             app.notice.content = ""
-        lab.post(commands.SetController(f"law:{evil}:Evil"))  # past the gate, the lab refuses it too
+        lab.post(commands.SetController(f"law:{evil}:Evil", arm=0))  # past the gate, the lab refuses it too
         assert wait_for(lambda: any("is not a law this lab loaded" in m for m in lab.messages))
         c.gui(app.controller, "law:SimplifiedAcceleration")
-        assert wait_for(lambda: lab.snapshot().arms[0].status["controller"] == "law:SimplifiedAcceleration")
+        assert wait_for(lambda: lab.snapshot().arms[0].status.controller == "law:SimplifiedAcceleration")
         c.close()
     finally:
         shutdown(app, lab, server)

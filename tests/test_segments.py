@@ -40,7 +40,7 @@ def _run(lab, clock, seconds: float) -> None:
 def _drag(lab, clock, body="R_EB", lift=(0.0, 0.0, 0.08), seconds=0.6):
     sim = lab.arm.runner.sim
     grab = sim.data.xpos[sim.model.body(body).id].copy()
-    lab.post(commands.DragStart(7, body, grab, grab + np.asarray(lift)))
+    lab.post(commands.DragStart(7, body, grab, grab + np.asarray(lift), 0))
     _run(lab, clock, seconds / 2)
     lab.post(commands.DragUpdate(7, grab + np.asarray(lift) + np.array([0.04, 0.0, 0.0])))
     _run(lab, clock, seconds / 2)
@@ -53,11 +53,11 @@ def test_each_setting_is_a_segment_and_the_index_lists_them(tmp_path):
     segment at its events."""
     lab, clock = _lab(tmp_path)
     _run(lab, clock, 0.5)
-    lab.post(commands.SetGain("Kp", 80.0))
+    lab.post(commands.SetGain("Kp", 80.0, arm=0))
     _run(lab, clock, 0.3)
     _drag(lab, clock)
     _run(lab, clock, 0.3)
-    for command in (commands.SetController(1), commands.SetSetting("low"), commands.SetTask("star_slow_high"),
+    for command in (commands.SetController(1, arm=0), commands.SetSetting("low", arm=0), commands.SetTask("star_slow_high"),
                     commands.SetKnob("payload", 0.3), commands.Reset()):
         lab.post(command)
         _run(lab, clock, 0.4)
@@ -280,7 +280,7 @@ def test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_rea
 def test_compare_takes_a_session_folder_one_task_at_a_time(tmp_path, capsys):
     lab, clock = _lab(tmp_path)
     _run(lab, clock, 0.4)
-    lab.post(commands.SetController(6))
+    lab.post(commands.SetController(6, arm=0))
     _run(lab, clock, 0.4)
     lab.post(commands.SetTask("star_slow_high"))
     _run(lab, clock, 0.3)
@@ -323,7 +323,7 @@ def test_two_sessions_started_in_the_same_second_keep_their_own_folders(tmp_path
 def test_inspect_on_a_session_folder_lists_its_segments(tmp_path, capsys):
     lab, clock = _lab(tmp_path)
     _run(lab, clock, 0.3)
-    lab.post(commands.SetController(2))
+    lab.post(commands.SetController(2, arm=0))
     _run(lab, clock, 0.3)
     lab.stop()
     assert main(["inspect", str(lab.session.dir)]) == 0

@@ -30,7 +30,7 @@ def test_starts_moving_figure8_slow_under_controller_5(lab_server):
     t0 = lab.snapshot().t
     assert _wait(lambda: lab.snapshot().t > t0 + 1.5)
     snap = lab.snapshot().arms[0]
-    assert snap.status["task"] == "figure8_slow" and snap.status["controller"] == 5
+    assert snap.status.task == "figure8_slow" and snap.status.controller == 5
     assert np.linalg.norm(snap.hand - snap.target) < 0.01
 
 
@@ -104,7 +104,7 @@ def test_bumpless_switch_torque_jump_is_bounded():
         other = osl.make_controller(5, r.model, lab.arm.gains(5))
         gap = fresh.torque(q, qd, r.target(r.t), r.sim.dt) - other.torque(q, qd, r.target(r.t), r.sim.dt)
         worst_gap = max(worst_gap, np.abs(gap).max())
-        lab.post(commands.SetController(number))
+        lab.post(commands.SetController(number, arm=0))
         lab.tick(400)
         tau = lab.arm.log["tau_cmd"][k0 - 5:k0 + 400]
         jumps = np.abs(np.diff(tau, axis=0)).max()
@@ -122,7 +122,7 @@ def test_drag_applies_a_spring_force_at_the_grabbed_point_and_release_removes_it
     c.drag("start", "/arms/R_WR", grab, grab + np.array([0.0, 0.0, 0.10]), instance=0)
     assert _wait(lambda: np.abs(sim.data.xfrc_applied[b, :3]).max() > 1.0)
     lab.post(commands.Pause(True))  # freeze the run to read one consistent state
-    assert _wait(lambda: lab.snapshot().status["paused"])  # the paused tick is published: no step runs now
+    assert _wait(lambda: lab.snapshot().status.paused)  # the paused tick is published: no step runs now
     force, point = sim.push_state()
     np.testing.assert_array_equal(sim.data.xfrc_applied[b, :3], force)
     assert force[2] > 0  # toward the pointer (up)
@@ -199,10 +199,10 @@ def test_bad_gui_input_is_refused_reverted_and_announced_once(lab_server):
 
 def test_divergence_is_detected_and_reset_within_one_second_of_sim_time(lab_server):
     app, lab, server = lab_server
-    lab.post(commands.SetGain("Kp", 5e6))
-    lab.post(commands.SetGain("Kd", 0.0))
+    lab.post(commands.SetGain("Kp", 5e6, arm=0))
+    lab.post(commands.SetGain("Kd", 0.0, arm=0))
     assert _wait(lambda: lab.arm.runs >= 2)
-    assert _wait(lambda: any("its law went unstable" in m for m in lab.snapshot().status["messages"]))
+    assert _wait(lambda: any("its law went unstable" in m for m in lab.snapshot().status.messages))
     assert lab.arm.settings.gain_overrides == {}  # the paper's gains restored
     restarted = lab.arm.started  # on the lab's clock, the task from its start
     assert _wait(lambda: lab.snapshot().t > restarted + 0.5)
@@ -216,8 +216,8 @@ def test_lab_reports_divergence_time_in_sim_time():
     lab = Lab(osl.load_robot(), recordings=None)
     lab.tick(540)
     t0 = lab.arm.runner.t
-    lab.post(commands.SetGain("Kp", 5e6))
-    lab.post(commands.SetGain("Kd", 0.0))
+    lab.post(commands.SetGain("Kp", 5e6, arm=0))
+    lab.post(commands.SetGain("Kd", 0.0, arm=0))
     steps = 0
     while lab.arm.runs == 1 and steps < 2000:
         lab.tick(1)
@@ -290,7 +290,7 @@ def test_plant_changes_start_a_new_run_and_recording(tmp_path):
     lab.post(commands.SetParams("exact"))
     lab.tick(10)
     assert lab.arm.runner.model.params_name.startswith("exact")
-    lab.post(commands.SetSetting("medium"))  # refused by the lab too, with a notice; the run goes on
+    lab.post(commands.SetSetting("medium", arm=0))  # refused by the lab too, with a notice; the run goes on
     lab.tick(10)
     assert any("unknown gain setting 'medium'" in m for m in lab.messages) and lab.arm.runs == 4
     lab.stop()

@@ -127,7 +127,7 @@ def test_record_toggles_are_rate_limited(tmp_path):
 def test_a_slider_flood_coalesces_to_its_last_value():
     lab = Lab(osl.load_robot(), recordings=None)
     for v in np.linspace(10.0, 80.0, 2000):
-        lab.post(commands.SetGain("Kp", float(v)))
+        lab.post(commands.SetGain("Kp", float(v), arm=0))
     lab.tick(1)
     assert [t for _, t in lab.arm.events if t.startswith("gain Kp")] == ["gain Kp -> 80.0"]
     assert lab.arm.runner.gains.Kp[0] == 80.0
@@ -145,7 +145,7 @@ def test_a_raising_controller_resets_the_lab_and_the_thread_keeps_running(lab_se
     lab.arm.runner.ctrl.command = broken  # the per-step entry the runner calls
     assert wait_for(lambda: lab.arm.runs > runs)
     assert wait_for(lambda: any("Simulation error (RuntimeError: injected fault)" in m
-                                for m in lab.snapshot().status["messages"]))
+                                for m in lab.snapshot().status.messages))
     assert lab.arm.settings.task == "figure8_slow"  # the defaults
     assert lab._thread.is_alive() and _advancing(lab)
 
@@ -161,7 +161,7 @@ def test_a_failing_recorder_stops_recording_with_a_notice_and_the_run_goes_on(la
     runs = lab.arm.runs
     lab.arm.recording.recorder.send = full
     assert wait_for(lambda: not lab.arm.recording.on)
-    assert wait_for(lambda: any("Recording stopped" in m for m in lab.snapshot().status["messages"]))
+    assert wait_for(lambda: any("Recording stopped" in m for m in lab.snapshot().status.messages))
     assert lab.arm.runs == runs and lab._thread.is_alive() and _advancing(lab)
     assert wait_for(lambda: app.record.value is False)  # the checkbox says so
     assert _samples(path) > 100  # what was written stays readable
@@ -314,7 +314,7 @@ def test_the_status_line_never_shows_a_negative_real_time_factor():
     lab.tick(0)
     clock[0] += 1.5
     lab.tick(10)
-    assert lab.snapshot().status["rtf"] >= 0.0
+    assert lab.snapshot().status.rtf >= 0.0
 
 
 def test_urls_and_loopback():

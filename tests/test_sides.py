@@ -78,7 +78,7 @@ def test_mirror_off_pushes_one_arm_and_push_all_lands_on_one_instant(tmp_path):
     _run(sides, clock, 0.1)
     assert sides.arms[0].runner.sim.push_active and not sides.arms[1].runner.sim.push_active
     sides.post(commands.DragEnd(3))
-    sides.post(commands.Push())
+    sides.post(commands.Push(arm=commands.EVERY_ARM))
     _run(sides, clock, 0.1)
     starts = {a.runner.push.start for a in sides.arms}
     assert len(starts) == 1 and all(a.runner.push.active(a.runner.t) for a in sides.arms)
@@ -86,18 +86,19 @@ def test_mirror_off_pushes_one_arm_and_push_all_lands_on_one_instant(tmp_path):
     sides.stop()
 
 
-def test_controller_and_gains_go_to_the_selected_arm_and_the_task_to_all(tmp_path):
+def test_controller_and_gains_go_to_the_arm_they_name_and_the_task_to_all(tmp_path):
     sides, clock = _sides(tmp_path, (1, 5, 6))
     sides.post(commands.SetTask("star_slow_high"))  # a task change starts every arm from the paper's gains
-    sides.post(commands.SelectArm(2))
-    sides.post(commands.SetController(8))
-    sides.post(commands.SetGain("Kp", 50.0))
+    sides.post(commands.SelectArm(0))  # the panel's selection routes nothing
+    sides.post(commands.SetController(8, arm=2))
+    sides.post(commands.SetGain("Kp", 50.0, arm=2))
     sides.post(commands.SelectArm(99))  # refused, named
+    sides.post(commands.SetGain("Kd", 9.0, arm=3))  # no arm 4 in a row of three: refused, named
     _run(sides, clock, 0.2)
     assert [a.settings.controller for a in sides.arms] == [1, 5, 8]
     assert sides.arms[2].settings.gain_overrides == {"Kp": 50.0} and not sides.arms[0].settings.gain_overrides
     assert {a.settings.task for a in sides.arms} == {"star_slow_high"}
-    assert any("arm 99" in m for m in sides.messages)
+    assert any("arm 99" in m for m in sides.messages) and any("arm 3: allowed 0 to 2" in m for m in sides.messages)
     sides.stop()
     index = json.loads((sides.session.dir / "index.json").read_text())["segments"]
     assert {(g["arm"], g["controller"]) for g in index} >= {(1, 1), (2, 5), (3, 6), (3, 8)}
@@ -128,9 +129,8 @@ def test_a_diverging_arm_starts_over_on_the_shared_clock(tmp_path):
     which law and what blew up."""
     sides, clock = _sides(tmp_path, (4, 5))
     _run(sides, clock, 0.2)
-    sides.post(commands.SelectArm(0))
-    sides.post(commands.SetGain("Kp", 5e6))  # far beyond stability
-    sides.post(commands.SetGain("Kd", 0.0))
+    sides.post(commands.SetGain("Kp", 5e6, arm=0))  # far beyond stability
+    sides.post(commands.SetGain("Kd", 0.0, arm=0))
     _run(sides, clock, 1.0)
     a, b = sides.arms
     diverged = [m for m in sides.messages if "unstable" in m]
@@ -275,7 +275,7 @@ def test_arms_stepped_in_blocks_run_as_arms_stepped_in_turn(tmp_path):
     blocks, _ = _sides(tmp_path / "a", (1, 3, 6))
     turns, _ = _sides(tmp_path / "b", (1, 3, 6))
     for lab in (blocks, turns):
-        lab.post(commands.Push())  # the scripted elbow push, from the first tick on
+        lab.post(commands.Push(arm=commands.EVERY_ARM))  # the scripted elbow push, from the first tick on
     for _ in range(4):
         blocks.tick(90)
     for _ in range(360):
@@ -306,7 +306,7 @@ def test_the_lab_makes_a_snapshot_when_one_is_wanted(tmp_path):
         sides.paused = True
         t_paused = sides.fresh_snapshot(timeout=30.0).t
         again = sides.fresh_snapshot(timeout=30.0)
-        assert again.t == t_paused and again.status["paused"]
+        assert again.t == t_paused and again.status.paused
     finally:
         sides.stop()
 

@@ -24,7 +24,7 @@ def test_one_notice_at_a_time_and_none_when_stale():
     clock.t += NOTICE_LIFETIME + 0.1
     assert lab.notice() is None
     lab.tick(1)
-    assert lab.snapshot().status["notice"] is None
+    assert lab.snapshot().status.notice is None
 
 
 def _twins(task: str, controller: int, push_at: float, seconds: float):
@@ -37,7 +37,7 @@ def _twins(task: str, controller: int, push_at: float, seconds: float):
     truth = []
     for i in range(int(seconds * 30)):  # one plot sample (36 steps, 1/30 s) a tick
         if i == int(push_at * 30):
-            a.post(commands.Push())
+            a.post(commands.Push(arm=commands.EVERY_ARM))
         a.tick(36)
         b.tick(36)
         truth.append((a.t, np.linalg.norm(a.arm.runner.sim.elbow_position() - b.arm.runner.sim.elbow_position())))
@@ -72,11 +72,11 @@ def test_a_change_ends_the_elbow_measurement_and_a_star_is_measured_from_its_own
     lab = Lab(osl.load_robot(), (6,), recordings=None, clock=Clock())
     for _ in range(40):
         lab.tick(36)
-    lab.post(commands.Push())
+    lab.post(commands.Push(arm=commands.EVERY_ARM))
     for _ in range(10):
         lab.tick(36)
     assert lab.snapshot().arms[0].history.elbow_displacement[-1] > 1e-3
-    lab.post(commands.SetController(7))
+    lab.post(commands.SetController(7, arm=0))
     for _ in range(5):
         lab.tick(36)
     assert lab.snapshot().arms[0].history.elbow_displacement[-3:].max() == 0.0

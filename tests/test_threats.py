@@ -292,9 +292,9 @@ def test_a_burst_of_switches_ends_at_most_one_segment_per_interval():
     clock[0] += REBUILD_INTERVAL
     tasks = ("figure8_fast", "star_slow_high", "figure8_slow")
     for i in range(200):
-        lab.post(commands.SetController(1 + i % 8))
+        lab.post(commands.SetController(1 + i % 8, arm=0))
         lab.post(commands.SetTask(tasks[i % 3]))
-        lab.post(commands.SetSetting(("high", "low")[i % 2]))
+        lab.post(commands.SetSetting(("high", "low")[i % 2], arm=0))
         lab.tick(1)
         clock[0] += 0.005
     clock[0] += REBUILD_INTERVAL
@@ -305,14 +305,13 @@ def test_a_burst_of_switches_ends_at_most_one_segment_per_interval():
     assert len(lab.arm.events) <= 3 * 4 + 2 and len(ends) <= 3 * 3, ends
 
 
-def test_a_held_back_switch_acts_on_the_arm_selected_when_it_came():
+def test_a_held_back_switch_acts_on_the_arm_it_names_whatever_the_panel_selects():
     clock = [0.0]
     lab = Lab(osl.load_robot(), controllers=(5, 6, 7), recordings=None, clock=lambda: clock[0])
     lab.post(commands.Reset())
     lab.tick(1)  # a rebuild now: the next burst waits for the interval
-    lab.post(commands.SelectArm(1))
-    lab.post(commands.SetController(2))
     lab.post(commands.SelectArm(2))
+    lab.post(commands.SetController(2, arm=1))
     lab.tick(1)
     clock[0] += REBUILD_INTERVAL
     lab.tick(1)

@@ -183,11 +183,11 @@ def test_compare_of_a_seventeen_segment_session_lists_every_segment_in_a_legend_
         tick(lab, clock, seconds)
 
     run(1.5)
-    lab.post(commands.Push())
+    lab.post(commands.Push(arm=commands.EVERY_ARM))
     run(1.0)
     for arm, c in [(0, 6), (1, 5), (2, 4), (3, 2), (4, 1), (5, 7), (6, 3), (7, 6), (0, 2)]:
         lab.post(commands.SelectArm(arm))
-        lab.post(commands.SetController(c))
+        lab.post(commands.SetController(c, arm=arm))
         run(0.6)
     lab.stop()
     files = sorted(lab.session.dir.glob("*.rrd"))

@@ -1,17 +1,18 @@
 """The lessons: the paper taught in steps, each claim a number the lab measures (`opspace-lab lesson run NAME`).
 
 Every bound was set from a run of this lab (ideal and sarcos presets, seed 0) with a margin, and is checked by
-tests/test_lessons.py; where the lab does not show what the paper says, the step says so (lessons robot_separates and model_error).
+tests/test_lessons.py; where the lab does not show what the paper says, the step says so (lessons robot_separates and
+model_error).
 """
 
 from __future__ import annotations
 
-from ..live.commands import Push
+from ..live.commands import EVERY_ARM, Push
 from .model import Action, Claim, Lesson, Pull, Release, Replay, Step, best, measure, ratio, worst
 
 ALL = (1, 2, 3, 4, 5, 6, 7, 8)
 PUSH_AT = 9.0  # [s] the elbow push on the slow figure 8: after its ramp (4 s) and a whole quiet cycle (4-8 s), so
-#               that the page's elbow plot shows the push's doing alone (server.scoring.PushDisplacement)
+#               that the page's elbow plot shows the push's doing alone (live.scoring.PushDisplacement)
 ELBOW_LIFT = (0.0, 0.0, 0.15)
 # A drag on the elbow as a class gives it, recorded in the live lab (a Lab, controller 5, ideal: the pointer moved
 # 120 mm up and out over 0.6 s, held 0.4 s, let go; up to 24 N): replayed as its forces (Replay)
@@ -60,7 +61,7 @@ LESSONS = (
                  Claim("under 5 the elbow moves more than 3x as far as under 1",
                        ratio(measure("elbow_pushed", 5), measure("elbow_pushed", 1)), ">", 3.0),
                  Claim("under 6 too", ratio(measure("elbow_pushed", 6), measure("elbow_pushed", 1)), ">", 3.0)),
-             duration=13.0, actions=(Action(PUSH_AT, Push()),)),
+             duration=13.0, actions=(Action(PUSH_AT, Push(arm=EVERY_ARM)),)),
         Step("A drag given in class, replayed on each arm", "The same hand pulls each elbow: which gives way?",
              "the elbow plot", (1, 5, 6), (
                  Claim("under 5 the elbow moves more than 3x as far as under 1",

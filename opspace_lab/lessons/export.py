@@ -15,10 +15,10 @@ from pathlib import Path
 
 import viser
 
+from ..live.lab import Lab
 from ..model.robot import Robot, load_robot
 from ..server.export import FPS, free_port
 from ..server.labels import FACING, card
-from ..live.lab import Lab
 from ..server.layout import LABEL_Z, MID_Y, camera, offsets
 from ..server.scene import ArmRow
 from .catalog import LESSONS
@@ -58,7 +58,7 @@ def export_lesson(lesson: Lesson, folder: str | Path = "static_scenes", fps: flo
         for index, step in enumerate(lesson.steps):
             if index:
                 course.enter(lab, index)
-            if row is not None:
+            if row is not None and note is not None:
                 row.remove()
                 note.remove()
             row = ArmRow(server, [lab.arms[0].runner.sim] * len(lab.arms), list(lab.controllers))

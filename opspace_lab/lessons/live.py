@@ -14,7 +14,10 @@ instructor's: the Lesson controls are controls, and a watcher's press is refused
 
 from __future__ import annotations
 
+from functools import partial
+
 from ..live.lab import Lab
+from ..live.status import CourseStatus
 from .model import Lesson
 from .runner import act, step_settings
 
@@ -41,19 +44,19 @@ class Course:
             arm = lab.arms[lab.controllers.index(controller)]
             for name, value in gains.items():
                 arm.set_gain(name, float(value))
-        lab.schedule = [(a.at, lambda lab, a=a: act(lab, a)) for a in sorted(step.actions, key=lambda a: a.at)]
+        lab.schedule = [(a.at, partial(act, a=a)) for a in sorted(step.actions, key=lambda a: a.at)]
         lab.notify(f"Lesson: {self.lesson.title}, step {index + 1} of {len(steps)}: {step.title}")
 
     def go(self, lab: Lab, delta: int) -> None:
         """The next (+1) or previous (-1) step, or this one again (0); at either end it stays."""
         self.enter(lab, min(max(self.index + delta, 0), len(self.lesson.steps) - 1))
 
-    def status(self) -> dict:
+    def status(self) -> CourseStatus:
         step = self.step
-        return {"lesson": self.lesson.name, "title": self.lesson.title, "section": self.lesson.section,
-                "step": self.index + 1, "steps": len(self.lesson.steps), "step_title": step.title,
-                "question": step.question, "look_at": step.look_at, "claims": [c.text for c in step.claims],
-                "actions": [(a.at, type(a.command).__name__) for a in step.actions]}
+        return CourseStatus(lesson=self.lesson.name, title=self.lesson.title, section=self.lesson.section,
+                            step=self.index + 1, steps=len(self.lesson.steps), step_title=step.title,
+                            question=step.question, look_at=step.look_at, claims=tuple(c.text for c in step.claims),
+                            actions=tuple((a.at, type(a.command).__name__) for a in step.actions))
 
 
 def syllabus(lessons) -> dict[str, Course]:

@@ -3,7 +3,7 @@
     Lesson   a name, a title, the goal, the paper's section and its steps
     Step     what the lab runs (controllers side by side, preset, task, knobs, gains per controller, how long),
              the actions it schedules, the question for the class, what to look at, and the claims
-    Action   a lab command (server.commands) at a sim time of the step, for one controller's arm or all
+    Action   a lab command (live.commands) at a sim time of the step, for one controller's arm or all
     Claim    the expected observation, written so that it can fail: a Measure, a comparison and a bound
     Measure  a number the lab measures from the step's run: per controller, or a ratio of two
 
@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..live.commands import Command
 from ..model.spatial import orientation_errors
 from ..record.metrics import rms
 
@@ -171,11 +172,12 @@ class Claim:
 
 @dataclass(frozen=True)
 class Action:
-    """A lab command at sim time `at` [s] of the step; `controller`: the arm it is for (a "selected" command),
-    None: as the command's scope says."""
+    """A lab command at sim time `at` [s] of the step; `controller`: the arm it is for, by the controller that arm
+    runs (an ArmCommand, a Pull or a Replay: the runner names that arm's index in the command), None: every arm
+    (or the lab, as the command's kind says)."""
 
     at: float
-    command: object
+    command: Command | Pull | Release | Replay
     controller: int | None = None
 
 

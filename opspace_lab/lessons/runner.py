@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from ..control.tasks import get_task
-from ..model.robot import Robot, load_robot
 from ..live import commands
 from ..live.arm import RING, ArmSettings
 from ..live.lab import Lab
+from ..model.robot import Robot, load_robot
 from ..plant.presets import PushReplay
 from .model import Action, Lesson, Pull, Release, Replay, Step
 
@@ -51,11 +51,6 @@ class ClaimResult:
         return f"  {verdict}  {self.text}: {self.value:.3g} {self.unit} ({self.op} {self.bound:g}; {self.measure})"
 
 
-def _settle_selected(lab: Lab, controller: int, cmd) -> None:
-    lab.post(commands.SelectArm(lab.controllers.index(controller)))
-    lab.post(cmd)
-
-
 def act(lab: Lab, a: Action) -> None:
     """An action's command now; a Pull becomes a drag grabbing its link where it is (a Release, its end)."""
     cmd = a.command
@@ -68,15 +63,16 @@ def act(lab: Lab, a: Action) -> None:
     elif isinstance(cmd, Release):
         lab.post(commands.DragEnd(PULL_CLIENT))
     elif isinstance(cmd, Replay):
-        replay = replayed(cmd.recording, lab.t)
-        if a.controller is not None:
-            lab.post(commands.OnArm(commands.ReplayPushes(replay), lab.controllers.index(a.controller)))
-        else:
-            lab.post(commands.ReplayPushes(replay))
-    elif a.controller is not None:
-        _settle_selected(lab, a.controller, cmd)
+        lab.post(commands.ReplayPushes(replayed(cmd.recording, lab.t), arm=arm_of(lab, a.controller)))
+    elif isinstance(cmd, commands.ArmCommand):
+        lab.post(replace(cmd, arm=arm_of(lab, a.controller)))
     else:
         lab.post(cmd)
+
+
+def arm_of(lab: Lab, controller: int | None) -> commands.ArmIndex:
+    """The index of the arm that runs `controller` in the lab's row (None: every arm)."""
+    return commands.EVERY_ARM if controller is None else lab.controllers.index(controller)
 
 
 @lru_cache(maxsize=8)
@@ -106,7 +102,7 @@ def start_step(robot: Robot, step: Step, recordings=None, lab: Lab | None = None
         lab.tick(0)
     for controller, gains in step.gains.items():
         for name, value in gains.items():
-            _settle_selected(lab, controller, commands.SetGain(name, float(value)))
+            lab.post(commands.SetGain(name, float(value), arm=arm_of(lab, controller)))
     lab.tick(0)
     return lab
 
@@ -115,7 +111,7 @@ def run_step(robot: Robot, step: Step, actions: bool = True) -> dict:
     """controller -> series of the step's run (with or without its actions)."""
     lab = start_step(robot, step)
     arms = lab.arms
-    rows = {c: {k: [] for k in ("t", *SERIES)} for c in step.controllers}
+    rows: dict[int, dict[str, list[np.ndarray]]] = {c: {k: [] for k in ("t", *SERIES)} for c in step.controllers}
     due = sorted(step.actions, key=lambda a: a.at) if actions else []
     n_steps = int(round(step.duration / arms[0].runner.sim.dt))
     k = 0

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..control.external import gains_for
+from ..control.gains import Gains
 from ..control.tasks import get_task
 from ..model.robot import Robot
 from ..plant.presets import PUSH, get_preset
@@ -22,8 +23,9 @@ from ..run.runner import Runner, StepLog
 from .commands import MAX_DRAG_REACH, drag_point_ok
 from .drags import PULL_GRACE, far_text
 from .laws import FALLBACK, LawTable, display, is_law
-from .scoring import CycleScore, History, PlotHistory
+from .scoring import CycleScore, PlotHistory
 from .session import ArmRecording, Session
+from .status import ArmStatus, Snapshot
 
 RING = 8192  # rows of the run's log kept for the recorder (7.6 s at 1080 Hz; sent every 0.15 s)
 SCORE_ROWS = 108  # log rows between two updates of the leaderboard (0.1 s)
@@ -46,36 +48,8 @@ class ArmSettings:
     knobs: dict = field(default_factory=dict)
     drag_stiffness: float = 300.0  # [N/m]
     drag_max_force: float = 40.0  # [N]
-    c1_anchored: bool = False  # controller 1's reference restarted at the measured q each tick (Preset.anchored_reference)
-
-
-@dataclass
-class Snapshot:
-    """One arm as the page draws it (a copy: observers never touch the run)."""
-
-    t: float
-    xpos: np.ndarray  # (bodies, 3) in the arm's own frame
-    xquat: np.ndarray  # (bodies, 4) w x y z
-    hand: np.ndarray
-    hand_quat: np.ndarray
-    target: np.ndarray
-    target_quat: np.ndarray
-    elbow: np.ndarray
-    force: np.ndarray  # [N] the push or drag acting now
-    point: np.ndarray
-    trace: np.ndarray  # (K, 3) recent hand positions
-    path: np.ndarray  # (M, 3) the task's desired path
-    history: History
-    status: dict
-
-
-@dataclass(frozen=True)
-class LabSnapshot:
-    """What the page shows: every arm's Snapshot and the lab's status (a copy, made in the simulation thread)."""
-
-    t: float
-    arms: tuple[Snapshot, ...]
-    status: dict
+    c1_anchored: bool = False  # controller 1's reference restarted at the measured q each tick
+    #                            (Preset.anchored_reference)
 
 
 class Arm:
@@ -134,7 +108,7 @@ class Arm:
         self.path = self._task_path()
         self.drag_owner = None
         self._pulled_until = -1.0  # [s] sim time until which the arm counts as pulled (step)
-        self._shown = None  # (Gains, the panel's values of them): _shown_gains
+        self._shown: tuple[Gains, dict[str, float]] | None = None  # the panel's values of Gains: _shown_gains
         self.runs += 1
         self.events = []
         self.started = runner.t
@@ -315,7 +289,7 @@ class Arm:
             self.recording.pose()
             self.recording.send(r.k)
 
-    def _shown_gains(self, gains) -> dict:
+    def _shown_gains(self, gains: Gains) -> dict[str, float]:
         """The panel's gains of the running law, made anew only when its Gains are (a switch, a gain change)."""
         if self._shown is None or self._shown[0] is not gains:
             shown = {n: float(np.atleast_1d(getattr(gains, n))[0]) for n in SHOWN_GAINS}
@@ -329,13 +303,13 @@ class Arm:
         force, point = sim.push_state()
         target = r.target(r.t)
         s = self.settings
-        status = {"controller": s.controller, "label": self.label, "lesson": self.laws.lesson(s.controller),
-                  "task": s.task, "preset": s.preset,
-                  "setting": s.setting, "recording": str(self.recording.path) if self.recording.path else None,
-                  "orientation": r.task.orientation, "dragging": self.drag_owner is not None,
-                  "cycle_rms": self.score.last, "runs": self.runs, "saturated": self.saturated,
-                  "far": far_text(float(np.linalg.norm(target.p - sim.hand_position())), bool(force.any())),
-                  "gains": self._shown_gains(r.gains)}
+        status = ArmStatus(
+            controller=s.controller, label=self.label, lesson=self.laws.lesson(s.controller), task=s.task,
+            preset=s.preset, setting=s.setting, recording=str(self.recording.path) if self.recording.path else None,
+            orientation=r.task.orientation, dragging=self.drag_owner is not None, cycle_rms=self.score.last,
+            runs=self.runs, saturated=self.saturated,
+            far=far_text(float(np.linalg.norm(target.p - sim.hand_position())), bool(force.any())),
+            gains=self._shown_gains(r.gains))
         return Snapshot(r.t, xpos, xquat, sim.hand_position(), sim.hand_quat(), target.p,
                         target.quat if target.quat is not None else r.quat0, sim.elbow_position(), force, point,
                         self.plots.trace_points(), self.path, self.plots.history(), status)

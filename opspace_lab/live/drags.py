@@ -8,8 +8,6 @@ the hand beyond FAR with nothing pulling it (arm.py)."""
 
 from __future__ import annotations
 
-import numpy as np
-
 PULLED_FAR = 0.1  # [m] a hand this far from its target under a force is "pulled far"
 FAR = 0.5  # [m] (run.runner.MAX_TASK_ERROR) and this far without one: "far from its target"
 PULL_GRACE = 2.0  # [s] after a push or drag ends, a hand beyond FAR is still the pull's doing; then a divergence

@@ -4,43 +4,40 @@ model change, recording on or off, a controller, gain-setting or task switch) he
 most once per REBUILD_INTERVAL, a burst kept as its last command per rebuild key. 200 controller switches in a
 second are then at most three switches and three segments, and the physics keeps real time.
 
-A held-back command of the selected arm stays bound to the arm selected when it came (commands.OnArm); what is
-applied in one tick goes in the order it came, a recording toggle before the rebuilds of its batch.
+A command names its arm itself (commands.ArmCommand), so a held-back one needs nothing bound to it; what is applied
+in one tick goes in the order it came, a recording toggle before the rebuilds of its batch.
 """
 
 from __future__ import annotations
 
-from .commands import REBUILD_INTERVAL, Command, OnArm, SelectArm, SetRecording
+from .commands import REBUILD_INTERVAL, Command, SetRecording
 from .mailbox import Mailbox
 
 
 class Intake:
     """The mailbox (any thread posts) and what a tick takes from it (the simulation thread only)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.mailbox = Mailbox()
-        self.pending: dict = {}  # rebuild key -> (arrival, its latest command), waiting for REBUILD_INTERVAL
+        self.pending: dict[tuple, tuple[int, Command]] = {}  # rebuild key -> (arrival, its latest command),
+        #                                                       waiting for REBUILD_INTERVAL
         self._last_rebuild = -1e9
         self._arrived = 0
 
     def post(self, cmd: Command) -> None:
         self.mailbox.post(cmd)
 
-    def due(self, now: float, selected: int | None = None) -> list[Command]:
-        """The commands to apply now, in order; selected: the lab's selected arm (binds a held-back command)."""
+    def due(self, now: float) -> list[Command]:
+        """The commands to apply now, in order."""
         cmds = self.mailbox.drain()
         last = {c.coalesce_key(): i for i, c in enumerate(cmds) if c.coalesce_key() is not None}
-        due = []
+        due: list[tuple[float, Command]] = []
         for i, cmd in enumerate(cmds):
             key = cmd.coalesce_key()
-            if isinstance(cmd, SelectArm):
-                selected = cmd.arm
             if key is not None and last[key] != i:
                 continue
             self._arrived += 1
             if cmd.rebuilds or cmd.ends_segment:
-                if cmd.scope == "selected" and selected is not None:
-                    cmd = OnArm(cmd, selected)
                 self.pending.pop(cmd.rebuild_key(), None)
                 self.pending[cmd.rebuild_key()] = (self._arrived, cmd)
             else:

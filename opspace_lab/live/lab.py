@@ -16,20 +16,23 @@ import threading
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Protocol
 
 from ..control.external import tag_of
 from ..model.robot import Robot
 from ..record.writer import MAX_RECORDING_GB
-from .arm import Arm, ArmSettings, LabSnapshot
-from .commands import REBUILD_INTERVAL, Command, StartLesson
-from .intake import Intake
+from .arm import Arm, ArmSettings
+from .commands import Command, StartLesson, arm_index
 from .drags import Drags
+from .intake import Intake
 from .laws import MAX_ARMS, LawTable, parse_controllers
 from .pacing import Pacing
 from .published import Published
 from .session import Session
+from .status import Controller, CourseStatus, LabSnapshot, LabStatus
 
 MAX_CATCH_UP = 0.1  # [s] of sim time run in one tick at most; beyond it the lab falls behind and says so
 TICK_PERIOD = 0.002  # [s] of wall time: the simulation thread's tick at most this often (the mailbox, then steps)
@@ -39,13 +42,24 @@ TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque 
 log = logging.getLogger("opspace_lab.live")
 
 
+class Teaching(Protocol):
+    """A lesson taught on the lab (lessons.live.Course): its steps set the lab; its status is published."""
+
+    def enter(self, lab: Lab, index: int) -> None: ...
+
+    def go(self, lab: Lab, delta: int) -> None: ...
+
+    def status(self) -> CourseStatus: ...
+
+
 class Lab:
     """Thread-safe entry points: `post(command)`, `snapshot()`, `start()`, `stop()`; `tick()` for a caller that
     steps the lab itself in sim time (tests, the static-scene export)."""
 
     def __init__(self, robot: Robot, controllers=(5,), recordings: str | Path | None = "recordings",
                  clock=time.monotonic, max_recording_gb: float = MAX_RECORDING_GB,
-                 settings: ArmSettings | None = None, syllabus: dict | None = None, lesson: str | None = None):
+                 settings: ArmSettings | None = None, syllabus: dict[str, Teaching] | None = None,
+                 lesson: str | None = None):
         """controllers: one arm per controller, in a row; settings: what every arm starts with (its controller
         from `controllers`); syllabus: name -> the lessons it may teach (lessons.live.Course); lesson: one of
         them to start with (its first step's arms in place of `controllers`, recorded from their start)."""
@@ -53,15 +67,18 @@ class Lab:
         self.controllers = parse_controllers(controllers)
         self.laws = LawTable(c for c in self.controllers if not isinstance(c, int))  # serve --law
         self.intake = Intake()  # the mailbox, drained once per tick
-        self.session = Session(recordings, max_recording_gb)
+        self.session = Session(None if recordings is None else Path(recordings), max_recording_gb)
         self.messages: deque = deque(maxlen=5)  # notices for the page, the latest last
         self._notice_at = -1e9
-        self.paused, self.course, self.syllabus = False, None, dict(syllabus or {})  # course: the lesson taught
-        self.schedule: list[tuple[float, object]] = []  # (sim time, fn(lab)): a lesson step's actions, in order
+        self.paused = False
+        self.course: Teaching | None = None  # the lesson taught
+        self.syllabus: dict[str, Teaching] = dict(syllabus or {})
+        self.schedule: list[tuple[float, Callable[[Lab], None]]] = []  # (sim time, fn(lab)): a lesson's actions
         self.published = Published()  # the snapshots, to the page and every other reader
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self.arms, self._record = [], recordings is not None
+        self.arms: list[Arm] = []
+        self._record = recordings is not None
         if lesson is None:
             self._make_arms(self.controllers, settings or ArmSettings(), self._record)
         else:
@@ -93,7 +110,7 @@ class Lab:
 
     @property
     def arm(self) -> Arm:
-        """The selected arm: the one the controller and gains act on."""
+        """The selected arm: the one the panel shows (commands name their own arm)."""
         return self.arms[self.selected]
 
     @property
@@ -115,11 +132,9 @@ class Lab:
 
     # -- commands ---------------------------------------------------------------------------------------------
     def dispatch(self, cmd: Command) -> None:
-        """The one dispatcher: a command acts on the lab, every arm, or the selected arm (its scope)."""
-        targets = {"lab": (self,), "arms": self.arms, "selected": (self.arm,)}[cmd.scope]
+        """The one dispatcher: a command acts on what it names (the lab, every arm, or the arm of its index)."""
         try:
-            for target in targets:
-                cmd.apply(target)
+            cmd.act(self)
         except ValueError as err:  # a command the gate let through but the lab cannot apply
             self.notify(f"refused: {err}")
         if cmd.rebuilds:
@@ -143,22 +158,20 @@ class Lab:
             if a.recording.on and not was:
                 a.event("recording on")
 
-    def select(self, arm) -> None:
-        if isinstance(arm, bool) or not isinstance(arm, int) or not 0 <= arm < len(self.arms):
-            raise ValueError(f"arm {arm!r}: allowed 0 to {len(self.arms) - 1}")
-        self.selected = arm
+    def select(self, arm: int) -> None:
+        self.selected = arm_index(arm, len(self.arms))
 
     # -- the loop ---------------------------------------------------------------------------------------------
     def tick(self, steps: int | None = None) -> int:
         """Drain the mailbox, then advance every arm by the same `steps` (or as many as real time asks for)."""
         while self.schedule and self.schedule[0][0] <= self.t + 1e-9:  # a lesson's actions due by now
             self.schedule.pop(0)[1](self)
-        for cmd in self.intake.due(self.clock(), self.selected):
+        for cmd in self.intake.due(self.clock()):
             if self._stop.is_set():  # stopping: what is left of a burst is not applied
                 break
             self.dispatch(cmd)
         manual = steps is not None
-        if not manual:
+        if steps is None:
             if self.pacing.adapt(self.clock(), self.paused):
                 self._reanchor()
             steps = self.steps_due()
@@ -220,7 +233,7 @@ class Lab:
         self._anchor = (self.clock(), self.t)
         self.pacing.restart(self._anchor[0], self._anchor[1])
 
-    def leaderboard(self) -> list[tuple[int, int, float | None]]:
+    def leaderboard(self) -> list[tuple[int, Controller, float | None]]:
         """(arm, controller, RMS position error [m] over the last whole task cycle), best first, unscored last."""
         rows = [(a.index, a.settings.controller, a.score.last) for a in self.arms]
         return sorted(rows, key=lambda r: (r[2] is None, r[2] or 0.0))
@@ -228,15 +241,14 @@ class Lab:
     def _publish(self) -> None:
         p, arm = self.pacing, self.arm
         dragging = any(a.drag_owner is not None for a in self.arms)
-        status = {"t": self.t, "rtf": p.rtf, "speed": p.speed, "slowed": p.slowed, "scene_rate": p.scene_rate,
-                  "text": p.status(self.t, self.paused, dragging, sum(a.saturated for a in self.arms)),
-                  "paused": self.paused, "selected": self.selected, "mirror": self.drags.mirror,
-                  "controller": arm.settings.controller, "setting": arm.settings.setting,
-                  "lesson_for": arm.settings.controller, "recording": any(a.recording.on for a in self.arms),
-                  "session_dir": str(self.session.dir) if self.session.dir else None,
-                  "messages": list(self.messages), "notice": self.notice(), "leaderboard": self.leaderboard(),
-                  "course": self.course.status() if self.course is not None else None,
-                  "generation": self.generation}
+        status = LabStatus(
+            t=self.t, rtf=p.rtf, speed=p.speed, slowed=p.slowed, scene_rate=p.scene_rate,
+            text=p.status(self.t, self.paused, dragging, sum(a.saturated for a in self.arms)), paused=self.paused,
+            selected=self.selected, mirror=self.drags.mirror, controller=arm.settings.controller,
+            setting=arm.settings.setting, recording=any(a.recording.on for a in self.arms),
+            session_dir=str(self.session.dir) if self.session.dir else None, messages=tuple(self.messages),
+            notice=self.notice(), leaderboard=tuple(self.leaderboard()),
+            course=self.course.status() if self.course is not None else None, generation=self.generation)
         self.published.put(LabSnapshot(self.t, tuple(a.snapshot() for a in self.arms), status), self.clock())
 
     def snapshot(self) -> LabSnapshot:

@@ -1,9 +1,10 @@
 """The live lab's own laws: the laws the operator loaded with `serve --law FILE.py:ClassName`, by their tags.
 
-An arm's controller is a built-in's number 1-8 or a loaded law's tag "law:ClassName" (control.external). A tag
-stands for a file only through the lab's table of loaded laws (`LawTable`), made from the command line: a value
-from a browser is a dropdown choice among the eight and those tags (server.controls), never a path, so no browser
-can make the lab open a file. A law arm whose law fails again right after its reset runs FALLBACK instead.
+An arm's controller is a built-in's number (control.catalog) or a loaded law's tag "law:ClassName"
+(control.external). A tag stands for a file only through the lab's table of loaded laws (`LawTable`), made from the
+command line: a value from a browser is a dropdown choice among the built-ins and those tags (server.controls), never
+a path, so no browser can make the lab open a file. A law arm whose law fails again right after its reset runs
+FALLBACK instead.
 """
 
 from __future__ import annotations
@@ -17,16 +18,15 @@ FALLBACK = 5  # what a law arm runs after its law failed twice in a row (the pap
 
 
 def parse_controllers(values) -> tuple:
-    """`serve --controllers`: numbers 1-8 (or names) and the laws of `serve --law` (control.external.LawSpec),
-    each once, at most MAX_ARMS, or "all"."""
+    """`serve --controllers`: the catalog's numbers (or names) and the laws of `serve --law`
+    (control.external.LawSpec), each once, at most MAX_ARMS, or "all" (every built-in of the catalog)."""
     values = [values] if isinstance(values, (int, str)) else list(values)
-    if values == ["all"]:
-        return tuple(range(1, MAX_ARMS + 1))
-    keys = tuple(controller_key(v) for v in values)
+    keys = tuple(CONTROLLERS) if values == ["all"] else tuple(controller_key(v) for v in values)
     tags = [tag_of(k) for k in keys]
     if not keys or len(set(tags)) != len(tags) or len(keys) > MAX_ARMS:
-        raise ValueError(f"--controllers takes each of 1-8 at most once (or all), and with the --law laws at most "
-                         f"{MAX_ARMS} arms, got {' '.join(map(str, values))}")
+        numbers = f"{min(CONTROLLERS)}-{max(CONTROLLERS)}"
+        raise ValueError(f"--controllers takes each of {numbers} at most once (or all), and with the --law laws at "
+                         f"most {MAX_ARMS} arms, got {' '.join(map(str, values))} ({len(keys)} arms)")
     return keys
 
 class LawTable:

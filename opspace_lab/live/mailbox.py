@@ -8,11 +8,11 @@ import threading
 class Mailbox:
     """Commands (commands.py) posted by any thread, drained once per tick by the simulation thread, in order."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._lock = threading.Lock()
         self._items: list = []
 
-    def post(self, command) -> None:
+    def post(self, command: object) -> None:
         with self._lock:
             self._items.append(command)
 

@@ -19,7 +19,7 @@ import logging
 import os
 import shutil
 import traceback
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from ..control.external import file_part, short_name
@@ -47,7 +47,7 @@ def new_folder(parent: Path, name: str) -> Path:
 class Session:
     def __init__(self, recordings: Path | None, max_recording_gb: float = MAX_RECORDING_GB):
         self.recordings = Path(recordings) if recordings else None
-        self.name = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        self.name = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
         self.dir: Path | None = None
         self.segments: list[dict] = []
         self.max_bytes = float(max_recording_gb) * 1e9
@@ -59,6 +59,8 @@ class Session:
     def folder(self) -> Path:
         """The session's own folder, made now if need be: never one that another server started."""
         if self.dir is None:
+            if self.recordings is None:
+                raise ValueError("this lab records nothing (recordings=None): it has no session folder")
             self.dir = new_folder(self.recordings, self.name)
             self.name = self.dir.name
         return self.dir
@@ -76,9 +78,11 @@ class Session:
         return self.written + self.open_bytes() >= self.max_bytes
 
     def free_bytes(self) -> float:
+        if self.dir is None:
+            return float("inf")  # no folder yet: nothing written
         try:
             return shutil.disk_usage(self.dir).free
-        except (OSError, TypeError):
+        except OSError:
             return float("inf")  # cannot tell: the recorder's own errors will say
 
     def budget_text(self) -> str:
@@ -142,7 +146,7 @@ class ArmRecording:
                         "preset": s.preset,
                         "params": r.model.params_name, "setting": s.setting,
                         "gain_overrides": dict(s.gain_overrides), "knobs": dict(s.knobs), "started_by": reason,
-                        "t_start": r.t, "t_end": None, "wall_start": datetime.now(timezone.utc).isoformat(),
+                        "t_start": r.t, "t_end": None, "wall_start": datetime.now(UTC).isoformat(),
                         "wall_end": None, "rms_position_m": None, "rms_orientation": None, "events": 0,
                         "bytes": 0, "open": True, **sess.step}
         sess.segments.append(self.segment)
@@ -192,7 +196,7 @@ class ArmRecording:
             except OSError:
                 size = 0
             sess.written += size
-            seg.update(open=False, t_end=summary["t_end"], wall_end=datetime.now(timezone.utc).isoformat(),
+            seg.update(open=False, t_end=summary["t_end"], wall_end=datetime.now(UTC).isoformat(),
                        rms_position_m=summary["rms_position_m"], rms_orientation=summary["rms_orientation"],
                        rows=summary["rows"], bytes=size, ended_by=text, events=seg["events"])
             sess.write_index()

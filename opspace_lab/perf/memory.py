@@ -20,7 +20,7 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
 
     import numpy as np
 
-    from ..live.commands import SetController, SetTask
+    from ..live.commands import EVERY_ARM, SetController, SetTask
     from ..server import serve, shutdown
 
     with socket.socket() as s:
@@ -36,7 +36,7 @@ def soak(minutes: float = 10.0, switch_every: float = 60.0, sample_every: float 
             while (now := time.monotonic() - t0) < 60.0 * minutes:
                 if now >= next_switch:
                     k += 1
-                    lab.post(SetController((1, 5, 2, 6)[k % 4]))
+                    lab.post(SetController((1, 5, 2, 6)[k % 4], arm=EVERY_ARM))
                     next_switch += switch_every
                 disk = sum(f.stat().st_size for f in Path(tmp).rglob("*.rrd"))
                 samples.append((now / 60.0, rss_mb(), threads(), disk))

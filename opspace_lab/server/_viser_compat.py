@@ -63,11 +63,11 @@ def open_server(host: str, port: int, on_request: Callable, connection_class: ty
         return real(handler, *args, **kwargs)
 
     with _OPENING:
-        ws_server.serve = serve
-        try:
+        ws_server.serve = serve  # type: ignore[misc,assignment]  # a patch of websockets' `serve` class: viser's
+        try:                     # own call goes through `serve` above, with the door's hooks
             return viser.ViserServer(host=host, port=port, verbose=False)
         finally:
-            ws_server.serve = real
+            ws_server.serve = real  # type: ignore[misc]
 
 
 def client_id_of(server, connection) -> int | None:

@@ -6,28 +6,52 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 import viser
 
-from ..model.dynamics import param_sets
 from ..live import commands as cmd
-from ._viser_compat import handle_uuid
-from .controls import (BY_KEY, CONTROLLER_CHOICES, CONTROLS, GAINS, NO_LESSON, Control, arm_choice,
-                       controller_choice, with_options)
-from .gate import Gate
-from .instructor import Instructor, escape_markdown, literal
-from .panel import (INTRO, PANEL_CSS, REALISTIC, add_control, course_card, expectation,
-                    gain_label, leaderboard)
-from .plots import LivePlots
 from ..live.lab import Lab, LabSnapshot
+from ..model.dynamics import param_sets
+from ._viser_compat import handle_uuid
+from .controls import (
+    BY_KEY,
+    CONTROLS,
+    GAINS,
+    NO_LESSON,
+    Control,
+    arm_choice,
+    arm_of_choice,
+    controller_choice,
+    controller_choices,
+    with_options,
+)
+from .gate import Gate
+from .instructor import Instructor, Refusal, escape_markdown, literal
 from .layout import camera
+from .panel import INTRO, PANEL_CSS, REALISTIC, add_control, course_card, expectation, gain_label, leaderboard
+from .plots import LivePlots
 from .pointer import Pointer
 from .scene import ArmRow
 
 PANEL_NOTICE_LIFETIME = 10.0  # [s] the panel's notice (a refusal, a clicked link) stays this long, or until the
 #                               next accepted change (the lab's own notices: lab.NOTICE_LIFETIME)
 class LabApp:
-    """The viser server around a Lab: scene, GUI, drag-to-perturb, and the gate every incoming message passes."""
+    """The viser server around a Lab: scene, GUI, drag-to-perturb, and the gate every incoming message passes.
+    Each control's handle is the attribute its row's key names (`self.arm`, `self.Kp`, ...: _folder); those the
+    app reads itself are declared here."""
+
+    arm: Any  # the arm menu (viser's dropdown handle), and the controls below (viser's handles)
+    controller: Any
+    task: Any
+    setting: Any
+    preset: Any
+    speed: Any
+    record: Any
+    course: Any
+    mirror: Any
+    kqd_scale: Any
+    realistic: Any
 
     def __init__(self, lab: Lab, server: viser.ViserServer, models: tuple[str, ...] = (), token: str | None = None,
                  door=None, watch_urls=()):
@@ -40,13 +64,14 @@ class LabApp:
         self._scene_thread: threading.Thread | None = None
         self._notice_time = 0.0
         self._judging: int | None = None  # the client whose message the gate judges now (_judge)
-        self._toasts: dict[int, tuple] = {}  # client -> (its refusal: instructor.Refusal, when)
-        self.pointer = Pointer(lab, server, self._say)  # a click selects an arm, a drag pulls a link
-        self._shown: dict = {}  # what the panel last showed of the lab's state (for the controls the lab changes)
+        self._toasts: dict[int, tuple[Refusal, float]] = {}  # client -> (its refusal, when)
+        self.pointer = Pointer(lab, server, self._say, self._select)  # a click selects an arm, a drag pulls a link
+        self._shown: dict[str, Any] = {}  # what the panel last showed of the lab's state (the controls it changes)
         self._sim = lab.arms[0].runner.sim  # the arm's geometry (every arm's is the same)
         self._new_row([a.settings.controller for a in lab.arms])
         self._generation = lab.generation
-        self._arms_shown = self._plots_shown = None  # what the arms' scene and the plots last showed (update_scene)
+        self._arms_shown: tuple | None = None
+        self._plots_shown: tuple | None = None  # what the arms' scene and the plots last showed (update_scene)
         self._build_gui()
         self._lesson_order = self.lesson_folder.order
         self.gate = Gate({handle_uuid(h): (c, h) for c, h in self._handles}, {h.name for h in self.row.links.values()},
@@ -97,13 +122,13 @@ class LabApp:
         self.notice = gui.add_markdown("")
         self.course_card = gui.add_markdown("")  # a lesson's step, on every page (panel.course_card)
         first = lab.arms[0].settings
-        self._initial = {"controller": controller_choice(first.controller), "task": first.task,
+        self._initial: dict[str, Any] = {"controller": controller_choice(first.controller), "task": first.task,
                          "setting": first.setting, "preset": first.preset, "drag_k": first.drag_stiffness,
                          "record": lab.arms[0].recording.on,
-                         "course": lab.course.lesson.name if lab.course else NO_LESSON}
-        options = {"arm": [arm_choice(i) for i in range(n)], "controller": (*CONTROLLER_CHOICES, *lab.laws.tags),
+                         "course": lab.course.status().lesson if lab.course else NO_LESSON}
+        options = {"arm": [arm_choice(i) for i in range(n)], "controller": (*controller_choices(), *lab.laws.tags),
                    "model": ("preset's", *param_sets(lab.robot), *self.models), "course": (NO_LESSON, *lab.syllabus)}
-        self._handles = []
+        self._handles: list[tuple[Control, Any]] = []
         folders: dict[str, list[Control]] = {}
         for c in CONTROLS:
             folders.setdefault(c.folder, []).append(with_options(c, options[c.key]) if c.key in options else c)
@@ -147,9 +172,18 @@ class LabApp:
             if event.client_id is None:
                 return
             self.clear_notice()
-            self.lab.post(c.command(handle.value))
+            self.lab.post(c.command(handle.value, self.selected_arm()))
 
         (handle.on_click if c.kind in ("button", "buttons") else handle.on_update)(accepted)
+
+    def selected_arm(self) -> int:
+        """The panel's selected arm, as its menu shows it now: the index a command for one arm names."""
+        return arm_of_choice(self.arm.value)
+
+    def _select(self, arm: int) -> None:
+        """Select an arm from the page (a click on its link): the menu shows it at once, the lab's status next."""
+        self.arm.value = arm_choice(arm)
+        self.lab.post(cmd.SelectArm(arm))
 
     def clear_notice(self) -> None:
         if self._notice_time:
@@ -158,14 +192,14 @@ class LabApp:
     def _refuse(self, text: str) -> None:
         """One notice per refusal (the latest), cleared by the next accepted change or after PANEL_NOTICE_LIFETIME;
         a watcher's on its own page only: in its top line and as a note over its view, for as long (instructor)."""
-        mine = self.instructor.fields.get(self._judging) if self._judging is not None else None
-        if mine is not None and mine[1].visible:  # a page that watches (its Drive button still shown)
-            old = self._toasts.pop(self._judging, None)
+        client = self._judging
+        mine = self.instructor.fields.get(client) if client is not None else None
+        if client is not None and mine is not None and mine[1].visible:  # a page that watches (Drive still shown)
+            old = self._toasts.pop(client, None)
             if old is not None:
                 old[0].remove()
-            self._toasts[self._judging] = (self.instructor.refused(
-                self._judging, self.server.get_clients().get(self._judging), text, PANEL_NOTICE_LIFETIME),
-                time.monotonic())
+            self._toasts[client] = (self.instructor.refused(
+                client, self.server.get_clients().get(client), text, PANEL_NOTICE_LIFETIME), time.monotonic())
             return
         self._say(f"**Refused:** {literal(text)}")  # it may echo a client's value: shown as text
 
@@ -196,18 +230,18 @@ class LabApp:
                     self._toasts.pop(client, None)
                     toast.remove()
             frame += 1
-            self._stop.wait(max(0.0, 1.0 / snap.status["scene_rate"] - (time.monotonic() - t0)))
+            self._stop.wait(max(0.0, 1.0 / snap.status.scene_rate - (time.monotonic() - t0)))
 
     def update_scene(self, snap: LabSnapshot, frame: int = 0, watched: bool = True) -> None:
         """Mirror one snapshot of the lab into the browser, in one batched message. The arms and the plots are
         sent only when they changed (a paused lab sends neither: each message costs every page a frame, and a
         page without a GPU seconds of it), and only while a page is connected (`watched`: the next page's first
         frame comes 1 / scene_rate after it joins); the status and the controls at about 5 Hz."""
-        every = max(1, round(snap.status["scene_rate"] / 5))  # the panel at about 5 Hz
-        shown = (snap.status["generation"], tuple((s.t, s.status["controller"], s.status["task"],
+        every = max(1, round(snap.status.scene_rate / 5))  # the panel at about 5 Hz
+        shown = (snap.status.generation, tuple((s.t, s.status.controller, s.status.task,
                                                    s.force.tobytes()) for s in snap.arms))
         with self.server.atomic():
-            if snap.status["generation"] != self._generation:
+            if snap.status.generation != self._generation:
                 self.rearm(snap)
             if watched and shown != self._arms_shown:
                 trace = frame % 2 == 0
@@ -224,13 +258,13 @@ class LabApp:
         """The lab's arms were set anew (a lesson's step): the arms' row, the arm menu (and the gate's check of it)
         for them, every page's camera framing them if their number changed; the plots follow from their names
         (plots.name)."""
-        n, self._generation = len(snap.arms), snap.status["generation"]
+        n, self._generation = len(snap.arms), snap.status.generation
         if n != len(self.scenes):
             position, look_at = camera(n)
             for client in self.server.get_clients().values():
                 client.camera.position, client.camera.look_at = position, look_at  # (a new page: ArmRow)
         self.row.remove()
-        self._new_row([s.status["controller"] for s in snap.arms])
+        self._new_row([s.status.controller for s in snap.arms])
         choices = [arm_choice(i) for i in range(n)]
         self.arm.options = choices
         self.gate.controls[handle_uuid(self.arm)] = (with_options(BY_KEY["arm"], choices), self.arm)
@@ -240,38 +274,39 @@ class LabApp:
     def show_status(self, snap: LabSnapshot) -> None:
         """The status, the lesson, the leaderboard, and the controls whose values the lab changed itself."""
         st = snap.status
-        notice = st["notice"]
-        self.status.content = st["text"] + (f"  \n{escape_markdown(notice)}" if notice else "")
+        notice = st.notice
+        self.status.content = st.text + (f"  \n{escape_markdown(notice)}" if notice else "")
         self._show(snap)
-        self.leaderboard.content = leaderboard(st["leaderboard"])
-        card = course_card(st["course"])
+        self.leaderboard.content = leaderboard(st.leaderboard)
+        card = course_card(st.course)
         if card != self.course_card.content:  # a lesson's step on every page; Back and Next under it
             self.course_card.content = card
             self.lesson_folder.order = self.course_card.order + 0.5 if card else self._lesson_order
-        path = snap.arms[st["selected"]].status["recording"]  # its session folder and name (the log has all)
-        self.record_file.value = "/".join(path.split("/")[-2:]) if path else "(not recording)"
+        path = snap.arms[st.selected].status.recording  # its session folder and name (the log has all)
+        shown = "/".join(path.split("/")[-2:]) if path else "(not recording)"
+        self.record_file.value = shown  # type: ignore[misc]  # viser's GuiTextProps re-declares value read-only
 
     def _show(self, snap: LabSnapshot) -> None:
         """Set a control where the lab's state changed (a selection, a switch, a slowed clock, a recording that
         stopped): each compared with what the panel last showed, so a user's own change is never fought."""
         st = snap.status
-        arm = snap.arms[st["selected"]].status
-        now = {"arm": arm_choice(st["selected"]), "controller": controller_choice(arm["controller"]),
-               "setting": arm["setting"], "task": arm["task"], "preset": arm["preset"], "speed": st["speed"],
-               "record": st["recording"],
-               "course": st["course"]["lesson"] if st["course"] else NO_LESSON}
-        key = (st["selected"], arm["controller"], arm["setting"], arm["task"], arm["runs"])
+        arm = snap.arms[st.selected].status
+        now = {"arm": arm_choice(st.selected), "controller": controller_choice(arm.controller),
+               "setting": arm.setting, "task": arm.task, "preset": arm.preset, "speed": st.speed,
+               "record": st.recording,
+               "course": st.course.lesson if st.course else NO_LESSON}
+        key = (st.selected, arm.controller, arm.setting, arm.task, arm.runs)
         for name, value in now.items():
             if self._shown.get(name) != value:
                 getattr(self, name).value = value
         if self._shown.get("gains") != key:  # the selected arm's gains, once per switch
             for name, handle in self.gains.items():
                 c = BY_KEY[name]
-                handle.value = min(max(arm["gains"][name], c.lo), c.hi)
-            self.kqd_scale.value = arm["gains"]["Kqd_scale"]
-            self.lesson.content = arm["lesson"]  # the controller's, or an own law's (laws.LawTable.lesson)
+                handle.value = min(max(arm.gains[name], c.lo), c.hi)
+            self.kqd_scale.value = arm.gains["Kqd_scale"]
+            self.lesson.content = arm.lesson  # the controller's, or an own law's (laws.LawTable.lesson)
             for name, handle in self.gains.items():  # the units of the selected controller's gains
-                handle.label = gain_label(name, arm["controller"])
-            self.expect.content, self.realistic.visible = expectation(arm["preset"]), arm["preset"] != REALISTIC
+                handle.label = gain_label(name, arm.controller)
+            self.expect.content, self.realistic.visible = expectation(arm.preset), arm.preset != REALISTIC
             self.plots.name(snap.arms)
         self._shown = dict(now, gains=key)

@@ -16,11 +16,11 @@ import viser
 
 from ..control.catalog import controller_info
 from ..control.tasks import get_task
+from ..live.arm import ArmSettings
+from ..live.commands import EVERY_ARM, Push
+from ..live.lab import Lab
 from ..model.robot import Robot, load_robot
 from ..plant.presets import get_preset
-from ..live.arm import ArmSettings
-from ..live.commands import Push
-from ..live.lab import Lab
 from .scene import ArmRow
 
 FPS = 30.0
@@ -58,7 +58,7 @@ def export_scene(task: str, controller, out: str | Path, preset: str = "ideal", 
         pushed, frame = False, 0
         while lab.t < T:
             if push_at is not None and not pushed and lab.t >= push_at:
-                lab.post(Push())
+                lab.post(Push(arm=EVERY_ARM))
                 pushed = True
             lab.tick(steps)  # stepped in sim time: a snapshot after every tick
             with server.atomic():

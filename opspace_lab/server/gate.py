@@ -21,9 +21,14 @@ from __future__ import annotations
 import hmac
 import time
 
-from ._viser_compat import (GuiUpdateMessage, SceneNodeClickMessage, SceneNodeDragMessage, ViewerCameraMessage,
-                            resend_value)
 from ..live.commands import MAX_DRAG_REACH, drag_point_ok
+from ._viser_compat import (
+    GuiUpdateMessage,
+    SceneNodeClickMessage,
+    SceneNodeDragMessage,
+    ViewerCameraMessage,
+    resend_value,
+)
 from .controls import Control, check
 from .door import Tally
 

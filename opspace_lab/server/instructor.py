@@ -1,8 +1,8 @@
 """Each browser's own part of the panel (client-scoped: no other page sees it): with an instructor token, a
 one-line "You are watching" at the top of the panel, where a refusal of what this page tried is said too (and
-over its view), and a folded *Instructor: drive the lab* folder under the demo's controls with the token field and *Drive*
-button, checked by the gate when the button is pressed (the field is emptied at once, so the typed token does not
-stay on a projected page): the plots and the demo's controls stay on one 1366x768 screen on a watcher's page as
+over its view), and a folded *Instructor: drive the lab* folder under the demo's controls with the token field and
+*Drive* button, checked by the gate when the button is pressed (the field is emptied at once, so the typed token does
+not stay on a projected page): the plots and the demo's controls stay on one 1366x768 screen on a watcher's page as
 on the instructor's. On a page that drives, bound beyond loopback, *Students connect*: the watchers' URLs and the
 first one's QR code. And the one way client-influenced text goes into markdown: `literal` (a code span, shown as
 typed, never a link, image or HTML)."""
@@ -10,6 +10,7 @@ typed, never a link, image or HTML)."""
 from __future__ import annotations
 
 import re
+from typing import Any
 
 from ._viser_compat import handle_uuid
 from .gate import TOKEN_INTERVAL, WATCHES, Gate
@@ -55,7 +56,7 @@ class Instructor:
         self.gate, self.watch_urls = gate, tuple(watch_urls)
         self.fields: dict[int, tuple] = {}  # client id -> (token field, Drive button, its note)
         self.folders: dict[int, object] = {}  # client id -> its folded FOLDER
-        self._toasts: dict[int, object] = {}  # client id -> its latest refusal's note over the view
+        self._toasts: dict[int, Any] = {}  # client id -> its latest refusal's note over the view
 
     def joined(self, client, token_order: float | None = None) -> None:
         """A page joined: with a token, its one line at the top (order -3, above the status) and its folded token

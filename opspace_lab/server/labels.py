@@ -43,13 +43,13 @@ def card(lines: tuple[str, ...], color: tuple[int, int, int]) -> np.ndarray:
     fonts = [_font(PX)] + [_font(int(PX * 0.7))] * (len(lines) - 1)
     boxes = [f.getbbox(text) for f, text in zip(fonts, lines)]
     pad, gap, border = PX // 4, PX // 6, max(3, PX // 14)
-    width = max(b[2] - b[0] for b in boxes) + 2 * pad
-    height = sum(b[3] - b[1] for b in boxes) + gap * (len(lines) - 1) + 2 * pad
+    width = int(max(b[2] - b[0] for b in boxes)) + 2 * pad
+    height = int(sum(b[3] - b[1] for b in boxes)) + gap * (len(lines) - 1) + 2 * pad
     img = Image.new("RGBA", (width, height), (255, 255, 255, 0))
     draw = ImageDraw.Draw(img)
     draw.rounded_rectangle((0, 0, width - 1, height - 1), radius=PX // 4, fill=(255, 255, 255, 235),
                            outline=(*color, 255), width=border)
-    y = pad
+    y = float(pad)
     for f, text, b in zip(fonts, lines, boxes):
         draw.text(((width - (b[2] - b[0])) / 2 - b[0], y - b[1]), text, font=f, fill=(*color, 255))
         y += b[3] - b[1] + gap

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import viser
 
+from ..live.lab import Lab
 from ..model.robot import Robot, load_robot
 from ..record.writer import MAX_RECORDING_GB
 from .app import LabApp
 from .door import Door
-from ..live.lab import Lab
 from .preflight import check_bind, check_origins, check_token, warm_up
 from .reach import interface_addresses, qr_text, served_hosts
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import html
 
 from ..control.external import display, is_law
+from ..live.status import CourseStatus
 from .plots import arm_color
 
 REALISTIC = "sarcos"  # the realistic preset the page offers in one click (plant.presets)
@@ -49,7 +50,7 @@ def gain_label(name: str, controller) -> str:
     """A gain slider's label with its unit under `controller` (docs/controllers.md's table): the velocity-based
     1-2 take Kp and Ko in 1/s, the others in 1/s^2; alpha is 1/s (1-3), 1/s^2 (4, 8) or N m/rad (5-7); the
     damping gains Kd, Ka are 1/s."""
-    c = None if is_law(controller) else int(controller)
+    c = 0 if is_law(controller) else int(controller)  # 0: an own law (its units are its own)
     if name in ("Kp", "Ko"):
         unit = _PER_SECOND if c in (1, 2) else "1/s²"
     elif name in ("Kd", "Ka"):
@@ -65,22 +66,23 @@ def leaderboard(rows) -> str:
     for i, c, rms in rows:
         r, g, b = arm_color(i)
         value = "-" if rms is None else f"{1000 * rms:.2f}"
-        cells.append(f'<tr><td style="color:rgb({r},{g},{b});font-weight:700">&#9632; '
-                     f"{html.escape(display(c).replace('_', ' '))}</td><td style=\"text-align:right\">{value}</td></tr>")
+        name = html.escape(display(c).replace("_", " "))
+        cells.append(f'<tr><td style="color:rgb({r},{g},{b});font-weight:700">&#9632; {name}</td>'
+                     f'<td style="text-align:right">{value}</td></tr>')
     return ('<div style="font-size:13px"><b>Leaderboard</b>: RMS hand error [mm] over the last whole task cycle'
             '<table style="width:100%">' + "".join(cells) + "</table></div>")
 
 
-def course_card(course: dict | None) -> str:
+def course_card(course: CourseStatus | None) -> str:
     """The step of the lesson being taught (lessons.live.Course.status), for every page; "" without a lesson."""
     if not course:
         return ""
-    claims = "".join(f"\n- {c}" for c in course["claims"])
-    actions = "; ".join(f"{what} at {at:g} s" for at, what in course["actions"])
-    return (f"**Lesson: {course['title']}** ({course['section']}), step {course['step']} of {course['steps']}: "
-            f"*{course['step_title']}*  \n**Question:** {course['question']}  \n**Look at:** {course['look_at']}"
+    claims = "".join(f"\n- {c}" for c in course.claims)
+    actions = "; ".join(f"{what} at {at:g} s" for at, what in course.actions)
+    return (f"**Lesson: {course.title}** ({course.section}), step {course.step} of {course.steps}: "
+            f"*{course.step_title}*  \n**Question:** {course.question}  \n**Look at:** {course.look_at}"
             + (f"  \n**Scheduled:** {actions}" if actions else "")
-            + f"\n\n**What the class should see** (`opspace-lab lesson run {course['lesson']}` measures it):"
+            + f"\n\n**What the class should see** (`opspace-lab lesson run {course.lesson}` measures it):"
             + claims)
 
 

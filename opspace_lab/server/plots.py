@@ -68,13 +68,13 @@ class LivePlots:
 
     def _series(self) -> tuple:
         return (viser.uplot.Series(label="t [s]"),) + tuple(
-            viser.uplot.Series(label=name, stroke="#%02x%02x%02x" % arm_color(i), width=2.0)
+            viser.uplot.Series(label=name, stroke="#{:02x}{:02x}{:02x}".format(*arm_color(i)), width=2.0)
             for i, name in enumerate(self.names))
 
     def name(self, arms) -> None:
         """Each line named by its arm's controller now (after a switch, or a lesson's step of another number of
         arms), from the arms' Snapshots."""
-        names = tuple(series_name(s.status["controller"]) for s in arms)
+        names = tuple(series_name(s.status.controller) for s in arms)
         if names != self.names:  # made anew: viser's client loses a live plot's x range when its series change
             self.names, self.arms = names, len(names)
             self._anew()
@@ -101,6 +101,6 @@ class LivePlots:
                 y = np.interp(t, s.history.t, getattr(s.history, name))
                 lines.append(scale * y if scale else np.degrees(2 * np.arcsin(np.clip(y, 0.0, 1.0))))
             plot.data = (t, *lines)
-        orient = arms[0].status["orientation"]
+        orient = arms[0].status.orientation
         if self.plots[1].visible != orient:
             self.plots[1].visible = orient

@@ -26,13 +26,15 @@ def view_scale(camera_position, grab) -> float:
 def scaled_pointer(grab, pointer, scale: float) -> tuple[float, float, float]:
     """Where the spring pulls: the grabbed point plus the pointer's displacement times `scale`."""
     g = np.asarray(grab, float)
-    return tuple(float(x) for x in g + scale * (np.asarray(pointer, float) - g))
+    x, y, z = (float(v) for v in g + scale * (np.asarray(pointer, float) - g))
+    return x, y, z
 
 
 class Pointer:
-    def __init__(self, lab, server, say):
-        """say(text): the panel's notice (a click names the link)."""
-        self.lab, self.server, self.say = lab, server, say
+    def __init__(self, lab, server, say, select):
+        """say(text): the panel's notice (a click names the link); select(arm): the panel's selection (a click
+        selects the arm it lands on)."""
+        self.lab, self.server, self.say, self.select = lab, server, say, select
         self.row = None
         self.drags: dict[int, tuple] = {}  # client -> (arm, grab point, view scale) of its drag
 
@@ -58,7 +60,7 @@ class Pointer:
             arm = self._arm_of(event)
             if arm is None:
                 return
-            self.lab.post(cmd.SelectArm(arm))
+            self.select(arm)
             motion = JOINT_MOTION.get(body)
             what = f"**{body}**, the link its {motion} joint turns" if motion else f"**{body}**"
             self.say(f"Arm {arm + 1}, {what}: press on it and drag to push the arm (a spring pulls it along).")

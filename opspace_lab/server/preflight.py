@@ -71,7 +71,7 @@ def warm_up(robot, controllers) -> float:
     """Step a throwaway lab of the same arms (no recording) once, so that every kernel they use is compiled or
     loaded from numba's cache (`@njit(cache=True)`, beside each module) before the lab opens; prints what it
     does and how long it took. Returns the seconds."""
-    from .lab import Lab
+    from ..live.lab import Lab
 
     print("preparing the controllers' compiled kernels (numba: the first start after an install compiles them, "
           "about a minute on two cores; later starts load them from the cache) ...", flush=True)

@@ -70,7 +70,7 @@ def served_hosts(host: str, addresses: list[str]) -> set[str]:
 
 def _resolved(host: str) -> str:
     try:
-        return socket.getaddrinfo(host.strip("[]"), None)[0][4][0]
+        return str(socket.getaddrinfo(host.strip("[]"), None)[0][4][0])
     except (OSError, IndexError):
         return host
 

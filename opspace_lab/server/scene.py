@@ -33,7 +33,8 @@ def arm_label(arm: int, controller) -> str:
 
 def tint(arm: int) -> tuple[int, int, int]:
     """Arm `arm`'s links: its plot colour (plots.arm_color), lightened."""
-    return tuple(int(round(TINT * c + (1 - TINT) * 255)) for c in arm_color(arm))
+    r, g, b = (int(round(TINT * c + (1 - TINT) * 255)) for c in arm_color(arm))
+    return r, g, b
 
 
 class ArmRow:
@@ -57,9 +58,9 @@ class ArmRow:
             scene.label.show((arm_label(i, c),))
         self.floors = []
         for z in sorted(set(self.offsets[:, 2])) if n > 1 else ():  # a floor under each row
-            self.floors.append(server.scene.add_grid(f"/floor{int(round(z / ROW_HEIGHT))}", width=min(n, ROW) * SPACING + 0.6,
-                                  height=1.6, position=(float(self.offsets[:, 0].mean()) + 0.18, 0.2, z - 1.0),
-                                  cell_size=0.1))
+            self.floors.append(server.scene.add_grid(
+                f"/floor{int(round(z / ROW_HEIGHT))}", width=min(n, ROW) * SPACING + 0.6, height=1.6,
+                position=(float(self.offsets[:, 0].mean()) + 0.18, 0.2, z - 1.0), cell_size=0.1))
         geoms = visual_geoms(sims[0].model)
         sc, rest = server.scene, np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         self.links = {}
@@ -98,7 +99,7 @@ class ArmRow:
         hand, quat = np.stack([s.hand for s in snaps]) + self.offsets, np.stack([s.hand_quat for s in snaps])
         self.hands.batched_positions, self.hands.batched_wxyzs = hand, quat
         self.targets.batched_positions = np.stack([s.target for s in snaps]) + self.offsets
-        orient = np.array([s.status["orientation"] for s in snaps])
+        orient = np.array([s.status.orientation for s in snaps])
         if orient.any():
             shown = orient.astype(float)
             self.cups.batched_positions, self.cups.batched_wxyzs = hand + along_z(quat, CUP_Z), quat
@@ -109,15 +110,16 @@ class ArmRow:
             self.cups.visible = self.cup_goals.visible = bool(orient.any())
         for i, (scene, snap) in enumerate(zip(self.arms, snaps)):
             scene.update(snap, trace)
-            far = snap.status.get("far")
-            scene.label.show((arm_label(i, snap.status["controller"]),) + ((far,) if far else ()))
+            far = snap.status.far
+            assert scene.label is not None  # every arm of a row has its label (ArmRow)
+            scene.label.show((arm_label(i, snap.status.controller),) + ((far,) if far else ()))
 
 
 def frame_arms(server: viser.ViserServer, arms: int = 1) -> None:
     """The camera at load (layout.camera): in front of the arms (the first on the left), facing the task plane,
     all of them in view left of the GUI panel."""
     server.initial_camera.position, server.initial_camera.look_at = camera(arms)
-    server.initial_camera.up_direction = (0.0, 0.0, 1.0)
+    server.initial_camera.up = (0.0, 0.0, 1.0)  # (was `up_direction`, a name viser does not read: mypy)
 
 
 class ArmScene:
@@ -168,7 +170,7 @@ class ArmScene:
         pushing = bool(snap.force.any())
         if pushing:
             self.arrow.points = np.array([[snap.point, snap.point + 0.01 * snap.force]], dtype=np.float32)
-        orient = snap.status["orientation"]
+        orient = snap.status.orientation
         if (pushing, orient) != self._shown:  # set where they change (viser's own check costs more than this)
             self._shown = (pushing, orient)
             self.arrow.visible = pushing
