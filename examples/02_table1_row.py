@@ -1,6 +1,6 @@
 """One row of Table 1
 
-One benchmark task under all eight controllers, beside the paper's row of Table 1 (RMS position error on the
+One benchmark task under every built-in controller, beside the paper's row of Table 1 (RMS position error on the
 robot, mean of three runs), with Spearman's rank correlation of the two orderings. In the `ideal` preset every
 controller does far better than the paper's robot did ("all controllers do excellently" in simulation, Section 6):
 the ordering appears with the `sarcos` preset's model error, sensing and actuator dynamics.
@@ -44,12 +44,14 @@ def main(argv: list[str] | None = None) -> int:
           f"seeds {' '.join(map(str, args.seeds))}")
     print("| controller | measured [mm] | paper, robot [mm] |\n|---|---|---|")
     for c, rms in row.items():
-        print(f"| {c} {osl.CONTROLLERS[c].name} | {1e3 * rms:.3f} | {1e3 * paper[c - 1]:.1f} |")
-    rho = spearman(list(row.values()), list(paper))
+        print(f"| {c} {osl.CONTROLLERS[c].name} | {1e3 * rms:.3f} | "
+              + (f"{1e3 * paper[c]:.1f} |" if c in paper else "- |"))  # "-": a controller the paper did not run
+    ran = [c for c in row if c in paper]
+    rho = spearman([row[c] for c in ran], [paper[c] for c in ran])
     print(f"Spearman rho (measured vs paper ordering): {'n/a' if np.isnan(rho) else f'{rho:+.2f}'}")
-    best = min(row, key=row.get)
+    best, theirs = min(row, key=row.get), min(paper, key=paper.get)
     print(f"best: {best} {osl.CONTROLLERS[best].name} ({1e3 * row[best]:.3f} mm); "
-          f"paper's best: {int(np.argmin(paper)) + 1} {osl.CONTROLLERS[int(np.argmin(paper)) + 1].name}")
+          f"paper's best: {theirs} {osl.CONTROLLERS[theirs].name}")
     return 0
 
 

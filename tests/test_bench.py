@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from opspace_lab.cli import main
-from opspace_lab.studies.bench import PAPER_TABLE1, PAPER_TABLE2, ranks, spearman
+from opspace_lab.studies.bench import PAPER_CONTROLLERS, PAPER_TABLE1, PAPER_TABLE2, ranks, spearman
 
 
 def test_spearman_and_ranks():
@@ -25,9 +25,13 @@ def test_a_table_of_two_controllers_says_rho_is_not_defined():
 
 
 def test_paper_tables_are_the_papers():
-    assert PAPER_TABLE1["figure8_slow"] == (0.0100, 0.0090, 0.0312, 0.0256, 0.0080, 0.0218, 0.0191, 0.0187)
-    assert PAPER_TABLE1["step"][0] == 0.0096 and PAPER_TABLE2["figure8_orient_fast"][2] == 0.0814
-    assert len(PAPER_TABLE1) == 9 and all(len(v) == 8 for v in PAPER_TABLE1.values())
+    """Keyed by the paper's controller numbers (not by position): a ninth built-in has no key."""
+    assert list(PAPER_TABLE1["figure8_slow"].items()) == list(zip(range(1, 9), (
+        0.0100, 0.0090, 0.0312, 0.0256, 0.0080, 0.0218, 0.0191, 0.0187)))
+    assert PAPER_TABLE1["step"][1] == 0.0096 and PAPER_TABLE2["figure8_orient_fast"][3] == 0.0814
+    assert len(PAPER_TABLE1) == 9 and all(list(v) == list(PAPER_CONTROLLERS) for v in PAPER_TABLE1.values())
+    assert list(PAPER_TABLE2) == ["figure8_orient_slow", "figure8_orient_fast"]
+    assert all(list(v) == list(PAPER_CONTROLLERS) for v in PAPER_TABLE2.values())
 
 
 def test_bench_json_markdown_and_determinism(tmp_path, capsys):

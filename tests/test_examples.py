@@ -74,7 +74,7 @@ def check_01(spawn, tmp_path):
     assert rms == pytest.approx(1e3 * res.rms_position, abs=1e-3)  # the printed mm are the run's metres
     assert rms_o == pytest.approx(res.rms_orientation, abs=1e-5)
     # the ideal plant does better than the paper's robot (Section 6: in simulation all do excellently)
-    assert 0 < rms < 1e3 * PAPER_TABLE1["figure8_orient_slow"][6] and rms_o < PAPER_TABLE2["figure8_orient_slow"][6]
+    assert 0 < rms < 1e3 * PAPER_TABLE1["figure8_orient_slow"][7] and rms_o < PAPER_TABLE2["figure8_orient_slow"][7]
     assert f"saturated   0 of {2 * PHYSICS_RATE + 1} control steps" in out
 
 
@@ -85,7 +85,7 @@ def check_02(spawn, tmp_path):
     rows = re.findall(r"^\| (\d) \w+ \| ([\d.]+|inf) \| ([\d.]+) \|$", out, re.M)
     assert [int(c) for c, _, _ in rows] == list(range(1, 9)), out
     for c, measured, paper in rows:
-        assert float(paper) == pytest.approx(1e3 * PAPER_TABLE1["figure8_slow"][int(c) - 1])  # the paper's row
+        assert float(paper) == pytest.approx(1e3 * PAPER_TABLE1["figure8_slow"][int(c)])  # the paper's row
         assert 0 < float(measured) < float(paper), f"controller {c}: the ideal plant beats the robot"
     rho = re.search(r"Spearman rho .*: (n/a|[+-][\d.]+)", out)
     assert rho and (rho.group(1) == "n/a" or -1 <= float(rho.group(1)) <= 1), out

@@ -119,7 +119,7 @@ def test_a_preset_that_is_not_a_family_gets_its_set_unchanged(robot):
 
 
 def test_the_baselines_are_the_papers_own_numbers():
-    paper = {t: dict(zip(range(1, 9), v)) for t, v in PAPER_TABLE1.items()}
+    paper = {t: dict(row) for t, row in PAPER_TABLE1.items()}
     ev = task_evidence(paper)
     held = [t for t in ev if t != "figure8_slow"]
     assert mean_of([ev[t]["baseline_f8"] for t in held]) == pytest.approx(0.80, abs=0.005)

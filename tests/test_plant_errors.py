@@ -129,7 +129,7 @@ def test_the_fit_loss_and_the_stored_value_is_the_searchs_choice_among_its_neigh
     from opspace_lab.studies.bench import PAPER_TABLE1
     from opspace_lab.studies.fit_preset import FIT_TASK, LEVELS, loss, search
 
-    assert loss({c: PAPER_TABLE1[FIT_TASK][c - 1] for c in range(1, 9)}) == 0.0
+    assert loss(dict(PAPER_TABLE1[FIT_TASK])) == 0.0
     assert loss({1: None, 2: 0.01}) == float("inf")
     i = LEVELS.index(SARCOS_FIT_WRIST_BIAS)
     found = search(LEVELS[i - 1:i + 2], workers=2, progress=False)

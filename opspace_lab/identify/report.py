@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.catalog import CONTROLLERS
+from ..control.external import order_key
 from ..model.dynamics import controller_model, resolve_params
 from ..model.params import load_params, save_params
 from ..model.robot import Robot, load_robot
@@ -30,9 +32,11 @@ def min_mass_matrix_eigenvalue(robot: Robot, params, postures: int = 2000, seed:
     return float(eig.min()), Q[int(eig.argmin())]
 
 
-def report(fit_dir: str | Path, tasks=("figure8_slow", "step"), controllers=tuple(range(1, 9)), postures: int = 2000,
+def report(fit_dir: str | Path, tasks=("figure8_slow", "step"), controllers=None, postures: int = 2000,
            workers: int | None = None, robot: Robot | None = None, progress: bool = False) -> dict:
-    """The numbers of the module docstring, as a dict (see report_markdown)."""
+    """The numbers of the module docstring, as a dict (see report_markdown); the bench subset under `controllers`
+    (default: every built-in of the catalog)."""
+    controllers = tuple(CONTROLLERS) if controllers is None else tuple(controllers)
     robot = robot or load_robot()
     fit_dir = Path(fit_dir)
     try:
@@ -98,7 +102,7 @@ def report_markdown(rep: dict) -> str:
                      f"{e['min_eig_M']:.3g} | {len(e['consistent_links'])}/{e['links']} | "
                      f"{len(e['density_links'])}/{e['links']} |")
     tasks = sorted({b["task"] for e in est.values() for b in e.get("bench", [])})
-    ctrls = sorted({b["controller"] for e in est.values() for b in e.get("bench", [])})
+    ctrls = sorted({b["controller"] for e in est.values() for b in e.get("bench", [])}, key=order_key)
     for task in tasks:
         lines += ["", f"### Bench: {task}, RMS position error [m] with each model as the controllers' (div. = "
                       "diverged)", "", "| model | " + " | ".join(f"({c})" for c in ctrls) + " |",

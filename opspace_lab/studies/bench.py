@@ -7,8 +7,9 @@ import numpy as np
 from ..control.external import column, is_law, order_key
 from ..control.tasks import TASKS
 
-# Nakanishi et al. (2008), Table 1: RMS position error [m], mean of three runs on the robot; columns 1-8.
-PAPER_TABLE1 = {
+# Nakanishi et al. (2008), Table 1: RMS position error [m], mean of three runs on the robot, as printed: its columns
+# are the paper's controllers 1-8, in order.
+_TABLE1 = {
     "figure8_slow": (0.0100, 0.0090, 0.0312, 0.0256, 0.0080, 0.0218, 0.0191, 0.0187),
     "figure8_fast": (0.0144, 0.0144, 0.0322, 0.0317, 0.0258, 0.0293, 0.0325, 0.0291),
     "star_slow_high": (0.0072, 0.0090, 0.0323, 0.0265, 0.0074, 0.0180, 0.0178, 0.0133),
@@ -19,11 +20,22 @@ PAPER_TABLE1 = {
     "figure8_orient_fast": (0.0160, 0.0155, 0.0314, 0.0390, 0.0380, 0.0396, 0.0405, 0.0387),
     "step": (0.0096, 0.0105, 0.0317, 0.0292, 0.0123, 0.0201, 0.0198, 0.0198),
 }
-# Table 2: RMS of |e_o| (eq. (72)) in the figure 8 tasks with orientation.
-PAPER_TABLE2 = {
+# Table 2: RMS of |e_o| (eq. (72)) in the figure 8 tasks with orientation, columns as Table 1's.
+_TABLE2 = {
     "figure8_orient_slow": (0.0219, 0.0240, 0.0751, 0.0296, 0.0260, 0.0311, 0.0307, 0.0274),
     "figure8_orient_fast": (0.0259, 0.0299, 0.0814, 0.0428, 0.0429, 0.0455, 0.0443, 0.0393),
 }
+PAPER_CONTROLLERS = (1, 2, 3, 4, 5, 6, 7, 8)  # the paper's columns: the numbers of its controllers (Section 3)
+
+
+def _by_number(printed: dict) -> dict[str, dict[int, float]]:
+    return {task: dict(zip(PAPER_CONTROLLERS, row, strict=True)) for task, row in printed.items()}
+
+
+# task -> controller number -> the paper's value. A controller the paper did not run (a ninth built-in, an own law)
+# has no key: the tables show "-" in its paper cell and leave it out of every rank agreement with the paper.
+PAPER_TABLE1: dict[str, dict[int, float]] = _by_number(_TABLE1)
+PAPER_TABLE2: dict[str, dict[int, float]] = _by_number(_TABLE2)
 FIGURE_TASKS = ("figure8_slow", "star_fast_high", "star_fast_low", "step")  # the paper's Figs. 3-6
 
 
@@ -82,23 +94,34 @@ def _mark(values: list[float], invalid=None) -> list[str]:
     return out
 
 
+def paper_marks(paper_row: dict) -> dict:
+    """controller -> the paper's cell as its table prints it: best in bold, second in italics, over its own
+    columns."""
+    return dict(zip(paper_row, _mark(list(paper_row.values()))))
+
+
 def markdown_table(measured: dict, paper: dict, title: str, controllers, invalid=frozenset()) -> str:
-    """Rows: tasks; cells: measured (paper); marks on each by its own ranking; last column: Spearman rho.
-    invalid: (task, controller) cells the watchdog flagged."""
+    """Rows: tasks; cells: measured (paper); marks on each by its own ranking; last column: Spearman rho over the
+    controllers the paper has a value for. A controller without one (a ninth built-in, an own law) shows "-" in
+    parentheses and is left out of rho. invalid: (task, controller) cells the watchdog flagged."""
     head = "| " + title + " | " + " | ".join(column(c) for c in controllers) + " | rho |"
     lines = [head, "|" + "---|" * (len(controllers) + 2)]
-    eight = [c for c in controllers if not is_law(c)]  # the paper's columns (an own law has no paper value)
     for task, row in measured.items():
         vals = [row[c] for c in controllers]
         ours = _mark(vals, [(task, c) in invalid for c in controllers])
-        ref = [paper[task][c - 1] for c in eight] if task in paper else None
-        # the paper's marks are its own, over all eight controllers
-        theirs = {c: _mark(list(paper[task]))[c - 1] for c in eight} if ref else {}
-        rho = spearman([row[c] for c in eight], ref) if ref else float("nan")
-        cells = [f"{o} ({theirs.get(c, '-')})" for o, c in zip(ours, controllers)]
+        ref = paper.get(task, {})
+        theirs = paper_marks(ref)  # the paper's marks are its own, over all its controllers
+        shared = [c for c in controllers if _in_paper(c, ref)]
+        rho = spearman([row[c] for c in shared], [ref[c] for c in shared]) if shared else float("nan")
+        cells = [f"{o} ({theirs[c] if _in_paper(c, ref) else '-'})" for o, c in zip(ours, controllers)]
         shown = "n/a" if np.isnan(rho) else f"{rho:+.2f}"
         lines.append(f"| {TASKS[task].label} | " + " | ".join(cells) + f" | {shown} |")
     return "\n".join(lines)
+
+
+def _in_paper(c, paper_row: dict) -> bool:
+    """Whether the paper has a value for controller `c` (a built-in's number; never an own law's tag)."""
+    return not is_law(c) and c in paper_row
 
 
 def report(rows: list[dict], controllers, preset: str) -> str:
@@ -111,8 +134,8 @@ def report(rows: list[dict], controllers, preset: str) -> str:
         text += ["", f"## Table 2: RMS orientation error |e_o| (eq. (72)), preset `{preset}`", "",
                  markdown_table(t2, PAPER_TABLE2, "task", controllers, invalid_cells(rows))]
     text += ["", "Bold: best, italics: second (measured, and the paper's in parentheses). rho: Spearman rank "
-             "correlation between the paper's and the measured ordering of the controllers (n/a: fewer than three, or "
-             "a tie throughout); div.: diverged; inv.: "
+             "correlation between the paper's and the measured ordering of the controllers the paper ran (n/a: fewer "
+             "than three, or a tie throughout); (-): no value in the paper; div.: diverged; inv.: "
              "invalid, more than 5 % of the control steps at a torque limit (the paper's watchdog)."]
     return "\n".join(text)
 
@@ -126,8 +149,8 @@ def bench_json(rows: list[dict], preset: str, settings: dict) -> dict:
     return {
         "preset": preset, "settings": settings,
         "rows": [{k: r[k] for k in ROW_KEYS + OPTIONAL_ROW_KEYS if k in r} for r in rows],
-        "paper": {"table1": {t: dict(zip(range(1, 9), v)) for t, v in PAPER_TABLE1.items()},
-                  "table2": {t: dict(zip(range(1, 9), v)) for t, v in PAPER_TABLE2.items()}},
+        "paper": {name: {t: dict(row) for t, row in table.items()}
+                  for name, table in (("table1", PAPER_TABLE1), ("table2", PAPER_TABLE2))},
     }
 
 
@@ -181,5 +204,5 @@ def plot(rows: list[dict], path, preset: str) -> None:
     plt.close(fig)
 
 
-__all__ = ["PAPER_TABLE1", "PAPER_TABLE2", "bench_json", "markdown_table", "plot", "report",
+__all__ = ["PAPER_CONTROLLERS", "PAPER_TABLE1", "PAPER_TABLE2", "bench_json", "markdown_table", "plot", "report",
            "spearman"]

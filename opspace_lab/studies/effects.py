@@ -102,12 +102,14 @@ def predicted_offset(level: float, controller, preset: str = "sarcos", robot: Ro
     return abs(level) * response / paper_gains(controller, setting, robot).Kp[0]
 
 
-def effects(effects: dict[str, tuple[float, ...]] | None = None, controllers=tuple(CONTROLLERS), tasks=("figure8_slow",),
+def effects(effects: dict[str, tuple[float, ...]] | None = None, controllers=None, tasks=("figure8_slow",),
             seeds=(0,), preset: str = "sarcos", workers: int | None = None, dask: str | None = None,
             progress: bool = True) -> dict:
-    """Rows of every run, and for torque_bias the predicted steady offsets (controller -> level -> [m]). preset: a
-    name or a Preset (a family's member pinned, plant.family.pin); a family's plant is drawn by each seed."""
+    """Rows of every run, and for torque_bias the predicted steady offsets (controller -> level -> [m]). controllers:
+    default every built-in of the catalog. preset: a name or a Preset (a family's member pinned, plant.family.pin);
+    a family's plant is drawn by each seed."""
     effects = effects or EFFECTS
+    controllers = tuple(CONTROLLERS) if controllers is None else controllers
     rows = run_all(effect_specs(effects, controllers, tasks, seeds, preset), workers=workers, dask=dask,
                    progress=progress)
     out = {"preset": get_preset(preset).name, "tasks": list(tasks), "seeds": list(seeds),
@@ -148,9 +150,9 @@ def effects_table(result: dict) -> str:
             cells = ["div." if not np.isfinite(cols[c].get(lv, np.nan)) else f"{1000 * cols[c][lv]:.1f}"
                      for c in controllers]
             lines.append(f"| {effect} | {lv:g} | " + " | ".join(cells) + " |")
+    paper = PAPER_TABLE1.get(task, {})  # a controller the paper did not run (an own law, a ninth) has no value
     lines += ["", "Paper's robot (Table 1): " + ", ".join(
-        f"({c}) {1000 * PAPER_TABLE1[task][c - 1]:.1f}" for c in controllers
-        if task in PAPER_TABLE1 and not is_law(c))]
+        f"({c}) {1000 * paper[c]:.1f}" for c in controllers if not is_law(c) and c in paper)]
     return "\n".join(lines)
 
 
@@ -175,8 +177,8 @@ def effects_plot(result: dict, path) -> None:
             ax.plot(xs, [1000 * y for y in ys], "o-", color=colour, lw=1.4, ms=3.5, label=column(c))
             if is_law(c):
                 continue
-            if task in PAPER_TABLE1:  # the robot's value, at the right edge
-                ax.plot([levels[-1] * 1.04 if levels[-1] else 1.0], [1000 * PAPER_TABLE1[task][c - 1]], "<",
+            if c in PAPER_TABLE1.get(task, {}):  # the robot's value, at the right edge
+                ax.plot([levels[-1] * 1.04 if levels[-1] else 1.0], [1000 * PAPER_TABLE1[task][c]], "<",
                         color=colours(c - 1), ms=7, clip_on=False)
             pred = result["predicted_offset_m"].get(c, result["predicted_offset_m"].get(str(c)))
             if effect == "torque_bias" and pred:

@@ -12,17 +12,18 @@ two groups reproduces. So beside each rho:
     ours/paper    every cell's ratio
 
 All of it is computed from a `measured` table (task -> controller -> value [m]; inf: diverged), so the same
-functions serve a single preset's means and a family's medians.
+functions serve a single preset's means and a family's medians. Only the controllers the paper ran (its tables'
+keys, bench.PAPER_CONTROLLERS) enter: a ninth built-in or an own law has no paper value to agree with.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .bench import PAPER_TABLE1, PAPER_TABLE2, spearman
+from .bench import PAPER_CONTROLLERS, PAPER_TABLE1, PAPER_TABLE2, spearman
 
 GOOD, BAD = (1, 2, 5), (3, 4, 6, 7, 8)  # the paper's two groups (Section 6.2)
-SPLIT = {c: 0.0 if c in GOOD else 1.0 for c in range(1, 9)}
+SPLIT = {c: 0.0 if c in GOOD else 1.0 for c in PAPER_CONTROLLERS}
 FAST_SLOW = (("figure8_fast", "figure8_slow"), ("star_fast_high", "star_slow_high"),
              ("star_fast_low", "star_slow_low"), ("figure8_orient_fast", "figure8_orient_slow"))
 
@@ -33,19 +34,21 @@ def _rho(values: dict, reference: dict, controllers) -> float:
 
 
 def paper_column(paper: dict, task: str) -> dict[int, float]:
-    return dict(zip(range(1, 9), paper[task]))
+    """controller -> the paper's value in `task` (a copy of the table's row)."""
+    return dict(paper[task])
 
 
-def task_evidence(measured: dict, paper: dict = PAPER_TABLE1, controllers=tuple(range(1, 9))) -> dict:
+def task_evidence(measured: dict, paper: dict = PAPER_TABLE1, controllers=PAPER_CONTROLLERS) -> dict:
     """task -> {rho, rho_within, baseline_f8, baseline_split, baseline_f8_within}: each over the `controllers`
-    the task's row has (the within-group ones over those in BAD); nan where undefined (fewer than three, a tie)."""
+    the task's row and the paper's have (the within-group ones over those in BAD); nan where undefined (fewer than
+    three, a tie)."""
     f8 = paper_column(PAPER_TABLE1, "figure8_slow")
     out = {}
     for task, row in measured.items():
         if task not in paper:
             continue
         ref = paper_column(paper, task)
-        cs = [c for c in controllers if c in row]
+        cs = [c for c in controllers if c in row and c in ref]
         within = [c for c in cs if c in BAD]
         own = task == "figure8_slow" and paper is PAPER_TABLE1  # the predictor's own column: no baseline
         out[task] = {
@@ -65,20 +68,22 @@ def _below(a: list, b: list) -> bool | None:
     return None if not a or not b else bool(max(a) < min(b))
 
 
-def fast_slow(measured: dict, paper: dict = PAPER_TABLE1, controllers=tuple(range(1, 9))) -> dict:
-    """'fast/slow' -> controller -> {ours, paper}: the fast task's error over the slow one's."""
+def fast_slow(measured: dict, paper: dict = PAPER_TABLE1, controllers=PAPER_CONTROLLERS) -> dict:
+    """'fast/slow' -> controller -> {ours, paper}: the fast task's error over the slow one's, for the controllers
+    the paper ran."""
     out = {}
     for fast, slow in FAST_SLOW:
         if fast in measured and slow in measured and fast in paper:
             out[f"{fast}/{slow}"] = {c: {"ours": measured[fast][c] / measured[slow][c],
-                                         "paper": paper[fast][c - 1] / paper[slow][c - 1]}
-                                     for c in controllers if c in measured[fast] and c in measured[slow]}
+                                         "paper": paper[fast][c] / paper[slow][c]}
+                                     for c in controllers if c in measured[fast] and c in measured[slow]
+                                     and c in paper[fast] and c in paper[slow]}
     return out
 
 
 def ratios(measured: dict, paper: dict = PAPER_TABLE1) -> dict:
-    """task -> controller -> ours / paper."""
-    return {t: {c: v / paper[t][c - 1] for c, v in row.items() if isinstance(c, int)}
+    """task -> controller -> ours / paper, for the controllers the paper ran."""
+    return {t: {c: v / paper[t][c] for c, v in row.items() if c in paper[t]}
             for t, row in measured.items() if t in paper}
 
 
@@ -137,7 +142,7 @@ def ratio_markdown(rat: dict) -> str:
     return "\n".join(lines)
 
 
-def evidence(measured1: dict, measured2: dict | None = None, controllers=tuple(range(1, 9))) -> dict:
+def evidence(measured1: dict, measured2: dict | None = None, controllers=PAPER_CONTROLLERS) -> dict:
     """The JSON of all of it, for Table 1 (and Table 2 where given)."""
     out = {"table1": {"tasks": task_evidence(measured1, PAPER_TABLE1, controllers),
                       "fast_slow": fast_slow(measured1, PAPER_TABLE1, controllers),

@@ -99,15 +99,16 @@ def spread(values) -> dict:
 
 
 def seed_rhos(rows: list[dict], key: str, paper: dict) -> dict:
-    """task -> the per-seed rho over controllers 1-8 (each seed's own ordering against the paper's)."""
+    """task -> the per-seed rho over the controllers the paper ran (each seed's own ordering against the
+    paper's); a controller the paper has no value for is left out."""
     by_task: dict = {}
     for r in rows:
-        if r["task"] in paper and column(r) != "1a":
+        if r["task"] in paper and column(r) != "1a" and r["controller"] in paper[r["task"]]:
             v = np.inf if r["diverged"] or r.get(key) is None else r[key]
             by_task.setdefault(r["task"], {}).setdefault(r["seed"], {})[r["controller"]] = v
     out = {}
     for task, by_seed in by_task.items():
-        rhos = [spearman([v[c] for c in sorted(v)], [paper[task][c - 1] for c in sorted(v)]) for v in by_seed.values()]
+        rhos = [spearman([v[c] for c in sorted(v)], [paper[task][c] for c in sorted(v)]) for v in by_seed.values()]
         out[task] = [x for x in rhos if np.isfinite(x)]
     return out
 
@@ -161,11 +162,23 @@ def _mm(s: dict) -> str:
     return f"{1000 * s['median']:.1f} [{1000 * lo:.1f}-{hi_s}]{div}"
 
 
+def _column_order(c) -> tuple:
+    """The built-ins by number, then controller 1 anchored ("1a")."""
+    return (1, 0) if c == "1a" else (0, c)
+
+
+def _paper_cell(ref: dict, c) -> str:
+    """The paper's value of column c [x 1000] ("1a": controller 1's), "-" where the paper has none."""
+    v = ref.get(1 if c == "1a" else c)
+    return "-" if v is None else f"{1000 * v:.1f}"
+
+
 def spread_table(table: dict, paper: dict, title: str, rhos: dict, invalid: dict | None = None) -> str:
-    """Rows: tasks; cells: median [min-max] over seeds, the paper's value in parentheses [mm], "k inv." where the
-    watchdog flagged k seeds' runs; rho of the medians and the per-seed rho's median [min, max]."""
+    """Rows: tasks; cells: median [min-max] over seeds, the paper's value in parentheses [mm] ("-" for a controller
+    the paper did not run), "k inv." where the watchdog flagged k seeds' runs; rho of the medians over the
+    controllers the paper ran and the per-seed rho's median [min, max]."""
     invalid = invalid or {}
-    cols = sorted({c for row in table.values() for c in row}, key=lambda c: (str(c) == "1a", str(c)))
+    cols = sorted({c for row in table.values() for c in row}, key=_column_order)
     alt = "1a" in cols  # controller 1 anchored: the rho with it in place of the printed 1 as well
     lines = [f"| {title} | " + " | ".join(f"({c})" for c in cols) + " | rho | per-seed rho |"
              + (" rho, 1a for 1 |" if alt else ""), "|---|" + "---|" * (len(cols) + 2 + alt)]
@@ -174,17 +187,16 @@ def spread_table(table: dict, paper: dict, title: str, rhos: dict, invalid: dict
             continue
         ref = paper[task]
         inv = {c: f" {invalid[(task, c)]} inv." if (task, c) in invalid else "" for c in cols}
-        cells_ = [f"{_mm(spread(row[c]))}{inv[c]} ({1000 * ref[(1 if c == '1a' else c) - 1]:.1f})" if c in row
-                  else "-" for c in cols]
-        med = {c: float(np.median(row[c])) for c in row if c != "1a"}
-        rho = spearman([med[c] for c in sorted(med)], [ref[c - 1] for c in sorted(med)])
+        cells_ = [f"{_mm(spread(row[c]))}{inv[c]} ({_paper_cell(ref, c)})" if c in row else "-" for c in cols]
+        med = {c: float(np.median(row[c])) for c in row if c != "1a" and c in ref}
+        rho = spearman([med[c] for c in sorted(med)], [ref[c] for c in sorted(med)])
         sr = rhos.get(task, [])
         per = f"{np.median(sr):+.2f} [{min(sr):+.2f}, {max(sr):+.2f}]" if sr else "n/a"
         shown = "n/a" if np.isnan(rho) else f"{rho:+.2f}"
         line = f"| {TASKS[task].label} | " + " | ".join(cells_) + f" | {shown} | {per} |"
         if alt and "1a" in row:
             med_a = {**med, 1: float(np.median(row["1a"]))}
-            rho_a = spearman([med_a[c] for c in sorted(med_a)], [ref[c - 1] for c in sorted(med_a)])
+            rho_a = spearman([med_a[c] for c in sorted(med_a)], [ref[c] for c in sorted(med_a)])
             line += f" {'n/a' if np.isnan(rho_a) else f'{rho_a:+.2f}'} |"
         lines.append(line)
     return "\n".join(lines)
@@ -196,7 +208,7 @@ def fig6_markdown(f6: dict) -> str:
     lines = ["### Fig. 6: steady offset after the step [mm], median [min-max] over seeds", "",
              "| controller | measured | predicted: abs(J M^-1 d) / Kp | measured / predicted, per seed |",
              "|---|---|---|---|"]
-    for c in sorted(f6, key=lambda c: (str(c) == "1a", str(c))):
+    for c in sorted(f6, key=_column_order):
         e = f6[c]
         ratio = e.get("measured_over_predicted")
         ratio = f"{ratio['median']:.2f} [{ratio['min']:.2f}-{ratio['max']:.2f}]" if ratio else "-"
@@ -233,8 +245,9 @@ def group_report(rows: list[dict], label: str) -> tuple[str, dict]:
 
 
 def family_report(rows: list[dict], preset) -> tuple[str, dict]:
-    """The pooled report (with the full evidence and Fig. 6) and one per member, as text and JSON: the paper's
-    eight controllers (and 1a) only; a column without a paper value has none of this evidence."""
+    """The pooled report (with the full evidence and Fig. 6) and one per member, as text and JSON: the built-in
+    controllers (and 1a), an own law's rows left out; a controller the paper did not run (a ninth built-in) has its
+    column, with "-" for the paper's value, and no part in the rank agreements or the evidence."""
     pre = get_preset(preset)
     rows = [r for r in rows if isinstance(r["controller"], int) and not isinstance(r["controller"], bool)]
     members = sorted({r["member"] for r in rows if "member" in r})

@@ -37,7 +37,7 @@ from .push import PUSH, push_metrics
 
 HOLD_SECONDS, HOLD_LIMIT, HOLD_SPEED = 3.0, 1e-3, 1e-3  # [s], [m], [m/s] where the hand ends, how fast it moves
 TRACK_TASK = "figure8_slow"
-TRACK_LIMIT = min(PAPER_TABLE1[TRACK_TASK])  # [m] 8.0 mm: controller 5 on the robot, Table 1
+TRACK_LIMIT = min(PAPER_TABLE1[TRACK_TASK].values())  # [m] 8.0 mm: controller 5 on the robot, Table 1
 BUMP_AT, BUMP_LIMIT = 3.0, 0.5  # [s] into figure8_slow; [N m], the live lab's TAU_JUMP_LIMIT for a switch
 NULL_STATES, NULL_SHIFT, NULL_TOL = 20, 0.3, 1e-6  # states, q_rest shift [rad], numerical zero of a ratio
 RANDOM_STATES = 16

@@ -58,10 +58,11 @@ def push_metrics(free, pushed, push: Push, controller) -> dict:
     }
 
 
-def push_test(controllers=tuple(CONTROLLERS), preset: str = "ideal", force: float | None = None, seed: int = 0,
+def push_test(controllers=None, preset: str = "ideal", force: float | None = None, seed: int = 0,
               workers: int | None = None, progress: bool = True, knobs=None) -> list[dict]:
-    """The push test for each controller; `force` [N] scales the scripted push's magnitude; knobs (a Knobs or a
-    dict) on top of the preset."""
+    """The push test for each controller (default: every built-in of the catalog); `force` [N] scales the scripted
+    push's magnitude; knobs (a Knobs or a dict) on top of the preset."""
+    controllers = tuple(CONTROLLERS) if controllers is None else controllers
     push = PUSH
     if force is not None:
         if not (np.isfinite(force) and force > 0):

@@ -36,9 +36,11 @@ def sweep_specs(param: str, values, controllers, tasks, seeds, preset: str = "id
     return specs
 
 
-def sweep(param: str, values, controllers=tuple(CONTROLLERS), tasks=("figure8_slow",), seeds=(0,),
+def sweep(param: str, values, controllers=None, tasks=("figure8_slow",), seeds=(0,),
           preset: str = "ideal", workers: int | None = None, dask: str | None = None, progress: bool = True
           ) -> list[dict]:
+    """One row per run of sweep_specs; controllers: default every built-in of the catalog."""
+    controllers = tuple(CONTROLLERS) if controllers is None else controllers
     return run_all(sweep_specs(param, values, controllers, tasks, seeds, preset), workers=workers, dask=dask,
                    progress=progress)
 
