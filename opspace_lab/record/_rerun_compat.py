@@ -67,7 +67,8 @@ def set_aside(stream: rr.RecordingStream) -> None:
     FAILED_STREAMS.append(stream)
     ctypes.pythonapi.Py_IncRef(ctypes.py_object(stream))
     rr.unregister_shutdown()
-    RecordingStream.__del__ = _no_sweep
+    # a deliberate process-wide replacement of rerun's method (mypy flags every assignment to a method)
+    RecordingStream.__del__ = _no_sweep  # type: ignore[method-assign]
 
 
 def _no_sweep(self) -> None:

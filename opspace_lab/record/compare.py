@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.components import MarkerShapeLike
 
 from .reader import METRICS, NORM, Recording, read_recording
 from .writer import open_stream, plane_eye, release_streams
@@ -207,7 +208,9 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
                                                                           titles))
     rows = ["| run | label | controller | preset | model | from [s] | to [s] | RMS position [mm] | RMS orientation "
             "| saturated | diverged | invalid |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    labels, short, marked = [], short_labels([h.settings for h in heads]), set()
+    labels: list[str] = []
+    short = short_labels([h.settings for h in heads])
+    marked: set[tuple[str, float]] = set()  # (kind, time) of the marks sent (_send_marks)
     try:
         for i, f in enumerate(files):
             key, color = f"run{i:02d}", PALETTE[i % len(PALETTE)]
@@ -256,17 +259,19 @@ def _send_run(merged: rr.RecordingStream, rec: Recording, key: str, label: str, 
     if "/hand/position" in rec.series:
         p = rec.series["/hand/position"][1]
         p = p[np.linspace(0, len(p) - 1, min(len(p), TRACE_POINTS)).astype(int)]
-        merged.log(f"traces/{key}", rr.LineStrips3D([p], colors=[color], radii=[rr.Radius.ui_points(1.5)],
+        merged.log(f"traces/{key}", rr.LineStrips3D([p], colors=[color], radii=rr.Radius.ui_points([1.5]),
                                                     labels=[label], show_labels=False), static=True)
     if first and "/world/target_path" in rec.series:
         merged.log("traces/desired", rr.LineStrips3D([rec.series["/world/target_path"][1]], colors=[(200, 200, 200)],
-                                                     radii=[rr.Radius.ui_points(4.0)]), static=True)
+                                                     radii=rr.Radius.ui_points([4.0])), static=True)
 
 
-MARKS = {"push": ("down", (20, 20, 20)), "drag": ("diamond", (20, 20, 20))}  # marker shape, colour (no run's)
+MARKS: dict[str, tuple[MarkerShapeLike, tuple[int, int, int]]] = {  # marker shape, colour (no run's)
+    "push": ("down", (20, 20, 20)), "drag": ("diamond", (20, 20, 20))}
 
 
-def _send_marks(merged: rr.RecordingStream, rec: Recording, top: float | None, marked: set) -> None:
+def _send_marks(merged: rr.RecordingStream, rec: Recording, top: float | None,
+                marked: set[tuple[str, float]]) -> None:
     """A run's pushes and drags as marks along the top of the error plot (one series per kind for all runs: a
     mirrored drag marks once; `marked` holds the (kind, time) already sent), on the run's own clock."""
     if top is None:

@@ -274,8 +274,9 @@ def state_at(rec: Recording, t: float) -> dict:
     """The recorded state to fork from at sim time t: the last joints row at or before t (they are kept at the
     series rate), its joint velocities, and the task's start (its phase is t - task_start). Needs a recording
     read with "/joints/q" and "/joints/qd"."""
-    tq, q = rec.series.get("/joints/q", (np.zeros(0), None))
-    tqd, qd = rec.series.get("/joints/qd", (np.zeros(0), None))
+    missing = (np.zeros(0), np.zeros((0, 0)))  # a series not recorded
+    tq, q = rec.series.get("/joints/q", missing)
+    tqd, qd = rec.series.get("/joints/qd", missing)
     if not len(tq):
         raise ValueError(f"{rec.path}: no joint positions recorded")
     lo, hi = float(tq[0]), float(tq[-1])
@@ -304,10 +305,14 @@ def _views(reader: RrdReader, store) -> list[tuple[str, str, str]]:
     for ch in reader.stream(store=store):
         b = ch.to_record_batch()
         if "ViewBlueprint:class_identifier" in b.schema.names:
-            get = lambda n: (b.column(n).to_pylist()[0] or [""])[0] if n in b.schema.names else ""  # noqa: E731
-            out.append((get("ViewBlueprint:class_identifier"), get("ViewBlueprint:display_name"),
-                        get("ViewBlueprint:space_origin")))
+            out.append((_first_string(b, "ViewBlueprint:class_identifier"),
+                        _first_string(b, "ViewBlueprint:display_name"), _first_string(b, "ViewBlueprint:space_origin")))
     return out
+
+
+def _first_string(batch, name: str) -> str:
+    """The first string of a record batch's column `name` ("" where the column is absent or empty)."""
+    return (batch.column(name).to_pylist()[0] or [""])[0] if name in batch.schema.names else ""
 
 
 def inspect_text(rec: Recording) -> str:

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import json
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -43,7 +43,8 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from ._rerun_compat import save_with_blueprint, set_aside as _set_aside, sweep_orphaned_streams
+from ._rerun_compat import save_with_blueprint, sweep_orphaned_streams
+from ._rerun_compat import set_aside as _set_aside
 from .metrics import RunningRms
 
 if TYPE_CHECKING:
@@ -76,7 +77,7 @@ def default_path(directory: str | Path, task: str, controller, preset: str) -> P
     unique."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
     who = str(controller).replace(":", "-") if str(controller).startswith("law:") else f"c{controller}"
     path = directory / f"{stamp}_{task}_{who}_{preset}.rrd"
     k = 1
@@ -227,6 +228,7 @@ def _log_geoms(rec: rr.RecordingStream, path: str, geoms: list[VisualGeom]) -> N
     for i, g in enumerate(geoms):
         color = (np.asarray(g.rgba) * 255).astype(np.uint8)
         quat = [xyzw_from_wxyz(g.quat)]
+        arch: rr.Capsules3D | rr.Cylinders3D | rr.Boxes3D | rr.Ellipsoids3D
         if g.kind == "capsule":
             axis = _rotate(g.quat, np.array([0.0, 0.0, 1.0]))
             start = g.pos - axis * g.size[1]
@@ -283,7 +285,8 @@ class RunRecorder:
         self._rows = 0  # control rows received
         self._pushed = False  # whether the last row received had a push acting
         self._rms_p, self._rms_o = RunningRms(), RunningRms()  # the summary's RMS errors (metrics.rms)
-        self._t0 = self._t1 = None
+        self._t0: float | None = None  # sim time [s] of the first and last rows received
+        self._t1: float | None = None
         self._last_send = self._last_scene = clock()
         self._slow: list[tuple] = []  # the slower series' batches, sent every SCENE_PERIOD
         self.closed = False
@@ -313,7 +316,7 @@ class RunRecorder:
                        [g for g in geoms if g.body == body])
         if target_path is not None:
             self.rec.log("world/target_path", rr.LineStrips3D([target_path], colors=[PATH_COLOR],
-                                                              radii=[rr.Radius.ui_points(1.5)]), static=True)
+                                                              radii=rr.Radius.ui_points([1.5])), static=True)
         self._flush()  # settings and statics first in the file: a file cut short still says what it holds
 
     def _send_settings(self, settings: dict) -> None:
@@ -432,7 +435,7 @@ class RunRecorder:
         if self._strips_t:
             n = len(self._strips)
             strips = rr.LineStrips3D.columns(strips=self._strips, colors=[TRACE_COLOR] * n,
-                                             radii=[rr.Radius.ui_points(3.0)] * n)
+                                             radii=rr.Radius.ui_points([3.0] * n))
             self.rec.send_columns("world/hand_trace", indexes=[rr.TimeColumn("sim_time", duration=self._strips_t)],
                                   columns=strips.partition(lengths=[1] * n))
             self._strips_t, self._strips = [], []
