@@ -1,5 +1,7 @@
 """The MJCF plant: it compiles, steps cleanly, and reproduces the reference's self-check numbers."""
 
+import re
+
 import mujoco
 import numpy as np
 import pytest
@@ -92,3 +94,113 @@ def test_simulation_readings_describe_one_instant(robot):
     t = model.terms(sim.q(), sim.qd())
     np.testing.assert_allclose(sim.hand_position(), t.p, atol=1e-12)
     np.testing.assert_allclose(sim.hand_quat(), t.quat, atol=1e-12)
+
+
+# -- the descriptor (robots/<name>/robot.toml) ----------------------------------------------------------------
+def _descriptor_copy(robot, tmp_path, edit=None):
+    """A folder with the robot's files and its descriptor, `edit(text) -> text` applied to the descriptor."""
+    import shutil
+
+    folder = tmp_path / robot.name
+    shutil.copytree(robot.mjcf_path.parent, folder)
+    path = folder / "robot.toml"
+    if edit:
+        path.write_text(edit(path.read_text()))
+    return folder
+
+
+def test_the_descriptor_is_complete_and_documented(robot):
+    """Every key of the schema is in the descriptor, and robots/<name>/README.md names each one with its source."""
+    import tomllib
+
+    from opspace_lab.model.robot import SCHEMA, read_descriptor
+
+    assert robot.descriptor_path == robot.mjcf_path.parent / "robot.toml"
+    data = read_descriptor(robot.descriptor_path)
+    raw = tomllib.loads(robot.descriptor_path.read_text())
+    readme = (robot.mjcf_path.parent / "README.md").read_text()
+    for section, keys in SCHEMA.items():
+        for key in keys:
+            where = f"{section}.{key}" if section else key
+            assert key in (data[section] if section else data), where
+            assert f"`{where}`" in readme, f"README.md does not name {where}"
+    assert raw == data  # nothing added or dropped on the way
+
+
+def test_every_name_in_the_descriptor_is_in_the_mjcf(robot):
+    """The MJCF (read here directly) has each keyframe, numeric, site, body and joint the descriptor names, and the
+    Robot holds what the MJCF has under those names."""
+    from opspace_lab.model.robot import read_descriptor
+
+    d = read_descriptor(robot.descriptor_path)
+    m = mujoco.MjModel.from_xml_path(str(robot.mjcf_path))
+    joints = [m.joint(j).name for j in range(m.njnt)]
+    np.testing.assert_array_equal(m.key(d["mjcf"]["default_posture"]).qpos, robot.q_default)
+    np.testing.assert_array_equal(m.key(d["mjcf"]["rest_posture"]).qpos, robot.q_rest)
+    for key in ("rest_weights", "joint_kp", "joint_kd"):
+        np.testing.assert_array_equal(m.numeric(d["mjcf"][key]).data, getattr(robot, key))
+    assert m.site(d["links"]["hand"]).name == robot.hand_site == "hand"
+    for body in (d["links"]["elbow"], d["push"]["body"]):
+        assert m.body(body).name == body
+    assert set(d["joints"]["wrist"]) <= set(joints) and set(d["joints"]["motion"]) == set(joints)
+    assert robot.joint_motion[robot.joint_names.index("R_EB")] == "elbow flexion/extension"
+    assert robot.joint_index(robot.wrist_joints) == (4, 5, 6)
+    for key in ("mjcf", "scene", "params"):
+        assert (robot.mjcf_path.parent / d["files"][key]).exists()
+
+
+def test_the_task_centre_is_the_hand_at_the_default_posture(robot):
+    """Robot.task_center is where the runner centres every task: the hand site at q_default (bitwise)."""
+    from opspace_lab.plant.presets import PRESETS
+    from opspace_lab.run.runner import Runner
+
+    sim = osl.Simulation(robot)
+    sim.reset(robot.q_default)
+    np.testing.assert_array_equal(sim.hand_position(), robot.task_center)
+    runner = Runner(robot, PRESETS["ideal"], 5, osl.paper_gains(5), osl.get_task("figure8_slow"))
+    np.testing.assert_array_equal(runner.center, robot.task_center)
+
+
+def test_the_push_and_the_wrist_come_from_the_descriptor(robot):
+    from opspace_lab.plant.presets import PRESETS, PUSH
+    from opspace_lab.studies.effects import WRIST, knob_value
+
+    assert (PUSH.body, PUSH.point, PUSH.force) == (robot.push_body, robot.push_point, robot.push_force)
+    assert (PUSH.body, PUSH.point, PUSH.force) == ("R_EB", (0.0, 0.0, 0.0), (10.0, 0.0, 0.0))
+    bias = PRESETS["sarcos_fit"].torque_bias
+    assert [j for j, b in zip(robot.joint_names, bias) if b] == list(robot.wrist_joints)
+    assert WRIST == (4, 5, 6) and np.flatnonzero(knob_value("torque_bias", 0.1)).tolist() == [4, 5, 6]
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace('elbow = "R_EB"', 'elbow = "R_EB"\nelbw = "R_EB"'), "unknown key 'links.elbw'"),
+    (lambda t: t + '\n[camera]\neye = "front"\n', "unknown key 'camera'"),
+    (lambda t: 'colour = "red"\n' + t, "unknown key 'colour'"),
+    (lambda t: t + 'R_XX = "nothing"\n', "joints.motion must name each joint of the MJCF once"),
+    (lambda t: t.replace('hand = "hand"', '# hand = "hand"'), "missing key 'links.hand'"),
+    (lambda t: t.replace('hand = "hand"', 'hand = "palm"'), "links.hand = 'palm': the MJCF has no site"),
+    (lambda t: t.replace('body = "R_EB"', 'body = "R_XX"'), "push.body = 'R_XX': the MJCF has no body"),
+    (lambda t: t.replace('default_posture = "default"', 'default_posture = "home"'),
+     "mjcf.default_posture = 'home': the MJCF has no key"),
+    (lambda t: t.replace('"R_WR", "R_WFE"', '"R_WR", "R_WXX"'), "joints.wrist names 'R_WXX'"),
+    (lambda t: t.replace("point = [0.0, 0.0, 0.0]", "point = [0.0, 0.0]"), "push.point must be 3 numbers"),
+    (lambda t: t.replace('label = "Sarcos Master Arm"', "label = 7"), "label must be a non-empty string"),
+])
+def test_a_wrong_descriptor_is_an_error_naming_the_key(robot, tmp_path, edit, message):
+    from opspace_lab.model.robot import robot_from
+
+    folder = _descriptor_copy(robot, tmp_path, edit)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        robot_from(folder)
+
+
+def test_a_copy_of_the_descriptor_loads_the_same_robot(robot, tmp_path):
+    from opspace_lab.model.robot import robot_from
+
+    other = robot_from(_descriptor_copy(robot, tmp_path))
+    for f in ("joint_names", "hand_site", "elbow_body", "label", "push_body", "push_point", "push_force",
+              "wrist_joints", "joint_motion"):
+        assert getattr(other, f) == getattr(robot, f), f
+    for f in ("q_min", "q_max", "q_default", "q_rest", "rest_weights", "torque_limits", "joint_kp", "joint_kd",
+              "task_center"):
+        np.testing.assert_array_equal(getattr(other, f), getattr(robot, f))

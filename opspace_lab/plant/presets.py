@@ -19,8 +19,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..model.robot import load_robot
 from .knobs import knob_fields
 from .simulation import PHYSICS_RATE
+
+ROBOT = load_robot()  # the presets' robot: its descriptor names the wrist joints and the push's body, point, force
 
 
 @dataclass(frozen=True)
@@ -112,13 +115,15 @@ PRESETS = {
 }
 
 
-# FITTED, not sourced: the size of a constant torque error on the three wrist joints (R_WR, R_WFE, R_WAA), chosen
+# FITTED, not sourced: the size of a constant torque error on the three wrist joints (the descriptor's joints.wrist:
+# R_WR, R_WFE, R_WAA), chosen
 # by `opspace-lab fit-preset` (studies.fit_preset) to match the paper's Table 1 on ONE task, figure8_slow; the
 # other eight tasks are held out, and docs/results.md ("A fitted preset") gives their rho and our / paper
 # ratio. No measurement of the Sarcos force loops' offsets is published.
 SARCOS_FIT_WRIST_BIAS = 0.15  # [N m]
 PRESETS["sarcos_fit"] = replace(PRESETS["sarcos"], name="sarcos_fit",
-                                torque_bias=(0.0, 0.0, 0.0, 0.0) + (SARCOS_FIT_WRIST_BIAS,) * 3)
+                                torque_bias=tuple(SARCOS_FIT_WRIST_BIAS if j in ROBOT.wrist_joints else 0.0
+                                                  for j in ROBOT.joint_names))
 
 
 # The family of plants `robot` (plant.family; docs/family.md). Every choice was made before any of its tables was
@@ -160,9 +165,10 @@ class Push:
         return self.start <= t < self.start + self.duration
 
 
-# The scripted push of the paper's compliance test (Extension 5; studies.push, the lab's Push button): 10 N
-# lateral (+x, away from the body) at the elbow joint, for 0.5 s, mid-figure.
-PUSH = Push(body="R_EB", point=(0.0, 0.0, 0.0), force=(10.0, 0.0, 0.0), start=6.0, duration=0.5)
+# The scripted push of the paper's compliance test (Extension 5; studies.push, the lab's Push button): where and how
+# hard from the robot's descriptor (robot.toml's [push]: 10 N lateral, +x, away from the body, at the elbow joint),
+# for 0.5 s, mid-figure.
+PUSH = Push(body=ROBOT.push_body, point=ROBOT.push_point, force=ROBOT.push_force, start=6.0, duration=0.5)
 
 
 @dataclass(frozen=True, eq=False)

@@ -31,7 +31,9 @@ from ..run.parallel import run_all
 from ..run.runner import param_set
 from .bench import PAPER_TABLE1
 
-WRIST = (4, 5, 6)  # the joints a wrist torque_bias acts on (R_WR, R_WFE, R_WAA)
+_ROBOT = load_robot()
+WRIST = _ROBOT.joint_index(_ROBOT.wrist_joints)  # the joints a wrist torque_bias acts on (the descriptor's
+#                                                  joints.wrist: R_WR, R_WFE, R_WAA)
 EFFECTS: dict[str, tuple[float, ...]] = {
     "model_error": (0.0, 0.1, 0.2, 0.4),
     "torque_bias": (0.0, 0.05, 0.1, 0.2),
@@ -47,10 +49,10 @@ UNITS = {"model_error": "relative", "torque_bias": "N m on each wrist joint", "c
 TASK_SPACE_ONLY = (3, 4, 6, 7, 8)  # the controllers the closed form describes
 
 
-def knob_value(effect: str, level: float, n: int = 7):
-    """The knob an effect's level sets: torque_bias acts on the wrist joints only."""
+def knob_value(effect: str, level: float, n: int | None = None):
+    """The knob an effect's level sets: torque_bias acts on the wrist joints only (n: the robot's joints)."""
     if effect == "torque_bias":
-        bias = np.zeros(n)
+        bias = np.zeros(_ROBOT.n if n is None else n)
         bias[list(WRIST)] = level
         return bias.tolist()
     return float(level)
