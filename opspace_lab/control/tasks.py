@@ -2,8 +2,10 @@
 
 The patterns are compiled (numba) scalar functions of time: they run once per physics step.
 
-All patterns lie in the vertical x-z plane of the base frame (x lateral, z up) and are centred on the hand
-position at the default posture. Our choices where the paper is silent (see docs/controllers.md, "The nine tasks"):
+All patterns lie in the vertical x-z plane of the base frame (x lateral, z up) and are centred on the robot's
+task centre, Robot.task_center: the hand position at the default posture (the keyframe its descriptor,
+robots/<name>/robot.toml, names), where every run starts. Our choices where the paper is silent (see
+docs/controllers.md, "The nine tasks"):
 
 * figure 8: x = W/2 sin(2 phi), z = H/2 sin(phi), W = H = 0.225 m. The run begins at rest with a one-period
   ramp of the phase rate (a minimum-jerk blend of phi-dot from 0 to 2 pi / T), so that the desired velocity and
