@@ -10,7 +10,7 @@ from opspace_lab.control import kernels as K
 from opspace_lab.control import linalg as L
 from opspace_lab.control import target as T
 from opspace_lab.control import work as W
-from opspace_lab.model import spatial
+from opspace_lab.model import packed, spatial
 from opspace_lab.model.filters import FilteredDerivative
 from tests import numpy_laws as N
 from tests.conftest import random_state
@@ -69,10 +69,10 @@ def test_the_packed_gains_read_back_by_name(robot):
                   q_rest=np.arange(n) + 400.0, KN=np.arange(n) + 500.0)
     gv = K.gain_vector(g)
     assert gv.shape == (13 + 5 * n,)
-    for name, v in zip(K.TASK_GAINS, K.task_gains(gv)):
+    for name, v in zip(packed.TASK_GAINS, K.task_gains(gv)):
         np.testing.assert_array_equal(v, getattr(g, name))
     *joint, alpha = K.joint_gains(gv)
-    for name, v in zip(K.JOINT_GAINS, joint, strict=True):
+    for name, v in zip(packed.JOINT_GAINS, joint, strict=True):
         np.testing.assert_array_equal(v, getattr(g, name))
     assert alpha == 13.0
 

@@ -11,10 +11,12 @@ and returns a view of it; the compiled step (run.kernel) hands it the run's buff
 Python (`law_on_pass`, `velocity_on_pass`, `hsu_on_pass`, `integrated_reference`) run the same code on a fresh
 buffer and copy their result out.
 
-The packed arguments (built once, outside the step) are read by name, never by offset:
-    gains  (13 + 5 n,): gain_vector's layout; task_gains gives Kp, Kd, Ko, Ka (3,), joint_gains gives Kqp, Kqd, Kw,
-           q_rest, KN (n,) and alpha
-    target (19,): Target.vector(), read through target.P_D, V_D, A_D, QUAT_D, OMEGA_D, OMEGADOT_D
+The packed arguments (built once, outside the step) are read by name, never by offset, through their layouts
+(model.packed, one table of (name, size) each, that the packing reads too):
+    gains  (13 + 5 n,): packed.GAINS (gain_vector); task_gains gives Kp, Kd, Ko, Ka (3,), joint_gains gives Kqp,
+           Kqd, Kw, q_rest, KN (n,) and alpha
+    target (19,): packed.TARGET (Target.vector()), read through P_D, V_D, A_D, QUAT_D, OMEGA_D, OMEGADOT_D
+    twist, xr (6,): packed.SPATIAL, [linear; angular] (LINEAR, ANGULAR)
 Every law's torque passes `checked` (NaN or inf raise FloatingPointError) before it leaves its kernel.
 """
 
@@ -26,25 +28,18 @@ from numba import njit
 from ..model.compiled import refresh
 from ..model.dynamics import hand_kinematics_into, hand_terms_into
 from ..model.filters import derivative_step_into
+from ..model.packed import (A_D, ALPHA, ANGULAR, GAINS, GAINS_ALL, KA, KD, KN, KO, KP, KQD, KQP, KW, LINEAR,
+                            OMEGA_D, OMEGADOT_D, P_D, Q_REST, QUAT_D, V_D, at, joints)
 from .linalg import inertia_weighted_pinv_into, matvec_into, matvec_t_into, null_project_into, pinv_into
-from .target import A_D, OMEGA_D, OMEGADOT_D, P_D, QUAT_D, V_D
 from .work import terms_work, work, work_size
 
 _OPT = dict(cache=True, nogil=True)
 _INLINE = dict(_OPT, inline="always")  # compiled into its caller: no call, no reference counting of its arrays
 
-# -- the packed gains --------------------------------------------------------------------------------------------
-TASK_GAINS = ("Kp", "Kd", "Ko", "Ka")  # (3,) each, first
-JOINT_GAINS = ("Kqp", "Kqd", "Kw", "q_rest", "KN")  # (n,) each, after alpha
-KP, KD, KO, KA = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
-ALPHA = 12  # alpha, the step on the cost gradient of eq. (9)
-JOINT = 13  # where the joint gains begin
-
-
+# -- the packed gains (packed.GAINS: Kp, Kd, Ko, Ka (3,), alpha, Kqp, Kqd, Kw, q_rest, KN (n,)) ------------------
 def gain_vector(gains) -> np.ndarray:
-    """Pack a Gains for the kernels: Kp, Kd, Ko, Ka, alpha, Kqp, Kqd, Kw, q_rest, KN (the layout above)."""
-    return np.concatenate([getattr(gains, k) for k in TASK_GAINS] + [[gains.alpha]]
-                          + [getattr(gains, k) for k in JOINT_GAINS])
+    """Pack a Gains for the kernels by packed.GAINS's names (its fields' names are the Gains attributes)."""
+    return GAINS.pack({name: getattr(gains, name) for name in GAINS.names}, gains.q_rest.shape[0])
 
 
 @njit(**_OPT)
@@ -56,12 +51,9 @@ def task_gains(gains):
 @njit(**_OPT)
 def joint_gains(gains):
     """Kqp, Kqd, Kw, q_rest, KN (n,) each, views into the packed gains, and alpha."""
-    n = (gains.shape[0] - JOINT) // 5
-
-    def row(k):  # the k-th of JOINT_GAINS
-        return gains[JOINT + k * n:JOINT + (k + 1) * n]
-
-    return row(0), row(1), row(2), row(3), row(4), gains[ALPHA]
+    n = joints(GAINS_ALL, gains.shape[0])
+    return (gains[at(KQP, n)], gains[at(KQD, n)], gains[at(KW, n)], gains[at(Q_REST, n)], gains[at(KN, n)],
+            gains[ALPHA])
 
 
 # -- task-space references (Sections 3 and 4) --------------------------------------------------------------------
@@ -93,13 +85,13 @@ def acceleration_reference_into(p, twist, quat, target, gains, xr, e_o):
     e_o (3,): eq. (72)'s error, where m = 6. Returns xr."""
     Kp, Kd, Ko, Ka = task_gains(gains)
     p_d, v_d, a_d = target[P_D], target[V_D], target[A_D]
-    pdd_r = xr[:3]
+    pdd_r = xr[LINEAR]
     for i in range(3):  # eq. (77)
         pdd_r[i] = a_d[i] + Kd[i] * (v_d[i] - twist[i]) + Kp[i] * (p_d[i] - p[i])
     if xr.shape[0] == 6:
-        omega_d, omegadot_d, omega = target[OMEGA_D], target[OMEGADOT_D], twist[3:]
+        omega_d, omegadot_d, omega = target[OMEGA_D], target[OMEGADOT_D], twist[ANGULAR]
         orientation_error_into(target[QUAT_D], quat, e_o)
-        omegad_r = xr[3:]
+        omegad_r = xr[ANGULAR]
         for i in range(3):  # eq. (78)
             omegad_r[i] = omegadot_d[i] + Ka[i] * (omega_d[i] - omega[i]) - Ko[i] * e_o[i]
     return xr
@@ -117,13 +109,13 @@ def velocity_reference_into(p, quat, target, gains, xr, e_o):
     e_o (3,) as in acceleration_reference_into. Returns xr."""
     Kp, _, Ko, _ = task_gains(gains)
     p_d, v_d = target[P_D], target[V_D]
-    pd_r = xr[:3]
+    pd_r = xr[LINEAR]
     for i in range(3):  # eq. (74)
         pd_r[i] = v_d[i] + Kp[i] * (p_d[i] - p[i])
     if xr.shape[0] == 6:
         omega_d = target[OMEGA_D]
         orientation_error_into(target[QUAT_D], quat, e_o)
-        omega_r = xr[3:]
+        omega_r = xr[ANGULAR]
         for i in range(3):  # eq. (75)
             omega_r[i] = omega_d[i] - Ko[i] * e_o[i]
     return xr
@@ -450,4 +442,4 @@ def hsu_on_pass(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, p_fr
 
 # numba's cache follows the sources the laws compile in (model.compiled)
 refresh(__name__, *(f"opspace_lab.{m}" for m in ("control.linalg", "control.work", "model.dynamics", "model.filters",
-                                                  "model.spatial")))
+                                                  "model.packed", "model.spatial")))

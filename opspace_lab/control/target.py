@@ -6,16 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Target.vector()'s layout (19,), the packed target the compiled laws read by these names (control.kernels):
-# p_d [m], p_d-dot [m/s], p_d-ddot [m/s^2], alpha_d (w x y z; zeros for a position task), omega_d [rad/s],
-# omega_d-dot [rad/s^2].
-P_D, V_D, A_D, QUAT_D, OMEGA_D, OMEGADOT_D = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 13), slice(13, 16),
-                                              slice(16, 19))
-TARGET_SIZE = 19
+# Target.vector()'s layout (19,), model.packed.TARGET, the packed target the compiled laws read by these names
+# (control.kernels): p_d [m], p_d-dot [m/s], p_d-ddot [m/s^2], alpha_d (w x y z; zeros for a position task),
+# omega_d [rad/s], omega_d-dot [rad/s^2].
+from ..model.packed import A_D, OMEGA_D, OMEGADOT_D, P_D, QUAT_D, TARGET_SIZE, V_D
 
 _ZERO3 = np.zeros(3)
 _ZERO3.setflags(write=False)
-_ZERO6, _ZERO10 = np.zeros(6), np.zeros(10)
+_ZERO_ORIENTATION = np.zeros(TARGET_SIZE - QUAT_D.start)  # a position task's quat_d, omega_d, omegadot_d
+_ZERO_RATES = np.zeros(TARGET_SIZE - OMEGA_D.start)  # a held orientation's omega_d, omegadot_d
 
 
 def _vec(name: str, v, size: int) -> np.ndarray:
@@ -63,7 +62,7 @@ class Target:
         orientation targets are fixed (omega = omega-dot = 0), as in the paper's tasks 7-8."""
         t = object.__new__(cls)
         s = object.__setattr__
-        vector = np.concatenate((p, v, a, _ZERO10) if quat is None else (p, v, a, quat, _ZERO6))
+        vector = np.concatenate((p, v, a, _ZERO_ORIENTATION) if quat is None else (p, v, a, quat, _ZERO_RATES))
         s(t, "_vector", vector)  # the packed form the compiled laws take (control.kernels)
         s(t, "p", vector[P_D])
         s(t, "v", vector[V_D])

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..model.compiled import refresh
+from ..model.packed import A_D, P_D, QUAT_D, V_D
 from .target import Target
 
 FIGURE8_SIZE = 0.225  # [m] height and width (Section 6.1)
@@ -116,14 +118,16 @@ def pattern_offset(pattern: int, param: float, t: float) -> tuple[np.ndarray, np
 
 @njit(cache=True, nogil=True)
 def target_vector(pattern: int, param: float, t: float, center, quat, orientation: bool, out) -> None:
-    """The packed target (Target.vector(), 19 values) of a task at task time t into `out`: center + offset, its
-    velocity and acceleration, and for an orientation task the held start orientation quat (omega = 0)."""
+    """The packed target (Target.vector(), model.packed.TARGET) of a task at task time t into `out`: center +
+    offset, its velocity and acceleration, and for an orientation task the held start orientation quat
+    (omega = 0)."""
     dp, v, a = pattern_offset(pattern, param, t)
     out[:] = 0.0
+    p_d, v_d, a_d = out[P_D], out[V_D], out[A_D]
     for i in range(3):
-        out[i], out[3 + i], out[6 + i] = center[i] + dp[i], v[i], a[i]
+        p_d[i], v_d[i], a_d[i] = center[i] + dp[i], v[i], a[i]
     if orientation:
-        out[9:13] = quat
+        out[QUAT_D] = quat
 
 
 @dataclass(frozen=True)
@@ -201,3 +205,6 @@ def get_task(name: str) -> Task:
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; allowed: {', '.join(TASKS)} (or hold)")
     return TASKS[name]
+
+
+refresh(__name__, "opspace_lab.model.packed")  # numba's cache follows the target's layout (model.compiled)

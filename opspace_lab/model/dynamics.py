@@ -23,6 +23,7 @@ import pinocchio as pin
 from numba import njit
 
 from .compiled import refresh
+from .packed import ANGULAR, LINEAR
 from .params import LinkParams, load_params, perturb
 from .robot import Robot
 from .spatial import quat_from_rotation_into
@@ -106,12 +107,12 @@ def hand_terms_into(M_upper, nle, J_world, dJ_world, R_joint, p_joint, R_frame, 
         for j in range(n):
             twist[i] += J[i, j] * qd[j]
             acc[i] += dJ_world[i, j] * qd[j]
-    a, al, v = acc[:3], acc[3:], twist[:3]
+    a, al, v = acc[LINEAR], acc[ANGULAR], twist[LINEAR]  # packed.SPATIAL: [linear; angular]
     wx, wy, wz = twist[3], twist[4], twist[5]  # omega
     dJdq[0] = a[0] + al[1] * p[2] - al[2] * p[1] + wy * v[2] - wz * v[1]
     dJdq[1] = a[1] + al[2] * p[0] - al[0] * p[2] + wz * v[0] - wx * v[2]
     dJdq[2] = a[2] + al[0] * p[1] - al[1] * p[0] + wx * v[1] - wy * v[0]
-    dJdq[3:] = al
+    dJdq[ANGULAR] = al
 
 
 @njit(cache=True, nogil=True)
@@ -271,4 +272,5 @@ def controller_model(robot: Robot, params: str | Path = "exact", model_error: fl
     return ControllerModel(robot, params, model_error, seed, mass_matrix_error, gravity_error)
 
 
-refresh(__name__, "opspace_lab.model.spatial")  # numba's cache follows these sources (model.compiled)
+# numba's cache follows the sources these kernels compile in (model.compiled)
+refresh(__name__, "opspace_lab.model.packed", "opspace_lab.model.spatial")
