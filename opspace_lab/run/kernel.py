@@ -14,7 +14,9 @@ Every array a stage reads or writes is preallocated by its owner (MjData, pinocc
 the law, the run's log) and handed over once, as its address, in a table `ptr` (int64, one slot per array, named
 below); `par` holds the step's constants (float64), `iv` its counters (int64). A stage's one call then costs one
 crossing into compiled code instead of one per array (about 0.1 us each). `bind(runner, log)` builds the tables;
-the owners keep the arrays alive and in place (the runner holds them in `StepTables.keep`).
+the owners keep the arrays alive and in place (the runner holds them in `StepTables.keep`). The packed arrays among
+them, the target (X_D), the gains (GAINS) and the log's rows (ROWS), are read by their layouts (model.packed:
+TARGET, GAINS, LOG_ROW), as Python packs them: no offset here is a literal.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ from ..control.kernels import (hsu_on_pass_in, integrated_reference_in, joint_pd
 from ..control.tasks import target_vector
 from ..control.work import pointer, work_size
 from ..model.compiled import refresh
+from ..model.packed import (GAINS_ALL, P_D, PERTURBATION_SIZE, QUAT_D, ROW_ALL, ROW_ELBOW, ROW_P, ROW_P_TARGET,
+                            ROW_PERTURBATION, ROW_Q, ROW_QD, ROW_QUAT, ROW_QUAT_TARGET, ROW_TAU, ROW_TAU_CMD,
+                            TARGET_SIZE, at, length)
 from ..model.spatial import quat_from_rotation_into
 from ..plant.sensing import sense
 from ..plant.simulation import actuate, clip
@@ -40,7 +45,7 @@ _OPT = dict(cache=True, nogil=True)
  TAU_MAX, VISCOUS, COULOMB, BIAS,  # the plant's constants (Simulation)
  M_UPPER, NLE, J_WORLD, DJ_WORLD, R_JOINT, P_JOINT, R_FRAME, P_FRAME,  # pinocchio's pass (ControllerModel.raw)
  S_CONF, S_MEM, S_OUT, NOISE,  # Sensing's buffers
- X_D, CENTER, QUAT0,  # the packed target (19,), the task's centre and start orientation
+ X_D, CENTER, QUAT0,  # the packed target (packed.TARGET), the task's centre and start orientation
  GAINS, D_MEM, D_CONF, Q_R, QD_R, QDD_R, TAU_ID,  # the law's gains, derivative state, controller 1's reference
  PENDING, TAU, TAU_NEW, ACT_TAU, PERTURBATION, ROWS,  # delay line, its output, the law's command, actuator, log
  WORK,  # the law's workspace (control.work): what it computes during a step
@@ -88,18 +93,18 @@ def divergence(q, qd, tau, p_target, p) -> int:
 @njit(**_OPT)
 def log_row(rows, row, q, qd, tau, applied, hand_xpos, hand_xmat, x_d, orientation, quat0, elbow,
             perturbation) -> int:
-    """The step's row of LOG_FIELDS (q, qd, tau_cmd, tau, p, p_target, quat, quat_target, elbow, force, point,
-    link, local) into rows[row]; returns the divergence code (divergence) of the state and the command."""
+    """The step's row of packed.LOG_ROW (q, qd, tau_cmd, tau, p, p_target, quat, quat_target, elbow, and the
+    perturbation: force, point, link, local) into rows[row], from the packed target x_d (packed.TARGET); returns
+    the divergence code (divergence) of the state and the command."""
     n = q.shape[0]
     r = rows[row]
-    r[0:n], r[n:2 * n], r[2 * n:3 * n], r[3 * n:4 * n] = q, qd, tau, applied
-    c = 4 * n
-    r[c:c + 3], r[c + 3:c + 6] = hand_xpos, x_d[0:3]
-    quat_from_rotation_into(hand_xmat.reshape(3, 3), r[c + 6:c + 10])
-    r[c + 10:c + 14] = x_d[9:13] if orientation else quat0
-    r[c + 14:c + 17] = elbow
-    r[c + 17:c + 27] = perturbation
-    return divergence(q, qd, tau, x_d[0:3], hand_xpos)
+    r[at(ROW_Q, n)], r[at(ROW_QD, n)], r[at(ROW_TAU_CMD, n)], r[at(ROW_TAU, n)] = q, qd, tau, applied
+    r[at(ROW_P, n)], r[at(ROW_P_TARGET, n)] = hand_xpos, x_d[P_D]
+    quat_from_rotation_into(hand_xmat.reshape(3, 3), r[at(ROW_QUAT, n)])
+    r[at(ROW_QUAT_TARGET, n)] = x_d[QUAT_D] if orientation else quat0
+    r[at(ROW_ELBOW, n)] = elbow
+    r[at(ROW_PERTURBATION, n)] = perturbation
+    return divergence(q, qd, tau, x_d[P_D], hand_xpos)
 
 
 @njit(**_OPT)
@@ -157,7 +162,7 @@ def task_target(ptr, par, k) -> None:
     tt = k * par[DT] - par[TASK_START]
     phase = tt % par[DURATION] if par[LOOP] != 0.0 else tt
     target_vector(int(par[PATTERN]), par[PARAM], phase, vec(ptr, CENTER, 3), vec(ptr, QUAT0, 4),
-                  par[ORIENTATION] != 0.0, vec(ptr, X_D, 19))
+                  par[ORIENTATION] != 0.0, vec(ptr, X_D, TARGET_SIZE))
 
 
 @njit(**_OPT)
@@ -167,7 +172,8 @@ def law(ptr, par):
     (reference_stage, then RNEA)."""
     n, m, number = int(par[N]), int(par[M]), int(par[NUMBER])
     q, qd = measured(ptr, par)
-    x_d, gains, work = vec(ptr, X_D, 19), vec(ptr, GAINS, 13 + 5 * n), vec(ptr, WORK, work_size(n))
+    x_d, gains = vec(ptr, X_D, TARGET_SIZE), vec(ptr, GAINS, length(GAINS_ALL, n))
+    work = vec(ptr, WORK, work_size(n))
     if number == 1:
         return joint_pd_into(vec(ptr, TAU_ID, n), vec(ptr, Q_R, n), vec(ptr, QD_R, n), q, qd, gains, work[:n])
     raw = (fmat(ptr, M_UPPER, n, n), vec(ptr, NLE, n), fmat(ptr, J_WORLD, 6, n), fmat(ptr, DJ_WORLD, 6, n),
@@ -193,8 +199,8 @@ def reference_stage(ptr, par, k) -> None:
         q_r[:] = q
     raw = (fmat(ptr, J_WORLD, 6, n), fmat(ptr, R_JOINT, 3, 3), vec(ptr, P_JOINT, 3), mat(ptr, R_FRAME, 3, 3),
            vec(ptr, P_FRAME, 3))
-    qd_r, qdd_r = integrated_reference_in(vec(ptr, WORK, work_size(n)), *raw, vec(ptr, X_D, 19), m,
-                                          vec(ptr, GAINS, 13 + 5 * n), q, par[DT_CONTROL], q_r,
+    qd_r, qdd_r = integrated_reference_in(vec(ptr, WORK, work_size(n)), *raw, vec(ptr, X_D, TARGET_SIZE), m,
+                                          vec(ptr, GAINS, length(GAINS_ALL, n)), q, par[DT_CONTROL], q_r,
                                           mat(ptr, D_MEM, 5, n), vec(ptr, D_CONF, 7))
     vec(ptr, QD_R, n)[:] = qd_r
     vec(ptr, QDD_R, n)[:] = qdd_r
@@ -263,9 +269,9 @@ def finish_stage(ptr, par, iv, k, row, mode) -> int:
         command_stage(ptr, par, iv, k, mode)
     saturated = clip_lag(ptr, par)
     q, qd, tau, applied = vec(ptr, Q, n), vec(ptr, QD, n), vec(ptr, TAU, n), vec(ptr, ACT_TAU, n)
-    code = log_row(mat(ptr, ROWS, int(par[LOG_ROWS]), 4 * n + 27), row, q, qd, tau, applied,
-                   vec(ptr, HAND_XPOS, 3), vec(ptr, HAND_XMAT, 9), vec(ptr, X_D, 19), par[ORIENTATION] != 0.0,
-                   vec(ptr, QUAT0, 4), vec(ptr, ELBOW, 3), vec(ptr, PERTURBATION, 10))
+    code = log_row(mat(ptr, ROWS, int(par[LOG_ROWS]), length(ROW_ALL, n)), row, q, qd, tau, applied,
+                   vec(ptr, HAND_XPOS, 3), vec(ptr, HAND_XMAT, 9), vec(ptr, X_D, TARGET_SIZE), par[ORIENTATION] != 0.0,
+                   vec(ptr, QUAT0, 4), vec(ptr, ELBOW, 3), vec(ptr, PERTURBATION, PERTURBATION_SIZE))
     if mode == FAILED:
         return code | status | LAW_FAILED
     if code != 0 and (code != 3 or par[FAR] != 0.0):
@@ -365,5 +371,5 @@ def describe_first_use() -> str:
 
 # numba's cache follows the sources the stages compile in (model.compiled)
 refresh(__name__, *(f"opspace_lab.{m}" for m in ("control.kernels", "control.linalg", "control.work", "control.tasks",
-                                                  "model.dynamics", "model.filters", "model.spatial", "plant.sensing",
-                                                  "plant.simulation")))
+                                                  "model.dynamics", "model.filters", "model.packed", "model.spatial",
+                                                  "plant.sensing", "plant.simulation")))

@@ -17,6 +17,7 @@ from ..control.target import Target
 from ..control.tasks import Task
 from ..control.work import work_size
 from ..model.dynamics import controller_model, resolve_params
+from ..model.packed import LOG_ROW, P_D, TARGET_SIZE
 from ..model.params import load_params
 from ..model.robot import Robot
 from ..plant.actuation import Actuator
@@ -32,25 +33,20 @@ BLEND = 0.2  # [s] cross-fade of a controller switch
 UNUSUAL = REFILL | LAW_FAILED | 15  # a step's status bits beyond SATURATED: Runner._unusual
 
 
-# The run's log, one row per physics step: (name, width), "n" = joints. The recorder reads the same names.
-LOG_FIELDS = (("q", "n"), ("qd", "n"), ("tau_cmd", "n"), ("tau", "n"), ("p", 3), ("p_target", 3), ("quat", 4),
-              ("quat_target", 4), ("elbow", 3), ("force", 3), ("point", 3), ("link", 1), ("local", 3))
-# force, point, link, local: the perturbation the step applies (Simulation.perturbation), link -1 for none
+# The run's log, one row per physics step: (name, width), "n" = joints, the fields of model.packed.LOG_ROW (q, qd,
+# tau_cmd, tau, p, p_target, quat, quat_target, elbow, force, point, link, local), that kernel.log_row writes. The
+# recorder reads the same names. force, point, link, local: the perturbation the step applies
+# (Simulation.perturbation), link -1 for none.
+LOG_FIELDS = LOG_ROW.fields
 
 
 class StepLog(dict):
     """The per-step log: name -> (rows, width) array, as LOG_FIELDS. The arrays are column views of one buffer
-    `rows` (rows, total width), so that a step writes its row in one call (kernel.log_row)."""
+    `rows` (rows, LOG_ROW's length), so that a step writes its row in one call (kernel.log_row)."""
 
     def __init__(self, rows: int, n: int, fill: float = np.nan):
-        widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}
-        self.rows = np.full((rows, sum(widths.values())), fill)
-        if self.rows.shape[1] != 4 * n + 27:
-            raise AssertionError("kernel.log_row writes the columns of LOG_FIELDS: keep the two in step")
-        start = 0
-        for name, _ in LOG_FIELDS:
-            super().__setitem__(name, self.rows[:, start:start + widths[name]])
-            start += widths[name]
+        self.rows = np.full((rows, LOG_ROW.size(n)), fill)
+        super().__init__(LOG_ROW.read(self.rows, n))
 
 
 def decimation(control_rate: float, dt: float) -> int:
@@ -101,7 +97,7 @@ class Runner:
         self.task = task
         self.dt_control = self.sim.dt * self.decim
         n = robot.n
-        self.x_d = np.zeros(19)  # the packed target of the present step (Task.vector_into)
+        self.x_d = np.zeros(TARGET_SIZE)  # the packed target of the present step (Task.vector_into)
         self.tau = np.zeros(n)  # the command the delay line hands the actuator [N m]
         self.tau_new = np.zeros(n)  # the command of the present control tick, before the delay line [N m]
         self._reference = np.zeros((3, n))  # controller 1: q_r-dot, q_r-ddot and RNEA's torque at the reference
@@ -230,7 +226,7 @@ class Runner:
         if status & LAW_FAILED:
             return self._failure
         if code and (code != 3 or self.par[kernel.FAR] != 0.0):
-            return _divergence_message(code, k * sim.dt, sim.qd_now, self.x_d[0:3], sim.hand_xpos)
+            return _divergence_message(code, k * sim.dt, sim.qd_now, self.x_d[P_D], sim.hand_xpos)
         return None
 
     def _tick(self, k: int, row: int) -> int:
