@@ -4,7 +4,12 @@ family, the equations the law implements, its gains of Section 6.1, and its less
 The one place a controller is described. Everything else is derived from these rows: `CONTROLLERS`, `LESSONS`,
 `paper_gains` (gains.py), the law classes' registration (law.register checks each class against its row), and
 the gains table of docs/controllers.md (`table_markdown`). A row is checked when it is built, so a row without a lesson,
-gains or equations fails at import. A pure table (no numpy, numba or pinocchio): the CLI reads it at start."""
+gains or equations fails at import. A pure table (no numpy, numba or pinocchio): the CLI reads it at start.
+
+The set of built-ins is these rows' keys, not the paper's eight: a further row (number 9, ...) with its law class
+(law.register) is a built-in everywhere (the studies, run_experiment, the bench's tables, where the paper's
+columns have no value for it: studies.bench.PAPER_TABLE1 is keyed by number). tests/test_ninth_controller.py
+registers one."""
 
 from __future__ import annotations
 
@@ -50,7 +55,7 @@ class PaperGains:
 class ControllerInfo:
     """One controller: who it is in the paper, what it implements, its gains and its lesson. Checked when built."""
 
-    number: int  # the paper's number, 1-8
+    number: int  # its number: the paper's 1-8 for the paper's eight, a further row's own (9, ...)
     name: str  # short identifier, usable on the command line
     label: str  # the paper's name
     family: str  # one of FAMILIES
@@ -178,7 +183,7 @@ LESSONS: dict[int, tuple[str, str]] = {n: info.lesson for n, info in CONTROLLERS
 
 
 def controller_info(key) -> ControllerInfo:
-    """Look a controller up by its paper number (1-8, int or digit string) or its name."""
+    """Look a controller up by its number (a key of CONTROLLERS, int or digit string) or its name."""
     if isinstance(key, ControllerInfo):
         return key
     if isinstance(key, str) and key.strip().isdigit():

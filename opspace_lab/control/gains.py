@@ -85,7 +85,7 @@ class Gains:
 
 
 def paper_gains(controller, setting: str = "high", robot: Robot | None = None) -> Gains:
-    """The gains of Section 6.1 for controller 1-8 (number or name) at the "high" or "low" task-space setting,
+    """The gains of Section 6.1 for a built-in controller (number or name) at the "high" or "low" task-space setting,
     from its catalog row (catalog.PaperGains): Kp, Ko halved at "low"; Kd = sqrt(Kp), Ka = sqrt(Ko) for the
     acceleration-level families, none for the velocity family; alpha and K_qd by the kind of null space (None:
     the robot's joint servo damping); K_qp, K_w, q_rest the robot's (SL's)."""

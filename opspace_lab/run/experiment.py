@@ -31,7 +31,7 @@ WATCHDOG_SHARE = 0.05
 @dataclass(frozen=True, eq=False)
 class RunResult:
     task: str
-    controller: int | str  # 1-8, or "law:ClassName" (control.external)
+    controller: int | str  # a built-in's number (catalog.CONTROLLERS), or "law:ClassName" (control.external)
     preset: str
     seed: int
     gains: Gains
@@ -96,8 +96,8 @@ def run_experiment(
     start: dict | None = None,
     replay: PushReplay | None = None,
 ) -> RunResult:
-    """Run `task` under `controller` (1-8 or name, or a LawSpec: your own law, control.external) from the default
-    posture and measure its errors.
+    """Run `task` under `controller` (a built-in's number or name, catalog.CONTROLLERS; or a LawSpec: your own law,
+    control.external) from the default posture and measure its errors.
 
     preset: "ideal", "sarcos" or "sarcos_fit" (opspace_lab.plant); knobs (plant.knobs.Knobs, or a dict of its
     fields) override the preset's: model_error, payload [kg], control_rate [Hz] (a divisor of the 1080 Hz physics
@@ -145,7 +145,7 @@ class _Run:
 
 def _prepare(task, controller, preset, seed, gains, params, duration, robot, knobs, push, start, replay) -> _Run:
     """The plant, controller and task clock (Runner), the run's length and its settings."""
-    key = controller_key(controller)  # 1-8, or a LawSpec (control.external: a law from a file)
+    key = controller_key(controller)  # a built-in's number, or a LawSpec (control.external: a law from a file)
     spec = get_task(task)
     knob_set = as_knobs(knobs).set()
     pre = get_preset(preset).with_knobs(**knob_set)
