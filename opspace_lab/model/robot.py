@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import mujoco
@@ -136,6 +136,10 @@ def _is_kind(value, kind: str) -> bool:
     return isinstance(value, dict) and all(isinstance(v, str) and v for v in value.values())
 
 
+def _vector3(v) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
 def _named(m: mujoco.MjModel, kind: str, name: str, key: str, where: Path):
     """m.<kind>(name), or ValueError naming the descriptor's key and what the MJCF lacks."""
     try:
@@ -144,7 +148,7 @@ def _named(m: mujoco.MjModel, kind: str, name: str, key: str, where: Path):
         raise ValueError(f"robot descriptor {where}: {key} = {name!r}: the MJCF has no {kind} of that name") from None
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load_robot(name: str) -> Robot:
     return robot_from(ROBOTS_DIR / name)
 
@@ -204,8 +208,8 @@ def robot_from(folder: str | Path) -> Robot:
         descriptor_path=where,
         task_center=_frozen(d.site_xpos[site.id]),
         push_body=push["body"],
-        push_point=tuple(float(v) for v in push["point"]),
-        push_force=tuple(float(v) for v in push["force"]),
+        push_point=_vector3(push["point"]),
+        push_force=_vector3(push["force"]),
         wrist_joints=tuple(joints["wrist"]),
         joint_motion=tuple(motion[j] for j in names),
     )
