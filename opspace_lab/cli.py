@@ -138,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"controller, by number or name (default 5, or the recording's): {_controllers_help()}")
     run.add_argument("--law", default=None, metavar="FILE.py:CLASS",
                      help="your own controller in place of --controller (docs/own-controller.md)")
+    _add_deadline(run)
     run.add_argument("--preset", default=None, choices=list(PRESETS),
                      help="plant/model preset (default ideal, or the recording's with --from / --replay-push)")
     run.add_argument("--from", dest="fork", default=None, metavar="REC.rrd@T",
@@ -432,12 +433,31 @@ def _add_selection(p, default_tasks=None) -> None:
 def _add_law(p, what: str = "a column of its own beside the controllers") -> None:
     p.add_argument("--law", action="append", default=[], metavar="FILE.py:CLASS",
                    help=f"your own controller (docs/own-controller.md): {what}; repeatable")
+    _add_deadline(p)
+
+
+def _add_deadline(p) -> None:
+    p.add_argument("--law-deadline", type=float, default=None, metavar="MS",
+                   help="how long a law's guest process may take to answer one control step [ms] (default 5); a "
+                        "law that misses it is replaced (live) or stops its run")
+
+
+def _law_limits(args) -> None:
+    """--law-deadline [ms] for every guest this command starts (control.guest.set_limits)."""
+    ms = getattr(args, "law_deadline", None)
+    if ms is not None:
+        from .control.guest import set_limits
+
+        if not (math.isfinite(ms) and 0.01 <= ms <= 10000):
+            raise ValueError(f"--law-deadline {ms:g}: allowed 0.01 to 10000 ms")
+        set_limits(deadline=ms / 1000.0)
 
 
 def _laws(args) -> list:
-    """The --law laws (control.external.LawSpec), each file loaded and its class checked here."""
+    """The --law laws (control.external.LawSpec), each file loaded in a guest and its class checked there."""
     from .control.external import parse_law
 
+    _law_limits(args)
     return [parse_law(text) for text in getattr(args, "law", None) or []]
 
 
@@ -596,6 +616,7 @@ def cmd_run(args) -> int:
     preset = args.preset or (origin["preset"] if origin else "ideal")
     if args.law and args.controller:
         raise ValueError("--law runs your own controller in place of --controller: give one of them")
+    _law_limits(args)
     controller = parse_law(args.law) if args.law else (args.controller or (origin["controller"] if origin else 5))
     if is_law(controller) and not args.law:
         raise ValueError(f"the recording ran your own law {controller}: give it with "
@@ -618,7 +639,7 @@ def cmd_run(args) -> int:
                          replay=replay, knobs=knobs)
     if args.json:
         print(json.dumps(res.summary() | {"preset": res.settings["preset"], "settings": res.settings}, indent=2))
-        return 0
+        return _run_status(res)
     print(f"task        {res.task} ({get_task(res.task).label})")
     print(f"controller  {res.controller}: {res.settings['controller_label']}")
     print(f"preset      {res.settings['preset']} (controller model: {res.settings['params']})")
@@ -638,6 +659,14 @@ def cmd_run(args) -> int:
           + ("  INVALID: over 5 % at a torque limit (the paper's watchdog)" if res.invalid else ""))
     if res.recording:
         print(f"recording   {res.recording}")
+    return _run_status(res)
+
+
+def _run_status(res) -> int:
+    """A run that diverged or whose law failed: exit 1, its message on stderr too."""
+    if res.diverged:
+        print(f"opspace-lab: run diverged: {res.message}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -667,6 +696,7 @@ def cmd_check_law(args) -> int:
     from .control.external import parse_law
     from .studies.law_card import card, card_text
 
+    _law_limits(args)
     spec = parse_law(args.law)
     checks = card(spec)
     print(card_text(spec, checks))

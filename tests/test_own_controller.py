@@ -4,6 +4,7 @@ and serve, and the live lab beside the paper's controllers (a law arm moves and 
 
 import hashlib
 import json
+import os
 import re
 import sys
 from pathlib import Path
@@ -38,20 +39,39 @@ def cli(spawn, *args, timeout: float = 600) -> tuple[int, str, str]:
     return spawn.run([str(BIN / "opspace-lab"), *args], timeout)
 
 
+@pytest.fixture
+def deadline():
+    """Set the guests' deadline [s] for one test (those started after), restored after it."""
+    from opspace_lab.control import guest
+
+    before, env = guest.LIMITS[0], os.environ.get(guest.ENV)
+    yield lambda seconds: guest.set_limits(deadline=seconds)
+    guest.LIMITS[0] = before
+    if env is None:
+        os.environ.pop(guest.ENV, None)
+    else:
+        os.environ[guest.ENV] = env
+
+
 # -- the contract ----------------------------------------------------------------------------------------------
-def test_the_state_a_law_sees_is_its_models_at_the_sensed_state(tmp_path, robot, rng):
+def test_the_state_a_law_sees_is_its_models_at_the_sensed_state(tmp_path, robot, rng, deadline):
     """s holds ControllerModel.terms at the sensed (q, qd): M, h, J, J-dot q-dot, the hand's pose, xd = J[:3] qd,
-    omega = J[3:] qd, g(q), eq. (9)'s gradient K_w (q - q_rest), the target's parts and eq. (72)'s e_o; copies."""
-    path = law_file(tmp_path, "class Spy:\n    def __init__(self):\n        self.seen = []\n\n"
-                              "    def command(self, s):\n        self.seen.append(s)\n        return s.g\n")
+    omega = J[3:] qd, g(q), eq. (9)'s gradient K_w (q - q_rest), the target's parts and eq. (72)'s e_o, the gains;
+    copies. The law runs in its guest process: what it was given is what it saved there."""
+    seen = tmp_path / "seen.npz"
+    path = law_file(tmp_path, "class Spy:\n    def command(self, s):\n"
+                              f"        np.savez({str(seen)!r}, **{{k: np.asarray(v) for k, v in vars(s).items()"
+                              " if k != 'gains'}, **{'gains_' + k: np.asarray(v) for k, v in vars(s.gains).items()})\n"
+                              "        s.q[:] = 0.0\n        return s.g\n")
     model, gains = osl.controller_model(robot), osl.paper_gains(5)
+    deadline(5.0)  # np.savez writes a file: slower than a control step's deadline
     ctrl = ExternalController(parse_law(f"{path}:Spy"), model, gains, clock=lambda: 1.25)
     q, qd = robot.q_default + rng.normal(0, 0.2, 7), rng.normal(0, 1, 7)
     quat_d = np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
     x_d = np.concatenate([[0.3, 0.1, 0.2], [0.1, 0.0, -0.1], [1.0, 2.0, 3.0], quat_d, [0.0, 0.1, 0.0],
                           [0.2, 0.0, 0.0]])
     tau = ctrl.command(q, qd, x_d, 6, 1 / 1080)
-    s = ctrl.law.seen[0]
+    s = np.load(seen)
     ref = model.terms(q, qd)
     for name, want in (("M", ref.M), ("h", ref.h), ("J", ref.J), ("Jdot_qd", ref.dJdq), ("x", ref.p),
                        ("quat", ref.quat), ("xd", ref.J[:3] @ qd), ("omega", ref.J[3:] @ qd),
@@ -59,10 +79,13 @@ def test_the_state_a_law_sees_is_its_models_at_the_sensed_state(tmp_path, robot,
                        ("x_d", x_d[:3]), ("xd_d", x_d[3:6]), ("xdd_d", x_d[6:9]), ("quat_d", quat_d),
                        ("omega_d", x_d[13:16]), ("omegadot_d", x_d[16:19]),
                        ("e_o", osl.orientation_error(quat_d, ref.quat))):
-        np.testing.assert_allclose(getattr(s, name), want, atol=1e-12, err_msg=name)
-    assert (s.t, s.dt, s.m, s.n, s.gains) == (1.25, 1 / 1080, 6, 7, gains) and np.array_equal(tau, s.g)
-    s.q[:] = 0.0  # the law's own copy
-    assert q.any() and ctrl.state(q, qd, x_d, 3, 1 / 1080).quat_d is None
+        np.testing.assert_allclose(s[name], want, atol=1e-12, err_msg=name)
+    assert (float(s["t"]), float(s["dt"]), int(s["m"]), int(s["n"])) == (1.25, 1 / 1080, 6, 7)
+    assert np.array_equal(tau, s["g"])
+    for name in ("Kp", "Kd", "Ko", "Ka", "alpha", "Kqp", "Kqd", "Kw", "q_rest", "KN"):
+        np.testing.assert_array_equal(s[f"gains_{name}"], getattr(gains, name), err_msg=name)
+    assert q.any() and ctrl.state(q, qd, x_d, 3, 1 / 1080).quat_d is None  # the law zeroed its own copy of q
+    ctrl.close()
 
 
 def test_example_07_reproduces_the_built_in_controller_5():
@@ -71,7 +94,7 @@ def test_example_07_reproduces_the_built_in_controller_5():
     law = parse_law(LAW5)
     for task, duration in (("figure8_slow", None), ("figure8_orient_slow", 2.0)):
         mine, built_in = (osl.run_experiment(task, controller=c, duration=duration) for c in (law, 5))
-        assert not mine.diverged and mine.controller == "law:SimplifiedAcceleration"
+        assert not mine.diverged and mine.controller == "law:SimplifiedAcceleration", mine.message
         assert np.abs(mine.p - built_in.p).max() < 1e-9, task
         assert np.abs(mine.quat - built_in.quat).max() < 1e-9, task
         assert mine.rms_position == pytest.approx(built_in.rms_position, rel=1e-9)
@@ -137,7 +160,8 @@ def test_check_law_passes_example_07_with_the_numbers_of_controller_5(spawn):
     assert rc == 0, out + err
     lines = card_lines(out)
     graded = {k: v for k, v in lines.items() if v[0] != "----"}
-    assert len(graded) == 6 and all(v[0] == "PASS" for v in graded.values()), out
+    assert len(graded) == 7 and all(v[0] == "PASS" for v in graded.values()), out
+    assert lines["answers within its deadline (10 ms a control step)"][0] == "PASS"  # its guest (control.guest)
     rms = osl.run_experiment("figure8_slow", controller=5).rms_position
     assert f"{1e3 * rms:.2f} mm" in lines["tracks figure8_slow in ideal (RMS)"][1]
     null = lines["null space (projected), eq. (48)-type interference"][1]
@@ -157,7 +181,7 @@ def test_check_law_shows_what_the_naive_law_lacks(spawn, tmp_path):
     assert lines["survives the elbow push"][0] == "FAIL" and "does not come back" in lines["survives the elbow push"][1]
     assert lines["null space (not claimed), eq. (48)-type interference"][0] == "----"
     assert "the torque does not change" in lines["null space (not claimed), eq. (48)-type interference"][1]
-    assert "3 of 5 passed" in out and json.loads((tmp_path / "card.json").read_text())["checks"][2]["passed"] is False
+    assert "4 of 6 passed" in out and json.loads((tmp_path / "card.json").read_text())["checks"][2]["passed"] is False
 
 
 def test_check_law_on_a_raising_law_names_the_step_never_a_traceback(tmp_path, spawn):

@@ -1,7 +1,7 @@
 """What your own law sees and how the lab calls it: `LawState` (the `s` of `command(self, s)`), `Law` (the contract,
-documented; subclassing it is optional), and `ExternalController`, the adapter that gives a law the built-in
-controllers' per-step interface (reset(q, qd), command(q, qd, x_d, m, dt)) on one pinocchio pass of the
-controller's own model, and checks what it returns."""
+documented; subclassing it is optional), and `ExternalController`, the adapter that gives a law (run in a guest
+process: control.guest) the built-in controllers' per-step interface (reset(q, qd), command(q, qd, x_d, m, dt)) on
+one pinocchio pass of the controller's own model, and checks what it returns."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..model.dynamics import hand_terms
-from .external import DEFAULT_GAINS_FROM, LawError, LawSpec, failure, load_law
+from .guest import lease
 from .kernels import orientation_error
+from .law_spec import DEFAULT_GAINS_FROM, LawError, LawSpec
 from .registry import make_controller
 from .target import A_D, OMEGA_D, OMEGADOT_D, P_D, QUAT_D, V_D
 
@@ -37,13 +38,14 @@ class LawState:
                                               uses J[:m]
         Jdot_qd (6,) [m/s^2; rad/s^2]         J-dot q-dot, eq. (4)
         M (n, n) [kg m^2], h (n,) [N m]       eq. (1)'s inertia matrix and C(q, qd) + g(q)
-        g (n,) [N m]                          the gravity torques g(q) (computed when first read)
-        gains                                 an opspace_lab.Gains: Kp, Kd, Ko, Ka (3,), Kqp, Kqd, Kw, q_rest, KN
+        g (n,) [N m]                          the gravity torques g(q)
+        gains                                 the Gains' fields: Kp, Kd, Ko, Ka (3,), Kqp, Kqd, Kw, q_rest, KN
                                               (n,), alpha: Section 6.1's for the class's `gains_from` controller,
-                                              with the live lab's sliders applied
+                                              with the live lab's sliders applied (a plain namespace in the guest)
         null_cost_grad (n,) [rad]             eq. (9)'s gradient, K_w (q - q_rest)
 
-    Every array is the law's own (a fresh copy each step): keep or change it as you like."""
+    Every array is the law's own (a fresh copy each step): keep or change it as you like. The law runs in a guest
+    process (control.guest), where `s` is a plain namespace with these attributes, made from the lab's LawState."""
 
     __slots__ = ("t", "dt", "m", "n", "q", "qd", "x", "xd", "quat", "omega", "x_d", "xd_d", "xdd_d", "quat_d",
                  "omega_d", "omegadot_d", "e_o", "J", "Jdot_qd", "M", "h", "gains", "null_cost_grad", "_g",
@@ -119,21 +121,19 @@ class Law:
 class ExternalController:
     """A law from a file, with the Controller interface the Runner steps: `reset(q, qd)` marks a start (the law's
     own reset(s) runs at the next command, with that step's state and target), `command(q, qd, x_d, m, dt)` builds
-    the LawState from one pinocchio pass (ControllerModel.update + hand_terms, as the built-in laws read it), calls
-    the law and checks its torque (LawError naming the step and the value)."""
+    the LawState from one pinocchio pass (ControllerModel.update + hand_terms, as the built-in laws read it) and
+    hands it to the law's guest (control.guest: its own process, a deadline per step), then checks the torque
+    (LawError naming the step and the value; GuestFailure where the guest was late, exited or was killed)."""
 
     number = None  # not one of the paper's eight
+    WINDOW = 54  # control steps over which `window_time` sums the guest's round trips (0.05 s at 1080 Hz)
 
     def __init__(self, spec: LawSpec, model, gains, clock=None):
-        cls = load_law(spec)
-        try:
-            self.law = cls()
-        except Exception as err:
-            raise LawError(f"{spec}: {spec.class_name}() raised {failure(err, spec.path)}; a law is built without "
-                           "arguments") from None
+        self.guest = lease(spec, model.n)
+        self.info = self.guest.ready()  # its load: LawError naming what stopped it
         self.spec, self.model, self.gains, self.clock, self.n = spec, model, gains, clock, model.n
-        self._reset = getattr(self.law, "reset", None)
         self._fresh, self.steps = True, 0
+        self._wall = np.zeros(self.WINDOW)  # [s] the guest's round trip in each of the last WINDOW steps
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
         self._fresh, self.steps = True, 0
@@ -164,19 +164,22 @@ class ExternalController:
         return self.call(s)
 
     def call(self, s: LawState) -> np.ndarray:
-        """The law's reset (at a start) and command on `s`, its torque checked."""
-        name = self.spec.class_name
+        """The law's reset (at a start) and command on `s` in its guest, its torque checked."""
         where = f"at control step {self.steps} (t = {s.t:.4f} s)"
-        try:
-            if self._fresh and self._reset is not None:
-                self._reset(s)
-            self._fresh = False
-            out = self.law.command(s)
-        except Exception as err:
-            what = "reset" if self._fresh else "command"
-            raise LawError(f"{name}.{what} raised {failure(err, self.spec.path)} {where}") from None
+        s.g  # noqa: B018 (computed here: the guest has no model to compute it from)
+        tau = self.guest.command(s, self._fresh, where)
+        self._wall[self.steps % self.WINDOW] = self.guest.elapsed
+        self._fresh = False
         self.steps += 1
-        return checked_torque(out, self.n, f"{name}.command", where)
+        return checked_torque(tau, self.n, f"{self.spec.class_name}.command", where)
+
+    def window_time(self) -> tuple[float, int]:
+        """([s] the guest's round trips summed over its last WINDOW control steps, how many steps that is)."""
+        k = min(self.steps, self.WINDOW)
+        return float(self._wall[:k].sum()), k
+
+    def close(self) -> None:
+        self.guest.close()
 
 
 def checked_torque(out, n: int, who: str, where: str) -> np.ndarray:

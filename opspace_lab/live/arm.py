@@ -16,6 +16,8 @@ import numpy as np
 
 from ..control.external import gains_for
 from ..control.gains import Gains
+from ..control.guest import GuestFailure
+from ..control.law_state import ExternalController
 from ..control.tasks import get_task
 from ..model.robot import Robot
 from ..plant.presets import PUSH, get_preset
@@ -33,6 +35,7 @@ DIVERGE_AGAIN = 2.0  # [s] of sim time: an arm that diverges this soon after its
 #                      its defaults (the gains were not it: the plant or the model is)
 SETTINGS = ("high", "low")
 SHOWN_GAINS = ("Kp", "Kd", "Ko", "Ka", "alpha")  # the panel's sliders (first value of a vector gain)
+SLOW_SHARE = 1.0  # a law's guest taking longer than real time over a window of steps is replaced (live)
 
 
 @dataclass
@@ -63,6 +66,7 @@ class Arm:
         self.events: list[tuple[float, str]] = []  # what the current run's recording was told (tests read it)
         self.runs = 0
         self.drag_owner: int | None = None
+        self.replaced: int | str | None = None  # the law FALLBACK replaced (replace_law): a rebuild restores it
         self.recording = ArmRecording(session, self, record)
         self.new_run("start")
 
@@ -129,6 +133,8 @@ class Arm:
         """A new plant from changed settings (or the same, for a reset), at t = 0; if it cannot be built, the
         settings and the run stay as they were and the error says why."""
         s, old = self.settings, replace(self.settings, knobs=dict(self.settings.knobs))
+        if self.replaced is not None:  # a fresh guest for the law FALLBACK stood in for
+            s.controller, self.replaced = self.replaced, None
         if preset is not None:
             s.preset = preset
         if params is not ...:
@@ -148,7 +154,7 @@ class Arm:
         """A switch starts from the paper's gains of the new controller (a number, or a loaded law's tag)."""
         c = self.laws.choose(key)
         s = self.settings
-        s.controller, s.gain_overrides = c, {}
+        s.controller, s.gain_overrides, self.replaced = c, {}, None
         self.runner.set_controller(self.laws.key(c), self.gains(c))
         self._bumpless(f"controller -> {c}", f"controller -> {self.laws.title(c)}")
 
@@ -262,8 +268,13 @@ class Arm:
     def restart_after_divergence(self, message: str) -> bool:
         """The divergence policy: the arm starts over at the default posture with the paper's gains, on the lab's
         clock. Where it diverged again within DIVERGE_AGAIN of such a restart: a law arm runs laws.FALLBACK, any
-        other returns False (the lab's defaults)."""
+        other returns False (the lab's defaults). A law whose guest failed (late, exited, killed: GuestFailure)
+        runs FALLBACK at once."""
         r = self.runner
+        failed = r.ctrl.guest.failed if isinstance(r.ctrl, ExternalController) else None
+        if isinstance(failed, GuestFailure):
+            self.replace_law(str(failed))
+            return True
         if self._after_divergence and r.t - self.started < DIVERGE_AGAIN:
             if not is_law(self.settings.controller):
                 return False
@@ -279,10 +290,47 @@ class Arm:
         self.new_run("reset after divergence", at=((r.k + 1) * r.sim.dt, r.task_start))
         return True
 
-    def finish_tick(self, send: bool) -> None:
+    def replace_law(self, what: str) -> None:
+        """The law's guest failed or is too slow for real time: FALLBACK runs the arm from the default posture on
+        the lab's clock, and the notice names the law, the step and what happened; a reset (or choosing the law
+        again) starts a fresh guest."""
+        r, law = self.runner, self.settings.controller
+        self.notify(f"Arm {self.index + 1}: {what}. Controller {FALLBACK} runs the arm now (Reset, or {law} in "
+                    "Controller, starts a fresh guest).")
+        self.event(f"law replaced: {what}", "ERROR")
+        self.replaced = law
+        self.settings.controller, self.settings.gain_overrides = FALLBACK, {}
+        self.new_run("law replaced", at=((r.k + 1) * r.sim.dt, r.task_start))
+
+    def too_slow(self) -> str | None:
+        """A law whose guest's answers took longer than SLOW_SHARE of real time over its last
+        ExternalController.WINDOW control steps (or fewer, since its start): the lab cannot keep real time beside
+        it (a law that sleeps a little each step, or computes for most of it). What to say, or None."""
+        ctrl, r = self.runner.ctrl, self.runner
+        if not isinstance(ctrl, ExternalController):
+            return None
+        took, steps = ctrl.window_time()
+        period = r.sim.dt * r.decim
+        if took <= SLOW_SHARE * ctrl.WINDOW * period:
+            return None
+        return (f"{ctrl.spec.class_name} took {1e3 * took:.1f} ms to answer its last {steps} control steps (t = "
+                f"{r.t:.3f} s), {1e3 * took / steps:.2f} ms a step against its {1e3 * period:.2f} ms control "
+                "period: the lab cannot keep real time beside it")
+
+    def close(self) -> None:
+        """The arm's guest, if its law has one, killed now (the lab stops)."""
+        if isinstance(self.runner.ctrl, ExternalController):
+            self.runner.ctrl.close()
+
+    def finish_tick(self, send: bool, realtime: bool = False) -> None:
         """After a tick's steps: the leaderboard; the recorder's scene and rows where `send` (the lab sends every
-        arm's in the same tick, once one of them is due: their code and tables are then warm in the caches)."""
+        arm's in the same tick, once one of them is due: their code and tables are then warm in the caches); in real
+        time (the lab's thread, not a caller stepping it in sim time), a law too slow for it replaced."""
         r = self.runner
+        slow = self.too_slow() if realtime else None
+        if slow is not None:
+            self.replace_law(slow)
+            r = self.runner
         if r.k - self.score.k >= SCORE_ROWS:
             self.score.update(self.log, r.k, RING, r.task, r.task_start, r.sim.dt)
         if send:

@@ -19,20 +19,20 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Protocol
 
 from ..control.external import tag_of
+from ..control.guest import keep_warm
 from ..model.robot import Robot
 from ..record.writer import MAX_RECORDING_GB
 from .arm import Arm, ArmSettings
-from .commands import Command, StartLesson, arm_index
+from .commands import REBUILD_INTERVAL, Command, StartLesson, arm_index
 from .drags import Drags
 from .intake import Intake
 from .laws import MAX_ARMS, LawTable, parse_controllers
 from .pacing import Pacing
 from .published import Published
 from .session import Session
-from .status import Controller, CourseStatus, LabSnapshot, LabStatus
+from .status import Controller, LabSnapshot, LabStatus, Teaching
 
 MAX_CATCH_UP = 0.1  # [s] of sim time run in one tick at most; beyond it the lab falls behind and says so
 TICK_PERIOD = 0.002  # [s] of wall time: the simulation thread's tick at most this often (the mailbox, then steps)
@@ -40,16 +40,6 @@ NOTICE_LIFETIME = 12.0  # [s] of wall time a notice stays on the page
 TAU_JUMP_LIMIT = 0.5  # [N m] the most a switch may change the commanded torque from one step to the next
 
 log = logging.getLogger("opspace_lab.live")
-
-
-class Teaching(Protocol):
-    """A lesson taught on the lab (lessons.live.Course): its steps set the lab; its status is published."""
-
-    def enter(self, lab: Lab, index: int) -> None: ...
-
-    def go(self, lab: Lab, delta: int) -> None: ...
-
-    def status(self) -> CourseStatus: ...
 
 
 class Lab:
@@ -66,6 +56,8 @@ class Lab:
         self.robot, self.clock = robot, clock
         self.controllers = parse_controllers(controllers)
         self.laws = LawTable(c for c in self.controllers if not isinstance(c, int))  # serve --law
+        for spec in self.laws.specs.values():  # a loaded guest of each law always ready: a switch never waits
+            keep_warm(spec, robot.n)
         self.intake = Intake()  # the mailbox, drained once per tick
         self.session = Session(None if recordings is None else Path(recordings), max_recording_gb)
         self.messages: deque = deque(maxlen=5)  # notices for the page, the latest last
@@ -178,7 +170,7 @@ class Lab:
         self._step_all(steps)
         send = any(a.recording.due() for a in self.arms)
         for a in self.arms:
-            a.finish_tick(send)
+            a.finish_tick(send, realtime=not manual)
         now = self.clock()
         self.pacing.measure(now, self.t, self.paused)
         if self.published.due(now) or manual:
@@ -300,6 +292,7 @@ class Lab:
                 return
         for a in self.arms:
             a.recording.close("end: server stopped")
+            a.close()
 
 
-__all__ = ["Lab", "LabSnapshot", "MAX_ARMS", "TAU_JUMP_LIMIT", "parse_controllers"]
+__all__ = ["REBUILD_INTERVAL", "Lab", "LabSnapshot", "MAX_ARMS", "TAU_JUMP_LIMIT", "parse_controllers"]

@@ -5,16 +5,21 @@ thread, typed, so that a reader never touches a run and a misspelt field is an e
     LabStatus     the clock, the pacing, the panel's selection, notices, the leaderboard, the lesson taught
     Snapshot      one arm as the page draws it (poses, target, push, trace, plots' history) and its ArmStatus
     ArmStatus     one arm's settings and state: controller, task, preset, gains, recording, divergence runs
-    CourseStatus  the step of the lesson being taught (lessons.live.Course.status)
+    CourseStatus  the step of the lesson being taught (lessons.live.Course.status); Teaching: what such a course
+                  offers the lab
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from .scoring import History
+
+if TYPE_CHECKING:  # for the type checker only
+    from .lab import Lab
 
 Controller = int | str  # a built-in law's number, or a loaded law's tag "law:ClassName" (laws.LawTable)
 
@@ -100,3 +105,13 @@ class LabSnapshot:
     t: float
     arms: tuple[Snapshot, ...]
     status: LabStatus
+
+
+class Teaching(Protocol):
+    """A lesson taught on the lab (lessons.live.Course): its steps set the lab; its status is published."""
+
+    def enter(self, lab: Lab, index: int) -> None: ...
+
+    def go(self, lab: Lab, delta: int) -> None: ...
+
+    def status(self) -> CourseStatus: ...

@@ -12,10 +12,13 @@ PASS or FAIL with its number, all on the `ideal` preset (the law's model is the 
     null space        for a law that claims one (`null_space`): "projected" (eq. (46)'s (I - J^+ J): the
                       null-space goal's torque exerts no task force, J^+T dtau = 0; eq. (48)'s interference
                       J M^-1 dtau reported) or "consistent" (eqs. (55), (60), (64): J M^-1 dtau = 0)
+    deadline          every answer of a tracking run within the guest's deadline (control.guest: the live lab
+                      replaces a law that misses it); its round trip's median and maximum
     real time         a closed-loop step's wall time against the 1080 Hz tick (a benchmark: shown, not graded)
 
-A law that raises or returns a NaN fails the checks that reach it, with the message naming the step and the value
-(control.external.LawError)."""
+The law runs in a guest process (control.guest), as everywhere: a law that raises, returns a NaN, exits (SystemExit,
+KeyboardInterrupt, os._exit), hangs or misses its deadline fails the checks that reach it, with the message naming
+the step and the cause (control.external.LawError), and a check never waits on it longer than its deadline."""
 
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.external import DEFAULT_GAINS_FROM, LawError, LawSpec, gains_for, load_law
+from ..control.external import LawError, LawSpec, gains_for, load_law
 from ..control.law_state import ExternalController
 from ..control.tasks import get_task
 from ..model.dynamics import controller_model
@@ -152,7 +155,7 @@ def null_space(spec: LawSpec) -> Check:
     """The null-space goal moved (q_rest + a seeded shift, and eq. (9)'s gradient with it) at states of the
     tracking run: dtau, the torque it changes; its task force J^+T dtau and its task acceleration J M^-1 dtau
     (eq. (48)'s right-hand side), each relative to its largest possible size (ratios in [0, 1])."""
-    claim = getattr(load_law(spec), "null_space", None)
+    claim = load_law(spec).null_space
     name = f"null space ({claim or 'not claimed'}), eq. (48)-type interference"
     robot, ctrl = _fresh(spec)
     task = get_task(TRACK_TASK)
@@ -193,36 +196,43 @@ def null_space(spec: LawSpec) -> Check:
     return Check(name, None, text)
 
 
-def real_time(spec: LawSpec, steps: int = 2000) -> Check:
-    """The median of `steps` closed-loop steps (Runner.step: sensing, the model's pass, the law, the plant)."""
+def real_time(spec: LawSpec, steps: int = 2000) -> list[Check]:
+    """`steps` closed-loop steps (Runner.step: sensing, the model's pass, the law in its guest, the plant): every
+    answer within the guest's deadline (graded: the live lab replaces a law that misses it), and the median step
+    against the 1080 Hz tick (shown)."""
     task = get_task(TRACK_TASK)
     robot = load_robot()
     runner = Runner(robot, get_preset("ideal"), spec, gains_for(spec, task.setting, robot), task)
+    guest, deadline = runner.ctrl.guest, runner.ctrl.guest.limits.deadline
     log = StepLog(steps, robot.n)
-    times = np.empty(steps)
+    times, answers = np.empty(steps), np.zeros(steps)
+    name = f"answers within its deadline ({1e3 * deadline:g} ms a control step)"
     for k in range(steps):
         t0 = time.perf_counter()
         bad, message = runner.step(log, k)
-        times[k] = time.perf_counter() - t0
+        times[k], answers[k] = time.perf_counter() - t0, guest.elapsed
         if bad:
-            return Check("runs in real time at 1080 Hz", None, message)
+            return [Check(name, False, message), Check("runs in real time at 1080 Hz", None, "(did not run)")]
+    runner.ctrl.close()
     step = float(np.median(times))
     fits = "fits" if step <= TICK else "does NOT fit"
-    return Check("runs in real time at 1080 Hz", None, f"a closed-loop step {1e6 * step:.0f} us {fits} in the "
-                                                       f"{1e6 * TICK:.0f} us tick (measured on this machine, now: "
-                                                       "shown, not graded)")
+    return [Check(name, True, f"{steps} steps: its round trip median {1e6 * np.median(answers):.0f} us, at most "
+                              f"{1e6 * answers.max():.0f} us"),
+            Check("runs in real time at 1080 Hz", None, f"a closed-loop step {1e6 * step:.0f} us {fits} in the "
+                                                        f"{1e6 * TICK:.0f} us tick (measured on this machine, now: "
+                                                        "shown, not graded)")]
 
 
 def card(spec: LawSpec) -> list[Check]:
     """Every check of the card, in its order."""
     return [finite_torques(spec), holds(spec), *tracks_and_push(spec), bumpless(spec), null_space(spec),
-            real_time(spec)]
+            *real_time(spec)]
 
 
 def card_text(spec: LawSpec, checks: list[Check]) -> str:
-    cls = load_law(spec)
-    head = (f"check-law {spec}: gains of controller {getattr(cls, 'gains_from', DEFAULT_GAINS_FROM)}, null space "
-            f"{getattr(cls, 'null_space', None) or 'not claimed'}; preset ideal")
+    info = load_law(spec)
+    head = (f"check-law {spec}: gains of controller {info.gains_from}, null space "
+            f"{info.null_space or 'not claimed'}; preset ideal; run in a guest process")
     lines = [head] + [f"  {'----' if c.passed is None else ('PASS' if c.passed else 'FAIL')}  {c.name}: {c.value}"
                       for c in checks]
     graded = [c for c in checks if c.passed is not None]
