@@ -84,7 +84,8 @@ def test_run_experiment_under_the_ninth_does_what_5_does(ninth):
 
 
 def test_bench_and_its_tables_give_the_ninth_a_column_the_paper_has_none_for(ninth):
-    from opspace_lab.studies.bench import bench, bench_json, report
+    from opspace_lab.studies.bench import bench_json, report
+    from opspace_lab.studies.family import bench
     from opspace_lab.studies.evidence import evidence
     from opspace_lab.studies.family import family_report
 
@@ -137,3 +138,29 @@ def test_the_studies_that_compare_with_the_paper_leave_the_ninth_out_and_say_so(
     lines = effects_table(result).splitlines()
     assert lines[2].endswith("| (8) | (9) |")  # a column of its own
     assert lines[-1].endswith("(8) 18.7")  # the paper's robot: its eight only
+
+
+def test_the_live_lab_runs_the_ninth_beside_5_and_names_it_in_menus_and_commands(ninth):
+    """A Lab of (5, 9): both arms step on one clock and the ninth's hand follows 5's (the same law); the panel's
+    controller menu offers it, its lesson is its row's, and a command that names arm 0 switches that arm to 9;
+    `--controllers all` is the catalog's set (nine, within MAX_ARMS or refused by name)."""
+    from opspace_lab.live import commands
+    from opspace_lab.live.lab import Lab
+    from opspace_lab.live.laws import MAX_ARMS, parse_controllers
+    from opspace_lab.server.controls import controller_choice, controller_choices
+
+    lab = Lab(osl.load_robot(), (5, NINTH), recordings=None)
+    lab.tick(540)
+    a, b = lab.snapshot().arms
+    assert a.t == b.t == pytest.approx(0.5) and np.abs(a.hand - b.hand).max() < 1e-9
+    assert controller_choices()[-1] == controller_choice(NINTH) == "9: copy_of_five"
+    assert b.status.controller == NINTH and "A copy of controller 5" in b.status.lesson
+    lab.post(commands.SetController(NINTH, arm=0))
+    lab.tick(10)
+    assert [x.settings.controller for x in lab.arms] == [NINTH, NINTH]
+    lab.stop()
+    if len(catalog.CONTROLLERS) > MAX_ARMS:
+        with pytest.raises(ValueError, match=f"at most {MAX_ARMS} arms"):
+            parse_controllers("all")
+    else:
+        assert parse_controllers("all") == tuple(catalog.CONTROLLERS)

@@ -72,7 +72,7 @@ class Gains:
             raise ValueError(f"gain alpha must be a finite number >= 0, got {self.alpha!r}")
         s(self, "alpha", alpha)
 
-    def replace(self, **changes) -> "Gains":
+    def replace(self, **changes) -> Gains:
         """A copy with some gains changed (validated again). Unknown names are an error."""
         names = {f.name for f in fields(self)}
         unknown = set(changes) - names

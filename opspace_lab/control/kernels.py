@@ -28,8 +28,30 @@ from numba import njit
 from ..model.compiled import refresh
 from ..model.dynamics import hand_kinematics_into, hand_terms_into
 from ..model.filters import derivative_step_into
-from ..model.packed import (A_D, ALPHA, ANGULAR, GAINS, GAINS_ALL, KA, KD, KN, KO, KP, KQD, KQP, KW, LINEAR,
-                            OMEGA_D, OMEGADOT_D, P_D, Q_REST, QUAT_D, V_D, at, joints)
+from ..model.packed import (
+    A_D,
+    ALPHA,
+    ANGULAR,
+    GAINS,
+    GAINS_ALL,
+    KA,
+    KD,
+    KN,
+    KO,
+    KP,
+    KQD,
+    KQP,
+    KW,
+    LINEAR,
+    OMEGA_D,
+    OMEGADOT_D,
+    P_D,
+    Q_REST,
+    QUAT_D,
+    V_D,
+    at,
+    joints,
+)
 from .linalg import inertia_weighted_pinv_into, matvec_into, matvec_t_into, null_project_into, pinv_into
 from .work import terms_work, work, work_size
 

@@ -56,7 +56,7 @@ class Target:
         s(self, "omegadot", _ZERO3 if self.omegadot is None else _vec("omegadot", self.omegadot, 3))
 
     @classmethod
-    def of_task(cls, p: np.ndarray, v: np.ndarray, a: np.ndarray, quat: np.ndarray | None = None) -> "Target":
+    def of_task(cls, p: np.ndarray, v: np.ndarray, a: np.ndarray, quat: np.ndarray | None = None) -> Target:
         """A Target from a task's own (finite, well-shaped) arrays, without the checks of the constructor: the
         per-step path of the nine tasks. `quat` must be a unit quaternion (the task's start orientation);
         orientation targets are fixed (omega = omega-dot = 0), as in the paper's tasks 7-8."""

@@ -17,9 +17,9 @@ class VelocityIntegrated(Controller):
     Where eq. (13)'s integration starts each step: from the previous q_r, as the equation reads (the default),
     or, with `anchored_reference`, from the measured q, q_r = q + q_r-dot dt, as SL's own implementation of this
     controller does on the robot: its comparison task sets the state handed to SL's inverseKinematics (which
-    integrates that state forward by dt) to the measured joint state every task-servo tick (docs/controllers.md, "Controller
-    1 on the robot"). Anchored, K_qp (q_r - q) holds one step's motion instead of the integral of the task error
-    of eq. (15).
+    integrates that state forward by dt) to the measured joint state every task-servo tick (docs/controllers.md,
+    "Controller 1 on the robot"). Anchored, K_qp (q_r - q) holds one step's motion instead of the integral of the
+    task error of eq. (15).
     """
 
     number = 1

@@ -10,7 +10,7 @@ from __future__ import annotations
 from ..live.commands import EVERY_ARM, Push
 from .model import Action, Claim, Lesson, Pull, Release, Replay, Step, best, measure, ratio, worst
 
-ALL = (1, 2, 3, 4, 5, 6, 7, 8)
+ALL = (1, 2, 3, 4, 5, 6, 7, 8)  # the paper's eight, as studies.bench.PAPER_CONTROLLERS (not imported: light)
 PUSH_AT = 9.0  # [s] the elbow push on the slow figure 8: after its ramp (4 s) and a whole quiet cycle (4-8 s), so
 #               that the page's elbow plot shows the push's doing alone (live.scoring.PushDisplacement)
 ELBOW_LIFT = (0.0, 0.0, 0.15)

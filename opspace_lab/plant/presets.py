@@ -2,8 +2,8 @@
 
 The paper's controllers, all equal in its simulator, separated on the robot because of model error, noisy
 numerical derivatives and actuator dynamics. A `Preset` fixes each of those effects from a documented source
-(docs/results.md, "Presets"); the knobs (knobs.Knobs: model_error, payload, control_rate, sensor_noise, the torque errors
-and the diagnostics) change one on top, checked here (`Preset.with_knobs`, their one validator).
+(docs/results.md, "Presets"); the knobs (knobs.Knobs: model_error, payload, control_rate, sensor_noise, the torque
+errors and the diagnostics) change one on top, checked here (`Preset.with_knobs`, their one validator).
 
     sensing.py    q + noise -> 2nd-order Butterworth (SL's SensorFilter.cf: 4 % of Nyquist); q-dot by backward
                   difference of the noisy q, filtered the same way (SL has no velocity sensors on this arm)
@@ -52,7 +52,7 @@ class Preset:
     plant_members: tuple = ()  # a family of plants (plant.family): the sets of params/ a seed draws the plant from
     unknown_physics: float = 0.0  # a family: how far the plant moves from its member into the sets' hull [0, 1]
 
-    def with_knobs(self, **knobs) -> "Preset":
+    def with_knobs(self, **knobs) -> Preset:
         """This preset with some knobs set (None = keep; `with_knobs(**Knobs(...).set())`). Unknown knobs are an
         error.
 
@@ -77,7 +77,8 @@ class Preset:
                 continue
             v = float(v)
             if not np.isfinite(v) or v < 0 or (k == "control_rate" and v == 0):
-                raise ValueError(f"knob {k} must be a finite number {'> 0' if k == 'control_rate' else '>= 0'}, got {v}")
+                bound = "> 0" if k == "control_rate" else ">= 0"
+                raise ValueError(f"knob {k} must be a finite number {bound}, got {v}")
             if k in ("model_error", "mass_matrix_error", "gravity_error") and v > 1:
                 raise ValueError(f"knob {k} is a relative error in [0, 1], got {v}")
             changes[_FIELD.get(k, k)] = v
@@ -107,7 +108,7 @@ PRESETS = {
         plant_friction="sl_oct2011_matlab",  # the older set's realistic friction (viscous 0.03-0.23 N m s/rad)
         sensor_noise=1.8e-4,  # [rad] quantisation of a 12-bit reading over the ~2.5 rad joint range (LSB/sqrt(12))
         filter_cutoff=0.04,  # SensorFilter.cf: 4 % of Nyquist for q, qd (21.6 Hz at 1080 Hz)
-        actuator_tau=0.001,  # [s] hydraulic torque-loop lag; see docs/results.md (and CHANGELOG.md for how it was fixed)
+        actuator_tau=0.001,  # [s] hydraulic torque-loop lag; docs/results.md (and CHANGELOG.md: how it was fixed)
         derivative_cutoff=10.8,  # [Hz] SensorFilter.cf: accelerations at 2 % of Nyquist (10.8 Hz at 1080 Hz)
         delay=1,  # one task-servo tick
         control_rate=540.0,  # SL_user.h: task servo at 540 Hz

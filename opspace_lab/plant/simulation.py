@@ -39,9 +39,9 @@ def _compile_plant_model(robot: Robot, params: dict | None, payload: float) -> m
     for name, lp in (params or {}).items():
         v = make_physically_valid(lp)
         body = spec.body(name)
-        I = v.I_c
+        I_c = v.I_c  # [kg m^2] about the COM
         body.mass, body.ipos, body.iquat = v.m, v.c, [1.0, 0.0, 0.0, 0.0]
-        body.fullinertia = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+        body.fullinertia = [I_c[0, 0], I_c[1, 1], I_c[2, 2], I_c[0, 1], I_c[0, 2], I_c[1, 2]]
     if payload:
         site = spec.site(robot.hand_site)
         parent = spec.body(robot.joint_names[-1])

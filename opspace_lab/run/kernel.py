@@ -26,14 +26,36 @@ from dataclasses import dataclass
 import numpy as np
 from numba import carray, farray, njit
 
-from ..control.kernels import (hsu_on_pass_in, integrated_reference_in, joint_pd_into, law_on_pass_in,
-                               velocity_on_pass_in)
+from ..control.kernels import (
+    hsu_on_pass_in,
+    integrated_reference_in,
+    joint_pd_into,
+    law_on_pass_in,
+    velocity_on_pass_in,
+)
 from ..control.tasks import target_vector
 from ..control.work import pointer, work_size
 from ..model.compiled import refresh
-from ..model.packed import (GAINS_ALL, P_D, PERTURBATION_SIZE, QUAT_D, ROW_ALL, ROW_ELBOW, ROW_P, ROW_P_TARGET,
-                            ROW_PERTURBATION, ROW_Q, ROW_QD, ROW_QUAT, ROW_QUAT_TARGET, ROW_TAU, ROW_TAU_CMD,
-                            TARGET_SIZE, at, length)
+from ..model.packed import (
+    GAINS_ALL,
+    P_D,
+    PERTURBATION_SIZE,
+    QUAT_D,
+    ROW_ALL,
+    ROW_ELBOW,
+    ROW_P,
+    ROW_P_TARGET,
+    ROW_PERTURBATION,
+    ROW_Q,
+    ROW_QD,
+    ROW_QUAT,
+    ROW_QUAT_TARGET,
+    ROW_TAU,
+    ROW_TAU_CMD,
+    TARGET_SIZE,
+    at,
+    length,
+)
 from ..model.spatial import quat_from_rotation_into
 from ..plant.sensing import sense
 from ..plant.simulation import actuate, clip

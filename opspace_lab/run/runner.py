@@ -9,8 +9,9 @@ from __future__ import annotations
 from functools import partial
 
 import numpy as np
-from ..control.gains import Gains
+
 from ..control.external import LawError
+from ..control.gains import Gains
 from ..control.law import Controller
 from ..control.law_state import build_controller
 from ..control.target import Target
@@ -26,8 +27,19 @@ from ..plant.presets import Preset, Push, PushReplay
 from ..plant.sensing import Sensing
 from ..plant.simulation import Simulation
 from . import kernel
-from .kernel import (FAILED, LAW, LAW_FAILED, MAX_JOINT_SPEED, MAX_TASK_ERROR, NO_LAW, REFILL, SATURATED, SENSED,
-                     finish_stage, sense_stage)  # the step's flags as names of this module: no lookup per step
+from .kernel import (
+    FAILED,
+    LAW,
+    LAW_FAILED,
+    MAX_JOINT_SPEED,
+    MAX_TASK_ERROR,
+    NO_LAW,
+    REFILL,
+    SATURATED,
+    SENSED,
+    finish_stage,  # the step's flags as names of this module: no lookup per step
+    sense_stage,
+)
 
 BLEND = 0.2  # [s] cross-fade of a controller switch
 UNUSUAL = REFILL | LAW_FAILED | 15  # a step's status bits beyond SATURATED: Runner._unusual
@@ -311,7 +323,8 @@ def bind(runner: Runner, log: StepLog):
     """(kernel.StepTables, finish_stage's mode for a tick, the measured q and q-dot arrays) of `runner`: its arrays
     by slot, its constants into runner.par."""
     K = kernel
-    sim, sensing, ctrl, task, model, n = runner.sim, runner.sensing, runner.ctrl, runner.task, runner.model, runner.robot.n
+    sim, sensing, ctrl, task = runner.sim, runner.sensing, runner.ctrl, runner.task
+    model, n = runner.model, runner.robot.n
     built_in = isinstance(ctrl, Controller) and runner._old is None
     size = n * task.m if ctrl.number == 3 else n
     mem, conf = ctrl.derivative.buffers(size, runner.dt_control) if built_in else (None, None)

@@ -29,29 +29,16 @@ from .controls import (
 from .gate import Gate
 from .instructor import Instructor, Refusal, escape_markdown, literal
 from .layout import camera
-from .panel import INTRO, PANEL_CSS, REALISTIC, add_control, course_card, expectation, gain_label, leaderboard
+from .panel import INTRO, PANEL_CSS, REALISTIC, Handles, add_control, course_card, expectation, gain_label, leaderboard
 from .plots import LivePlots
 from .pointer import Pointer
 from .scene import ArmRow
 
-PANEL_NOTICE_LIFETIME = 10.0  # [s] the panel's notice (a refusal, a clicked link) stays this long, or until the
-#                               next accepted change (the lab's own notices: lab.NOTICE_LIFETIME)
-class LabApp:
+PANEL_NOTICE_LIFETIME = 10.0  # [s] a refusal's or a clicked link's notice, or to the next accepted change
+class LabApp(Handles):
     """The viser server around a Lab: scene, GUI, drag-to-perturb, and the gate every incoming message passes.
     Each control's handle is the attribute its row's key names (`self.arm`, `self.Kp`, ...: _folder); those the
-    app reads itself are declared here."""
-
-    arm: Any  # the arm menu (viser's dropdown handle), and the controls below (viser's handles)
-    controller: Any
-    task: Any
-    setting: Any
-    preset: Any
-    speed: Any
-    record: Any
-    course: Any
-    mirror: Any
-    kqd_scale: Any
-    realistic: Any
+    app reads itself are declared in panel.Handles."""
 
     def __init__(self, lab: Lab, server: viser.ViserServer, models: tuple[str, ...] = (), token: str | None = None,
                  door=None, watch_urls=()):

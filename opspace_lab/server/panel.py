@@ -6,6 +6,7 @@ demo's controls on one 1366x768 screen. app.py puts them on the page (add_contro
 from __future__ import annotations
 
 import html
+from typing import Any
 
 from ..control.external import display, is_law
 from ..live.status import CourseStatus
@@ -36,9 +37,6 @@ PANEL_CSS = ("<style>.uplot .u-title { font-size: 13px; } "
              ".uplot .u-legend th { font-weight: 400; } "
              ".uplot .u-legend .u-marker { width: 0.7em; height: 0.7em; margin-right: 2px; } </style>")
 _PER_SECOND = "1/s"
-JOINT_MOTION = {"R_SFE": "shoulder flexion/extension", "R_SAA": "shoulder abduction/adduction",
-                "R_HR": "humeral rotation", "R_EB": "elbow flexion/extension", "R_WR": "wrist supination/pronation",
-                "R_WFE": "wrist flexion/extension", "R_WAA": "wrist abduction/adduction"}  # robots/.../README.md
 
 
 def expectation(preset: str) -> str:
@@ -84,6 +82,23 @@ def course_card(course: CourseStatus | None) -> str:
             + (f"  \n**Scheduled:** {actions}" if actions else "")
             + f"\n\n**What the class should see** (`opspace-lab lesson run {course.lesson}` measures it):"
             + claims)
+
+
+class Handles:
+    """The control handles the app reads itself, by the key of their row in controls.CONTROLS (viser's handles:
+    set by LabApp._folder)."""
+
+    arm: Any  # the arm menu (viser's dropdown handle), and the controls below (viser's handles)
+    controller: Any
+    task: Any
+    setting: Any
+    preset: Any
+    speed: Any
+    record: Any
+    course: Any
+    mirror: Any
+    kqd_scale: Any
+    realistic: Any
 
 
 def add_control(gui, c, value):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..live import commands as cmd
-from .panel import JOINT_MOTION
 
 VIEW_DISTANCE = 1.25  # [m] the one-arm view's camera to the arm's links (layout.camera): there a drag is unscaled
 
@@ -61,7 +60,8 @@ class Pointer:
             if arm is None:
                 return
             self.select(arm)
-            motion = JOINT_MOTION.get(body)
+            robot = self.lab.robot  # a link is named by the joint that turns it (robots/<name>/robot.toml)
+            motion = dict(zip(robot.joint_names, robot.joint_motion)).get(body)
             what = f"**{body}**, the link its {motion} joint turns" if motion else f"**{body}**"
             self.say(f"Arm {arm + 1}, {what}: press on it and drag to push the arm (a spring pulls it along).")
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.catalog import CONTROLLERS
 from ..control.external import column, is_law, order_key
 from ..control.tasks import TASKS
 
@@ -38,24 +37,6 @@ def _by_number(printed: dict) -> dict[str, dict[int, float]]:
 PAPER_TABLE1: dict[str, dict[int, float]] = _by_number(_TABLE1)
 PAPER_TABLE2: dict[str, dict[int, float]] = _by_number(_TABLE2)
 FIGURE_TASKS = ("figure8_slow", "star_fast_high", "star_fast_low", "step")  # the paper's Figs. 3-6
-
-
-def bench(preset="ideal", controllers=None, tasks=None, seeds=(0, 1, 2), knobs=None, workers: int | None = None,
-          dask: str | None = None, c1_anchored: bool = False, record=None, trajectory_tasks=(),
-          progress: bool = True) -> list[dict]:
-    """The bench's rows (the grid `opspace-lab bench` runs): every task (default: all nine) under every controller
-    (default: every built-in of the catalog, CONTROLLERS; laws as LawSpecs) and seed, each step row with its steady
-    offset (studies.family). `report(rows, controllers, preset)` and `studies.family.family_report(rows, preset)`
-    make Tables 1 and 2 of them. A controller registered while this process runs (a test's) is unknown to worker
-    processes: run those with workers=1."""
-    from ..run.parallel import run_all
-    from .family import add_steady_offsets, specs
-
-    controllers = list(CONTROLLERS) if controllers is None else list(controllers)
-    tasks = list(TASKS) if tasks is None else list(tasks)
-    grid = specs(preset, controllers, tasks, list(seeds), knobs, c1_anchored, record, trajectory_tasks=trajectory_tasks)
-    rows = run_all(grid, workers=workers, dask=dask, progress=progress)
-    return add_steady_offsets(rows, keep_trajectories=bool(trajectory_tasks))
 
 
 def mean_table(rows: list[dict], key: str) -> dict[str, dict[int, float]]:
@@ -223,5 +204,5 @@ def plot(rows: list[dict], path, preset: str) -> None:
     plt.close(fig)
 
 
-__all__ = ["PAPER_CONTROLLERS", "PAPER_TABLE1", "PAPER_TABLE2", "bench", "bench_json", "markdown_table", "plot",
+__all__ = ["PAPER_CONTROLLERS", "PAPER_TABLE1", "PAPER_TABLE2", "bench_json", "markdown_table", "plot",
            "report", "spearman"]

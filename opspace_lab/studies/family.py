@@ -14,6 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..control.catalog import CONTROLLERS
 from ..control.gains import paper_gains
 from ..control.tasks import TASKS
 from ..plant.family import draw, is_family, plant_params
@@ -270,3 +271,20 @@ def family_report(rows: list[dict], preset) -> tuple[str, dict]:
 
 
 __all__ = ["add_steady_offsets", "family_report", "fig6", "specs", "static_prediction"]
+
+
+def bench(preset="ideal", controllers=None, tasks=None, seeds=(0, 1, 2), knobs=None, workers: int | None = None,
+          dask: str | None = None, c1_anchored: bool = False, record=None, trajectory_tasks=(),
+          progress: bool = True) -> list[dict]:
+    """The bench's rows (the grid `opspace-lab bench` runs): every task (default: all nine) under every controller
+    (default: every built-in of the catalog, CONTROLLERS; laws as LawSpecs) and seed, each step row with its steady
+    offset. `bench.report(rows, controllers, preset)` and `family_report(rows, preset)`
+    make Tables 1 and 2 of them. A controller registered while this process runs (a test's) is unknown to worker
+    processes: run those with workers=1."""
+    from ..run.parallel import run_all
+
+    controllers = list(CONTROLLERS) if controllers is None else list(controllers)
+    tasks = list(TASKS) if tasks is None else list(tasks)
+    grid = specs(preset, controllers, tasks, list(seeds), knobs, c1_anchored, record, trajectory_tasks=trajectory_tasks)
+    rows = run_all(grid, workers=workers, dask=dask, progress=progress)
+    return add_steady_offsets(rows, keep_trajectories=bool(trajectory_tasks))
