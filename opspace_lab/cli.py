@@ -477,9 +477,10 @@ def cmd_bench(args) -> int:
     from .studies.family import specs as family_specs
 
     if args.perf:
-        from .studies.costs import step_costs, step_stages
+        from .studies.costs import guest_costs, step_costs, step_stages
 
-        rows = step_costs(args.preset, laws=_laws(args))
+        laws = _laws(args)
+        rows = step_costs(args.preset, laws=laws)
         print(f"closed-loop step (Runner.step: sensing, target, model, law, delay, actuator, mj_step, log row), "
               f"preset {args.preset}, figure8_slow, medians of 15 x 1000 steps, interleaved with the bare mj_step")
         print("| controller | step [us] | ratio to bare mj_step |\n|---|---|---|")
@@ -490,6 +491,11 @@ def cmd_bench(args) -> int:
         print("| stage | us |\n|---|---|")
         for name, us in step_stages(5, preset=args.preset):
             print(f"| {name} | {us:.2f} |")
+        print("\nan own law's guest boundary per control step (control.guest: shared block, two pipe wake-ups), at "
+              "the start state, medians of 3000 calls; Trivial returns s.h, so its round trip is the boundary:")
+        print("| law | round trip [us] | 99th percentile [us] | in the guest [us] |\n|---|---|---|---|")
+        for r in guest_costs(laws):
+            print(f"| {r['law']} | {r['round_trip_us']:.1f} | {r['p99_us']:.1f} | {r['guest_us']:.1f} |")
         return 0
     controllers = _controllers(args)
     tasks = args.tasks or list(TASKS)

@@ -296,3 +296,41 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
     pushes = recorded_pushes(rec)
     on = np.array([name == link for name in pushes["link"]])
     assert on.sum() > 50 and np.abs(pushes["force"][on]).max() > 0.5
+
+
+def test_the_page_says_which_law_was_replaced_and_why(tmp_path, monkeypatch):
+    """serve --controllers 5 --law (a law that raises SystemExit at t = 1 s): the page's status names arm 2, the law,
+    the step and the cause, and says controller 5 runs the arm now (the guest's failure, on every page)."""
+    from playwright.async_api import async_playwright
+
+    from opspace_lab.control.external import parse_law
+    from opspace_lab.server import serve, shutdown
+
+    monkeypatch.setenv("BAD_LAW_AFTER", "1.0")
+    law = parse_law(f"{Path(__file__).resolve().parent / 'data' / 'bad_laws.py'}:Exits")
+    app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False, controllers=[5, law])
+    url = f"http://127.0.0.1:{server.get_port()}"
+
+    async def session():
+        async with async_playwright() as p:
+            browser = await p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            page = await browser.new_page(viewport={"width": 1366, "height": 768})
+            page.set_default_timeout(TIMEOUT_MS)
+            await page.goto(url)
+            await _until_drawn(page)
+            notice = page.get_by_text("Arm 2: Exits.command raised SystemExit: 3", exact=False)
+            await notice.first.wait_for(state="visible")
+            text = await notice.first.inner_text()
+            shot = await page.screenshot()
+            await browser.close()
+            return text, shot
+
+    try:
+        text, shot = asyncio.run(session())
+        arm = lab.arms[1].settings.controller
+    finally:
+        shutdown(app, lab, server)
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / "guest_replaced.png").write_bytes(shot)
+    assert "at control step" in text and "Controller 5 runs the arm now" in text, text
+    assert arm == 5

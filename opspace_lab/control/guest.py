@@ -133,7 +133,7 @@ class Guest:
         self.cpu = 0.0  # [s] the guest's own CPU time for the last step (its thread's clock)
         task = f"/proc/{self.proc.pid}/task/{self.proc.pid}"
         self._stat, self._schedstat = f"{task}/stat", f"{task}/schedstat"
-        self._finalize = weakref.finalize(self, _release, self.proc, (self._call, self._answer),
+        self._finalize = weakref.finalize(self, _release, os.getpid(), self.proc, (self._call, self._answer),
                                           (self.block_path, self.workdir))
         _ALL.add(self)
 
@@ -279,7 +279,9 @@ class Guest:
         self._finalize()
 
 
-def _release(proc: subprocess.Popen, fds: tuple[int, int], paths: tuple[str, str]) -> None:
+def _release(owner: int, proc: subprocess.Popen, fds: tuple[int, int], paths: tuple[str, str]) -> None:
+    if os.getpid() != owner:  # a forked copy of the lab's process: the guest is its parent's
+        return
     if proc.poll() is None:
         try:
             os.killpg(proc.pid, signal.SIGKILL)  # the law's own children with it

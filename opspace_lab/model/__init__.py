@@ -1,6 +1,7 @@
 """model: what is known about the arm, with no simulation in it.
 
-Owns: robot (the MJCF's kinematics, limits, rest posture and SL's gains, read once), params (inertial parameter
+Owns: robot (the robot's descriptor, robots/<name>/robot.toml, and its MJCF's kinematics, limits, rest posture and
+SL's gains, read once), packed (the packed arrays' layouts, one table each), params (inertial parameter
 sets: reading, writing, physical validity, perturbation), dynamics (the controllers' pinocchio rigid-body model:
 M, C + g, J, J-dot q-dot and the hand pose in one pass), spatial (quaternions and eq. (72): the only place
 quaternion order converts), geometry (the visual shapes and link names), filters (SL's discrete-time

@@ -1,5 +1,5 @@
-"""`python -m opspace_lab.perf [recording|live|load|soak|recordings|readers]`: the benchmarks of this package's
-docstring, each printed as one report."""
+"""`python -m opspace_lab.perf [recording|live|load|soak|recordings|readers|runs|guests]`: the benchmarks of this
+package's docstring, each printed as one report."""
 
 from __future__ import annotations
 
@@ -20,12 +20,12 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m opspace_lab.perf", description=perf.__doc__.split("\n\n")[0])
     parser.add_argument("what", nargs="?", default="recording",
-                        choices=("recording", "live", "load", "soak", "recordings", "readers", "runs"),
+                        choices=("recording", "live", "load", "soak", "recordings", "readers", "runs", "guests"),
                         help="recording: its cost per step (default); live: the browser lab's real-time factor with "
                              "browsers; load: the same with many websocket clients; soak: a live session's memory, "
                              "threads and disk; recordings: threads over many recorded runs; readers: inspect and "
                              "compare on an hour of session; runs: whole runs against their steps and bare mj_steps "
-                             "(the set-up's bill)")
+                             "(the set-up's bill); guests: a live lab beside laws that misbehave (control.guest)")
     parser.add_argument("--minutes", type=float, default=None,
                         help="soak: the session's length (default 10); readers: the file's (default 60)")
     parser.add_argument("--runs", type=int, default=200, help="recordings: recorded runs")
@@ -56,6 +56,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.what == "runs":
         return _runs(args)
+    if args.what == "guests":
+        from .guests import AFTER, misbehaving
+
+        print(f"controller 5 beside a law that misbehaves at t = {AFTER:g} s, in real time (the lab's thread):")
+        print("| law | misbehaviour to replacement [s of sim time] | longest stall of the clock [s] | real-time "
+              "factor |\n"
+              "|---|---|---|---|")
+        for r in misbehaving():
+            took = "-" if r["to_replacement_s"] is None else f"{r['to_replacement_s']:.3f}"
+            print(f"| {r['law']} | {took} | {r['longest_stall_s']:.3f} | {r['rtf']:.3f} |")
+        return 0
     if args.what == "recordings":
         r = many_recordings(args.runs)
         print(f"{r['runs']} recorded runs in one process: " + ", ".join(

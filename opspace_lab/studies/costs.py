@@ -135,7 +135,8 @@ def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task
         closed_loop(r)
     floor = lambda: _floor(runners[5], log, steps)  # noqa: E731
     floor()
-    times = {c: [] for c in (0, "floor", *runners)}
+    columns: tuple[int | str, ...] = (0, "floor", *runners)  # the bare step, the floor, each controller
+    times: dict[int | str, list[float]] = {c: [] for c in columns}  # [s] per step, one per repeat
     for _ in range(repeats):
         times[0].append(bare())
         times["floor"].append(floor())
@@ -149,6 +150,42 @@ def step_costs(preset: str = "ideal", steps: int = 1000, repeats: int = 15, task
     for c in runners:
         cost = float(np.median(times[c]))
         rows.append({"controller": c, "name": short_name(c), "step_us": cost * 1e6, "ratio": cost / base})
+    return rows
+
+
+TRIVIAL_LAW = "class Trivial:\n    def command(self, s):\n        return s.h\n"  # the boundary alone: tau = C + g
+
+
+def guest_costs(laws=(), steps: int = 3000) -> list[dict]:
+    """The guest boundary per control step (control.guest): for a trivial law (tau = h, so the round trip is the
+    boundary: the state written into the shared block, two pipe wake-ups, the guest's copy of `s`, the torque
+    back) and for each of `laws`, at the lab's start state: the round trip [us] (median, 99th percentile) and the
+    guest's own CPU time in it (the law and its copy of s), measured by the guest's thread clock."""
+    import tempfile
+    from pathlib import Path
+
+    from ..control.external import gains_for, parse_law
+    from ..control.law_state import ExternalController
+    from ..model.dynamics import controller_model
+    from ..model.robot import load_robot
+
+    robot = load_robot()
+    model = controller_model(robot)
+    q, qd = robot.q_default, np.zeros(robot.n)
+    x_d = np.concatenate([model.terms(q, qd).p, np.zeros(6), [1.0, 0.0, 0.0, 0.0], np.zeros(6)])
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        trivial = Path(tmp) / "trivial.py"
+        trivial.write_text(TRIVIAL_LAW)
+        for spec in (parse_law(f"{trivial}:Trivial"), *laws):
+            ctrl = ExternalController(spec, model, gains_for(spec, "high", robot))
+            trips, inside = np.empty(steps), np.empty(steps)
+            for k in range(steps):
+                ctrl.command(q, qd, x_d, 3, 1.0 / 1080.0)
+                trips[k], inside[k] = ctrl.guest.elapsed, ctrl.guest.cpu
+            ctrl.close()
+            rows.append({"law": spec.class_name, "round_trip_us": 1e6 * float(np.median(trips)),
+                         "p99_us": 1e6 * float(np.percentile(trips, 99)), "guest_us": 1e6 * float(np.median(inside))})
     return rows
 
 
@@ -248,7 +285,9 @@ def run_costs(task: str = "figure8_slow", controller=5, preset: str = "ideal", r
         for _ in range(n_steps):
             mujoco.mj_step(sim.model, sim.data)
         t3 = time.perf_counter()
-        whole.append(t1 - t0), steps.append(t2 - t1), bare.append(t3 - t2)
+        whole.append(t1 - t0)
+        steps.append(t2 - t1)
+        bare.append(t3 - t2)
     n_short = int(round(short / sim.dt)) + 1
     for _ in range(short_runs):
         t0 = time.perf_counter()
