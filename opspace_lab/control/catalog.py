@@ -203,6 +203,7 @@ def table_markdown() -> str:
              "|---|---|---|---|---|---|"]
     for i in CONTROLLERS.values():
         g = i.gains
+        assert g is not None  # every row has its gains (checked when built)
         unit = "1/s" if i.family == "velocity" else "1/s^2"
         task = f"Kp = {g.Kp:g}, Ko = {g.Ko:g} [{unit}]"
         if i.family != "velocity":  # Section 6.1: the acceleration-level laws' damping

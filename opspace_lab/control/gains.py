@@ -95,9 +95,11 @@ def paper_gains(controller, setting: str = "high", robot: Robot | None = None) -
     robot = robot or load_robot()
     scale = 1.0 if setting == "high" else 0.5
     spec = info.gains
+    assert spec is not None  # every row has its gains (checked when built)
     alpha, Kqd = NULL_SPACES[spec.null_space][:2]
     Kp, Ko = spec.Kp * scale, spec.Ko * scale
     damped = info.family != "velocity"
-    return Gains(Kp=Kp, Kd=np.sqrt(Kp) if damped else 0.0, Ko=Ko, Ka=np.sqrt(Ko) if damped else 0.0,
+    Kd, Ka = (np.sqrt(Kp), np.sqrt(Ko)) if damped else (0.0, 0.0)
+    return Gains(Kp=np.full(3, Kp), Kd=np.full(3, Kd), Ko=np.full(3, Ko), Ka=np.full(3, Ka),
                  Kqp=robot.joint_kp, Kqd=robot.joint_kd if Kqd is None else np.full(robot.n, Kqd), alpha=alpha,
                  Kw=robot.rest_weights, q_rest=robot.q_rest, KN=np.full(robot.n, spec.KN))
