@@ -16,6 +16,7 @@ Also here: `Push`, a scripted force on a link of the plant.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -65,7 +66,7 @@ class Preset:
         unknown = set(knobs) - set(KNOBS)
         if unknown:
             raise ValueError(f"unknown knob(s) {sorted(unknown)}; allowed: {', '.join(KNOBS)}")
-        changes = {}
+        changes: dict[str, Any] = {}  # Preset field -> value: a float, or torque_bias's tuple of floats
         for k, v in knobs.items():
             if v is None:
                 continue
@@ -143,7 +144,7 @@ PRESETS["robot"] = replace(
     plant_members=("sl_jan2012_constrained", "sl_oct2011_constrained", "sl_oct2011_matlab"), unknown_physics=0.5)
 
 
-def get_preset(name: str) -> Preset:
+def get_preset(name: str | Preset) -> Preset:
     if isinstance(name, Preset):
         return name
     if name not in PRESETS:

@@ -15,7 +15,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 import numpy as np
 
 from ..plant.knobs import as_knobs
-from ..plant.presets import get_preset
+from ..plant.presets import Preset, get_preset
 
 GAIN_NAMES = ("Kp", "Kd", "Ko", "Ka", "Kqp", "Kqd", "alpha", "KN")
 
@@ -48,7 +48,8 @@ def run_row(spec: dict) -> dict:
     return row
 
 
-def grid_specs(preset: str, controllers, tasks, seeds, knobs=None, record=None, trajectory_tasks=()) -> list[dict]:
+def grid_specs(preset: str | Preset, controllers, tasks, seeds, knobs=None, record=None,
+               trajectory_tasks=()) -> list[dict]:
     """One run_experiment spec per (task, controller, seed), with the plant knobs (a Knobs or a dict) if any; the
     first seed's runs of `trajectory_tasks` keep their hand trajectories (for the bench's figures)."""
     knobs = as_knobs(knobs).set()
@@ -95,7 +96,11 @@ def run_all(specs: list[dict], workers: int | None = None, dask: str | None = No
     (default: the cores; 1 = this process); dask: the address of an existing Dask scheduler (tcp://host:port),
     through distributed's Client. fn must be a module-level function (it is pickled)."""
     bar = Progress(len(specs), enabled=progress)
-    rows: list[dict | None] = [None] * len(specs)
+    rows: dict[int, dict] = {}  # spec index -> its row, as the runs finish
+
+    def in_order() -> list[dict]:
+        return [rows[i] for i in range(len(specs))]
+
     if dask:
         from distributed import Client
         from distributed import as_completed as dask_completed
@@ -106,7 +111,7 @@ def run_all(specs: list[dict], workers: int | None = None, dask: str | None = No
             for fut in dask_completed(futures):
                 rows[index[fut.key]] = fut.result()
                 bar.update()
-        return rows
+        return in_order()
     workers = workers or os.cpu_count() or 1
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
@@ -114,11 +119,11 @@ def run_all(specs: list[dict], workers: int | None = None, dask: str | None = No
         for i, spec in enumerate(specs):
             rows[i] = fn(spec)
             bar.update()
-        return rows
+        return in_order()
     # spawn, not fork: the parent may hold threads (rerun's, a server's) that a fork would copy mid-flight
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = {pool.submit(fn, spec): i for i, spec in enumerate(specs)}
         for fut in as_completed(futures):
             rows[futures[fut]] = fut.result()
             bar.update()
-    return rows
+    return in_order()

@@ -25,7 +25,7 @@ from ..control.gains import paper_gains
 from ..control.tasks import TASKS
 from ..model.robot import Robot, load_robot
 from ..plant.family import plant_params
-from ..plant.presets import get_preset
+from ..plant.presets import Preset, get_preset
 from ..plant.simulation import Simulation
 from ..run.parallel import run_all
 from ..run.runner import param_set
@@ -58,7 +58,7 @@ def knob_value(effect: str, level: float, n: int | None = None):
     return float(level)
 
 
-def effect_specs(effects: dict[str, tuple[float, ...]], controllers, tasks, seeds, preset: str) -> list[dict]:
+def effect_specs(effects: dict[str, tuple[float, ...]], controllers, tasks, seeds, preset: str | Preset) -> list[dict]:
     """One run per (effect, level, task, controller, seed), each with that one knob set on top of the preset."""
     specs = []
     for effect, levels in effects.items():
@@ -75,7 +75,7 @@ def effect_specs(effects: dict[str, tuple[float, ...]], controllers, tasks, seed
     return specs
 
 
-def wrist_response(preset: str = "sarcos", robot: Robot | None = None, seed: int = 0) -> float:
+def wrist_response(preset: str | Preset = "sarcos", robot: Robot | None = None, seed: int = 0) -> float:
     """|J M^-1 d| [m/s^2] at the default posture for d = 1 N m on each wrist joint, with the plant's own M and hand
     Jacobian (MuJoCo's, of the preset's plant; a family's plant drawn by `seed`)."""
     import mujoco
@@ -94,7 +94,7 @@ def wrist_response(preset: str = "sarcos", robot: Robot | None = None, seed: int
     return float(np.linalg.norm(jacp[:, idx] @ np.linalg.solve(M[np.ix_(idx, idx)], tau)))
 
 
-def predicted_offset(level: float, controller, preset: str = "sarcos", robot: Robot | None = None,
+def predicted_offset(level: float, controller, preset: str | Preset = "sarcos", robot: Robot | None = None,
                      setting: str = "high", response: float | None = None) -> float:
     """|J M^-1 d| / Kp [m] at the default posture, d = level on each wrist joint (linear in it; `response` is
     wrist_response(preset), computed here if not given): the steady hand offset of a controller that resists d
@@ -105,7 +105,7 @@ def predicted_offset(level: float, controller, preset: str = "sarcos", robot: Ro
 
 
 def effects(effects: dict[str, tuple[float, ...]] | None = None, controllers=None, tasks=("figure8_slow",),
-            seeds=(0,), preset: str = "sarcos", workers: int | None = None, dask: str | None = None,
+            seeds=(0,), preset: str | Preset = "sarcos", workers: int | None = None, dask: str | None = None,
             progress: bool = True) -> dict:
     """Rows of every run, and for torque_bias the predicted steady offsets (controller -> level -> [m]). controllers:
     default every built-in of the catalog. preset: a name or a Preset (a family's member pinned, plant.family.pin);
