@@ -45,6 +45,15 @@ def resolve_params(robot: Robot, params: str | Path) -> Path | None:
     raise ValueError(f"unknown parameter set {params!r}; allowed: {', '.join(param_sets(robot))} or a file path")
 
 
+def params_file(robot: Robot, params: str | Path) -> Path:
+    """The file of a named set or a path, where one is needed (a plant's set, its friction): "exact" names none."""
+    path = resolve_params(robot, params)
+    if path is None:
+        raise ValueError(f"parameter set {params!r} names no file; allowed: {', '.join(param_sets(robot)[1:])} or a "
+                         "file path")
+    return path
+
+
 class RigidBodyTerms:
     """Eq. (1) and the hand's kinematics at one state, on the controller's model (world frame, SI units).
 

@@ -30,7 +30,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..model.dynamics import resolve_params
+from ..model.dynamics import params_file, resolve_params
 from ..model.params import LinkParams, load_params, make_physically_valid_keeping_first_moment
 from ..model.robot import Robot
 from .presets import Preset
@@ -129,7 +129,7 @@ def plant_params(robot: Robot, preset: Preset, seed: int = 0) -> dict[str, LinkP
     """The link parameters the plant of `preset` gets at `seed` (None: the MJCF's own inertials). A preset that is
     not a family: its plant_params set as it is (the Simulation makes it valid); a family: the seed's draw."""
     if not is_family(preset):
-        return load_params(resolve_params(robot, preset.plant_params), robot.joint_names) \
+        return load_params(params_file(robot, preset.plant_params), robot.joint_names) \
             if preset.plant_params else None
     check_family(robot, preset)
     coef = coefficients(preset, seed)

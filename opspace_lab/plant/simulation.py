@@ -7,6 +7,7 @@ import pickle
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 from numba import njit
 
 from ..model.geometry import arm_bodies
@@ -128,7 +129,7 @@ class Simulation:
         if self.torque_bias.shape != (robot.n,) or not np.all(np.isfinite(self.torque_bias)):
             raise ValueError(f"torque_bias must be {robot.n} finite values [N m], got {torque_bias!r}")
         self._passive = bool(self.viscous.any() or self.coulomb.any() or self.torque_bias.any())
-        self._spring = None
+        self._spring: tuple[np.ndarray, float, float, float] | None = None  # anchor, stiffness, damping, max force
         self._fresh = False  # the push force of the coming step is computed (perturbation() before step())
         self._jacp = np.zeros((3, self.model.nv))
         self._no_push = (np.zeros(3), np.zeros(3))
@@ -175,7 +176,7 @@ class Simulation:
         """World positions (nb, 3) and orientations (nb, 4, w x y z) of the moving bodies."""
         return self.data.xpos[self.body_ids].copy(), self.data.xquat[self.body_ids].copy()
 
-    def set_push(self, body: str, point_local: np.ndarray, force: np.ndarray) -> None:
+    def set_push(self, body: str, point_local: npt.ArrayLike, force: npt.ArrayLike) -> None:
         """Push `body` with `force` [N] (world frame) at a point fixed on it (`point_local`, body frame [m])."""
         if self._push_body >= 0:
             self.data.xfrc_applied[self._push_body] = 0.0

@@ -15,7 +15,7 @@ from ..control.tasks import Task, get_task
 from ..model.robot import Robot, load_robot
 from ..model.spatial import orientation_error, orientation_errors
 from ..plant.knobs import Knobs, as_knobs
-from ..plant.presets import PRESETS, Push, PushReplay, get_preset
+from ..plant.presets import PRESETS, Preset, Push, PushReplay, get_preset
 from .recording import log_pose, open_recorder, package_versions, rms, run_settings, send_rows, target_path
 from .runner import LOG_FIELDS, Runner, StepLog
 
@@ -32,7 +32,7 @@ WATCHDOG_SHARE = 0.05
 class RunResult:
     task: str
     controller: int | str  # a built-in's number (catalog.CONTROLLERS), or "law:ClassName" (control.external)
-    preset: str
+    preset: str | Preset  # as run_experiment was given it: a name, or a Preset
     seed: int
     gains: Gains
     t: np.ndarray  # (N,) [s]
@@ -84,7 +84,7 @@ class RunResult:
 def run_experiment(
     task: str,
     controller=5,
-    preset: str = "ideal",
+    preset: str | Preset = "ideal",
     seed: int = 0,
     gains: Gains | None = None,
     params: str | None = None,
@@ -126,7 +126,7 @@ class _Run:
 
     runner: Runner
     spec: Task
-    preset: object  # as given (a name or a Preset): what RunResult.preset reports
+    preset: str | Preset  # as given (a name or a Preset): what RunResult.preset reports
     seed: int
     gains: Gains
     T: float  # [s] of sim time to run
@@ -134,7 +134,7 @@ class _Run:
     k0: int  # the first physics step
     settings: dict
     robot: Robot
-    log: dict | None = None  # the run's log (StepLog), cut to its `end` rows at the end
+    log: dict[str, np.ndarray] | None = None  # the run's log (StepLog), cut to its `end` rows at the end
     wall: np.ndarray | None = None  # (N,) [s] wall clock of each row, for the recording
     end: int = 0  # rows run
     k_sent: int = 0  # the next physics step to send to the recorder
@@ -230,6 +230,7 @@ def _steps(run: _Run, log, N: int) -> int:
 def _result(run: _Run, recorder) -> RunResult:
     """The run's RunResult: its log, the RMS errors over the window (Tables 1 and 2), the watchdog."""
     runner, log, end, spec = run.runner, run.log, run.end, run.spec
+    assert log is not None  # _simulate ran
     t_log = (run.k0 + np.arange(end)) * runner.sim.dt
     lo, hi = run.settings["window"]
     window = (t_log >= lo - 1e-9) & (t_log <= hi + 1e-9)
@@ -274,6 +275,7 @@ def _open_run_recorder(record, run: _Run):
 def _close_run_recorder(recorder, run: _Run, result: RunResult) -> None:
     """The last rows, the watchdog's and the end's events, and the summary; the file is finalised."""
     runner = run.runner
+    assert run.log is not None and run.wall is not None  # _simulate ran
     send_rows(recorder, run.log, run.wall, dt=runner.sim.dt, decim=runner.decim, k_from=run.k_sent,
               k_to=run.k0 + run.end, k0=run.k0)
     t_end = float(result.t[-1])
@@ -359,7 +361,7 @@ def model_vs_plant(runner, qs: np.ndarray) -> tuple[float, float]:
         M_p, g_p = M[np.ix_(idx, idx)], d.qfrc_bias[idx]
         t = model.terms(q, np.zeros(len(q)))
         errs_M.append(np.linalg.norm(t.M - M_p) / np.linalg.norm(M_p))
-        errs_g.append(np.linalg.norm(t.h - g_p) / max(np.linalg.norm(g_p), 1e-12))
+        errs_g.append(np.linalg.norm(t.h - g_p) / max(float(np.linalg.norm(g_p)), 1e-12))
     return (float(np.mean(errs_M)), float(np.mean(errs_g))) if errs_M else (float("nan"), float("nan"))
 
 

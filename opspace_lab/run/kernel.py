@@ -22,6 +22,7 @@ TARGET, GAINS, LOG_ROW), as Python packs them: no offset here is a literal.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numba import carray, farray, njit
@@ -307,7 +308,7 @@ def finish_stage(ptr, par, iv, k, row, mode) -> int:
 
 def address(a: np.ndarray, order: str = "C") -> int:
     """a's data address, after checking that it is float64 and contiguous in `order` (what the stage reads)."""
-    flag = "C_CONTIGUOUS" if order == "C" else "F_CONTIGUOUS"
+    flag: Literal["C_CONTIGUOUS", "F_CONTIGUOUS"] = "C_CONTIGUOUS" if order == "C" else "F_CONTIGUOUS"
     if a.dtype != np.float64 or not a.flags[flag]:
         raise ValueError(f"a step table's array must be float64 and {order}-contiguous, got {a.dtype}, "
                          f"{a.flags}")
@@ -365,7 +366,8 @@ def ensure_compiled() -> dict:
         import time
 
         t0 = time.perf_counter()
-        loaded, compiled = [], []
+        loaded: list[str] = []  # the stages' names
+        compiled: list[str] = []
         notice = threading.Timer(SAY_COMPILING, print, ("opspace-lab: compiling the closed-loop step (once per "
                                                         "installation, a minute or two)...",), {"file": sys.stderr})
         notice.daemon = True

@@ -6,7 +6,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -17,7 +19,7 @@ from ..control.law_state import build_controller
 from ..control.target import Target
 from ..control.tasks import Task
 from ..control.work import work_size
-from ..model.dynamics import controller_model, resolve_params
+from ..model.dynamics import controller_model, params_file
 from ..model.packed import LOG_ROW, P_D, TARGET_SIZE
 from ..model.params import load_params
 from ..model.robot import Robot
@@ -51,6 +53,11 @@ UNUSUAL = REFILL | LAW_FAILED | 15  # a step's status bits beyond SATURATED: Run
 # (Simulation.perturbation), link -1 for none.
 LOG_FIELDS = LOG_ROW.fields
 
+# Controller 1's pass as bind leaves it (Runner._pass): kinematics and rnea (None with a diagnostic model), the
+# model's pinocchio model and data, q_r, q_r-dot, q_r-ddot and the torque array RNEA's result is read from.
+C1Pass = tuple[Callable[..., object], Callable[..., object] | None, Any, Any, np.ndarray, np.ndarray, np.ndarray,
+               np.ndarray]
+
 
 class StepLog(dict):
     """The per-step log: name -> (rows, width) array, as LOG_FIELDS. The arrays are column views of one buffer
@@ -82,7 +89,7 @@ def _divergence_message(code: int, t: float, qd, p_target, p) -> str:
 
 
 def param_set(robot: Robot, name: str | None) -> dict | None:
-    return load_params(resolve_params(robot, name), robot.joint_names) if name else None
+    return load_params(params_file(robot, name), robot.joint_names) if name else None
 
 
 class Runner:
@@ -113,12 +120,14 @@ class Runner:
         self.tau = np.zeros(n)  # the command the delay line hands the actuator [N m]
         self.tau_new = np.zeros(n)  # the command of the present control tick, before the delay line [N m]
         self._reference = np.zeros((3, n))  # controller 1: q_r-dot, q_r-ddot and RNEA's torque at the reference
-        self._c1 = None  # controller 1's pass, bound (bind): its two pinocchio calls and their arrays
-        self._terms = None  # the others' pass, bound (bind): computeAllTerms on its model, data and the measurement
-        self._law_pass = None  # the same, where step calls it itself (bind): a built-in law of 2-8 on exact readings
+        self._c1: C1Pass | None = None  # controller 1's pass, bound (bind): its two pinocchio calls and their arrays
+        # the others' pass, bound (bind): computeAllTerms on its model, data and the measurement
+        self._terms: Callable[[], object] | None = None
+        # the same, where step calls it itself (bind): a built-in law of 2-8 on exact readings
+        self._law_pass: Callable[[], object] | None = None
         self._perturbation = self.sim.perturbation().copy()  # what the step's log row records of a push
         self.par = kernel.blank_par()  # the bound run's constants (kernel.PARS); far_is_divergence's flag
-        self._log = None  # the log the tables are bound to (None: bind at the next step)
+        self._log: StepLog | None = None  # the log the tables are bound to (None: bind at the next step)
         self.reset()
 
     @property
