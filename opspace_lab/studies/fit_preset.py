@@ -14,6 +14,7 @@ plant.presets.SARCOS_FIT_WRIST_BIAS. This is a fit, not a source: `sarcos` stays
 from __future__ import annotations
 
 import math
+from typing import TypedDict
 
 import numpy as np
 
@@ -45,6 +46,24 @@ def paper_ran(controllers) -> tuple[tuple, list]:
     return ran, [str(getattr(c, "tag", c)) for c in controllers if c not in ran]
 
 
+class LevelRow(TypedDict):
+    """One level of the search: b [N m], its loss, the runs' RMS position errors [m] by controller (None:
+    diverged) and their Spearman rho against the paper's ordering."""
+
+    level: float
+    loss: float
+    rms_position_m: dict[int, float | None]
+    rho: float
+
+
+class HeldOutTask(TypedDict):
+    """One held-out task under `sarcos_fit`: rho, the RMS position errors [m] (None: diverged), the invalid runs."""
+
+    rho: float
+    rms_position_m: dict[int, float | None]
+    invalid: list[int]
+
+
 def _rms(rows, key="rms_position_m") -> dict:
     return {r["controller"]: (None if r["diverged"] else r[key]) for r in rows}
 
@@ -57,7 +76,7 @@ def search(levels=LEVELS, controllers=PAPER_CONTROLLERS, workers: int | None = N
                   knobs={"torque_bias": knob_value("torque_bias", b)}, label={"level": float(b)})
              for b in levels for c in controllers]
     rows = run_all(specs, workers=workers, progress=progress)
-    table = []
+    table: list[LevelRow] = []
     for b in levels:
         sel = [r for r in rows if r["level"] == float(b)]
         rms = _rms(sel)
@@ -76,7 +95,8 @@ def held_out(controllers=PAPER_CONTROLLERS, workers: int | None = None, progress
     tasks = [t for t in TASKS if t != FIT_TASK]
     specs = [dict(task=t, controller=c, preset="sarcos_fit", seed=0) for t in tasks for c in controllers]
     rows = run_all(specs, workers=workers, progress=progress)
-    per_task, ratios = {}, {c: [] for c in controllers}
+    per_task: dict[str, HeldOutTask] = {}
+    ratios: dict[int, list[float]] = {c: [] for c in controllers}  # ours / paper, per controller, over the tasks
     for t in tasks:
         rms = _rms([r for r in rows if r["task"] == t])
         vals = [rms[c] if rms[c] is not None else math.inf for c in controllers]

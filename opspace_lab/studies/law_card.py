@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TypedDict
 
 import numpy as np
 
@@ -121,13 +122,24 @@ def tracks_and_push(spec: LawSpec) -> list[Check]:
     return [track, Check(name, bool(back), text)]
 
 
+class _Seen(TypedDict, total=False):
+    """What the running law was given at its last call, and its torque (bumpless)."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    x_d: np.ndarray
+    dt: float
+    tau: np.ndarray
+
+
 def bumpless(spec: LawSpec) -> Check:
     """The running law's torque at BUMP_AT against a fresh instance's first, reset at that step's state."""
     name = "bumpless start from the lab's state"
     robot, fresh = _fresh(spec)
     task = get_task(TRACK_TASK)
     runner = Runner(robot, get_preset("ideal"), spec, gains_for(spec, task.setting, robot), task)
-    seen, running = {}, runner.ctrl.command
+    seen: _Seen = {}
+    running = runner.ctrl.command
 
     def spy(q, qd, x_d, m, dt):  # what the running law is given and returns
         seen.update(q=q.copy(), qd=qd.copy(), x_d=x_d.copy(), dt=dt, tau=running(q, qd, x_d, m, dt))
@@ -180,8 +192,8 @@ def null_space(spec: LawSpec) -> Check:
             qdd = np.linalg.solve(s1.M, dtau)
             Jp = np.linalg.pinv(J)
             moved.append(np.linalg.norm(dtau))
-            force.append(np.linalg.norm(Jp.T @ dtau) / max(np.linalg.norm(Jp, 2) * np.linalg.norm(dtau), 1e-300))
-            accel.append(np.linalg.norm(J @ qdd) / max(np.linalg.norm(J, 2) * np.linalg.norm(qdd), 1e-300))
+            force.append(np.linalg.norm(Jp.T @ dtau) / max(float(np.linalg.norm(Jp, 2) * np.linalg.norm(dtau)), 1e-300))
+            accel.append(np.linalg.norm(J @ qdd) / max(float(np.linalg.norm(J, 2) * np.linalg.norm(qdd)), 1e-300))
     except LawError as err:
         return Check(name, False if claim else None, str(err))
     acts, f, a = min(moved) > 1e-9, max(force), max(accel)
@@ -236,5 +248,5 @@ def card_text(spec: LawSpec, checks: list[Check]) -> str:
     lines = [head] + [f"  {'----' if c.passed is None else ('PASS' if c.passed else 'FAIL')}  {c.name}: {c.value}"
                       for c in checks]
     graded = [c for c in checks if c.passed is not None]
-    lines.append(f"{sum(c.passed for c in graded)} of {len(graded)} passed")
+    lines.append(f"{sum(bool(c.passed) for c in graded)} of {len(graded)} passed")
     return "\n".join(lines)

@@ -57,7 +57,7 @@ def sweep_plot(rows: list[dict], path) -> None:
     fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 4.2), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         for c in sorted({r["controller"] for r in rows}, key=order_key):
-            pts = {}
+            pts: dict[float, list[float]] = {}  # the swept value -> the seeds' RMS position errors [m]
             for r in rows:
                 if r["task"] == task and r["controller"] == c:
                     v = np.nan if r["diverged"] or r["rms_position_m"] is None else r["rms_position_m"]
