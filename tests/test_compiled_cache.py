@@ -75,3 +75,18 @@ def test_a_first_bind_that_compiles_says_so_while_it_waits_and_what_it_compiled_
     monkeypatch.setattr(kernel, "STAGES", (_SlowStage("quick_stage", 0.0),))
     kernel.ensure_compiled()
     assert "compiling" not in capsys.readouterr().err  # nothing while a load is quick
+
+
+def test_one_compile_per_install_is_shared_by_every_command(spawn):
+    """After one command has the closed-loop step compiled (here `run`: it compiles where the cache is cold, or
+    loads), a grader's `check-law`, a lesson and a run of an own law load it from numba's cache: none of them says
+    it is compiling (each a process of its own, as a class runs them)."""
+    from pathlib import Path
+
+    opspace_lab = str(Path(sys.executable).parent / "opspace-lab")
+    law = str(Path(__file__).resolve().parents[1] / "examples" / "07_own_controller_5.py") + ":SimplifiedAcceleration"
+    rc, out, err = spawn.run([opspace_lab, "run", "--task", "step"], 1200)
+    assert rc == 0, err
+    for command in (["check-law", law], ["lesson", "run", "coupled_gains"], ["run", "--task", "step", "--law", law]):
+        rc, out, err = spawn.run([opspace_lab, *command], 1200)
+        assert rc == 0 and "compil" not in err, (command, err)

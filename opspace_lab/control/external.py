@@ -106,9 +106,9 @@ def describe(key) -> dict:
     if not isinstance(key, LawSpec):
         info = controller_info(key)
         return {"controller": info.number, "controller_name": info.name, "controller_label": info.label}
-    info = load_law(key)
-    law = {"file": key.path, "class": key.class_name, "sha256": info.sha256, "gains_from": info.gains_from,
-           "null_space": info.null_space}
+    declared = load_law(key)
+    law = {"file": key.path, "class": key.class_name, "sha256": declared.sha256, "gains_from": declared.gains_from,
+           "null_space": declared.null_space}
     return {"controller": key.tag, "controller_name": key.class_name, "controller_label": law_label(key), "law": law}
 
 

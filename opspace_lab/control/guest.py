@@ -51,8 +51,8 @@ class Limits:
     deadline: float = 0.010  # [s] of the guest's own CPU time for a control step's answer (WALL times it for a
     #                          law that sleeps); a good numpy law takes 0.05-0.2 ms (bench --perf): 50-200x room
     load_timeout: float = 30.0  # [s] the guest's start: Python, numpy, the law's import, its class built
-    memory: int = 1 << 30  # [bytes] the guest's address space (RLIMIT_AS): MemoryError past it
-    cpu_seconds: int = 3600  # [s] of CPU the guest may use in all (RLIMIT_CPU): about 9 h of a 0.1 ms law
+    memory: float = float(1 << 30)  # [bytes] the guest's address space (RLIMIT_AS): MemoryError past it
+    cpu_seconds: float = 3600.0  # [s] of CPU the guest may use in all (RLIMIT_CPU): about 9 h of a 0.1 ms law
 
 
 ENV = "OPSPACE_LAB_LAW_DEADLINE"  # [s] the deadline, as set_limits left it: a batch run's worker processes read it
@@ -128,7 +128,9 @@ class Guest:
         os.close(answer_w)
         self._poll = select.poll()
         self._poll.register(self._answer, select.POLLIN)
-        self._seq, self.info, self.failed = -1, None, None
+        self._seq = -1
+        self.info: LawInfo | None = None
+        self.failed: LawError | None = None
         self.elapsed = 0.0  # [s] the last step's round trip (wall time)
         self.cpu = 0.0  # [s] the guest's own CPU time for the last step (its thread's clock)
         task = f"/proc/{self.proc.pid}/task/{self.proc.pid}"
@@ -144,7 +146,7 @@ class Guest:
             return None
         return os.read(self._answer, 1)
 
-    def _line(self, timeout: float = 2.0) -> dict:
+    def _line(self, timeout: float = 2.0) -> dict[str, object]:
         """The JSON line that follows an 'h' or 'e' answer."""
         data, end = b"", time.monotonic() + timeout
         while not data.endswith(b"\n"):
@@ -167,9 +169,10 @@ class Guest:
         return f"exited with status {code}"
 
     def _fail(self, text: str) -> GuestFailure:
-        self.failed = GuestFailure(f"{self.spec.class_name} {text}")
+        failed = GuestFailure(f"{self.spec.class_name} {text}")
+        self.failed = failed
         self.close()
-        return self.failed
+        return failed
 
     # -- the law's life -------------------------------------------------------------------------------------------
     def ready(self) -> LawInfo:
@@ -188,9 +191,12 @@ class Guest:
         message = self._line()
         if code != b"h":
             self.close()
-            self.failed = LawError(message["what"])
+            self.failed = LawError(str(message["what"]))
             raise self.failed
-        self.info = LawInfo(**message)
+        claim = message["null_space"]
+        self.info = LawInfo(gains_from=int(str(message["gains_from"])),
+                            null_space=None if claim is None else str(claim), label=str(message["label"]),
+                            sha256=str(message["sha256"]), has_reset=bool(message["has_reset"]))
         return self.info
 
     def _thread(self) -> tuple[float, str]:
@@ -238,9 +244,10 @@ class Guest:
             text += f": a torque is {self.n} numbers [N m], one per joint" + (
                 f" (shape ({self.n},))" if message.get("shape") else "")
         if message.get("kind") == "exit":
-            self.failed = GuestFailure(text)
+            failed = GuestFailure(text)
+            self.failed = failed
             self.close()
-            raise self.failed
+            raise failed
         raise LawError(text)
 
     def _late(self, t0: float, where: str) -> bytes:
@@ -353,10 +360,10 @@ def law_info(spec: LawSpec, n: int = 7) -> LawInfo:
         guest = lease(spec, n)
         _INFO[key] = guest.ready()
         with _LOCK:
-            if (*key, n) not in _SPARES:  # unused: the next lease takes it
+            kept = (*key, n) not in _SPARES  # unused: the next lease takes it
+            if kept:
                 _SPARES[(*key, n)] = guest
-                guest = None
-        if guest is not None:
+        if not kept:
             guest.close()
     return _INFO[key]
 

@@ -27,6 +27,7 @@ import sys
 import time
 import traceback
 from types import SimpleNamespace
+from typing import Any
 
 STATE = (("t", 1), ("dt", 1), ("m", 1), ("q", "n"), ("qd", "n"), ("x", 3), ("xd", 3), ("quat", 4), ("omega", 3),
          ("x_d", 3), ("xd_d", 3), ("xdd_d", 3), ("quat_d", 4), ("omega_d", 3), ("omegadot_d", 3), ("e_o", 3),
@@ -83,7 +84,7 @@ def failure(err: BaseException, path: str) -> str:
     return text
 
 
-def load(path: str, class_name: str, allowed_gains: list[int]) -> tuple[object, dict]:
+def load(path: str, class_name: str, allowed_gains: list[int]) -> tuple[Any, dict[str, object]]:
     """The law's class from its file, checked, and one instance of it: (instance, hello). Raises LoadError."""
     with open(path, "rb") as f:
         source = f.read()
@@ -150,7 +151,7 @@ def state(block, at: dict[str, slice], n: int) -> SimpleNamespace:
     return s
 
 
-def answer(fd: int, code: bytes, message: dict | None = None) -> None:
+def answer(fd: int, code: bytes, message: dict[str, object] | None = None) -> None:
     os.write(fd, code + (json.dumps(message).encode() + b"\n" if message is not None else b""))
 
 
@@ -187,7 +188,7 @@ def main(argv: list[str]) -> int:
         what = "reset" if op == b"r" and reset is not None else "command"
         try:
             s = state(block, at, n)
-            if what == "reset":
+            if what == "reset" and reset is not None:
                 reset(s)
                 what = "command"
             out = law.command(s)

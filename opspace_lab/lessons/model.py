@@ -191,8 +191,8 @@ class Step:
     task: str = "figure8_slow"
     preset: str = "ideal"
     duration: float = 8.0  # [s] of sim time
-    knobs: dict = field(default_factory=dict)
-    gains: dict = field(default_factory=dict)  # controller -> {gain: value} on top of the paper's
+    knobs: dict[str, float] = field(default_factory=dict)
+    gains: dict[int, dict[str, float]] = field(default_factory=dict)  # controller -> {gain: value} on the paper's
     actions: tuple[Action, ...] = ()
 
     def __post_init__(self):

@@ -32,8 +32,8 @@ class StepResult:
     """controller -> its arm's series over the step (t and SERIES, one row a physics step); twin: the same
     without the step's actions (empty where it has none)."""
 
-    arms: dict
-    twin: dict = field(default_factory=dict)
+    arms: dict[int, dict[str, np.ndarray]]
+    twin: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)
 
 
 @dataclass
@@ -107,7 +107,7 @@ def start_step(robot: Robot, step: Step, recordings=None, lab: Lab | None = None
     return lab
 
 
-def run_step(robot: Robot, step: Step, actions: bool = True) -> dict:
+def run_step(robot: Robot, step: Step, actions: bool = True) -> dict[int, dict[str, np.ndarray]]:
     """controller -> series of the step's run (with or without its actions)."""
     lab = start_step(robot, step)
     arms = lab.arms

@@ -47,8 +47,8 @@ class ArmSettings:
     preset: str = "ideal"
     params: str | None = None  # None: the preset's model
     setting: str = "high"
-    gain_overrides: dict = field(default_factory=dict)
-    knobs: dict = field(default_factory=dict)
+    gain_overrides: dict[str, float] = field(default_factory=dict)  # gain name (or Kqd_scale) -> value
+    knobs: dict[str, object] = field(default_factory=dict)  # plant.knobs.Knobs field -> value
     drag_stiffness: float = 300.0  # [N/m]
     drag_max_force: float = 40.0  # [N]
     c1_anchored: bool = False  # controller 1's reference restarted at the measured q each tick

@@ -16,7 +16,7 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 
@@ -48,7 +48,7 @@ class Lab:
 
     def __init__(self, robot: Robot, controllers=(5,), recordings: str | Path | None = "recordings",
                  clock=time.monotonic, max_recording_gb: float = MAX_RECORDING_GB,
-                 settings: ArmSettings | None = None, syllabus: dict[str, Teaching] | None = None,
+                 settings: ArmSettings | None = None, syllabus: Mapping[str, Teaching] | None = None,
                  lesson: str | None = None):
         """controllers: one arm per controller, in a row; settings: what every arm starts with (its controller
         from `controllers`); syllabus: name -> the lessons it may teach (lessons.live.Course); lesson: one of

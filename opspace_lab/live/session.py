@@ -54,7 +54,7 @@ class Session:
         self.written = 0  # bytes of the closed segments
         self.over_budget = False
         self.open_files: dict[int, Path] = {}  # arm index -> its open segment's file
-        self.step: dict = {}  # a lesson's step being taught: {"lesson", "step", "step_title"}, named in each segment
+        self.step: dict[str, object] = {}  # a lesson's step taught: {"lesson", "step", "step_title"}, in each segment
 
     def folder(self) -> Path:
         """The session's own folder, made now if need be: never one that another server started."""
@@ -110,7 +110,7 @@ class ArmRecording:
         self.session, self.arm, self.on = session, arm, on and session.recordings is not None
         self.recorder = None
         self.path: Path | None = None
-        self.segment: dict | None = None
+        self.segment: dict[str, object] | None = None
         self.k_sent = 0
 
     # -- segments ---------------------------------------------------------------------------------------------

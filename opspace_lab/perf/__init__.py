@@ -14,8 +14,9 @@
 round trip.) This package sits at
 the command line's level: it drives the server as well as the studies. Its modules: live (browsers and websocket
 clients on a served lab), memory (a long session, many recorded runs), reading (the readers on an hour's file),
-procfs (what /proc says of a process), guests (laws that misbehave, live), pages (the headless browsers' script, run as a process of its own) and
-__main__ (the command line above). Each imports the lab's heavy parts only when a benchmark runs."""
+procfs (what /proc says of a process), guests (laws that misbehave, live), pages (the headless browsers' script,
+run as a process of its own) and __main__ (the command line above). Each imports the lab's heavy parts only when a
+benchmark runs."""
 
 from .live import live_rtf, load
 from .memory import many_recordings, soak

@@ -7,11 +7,13 @@ from __future__ import annotations
 import ipaddress
 import math
 import threading
+from collections.abc import Mapping
 from pathlib import Path
 
 import viser
 
 from ..live.lab import Lab
+from ..live.status import Teaching
 from ..model.robot import Robot, load_robot
 from ..record.writer import MAX_RECORDING_GB
 from .app import LabApp
@@ -90,7 +92,7 @@ def check_models(paths, robot: Robot, allow_inconsistent: bool = False) -> tuple
 def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | None = "recordings",
           robot: Robot | None = None, block: bool = True, models=(), token: str | None = None, allow_origins=(),
           allow_inconsistent: bool = False, max_recording_gb: float = MAX_RECORDING_GB, controllers=None,
-          syllabus: dict | None = None, lesson: str | None = None):
+          syllabus: Mapping[str, Teaching] | None = None, lesson: str | None = None):
     """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM. models: extra
     parameter files for the model menu; token: the instructor token (None: every browser drives); allow_origins:
     other origins (scheme://host:port) whose pages may open the lab's websocket; max_recording_gb: the disk
