@@ -153,7 +153,7 @@ def test_the_live_lab_replaces_a_misbehaving_law_by_5_and_the_other_arm_goes_on(
         assert notice.startswith(f"Arm 2: {name}") and says in notice and "Controller 5 runs the arm now" in notice
         t_replaced = lab.t
         assert wait_for(lambda: lab.t > t_replaced + 1.0, 300.0)
-        assert max(gaps) < guest.MAX_WAIT + 1.0, max(gaps)  # the lab never waited on the guest past its bounds
+        assert max(gaps, default=0.0) < guest.MAX_WAIT + 1.0, gaps  # never waited on the guest past its bounds
         assert lab.arms[0].settings.controller == 5 and lab.arms[0].runs == 1  # the other arm: untouched
         lab.post(commands.Reset())
         assert wait_for(lambda: lab.arms[1].settings.controller == f"law:{name}" and lab.t > 0.1, 300.0)

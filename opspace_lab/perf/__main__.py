@@ -57,16 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.what == "runs":
         return _runs(args)
     if args.what == "guests":
-        from .guests import AFTER, misbehaving
-
-        print(f"controller 5 beside a law that misbehaves at t = {AFTER:g} s, in real time (the lab's thread):")
-        print("| law | misbehaviour to replacement [s of sim time] | longest stall of the clock [s] | real-time "
-              "factor |\n"
-              "|---|---|---|---|")
-        for r in misbehaving():
-            took = "-" if r["to_replacement_s"] is None else f"{r['to_replacement_s']:.3f}"
-            print(f"| {r['law']} | {took} | {r['longest_stall_s']:.3f} | {r['rtf']:.3f} |")
-        return 0
+        return _guests()
     if args.what == "recordings":
         r = many_recordings(args.runs)
         print(f"{r['runs']} recorded runs in one process: " + ", ".join(
@@ -99,6 +90,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"recording cost: attributed            {100 * r['attributed']:7.1f} % of a step")
     print(f"recording cost: difference of medians {100 * r['difference']:7.1f} % of a step   "
           f"(file {r['file_MB']:.1f} MB)")
+    return 0
+
+
+def _guests() -> int:
+    """perf guests: controller 5 beside each misbehaving law, live (perf/guests.py)."""
+    from .guests import AFTER, misbehaving
+
+    print(f"controller 5 beside a law that misbehaves at t = {AFTER:g} s, in real time (the lab's thread):")
+    print("| law | misbehaviour to replacement [s of sim time] | longest stall of the clock [s] | real-time "
+          "factor |\n|---|---|---|---|")
+    for r in misbehaving():
+        took = "-" if r["to_replacement_s"] is None else f"{r['to_replacement_s']:.3f}"
+        print(f"| {r['law']} | {took} | {r['longest_stall_s']:.3f} | {r['rtf']:.3f} |")
     return 0
 
 
