@@ -307,7 +307,7 @@ def test_the_page_says_which_law_was_replaced_and_why(tmp_path, monkeypatch):
     from opspace_lab.server import serve, shutdown
 
     monkeypatch.setenv("BAD_LAW_AFTER", "1.0")
-    law = parse_law(f"{Path(__file__).resolve().parent / 'data' / 'bad_laws.py'}:Exits")
+    law = parse_law(f"{Path(__file__).resolve().parents[1] / 'opspace_lab' / 'perf' / 'misbehaving_laws.py'}:Exits")
     app, lab, server = serve("127.0.0.1", _free_port(), recordings=tmp_path, block=False, controllers=[5, law])
     url = f"http://127.0.0.1:{server.get_port()}"
 

@@ -200,7 +200,7 @@ def check_08(spawn, tmp_path):
     out = run(spawn, tmp_path, "08_naive_law.py", "--duration", "2")
     assert re.search(r"^  PASS  holds the arm at rest against gravity", out, re.M), out
     rms = number(r"  FAIL  tracks figure8_slow in ideal \(RMS\): ([\d.]+) mm", out)
-    assert rms > 8.0 and "the elbow does not come back" in out and "3 of 5 passed" in out
+    assert rms > 8.0 and "the elbow does not come back" in out and "4 of 6 passed" in out
     short = number(r"figure8_slow under law:NaiveJacobianTranspose\s+RMS\s+([\d.]+) mm", out)
     assert 0 < short < rms  # 2 s of the ramp-up against the card's whole figure 8
 

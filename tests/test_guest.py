@@ -24,7 +24,7 @@ from tests.conftest import LineReader, wait_for
 from tests.support import free_port
 
 DATA = Path(__file__).resolve().parent / "data"
-BAD = DATA / "bad_laws.py"
+BAD = Path(guest.__file__).resolve().parents[1] / "perf" / "misbehaving_laws.py"
 BIN = Path(sys.executable).parent
 
 
@@ -51,9 +51,9 @@ def limits():
 
 @pytest.mark.parametrize("name, says", [
     ("Blocks", "it slept or waited"),
-    ("Loops", "did not answer within 10 ms of its own CPU time"),
-    ("Exits", "Exits.command raised SystemExit: 3 (bad_laws.py, line 45: sys.exit(3))"),
-    ("Interrupts", "Interrupts.command raised KeyboardInterrupt (bad_laws.py, line 52"),
+    ("Loops", "did not answer within 20 ms of its own CPU time"),
+    ("Exits", "Exits.command raised SystemExit: 3 (misbehaving_laws.py, line 46: sys.exit(3))"),
+    ("Interrupts", "Interrupts.command raised KeyboardInterrupt (misbehaving_laws.py, line 53"),
     ("Quits", "Quits exited with status 7"),
     ("Crashes", "Crashes was stopped by SIGSEGV: a crash in native code"),
     ("Allocates", "Allocates.command raised MemoryError"),
@@ -112,7 +112,7 @@ def test_check_law_fails_a_law_that_exits_and_run_exits_1(spawn):
     assert rc == 1 and "FAIL  holds the arm at rest against gravity" in out and "raised SystemExit: 3" in out
     assert "FAIL  answers within its deadline" in out and "Traceback" not in out + err
     rc, out, err = spawn.run([str(BIN / "opspace-lab"), "run", "--task", "step", "--law", f"{BAD}:Loops"], 600)
-    assert rc == 1 and "run diverged" in err and "did not answer within 10 ms" in err, (out, err)
+    assert rc == 1 and "run diverged" in err and "did not answer within 20 ms" in err, (out, err)
 
 
 def test_check_law_grades_the_deadline_of_a_good_law():

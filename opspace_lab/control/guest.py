@@ -44,12 +44,14 @@ CHILD = Path(__file__).resolve().with_name("guest_child.py")
 SHM_DIR = "/dev/shm" if os.path.isdir("/dev/shm") else None  # the shared block: a file in memory where there is one
 WALL = 5  # a guest that sleeps or blocks is waited for this many deadlines of wall time
 MAX_WAIT = 2.0  # [s] of wall time a guest is waited for at most, whatever the machine does
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc/stat's unit of time [1/s]
 
 
 @dataclass(frozen=True)
 class Limits:
-    deadline: float = 0.010  # [s] of the guest's own CPU time for a control step's answer (WALL times it for a
-    #                          law that sleeps); a good numpy law takes 0.05-0.2 ms (bench --perf): 50-200x room
+    deadline: float = 0.020  # [s] of the guest's own CPU time for a control step's answer (WALL times it for a
+    #                          law that sleeps); a good numpy law takes 0.05-0.2 ms (bench --perf): 100x room and
+    #                          more, for a virtual machine's host that takes a CPU away for a while
     load_timeout: float = 30.0  # [s] the guest's start: Python, numpy, the law's import, its class built
     memory: float = float(1 << 30)  # [bytes] the guest's address space (RLIMIT_AS): MemoryError past it
     cpu_seconds: float = 3600.0  # [s] of CPU the guest may use in all (RLIMIT_CPU): about 9 h of a 0.1 ms law
@@ -255,7 +257,7 @@ class Guest:
         time) nor slept or blocked for (WALL - 1) deadlines since (sampled each millisecond: its time waiting for a
         CPU is the machine's, not the law's); then it failed."""
         deadline, at = self.limits.deadline, self.at
-        slept, last = 0.0, time.perf_counter()
+        slept, last, steal0 = 0.0, time.perf_counter(), _steal()
         while True:
             code = self._read(0.001)
             if code is not None:
@@ -267,6 +269,8 @@ class Guest:
             last = now
             started = self.block[at["started"]][0] == self._seq
             used = max(0.0, cpu - float(self.block[at["cpu_start"]][0])) if started else 0.0
+            if used >= deadline:  # less what a virtual machine's host took meanwhile (counted as the guest's)
+                used -= _steal() - steal0
             if used >= deadline:
                 raise self._fail(f"did not answer within {deadline * 1e3:g} ms of its own CPU time {where}")
             if slept >= (WALL - 1) * deadline:
@@ -284,6 +288,15 @@ class Guest:
         """Kill the guest and free its block, pipes and folder (at once; idempotent)."""
         _ALL.discard(self)
         self._finalize()
+
+
+def _steal() -> float:
+    """[s] the time this (virtual) machine's host took its CPUs away, all CPUs together (/proc/stat; 0 if none)."""
+    try:
+        with open("/proc/stat") as f:
+            return int(f.readline().split()[8]) / CLOCK_TICKS
+    except (OSError, ValueError, IndexError):
+        return 0.0
 
 
 def _release(owner: int, proc: subprocess.Popen, fds: tuple[int, int], paths: tuple[str, str]) -> None:

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..model.dynamics import hand_terms
-from .guest import lease
+from .guest import GuestFailure, lease
 from .kernels import orientation_error
 from .law_spec import DEFAULT_GAINS_FROM, LawError, LawSpec
 from .registry import make_controller
@@ -126,7 +126,7 @@ class ExternalController:
     (LawError naming the step and the value; GuestFailure where the guest was late, exited or was killed)."""
 
     number = None  # not one of the paper's eight
-    WINDOW = 54  # control steps over which `window_time` sums the guest's round trips (0.05 s at 1080 Hz)
+    WINDOW = 540  # control steps over which `window_time` sums the guest's round trips (0.5 s at 1080 Hz)
 
     def __init__(self, spec: LawSpec, model, gains, clock=None):
         self.guest = lease(spec, model.n)
@@ -134,6 +134,7 @@ class ExternalController:
         self.spec, self.model, self.gains, self.clock, self.n = spec, model, gains, clock, model.n
         self._fresh, self.steps = True, 0
         self._wall = np.zeros(self.WINDOW)  # [s] the guest's round trip in each of the last WINDOW steps
+        self.took = 0.0  # [s] their sum
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
         self._fresh, self.steps = True, 0
@@ -168,15 +169,18 @@ class ExternalController:
         where = f"at control step {self.steps} (t = {s.t:.4f} s)"
         s.g  # noqa: B018 (computed here: the guest has no model to compute it from)
         tau = self.guest.command(s, self._fresh, where)
-        self._wall[self.steps % self.WINDOW] = self.guest.elapsed
+        i, elapsed = self.steps % self.WINDOW, self.guest.elapsed
+        self.took += elapsed - self._wall[i]
+        self._wall[i] = elapsed
         self._fresh = False
         self.steps += 1
         return checked_torque(tau, self.n, f"{self.spec.class_name}.command", where)
 
-    def window_time(self) -> tuple[float, int]:
-        """([s] the guest's round trips summed over its last WINDOW control steps, how many steps that is)."""
-        k = min(self.steps, self.WINDOW)
-        return float(self._wall[:k].sum()), k
+    def give_up(self, why: str) -> GuestFailure:
+        """The lab stops waiting for this law (too slow for real time): its guest failed, with `why`."""
+        self.guest.failed = failed = GuestFailure(f"{self.spec.class_name} {why}")
+        self.guest.close()
+        return failed
 
     def close(self) -> None:
         self.guest.close()

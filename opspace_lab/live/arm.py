@@ -236,10 +236,13 @@ class Arm:
         self.event(text)
 
     # -- the loop ---------------------------------------------------------------------------------------------
-    def run(self, steps: int) -> tuple[int, str | None]:
+    def run(self, steps: int, realtime: bool = False) -> tuple[int, str | None]:
         """Up to `steps` physics steps in one go (the tick's, or one under a mirrored drag): (the steps taken, the
-        divergence message of the last one or None). The run stops at a divergence (reported in the recording)."""
+        divergence message of the last one or None). The run stops at a divergence (reported in the recording),
+        and, in real time, where a law's guest takes longer than real time (too_slow)."""
         r, plots, log, wall = self.runner, self.plots, self.log, self.wall
+        guest = r.ctrl if realtime and isinstance(r.ctrl, ExternalController) else None
+        budget = SLOW_SHARE * ExternalController.WINDOW * r.sim.dt * r.decim  # [s] of its answers in a window
         sim, step, dt, clock = r.sim, r.step, r.sim.dt, time.time
         far = None  # the runner's far_is_divergence as last set here
         pose_at = self.recording.next_pose()  # the recorder's link poses at its POSE_RATE
@@ -257,6 +260,10 @@ class Arm:
                 return i + 1, message
             if r.saturated_now:
                 self.saturated += 1
+            if guest is not None and guest.took > budget:
+                message = str(guest.give_up(self.too_slow(guest)))
+                self.event(f"diverged: {message}", "ERROR")
+                return i + 1, message
             t_next = (k + 1) * dt  # r.t after the step
             if t_next >= plots.next_t:  # plots.due(r.t)
                 plots.sample(log, row, t_next, r.task, r.task_start)
@@ -302,35 +309,25 @@ class Arm:
         self.settings.controller, self.settings.gain_overrides = FALLBACK, {}
         self.new_run("law replaced", at=((r.k + 1) * r.sim.dt, r.task_start))
 
-    def too_slow(self) -> str | None:
-        """A law whose guest's answers took longer than SLOW_SHARE of real time over its last
+    def too_slow(self, ctrl: ExternalController) -> str:
+        """What to say of a law whose guest's answers took longer than SLOW_SHARE of real time over its last
         ExternalController.WINDOW control steps (or fewer, since its start): the lab cannot keep real time beside
-        it (a law that sleeps a little each step, or computes for most of it). What to say, or None."""
-        ctrl, r = self.runner.ctrl, self.runner
-        if not isinstance(ctrl, ExternalController):
-            return None
-        took, steps = ctrl.window_time()
+        it (a law that sleeps a little each step, or computes for most of it)."""
+        r, steps = self.runner, max(1, min(ctrl.steps, ctrl.WINDOW))
         period = r.sim.dt * r.decim
-        if took <= SLOW_SHARE * ctrl.WINDOW * period:
-            return None
-        return (f"{ctrl.spec.class_name} took {1e3 * took:.1f} ms to answer its last {steps} control steps (t = "
-                f"{r.t:.3f} s), {1e3 * took / steps:.2f} ms a step against its {1e3 * period:.2f} ms control "
-                "period: the lab cannot keep real time beside it")
+        return (f"took {1e3 * ctrl.took:.0f} ms to answer its last {steps} control steps (t = {r.t:.3f} s), "
+                f"{1e3 * ctrl.took / steps:.2f} ms a step against its {1e3 * period:.2f} ms control period: the lab "
+                "cannot keep real time beside it")
 
     def close(self) -> None:
         """The arm's guest, if its law has one, killed now (the lab stops)."""
         if isinstance(self.runner.ctrl, ExternalController):
             self.runner.ctrl.close()
 
-    def finish_tick(self, send: bool, realtime: bool = False) -> None:
+    def finish_tick(self, send: bool) -> None:
         """After a tick's steps: the leaderboard; the recorder's scene and rows where `send` (the lab sends every
-        arm's in the same tick, once one of them is due: their code and tables are then warm in the caches); in real
-        time (the lab's thread, not a caller stepping it in sim time), a law too slow for it replaced."""
+        arm's in the same tick, once one of them is due: their code and tables are then warm in the caches)."""
         r = self.runner
-        slow = self.too_slow() if realtime else None
-        if slow is not None:
-            self.replace_law(slow)
-            r = self.runner
         if r.k - self.score.k >= SCORE_ROWS:
             self.score.update(self.log, r.k, RING, r.task, r.task_start, r.sim.dt)
         if send:

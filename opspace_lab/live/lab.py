@@ -68,7 +68,7 @@ class Lab:
         self.schedule: list[tuple[float, Callable[[Lab], None]]] = []  # (sim time, fn(lab)): a lesson's actions
         self.published = Published()  # the snapshots, to the page and every other reader
         self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
+        self._stop, self._realtime = threading.Event(), False  # _realtime: a tick of the lab's own thread
         self.arms: list[Arm] = []
         self._record = recordings is not None
         if lesson is None:
@@ -91,12 +91,12 @@ class Lab:
 
     def set_arms(self, controllers, settings: ArmSettings) -> None:
         """Start over with one arm per controller (their number may change: a lesson's step), every arm from
-        `settings`, at t = 0; each old arm's segment ends, each new one starts its own. Recording stays as it
-        was."""
+        `settings`, at t = 0; each old arm's segment ends (its guest too), each new one starts its own."""
         controllers = parse_controllers(controllers)
-        record = any(a.recording.on for a in self.arms) if self.arms else self._record
+        record = any(a.recording.on for a in self.arms) if self.arms else self._record  # recording as it was
         for a in self.arms:  # their drags end with them (a new Drags)
             a.recording.close("end: the lab's arms were set anew")
+            a.close()
         self.schedule = []
         self._make_arms(controllers, settings, record)
 
@@ -163,6 +163,7 @@ class Lab:
                 break
             self.dispatch(cmd)
         manual = steps is not None
+        self._realtime = not manual  # the lab's own thread: a law too slow for real time is replaced (Arm.run)
         if steps is None:
             if self.pacing.adapt(self.clock(), self.paused):
                 self._reanchor()
@@ -170,7 +171,7 @@ class Lab:
         self._step_all(steps)
         send = any(a.recording.due() for a in self.arms)
         for a in self.arms:
-            a.finish_tick(send, realtime=not manual)
+            a.finish_tick(send)
         now = self.clock()
         self.pacing.measure(now, self.t, self.paused)
         if self.published.due(now) or manual:
@@ -202,7 +203,7 @@ class Lab:
         """`steps` physics steps of one arm (Arm.run), restarted where its law diverged
         (Arm.restart_after_divergence); False where it diverged again and the lab started over at its defaults."""
         while steps > 0:
-            taken, message = arm.run(steps)
+            taken, message = arm.run(steps, self._realtime)
             steps -= taken
             if message is not None and not arm.restart_after_divergence(message):
                 self.restore_defaults(f"Arm {arm.index + 1} diverged again right after a reset ({message}); the "

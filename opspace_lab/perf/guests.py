@@ -7,82 +7,12 @@ before the misbehaviour to `seconds` after."""
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from pathlib import Path
 
 AFTER = 1.0  # [s] of sim time the laws behave first
-LAWS = '''import os, signal, sys, time
-import numpy as np
-T = float(os.environ.get("BAD_LAW_AFTER", "1.0"))
-
-
-class Good:
-    def command(self, s):
-        return s.h - 5.0 * s.qd + 20.0 * (s.gains.q_rest - s.q)
-
-
-class Sleeps(Good):
-    def command(self, s):
-        if s.t > T:
-            time.sleep(0.05)
-        return super().command(s)
-
-
-class Blocks(Good):
-    def command(self, s):
-        if s.t > T:
-            time.sleep(3600)
-        return super().command(s)
-
-
-class Loops(Good):
-    def command(self, s):
-        while s.t > T:
-            pass
-        return super().command(s)
-
-
-class Exits(Good):
-    def command(self, s):
-        if s.t > T:
-            sys.exit(3)
-        return super().command(s)
-
-
-class Quits(Good):
-    def command(self, s):
-        if s.t > T:
-            os._exit(7)
-        return super().command(s)
-
-
-class Crashes(Good):
-    def command(self, s):
-        if s.t > T:
-            os.kill(os.getpid(), signal.SIGSEGV)
-        return super().command(s)
-
-
-class Allocates(Good):
-    def __init__(self):
-        self.kept = []
-
-    def command(self, s):
-        if s.t > T:
-            self.kept.append(np.ones(20_000_000 // 8))
-        return super().command(s)
-
-
-class Slow(Good):
-    def command(self, s):
-        if s.t > T:
-            t0 = time.thread_time()
-            while time.thread_time() - t0 < 0.002:
-                pass
-        return super().command(s)
-'''
-NAMES = ("Sleeps", "Blocks", "Loops", "Exits", "Quits", "Crashes", "Allocates", "Slow")
+LAWS = Path(__file__).resolve().with_name("misbehaving_laws.py")  # the laws, by their class names
+NAMES = ("Sleeps", "Blocks", "Loops", "Exits", "Interrupts", "Quits", "Crashes", "Allocates", "Nan", "Slow")
 
 
 def misbehaving(names=NAMES, seconds: float = 3.0) -> list[dict]:
@@ -93,32 +23,30 @@ def misbehaving(names=NAMES, seconds: float = 3.0) -> list[dict]:
 
     os.environ["BAD_LAW_AFTER"] = repr(AFTER)
     robot, rows = osl.load_robot(), []
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "bad_laws.py"
-        path.write_text(LAWS)
-        for name in names:
-            lab = Lab(robot, (5, parse_law(f"{path}:{name}")), recordings=None)
-            lab.start()
-            samples, t_bad, t_replaced, replaced_at = [], None, None, None  # (wall, sim)
-            end = time.monotonic() + 60.0
-            while time.monotonic() < end:
-                now, t = time.monotonic(), lab.t
-                samples.append((now, t))
-                if t_bad is None and t >= AFTER:
-                    t_bad = now
-                if t_replaced is None and lab.arms[1].settings.controller == 5:
-                    t_replaced, replaced_at = now, lab.arms[1].started
-                if t_replaced is not None and now > t_replaced + seconds:
-                    break
-                time.sleep(0.002)
-            lab.stop()
-            walls = [w for w, _ in samples]
-            moved = [w for (w, t), (_, t0) in zip(samples[1:], samples) if t != t0]
-            gaps = [b - a for a, b in zip(moved, moved[1:])]
-            window = [(w, t) for w, t in samples if t_bad is not None and t_bad - 0.5 <= w <= t_bad + seconds]
-            rtf = (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0]) if len(window) > 1 else float("nan")
-            rows.append({"law": name, "to_replacement_s": None if replaced_at is None else replaced_at - AFTER,
-                         "longest_stall_s": max(gaps) if gaps else float("nan"), "rtf": rtf,
-                         "notice": next((m for m in reversed(lab.messages) if name in m), ""),
-                         "wall_s": walls[-1] - walls[0]})
+    for name in names:
+        lab = Lab(robot, (5, parse_law(f"{LAWS}:{name}")), recordings=None)
+        lab.start()
+        samples, t_bad, t_replaced = [], None, None  # (wall, sim)
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end:
+            now, t = time.monotonic(), lab.t
+            samples.append((now, t))
+            if t_bad is None and t >= AFTER:
+                t_bad = now
+            if t_replaced is None and lab.arms[1].settings.controller == 5:
+                t_replaced = now
+            if t_replaced is not None and now > t_replaced + seconds:
+                break
+            time.sleep(0.002)
+        lab.stop()
+        replaced_at = lab.arms[1].started if t_replaced is not None else None  # the fallback's run began there
+        walls = [w for w, _ in samples]
+        moved = [w for (w, t), (_, t0) in zip(samples[1:], samples) if t != t0]
+        gaps = [b - a for a, b in zip(moved, moved[1:])]
+        window = [(w, t) for w, t in samples if t_bad is not None and t_bad - 0.5 <= w <= t_bad + seconds]
+        rtf = (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0]) if len(window) > 1 else float("nan")
+        rows.append({"law": name, "to_replacement_s": None if replaced_at is None else replaced_at - AFTER,
+                     "longest_stall_s": max(gaps) if gaps else float("nan"), "rtf": rtf,
+                     "notice": next((m for m in reversed(lab.messages) if name in m), ""),
+                     "wall_s": walls[-1] - walls[0]})
     return rows

@@ -1,5 +1,6 @@
-"""Laws that misbehave after T [s] of sim time, each in its own way, for tests/test_guest.py: a guest must contain
-every one of them (issue 36). Before T each holds the arm with a joint PD about q_rest plus C + g."""
+"""Laws that misbehave after T [s] of sim time (BAD_LAW_AFTER in the environment), each in its own way: a guest
+must contain every one of them (control.guest; tests/test_guest.py, `python -m opspace_lab.perf guests`). Before T
+each holds the arm with a joint PD about q_rest plus C + g. A law file, loaded by its guest only: never imported."""
 
 import os
 import signal
