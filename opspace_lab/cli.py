@@ -454,11 +454,23 @@ def _law_limits(args) -> None:
 
 
 def _laws(args) -> list:
-    """The --law laws (control.external.LawSpec), each file loaded in a guest and its class checked there."""
-    from .control.external import parse_law
-
+    """The --law laws (control.external.LawSpec), each file loaded in a guest, its class checked and called once
+    there (_law)."""
     _law_limits(args)
-    return [parse_law(text) for text in getattr(args, "law", None) or []]
+    return [_law(text) for text in getattr(args, "law", None) or []]
+
+
+def _law(text: str):
+    """`FILE.py:Class` loaded in a guest and called once at the start state (control.law_state.first_call): a law
+    that does not load, or hangs, exits or raises at its first call, is one line here (exit 2)."""
+    from .control.external import parse_law
+    from .control.law_state import first_call
+    from .model.dynamics import controller_model
+    from .model.robot import load_robot
+
+    spec = parse_law(text)
+    first_call(spec, controller_model(load_robot()))
+    return spec
 
 
 def _controllers(args) -> list:
@@ -601,7 +613,7 @@ def _check_param_file(params: str) -> None:
 
 
 def cmd_run(args) -> int:
-    from .control.external import controller_key, gains_for, is_law, parse_law, tag_of
+    from .control.external import controller_key, gains_for, is_law, tag_of
     from .control.gains import Gains
     from .control.tasks import get_task
     from .plant.presets import KNOBS
@@ -623,7 +635,7 @@ def cmd_run(args) -> int:
     if args.law and args.controller:
         raise ValueError("--law runs your own controller in place of --controller: give one of them")
     _law_limits(args)
-    controller = parse_law(args.law) if args.law else (args.controller or (origin["controller"] if origin else 5))
+    controller = _law(args.law) if args.law else (args.controller or (origin["controller"] if origin else 5))
     if is_law(controller) and not args.law:
         raise ValueError(f"the recording ran your own law {controller}: give it with "
                          f"--law FILE.py:{str(controller)[4:]}")

@@ -210,3 +210,15 @@ def test_sigterm_stops_a_server_whose_guest_hangs_and_no_guest_is_left(spawn, tm
     assert wait_for(lambda: not guests(), 10.0), guests()
     print(f"SIGTERM to exit with a looping guest: {took:.2f} s")
     assert np.isfinite(took)
+
+
+def test_a_law_that_hangs_or_exits_at_its_first_call_is_refused_at_load(spawn):
+    """The load ends with one call at the start state (control.law_state.first_call): `run` and `serve` with a law
+    that loops or exits from t = 0 say so in one line and exit 2, before anything runs or serves."""
+    env = dict(os.environ, BAD_LAW_AFTER="-1")
+    for name, says in (("Loops", "did not answer within 20 ms of its own CPU time"), ("Exits", "raised SystemExit: 3")):
+        for command in (["run", "--task", "step", "--law", f"{BAD}:{name}"],
+                        ["serve", "--port", str(free_port()), "--law", f"{BAD}:{name}"]):
+            rc, out, err = spawn.run([str(BIN / "opspace-lab"), *command], 300, env=env)
+            assert rc == 2 and "its first call failed" in err and says in err, (command, rc, out, err)
+            assert len(err.strip().splitlines()) == 1 and "serving at" not in out

@@ -209,3 +209,20 @@ def build_controller(key, model, gains, derivative_cutoff=None, anchored_referen
     if isinstance(key, LawSpec):
         return ExternalController(key, model, gains, clock)
     return make_controller(key, model, gains, derivative_cutoff, anchored_reference)
+
+
+def first_call(spec: LawSpec, model) -> None:
+    """A law's load ends with one call of its reset and command, in its guest, at the arm's default posture at rest
+    with the target at the hand (the start of every run): a law that hangs, exits, raises or returns a wrong torque
+    there is a LawError naming it before anything runs (the command line's exit 2)."""
+    from .external import gains_for
+
+    q, qd = model.robot.q_default, np.zeros(model.n)
+    x_d = np.concatenate([model.terms(q, qd).p, np.zeros(6), [1.0, 0.0, 0.0, 0.0], np.zeros(6)])
+    ctrl = ExternalController(spec, model, gains_for(spec, "high", model.robot))
+    try:
+        ctrl.command(q, qd, x_d, 3, 1.0 / 1080.0)
+    except LawError as err:
+        raise LawError(f"{spec}: its first call failed: {err}") from None
+    finally:
+        ctrl.close()
