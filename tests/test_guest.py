@@ -222,3 +222,20 @@ def test_a_law_that_hangs_or_exits_at_its_first_call_is_refused_at_load(spawn):
             rc, out, err = spawn.run([str(BIN / "opspace-lab"), *command], 300, env=env)
             assert rc == 2 and "its first call failed" in err and says in err, (command, rc, out, err)
             assert len(err.strip().splitlines()) == 1 and "serving at" not in out
+
+
+def test_a_guest_killed_between_two_steps_is_a_failure_of_its_law_not_of_the_lab():
+    """The guest dies while the lab is between two steps (killed from outside): the next step is a GuestFailure
+    naming how it ended, never an OSError of a broken pipe."""
+    from opspace_lab.control.law_state import ExternalController
+
+    robot = osl.load_robot()
+    model = osl.controller_model(robot)
+    c = ExternalController(law("Good"), model, osl.paper_gains(5))
+    q, qd = robot.q_default, np.zeros(7)
+    x_d = np.concatenate([model.terms(q, qd).p, np.zeros(6), [1.0, 0.0, 0.0, 0.0], np.zeros(6)])
+    c.command(q, qd, x_d, 3, 1 / 1080)
+    os.killpg(c.guest.proc.pid, signal.SIGKILL)
+    c.guest.proc.wait(timeout=10)
+    with pytest.raises(guest.GuestFailure, match="was stopped by SIGKILL"):
+        c.command(q, qd, x_d, 3, 1 / 1080)

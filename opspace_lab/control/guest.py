@@ -229,7 +229,10 @@ class Guest:
             block[at[name]] = getattr(s.gains, name)
         self._seq += 1
         t0 = time.perf_counter()
-        os.write(self._call, b"r" if fresh else b"c")
+        try:
+            os.write(self._call, b"r" if fresh else b"c")
+        except OSError:  # its end of the pipe is gone: the guest ended between two steps
+            raise self._fail(f"{self._exit_text()} before {where}") from None
         deadline = self.limits.deadline
         code = self._read(deadline)
         if code is None:
