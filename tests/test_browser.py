@@ -299,8 +299,9 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
 
 
 def test_the_page_says_which_law_was_replaced_and_why(tmp_path, monkeypatch):
-    """serve --controllers 5 --law (a law that raises SystemExit at t = 1 s): the page's status names arm 2, the law,
-    the step and the cause, and says controller 5 runs the arm now (the guest's failure, on every page)."""
+    """serve --controllers 5 --law (a law that raises SystemExit at t = 1 s; reset once the page shows the arms, so
+    that it fails again while the page watches): the page's status names arm 2, the law, the step and the cause,
+    and says controller 5 runs the arm now (the guest's failure, on every page)."""
     from playwright.async_api import async_playwright
 
     from opspace_lab.control.external import parse_law
@@ -318,6 +319,7 @@ def test_the_page_says_which_law_was_replaced_and_why(tmp_path, monkeypatch):
             page.set_default_timeout(TIMEOUT_MS)
             await page.goto(url)
             await _until_drawn(page)
+            lab.post(commands.Reset())  # the law again, in a fresh guest, from t = 0: it exits at 1 s, watched now
             notice = page.get_by_text("Arm 2: Exits.command raised SystemExit: 3", exact=False)
             await notice.first.wait_for(state="visible")
             text = await notice.first.inner_text()

@@ -135,6 +135,7 @@ class Guest:
         self.failed: LawError | None = None
         self.elapsed = 0.0  # [s] the last step's round trip (wall time)
         self.cpu = 0.0  # [s] the guest's own CPU time for the last step (its thread's clock)
+        self.own = 0.0  # [s] the last step's time in the guest less its waits for a CPU (computing or asleep)
         task = f"/proc/{self.proc.pid}/task/{self.proc.pid}"
         self._stat, self._schedstat = f"{task}/stat", f"{task}/schedstat"
         self._finalize = weakref.finalize(self, _release, os.getpid(), self.proc, (self._call, self._answer),
@@ -240,6 +241,7 @@ class Guest:
         self.elapsed = time.perf_counter() - t0
         if code == b"o":
             self.cpu = float(block[at["cpu_end"]][0] - block[at["cpu_start"]][0])
+            self.own = float(block[at["own"]][0])
             return block[at["tau"]].copy()
         if code == b"":
             raise self._fail(f"{self._exit_text()} {where}")

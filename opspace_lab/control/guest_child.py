@@ -18,6 +18,7 @@ Usage (control.guest.Guest builds it): python guest_child.py BLOCK N CALL_FD ANS
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import importlib.util
 import json
@@ -35,9 +36,10 @@ STATE = (("t", 1), ("dt", 1), ("m", 1), ("q", "n"), ("qd", "n"), ("x", 3), ("xd"
 GAINS = (("Kp", 3), ("Kd", 3), ("Ko", 3), ("Ka", 3), ("alpha", 1), ("Kqp", "n"), ("Kqd", "n"), ("Kw", "n"),
          ("q_rest", "n"), ("KN", "n"))
 # The shared block, float64 throughout: the step the guest has begun and its thread's CPU clock then and at its
-# answer [s] (the parent tells a guest the machine held back from one that computes), the state, the gains, the
+# answer [s] (the parent tells a guest the machine held back from one that computes), the step's own time [s]
+# (its wall time less its waits for a CPU: what the law took, computing or asleep), the state, the gains, the
 # torque it answers.
-LAYOUT = (("started", 1), ("cpu_start", 1), ("cpu_end", 1), *STATE, *GAINS, ("tau", "n"))
+LAYOUT = (("started", 1), ("cpu_start", 1), ("cpu_end", 1), ("own", 1), *STATE, *GAINS, ("tau", "n"))
 SHAPES = {"J": (6, "n"), "M": ("n", "n")}
 
 
@@ -64,6 +66,15 @@ def orphan_watch(period: float = 0.5) -> None:
         os._exit(5)
 
     threading.Thread(target=watch, name="orphan-watch", daemon=True).start()
+
+
+def cpu_waits(schedstat: str) -> float:
+    """[s] this thread's time waiting for a CPU so far (runnable, not running: the machine's delay), 0 unknown."""
+    try:
+        with open(schedstat) as f:
+            return int(f.read().split()[1]) * 1e-9
+    except (OSError, ValueError, IndexError):
+        return 0.0
 
 
 def limit(memory: int, cpu: int) -> None:
@@ -176,8 +187,11 @@ def main(argv: list[str]) -> int:
     except BaseException as err:  # noqa: B036 (reading the file, or anything else the load met)
         answer(answer_fd, b"e", {"what": f"{class_name}: loading it raised {failure(err, path)}"})
         return 2
+    gc.freeze()  # what the load made (numpy, the law's module) is never scanned again: a full collection of it took
+    #              6.5 ms here, 20 ms and more on a busy machine, and would land on one control step's deadline
     answer(answer_fd, b"h", hello)
     reset = getattr(law, "reset", None)
+    schedstat = f"/proc/self/task/{os.getpid()}/schedstat"  # the main thread's (its id is the process's)
     step = 0
     while True:
         op = os.read(call_fd, 1)
@@ -185,6 +199,7 @@ def main(argv: list[str]) -> int:
             return 0
         block[at["cpu_start"]] = time.thread_time()
         block[at["started"]] = step
+        t0, waited0 = time.perf_counter(), cpu_waits(schedstat)
         what = "reset" if op == b"r" and reset is not None else "command"
         try:
             s = state(block, at, n)
@@ -209,6 +224,7 @@ def main(argv: list[str]) -> int:
             else:
                 block[at["tau"]] = tau
                 block[at["cpu_end"]] = time.thread_time()
+                block[at["own"]] = time.perf_counter() - t0 - (cpu_waits(schedstat) - waited0)
                 answer(answer_fd, b"o")
         step += 1
 

@@ -126,14 +126,14 @@ class ExternalController:
     (LawError naming the step and the value; GuestFailure where the guest was late, exited or was killed)."""
 
     number = None  # not one of the paper's eight
-    WINDOW = 540  # control steps over which `window_time` sums the guest's round trips (0.5 s at 1080 Hz)
+    WINDOW = 540  # control steps over which `took` sums the law's own time in its guest (0.5 s at 1080 Hz)
 
     def __init__(self, spec: LawSpec, model, gains, clock=None):
         self.guest = lease(spec, model.n)
         self.info = self.guest.ready()  # its load: LawError naming what stopped it
         self.spec, self.model, self.gains, self.clock, self.n = spec, model, gains, clock, model.n
         self._fresh, self.steps = True, 0
-        self._wall = np.zeros(self.WINDOW)  # [s] the guest's round trip in each of the last WINDOW steps
+        self._wall = np.zeros(self.WINDOW)  # [s] the law's own time in the guest, each of the last WINDOW steps
         self.took = 0.0  # [s] their sum
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
@@ -169,7 +169,7 @@ class ExternalController:
         where = f"at control step {self.steps} (t = {s.t:.4f} s)"
         s.g  # noqa: B018 (computed here: the guest has no model to compute it from)
         tau = self.guest.command(s, self._fresh, where)
-        i, elapsed = self.steps % self.WINDOW, self.guest.elapsed
+        i, elapsed = self.steps % self.WINDOW, self.guest.own  # the law's own time: not the machine's delays
         self.took += elapsed - self._wall[i]
         self._wall[i] = elapsed
         self._fresh = False

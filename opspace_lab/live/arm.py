@@ -310,12 +310,12 @@ class Arm:
         self.new_run("law replaced", at=((r.k + 1) * r.sim.dt, r.task_start))
 
     def too_slow(self, ctrl: ExternalController) -> str:
-        """What to say of a law whose guest's answers took longer than SLOW_SHARE of real time over its last
-        ExternalController.WINDOW control steps (or fewer, since its start): the lab cannot keep real time beside
-        it (a law that sleeps a little each step, or computes for most of it)."""
+        """What to say of a law that took longer than SLOW_SHARE of real time over its last ExternalController.WINDOW
+        control steps (or fewer, since its start), computing or asleep in its guest (the machine's delays, its waits
+        for a CPU, not counted): the lab cannot keep real time beside it."""
         r, steps = self.runner, max(1, min(ctrl.steps, ctrl.WINDOW))
         period = r.sim.dt * r.decim
-        return (f"took {1e3 * ctrl.took:.0f} ms to answer its last {steps} control steps (t = {r.t:.3f} s), "
+        return (f"took {1e3 * ctrl.took:.0f} ms for its last {steps} control steps (t = {r.t:.3f} s), "
                 f"{1e3 * ctrl.took / steps:.2f} ms a step against its {1e3 * period:.2f} ms control period: the lab "
                 "cannot keep real time beside it")
 
