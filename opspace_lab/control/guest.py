@@ -42,16 +42,16 @@ from .law_spec import LawError, LawSpec
 
 CHILD = Path(__file__).resolve().with_name("guest_child.py")
 SHM_DIR = "/dev/shm" if os.path.isdir("/dev/shm") else None  # the shared block: a file in memory where there is one
-WALL = 5  # a guest that sleeps or blocks is waited for this many deadlines of wall time
+ASLEEP = 0.1  # [s] a guest that sleeps or blocks in one step (beyond its deadline) is waited for this long at most
 MAX_WAIT = 2.0  # [s] of wall time a guest is waited for at most, whatever the machine does
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc/stat's unit of time [1/s]
 
 
 @dataclass(frozen=True)
 class Limits:
-    deadline: float = 0.020  # [s] of the guest's own CPU time for a control step's answer (WALL times it for a
-    #                          law that sleeps); a good numpy law takes 0.05-0.2 ms (bench --perf): 100x room and
-    #                          more, for a virtual machine's host that takes a CPU away for a while
+    deadline: float = 0.050  # [s] of the guest's own CPU time for a control step's answer (ASLEEP for a law that
+    #                          sleeps); a good numpy law takes 0.05-0.2 ms (bench --perf): the rest is room for a
+    #                          busy virtual machine, whose host's stolen time the guest's clock counts as its own
     load_timeout: float = 30.0  # [s] the guest's start: Python, numpy, the law's import, its class built
     memory: float = float(1 << 30)  # [bytes] the guest's address space (RLIMIT_AS): MemoryError past it
     cpu_seconds: float = 3600.0  # [s] of CPU the guest may use in all (RLIMIT_CPU): about 9 h of a 0.1 ms law
@@ -216,7 +216,7 @@ class Guest:
 
     def command(self, s, fresh: bool, where: str) -> np.ndarray:
         """The law's torque for state `s` (a LawState): its reset first where `fresh`. The lab waits until the
-        guest has computed for the deadline (its own CPU time), or has slept or blocked for WALL - 1 deadlines
+        guest has computed for the deadline (its own CPU time), or has slept or blocked for ASLEEP
         more: the time the machine kept it waiting for a CPU (a busy machine, not the law) does not count, up to
         MAX_WAIT of wall time."""
         if self.failed is not None:
@@ -259,7 +259,7 @@ class Guest:
 
     def _late(self, t0: float, where: str) -> bytes:
         """Past the deadline of wall time: wait on while the guest has neither computed for the deadline (its CPU
-        time) nor slept or blocked for (WALL - 1) deadlines since (sampled each millisecond: its time waiting for a
+        time) nor slept or blocked for ASLEEP since (sampled each millisecond: its time waiting for a
         CPU is the machine's, not the law's); then it failed."""
         deadline, at = self.limits.deadline, self.at
         slept, last, steal0 = 0.0, time.perf_counter(), _steal()
@@ -278,7 +278,7 @@ class Guest:
                 used -= _steal() - steal0
             if used >= deadline:
                 raise self._fail(f"did not answer within {deadline * 1e3:g} ms of its own CPU time {where}")
-            if slept >= (WALL - 1) * deadline:
+            if slept >= ASLEEP:
                 raise self._fail(f"did not answer {where}: it slept or waited {1e3 * (now - t0):.0f} ms (computed "
                                  f"{1e3 * used:.1f} ms)")
             if now - t0 >= MAX_WAIT:
