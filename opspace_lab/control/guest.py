@@ -45,6 +45,7 @@ SHM_DIR = "/dev/shm" if os.path.isdir("/dev/shm") else None  # the shared block:
 ASLEEP = 0.1  # [s] a guest that sleeps or blocks in one step (beyond its deadline) is waited for this long at most
 MAX_WAIT = 2.0  # [s] of wall time a guest is waited for at most, whatever the machine does
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc/stat's unit of time [1/s]
+STEAL_EVERY = 100  # control steps between two readings of the host's stolen time (a step's baseline: generous)
 
 
 @dataclass(frozen=True)
@@ -131,6 +132,7 @@ class Guest:
         self._poll = select.poll()
         self._poll.register(self._answer, select.POLLIN)
         self._seq = -1
+        self._steal_base = _steal()  # [s] the host's stolen time, read every STEAL_EVERY steps
         self.info: LawInfo | None = None
         self.failed: LawError | None = None
         self.elapsed = 0.0  # [s] the last step's round trip (wall time)
@@ -229,6 +231,8 @@ class Guest:
         for name, _ in GAINS:
             block[at[name]] = getattr(s.gains, name)
         self._seq += 1
+        if self._seq % STEAL_EVERY == 0:  # the host's stolen time before this step: a baseline (_late)
+            self._steal_base = _steal()
         t0 = time.perf_counter()
         try:
             os.write(self._call, b"r" if fresh else b"c")
@@ -262,7 +266,7 @@ class Guest:
         time) nor slept or blocked for ASLEEP since (sampled each millisecond: its time waiting for a
         CPU is the machine's, not the law's); then it failed."""
         deadline, at = self.limits.deadline, self.at
-        slept, last, steal0 = 0.0, time.perf_counter(), _steal()
+        slept, last, steal0 = 0.0, time.perf_counter(), self._steal_base
         while True:
             code = self._read(0.001)
             if code is not None:
