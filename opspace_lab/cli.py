@@ -438,7 +438,7 @@ def _add_law(p, what: str = "a column of its own beside the controllers") -> Non
 
 def _add_deadline(p) -> None:
     p.add_argument("--law-deadline", type=float, default=None, metavar="MS",
-                   help="how long a law's guest process may take to answer one control step [ms] (default 50); a "
+                   help="how long a law's guest process may take to answer one control step [ms] (default 250); a "
                         "law that misses it is replaced (live) or stops its run")
 
 

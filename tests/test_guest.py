@@ -51,7 +51,7 @@ def limits():
 
 @pytest.mark.parametrize("name, says", [
     ("Blocks", "it slept or waited"),
-    ("Loops", "did not answer within 50 ms of its own CPU time"),
+    ("Loops", "did not answer within 250 ms of its own CPU time"),
     ("Exits", "Exits.command raised SystemExit: 3 (misbehaving_laws.py, line 46: sys.exit(3))"),
     ("Interrupts", "Interrupts.command raised KeyboardInterrupt (misbehaving_laws.py, line 53"),
     ("Quits", "Quits exited with status 7"),
@@ -112,7 +112,7 @@ def test_check_law_fails_a_law_that_exits_and_run_exits_1(spawn):
     assert rc == 1 and "FAIL  holds the arm at rest against gravity" in out and "raised SystemExit: 3" in out
     assert "FAIL  answers within its deadline" in out and "Traceback" not in out + err
     rc, out, err = spawn.run([str(BIN / "opspace-lab"), "run", "--task", "step", "--law", f"{BAD}:Loops"], 600)
-    assert rc == 1 and "run diverged" in err and "did not answer within 50 ms" in err, (out, err)
+    assert rc == 1 and "run diverged" in err and "did not answer within 250 ms" in err, (out, err)
 
 
 def test_check_law_grades_the_deadline_of_a_good_law():
@@ -216,7 +216,7 @@ def test_a_law_that_hangs_or_exits_at_its_first_call_is_refused_at_load(spawn):
     """The load ends with one call at the start state (control.law_state.first_call): `run` and `serve` with a law
     that loops or exits from t = 0 say so in one line and exit 2, before anything runs or serves."""
     env = dict(os.environ, BAD_LAW_AFTER="-1")
-    for name, says in (("Loops", "did not answer within 50 ms of its own CPU time"), ("Exits", "raised SystemExit: 3")):
+    for name, says in (("Loops", "did not answer within 250 ms of its own CPU time"), ("Exits", "raised SystemExit: 3")):
         for command in (["run", "--task", "step", "--law", f"{BAD}:{name}"],
                         ["serve", "--port", str(free_port()), "--law", f"{BAD}:{name}"]):
             rc, out, err = spawn.run([str(BIN / "opspace-lab"), *command], 300, env=env)

@@ -161,7 +161,7 @@ def test_check_law_passes_example_07_with_the_numbers_of_controller_5(spawn):
     lines = card_lines(out)
     graded = {k: v for k, v in lines.items() if v[0] != "----"}
     assert len(graded) == 7 and all(v[0] == "PASS" for v in graded.values()), out
-    assert lines["answers within its deadline (50 ms a control step)"][0] == "PASS"  # its guest (control.guest)
+    assert lines["answers within its deadline (250 ms a control step)"][0] == "PASS"  # its guest (control.guest)
     rms = osl.run_experiment("figure8_slow", controller=5).rms_position
     assert f"{1e3 * rms:.2f} mm" in lines["tracks figure8_slow in ideal (RMS)"][1]
     null = lines["null space (projected), eq. (48)-type interference"][1]

@@ -42,7 +42,7 @@ from .law_spec import LawError, LawSpec
 
 CHILD = Path(__file__).resolve().with_name("guest_child.py")
 SHM_DIR = "/dev/shm" if os.path.isdir("/dev/shm") else None  # the shared block: a file in memory where there is one
-ASLEEP = 0.1  # [s] a guest that sleeps or blocks in one step (beyond its deadline) is waited for this long at most
+ASLEEP = 0.25  # [s] a guest that sleeps or blocks in one step (beyond its deadline) is waited for this long at most
 MAX_WAIT = 2.0  # [s] of wall time a guest is waited for at most, whatever the machine does
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")  # /proc/stat's unit of time [1/s]
 STEAL_EVERY = 100  # control steps between two readings of the host's stolen time (a step's baseline: generous)
@@ -50,9 +50,10 @@ STEAL_EVERY = 100  # control steps between two readings of the host's stolen tim
 
 @dataclass(frozen=True)
 class Limits:
-    deadline: float = 0.050  # [s] of the guest's own CPU time for a control step's answer (ASLEEP for a law that
-    #                          sleeps); a good numpy law takes 0.05-0.2 ms (bench --perf): the rest is room for a
-    #                          busy virtual machine, whose host's stolen time the guest's clock counts as its own
+    deadline: float = 0.25  # [s] of the guest's own CPU time for a control step's answer (ASLEEP for a law that
+    #                         sleeps); a good numpy law takes 0.05-0.2 ms (bench --perf): the rest is room for a busy
+    #                         machine, whose kernel's stalls (a page fault under memory pressure, a virtual
+    #                         machine's host) the guest's clock counts as its own: 50 ms failed a good law in CI
     load_timeout: float = 30.0  # [s] the guest's start: Python, numpy, the law's import, its class built
     memory: float = float(1 << 30)  # [bytes] the guest's address space (RLIMIT_AS): MemoryError past it
     cpu_seconds: float = 3600.0  # [s] of CPU the guest may use in all (RLIMIT_CPU): about 9 h of a 0.1 ms law
