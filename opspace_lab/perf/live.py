@@ -64,8 +64,8 @@ def add_twins(lab) -> None:
     for arm in lab.arms:
         twin, log, run = arm._runner(None), StepLog(8192, arm.robot.n), arm.run
 
-        def both(steps, run=run, twin=twin, log=log):
-            taken, message = run(steps)
+        def both(steps, realtime=False, run=run, twin=twin, log=log):
+            taken, message = run(steps, realtime)
             step = twin.step
             for _ in range(taken):
                 if step(log, twin.k % 8192)[0]:
@@ -143,7 +143,7 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
             b1, bare = cpu_ticks(group), sorted(probe[p0:])
             clients = len(server.get_clients())
             status = lab.snapshot().status
-            speed, scene_rate = status["speed"], status["scene_rate"]
+            speed, scene_rate = status.speed, status.scene_rate
         finally:
             _stop_pages(pages)
             shutdown(app, lab, server)
