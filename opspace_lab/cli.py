@@ -308,6 +308,10 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--json", default=None, metavar="PATH", help="also write the card as JSON")
     chk.set_defaults(func=cmd_check_law)
 
+    comp = sub.add_parser("compile", help="build the compiled closed-loop step into numba's cache now (once per "
+                                          "installation, 2-3 minutes; until then commands run the reference step)")
+    comp.set_defaults(func=cmd_compile)
+
     ref = sub.add_parser("reference", help="print this command line's reference (docs/cli.md)")
     ref.set_defaults(func=cmd_reference)
 
@@ -480,6 +484,22 @@ def _controllers(args) -> list:
     return [controller_info(c).number for c in (args.controllers or CONTROLLERS)] + _laws(args)
 
 
+def _compiled_first() -> None:
+    """The grids gain from the compiled step: built here first where numba's cache lacks it (its progress on
+    stderr), unless OPSPACE_LAB_STEP=reference."""
+    from .run.step import prepare, step_choice
+
+    prepare("reference" if step_choice() == "reference" else "compiled")
+
+
+def cmd_compile(args) -> int:
+    from .run.step import describe_first_use, prepare
+
+    prepare("compiled")
+    print(f"opspace-lab: {describe_first_use()}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .control.tasks import TASKS
     from .plant.presets import get_preset
@@ -492,6 +512,7 @@ def cmd_bench(args) -> int:
         from .studies.costs import guest_costs, step_costs, step_stages
 
         laws = _laws(args)
+        _compiled_first()
         rows = step_costs(args.preset, laws=laws)
         print(f"closed-loop step (Runner.step: sensing, target, model, law, delay, actuator, mj_step, log row), "
               f"preset {args.preset}, figure8_slow, medians of 15 x 1000 steps, interleaved with the bare mj_step")
@@ -515,6 +536,7 @@ def cmd_bench(args) -> int:
     name = get_preset(preset).name
     specs = family_specs(preset, controllers, tasks, args.seeds, _knobs(args), args.c1_anchored, args.record,
                          trajectory_tasks=FIGURE_TASKS if args.plot else ())
+    _compiled_first()
     rows = add_steady_offsets(run_all(specs, workers=args.workers, dask=args.dask), keep_trajectories=bool(args.plot))
     controllers = [getattr(c, "tag", c) for c in controllers]  # an own law's column: "law:ClassName"
     print(report([r for r in rows if not r.get("c1_anchored")], controllers, name))
@@ -548,6 +570,7 @@ def cmd_sweep(args) -> int:
 
     if _knobs(args):
         raise ValueError("sweep varies one parameter: give the others through --preset, not as knobs")
+    _compiled_first()
     rows = sweep(args.param, args.values, _controllers(args), args.tasks, args.seeds, args.preset, args.workers,
                  args.dask)
     print(f"| task | controller | {args.param} | RMS position [m] | diverged |\n|---|---|---|---|---|")
@@ -572,6 +595,7 @@ def cmd_effects(args) -> int:
     if args.levels is not None and len(names) != 1:
         raise ValueError("--levels goes with a single --effects")
     chosen = {e: tuple(args.levels) if args.levels is not None else EFFECTS[e] for e in names}
+    _compiled_first()
     result = effects(chosen, _controllers(args), args.tasks, args.seeds, _preset(args.preset, args), args.workers,
                      args.dask)
     print(effects_table(result))
@@ -587,6 +611,7 @@ def cmd_fit_preset(args) -> int:
     from .studies.fit_preset import LEVELS, fit_report, held_out, search
 
     controllers = _controllers(args)
+    _compiled_first()
     found = search(tuple(args.levels) if args.levels else LEVELS, controllers, args.workers)
     held = None if args.no_held_out else held_out(controllers, args.workers)
     print(fit_report(found, held))
@@ -656,7 +681,10 @@ def cmd_run(args) -> int:
                          params=args.params, record=args.record or False, duration=args.duration, start=start,
                          replay=replay, knobs=knobs)
     if args.json:
-        print(json.dumps(res.summary() | {"preset": res.settings["preset"], "settings": res.settings}, indent=2))
+        from .run.step import first_use
+
+        print(json.dumps(res.summary() | {"preset": res.settings["preset"], "settings": res.settings,
+                                          "step": (first_use or {}).get("step")}, indent=2))
         return _run_status(res)
     print(f"task        {res.task} ({get_task(res.task).label})")
     print(f"controller  {res.controller}: {res.settings['controller_label']}")
@@ -782,6 +810,7 @@ def cmd_identify_fit(args) -> int:
 def cmd_identify_report(args) -> int:
     from .identify.report import report, report_markdown
 
+    _compiled_first()
     rep = report(args.fit, args.tasks, _controllers(args), args.postures, args.workers, progress=True)
     print(report_markdown(rep))
     if args.json:
@@ -904,6 +933,11 @@ def _retry(_alarm, frame):
         _terminate(_pending_signal[0], frame)
 
 
+# The commands that run short work on the step: where numba's cache lacks the compiled step, the reference step
+# at once (the grids build it first: _compiled_first; serve runs the reference step while it builds).
+_STEPPED = {cmd_run, cmd_push, cmd_check_law, cmd_export, cmd_identify_collect, cmd_lesson_run, cmd_lesson_guide}
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser: argparse.ArgumentParser
@@ -919,6 +953,10 @@ def main(argv: list[str] | None = None) -> int:
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, _terminate)
     try:
+        if args.func in _STEPPED:  # the step chosen before the command calls any compiled function (run.step)
+            from .run.step import prepare
+
+            prepare()
         return args.func(args)
     except (ValueError, OSError, OverflowError) as err:  # a bad value or file: one line naming it, no traceback
         print(f"opspace-lab: error: {' '.join(str(err).split())}", file=sys.stderr)

@@ -9,6 +9,11 @@ import pytest
 
 import opspace_lab as osl
 
+# The suite runs the compiled step (each worker's first run loads it from numba's cache, or builds it there first:
+# one build at a time, the others wait for it), and so do the commands it starts; a test of the cold start or the
+# reference step chooses for itself (the `step` fixture, OPSPACE_LAB_STEP in a command's environment).
+os.environ["OPSPACE_LAB_STEP"] = "compiled"
+
 # The longest files, first: under `-n 2 --dist loadfile` a file runs whole on one worker, and the README's commands
 # (about 10 min of a busy two-core machine) handed out late leave the other worker idle at the end. pytest-xdist
 # hands out files in the order collected only with --no-loadscope-reorder (by default, the most tests first).
@@ -28,6 +33,22 @@ def robot():
 @pytest.fixture(scope="session")
 def exact(robot):
     return osl.controller_model(robot, "exact")
+
+
+@pytest.fixture(params=["compiled", "reference"])
+def step(request):
+    """The test runs on the compiled step, then on the reference step (model.compiled.use_reference: the same
+    functions as Python): what one checks, the other must pass too."""
+    from opspace_lab.model import compiled
+    from opspace_lab.run.step import prepare
+
+    prepare()  # the compiled step ready first (built where the cache lacks it)
+    if request.param == "reference":
+        compiled.use_reference()
+    try:
+        yield request.param
+    finally:
+        compiled.use_compiled()
 
 
 @pytest.fixture

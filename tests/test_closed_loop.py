@@ -5,6 +5,7 @@ import pytest
 
 import opspace_lab as osl
 from opspace_lab.control import tasks as T
+from opspace_lab.model import compiled
 
 
 def _second_order_step(s, e0, Kp, Kd):
@@ -21,10 +22,12 @@ STEP_TOLERANCE = 3e-4  # [m]
 
 
 @pytest.mark.parametrize("number", [3, 4, 6, 7, 8])
-def test_step_follows_the_analytic_error_dynamics(number):
+def test_step_follows_the_analytic_error_dynamics(number, step):
     """Eqs. (30), (41), (57), (61), (67) in closed loop: after the 5 cm step the simulated task error follows
-    e'' + Kd e' + Kp e = 0 along x (to STEP_TOLERANCE); y and z stay at zero."""
+    e'' + Kd e' + Kp e = 0 along x (to STEP_TOLERANCE); y and z stay at zero. On the compiled and the reference
+    step alike."""
     res = osl.run_experiment("step", controller=number, preset="ideal")
+    assert compiled.running() == step
     assert not res.diverged and res.saturated == 0
     g = res.gains
     s = res.t - T.STEP_TIME
@@ -50,8 +53,9 @@ def test_every_controller_tracks_within_5mm(task, number):
 
 @pytest.mark.parametrize("task", ["figure8_orient_slow", "figure8_orient_fast"])
 @pytest.mark.parametrize("number", sorted(osl.CONTROLLERS))
-def test_orientation_tasks_hold_the_hand_orientation(task, number):
-    """RMS of |e_o| (eq. (72)) below 0.01 while the hand draws the figure 8."""
+def test_orientation_tasks_hold_the_hand_orientation(task, number, step):
+    """RMS of |e_o| (eq. (72)) below 0.01 while the hand draws the figure 8, on the compiled and the reference
+    step."""
     res = osl.run_experiment(task, controller=number, preset="ideal")
     assert not res.diverged, res.message
     assert res.rms_orientation < 0.01

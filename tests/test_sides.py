@@ -12,6 +12,7 @@ from opspace_lab.live import commands
 from opspace_lab.cli import main
 from opspace_lab.record.reader import read_recording, recorded_pushes
 from opspace_lab.live.lab import REBUILD_INTERVAL, Lab, parse_controllers
+from opspace_lab.live.scoring import leaderboard
 from tests.conftest import wait_for
 from tests.support import Clock
 
@@ -118,7 +119,7 @@ def test_the_leaderboard_is_table_1s_rms_over_one_cycle(tmp_path):
         assert arm.score.last is not None
         ref = osl.run_experiment("figure8_fast", controller=arm.settings.controller).rms_position
         assert arm.score.last == pytest.approx(ref, rel=0.05)
-    board = sides.leaderboard()
+    board = leaderboard(sides.arms)
     assert board[0][2] <= board[1][2]
     sides.arms[0].set_controller(7)  # another law on that arm: its score starts over
     assert sides.arms[0].score.last is None and sides.arms[1].score.last is not None

@@ -406,7 +406,7 @@ def test_a_failed_rebuild_keeps_the_run_and_its_recording_going_and_says_why(tmp
 
 def test_bound_to_every_interface_it_prints_each_address_and_a_qr_code_and_never_the_token(spawn, tmp_path):
     """serve --host 0.0.0.0 --token T: one URL per address of the machine's interfaces (read from them, not from
-    the host name), the watchers' QR code, the compile step before the page; the token appears in nothing the
+    the host name), the watchers' QR code, the step it runs before the page; the token appears in nothing the
     server writes (terminal, page, recordings); a browser naming an interface address is answered."""
     addresses = interface_addresses()
     if not addresses:
@@ -417,7 +417,7 @@ def test_bound_to_every_interface_it_prints_each_address_and_a_qr_code_and_never
     for a in addresses:
         assert f"on the network: http://{a}:{port}" in text
     assert "\u2580" in text or "\u2584" in text or "\u2588" in text  # the QR code's blocks
-    assert text.index("kernels ready in") < text.index("opspace-lab serving at")
+    assert text.index("the closed-loop step: compiled") < text.index("opspace-lab serving at")
     assert _raw_request(port, f"{addresses[0]}:{port}", f"http://{addresses[0]}:{port}")[0] == 101
     status, page = _raw_request(port, f"{addresses[0]}:{port}", websocket=False)
     assert status == 200 and TOKEN.encode() not in page

@@ -2,11 +2,10 @@
 mailbox of typed commands (commands.py).
 
 `tick()` drains the mailbox once, applies the commands (floods coalesced, rebuilds at most one per
-REBUILD_INTERVAL), then steps every arm in lockstep, one physics step of each at a time, as many as real time asks
-(Pacing decides the clock's speed and the 3D view's rate); a drag on one arm is mirrored to the others (drags.py).
-An arm whose law diverges starts over on the shared clock; the others go on (Arm.restart_after_divergence).
-Observers read `snapshot()`, published under a lock: the scene thread reads nothing else. Recording: one Session
-(session.py), one segment per arm and setting.
+REBUILD_INTERVAL), then steps every arm as many physics steps as real time asks (Pacing: the clock's speed, the 3D
+view's rate); a drag on one arm is mirrored to the others (drags.py). An arm whose law diverges starts over on the
+shared clock (Arm.restart_after_divergence). Observers read `snapshot()`, published under a lock. Recording: one
+Session (session.py), one segment per arm and setting; the step: compiled, or the reference step (stepping.py).
 """
 
 from __future__ import annotations
@@ -22,8 +21,10 @@ from pathlib import Path
 
 from ..control.external import tag_of
 from ..control.guest import keep_warm
+from ..model import compiled
 from ..model.robot import Robot
 from ..record.writer import MAX_RECORDING_GB
+from ..run.step import Builder
 from .arm import Arm, ArmSettings
 from .commands import REBUILD_INTERVAL, Command, StartLesson, arm_index
 from .drags import Drags
@@ -31,8 +32,10 @@ from .intake import Intake
 from .laws import MAX_ARMS, LawTable, parse_controllers
 from .pacing import Pacing
 from .published import Published
+from .scoring import leaderboard
 from .session import Session
-from .status import Controller, LabSnapshot, LabStatus, Teaching
+from .status import LabSnapshot, LabStatus, Teaching
+from .stepping import Stepping
 
 MAX_CATCH_UP = 0.1  # [s] of sim time run in one tick at most; beyond it the lab falls behind and says so
 TICK_PERIOD = 0.002  # [s] of wall time: the simulation thread's tick at most this often (the mailbox, then steps)
@@ -49,10 +52,11 @@ class Lab:
     def __init__(self, robot: Robot, controllers=(5,), recordings: str | Path | None = "recordings",
                  clock=time.monotonic, max_recording_gb: float = MAX_RECORDING_GB,
                  settings: ArmSettings | None = None, syllabus: Mapping[str, Teaching] | None = None,
-                 lesson: str | None = None):
+                 lesson: str | None = None, build: Builder | None = None):
         """controllers: one arm per controller, in a row; settings: what every arm starts with (its controller
         from `controllers`); syllabus: name -> the lessons it may teach (lessons.live.Course); lesson: one of
-        them to start with (its first step's arms in place of `controllers`, recorded from their start)."""
+        them to start with (its first step's arms in place of `controllers`, recorded from their start); build:
+        the compiled step's build that the arms take over when it is done (stepping.py)."""
         self.robot, self.clock = robot, clock
         self.controllers = parse_controllers(controllers)
         self.laws = LawTable(c for c in self.controllers if not isinstance(c, int))  # serve --law
@@ -67,6 +71,7 @@ class Lab:
         self.syllabus: dict[str, Teaching] = dict(syllabus or {})
         self.schedule: list[tuple[float, Callable[[Lab], None]]] = []  # (sim time, fn(lab)): a lesson's actions
         self.published = Published()  # the snapshots, to the page and every other reader
+        self.stepping = Stepping(build)
         self._thread: threading.Thread | None = None
         self._stop, self._realtime = threading.Event(), False  # _realtime: a tick of the lab's own thread
         self.arms: list[Arm] = []
@@ -122,7 +127,6 @@ class Lab:
         """The latest notice while it is fresh (NOTICE_LIFETIME), else None: the page shows one at a time."""
         return self.messages[-1] if self.messages and self.clock() - self._notice_at < NOTICE_LIFETIME else None
 
-    # -- commands ---------------------------------------------------------------------------------------------
     def dispatch(self, cmd: Command) -> None:
         """The one dispatcher: a command acts on what it names (the lab, every arm, or the arm of its index)."""
         try:
@@ -156,6 +160,7 @@ class Lab:
     # -- the loop ---------------------------------------------------------------------------------------------
     def tick(self, steps: int | None = None) -> int:
         """Drain the mailbox, then advance every arm by the same `steps` (or as many as real time asks for)."""
+        self.stepping.check(self.notify)
         while self.schedule and self.schedule[0][0] <= self.t + 1e-9:  # a lesson's actions due by now
             self.schedule.pop(0)[1](self)
         for cmd in self.intake.due(self.clock()):
@@ -192,9 +197,8 @@ class Lab:
         return steps
 
     def _step_all(self, steps: int) -> bool:
-        """`steps` physics steps of every arm; False where the lab started over (its clock with it). The arms are
-        independent but for a mirrored drag (Drags.step_mirrored): without one, each arm runs its steps in one go
-        (its data stays in the cache)."""
+        """`steps` physics steps of every arm, each in one go but for a mirrored drag (Drags.step_mirrored); False
+        where the lab started over (its clock with it)."""
         if self.drags.dragged is not None:
             return self.drags.step_mirrored(steps, self._advance)
         return all(self._advance(a, steps) for a in self.arms)
@@ -226,31 +230,26 @@ class Lab:
         self._anchor = (self.clock(), self.t)
         self.pacing.restart(self._anchor[0], self._anchor[1])
 
-    def leaderboard(self) -> list[tuple[int, Controller, float | None]]:
-        """(arm, controller, RMS position error [m] over the last whole task cycle), best first, unscored last."""
-        rows = [(a.index, a.settings.controller, a.score.last) for a in self.arms]
-        return sorted(rows, key=lambda r: (r[2] is None, r[2] or 0.0))
-
     def _publish(self) -> None:
         p, arm = self.pacing, self.arm
         dragging = any(a.drag_owner is not None for a in self.arms)
         status = LabStatus(
             t=self.t, rtf=p.rtf, speed=p.speed, slowed=p.slowed, scene_rate=p.scene_rate,
-            text=p.status(self.t, self.paused, dragging, sum(a.saturated for a in self.arms)), paused=self.paused,
+            text=p.status(self.t, self.paused, dragging, sum(a.saturated for a in self.arms), self.stepping.text()),
+            paused=self.paused, step=compiled.running(),
             selected=self.selected, mirror=self.drags.mirror, controller=arm.settings.controller,
             setting=arm.settings.setting, recording=any(a.recording.on for a in self.arms),
             session_dir=str(self.session.dir) if self.session.dir else None, messages=tuple(self.messages),
-            notice=self.notice(), leaderboard=tuple(self.leaderboard()),
+            notice=self.notice(), leaderboard=leaderboard(self.arms),
             course=self.course.status() if self.course is not None else None, generation=self.generation)
         self.published.put(LabSnapshot(self.t, tuple(a.snapshot() for a in self.arms), status), self.clock())
 
-    def snapshot(self) -> LabSnapshot:
-        """The latest published state."""
+    def snapshot(self) -> LabSnapshot:  # the latest published state
         return self.published.latest()
 
     def fresh_snapshot(self, timeout: float = 0.05) -> LabSnapshot:
-        """A snapshot made after this call (at the simulation thread's next tick) or, after `timeout` [s], the
-        latest: what the page draws, so that snapshots are made at the 3D view's rate (published.Published)."""
+        """A snapshot made after this call (at the next tick) or, after `timeout` [s], the latest: what the page
+        draws, so that snapshots are made at the 3D view's rate (published.Published)."""
         return self.published.fresh(timeout)
 
     # -- the thread -------------------------------------------------------------------------------------------
@@ -270,8 +269,8 @@ class Lab:
             time.sleep(max(0.0, TICK_PERIOD - (self.clock() - t0)))
 
     def recover(self, err: Exception) -> None:
-        """After an exception in a tick: log it with its traceback, say so on the page, and start over at the
-        lab's defaults. If even that fails, start over without recording."""
+        """After an exception in a tick: log it, say so on the page, start over at the defaults (if that fails
+        too, without recording)."""
         log.error("simulation error, the lab resets to its defaults: %s\n%s", err, traceback.format_exc())
         self.paused, self.intake.pending = False, {}
         text = f"Simulation error ({type(err).__name__}: {err}); the lab was reset to its defaults."
@@ -286,6 +285,7 @@ class Lab:
     def stop(self) -> None:
         """Stop the thread and finalise every arm's recording."""
         self._stop.set()
+        self.stepping.stop()
         if self._thread is not None:  # its tick ends first (never closed under it: index.json stays whole)
             self._thread.join(timeout=60)
             if self._thread.is_alive():

@@ -114,11 +114,11 @@ class Pacing:
             return f"3D view at {self.scene_rate:.0f} Hz to keep the physics in real time."
         return f"Clock at {self.speed:g}x real time, kept {self.rtf:.2f}; 3D view {self.scene_rate:.0f} Hz."
 
-    def status(self, t: float, paused: bool, dragging: bool, saturated: int) -> str:
-        """The status of the page, always two lines of the panel: the clock and the arms, then the speed
-        (speed_text; paused, what the clock will do when it goes on)."""
+    def status(self, t: float, paused: bool, dragging: bool, saturated: int, step: str = "") -> str:
+        """The status of the page, two lines of the panel: the clock and the arms, then the speed (speed_text;
+        paused, what the clock will do when it goes on); a third, `step`, while the arms run the reference step."""
         clock = (f"t = {t:.1f} s, {self.arms} arm{'s' if self.arms > 1 else ''}, saturated steps {saturated}"
                  f"{', dragging' if dragging else ''}.")
         slowed = " (slowed)" if self.slowed else " real time"
         speed = f"Paused; the clock goes on at {self.speed:g}x{slowed}." if paused else self.speed_text()
-        return f"{clock}  \n{speed}"
+        return f"{clock}  \n{speed}" + (f"  \n{step}" if step else "")

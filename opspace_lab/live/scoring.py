@@ -191,3 +191,10 @@ class PlotHistory:
 
     def trace_points(self) -> np.ndarray:
         return self.trace.array()
+
+
+def leaderboard(arms) -> tuple[tuple[int, int | str, float | None], ...]:
+    """(arm, controller, RMS position error [m] over the last whole task cycle) of live Arms, best first, unscored
+    last (the page's leaderboard)."""
+    rows = [(a.index, a.settings.controller, a.score.last) for a in arms]
+    return tuple(sorted(rows, key=lambda r: (r[2] is None, r[2] or 0.0)))

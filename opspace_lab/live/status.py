@@ -96,6 +96,7 @@ class LabStatus:
     leaderboard: tuple[tuple[int, Controller, float | None], ...]  # (arm, controller, RMS [m]) best first
     course: CourseStatus | None  # the lesson being taught
     generation: int  # the arms' generation: the page draws a new row when it changes
+    step: str  # "compiled", or "reference" while the compiled step is built (model.compiled, live/stepping.py)
 
 
 @dataclass(frozen=True)

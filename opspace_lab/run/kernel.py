@@ -346,51 +346,10 @@ def blank_par() -> np.ndarray:
 
 
 
-STAGES = (sense_stage, finish_stage, reference_stage)
+STAGES = (sense_stage, finish_stage, reference_stage)  # the compiled step (run.build builds it)
 _SIGNATURES = ("int64(int64[::1], float64[::1], int64[::1])",
                "int64(int64[::1], float64[::1], int64[::1], int64, int64, int64)",
                "none(int64[::1], float64[::1], int64)")
-first_use: dict | None = None  # what the process's first bind loaded or compiled, and how long it took
-SAY_COMPILING = 3.0  # [s] a first bind still busy after this long is compiling: it says so on stderr
-
-
-def ensure_compiled() -> dict:
-    """The stages ready in this process (once: their tables' types never change, so one signature each): loaded
-    from numba's cache, or compiled where the cache has none (minutes, once per installation: said on stderr).
-    Returns, and keeps in `first_use`, what was loaded and what compiled and the seconds it took; logged at INFO."""
-    global first_use
-    if first_use is None:
-        import logging
-        import sys
-        import threading
-        import time
-
-        t0 = time.perf_counter()
-        loaded: list[str] = []  # the stages' names
-        compiled: list[str] = []
-        notice = threading.Timer(SAY_COMPILING, print, ("opspace-lab: compiling the closed-loop step (once per "
-                                                        "installation, a minute or two)...",), {"file": sys.stderr})
-        notice.daemon = True
-        notice.start()  # said only if loading from numba's cache takes longer than that
-        try:
-            for f, sig in zip(STAGES, _SIGNATURES):
-                misses = sum(f.stats.cache_misses.values())
-                f.compile(sig)
-                (compiled if sum(f.stats.cache_misses.values()) > misses else loaded).append(f.__name__)
-        finally:
-            notice.cancel()
-        first_use = {"loaded": loaded, "compiled": compiled, "seconds": time.perf_counter() - t0}
-        if compiled:
-            print(f"opspace-lab: the closed-loop step {describe_first_use()}", file=sys.stderr)
-        logging.getLogger("opspace_lab").info("the closed-loop step: %s", describe_first_use())
-    return first_use
-
-
-def describe_first_use() -> str:
-    """One line: what this process's first run loaded or compiled of the step, and in how many seconds."""
-    u = first_use or {}
-    parts = [f"{what} {', '.join(u[what])}" for what in ("compiled", "loaded") if u.get(what)]
-    return (" and ".join(parts) + f" (numba) in {u['seconds']:.2f} s") if u else "not bound yet"
 
 
 # numba's cache follows the sources the stages compile in (model.compiled)

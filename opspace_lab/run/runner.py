@@ -42,6 +42,7 @@ from .kernel import (
     finish_stage,  # the step's flags as names of this module: no lookup per step
     sense_stage,
 )
+from .step import prepare
 
 BLEND = 0.2  # [s] cross-fade of a controller switch
 UNUSUAL = REFILL | LAW_FAILED | 15  # a step's status bits beyond SATURATED: Runner._unusual
@@ -103,6 +104,7 @@ class Runner:
     def __init__(self, robot: Robot, preset: Preset, controller, gains: Gains, task: Task,
                  params: str | None = None, seed: int = 0, push: Push | None = None,
                  replay: PushReplay | None = None):
+        prepare()  # the process's step, chosen before any of its functions runs (compiled or reference)
         self.robot, self.preset, self.seed, self.push, self.replay = robot, preset, seed, push, replay
         self.sim = Simulation(robot, plant_params(robot, preset, seed), preset.payload,
                               param_set(robot, preset.plant_friction),
@@ -320,8 +322,7 @@ class Runner:
 
     def _bind(self, log: StepLog) -> None:
         """The compiled step's tables (run.kernel) for the present plant, sensing, law, task and `log`; the
-        process's first bind loads (or compiles) the stages: kernel.first_use says which and how long it took."""
-        kernel.ensure_compiled()
+        step is chosen before (step.prepare: compiled, or the reference step)."""
         self._perturbation[:] = self.sim.perturbation()
         self._perturbed = self.sim.push_active
         tables, self._mode, self._meas = bind(self, log)

@@ -1,6 +1,7 @@
 """`opspace-lab serve`: the checks before the lab starts (port, token, origins, the address it binds: preflight;
-recordings folder, parameter files), the kernels loaded, the Lab and its LabApp on a viser server behind the door
-(door.py), what the terminal says (the URLs, the watchers' QR code; never the token), the orderly shutdown."""
+recordings folder, parameter files), the step chosen (compiled, or the reference step while it is built), the Lab
+and its LabApp on a viser server behind the door (door.py), what the terminal says (the URLs, the watchers' QR
+code; never the token), the orderly shutdown."""
 
 from __future__ import annotations
 
@@ -12,13 +13,14 @@ from pathlib import Path
 
 import viser
 
-from ..live.lab import Lab
+from ..live.lab import Lab, parse_controllers
 from ..live.status import Teaching
 from ..model.robot import Robot, load_robot
 from ..record.writer import MAX_RECORDING_GB
+from ..run.step import Builder, Progress, bar
 from .app import LabApp
 from .door import Door
-from .preflight import check_bind, check_origins, check_token, warm_up
+from .preflight import check_bind, check_origins, check_token
 from .reach import interface_addresses, qr_text, served_hosts
 
 
@@ -115,13 +117,19 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
         print(warning, flush=True)
     if lesson is not None and lesson not in (syllabus or {}):
         raise ValueError(f"lesson {lesson!r}: allowed {', '.join(syllabus or {}) or 'none (no syllabus given)'}")
-    warm_up(robot, controllers or (5,))  # before the first segment and the page: no compile in the lab's time
+    parse_controllers(controllers or (5,))  # a bad value is an error at once, before anything starts
+    builder = choose_step()
     done = threading.Event()
     if block:  # from here a SIGTERM or Ctrl-C waits for the lab to be up, then shuts it down in order
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: done.set())
-    lab = Lab(robot, controllers or (5,), recordings, max_recording_gb=max_recording_gb, syllabus=syllabus,
-              lesson=lesson)
+    try:
+        lab = Lab(robot, controllers or (5,), recordings, max_recording_gb=max_recording_gb, syllabus=syllabus,
+                  lesson=lesson, build=builder)
+    except BaseException:
+        if builder is not None:
+            builder.stop()
+        raise
     try:
         app, server = _open(lab, host, port, models, token, allow_origins)
     except BaseException:
@@ -135,6 +143,31 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
         pass
     shutdown(app, lab, server)
     return None
+
+
+def choose_step() -> Builder | None:
+    """The arms' step (run.step.prepare), said in the terminal: the compiled step from numba's cache, or, after
+    a fresh install, the reference step at once while a child process builds the compiled one (run.step.Builder;
+    the lab takes it over when it is done, live/stepping.py). Returns that build, or None."""
+    from ..model import compiled
+    from ..run import step
+
+    step.prepare(say=False)
+    if compiled.running() == compiled.COMPILED:
+        print(f"the closed-loop step: compiled ({step.describe_first_use()})", flush=True)
+        return None
+    if step.step_choice() == "reference":
+        print("the closed-loop step: the reference step (OPSPACE_LAB_STEP=reference)", flush=True)
+        return None
+    print("the closed-loop step: the reference step (Python) from the start, while numba compiles the step in the "
+          "background (once per installation, 2-3 minutes on two cores); the arms take it over when it is done",
+          flush=True)
+
+    def said(p: Progress) -> None:
+        print(f"  compiling {bar(p.done, p.total, p.what)}" if p.done < p.total else "  compiled: full speed",
+              flush=True)
+
+    return Builder(on_progress=said)
 
 
 def _open(lab: Lab, host: str, port: int, models, token, allow_origins) -> tuple[LabApp, viser.ViserServer]:

@@ -1,13 +1,10 @@
 """What `serve` checks before it opens anything, each an error that names the value and what is allowed (the
-command line exits 2 with it): the instructor token, the --allow-origin values, the address and port it binds;
-and the compiled kernels, loaded (or compiled, once after an install) before the lab opens its first recording
-segment and its page, with the time it took said in the terminal."""
+command line exits 2 with it): the instructor token, the --allow-origin values, the address and port it binds."""
 
 from __future__ import annotations
 
 import errno
 import socket
-import time
 from urllib.parse import urlsplit
 
 from .gate import MIN_TOKEN
@@ -65,19 +62,3 @@ def check_bind(host: str, port: int) -> None:
                 raise ValueError(f"--host {host!r}: cannot listen on {address[0]} port {port} ({err.strerror}); "
                                  "give an address of this machine (ip addr shows them), 127.0.0.1 or 0.0.0.0"
                                  ) from None
-
-
-def warm_up(robot, controllers) -> float:
-    """Step a throwaway lab of the same arms (no recording) once, so that every kernel they use is compiled or
-    loaded from numba's cache (`@njit(cache=True)`, beside each module) before the lab opens; prints what it
-    does and how long it took. Returns the seconds."""
-    from ..live.lab import Lab
-
-    print("preparing the controllers' compiled kernels (numba: the first start after an install compiles them, "
-          "about a minute on two cores; later starts load them from the cache) ...", flush=True)
-    t0 = time.monotonic()
-    Lab(robot, controllers, recordings=None).tick(2)
-    took = time.monotonic() - t0
-    print(f"  kernels ready in {took:.1f} s" + (" (compiled now, cached for the next start)" if took > 5 else ""),
-          flush=True)
-    return took

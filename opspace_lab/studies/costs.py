@@ -252,7 +252,7 @@ def step_stages(controller=5, preset: str = "ideal", task: str = "figure8_slow",
 def run_costs(task: str = "figure8_slow", controller=5, preset: str = "ideal", repeats: int = 5,
               short_runs: int = 20, short: float = 1.0) -> dict:
     """What a whole run costs beyond its steps, from interleaved repeats in one process (the first run of the
-    process comes before them: it loads the set-up, kernel.first_use): each repeat times one whole run_experiment
+    process comes before them: it loads the set-up, step.first_use): each repeat times one whole run_experiment
     of `task` (set-up, steps, result), the same number of Runner.step calls on a runner built beforehand, and as
     many bare mj_steps; then `short_runs` runs of `short` seconds each. Medians; whole / steps is the set-up's
     bill, setup_ms the whole run's time beyond its steps."""
@@ -262,12 +262,12 @@ def run_costs(task: str = "figure8_slow", controller=5, preset: str = "ideal", r
     from ..control.tasks import get_task
     from ..model.robot import load_robot
     from ..plant.presets import get_preset
-    from ..run import kernel
     from ..run.runner import Runner, StepLog
+    from ..run.step import describe_first_use
 
     t0 = time.perf_counter()
     run_experiment(task, controller=controller, preset=preset, duration=0.01)  # the process's first run
-    first = (time.perf_counter() - t0, kernel.describe_first_use())
+    first = (time.perf_counter() - t0, describe_first_use())
     robot, spec = load_robot(), get_task(task)
     n_steps = len(run_experiment(task, controller=controller, preset=preset).t)
     runner = Runner(robot, get_preset(preset), controller, gains_for(controller, spec.setting, robot), spec)
