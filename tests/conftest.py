@@ -20,9 +20,49 @@ os.environ["OPSPACE_LAB_STEP"] = "compiled"
 LONGEST_FIRST = ("test_readme.py", "test_viewer.py", "test_threats.py")
 
 
+# The slow tier: each test here took 10 s or more of a quiet two-core machine beside the other worker (measured
+# 2026-12-25, `--durations`; docs/performance.md#the-test-suite). `pytest -m "not slow and not browser"` leaves them
+# out: the contributor's loop, with every module's own tests and the paper's identities in it.
+SLOW = {
+    "test_readme.py::test_every_documented_command_runs",  # 355-470 s: every command of the pages
+    "test_build.py::test_a_cold_serve_moves_the_arm_at_once_and_takes_the_compiled_step_over",  # a cold build
+    "test_build.py::test_short_commands_on_a_cold_cache_run_the_reference_step",  # 40 s: three commands, cold
+    "test_threats.py::test_dns_rebinding_and_foreign_pages_are_refused_at_the_handshake",  # 80 s
+    "test_threats.py::test_bound_to_every_interface_it_prints_each_address_and_a_qr_code_and_never_the_token",
+    "test_threats.py::test_allow_origin_adds_a_page_and_a_name",  # 40 s
+    "test_threats.py::test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_students_qr_code",
+    "test_threats.py::test_every_message_type_viser_defines_sent_by_a_watcher_leaves_the_lab_untouched",  # 21 s
+    "test_threats.py::test_a_flood_of_switches_then_sigterm_leaves_index_and_files_consistent",  # 11 s
+    "test_threats.py::test_markdown_in_a_refused_value_or_a_notice_is_shown_as_text_in_the_page",  # 11 s
+    "test_viewer.py::",  # 47-49 s each: rerun's web viewer in Chromium
+    "test_lessons.py::test_every_claim_of_every_lesson_holds",  # 24 s: every lesson's every step
+    "test_own_controller.py::test_check_law_passes_example_07_with_the_numbers_of_controller_5",  # 24 s
+    "test_own_controller.py::test_push_sweep_and_effects_take_a_law",  # 23 s
+    "test_own_controller.py::test_check_law_shows_what_the_naive_law_lacks",  # 16 s
+    "test_own_controller.py::test_run_law_names_it_in_its_result_and_recording",  # 10 s
+    "test_compiled_cache.py::test_one_compile_per_install_is_shared_by_every_command",  # 21 s
+    "test_segments.py::test_serve_on_a_full_disk_exits_0_on_sigterm",  # 19 s
+    "test_segments.py::test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_reads",  # 10 s
+    "test_identify.py::test_identify_cli_collect_fit_report",  # 16 s
+    "test_guest.py::test_the_command_line_says_one_line_and_exits_2_for_a_load_that_hangs_or_exits",  # 13 s
+    "test_guest.py::test_a_law_that_hangs_or_exits_at_its_first_call_is_refused_at_load",  # 12 s
+    "test_bench.py::test_sweep_is_identical_on_a_process_pool_and_a_dask_cluster",  # 12 s
+    "test_family.py::test_the_family_grid_is_identical_on_a_process_pool_and_a_dask_cluster",  # 10 s
+    "test_classroom.py::test_a_watchers_refusal_is_said_in_its_one_line_and_over_its_view_for_the_notices_lifetime",
+}
+
+
+def _is_slow(item) -> bool:
+    node = f"{item.path.name}::{item.originalname}"
+    return any(node == s or (s.endswith("::") and node.startswith(s)) for s in SLOW)
+
+
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+    for item in items:
+        if _is_slow(item):
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")

@@ -216,37 +216,14 @@ def test_the_build_progress_bar():
     assert bar(7, 7, "") == "[####################] 7 of 7: done"
 
 
-@pytest.mark.slow
-def test_a_cold_build_compiles_each_part_once_with_the_types_the_step_uses(tmp_path, spawn):
-    """`python -m opspace_lab.run.build` on an empty cache: one line per part, in order, and each law kernel
-    compiled once, with the signature of build.SIGNATURES (compiling the stages after them added none); then
-    `opspace-lab compile` finds it all in the cache, and `run --json` runs the compiled step."""
-    env = _cold(tmp_path)
-    rc, out, err = spawn.run([sys.executable, "-m", "opspace_lab.run.build"], 1200, env=env)
-    assert rc == 0, err
-    lines = out.splitlines()
-    assert [line.split(" ", 2)[:2] for line in lines] == [[str(i), "7"] for i in range(8)]
-    assert lines[1].endswith("controllers 4-8 (eqs. 38-66)")
-    probe = ("import json\nfrom opspace_lab.control import kernels as K\nfrom opspace_lab.run import build\n"
-             "build.build()\nprint(json.dumps({n: [len(getattr(K, n).signatures), "
-             "sum(getattr(K, n).stats.cache_misses.values())] for n in build.SIGNATURES}))")
-    rc, out, err = spawn.run([sys.executable, "-c", probe], 600, env=env)
-    assert rc == 0, err
-    assert json.loads(out) == {name: [1, 0] for name in build.SIGNATURES}  # loaded, one signature each
-    rc, out, err = spawn.run([OPSPACE_LAB, "compile"], 600, env=env)
-    assert rc == 0 and "the compiled step (ready" in out, err
-    rc, out, err = spawn.run([OPSPACE_LAB, "run", "--task", "step", "--json"], 600, env=env)
-    assert rc == 0 and json.loads(out)["step"] == "compiled", err
-
-
-@pytest.mark.slow
 def test_a_cold_serve_moves_the_arm_at_once_and_takes_the_compiled_step_over(tmp_path, spawn):
     """`serve` on an empty cache: its URL and a moving arm come before the compile ends (the page's status line
     says "Reference step (Python) while compiling", its clock passes t = 1 s), the terminal shows the build part
-    by part, and when it ends the page says "Compiled: full speed" and the arm goes on."""
+    by part, and when it ends the page says "Compiled: full speed" and the arm goes on. The cache it built then
+    holds each law kernel once, with the types the step calls it with, and every command loads it."""
     import re
 
-    from tests.conftest import LineReader
+    from tests.conftest import LineReader, kill_group
     from tests.support import Client, free_port
 
     port = free_port()
@@ -258,8 +235,8 @@ def test_a_cold_serve_moves_the_arm_at_once_and_takes_the_compiled_step_over(tmp
     client = Client(port, keep=True)
 
     def texts():
-        return [v for m in list(client.received) if m.get("type") == "GuiUpdateMessage"
-                for v in m.get("updates", {}).values() if isinstance(v, str)]  # the status line's markdown
+        return [v.replace("\\", "") for m in list(client.received) if m.get("type") == "GuiUpdateMessage"
+                for v in m.get("updates", {}).values() if isinstance(v, str)]  # the status line's markdown, unescaped
 
     def clock() -> float:
         found = [float(x) for v in texts() for x in re.findall(r"t = (\d+\.\d) s", v)]
@@ -271,8 +248,26 @@ def test_a_cold_serve_moves_the_arm_at_once_and_takes_the_compiled_step_over(tmp
     assert wait_for(lambda: any("Compiled: full speed" in v for v in texts()), timeout=1500), out.text()
     t = clock()
     assert wait_for(lambda: clock() > t + 1.0, timeout=120)  # the arm goes on, compiled
-    assert "compiled: full speed" in out.text()
+    text = out.text()
+    assert "compiled: full speed" in text
+    parts = [line.split("] ", 1)[1] for line in text.splitlines() if line.startswith("  compiling [")]
+    assert [p.split(":")[0] for p in parts] == [f"{i} of 7" for i in range(7)], parts  # part by part, in order
     client.close()
+    kill_group(proc)
+    # what it built: each law kernel compiled once, for the types of build.SIGNATURES (neither the stages nor the
+    # calls from Python compiled it again: one entry in its cache index); a build now loads everything
+    env = _cold(tmp_path)
+    probe = ("import json\nfrom opspace_lab.control import kernels as K\nfrom opspace_lab.run import build\n"
+             "entries = {n: len(getattr(K, n)._cache._cache_file._load_index()) for n in build.SIGNATURES}\n"
+             "build.build()\nprint(json.dumps([entries, {n: sum(getattr(K, n).stats.cache_misses.values()) "
+             "for n in build.SIGNATURES}]))")
+    rc, out_, err = spawn.run([sys.executable, "-c", probe], 600, env=env)
+    assert rc == 0, err
+    assert json.loads(out_) == [{name: 1 for name in build.SIGNATURES}, {name: 0 for name in build.SIGNATURES}]
+    rc, out_, err = spawn.run([OPSPACE_LAB, "compile"], 600, env=env)
+    assert rc == 0 and "the compiled step (ready" in out_, err
+    rc, out_, err = spawn.run([OPSPACE_LAB, "run", "--task", "step", "--json"], 600, env=env)
+    assert rc == 0 and json.loads(out_)["step"] == "compiled", err
 
 
 @pytest.mark.parametrize("m", [3, 6])

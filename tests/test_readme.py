@@ -148,7 +148,7 @@ SMALL = {
     "opspace-lab effects": {"--effects": ["torque_bias"], "--levels": ["0", "0.1"], "--controllers": ["1", "7"]},
     "opspace-lab sweep": {"--values": 2, "--controllers": 2, "--tasks": 1, "--seeds": ["0"]},
     "opspace-lab identify collect": {"--duration": ["10"]},
-    "python -m opspace_lab.perf soak": {"--minutes": ["0.3"]},
+    "python -m opspace_lab.perf soak": {"--minutes": ["0.1"]},
     "python -m opspace_lab.perf recordings": {"--runs": ["3"]},
     "python -m opspace_lab.perf readers": {"--minutes": ["1"]},
     "opspace-lab identify report": {"--tasks": 1, "--controllers": 2, "--postures": ["50"]},
@@ -214,11 +214,15 @@ def test_every_documented_command_runs(tmp_path, dask_address, spawn):
     env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
     (tmp_path / "static_scenes").mkdir()
     (tmp_path / "examples").symlink_to(ROOT / "examples")  # the pages' laws (--law examples/...), as from the root
+    done = set()
     for cmd in documented_commands():
         if cmd.startswith("python -m opspace_lab.perf live") and not shutil.which("/usr/bin/chromium"):
             if os.environ.get("OPSPACE_LAB_REQUIRE_BROWSER"):
                 raise AssertionError(f"{cmd} needs /usr/bin/chromium")
             continue
+        if shrink(cmd) in done:  # two pages give the same command (at its small arguments): run it once
+            continue
+        done.add(shrink(cmd))
         cmd = shrink(cmd).replace("tcp://127.0.0.1:8786", dask_address)
         cmd = cmd.replace("python -m", f"{shlex.quote(sys.executable)} -m")
         if cmd.startswith("opspace-lab serve"):

@@ -40,9 +40,13 @@ SIGNATURES = {
 
 
 def _law(name: str) -> Callable[[], object]:
+    """Compile a law kernel for its argument types, as a tuple: numba's cache keys an entry by the signature as
+    given, and a call from Python (a switch's cross-fade) looks the kernel up by its argument types."""
+    from numba.core.sigutils import normalize_signature
+
     from ..control import kernels
 
-    return lambda: getattr(kernels, name).compile(SIGNATURES[name])
+    return lambda: getattr(kernels, name).compile(normalize_signature(SIGNATURES[name])[0])
 
 
 def _stage(i: int) -> Callable[[], object]:
