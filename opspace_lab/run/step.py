@@ -62,8 +62,8 @@ class Builder:
         self._on_progress = on_progress
         self._t0 = time.monotonic()
         self._proc = subprocess.Popen([sys.executable, "-m", "opspace_lab.run.build"], stdout=subprocess.PIPE,
-                                      stderr=subprocess.PIPE, text=True, start_new_session=True,
-                                      env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                                      stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                                      env={**os.environ, "PYTHONUNBUFFERED": "1"})  # one pipe, read to its end
         threading.Thread(target=self._read, name="opspace-lab build", daemon=True).start()
 
     @property
@@ -71,17 +71,21 @@ class Builder:
         return self.finished.is_set() and not self.failed
 
     def _read(self) -> None:
-        assert self._proc.stdout is not None and self._proc.stderr is not None
+        from collections import deque
+
+        assert self._proc.stdout is not None
+        said: deque[str] = deque(maxlen=3)  # the child's last lines that are not progress (a failure's message)
         for line in self._proc.stdout:
             done, total, what = (line.rstrip("\n").split(" ", 2) + ["", ""])[:3]
             if done.isdigit() and total.isdigit():
                 self.progress = Progress(int(done), int(total), what)
                 if self._on_progress is not None:
                     self._on_progress(self.progress)
+            elif line.strip():
+                said.append(line.strip())
         rc = self._proc.wait()
         if rc != 0:
-            tail = self._proc.stderr.read().strip().splitlines()[-3:]
-            self.failed = f"the build exited {rc}: " + " | ".join(tail)
+            self.failed = f"the build exited {rc}: " + " | ".join(said)
         self.seconds = time.monotonic() - self._t0
         self.finished.set()
 
