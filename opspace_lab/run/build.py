@@ -97,7 +97,7 @@ class _Lock:
         import fcntl
 
         try:
-            self._file = open(_lock_path(), "w")  # noqa: SIM115 (held for the block)
+            self._file = open(_lock_path(), "w")  # held for the block
         except OSError:
             self._file = None
             return self
