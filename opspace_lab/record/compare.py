@@ -13,7 +13,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.components import MarkerShapeLike
 
-from .reader import METRICS, NORM, Recording, read_recording
+from .reader import METRICS, NORM, Recording, cut_note, read_recording
 from .writer import open_stream, plane_eye, release_streams
 
 # Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
@@ -209,6 +209,7 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
     rows = ["| run | label | controller | preset | model | from [s] | to [s] | RMS position [mm] | RMS orientation "
             "| saturated | diverged | invalid |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     labels: list[str] = []
+    notes: list[str] = []  # the runs that are not whole: truncated (torn) or not finalised, up to when they read
     short = short_labels([h.settings for h in heads])
     marked: set[tuple[str, float]] = set()  # (kind, time) of the marks sent (_send_marks)
     try:
@@ -224,12 +225,14 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
             rows.append(f"| {key} | {label} | {s['controller']} {s.get('controller_name', '')} | {s['preset']} "
                         f"| {s.get('params')} | {t[0]:.3f} | {t[-1]:.3f} | {1e3 * m['rms_position_m']:.3f} | {o} "
                         f"| {m['saturated']} | {m['diverged']} | {m['invalid']} |")
+            if cut_note(rec):
+                notes.append(f"note: {key} ({f.name}): {cut_note(rec)}")
             if merged is not None:
                 _send_run(merged, rec, key, label, color, i == 0)
                 _send_marks(merged, rec, top, marked)
             del rec
     finally:
-        table = f"task: {heads[0].settings['task']}\n" + "\n".join(rows)
+        table = f"task: {heads[0].settings['task']}\n" + "\n".join(rows + notes)
         if merged is not None:
             merged.log("table", rr.TextDocument(table, media_type="text/markdown"), static=True)
             merged.send_property("compare", rr.AnyValues(inputs=json.dumps([str(f) for f in files]),

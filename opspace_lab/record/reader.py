@@ -16,6 +16,7 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from ._rerun_compat import torn_prefix, warned_no_footer
+from .guard import cut_short, segment_file
 
 # What `inspect` and the metrics need: the full-rate error norms, the sparse saturation rows, events, settings.
 METRICS = ("/errors/position", "/errors/orientation", "/flags/saturated")
@@ -317,7 +318,7 @@ def _first_string(batch, name: str) -> str:
 
 def inspect_text(rec: Recording) -> str:
     """A run's settings and summary metrics, as a user checks them before comparing."""
-    s, m = rec.settings, rec.metrics()
+    s, m, short = rec.settings, rec.metrics(), cut_note(rec)
     g = s.get("gains", {})
     lines = [
         f"recording   {rec.path}" + (f"   (segment {s['segment']} of a live session)" if s.get("segment") else ""),
@@ -328,10 +329,7 @@ def inspect_text(rec: Recording) -> str:
         f"rates       control {s.get('control_rate')} Hz, physics {_num(s.get('physics_rate')):.0f} Hz",
         "gains       " + ", ".join(f"{k}={_fmt(g[k])}" for k in ("Kp", "Kd", "Ko", "Ka", "alpha") if k in g),
         f"samples     {len(rec.series.get('/errors/position', ([],))[0])} control steps to {m['sim_time_s']:.3f} s of "
-        f"sim time, {m['samples']} in the RMS window"
-        + ("   (torn: its last write was cut off, e.g. by a full disk; read up to its last whole message)"
-           if rec.extra.get("torn") else "" if rec.finalised
-           else "   (not finalised: the run was killed; data up to its last flush)"),
+        f"sim time, {m['samples']} in the RMS window" + (f"   ({short})" if short else ""),
         f"RMS position error     {m['rms_position_m']:.6f} m  ({1e3 * m['rms_position_m']:.3f} mm)" + _window(s),
     ]
     if m["rms_orientation"] is not None:
@@ -357,6 +355,22 @@ def inspect_text(rec: Recording) -> str:
     return "\n".join(lines)
 
 
+def cut_note(rec: Recording) -> str:
+    """"" for a whole recording, else what is cut off and up to when it reads (guard.cut_short), with the end its
+    session's index gives a live segment."""
+    live = rec.settings.get("live") and not (rec.finalised and not rec.extra.get("torn"))
+    return cut_short(rec, _index_end(rec.path) if live else None)
+
+
+def _index_end(path: Path) -> float | None:
+    """A live segment's end as its session's index.json says (None: no index there, or no end in it)."""
+    try:
+        ends = [g.get("t_end") for g in _index_segments(path.parent / "index.json") if g["file"] == path.name]
+    except ValueError:
+        return None
+    return float(ends[0]) if ends and isinstance(ends[0], (int, float)) else None
+
+
 def _window(s: dict) -> str:
     lo, hi = s.get("window", [0.0, 1e9])
     if s.get("live"):
@@ -365,20 +379,16 @@ def _window(s: dict) -> str:
 
 
 def session_text(folder: str | Path) -> str:
-    """A live session's folder: its segments, from index.json (or from the files' own settings without one)."""
+    """A live session's folder: its segments, from index.json (or from the files' own settings without one). An
+    entry naming a file outside the folder is a bad index (ValueError); a segment the index does not vouch for
+    (open, or a size other than the index's) is read from its file, and one that is not whole says so."""
     folder = Path(folder)
     index = folder / "index.json"
+    notes: list[str] = []
     if index.is_file():
-        segs = _index_segments(index)
+        segs = [_indexed_segment(folder, index, g, notes) for g in _index_segments(index)]
     else:
-        segs = []
-        for f in sorted(folder.glob("*.rrd")):
-            rec = read_recording(f, views=False, norms_only=True)
-            t = rec.series.get("/errors/position", (np.zeros(1),))[0]
-            segs.append({"file": f.name, "task": rec.settings["task"], "controller": rec.settings["controller"],
-                         "controller_name": rec.settings.get("controller_name", ""), "preset": rec.settings["preset"],
-                         "t_start": float(t[0]), "t_end": float(t[-1]),
-                         "rms_position_m": rec.metrics()["rms_position_m"], "started_by": "?"})
+        segs = [_file_segment(f, notes) for f in sorted(folder.glob("*.rrd"))]
     if not segs:
         raise ValueError(f"{folder}: a folder with no segments (.rrd files or index.json)")
     lines = [f"session     {folder}  ({len(segs)} segments" + ("" if index.is_file() else ", no index.json") + ")",
@@ -389,7 +399,34 @@ def session_text(folder: str | Path) -> str:
         lines.append(f"| {g['file']} | {g['task']} | {g['controller']} {g.get('controller_name', '')} | {g['preset']} "
                      f"| {_num(g.get('t_start')):.3f} | {_num(g.get('t_end')):.3f} | "
                      f"{'-' if rms is None else f'{1e3 * _num(rms):.3f}'} | {g.get('started_by', '')} |")
-    return "\n".join(lines)
+    return "\n".join(lines + notes)
+
+
+def _indexed_segment(folder: Path, index: Path, g: dict, notes: list[str]) -> dict:
+    """An index entry's row: the index's own figures where its closed segment's file has the size it wrote, else
+    what the file holds (a note says when it is not whole, or missing)."""
+    path = segment_file(folder, index, g["file"])
+    if not path.is_file():
+        notes.append(f"note        {g['file']}: no such file in the session folder (the index's figures)")
+        return g
+    if not g.get("open") and g.get("bytes") and path.stat().st_size == g["bytes"]:
+        return g
+    end = _num(g["t_end"]) if isinstance(g.get("t_end"), (int, float)) else None
+    return {**g, **_file_segment(path, notes, end), "file": g["file"], "started_by": g.get("started_by", "")}
+
+
+def _file_segment(f: Path, notes: list[str], end: float | None = None) -> dict:
+    """A segment's row from its file's own settings and errors (a note for one that is not whole)."""
+    rec = read_recording(f, views=False, norms_only=True)
+    t = rec.series.get("/errors/position", (np.zeros(1),))[0]
+    short = cut_short(rec, end)
+    if short:
+        notes.append(f"note        {f.name}: {short}")
+    return {"file": f.name, "task": rec.settings["task"], "controller": rec.settings["controller"],
+            "controller_name": rec.settings.get("controller_name", ""), "preset": rec.settings["preset"],
+            "t_start": float(t[0]) if len(t) else 0.0, "t_end": float(t[-1]) if len(t) else 0.0,
+            "rms_position_m": rec.metrics()["rms_position_m"] if len(t) else None,
+            "started_by": rec.settings.get("started_by", "?")}
 
 
 def _fmt(v) -> str:
