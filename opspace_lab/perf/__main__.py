@@ -1,5 +1,5 @@
-"""`python -m opspace_lab.perf [recording|live|load|soak|recordings|readers|runs|guests]`: the benchmarks of this
-package's docstring, each printed as one report."""
+"""`python -m opspace_lab.perf [recording|live|load|soak|recordings|readers|runs|guests|flood|churn]`: the
+benchmarks of this package's docstring, each printed as one report."""
 
 from __future__ import annotations
 
@@ -20,15 +20,20 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m opspace_lab.perf", description=perf.__doc__.split("\n\n")[0])
     parser.add_argument("what", nargs="?", default="recording",
-                        choices=("recording", "live", "load", "soak", "recordings", "readers", "runs", "guests"),
+                        choices=("recording", "live", "load", "soak", "recordings", "readers", "runs", "guests",
+                                 "flood", "churn"),
                         help="recording: its cost per step (default); live: the browser lab's real-time factor with "
                              "browsers; load: the same with many websocket clients; soak: a live session's memory, "
                              "threads and disk; recordings: threads over many recorded runs; readers: inspect and "
                              "compare on an hour of session; runs: whole runs against their steps and bare mj_steps "
-                             "(the set-up's bill); guests: a live lab beside laws that misbehave (control.guest)")
+                             "(the set-up's bill); guests: a live lab beside laws that misbehave (control.guest); "
+                             "flood: one laptop's flood against the lab's clock and the instructor's Pause; churn: "
+                             "threads and memory after clients come and go")
     parser.add_argument("--minutes", type=float, default=None,
                         help="soak: the session's length (default 10); readers: the file's (default 60)")
     parser.add_argument("--runs", type=int, default=200, help="recordings: recorded runs")
+    parser.add_argument("--busy", type=int, default=0, help="flood: busy loops beside the lab")
+    parser.add_argument("--silent", type=int, default=700, help="flood: the laptop's silent websockets")
     parser.add_argument("--clients", type=int, default=25, help="load: websocket clients")
     parser.add_argument("--repeats", type=int, default=5, help="recording: interleaved runs of each kind")
     parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
@@ -58,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
         return _runs(args)
     if args.what == "guests":
         return _guests()
+    if args.what in ("flood", "churn"):
+        return _flood(args)
     if args.what == "recordings":
         r = many_recordings(args.runs)
         print(f"{r['runs']} recorded runs in one process: " + ", ".join(
@@ -90,6 +97,27 @@ def main(argv: list[str] | None = None) -> int:
     print(f"recording cost: attributed            {100 * r['attributed']:7.1f} % of a step")
     print(f"recording cost: difference of medians {100 * r['difference']:7.1f} % of a step   "
           f"(file {r['file_MB']:.1f} MB)")
+    return 0
+
+
+def _flood(args) -> int:
+    """perf flood and perf churn (perf/flood.py)."""
+    from .flood import churn, flood
+
+    if args.what == "churn":
+        r = churn(clients=args.clients, seconds=args.seconds)
+        print(f"{r['clients']} clients coming and going for {r['seconds']:g} s a round: " + "; ".join(
+            f"{what}: {threads} threads, RSS {mb:.0f} MB" for what, threads, mb in r["marks"]))
+        return 0
+    if args.busy < 0 or args.silent < 0:
+        raise SystemExit(f"--busy and --silent take integers >= 0, got {args.busy} and {args.silent}")
+    r = flood(seconds=args.seconds, busy=args.busy, silent=args.silent)
+    q, f = r["quiet"], r["flooded"]
+    print(f"one laptop ({r['flooders']} camera flooders, {r['silent']} silent websockets; the lab took "
+          f"{f['flooders_taken']} and {f['silent_taken']}, refused {f['refused']}, closed {f['closed']}) beside "
+          f"{r['busy']} busy loops, {r['seconds']:g} s each: real-time factor {q['rtf']:.3f} -> {f['rtf']:.3f} "
+          f"(ratio {r['rtf_ratio']:.3f}); the instructor's Pause shown in {max(q['pause_s']):.3f} s -> "
+          f"{max(f['pause_s']):.3f} s at most (of {len(f['pause_s'])} tries)")
     return 0
 
 

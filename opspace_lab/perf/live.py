@@ -157,9 +157,10 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
             "per_plant_step": cpu / (plant_steps * bare_s)}
 
 
-def _client(port: int, kp: str, stop) -> None:
-    """One websocket client in viser's protocol: its camera once, then a gain change (Kp) every 0.2 s until
-    `stop` is set; what the server sends is read and dropped."""
+def _client(port: int, kp: str, stop, address: str = "127.0.0.1") -> None:
+    """One websocket client in viser's protocol from source `address` (a loopback alias stands for a machine of
+    its own: the lab takes a few connections per address, server/addresses.py): its camera once, then a gain
+    change (Kp) every 0.2 s until `stop` is set; what the server sends is read and dropped."""
     import threading
 
     import msgpack
@@ -167,7 +168,8 @@ def _client(port: int, kp: str, stop) -> None:
     from websockets.sync.client import connect
     from websockets.typing import Subprotocol
 
-    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[Subprotocol(f"viser-v{viser.__version__}")], max_size=None)
+    ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[Subprotocol(f"viser-v{viser.__version__}")], max_size=None,
+                 source_address=(address, 0))
     ws.send(msgpack.packb({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4],
                            "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
                            "look_at": [0.3, 0.3, 0], "up_direction": [0, 0, 1]}))
@@ -201,7 +203,8 @@ def load(clients: int = 25, seconds: float = 15.0, record: bool = True) -> dict:
         app, lab, server = serve("127.0.0.1", port, recordings=tmp if record else None, block=False)
         kp = handle_uuid(app.gains["Kp"])
         rss0 = rss_mb()
-        threads = [threading.Thread(target=_client, args=(port, kp, stop), daemon=True) for _ in range(clients)]
+        threads = [threading.Thread(target=_client, args=(port, kp, stop, f"127.0.2.{i % 250 + 1}"), daemon=True)
+                   for i in range(clients)]  # each client a machine of its own
         for t in threads:
             t.start()
         deadline = time.monotonic() + 60.0

@@ -46,8 +46,9 @@ def open_server(host: str, port: int, on_request: Callable, connection_class: ty
     and websocket handshake before viser's own handler (a websockets Response refuses it: the page or socket gets
     that and nothing else), (ii) makes each connection a `connection_class` (a subclass of websockets'
     ServerConnection, e.g. one whose recv() filters frames) and (iii) takes messages of at most `max_size` bytes
-    (a larger one closes the connection, 1009). viser starts its server inside its constructor by calling
-    websockets.asyncio.server.serve through the module attribute; the attribute is swapped for that call only."""
+    (a larger one closes the connection, 1009); no response carries a Server header. viser starts its server
+    inside its constructor by calling websockets.asyncio.server.serve through the module attribute; the attribute
+    is swapped for that call only."""
     real = ws_server.serve
 
     def serve(handler, *args, **kwargs):
@@ -59,7 +60,8 @@ def open_server(host: str, port: int, on_request: Callable, connection_class: ty
                 return refused
             return viser_http(connection, request) if viser_http is not None else None
 
-        kwargs.update(process_request=process_request, create_connection=connection_class, max_size=max_size)
+        kwargs.update(process_request=process_request, create_connection=connection_class, max_size=max_size,
+                      server_header=None)  # no response names the server's software
         return real(handler, *args, **kwargs)
 
     with _OPENING:

@@ -18,6 +18,7 @@ from ..live.status import Teaching
 from ..model.robot import Robot, load_robot
 from ..record.writer import MAX_RECORDING_GB
 from ..run.step import Builder, Progress, bar
+from .addresses import Budgets
 from .app import LabApp
 from .door import Door
 from .preflight import check_bind, check_origins, check_token
@@ -54,7 +55,8 @@ def bind_warning(host: str, token: str | None = None) -> str | None:
         return (f"WARNING: serving on {host}: anyone who can reach this machine on the network can watch; only a "
                 "browser that enters the instructor token drives the arm.")
     return (f"WARNING: serving on {host} without an instructor token: anyone who can reach this machine on the "
-            "network can drive the arm (serve --token T, or OPSPACE_LAB_TOKEN, lets only the instructor drive).")
+            "network can drive the arm (an instructor token, in OPSPACE_LAB_TOKEN, --token-file PATH or "
+            "--token-prompt, lets only the instructor drive).")
 
 
 def check_port(port) -> int:
@@ -94,13 +96,13 @@ def check_models(paths, robot: Robot, allow_inconsistent: bool = False) -> tuple
 def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | None = "recordings",
           robot: Robot | None = None, block: bool = True, models=(), token: str | None = None, allow_origins=(),
           allow_inconsistent: bool = False, max_recording_gb: float = MAX_RECORDING_GB, controllers=None,
-          syllabus: Mapping[str, Teaching] | None = None, lesson: str | None = None):
+          syllabus: Mapping[str, Teaching] | None = None, lesson: str | None = None, budgets: Budgets | None = None):
     """Start the lab; returns (app, lab, server) if not `block`, else runs until SIGINT / SIGTERM. models: extra
     parameter files for the model menu; token: the instructor token (None: every browser drives); allow_origins:
     other origins (scheme://host:port) whose pages may open the lab's websocket; max_recording_gb: the disk
     budget of the session's recordings; controllers: one arm per controller, side by side (None: one arm of
     controller 5); syllabus: the lessons the page's menu offers (lessons.live.syllabus); lesson: one of them to
-    open at (its first step's arms in place of `controllers`)."""
+    open at (its first step's arms in place of `controllers`); budgets: what one address may take (Budgets)."""
     import signal
 
     robot = robot or load_robot()
@@ -131,7 +133,7 @@ def serve(host: str = "127.0.0.1", port: int = 8080, recordings: str | Path | No
             builder.stop()
         raise
     try:
-        app, server = _open(lab, host, port, models, token, allow_origins)
+        app, server = _open(lab, host, port, models, token, allow_origins, budgets)
     except BaseException:
         lab.stop()
         raise
@@ -170,12 +172,13 @@ def choose_step() -> Builder | None:
     return Builder(on_progress=said)
 
 
-def _open(lab: Lab, host: str, port: int, models, token, allow_origins) -> tuple[LabApp, viser.ViserServer]:
+def _open(lab: Lab, host: str, port: int, models, token, allow_origins,
+          budgets: Budgets | None = None) -> tuple[LabApp, viser.ViserServer]:
     """The viser server behind the door (Host pinned to the addresses it is bound to), the lab's GUI on it, and
     what the terminal says: the URLs, the watchers' QR code, how the instructor drives (never the token)."""
     everywhere = host in ("0.0.0.0", "::")
     addresses = network_addresses(ipv6=host == "::") if everywhere else []
-    door = Door(served_hosts(host, addresses), allow_origins)
+    door = Door(served_hosts(host, addresses), allow_origins, budgets)
     server = door.open(host, port)
     bound = server.get_port()
     others = [] if is_loopback(host) else (addresses if everywhere else [host])
