@@ -72,14 +72,29 @@ def _duration(text: str) -> float:
 
 
 def _out_file(text: str) -> str:
-    """A file to write (checked before the work, not after it): not a folder, in a folder that exists."""
+    """A file to write (checked before the work, not after it): not a folder, in a folder that exists, where a
+    file can be created (not /proc)."""
     p = Path(text)
     if p.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r} is a folder; give a file path")
     if not p.parent.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r}: its folder {str(p.parent)!r} does not exist")
-    if not os.access(p.parent, os.W_OK):
-        raise argparse.ArgumentTypeError(f"{text!r}: its folder {str(p.parent)!r} cannot be written")
+    return _creatable(text)
+
+
+def _record_target(text: str) -> str:
+    """run --record: a path ending in .rrd (the file) or a folder (for a file named by the run), where the
+    recording can be created, checked before the run (rerun's writer would fail at its first write)."""
+    return _creatable(text, folder=not text.endswith(".rrd"))
+
+
+def _creatable(text: str, folder: bool = False) -> str:
+    from .record.writer import check_output
+
+    try:
+        check_output(text, folder=folder)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
     return text
 
 
@@ -159,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "goes on cycling and the step holds)")
     _add_knobs(run)
     run.add_argument("--json", action="store_true", help="print the result as JSON")
-    run.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR",
+    run.add_argument("--record", nargs="?", const="recordings", default=None, metavar="DIR", type=_record_target,
                      help="write a rerun recording to DIR (default ./recordings) or to a path ending in .rrd")
     run.set_defaults(func=cmd_run)
 
@@ -242,9 +257,15 @@ def build_parser() -> argparse.ArgumentParser:
                      help="parameter files (e.g. identify fit's) to offer in the GUI's model menu")
     srv.add_argument("--allow-inconsistent", action="store_true",
                      help="offer physically inconsistent parameter files too (e.g. OLS estimates, Appendix B)")
-    srv.add_argument("--token", default=os.environ.get("OPSPACE_LAB_TOKEN"),
-                     help="instructor token: only a browser that enters it drives the lab, every other one watches "
-                          "(default: $OPSPACE_LAB_TOKEN; none: every browser drives)")
+    token = srv.add_mutually_exclusive_group()
+    token.add_argument("--token-file", default=None, metavar="PATH",
+                       help="the instructor token is PATH's first line: only a browser that enters it drives the "
+                            "lab, every other one watches (default: $OPSPACE_LAB_TOKEN; none: every browser drives)")
+    token.add_argument("--token-prompt", action="store_true",
+                       help="type the instructor token at a prompt, twice, not shown (needs a terminal on stdin)")
+    token.add_argument("--token", default=None,
+                       help="the instructor token on the command line: it works, with a warning (the process list "
+                            "shows it to every local user); rather $OPSPACE_LAB_TOKEN, --token-file or --token-prompt")
     srv.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                      help="also accept the websocket from pages of ORIGIN (scheme://host:port); repeatable")
     srv.add_argument("--controllers", nargs="+", default=None, metavar="C",
@@ -305,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk = sub.add_parser("check-law", help="grade your own controller: the paper's properties, each PASS or FAIL with "
                                            "its number (docs/own-controller.md)")
     chk.add_argument("law", metavar="FILE.py:CLASS", help="the file and the class of your law")
-    chk.add_argument("--json", default=None, metavar="PATH", help="also write the card as JSON")
+    chk.add_argument("--json", type=_out_file, default=None, metavar="PATH", help="also write the card as JSON")
     chk.set_defaults(func=cmd_check_law)
 
     comp = sub.add_parser("compile", help="build the compiled closed-loop step into numba's cache now (once per "
@@ -716,9 +737,40 @@ def _run_status(res) -> int:
     return 0
 
 
+TOKEN_VARIABLE = "OPSPACE_LAB_TOKEN"
+TOKEN_ON_COMMAND_LINE = ("opspace-lab: warning: --token puts the instructor token on the command line, where the "
+                         "process list (ps) shows it to every local user of this machine; give it in "
+                         f"${TOKEN_VARIABLE}, in a file (--token-file PATH) or at a prompt (--token-prompt) instead")
+
+
+def serve_token(args, environ=None) -> str | None:
+    """serve's instructor token from one place: --token-file PATH (its first line), --token-prompt (typed, not
+    shown), --token T (with a warning: the process list shows T), else $OPSPACE_LAB_TOKEN; None: no instructor
+    mode. Checked as serve checks it (preflight.check_token) before any warning, so that a refusal is one line;
+    the token itself is never printed."""
+    from .server.preflight import check_token, token_from_file, token_from_prompt
+
+    environ = os.environ if environ is None else environ
+    token: str | None
+    warning: str | None
+    if args.token_file is not None:
+        token, warning = token_from_file(args.token_file)
+        check_token(token, f"the token of --token-file {args.token_file!r}")
+    elif args.token_prompt:
+        token, warning = check_token(token_from_prompt(), "the token typed at --token-prompt"), None
+    elif args.token is not None:
+        token, warning = check_token(args.token, "--token"), TOKEN_ON_COMMAND_LINE
+    else:
+        token, warning = check_token(environ.get(TOKEN_VARIABLE), f"${TOKEN_VARIABLE}"), None
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
+    return token
+
+
 def cmd_serve(args) -> int:
     from .server import serve
 
+    token = serve_token(args)
     laws = _laws(args)
     if laws and args.controllers == ["all"]:
         raise ValueError("--controllers all fills the lab's eight arms: name at most seven beside --law")
@@ -728,7 +780,7 @@ def cmd_serve(args) -> int:
     from .lessons import LESSONS
     from .lessons.live import syllabus
 
-    serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=args.token,
+    serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=token,
           allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent,
           max_recording_gb=args.max_recording_gb, controllers=controllers, syllabus=syllabus(LESSONS),
           lesson=args.lesson)

@@ -467,6 +467,9 @@ def make_bad_files(d: Path) -> None:
     (d / "empty.rrd").write_bytes(b"")
     (d / "garbage.npz").write_bytes(os.urandom(512))
     (d / "emptydir").mkdir(exist_ok=True)
+    (d / "folder.rrd").mkdir(exist_ok=True)  # a folder named as a recording
+    (d / "interrupts.py").write_text("raise KeyboardInterrupt  # at import, as a Ctrl-C would\n\n\nclass Law:\n"
+                                     "    def command(self, s):\n        return s.h\n")
     for name, doc in (("s_obj", "{}"), ("s_list", "[]"), ("s_seg_empty", '{"segments": [{}]}'),
                       ("s_seg_str", '{"segments": ["x"]}'), ("s_garbage", "xx{"), ("s_bad_segs", '{"segments": 3}')):
         (d / name).mkdir(exist_ok=True)
@@ -479,6 +482,7 @@ def make_bad_files(d: Path) -> None:
     rec.send_property("settings", rr.AnyValues(json=json.dumps({"controller": 5, "preset": "ideal"})))
     rec.log("/events", rr.TextLog("x"))
     rec.disconnect()
+    osl.run_experiment("step", duration=0.05, record=d / "ok.rrd")  # a good recording, for compare's -o
 
 
 def cli_cases(d: Path) -> list[tuple[tuple, str]]:
@@ -495,6 +499,14 @@ def cli_cases(d: Path) -> list[tuple[tuple, str]]:
         ((*run, "--duration", "-1"), "-1"), ((*run, "--duration", "0"), "'0'"), ((*run, "--duration", "abc"), "abc"),
         ((*run, "--duration", "0.05", "--record", f"{f}/plain_file/sub"), "plain_file"),
         ((*run, "--duration", "0.05", "--record", "/proc/x"), "/proc/x"),
+        ((*run, "--duration", "0.05", "--record", f"{f}/folder.rrd"), "folder.rrd"),
+        ((*run, "--duration", "0.05", "--record", "/proc/x.rrd"), "/proc/x.rrd"),
+        ((*run, "--duration", "0.05", "--record", "/proc"), "'/proc'"),
+        ((*run, "--duration", "0.05", "--record", "/proc/self/x.rrd"), "/proc/self/x.rrd"),
+        ((*run, "--duration", "0.05", "--law", f"{f}/interrupts.py:Law"), "interrupts.py"),
+        (("check-law", f"{f}/interrupts.py:Law"), "interrupts.py"),
+        (("check-law", f"{f}/interrupts.py:Law", "--json", f), f"{f!r} is a folder"),  # before the law loads
+        (("check-law", f"{f}/interrupts.py:Law", "--json", "/proc/card.json"), "/proc/card.json"),
         ((*run, "--from", f"{f}/missing.rrd@1"), "missing.rrd"), ((*run, "--from", f"{f}/garbage.rrd@1"), "garbage.rrd"),
         ((*run, "--from", f"{f}/nokey.rrd@0"), "nokey.rrd"), ((*run, "--replay-push", f"{f}/missing.rrd"), "missing.rrd"),
         ((*run, "--replay-push", f"{f}/nokey.rrd"), "nokey.rrd"),
@@ -548,6 +560,10 @@ def cli_cases(d: Path) -> list[tuple[tuple, str]]:
         (("compare", f"{f}/garbage.rrd"), "garbage.rrd"), (("compare", f"{f}/nokey.rrd"), "nokey.rrd"),
         (("compare", f"{f}/emptydir"), "emptydir"), (("compare", f"{f}/s_obj"), "s_obj"),
         (("compare", f"{f}/nokey.rrd", "-o", f"{f}/plain_file/m.rrd"), "nokey.rrd"),
+        (("compare", f"{f}/ok.rrd", "-o", f"{f}/folder.rrd"), "folder.rrd"),
+        (("compare", f"{f}/ok.rrd", "-o", f"{f}/plain_file/m.rrd"), "plain_file"),
+        (("compare", f"{f}/ok.rrd", "-o", "/proc/m.rrd"), "/proc/m.rrd"),
+        (("compare", f"{f}/ok.rrd", "-o", "/proc/self/m.rrd"), "/proc/self/m.rrd"),
     ]
     return cases
 

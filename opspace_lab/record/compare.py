@@ -14,7 +14,7 @@ import rerun.blueprint as rrb
 from rerun.components import MarkerShapeLike
 
 from .reader import METRICS, NORM, Recording, cut_note, read_recording
-from .writer import open_stream, plane_eye, release_streams
+from .writer import check_output, open_stream, plane_eye, release_streams
 
 # Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
@@ -197,6 +197,7 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
     orientation = any(r.settings.get("orientation", False) for r in heads)
     merged = None
     if out is not None:
+        check_output(out, "-o")  # a folder, or where no file can be created: said here, not at the first write
         out.parent.mkdir(parents=True, exist_ok=True)
         center = heads[0].settings.get("task_center") or [0.404, 0.363, 0.011]
         keys = [f"run{i:02d}" for i in range(len(files))]

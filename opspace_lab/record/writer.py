@@ -32,6 +32,8 @@ Entity layout (all vectors in world coordinates, SI units):
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 import time
 from datetime import UTC, datetime
 from functools import lru_cache
@@ -85,6 +87,34 @@ def default_path(directory: str | Path, task: str, controller, preset: str) -> P
         k += 1
         path = directory / f"{stamp}_{task}_{who}_{preset}_{k}.rrd"
     return path
+
+
+def check_output(path: str | Path, what: str = "", folder: bool = False) -> Path:
+    """Where a recording (or another output) is to be written, checked before the work rather than at the first
+    write (rerun's writer fails there with a traceback, "Failed to create file"): not a folder (folder=True: not a
+    file), and a file can be created in the nearest folder at or above it that exists (the writer makes the
+    missing ones); a file there already can be written. A ValueError naming the value and what is wrong; the
+    path, if it is one to write."""
+    p = Path(path)
+    name = f"{what} {str(path)!r}".strip()
+    if not folder and p.is_dir():
+        raise ValueError(f"{name} is a folder; give a file path")
+    if folder and p.exists() and not p.is_dir():
+        raise ValueError(f"{name} is a file, not a folder")
+    above = p if folder else p.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        raise ValueError(f"{name}: {str(above)!r} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".opspace-lab-probe-", dir=above)
+    except OSError as err:
+        raise ValueError(f"{name}: no file can be created in {str(above)!r} ({err.strerror or err})") from None
+    os.close(fd)
+    os.unlink(probe)
+    if p.is_file() and not os.access(p, os.W_OK):
+        raise ValueError(f"{name} cannot be written (permission denied)")
+    return p
 
 
 def _flat(values: dict) -> dict:
@@ -153,7 +183,13 @@ def open_stream(path: str | Path, recording_id: str, blueprint: rrb.Blueprint) -
     threads). With release_streams() after close, a process that records many runs keeps a flat thread count.
     """
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=True)
-    save_with_blueprint(rec, path, APP_ID, blueprint)
+    try:
+        save_with_blueprint(rec, path, APP_ID, blueprint)
+    except RuntimeError as err:  # rerun's "Failed to create file: <reason>, path: ...": an OSError naming the path
+        if not str(err).startswith("Failed to create file"):
+            raise
+        reason = str(err).removeprefix("Failed to create file: ").split(", path:")[0]
+        raise OSError(f"cannot create the recording {str(path)!r} ({reason})") from None
     return rec
 
 
