@@ -26,7 +26,7 @@ from .controls import (
     controller_choices,
     with_options,
 )
-from .gate import Gate
+from .gate import Gate, remote_address
 from .instructor import Instructor, Refusal, escape_markdown, literal
 from .layout import camera
 from .panel import INTRO, PANEL_CSS, REALISTIC, Handles, add_control, course_card, expectation, gain_label, leaderboard
@@ -62,10 +62,10 @@ class LabApp(Handles):
         self._build_gui()
         self._lesson_order = self.lesson_folder.order
         self.gate = Gate({handle_uuid(h): (c, h) for c, h in self._handles}, {h.name for h in self.row.links.values()},
-                         self._refuse, token, door.tally if door is not None else None)
+                         self._refuse, token, getattr(door, "tally", None), address_of=remote_address(server))
         if door is not None:  # door.Door: from now on it admits what the gate allows (until then: nothing)
             door.judge = self._judge
-        self.instructor = Instructor(self.gate, watch_urls)  # each page's token field, Students connect
+        self.instructor = Instructor(self.gate, watch_urls, self.pointer)  # each page's token field, Students connect
         server.on_client_connect(self._client_connected)
         server.on_client_disconnect(self._client_gone)
 

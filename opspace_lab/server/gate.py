@@ -8,10 +8,12 @@ as one of the page's four kinds, well formed. Deny by default: what is not named
              is dropped
     drags    SceneNodeDragMessage and SceneNodeClickMessage on one of the arms' links, from a driver, with
              finite positions within reach
-    drivers  with an instructor token set, only clients that presented it (its field, then its Drive button)
-             drive; every other client watches. Token attempts: one check per TOKEN_INTERVAL per connection at
-             most (sooner ones are refused unchecked), failures counted and logged by count; the token itself is
-             never logged, shown or put in a URL
+    drivers  with an instructor token set, only the client that presented it last (its field, then its Drive
+             button) drives, one at a time: the newer takes over and the one before watches again; every other
+             client watches. Token attempts: one check per TOKEN_INTERVAL per address at most, whatever its
+             connections (`address_of`; without it per connection; sooner ones, and those of a client already
+             gone, are refused unchecked), failures counted and logged by count; the token itself is never
+             logged, shown or put in a URL
 A refused GUI value is never applied: the sending client's display is set back to the current value. Each refusal
 is reported once through `on_refuse`.
 """
@@ -19,7 +21,9 @@ is reported once through `on_refuse`.
 from __future__ import annotations
 
 import hmac
+import threading
 import time
+from collections.abc import Callable
 
 from ..live.commands import MAX_DRAG_REACH, drag_point_ok
 from ._viser_compat import (
@@ -27,46 +31,77 @@ from ._viser_compat import (
     SceneNodeClickMessage,
     SceneNodeDragMessage,
     ViewerCameraMessage,
+    live_connection,
     resend_value,
 )
 from .controls import Control, check
 from .door import Tally
 
 MAX_TEXT = 200  # [characters] of a client's own text field (its token attempt)
-TOKEN_INTERVAL = 1.0  # [s] between two token checks of one connection at least
+TOKEN_INTERVAL = 1.0  # [s] between two token checks of one address (or connection) at least
 MIN_TOKEN = 8  # [characters] the shortest instructor token serve takes
 WATCHES = "this browser watches; only the instructor drives the lab"  # why a watcher's change is refused
 
 
+def remote_address(server) -> Callable[[int], str | None]:
+    """Gate's `address_of` for a viser server: a client id -> the IP address its connection comes from (None: the
+    client is gone)."""
+
+    def address_of(client_id: int) -> str | None:
+        connection = live_connection(server, client_id)
+        peer = None if connection is None else connection.remote_address  # None too once its socket closed
+        return str(peer[0]) if peer else None
+
+    return address_of
+
+
 class Gate:
     def __init__(self, controls: dict[str, tuple[Control, object]], draggable: set[str], on_refuse,
-                 token: str | None = None, tally: Tally | None = None, clock=time.monotonic):
-        """controls: uuid -> (Control, handle); draggable: the scene node names of the arm's links."""
+                 token: str | None = None, tally: Tally | None = None, clock=time.monotonic,
+                 address_of: Callable[[int], str | None] | None = None):
+        """controls: uuid -> (Control, handle); draggable: the scene node names of the arm's links; address_of: a
+        client id -> its remote IP address (None: gone), whose token attempts share one interval (remote_address;
+        None: each connection has its own)."""
         self.controls, self.draggable, self.on_refuse = controls, draggable, on_refuse
         self.token = token or None
-        self.drivers: set[int] = set()
+        self.drivers: set[int] = set()  # the one client that drives (empty: none yet, or it left)
         self.own: dict[int, dict[str, str]] = {}  # client id -> {uuid: "text" | "button"} of its own controls
-        self.tally, self.clock = tally or Tally(), clock
-        self._last_try: dict[int, float] = {}
+        self.tally, self.clock, self.address_of = tally or Tally(), clock, address_of
+        self._last_try: dict[int, float] = {}  # client id -> its last checked attempt
+        self._address_try: dict[str, float] = {}  # address -> its last checked attempt (with address_of)
+        self._lock = threading.Lock()  # viser runs callbacks in a thread pool: one attempt checked at a time
 
     # -- who drives -------------------------------------------------------------------------------------------
     def may_drive(self, client_id: int) -> bool:
         return self.token is None or client_id in self.drivers
 
     def present_token(self, client_id: int, token) -> str:
-        """"accepted", "wrong" or "too soon" (within TOKEN_INTERVAL of this connection's last check)."""
-        now = self.clock()
-        if now - self._last_try.get(client_id, -1e9) < TOKEN_INTERVAL:
-            self.tally.count(f"client {client_id}", "instructor-token attempts refused unchecked (too soon)")
-            return "too soon"
-        self._last_try[client_id] = now
-        if self.token is not None and hmac.compare_digest(str(token).encode(), self.token.encode()):
-            self.drivers.add(client_id)
-            return "accepted"
-        self.tally.count(f"client {client_id}", "wrong instructor-token attempts")
-        return "wrong"
+        """"accepted" (this client drives now, and only it), "wrong", "too soon" (within TOKEN_INTERVAL of the
+        last check of its address, or of its connection without `address_of`) or "gone" (no address: the client
+        left), the last two unchecked."""
+        with self._lock:
+            address = None if self.address_of is None else self.address_of(client_id)
+            who = f"client {client_id}" if address is None else f"address {address}"
+            if self.address_of is not None and address is None:
+                self.tally.count(who, "instructor-token attempts refused unchecked (client gone)")
+                return "gone"
+            now = self.clock()
+            self._address_try = {a: t for a, t in self._address_try.items() if now - t < TOKEN_INTERVAL}
+            if now - self._last_try.get(client_id, -1e9) < TOKEN_INTERVAL or address in self._address_try:
+                self.tally.count(who, "instructor-token attempts refused unchecked (too soon)")
+                return "too soon"
+            self._last_try[client_id] = now
+            if address is not None:
+                self._address_try[address] = now
+            if self.token is not None and hmac.compare_digest(str(token).encode(), self.token.encode()):
+                self.drivers.add(client_id)  # the newer takes over: the one before watches from now on
+                self.drivers.intersection_update({client_id})
+                return "accepted"
+            self.tally.count(who, "wrong instructor-token attempts")
+            return "wrong"
 
     def forget(self, client_id: int) -> None:
+        """A client left; its address's interval stays (a reconnect from there gets no fresh one)."""
         self.drivers.discard(client_id)
         self.own.pop(client_id, None)
         self._last_try.pop(client_id, None)
