@@ -63,6 +63,14 @@ def _seconds(text: str) -> float:
     return v
 
 
+def _rate(text: str) -> float:
+    """A rate [1/s]: a finite number above 0."""
+    v = _seconds(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: a rate must be above 0 a second")
+    return v
+
+
 def _duration(text: str) -> float:
     """A duration [s]: a finite number above 0."""
     v = _seconds(text)
@@ -268,6 +276,12 @@ def build_parser() -> argparse.ArgumentParser:
                             "shows it to every local user); rather $OPSPACE_LAB_TOKEN, --token-file or --token-prompt")
     srv.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                      help="also accept the websocket from pages of ORIGIN (scheme://host:port); repeatable")
+    srv.add_argument("--max-connections-per-address", type=_positive_int, default=None, metavar="N",
+                     help="open websockets (pages) one address may hold: the next is refused, never the "
+                          "instructor's once it drives (default 8; behind a proxy or NAT, the class's size)")
+    srv.add_argument("--max-messages-per-address", type=_rate, default=None, metavar="RATE",
+                     help="messages a second of all of one address's pages together, after a burst of twice as "
+                          "many (default 200; a dragging page sends about 20)")
     srv.add_argument("--controllers", nargs="+", default=None, metavar="C",
                      help="side by side: one arm per controller (numbers 1-8 or names, each once; all: eight), the "
                           "same task on one clock (default: one arm)")
@@ -779,11 +793,15 @@ def cmd_serve(args) -> int:
         raise ValueError("--lesson sets the arms of each step itself: leave out --controllers and --law")
     from .lessons import LESSONS
     from .lessons.live import syllabus
+    from .server.addresses import Budgets
 
+    rate = args.max_messages_per_address or Budgets.rate
+    budgets = Budgets(connections=args.max_connections_per_address or Budgets.connections, rate=rate,
+                      burst=max(1, round(2 * rate)))
     serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=token,
           allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent,
           max_recording_gb=args.max_recording_gb, controllers=controllers, syllabus=syllabus(LESSONS),
-          lesson=args.lesson)
+          lesson=args.lesson, budgets=budgets)
     return 0
 
 

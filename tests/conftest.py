@@ -27,9 +27,7 @@ SLOW = {
     "test_readme.py::test_every_documented_command_runs",  # 355-470 s: every command of the pages
     "test_build.py::test_a_cold_serve_moves_the_arm_at_once_and_takes_the_compiled_step_over",  # a cold build
     "test_build.py::test_short_commands_on_a_cold_cache_run_the_reference_step",  # 40 s: three commands, cold
-    "test_threats.py::test_dns_rebinding_and_foreign_pages_are_refused_at_the_handshake",  # 80 s
     "test_threats.py::test_bound_to_every_interface_it_prints_each_address_and_a_qr_code_and_never_the_token",
-    "test_threats.py::test_allow_origin_adds_a_page_and_a_name",  # 40 s
     "test_threats.py::test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_students_qr_code",
     "test_threats.py::test_every_message_type_viser_defines_sent_by_a_watcher_leaves_the_lab_untouched",  # 21 s
     "test_threats.py::test_a_flood_of_switches_then_sigterm_leaves_index_and_files_consistent",  # 11 s

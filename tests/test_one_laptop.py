@@ -231,3 +231,18 @@ def test_one_laptops_flood_costs_the_class_little(busy):
     assert f["refused"] >= 10 + 700 - Budgets().connections
     assert r["rtf_ratio"] >= 0.95, r
     assert max(r["quiet"]["pause_s"]) <= 0.5 and max(f["pause_s"]) <= 0.5, r
+
+
+def test_serve_takes_the_budgets_from_its_flags_and_refuses_a_bad_one(monkeypatch, capsys):
+    import opspace_lab.server as server_pkg
+    from opspace_lab.cli import main
+
+    seen = {}
+    monkeypatch.setattr(server_pkg, "serve", lambda *a, **kw: seen.update(kw))
+    assert main(["serve", "--max-connections-per-address", "30", "--max-messages-per-address", "750"]) == 0
+    assert seen["budgets"] == Budgets(connections=30, rate=750.0, burst=1500)
+    assert main(["serve"]) == 0 and seen["budgets"] == Budgets()
+    for flag, value in (("--max-connections-per-address", "0"), ("--max-messages-per-address", "-3")):
+        with pytest.raises(SystemExit) as exit_:
+            main(["serve", flag, value])
+        assert exit_.value.code == 2 and value in capsys.readouterr().err

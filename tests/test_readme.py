@@ -43,6 +43,8 @@ NO_RUN = {
         "the measurement above it (which runs) with the pages at Chromium's own priority: one option more",
     "opspace-lab check-law examples/08_naive_law.py:NaiveJacobianTranspose":
         "exits 1 by design (its card has FAILs); tests/test_own_controller.py runs it and reads the card",
+    "python -m opspace_lab.perf flood --busy 4":
+        "the measurement above it (which runs) beside four busy loops; tests/test_one_laptop.py runs flood(busy=4)",
 }
 
 
@@ -154,6 +156,8 @@ SMALL = {
     "opspace-lab identify report": {"--tasks": 1, "--controllers": 2, "--postures": ["50"]},
     "python -m opspace_lab.perf live": {"--browsers": ["1"], "--seconds": ["2"]},
     "python -m opspace_lab.perf load": {"--clients": ["3"], "--seconds": ["2"]},
+    "python -m opspace_lab.perf flood": {"--seconds": ["1"]},
+    "python -m opspace_lab.perf churn": {"--clients": ["3"], "--seconds": ["2"]},
     "python -m opspace_lab.perf": {"--repeats": ["1"]},
 }
 

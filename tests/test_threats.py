@@ -10,6 +10,7 @@ import io
 import json
 import logging
 import os
+import re
 import shutil
 import signal
 import socket
@@ -227,7 +228,8 @@ def test_a_watcher_becomes_the_instructor_with_the_token_in_its_field_and_drive_
 
 
 def _raw_request(port: int, host: str, origin: str | None = None, websocket: bool = True) -> tuple[int, bytes]:
-    """(HTTP status, everything the server sent) for one request with these headers."""
+    """(HTTP status, what the server sent) for one request with these headers: a refusal or a page whole (its
+    Content-Length), a websocket's handshake up to its headers (what follows is the lab's stream)."""
     lines = [f"GET / HTTP/1.1", f"Host: {host}"]
     if websocket:
         key = base64.b64encode(os.urandom(16)).decode()
@@ -245,6 +247,10 @@ def _raw_request(port: int, host: str, origin: str | None = None, websocket: boo
                 if not chunk:
                     break
                 data += chunk
+                head, sep, body = data.partition(b"\r\n\r\n")
+                length = re.search(rb"(?im)^content-length:\s*(\d+)", head)
+                if sep and (b" 101 " in head.split(b"\r\n")[0] or (length and len(body) >= int(length[1]))):
+                    break
         except socket.timeout:
             pass
     return int(data.split(b" ", 2)[1]), data

@@ -88,6 +88,11 @@ def main(argv: list[str] | None = None) -> int:
         if not 1 <= args.arms <= 8:
             parser.error(f"--arms takes 1 to 8, got {args.arms}")
         return _live(args)
+    return _recording(args)
+
+
+def _recording(args) -> int:
+    """perf recording (the default): the recorder's cost per closed-loop step."""
     r = recording_overhead(repeats=args.repeats)
     print(f"{r['task']}, controller {r['controller']}, {r['steps']} steps ({r['sim_seconds']:.1f} s of sim time), "
           f"medians of {args.repeats} interleaved runs")

@@ -39,14 +39,15 @@ class Instructor:
         import msgpack
         import viser
         from websockets.sync.client import connect
+        from websockets.typing import Subprotocol
 
         from ..server._viser_compat import handle_uuid
 
         self.app, self.uuid, self.pack = app, handle_uuid, msgpack.packb
         self.status_uuid, self.text, self.seen = handle_uuid(app.status), "", threading.Condition()
         before = set(app.instructor.fields)
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          source_address=(address, 0))
+        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[Subprotocol(f"viser-v{viser.__version__}")],
+                          max_size=None, source_address=(address, 0))
         threading.Thread(target=self._read, daemon=True).start()
         self._send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0, 0, 0], "position": [1.0, 1.9, 0.4],
                     "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
@@ -68,7 +69,8 @@ class Instructor:
     def _read(self) -> None:
         try:
             while True:
-                for m in _decode(self.ws.recv()):
+                frame = self.ws.recv()
+                for m in _decode(frame) if isinstance(frame, bytes) else ():
                     text = m.get("updates", {}).get("_markdown")  # a markdown's content, as viser sends it
                     if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == self.status_uuid and text:
                         with self.seen:
@@ -169,11 +171,14 @@ def flood(seconds: float = 10.0, busy: int = 0, flooders: int = 10, silent: int 
             "rtf_ratio": flooded["rtf"] / quiet["rtf"], "seconds": seconds}
 
 
-def churn(clients: int = 30, seconds: float = 150.0, rest: float = 40.0, rounds: int = 2) -> dict:
+def churn(clients: int = 30, seconds: float = 150.0, rest: float | None = None, rounds: int = 2) -> dict:
     """The server's threads and memory at start, after each of `rounds` churns (`clients` websocket clients
-    connecting, sending their camera and leaving, over and over for `seconds`), and `rest` s after the last."""
+    connecting, sending their camera and leaving, over and over for `seconds`), and `rest` s after the last
+    (default: as long as a round, at most 40 s)."""
+    rest = min(40.0, seconds) if rest is None else rest
     import viser
     from websockets.sync.client import connect
+    from websockets.typing import Subprotocol
 
     from ..server import serve, shutdown
     from .laptop import CAMERA
@@ -189,7 +194,7 @@ def churn(clients: int = 30, seconds: float = 150.0, rest: float = 40.0, rounds:
         def one(i: int, until: float) -> None:
             while time.monotonic() < until:
                 try:
-                    with connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
+                    with connect(f"ws://127.0.0.1:{port}", subprotocols=[Subprotocol(f"viser-v{viser.__version__}")],
                                  max_size=None, source_address=(f"127.0.1.{i % 250 + 1}", 0)) as ws:
                         ws.send(CAMERA)
                         for _ in range(3):

@@ -14,6 +14,7 @@ import sys
 
 import msgpack
 from websockets.asyncio.client import connect
+from websockets.typing import Subprotocol
 
 CAMERA = msgpack.packb({"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [1.0, 1.9, 0.4],
                         "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
@@ -23,7 +24,7 @@ CAMERA = msgpack.packb({"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0
 async def flooder(port: int, address: str, subprotocol: str) -> bool:
     """One websocket sending camera messages back to back; False where the lab refused it."""
     try:
-        ws = await connect(f"ws://127.0.0.1:{port}", subprotocols=[subprotocol], max_size=None,
+        ws = await connect(f"ws://127.0.0.1:{port}", subprotocols=[Subprotocol(subprotocol)], max_size=None,
                            local_addr=(address, 0), open_timeout=60)
     except Exception:
         return False

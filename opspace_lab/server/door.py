@@ -123,7 +123,7 @@ class Door:
         self.port: int | None = None  # the bound port, once the server listens
         self.judge = None  # (client id, message) -> bool: gate.Gate.allows, once the lab's GUI exists
         self.exempt = lambda client_id: False  # whether a client drives (the gate's: its budgets do not apply)
-        self.server = None
+        self.server: typing.Any = None  # the viser server, once open
         self.tally = Tally()
         self.addresses = Addresses(budgets)
         self.classes = {name: cls for name, cls in message_types().items() if name in PAGE_MESSAGES}
