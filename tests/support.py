@@ -29,10 +29,11 @@ def decode(frame: bytes) -> list[dict]:
 class Client:
     """A minimal viser client: the camera message first (only then is it a client), then GUI and drag messages."""
 
-    def __init__(self, port: int, keep: bool = False, headers: dict | None = None):
-        """keep: decode and keep every message the server sends (GuiUpdateMessage and the rest)."""
+    def __init__(self, port: int, keep: bool = False, headers: dict | None = None, address: str = "127.0.0.1"):
+        """keep: decode and keep every message the server sends (GuiUpdateMessage and the rest); address: the
+        source address (a loopback alias, 127.0.0.x, stands for another machine of the class)."""
         self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          additional_headers=headers)
+                          additional_headers=headers, source_address=(address, 0))
         self.frames = 0
         self.keep = keep
         self.received: list[dict] = []

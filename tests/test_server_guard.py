@@ -170,7 +170,9 @@ def test_a_failing_recorder_stops_recording_with_a_notice_and_the_run_goes_on(la
 def test_with_a_token_only_the_instructor_drives(tmp_path):
     app, lab, server = serve("127.0.0.1", _free_port(), recordings=None, block=False, token="s3cret-token")
     try:
-        watcher, instructor = Client(server.get_port()), Client(server.get_port())
+        watcher = Client(server.get_port(), address="127.0.0.2")  # a student's machine: token tries per address
+        assert wait_for(lambda: len(app.instructor.fields) == 1)
+        instructor = Client(server.get_port())
         assert wait_for(lambda: len(app.instructor.fields) == 2)
         ids = sorted(app.instructor.fields)
         watcher_id, instructor_id = ids
