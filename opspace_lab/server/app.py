@@ -64,7 +64,7 @@ class LabApp(Handles):
         self.gate = Gate({handle_uuid(h): (c, h) for c, h in self._handles}, {h.name for h in self.row.links.values()},
                          self._refuse, token, getattr(door, "tally", None), address_of=remote_address(server))
         if door is not None:  # door.Door: from now on it admits what the gate allows (until then: nothing)
-            door.judge = self._judge
+            door.judge, door.exempt = self._judge, lambda cid: cid in self.gate.drivers  # a driver: no budget
         self.instructor = Instructor(self.gate, watch_urls, self.pointer)  # each page's token field, Students connect
         server.on_client_connect(self._client_connected)
         server.on_client_disconnect(self._client_gone)
