@@ -33,6 +33,7 @@ SLOW = {
     "test_threats.py::test_a_flood_of_switches_then_sigterm_leaves_index_and_files_consistent",  # 11 s
     "test_threats.py::test_markdown_in_a_refused_value_or_a_notice_is_shown_as_text_in_the_page",  # 11 s
     "test_viewer.py::",  # 47-49 s each: rerun's web viewer in Chromium
+    "test_class_recordings.py::test_the_compare_view_at_1366x768_shows_each_controller_in_its_plot_and_colour",  # 60 s
     "test_lessons.py::test_every_claim_of_every_lesson_holds",  # 24 s: every lesson's every step
     "test_own_controller.py::test_check_law_passes_example_07_with_the_numbers_of_controller_5",  # 24 s
     "test_own_controller.py::test_push_sweep_and_effects_take_a_law",  # 23 s

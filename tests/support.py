@@ -123,3 +123,27 @@ async def until(cond, timeout_s: float = 180.0) -> bool:
             return False
         await asyncio.sleep(0.05)
     return True
+
+
+def rerun_web(spawn, path) -> str:
+    """rerun's web viewer (`rerun --serve-web`, the installed rerun-sdk's command) serving one file, started with
+    `spawn` (the conftest fixture); the URL a browser opens, once the viewer answers."""
+    import subprocess
+    import sys
+    import time
+    import urllib.request
+    from pathlib import Path
+
+    web, grpc = free_port(), free_port()
+    proc = spawn([str(Path(sys.executable).with_name("rerun")), "--serve-web", "--bind", "127.0.0.1",
+                  "--web-viewer-port", str(web), "--port", str(grpc), str(path)],
+                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while True:
+        try:
+            urllib.request.urlopen(f"http://127.0.0.1:{web}", timeout=2)
+            break
+        except OSError:
+            assert proc.poll() is None and time.monotonic() < deadline, "rerun --serve-web did not start"
+            time.sleep(0.2)
+    return f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"

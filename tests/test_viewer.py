@@ -4,33 +4,23 @@ command) on a merged comparison, in Debian's Chromium. Needs /usr/bin/chromium (
 import io
 import os
 import shutil
-import socket
-import subprocess
-import sys
 import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import opspace_lab as osl
-from opspace_lab.record.compare import PALETTE, compare
+from opspace_lab.record.compare import PALETTE, compare, controller_color
+from tests.support import rerun_web
 
 CHROMIUM = "/usr/bin/chromium"
-RERUN = Path(sys.executable).with_name("rerun")
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 
 if not (shutil.which(CHROMIUM) and __import__("importlib").util.find_spec("playwright")):
     if os.environ.get("OPSPACE_LAB_REQUIRE_BROWSER"):
         raise RuntimeError(f"the viewer tests need {CHROMIUM} and playwright")
     pytest.skip(f"no {CHROMIUM} or playwright here (CI installs both)", allow_module_level=True)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _colour_pixels(png: bytes, colour, box) -> int:
@@ -73,22 +63,12 @@ def _screenshot_until(url: str, shown, timeout_s: float = 240.0, size=(W, H)) ->
 def viewer(spawn):
     """rerun's web viewer serving one file: (open(file) -> url)."""
     def open_file(path):
-        web, grpc = _free_port(), _free_port()
-        proc = spawn([str(RERUN), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web), "--port",
-                      str(grpc), str(path)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                urllib.request.urlopen(f"http://127.0.0.1:{web}", timeout=2)
-                break
-            except OSError:
-                assert proc.poll() is None and time.monotonic() < deadline, "rerun --serve-web did not start"
-                time.sleep(0.2)
-        return f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"
+        return rerun_web(spawn, path)
     return open_file
 
 
 def test_compare_in_rerun_web_viewer_shows_one_distinct_line_per_run(tmp_path, viewer):
+    """Three runs of three controllers overlay in one error plot, each line in its controller's colour."""
     runs = [osl.run_experiment("figure8_slow", controller=c, preset=p, duration=4.0, record=tmp_path / f"c{c}.rrd")
             for c, p in ((1, "ideal"), (5, "ideal"), (3, "sarcos"))]
     out = tmp_path / "merged.rrd"
@@ -97,7 +77,7 @@ def test_compare_in_rerun_web_viewer_shows_one_distinct_line_per_run(tmp_path, v
     plot = (int(0.42 * W), 60, W - 20, H - 60)  # the error plot: the right 3/5, its whole height (compare.py)
 
     def counts(png):
-        return [_colour_pixels(png, PALETTE[i], plot) for i in range(len(runs))]
+        return [_colour_pixels(png, controller_color(c), plot) for c in (1, 5, 3)]
 
     png = _screenshot_until(url, lambda png: min(counts(png)) > 400)  # every run's colour draws a line
     counts = counts(png)
@@ -167,13 +147,12 @@ def _legend_column(dots) -> list[int]:
 
 def test_compare_of_a_seventeen_segment_session_lists_every_segment_in_a_legend_at_1366x768(tmp_path, viewer):
     """compare of a live eight-arm session with nine switches (17 segments) in rerun's web viewer at 1366x768:
-    every segment's line has its dot in a legend on the screen, in the segment's colour, the arms 1-4 in the
-    upper position-error plot and 5-8 in the lower (rerun's legend box holds 13 rows and scrolls: one plot of 17
-    would hide four)."""
-    from opspace_lab.record.compare import legend_groups
-    from opspace_lab.record.reader import read_recording
+    one position-error plot per controller (a grid of two columns, four rows), and every segment's line has its
+    dot in its controller's plot's legend on the screen, in that controller's colour."""
     from opspace_lab.live import commands
     from opspace_lab.live.lab import Lab
+    from opspace_lab.record.compare import plot_groups
+    from opspace_lab.record.reader import read_recording
     from tests.support import Clock, tick
 
     clock = Clock()
@@ -192,18 +171,23 @@ def test_compare_of_a_seventeen_segment_session_lists_every_segment_in_a_legend_
     lab.stop()
     files = sorted(lab.session.dir.glob("*.rrd"))
     assert len(files) == 17
-    groups = legend_groups([read_recording(f, entities=(), views=False).settings for f in files])
-    assert sorted(i for g in groups for i in g) == list(range(17)) and len(groups) == 2
+    settings = [read_recording(f, entities=(), views=False).settings for f in files]
+    groups = plot_groups(settings)
+    assert sorted(i for g in groups for i in g) == list(range(17)) and len(groups) == 8
+    assert all(len({settings[i]["controller"] for i in g}) == 1 for g in groups)
     out = tmp_path / "m.rrd"
     compare([lab.session.dir], out)
     url = viewer(out)
     w, h = 1366, 768
-    halves = [(int(0.4 * w), 60, w, h // 2 + 20), (int(0.4 * w), h // 2 + 20, w, h - 30)]  # the two plots
+    x0, y0, y1 = int(0.4 * w), 40, h - 30  # the error plots' grid: the right 3/5, the window's height
+    dx, dy = (w - x0) // 2, (y1 - y0) // 4
+    cells = [(x0 + c * dx, y0 + r * dy, x0 + (c + 1) * dx, y0 + (r + 1) * dy) for r in range(4) for c in range(2)]
 
     def listed(png):
-        return [_legend_column(_legend_dots(png, box, PALETTE)) for box in halves]
+        return [_legend_column(_legend_dots(png, box, PALETTE)) for box in cells]
 
-    want = [[i % len(PALETTE) for i in g] for g in groups]  # each run's colour, in the order it is listed
+    # each controller's plot lists its runs, each dot in the controller's colour
+    want = [[PALETTE.index(controller_color(settings[g[0]]["controller"]))] * len(g) for g in groups]
     png = _screenshot_until(url, lambda png: listed(png) == want, size=(w, h))
     ARTIFACTS.mkdir(exist_ok=True)
     (ARTIFACTS / "compare_17_segments_1366x768.png").write_bytes(png)
