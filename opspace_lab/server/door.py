@@ -221,30 +221,35 @@ class Door:
                             if door.check(self, raw):
                                 return raw
                             continue
-                    if await door.admit(self, raw, loop.time()):
+                    if await door.admit(self, raw):
                         return raw
 
         return DoorConnection
 
+    def drives(self, conn) -> bool:
+        """Whether the connection is a driver's (the instructor's): no budget of its address holds it."""
+        return conn.client_id is not None and bool(self.exempt(conn.client_id))
+
     def stalled(self, conn) -> None:
         """A connection whose frames have gone unread for a stall: closed, unless it drives."""
         conn.stall = None
-        if conn.paused and not (conn.client_id is not None and self.exempt(conn.client_id)):
+        if conn.paused and not self.drives(conn):
             self.tally.count(f"address {conn.address}", "connections closed: frames unread for "
                              f"{self.addresses.budgets.stall:g} s")
             conn.transport.abort()
 
-    async def admit(self, conn, raw, now: float) -> bool:
+    async def admit(self, conn, raw) -> bool:
         """Whether a frame goes to viser now (a camera message within CAMERA_INTERVAL is kept as the latest)."""
         if conn.client_id is None and self.server is not None:
             conn.client_id = client_id_of(self.server, conn)
+        who = f"client {conn.client_id}"
         wait = conn.throttle.take()
-        if not (conn.client_id is not None and self.exempt(conn.client_id)):
+        if not self.drives(conn):
             wait = max(wait, self.addresses.wait(conn.address))
         if wait > 0.0:
-            self.tally.count(f"client {conn.client_id}", "messages slowed to the rate limit")
+            self.tally.count(who, "messages slowed to the rate limit")
             await asyncio.sleep(wait)  # the sender's own socket is slowed; others go on
-        who = f"client {conn.client_id}"
+        now = asyncio.get_running_loop().time()
         mapping = self.decode(who, raw)
         if mapping is None or not self.formed(who, mapping):
             return False
