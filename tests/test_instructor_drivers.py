@@ -1,26 +1,17 @@
 """The instructor's token and who drives (issue 42, items 1 and 9): token guesses are checked once a second per
 address whatever its connections, one browser drives at a time (the newer takes over, the older is told and
-watches), and the token field shows no typed character on a projected page while the server still gets it."""
+watches). That the token field shows no typed character while the server gets it is checked in Chromium by
+tests/test_threats.py (the instructor's page, one browser for both)."""
 
-import asyncio
-import io
-import os
-import shutil
-from pathlib import Path
-
-import numpy as np
 import pytest
 
 from opspace_lab.server import serve, shutdown
 from opspace_lab.server.gate import TOKEN_INTERVAL, Gate
-from opspace_lab.server.instructor import DRIVES, FOLDER, TAKEN_OVER
+from opspace_lab.server.instructor import DRIVES, TAKEN_OVER
 from tests.conftest import wait_for
 from tests.support import Client, free_port
 
 TOKEN = "lecture-7-token"
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
-CHROMIUM = "/usr/bin/chromium"
-BROWSER_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update"]
 
 
 def _gate(addresses: dict[int, str | None], clock: list[float]) -> Gate:
@@ -116,68 +107,3 @@ def test_a_second_browser_with_the_token_takes_over_and_the_first_is_told_and_wa
     assert TAKEN_OVER.startswith("**Another browser now drives the lab; this one watches.**")
     first.close()
     second.close()
-
-
-def _browser_or_skip():
-    if not (shutil.which(CHROMIUM) and __import__("importlib").util.find_spec("playwright")):
-        if os.environ.get("OPSPACE_LAB_REQUIRE_BROWSER"):
-            raise RuntimeError(f"the browser tests need {CHROMIUM} and playwright")
-        pytest.skip(f"no {CHROMIUM} or playwright here (CI installs both)")
-
-
-def _pixels(png: bytes) -> np.ndarray:
-    from PIL import Image
-
-    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-
-
-@pytest.mark.browser
-def test_in_chromium_the_token_field_shows_discs_whatever_is_typed_and_the_server_gets_the_token(lab_with_token):
-    """In Chromium the typed token's field computes -webkit-text-security: disc (no other input of the page does),
-    its picture with the token typed is the picture with any other text of that length typed (so it shows
-    nothing of what was typed) and differs from the unmasked field's; the server's field holds the token, and
-    Drive makes the page drive."""
-    from playwright.async_api import async_playwright
-
-    _browser_or_skip()
-    app, lab, server = lab_with_token
-    ARTIFACTS.mkdir(exist_ok=True)
-
-    async def session():
-        async with async_playwright() as p:
-            browser = await p.chromium.launch(executable_path=CHROMIUM, args=BROWSER_ARGS)
-            page = await browser.new_page(viewport={"width": 1366, "height": 768})
-            page.set_default_timeout(180_000)
-            await page.goto(f"http://127.0.0.1:{server.get_port()}")
-            await page.get_by_text(FOLDER, exact=True).click()
-            label = page.get_by_text("Instructor token", exact=True)
-            field = label.locator("xpath=following::input[1]")
-            row = label.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]")
-            shots = {}
-            for text in ("x" * len(TOKEN), TOKEN):
-                await field.fill(text)
-                await page.wait_for_function("v => document.activeElement && document.activeElement.value === v",
-                                             arg=text)
-                shots[text] = await field.screenshot(animations="disabled", caret="hide")
-            await row.screenshot(path=str(ARTIFACTS / "token_field_masked.png"), caret="hide")
-            styles = await page.eval_on_selector_all(
-                "input", "els => els.map(e => getComputedStyle(e).webkitTextSecurity)")
-            mine = await field.evaluate("e => getComputedStyle(e).webkitTextSecurity")
-            cid = next(iter(app.instructor.fields))
-            held = wait_for(lambda: app.instructor.fields[cid][0].value == TOKEN, 60)
-            await field.evaluate("e => e.style.webkitTextSecurity = 'none'")
-            plain = await field.screenshot(animations="disabled", caret="hide")
-            await row.screenshot(path=str(ARTIFACTS / "token_field_unmasked.png"), caret="hide")
-            await field.evaluate("e => e.style.webkitTextSecurity = ''")
-            await page.get_by_role("button", name="Drive (instructor)").click()
-            await page.wait_for_function("document.body.innerText.includes('This browser drives the lab')")
-            text, drivers = await page.evaluate("document.body.innerText"), set(app.gate.drivers)
-            await browser.close()
-            return shots, plain, styles, mine, held, text, cid, drivers
-
-    shots, plain, styles, mine, held, text, cid, drivers = asyncio.run(session())
-    assert mine == "disc" and styles.count("disc") == 1 and len(styles) > 5
-    masked, other = _pixels(shots[TOKEN]), _pixels(shots["x" * len(TOKEN)])
-    assert masked.shape == other.shape and np.array_equal(masked, other)  # nothing of the text, only its length
-    assert np.abs(_pixels(plain) - masked).sum() > 0  # unmasked, the characters show
-    assert held and drivers == {cid} and TOKEN not in text

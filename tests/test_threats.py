@@ -694,10 +694,19 @@ def test_markdown_in_a_refused_value_or_a_notice_is_shown_as_text_in_the_page():
     assert "<b>raw</b>" in text and asked == []
 
 
+def _pixels(png: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
 def test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_students_qr_code():
     """On a lab bound to every interface with a token: the page watches until its Instructor token field holds
     the token and Drive is pressed; then it drives, shows the watchers' URL and QR code, the field is empty, and
-    neither the page's address nor its text holds the token."""
+    neither the page's address nor its text holds the token. The field shows nothing of what is typed: it computes
+    -webkit-text-security: disc (no other input of the page does), its picture with the token typed is the
+    picture with any other text of that length typed and differs from the unmasked field's, and the server's
+    field holds the token (issue 42)."""
     from playwright.async_api import async_playwright
 
     _browser_or_skip()
@@ -714,18 +723,34 @@ def test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_s
             await page.goto(f"http://127.0.0.1:{server.get_port()}")
             await page.get_by_text(FOLDER, exact=True).click()  # the folded token folder
             field = page.get_by_text("Instructor token", exact=True).locator("xpath=following::input[1]")
-            await field.fill(TOKEN)
+            shots = {}
+            for typed in ("x" * len(TOKEN), TOKEN):
+                await field.fill(typed)
+                await page.wait_for_function("v => document.activeElement && document.activeElement.value === v",
+                                             arg=typed)
+                shots[typed] = await field.screenshot(animations="disabled", caret="hide")
+            styles = await page.eval_on_selector_all(
+                "input", "els => els.map(e => getComputedStyle(e).webkitTextSecurity)")
+            mine = await field.evaluate("e => getComputedStyle(e).webkitTextSecurity")
+            held = wait_for(lambda: [f.value for f, _, _ in app.instructor.fields.values()] == [TOKEN], 60)
+            await field.evaluate("e => e.style.webkitTextSecurity = 'none'")
+            plain = await field.screenshot(animations="disabled", caret="hide")
+            await field.evaluate("e => e.style.webkitTextSecurity = ''")
             await page.get_by_role("button", name="Drive (instructor)").click()
             await page.wait_for_function("document.body.innerText.includes('This browser drives the lab')")
             await page.wait_for_function(f"document.body.innerText.includes({json.dumps(watch)})")
             images = await page.eval_on_selector_all("img", "els => els.filter(e => e.naturalWidth > 100).length")
             text, address, drivers = await page.evaluate("document.body.innerText"), page.url, set(app.gate.drivers)
             await browser.close()
-            return text, address, images, drivers
+            return text, address, images, drivers, (shots, plain, styles, mine, held)
 
     try:
-        text, address, images, drivers = asyncio.run(session())
+        text, address, images, drivers, (shots, plain, styles, mine, held) = asyncio.run(session())
     finally:
         shutdown(app, lab, server)
     assert len(drivers) == 1 and images >= 1
     assert TOKEN not in text and TOKEN not in address and "Students connect" in text
+    assert mine == "disc" and styles.count("disc") == 1 and len(styles) > 5 and held
+    masked, other = _pixels(shots[TOKEN]), _pixels(shots["x" * len(TOKEN)])
+    assert masked.shape == other.shape and np.array_equal(masked, other)  # nothing of the text, only its length
+    assert np.abs(_pixels(plain) - masked).sum() > 0  # unmasked, the characters show
