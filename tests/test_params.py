@@ -55,20 +55,23 @@ def test_save_load_round_trip(robot, tmp_path):
         assert back[name].m == sl[name].m
 
 
-SL_BLOCKS = {  # every identification of SL's LinkParameters.cf, by the block its file names
-    "sl_identified": "Jan 10, 2012 ... works the best",
-    "sl_jan2012_constrained": "Jan 10, 2012: SVD physically constraint with metric (second block)",
-    "sl_oct2011_constrained": "Oct 31, 2011: SVD physically constraint with metric",
-    "sl_oct2011_matlab": "Oct 31, 2011: SVD physically constraint with metric using matlab optimization",
-    "sl_oct2011_unconstrained": "Oct 31, 2011: SVD physically unconstraint",
+SL_BLOCKS = {  # every identification of SL's (wonjsohn/sarcos) two LinkParameters.cf, by the file and block it names
+    "sl_identified": ("masterUser/config/LinkParameters.cf", "first", "Jan 10, 2012: SVD physically constraint with metric, with reduced data set from inital data collection -- works the best"),
+    "sl_jan2012_constrained": ("masterUser/config/LinkParameters.cf", "second", "Jan 10, 2012: SVD physically constraint with metric"),
+    "sl_oct2011_constrained": ("masterUser/config/Old_Backup/LinkParameters.cf", "first", "Oct 31, 2011: SVD physically constraint with metric"),
+    "sl_oct2011_matlab": ("masterUser/config/Old_Backup/LinkParameters.cf", "second", "Oct 31, 2011: SVD physically constraint with metric using matlab optimization"),
+    "sl_oct2011_unconstrained": ("masterUser/config/Old_Backup/LinkParameters.cf", "third", "Oct 31, 2011: SVD physically unconstraint"),
 }
 
 
 def test_every_sl_identification_is_a_file_with_its_provenance(robot):
-    for name, block in SL_BLOCKS.items():
+    """Each file's header names SL's file, the block's place in it and its comment verbatim (checked against
+    wonjsohn/sarcos at 979c5fb: the Oct 31, 2011 blocks are in Old_Backup/), and dates it against the paper."""
+    for name, (sl_file, nth, block) in SL_BLOCKS.items():
         path = robot.params_dir / f"{name}.txt"
-        assert "Source: wonjsohn/sarcos, masterUser/config/LinkParameters.cf, block" in path.read_text()
-        assert f'"{block}' in path.read_text(), name
+        header = " ".join(line[2:] for line in path.read_text().splitlines() if line.startswith("# "))
+        assert f'Source: wonjsohn/sarcos, {sl_file}, its {nth} block, "{block}"' in header, name
+        assert "after the paper (IJRR 27(6), June 2008)" in header, name
         assert set(load_params(path, robot.joint_names)) == set(robot.joint_names)
     oct1 = load_params(robot.params_dir / "sl_oct2011_constrained.txt", robot.joint_names)
     assert oct1["R_HR"].m == 6.802438 and oct1["R_HR"].coulomb == 0.000334  # values read back

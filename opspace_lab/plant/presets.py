@@ -131,9 +131,9 @@ PRESETS["sarcos_fit"] = replace(PRESETS["sarcos"], name="sarcos_fit",
 # The family of plants `robot` (plant.family; docs/family.md). Every choice was made before any of its tables was
 # computed, from the sources alone, and none is fitted:
 # - the controller's model: `sl_identified`, the set SL's controllers ran with on the robot (as in `sarcos`);
-# - the members: every other identification in SL's LinkParameters.cf that was made under the physical
-#   constraints (Jan 2012 second block, Oct 2011 first block, Oct 2011 matlab); the unconstrained Oct 2011 block is
-#   no body (plant.family refuses it). No member is left out for what it does to a table;
+# - the members: every other identification in SL's two LinkParameters.cf made under the physical constraints
+#   (masterUser/config/'s Jan 2012 second block; Old_Backup/'s Oct 2011 first and matlab blocks); Old_Backup/'s third,
+#   unconstrained, is no body (plant.family refuses it). No member is left out for what it does to a table;
 # - the unknown physics: lambda = 1/2, the plant at most halfway from its member toward a point of the hull of all
 #   four constrained identifications: the sets disagree by their spread (10-20 % in M(q)), so the truth is taken
 #   to lie within it, and the member stays the identification the plant is nearest to;
