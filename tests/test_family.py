@@ -198,3 +198,23 @@ def test_effects_and_run_take_a_pinned_member(capsys):
                  "--c1-anchored", "--task", "step", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["preset"] == "robot_oct2011_constrained_c1anchored" and out["settings"]["plant"]["anchored_reference"]
+
+
+def test_effects_and_family_predict_the_same_static_offset_and_the_runs_settle_there():
+    """studies.effects.predicted_offset and studies.family's Fig. 6 prediction are one computation (studies.static:
+    d = g_plant - g_model - bias, the controller model's J and M): on `sarcos` with 0.2 N m on each wrist joint both
+    give the same number for 4 and 7 (30.0 mm), and the step runs settle there within 3 % (measured 29.94 and
+    30.06 mm at seed 0). The plant's M gives 22.0 mm, 27 % under what the runs measure: it would fail here."""
+    from opspace_lab.studies.effects import knob_value, predicted_offset
+    from opspace_lab.studies.family import bench, fig6
+    from opspace_lab.studies.static import static_offset
+
+    pre = PRESETS["sarcos"].with_knobs(torque_bias=knob_value("torque_bias", 0.2))
+    rows = bench(pre, controllers=(4, 7), tasks=("step",), seeds=(0,), workers=1, progress=False)
+    f6 = fig6(rows, pre)
+    for c in (4, 7):
+        effects_says = predicted_offset(0.2, c, "sarcos")
+        assert f6[c]["predicted"]["median"] == pytest.approx(effects_says, rel=1e-12)
+        assert f6[c]["measured"]["median"] == pytest.approx(effects_says, rel=0.03)
+    assert 0.029 < predicted_offset(0.2, 4, "sarcos") < 0.031
+    assert static_offset(np.eye(3), 2 * np.eye(3), np.array([0.0, 3.0, 4.0]), Kp=5.0) == pytest.approx(0.5)

@@ -85,8 +85,8 @@ def test_cli_takes_the_torque_knobs(capsys):
 
 
 def test_the_effects_prediction_on_the_plant_equals_the_controller_models_on_the_ideal_plant(exact):
-    """studies.effects.predicted_offset uses MuJoCo's M and hand Jacobian of the preset's plant; on the ideal
-    plant it must equal the same closed form on pinocchio's exact model."""
+    """studies.effects.predicted_offset uses the controller model's M and hand Jacobian (studies.static); on the
+    ideal plant (no gravity mismatch) it must equal the same closed form on pinocchio's exact model."""
     from opspace_lab.studies.effects import WRIST, predicted_offset
 
     robot = osl.load_robot()

@@ -12,7 +12,8 @@ preset (`opspace-lab effects`). The effects are the knobs by which a simulated a
 
 For torque_bias the mechanism has a closed form: a controller that resists a plant torque error d only through
 its task-space gains (3, 4, 6, 7, 8) settles with the hand off by |J M^-1 d| / Kp (e'' + Kd e' + Kp e = -J M^-1 d,
-tests/test_plant_errors.py); `predicted_offset` gives it at the default posture, on the plant's own inertias.
+tests/test_plant_errors.py); `predicted_offset` gives it at the default posture with the controller model's M, as
+the laws' static balance has it and studies.family computes it (studies.static).
 """
 
 from __future__ import annotations
@@ -24,12 +25,10 @@ from ..control.external import column, is_law, order_key
 from ..control.gains import paper_gains
 from ..control.tasks import TASKS
 from ..model.robot import Robot, load_robot
-from ..plant.family import plant_params
 from ..plant.presets import Preset, get_preset
-from ..plant.simulation import Simulation
 from ..run.parallel import run_all
-from ..run.runner import param_set
 from .bench import PAPER_TABLE1
+from .static import static_prediction
 
 _ROBOT = load_robot()
 WRIST = _ROBOT.joint_index(_ROBOT.wrist_joints)  # the joints a wrist torque_bias acts on (the descriptor's
@@ -75,33 +74,15 @@ def effect_specs(effects: dict[str, tuple[float, ...]], controllers, tasks, seed
     return specs
 
 
-def wrist_response(preset: str | Preset = "sarcos", robot: Robot | None = None, seed: int = 0) -> float:
-    """|J M^-1 d| [m/s^2] at the default posture for d = 1 N m on each wrist joint, with the plant's own M and hand
-    Jacobian (MuJoCo's, of the preset's plant; a family's plant drawn by `seed`)."""
-    import mujoco
-
-    robot = robot or load_robot()
-    pre = get_preset(preset)
-    sim = Simulation(robot, plant_params(robot, pre, seed), pre.payload, param_set(robot, pre.plant_friction))
-    sim.reset(robot.q_default)
-    m, d = sim.model, sim.data
-    M = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, M)
-    jacp = np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jacp, None, sim.site_id)
-    idx = sim.dof_adr
-    tau = np.asarray(knob_value("torque_bias", 1.0, robot.n))
-    return float(np.linalg.norm(jacp[:, idx] @ np.linalg.solve(M[np.ix_(idx, idx)], tau)))
-
-
 def predicted_offset(level: float, controller, preset: str | Preset = "sarcos", robot: Robot | None = None,
-                     setting: str = "high", response: float | None = None) -> float:
-    """|J M^-1 d| / Kp [m] at the default posture, d = level on each wrist joint (linear in it; `response` is
-    wrist_response(preset), computed here if not given): the steady hand offset of a controller that resists d
-    only through its task-space gains (TASK_SPACE_ONLY)."""
+                     setting: str = "high", seed: int = 0) -> float:
+    """|J M^-1 d| / Kp [m] at the default posture with the controller model's J and M (studies.static, as
+    studies.family): d = g_plant - g_model - bias of the preset with torque_bias `level` on each wrist joint, as
+    the effects runs set it. The steady hand offset of a controller that resists d only through its task-space
+    gains (TASK_SPACE_ONLY); a family's plant drawn by `seed`."""
     robot = robot or load_robot()
-    response = wrist_response(preset, robot) if response is None else response
-    return abs(level) * response / paper_gains(controller, setting, robot).Kp[0]
+    pre = get_preset(preset).with_knobs(torque_bias=knob_value("torque_bias", level, robot.n))
+    return float(static_prediction(pre, seed)["response"] / paper_gains(controller, setting, robot).Kp[0])
 
 
 def effects(effects: dict[str, tuple[float, ...]] | None = None, controllers=None, tasks=("figure8_slow",),
@@ -118,10 +99,8 @@ def effects(effects: dict[str, tuple[float, ...]] | None = None, controllers=Non
            "effects": {k: list(v) for k, v in effects.items()},
            "units": {k: UNITS[k] for k in effects}, "rows": rows, "predicted_offset_m": {}}
     if "torque_bias" in effects:
-        robot = load_robot()
-        response = wrist_response(preset, robot, seeds[0])
-        out["predicted_offset_m"] = {c: {lv: predicted_offset(lv, c, preset, robot, TASKS[tasks[0]].setting,
-                                                              response)
+        robot, setting = load_robot(), TASKS[tasks[0]].setting
+        out["predicted_offset_m"] = {c: {lv: predicted_offset(lv, c, preset, robot, setting, seeds[0])
                                          for lv in effects["torque_bias"]} for c in controllers
                                      if c in TASK_SPACE_ONLY}
     return out

@@ -5,7 +5,8 @@ Fig. 6 and Section 6.2: "The simplified acceleration-based control (controller 5
 steady-state tracking error." The steady offset here is the mean |p_d - p| over the last STEADY_WINDOW of the step
 task. Its mechanism for the controllers that resist a static torque error d only through their task-space gains
 (3, 4, 6, 7, 8): e'' + Kd e' + Kp e = -J M^-1 d, so the hand settles |J M^-1 d| / Kp off (tests/test_plant_errors);
-here d = g_plant(q) - g_model(q) - bias at the default posture, per seed (`static_prediction`).
+here d = g_plant(q) - g_model(q) - bias at the default posture, per seed, with the model's M
+(`studies.static.static_prediction`, which studies.effects uses too).
 """
 
 from __future__ import annotations
@@ -17,11 +18,12 @@ import numpy as np
 from ..control.catalog import CONTROLLERS
 from ..control.gains import paper_gains
 from ..control.tasks import TASKS
-from ..plant.family import draw, is_family, plant_params
+from ..plant.family import draw, is_family
 from ..plant.presets import Preset, get_preset
 from ..run.parallel import grid_specs
 from .bench import PAPER_TABLE1, PAPER_TABLE2, spearman
 from .evidence import BAD, evidence, evidence_markdown, fast_slow_markdown, mean_of, ratio_markdown
+from .static import static_prediction
 
 STEADY_WINDOW = 0.5  # [s] the end of the step task (2 s after the step) over which the steady offset is taken
 FIG6 = "controller 5 had the smallest steady-state tracking error (Section 6.2, Fig. 6)"
@@ -112,27 +114,6 @@ def seed_rhos(rows: list[dict], key: str, paper: dict) -> dict:
         rhos = [spearman([v[c] for c in sorted(v)], [paper[task][c] for c in sorted(v)]) for v in by_seed.values()]
         out[task] = [x for x in rhos if np.isfinite(x)]
     return out
-
-
-def static_prediction(preset, seed: int) -> dict:
-    """|J M^-1 d| [m/s^2] at the default posture, d = g_plant - g_model - bias, with the controller's own M and J
-    (the laws scale their task-space feedback by the model's M: statically J^T Lambda Kp e = d - N^T xi, and
-    J M^-1 N^T = 0): the steady offset times Kp of a controller that resists d only through its task-space gains."""
-    import mujoco
-
-    from ..model.dynamics import controller_model
-    from ..model.robot import load_robot
-    from ..plant.simulation import Simulation
-
-    pre, robot = get_preset(preset), load_robot()
-    sim = Simulation(robot, plant_params(robot, pre, seed), pre.payload)
-    q = robot.q_default
-    sim.reset(q)
-    mujoco.mj_forward(sim.model, sim.data)
-    model = controller_model(robot, pre.model_params, pre.model_error, seed)
-    terms = model.terms(q, np.zeros(robot.n))
-    dtau = sim.data.qfrc_bias[sim.dof_adr] - model.gravity(q) - pre.plant_bias(robot.n)
-    return {"d": dtau.tolist(), "response": float(np.linalg.norm(terms.J[:3] @ np.linalg.solve(terms.M, dtau)))}
 
 
 def fig6(rows: list[dict], preset) -> dict:
