@@ -32,6 +32,43 @@ def test_every_claim_of_every_lesson_holds(measured):
     assert all(np.isfinite(c.value) for steps in measured.values() for step in steps for c in step)
 
 
+ROOM = 0.10  # issue 39, item 5: every claim holds at least 10 % beyond its bound
+
+
+def room(c) -> float:
+    """How far a measured claim is beyond its bound, relative: value / bound - 1 for '>', bound / value - 1 for '<'."""
+    if c.op == ">":
+        return c.value / c.bound - 1
+    return float("inf") if c.value <= 0 else c.bound / c.value - 1
+
+
+def test_every_claim_holds_with_ten_percent_room(measured):
+    """A claim at its bound holds by chance and the next change breaks it: each measured value is at least 10 %
+    beyond its bound ('>': value >= 1.1 bound; '<': value <= bound / 1.1). Before issue 39, coupled_gains' 4 was
+    20.02 mm against 20 and integrator_windup's 1 was 1.11 against 1.08."""
+    tight = [(name, c.text, c.value, c.op, c.bound) for name, steps in measured.items() for step in steps
+             for c in step if not room(c) >= ROOM]
+    assert not tight, tight
+
+
+def _second_order_mean_offset(kp: float, kd: float, step: float = 0.05, duration: float = 0.5) -> float:
+    """[mm] the mean |e| over `duration` of e'' + kd e' + kp e = 0 from e(0) = step, e'(0) = 0 (closed form)."""
+    r1, r2 = np.roots([1.0, kd, kp]).astype(complex)
+    t = np.linspace(0.0, duration, 200_001)
+    e = step * (r2 * np.exp(r1 * t) - r1 * np.exp(r2 * t)) / (r2 - r1)
+    return 1000 * float(np.abs(e.real).mean())
+
+
+def test_coupled_gains_4_settles_as_its_closed_form_says(measured):
+    """Controller 4 on the ideal plant is e'' + Kd e' + Kp e = 0 in task space (eq. (41)): its mean offset in the
+    half second after the 50 mm step is the closed form's within 2 %, 20.1 mm at the paper's Kp 50, Kd 7.07 and
+    14.1 mm at Kp 200, Kd 28.28. So the claims' bound of 18 mm is 10 % from each (before: 20 mm, the value itself)."""
+    paper, raised = measured["coupled_gains"][0][1], measured["coupled_gains"][1][1]
+    assert paper.value == pytest.approx(_second_order_mean_offset(50.0, np.sqrt(50.0)), rel=0.02)
+    assert raised.value == pytest.approx(_second_order_mean_offset(200.0, 28.28), rel=0.02)
+    assert _second_order_mean_offset(50.0, np.sqrt(50.0)) == pytest.approx(20.07, abs=0.01)
+
+
 def test_the_guide_is_generated_from_the_definitions(measured):
     """Regenerate with: opspace-lab lesson guide -o docs/lessons.md"""
     assert GUIDE.read_text() == guide_markdown(LESSONS, measured)

@@ -1,8 +1,9 @@
 """The lessons: the paper taught in steps, each claim a number the lab measures (`opspace-lab lesson run NAME`).
 
-Every bound was set from a run of this lab (ideal and sarcos presets, seed 0) with a margin, and is checked by
-tests/test_lessons.py; where the lab does not show what the paper says, the step says so (lessons robot_separates and
-model_error).
+Every bound was set from a run of this lab (ideal and sarcos presets, seed 0) with at least 10 % room (a bound
+that the physics puts at the value itself is a claim about something else: the bound from the closed form, or
+another measure), and is checked by tests/test_lessons.py, room included; where the lab does not show what the
+paper says, the step says so (lessons robot_separates and model_error).
 """
 
 from __future__ import annotations
@@ -19,9 +20,11 @@ ELBOW_LIFT = (0.0, 0.0, 0.15)
 CLASS_DRAG = "drag_elbow.rrd"  # [m] a held pull on the elbow: the spring's pointer above where the link was
 
 LESSONS = (
-    Lesson("all_equal", "In simulation all eight are equal", "With a perfect model the eight laws of Section 3 "
-           "all track the slow figure 8 to a fraction of a millimetre; controller 5 alone keeps a residual, the "
-           "interference of its torque null space with the task (eq. (48)).", "Sections 3, 7; eq. (48)", (
+    Lesson("all_equal", "In simulation seven are equal and 5 is not", "With a perfect model seven of the eight "
+           "laws of Section 3 track the slow figure 8 to a tenth of a millimetre; controller 5 alone keeps a "
+           "residual of about 1.5 mm, the interference of its torque null space with the task (eq. (48)). (The "
+           "name all_equal is kept for the command line: the lesson shows seven equal and the one exception.)",
+           "Sections 3, 7; eq. (48)", (
         Step("Eight arms, the ideal plant", "Which controller tracks the figure 8 worst, and by how much?",
              "the hand error plot and the leaderboard", ALL, (
                  Claim("every controller but 5 tracks within 0.5 mm", worst("rms_position", (1, 2, 3, 4, 6, 7, 8),
@@ -37,19 +40,23 @@ LESSONS = (
            "column) does too, by construction.", "Sections 6, 7; Table 1", (
         Step("The sourced sensing and model", "Do the controllers separate with SL's sensing and model alone?",
              "the leaderboard", (2, 3, 4, 5, 6, 7, 8), (
-                 Claim("they do not: the worst is within 1.5x of the best", ratio(
+                 Claim("they do not: the worst is within 1.5x of the best (seeds 0-4: 1.341-1.342, a spread of "
+                       "0.1 %; the paper's robot: 3.9x)", ratio(
                      worst("rms_position", (2, 3, 4, 5, 6, 7, 8), (2, 10)),
                      best("rms_position", (2, 3, 4, 5, 6, 7, 8), (2, 10))), "<", 1.5),),
              preset="sarcos", duration=10.0),
         Step("A plant from SL's other identifications", "The plant is another identification of the same arm: "
              "which group wins?", "the leaderboard", ALL, (
-                 Claim("1, 2 and 5 beat 3, 4, 6, 7 and 8 by more than 1.5x", ratio(
+                 Claim("split only: 1, 2 and 5 beat 3, 4, 6, 7 and 8 by more than 1.5x (Table 1's group split, "
+                       "which a predictor of the group labels alone passes by construction; the order inside the "
+                       "groups is not reproduced: docs/family.md)", ratio(
                      best("rms_position", (3, 4, 6, 7, 8), (2, 10)), worst("rms_position", (1, 2, 5), (2, 10))),
                      ">", 1.5),),
              preset="robot", duration=10.0),
         Step("The fitted preset", "With a 0.15 N m wrist torque error, which group wins?", "the leaderboard",
              (2, 3, 4, 5, 6, 7, 8), (
-                 Claim("2 and 5 beat 3, 4, 6, 7 and 8 by more than 2x (fitted on this task)", ratio(
+                 Claim("split only: 2 and 5 beat 3, 4, 6, 7 and 8 by more than 2x (the group split, fitted on "
+                       "this task: it holds by construction)", ratio(
                      best("rms_position", (3, 4, 6, 7, 8), (2, 10)), worst("rms_position", (2, 5), (2, 10))),
                      ">", 2.0),),
              preset="sarcos_fit", duration=10.0))),
@@ -69,14 +76,17 @@ LESSONS = (
                  Claim("under 6 too", ratio(measure("elbow_pushed", 6), measure("elbow_pushed", 1)), ">", 3.0)),
              duration=12.0, actions=(Action(PUSH_AT, Replay(CLASS_DRAG)),)))),
     Lesson("integrator_windup", "Controller 1's integrator winds up", "Eq. (13) integrates the joint reference, so "
-           "eq. (15) holds an integral of the task error: hold the arm off its path and the integral grows; let "
-           "go and the hand overshoots. Controller 2 has no integral.", "Section 3.1; eqs. (13), (15), (23)", (
+           "eq. (15) holds an integral of the task error: hold the arm off its path and the integral grows until "
+           "it has brought the hand back; let go and the wound-up integral throws the hand off. Controller 2 has "
+           "no integral: held, its hand stays off; let go, it only returns.", "Section 3.1; eqs. (13), (15), (23)", (
         Step("A held pull on the elbow, then let go", "After the release, does the hand go straight back?",
              "the hand error plot after the release", (1, 2), (
-                 Claim("1's hand deviates more after the release than while held (the wound-up integral)",
-                       ratio(measure("hand_pushed", 1, (4, 7)), measure("hand_pushed", 1, (1, 4))), ">", 1.08),
-                 Claim("2's does not", ratio(measure("hand_pushed", 2, (4, 7)), measure("hand_pushed", 2, (1, 4))),
-                       "<", 1.02),
+                 Claim("1's hand, back on its path at the end of the hold (the integral took up the pull), is "
+                       "thrown more than 10x as far off after the release (the wound-up integral)",
+                       ratio(measure("hand_pushed", 1, (4.05, 7)), measure("hand_pushed", 1, (3.9, 4))), ">", 10.0),
+                 Claim("2's only returns: after the release it is never further off than when let go (within 10 %; "
+                       "the ideal plant repeats exactly, a spread of 0)",
+                       ratio(measure("hand_pushed", 2, (4.05, 7)), measure("hand_pushed", 2, (3.9, 4))), "<", 1.1),
                  Claim("while held, 1 is the stiffer by more than 3x",
                        ratio(measure("hand_pushed", 2, (1, 4)), measure("hand_pushed", 1, (1, 4))), ">", 3.0)),
              task="hold", duration=7.0,
@@ -94,12 +104,14 @@ LESSONS = (
            "raising the task stiffness raises the damping with it and the step does not get faster; controller 4 "
            "has its own Kd (eq. (41)) and does.", "Section 3.1.2; eqs. (25), (41)", (
         Step("The step at the paper's gains", "Which is faster, 2 or 4?", "the hand error plot", (2, 4), (
-            Claim("2 is still 20 mm off 0.5-1 s after the step", measure("offset", 2, (0.5, 1.0)), ">", 20.0),
-            Claim("and so is 4", measure("offset", 4, (0.5, 1.0)), ">", 20.0)), task="step", duration=3.0),
+            Claim("2 is still 20 mm off, on average, in the half second after the step",
+                  measure("offset", 2, (0.5, 1.0)), ">", 20.0),
+            Claim("and 4 more than 18 mm (e'' + Kd e' + Kp e = 0 at Kp 50, Kd 7.07 gives 20.1 mm)",
+                  measure("offset", 4, (0.5, 1.0)), ">", 18.0)), task="step", duration=3.0),
         Step("Kp x4 on both", "Raise the stiffness four times: which gets faster?", "the hand error plot", (2, 4), (
             Claim("2 is still 20 mm off: the damping rose with Kp", measure("offset", 2, (0.5, 1.0)), ">", 20.0),
-            Claim("4 is within 18 mm (its Kd = 2 sqrt(Kp) set apart)", measure("offset", 4, (0.5, 1.0)), "<",
-                  18.0)),
+            Claim("4 is within 18 mm (its Kd = 2 sqrt(Kp) set apart; the closed form at Kp 200, Kd 28.28: 14.1 mm)",
+                  measure("offset", 4, (0.5, 1.0)), "<", 18.0)),
              task="step", duration=3.0, gains={2: {"Kp": 40.0}, 4: {"Kp": 200.0, "Kd": 28.28}}))),
     Lesson("orientation", "Orientation by quaternion feedback", "Section 4: the orientation error is eq. (72) of "
            "the desired and the actual unit quaternion, with no singularity; the cup stays level to hundredths of "
@@ -117,7 +129,7 @@ LESSONS = (
            "5 most, which the paper's account does not predict.", "Sections 3, 7", (
         Step("The sarcos preset, the model as identified", "Which controllers track best?", "the leaderboard",
              (2, 4, 5, 6, 8), (
-                 Claim("all alike: the worst within 1.6x of the best", ratio(
+                 Claim("all alike: the worst within 1.6x of the best (seeds 0-4: 1.341-1.342)", ratio(
                      worst("rms_position", (2, 4, 5, 6, 8), (2, 10)), best("rms_position", (2, 4, 5, 6, 8), (2, 10))),
                      "<", 1.6),), preset="sarcos", duration=10.0),
         Step("Model error 0.2", "Now with 20 % error in the model's inertias?", "the leaderboard", (2, 4, 5, 6, 8), (
