@@ -4,7 +4,9 @@
 The laws scale their task-space feedback by the controller's model of M: at rest J^T Lambda_model Kp e = d - N^T xi
 with J M_model^-1 N^T = 0, so e'' + Kd e' + Kp e = -J M_model^-1 d and the hand settles |J M_model^-1 d| / Kp off
 (tests/test_plant_errors.py). The M is the model's, not the plant's: at the default posture of `sarcos` with
-0.2 N m on each wrist joint the two give 28.8 mm (model) and 22.0 mm (plant), and the runs measure 28.6-30.8 mm.
+0.2 N m on each wrist joint the bias alone gives 28.8 mm through the model's M and 22.0 mm through the plant's; d
+with `sarcos`'s own gravity mismatch too gives 30.0 mm, and the step runs settle 27.8-30.1 mm off (3-8, seed 0;
+tests/test_family.py).
 """
 
 from __future__ import annotations
