@@ -48,7 +48,6 @@ SLOW = {
     "test_bench.py::test_sweep_is_identical_on_a_process_pool_and_a_dask_cluster",  # 12 s
     "test_family.py::test_the_family_grid_is_identical_on_a_process_pool_and_a_dask_cluster",  # 10 s
     "test_classroom.py::test_a_watchers_refusal_is_said_in_its_one_line_and_over_its_view_for_the_notices_lifetime",
-    "test_one_laptop.py::test_one_laptops_flood_costs_the_class_little",  # 32-38 s each: the measure
 }
 
 

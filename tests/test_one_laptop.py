@@ -218,16 +218,18 @@ def test_a_deeply_nested_frame_is_dropped_counted_and_never_a_traceback(lab, cap
     assert wait_for(lambda: any("only the instructor" in note.content for _, _, note in app.instructor.fields.values()))
 
 
+@pytest.mark.browser  # run alone, after the rest: a real-time factor measured beside another test worker measures it
 @pytest.mark.parametrize("busy", [0, 4])
 def test_one_laptops_flood_costs_the_class_little(busy):
     """The issue's measure: 10 camera flooders then 700 silent websockets from one address, quiet and beside
     four busy loops: the real-time factor keeps 95 % of its value without the flood, the instructor's Pause is
-    shown within 0.5 s each time, and the address got its budget of connections and no more."""
+    shown within 0.5 s each time, and the address got at most its budget of connections (once its flood spends
+    its message budget, its handshakes are refused too)."""
     from opspace_lab.perf.flood import flood
 
     r = flood(seconds=5.0, busy=busy, tries=3)
     f = r["flooded"]
-    assert f["flooders_taken"] == Budgets().connections and f["silent_taken"] == 0
+    assert 1 <= f["flooders_taken"] <= Budgets().connections and f["silent_taken"] == 0  # a flooding address
     assert f["refused"] >= 10 + 700 - Budgets().connections
     assert r["rtf_ratio"] >= 0.95, r
     assert max(r["quiet"]["pause_s"]) <= 0.5 and max(f["pause_s"]) <= 0.5, r
@@ -246,3 +248,30 @@ def test_serve_takes_the_budgets_from_its_flags_and_refuses_a_bad_one(monkeypatc
         with pytest.raises(SystemExit) as exit_:
             main(["serve", flag, value])
         assert exit_.value.code == 2 and value in capsys.readouterr().err
+
+
+def test_an_address_fetching_the_page_in_a_loop_is_refused_over_its_rate_and_another_is_not():
+    """HTTP requests (the page's files) spend the address's budget too: on a still clock the burst is taken, the
+    next request gets the fixed 403, another address is served; a second later the rate's worth is taken again."""
+    from opspace_lab.server.door import Door
+
+    class Connection:
+        def __init__(self, address):
+            self.address = address
+
+        def respond(self, status, body):
+            return (status, body)
+
+    class Request:
+        headers = {"Host": "127.0.0.1:8080"}
+
+    clock = [0.0]
+    door = Door(["127.0.0.1"])
+    door.port, door.addresses = 8080, Addresses(Budgets(rate=200.0, burst=400), clock=lambda: clock[0])
+    answers = [door.on_request(Connection("10.0.0.3"), Request()) for _ in range(450)]
+    assert answers[:400] == [None] * 400 and set(answers[400:]) == {(403, FORBIDDEN)}
+    assert door.on_request(Connection("10.0.0.4"), Request()) is None
+    clock[0] += 1.0
+    taken = sum(door.on_request(Connection("10.0.0.3"), Request()) is None for _ in range(400))
+    assert taken == 200 - 50, taken  # a second of the rate, less what the 50 refused ones spent
+    assert door.tally.total("refused: over") == 450 - 400 + 400 - taken

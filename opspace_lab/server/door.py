@@ -7,9 +7,10 @@
                Every refusal is the same 403 with the body FORBIDDEN: it names nothing and echoes nothing, and no
                response names the server's software.
     addresses  what one machine may take, whatever its number of connections (Budgets): at most `connections`
-               open websockets per address (the next one is refused at the handshake), and `rate` messages a
-               second after a burst of `burst` for all of that address's connections together; a driver's
-               connection (the instructor's, `exempt`) is counted by neither and never refused.
+               open websockets per address (the next one is refused at the handshake), and `rate` requests and
+               messages a second after a burst of `burst` for all of that address's connections together (a
+               request over it is refused, a message waits); a driver's connection (the instructor's, `exempt`)
+               is never slowed by its address's budget, nor refused.
     frames     each connection's messages: at most MAX_MESSAGE bytes (a larger one closes the connection, 1009),
                at most RATE a second after a burst of BURST (a faster sender waits: its own socket is slowed, and
                websockets queues at most 16 frames), each a msgpack map of at most MAX_DEPTH levels naming one of
@@ -156,17 +157,19 @@ class Door:
         return (parts.hostname in self.hosts and port == self.port) or (parts.hostname, port) in self.named
 
     def on_request(self, connection, request):
+        """None: taken (viser answers); else the fixed 403. A request of an address over its message budget (a
+        page's files, fetched in a loop) or over its websockets is refused too."""
         websocket = request.headers.get("Upgrade", "").lower() == "websocket"
-        reason = self.refusal(request.headers, websocket)
-        if reason is None and websocket:
-            if self.addresses.opened(connection.address, connection):
-                return None
-            reason = f"more than {self.addresses.budgets.connections} websockets of one address"
-            self.tally.count(f"address {connection.address}", "refused: " + reason)
-            return connection.respond(403, FORBIDDEN)
+        reason, who = self.refusal(request.headers, websocket), "handshake"
         if reason is None:
-            return None
-        self.tally.count("handshake", "refused: " + reason)
+            who = f"address {connection.address}"
+            if self.addresses.wait(connection.address) > 0.0:
+                reason = f"over {self.addresses.budgets.rate:g} requests and messages a second of one address"
+            elif websocket and not self.addresses.opened(connection.address, connection):
+                reason = f"more than {self.addresses.budgets.connections} websockets of one address"
+            else:
+                return None
+        self.tally.count(who, "refused: " + reason)
         return connection.respond(403, FORBIDDEN)
 
     # -- the frames -------------------------------------------------------------------------------------------
