@@ -196,3 +196,23 @@ def test_the_compare_view_at_1366x768_shows_each_controller_in_its_plot_and_colo
         assert row[k] > 60, f"plot of c{k + 1}: pixels of each controller's colour {row}"
         others = [n for j, n in enumerate(row) if j not in (k, grey)]
         assert max(others) < row[k] / 4, f"plot of c{k + 1}: other controllers' colours drawn there {row}"
+
+
+def test_compare_reads_a_file_in_one_pass_what_the_two_pass_reader_reads(session):
+    """read_recording(one_pass=True), what compare reads each file with, gives the same series (times, values,
+    the errors' wall clock), events and RMS errors as the two-pass reader; read_settings, the file's start alone,
+    the same settings."""
+    from opspace_lab.record.reader import METRICS, read_settings
+
+    files, _ = session
+    for f in (files[0], files[-1]):
+        entities = METRICS + ("/hand/position", "/world/target_path", "/joints/q")
+        for kw in ({"norms_only": True}, {"wall": True}):
+            a = read_recording(f, entities=entities, **kw)
+            b = read_recording(f, entities=entities, one_pass=True, **kw)
+            assert a.series.keys() == b.series.keys() and len(a.series["/errors/position"][0]) > 1000
+            for e in a.series:
+                assert np.array_equal(a.series[e][0], b.series[e][0]) and np.array_equal(a.series[e][1],
+                                                                                        b.series[e][1]), e
+            assert np.array_equal(a.wall_time, b.wall_time) and a.events == b.events and a.metrics() == b.metrics()
+        assert read_settings(f) == read_recording(f, entities=(), views=False).settings

@@ -153,6 +153,7 @@ SMALL = {
     "python -m opspace_lab.perf soak": {"--minutes": ["0.1"]},
     "python -m opspace_lab.perf recordings": {"--runs": ["3"]},
     "python -m opspace_lab.perf readers": {"--minutes": ["1"]},
+    "python -m opspace_lab.perf class": {"--minutes": ["0.2"], "--repeats": ["1"]},
     "opspace-lab identify report": {"--tasks": 1, "--controllers": 2, "--postures": ["50"]},
     "python -m opspace_lab.perf live": {"--browsers": ["1"], "--seconds": ["2"]},
     "python -m opspace_lab.perf load": {"--clients": ["3"], "--seconds": ["2"]},

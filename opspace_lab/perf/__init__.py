@@ -7,6 +7,7 @@
     python -m opspace_lab.perf soak   a 10-minute live session with recording on: RSS, threads, disk per minute
     python -m opspace_lab.perf recordings   200 recorded runs in one process: threads and RSS
     python -m opspace_lab.perf readers      inspect and compare on an hour of live session: peak RSS and time
+    python -m opspace_lab.perf class  compare of an eight-arm 10-minute session against reading its files once
     python -m opspace_lab.perf runs   whole runs against their steps and bare mj_steps: the set-up's bill
     python -m opspace_lab.perf guests controller 5 beside a law that misbehaves mid-run: replacement, stall, RTF
     python -m opspace_lab.perf flood  one laptop (10 camera flooders, 700 silent websockets) against the lab's
@@ -17,10 +18,10 @@
 round trip.) This package sits at
 the command line's level: it drives the server as well as the studies. Its modules: live (browsers and websocket
 clients on a served lab), memory (a long session, many recorded runs), reading (the readers on an hour's file),
-procfs (what /proc says of a process), guests (laws that misbehave, live), flood (one laptop against the class),
-pages and laptop (the headless browsers' and the flooding laptop's scripts, each run as a process of its own) and
-__main__ (the command line above). Each imports the lab's heavy parts only when a
-benchmark runs."""
+compare (compare of an eight-arm session), procfs (what /proc says of a process), guests (laws that misbehave,
+live), flood (one laptop against the class), pages and laptop (the headless browsers' and the flooding laptop's
+scripts, each run as a process of its own) and __main__ (the command line above). Each imports the lab's heavy
+parts only when a benchmark runs."""
 
 from .live import live_rtf, load
 from .memory import many_recordings, soak

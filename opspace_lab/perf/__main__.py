@@ -1,4 +1,4 @@
-"""`python -m opspace_lab.perf [recording|live|load|soak|recordings|readers|runs|guests|flood|churn]`: the
+"""`python -m opspace_lab.perf [recording|live|load|soak|recordings|readers|class|runs|guests|flood|churn]`: the
 benchmarks of this package's docstring, each printed as one report."""
 
 from __future__ import annotations
@@ -20,22 +20,25 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m opspace_lab.perf", description=perf.__doc__.split("\n\n")[0])
     parser.add_argument("what", nargs="?", default="recording",
-                        choices=("recording", "live", "load", "soak", "recordings", "readers", "runs", "guests",
-                                 "flood", "churn"),
+                        choices=("recording", "live", "load", "soak", "recordings", "readers", "class", "runs",
+                                 "guests", "flood", "churn"),
                         help="recording: its cost per step (default); live: the browser lab's real-time factor with "
                              "browsers; load: the same with many websocket clients; soak: a live session's memory, "
                              "threads and disk; recordings: threads over many recorded runs; readers: inspect and "
-                             "compare on an hour of session; runs: whole runs against their steps and bare mj_steps "
-                             "(the set-up's bill); guests: a live lab beside laws that misbehave (control.guest); "
+                             "compare on an hour of session; class: compare of an eight-arm session against reading "
+                             "its files once; runs: whole runs against their steps and bare mj_steps (the set-up's "
+                             "bill); guests: a live lab beside laws that misbehave (control.guest); "
                              "flood: one laptop's flood against the lab's clock and the instructor's Pause; churn: "
                              "threads and memory after clients come and go")
     parser.add_argument("--minutes", type=float, default=None,
-                        help="soak: the session's length (default 10); readers: the file's (default 60)")
+                        help="soak: the session's length (default 10); readers: the file's (default 60); class: "
+                             "the session's (default 10)")
     parser.add_argument("--runs", type=int, default=200, help="recordings: recorded runs")
     parser.add_argument("--busy", type=int, default=0, help="flood: busy loops beside the lab")
     parser.add_argument("--silent", type=int, default=700, help="flood: the laptop's silent websockets")
     parser.add_argument("--clients", type=int, default=25, help="load: websocket clients")
-    parser.add_argument("--repeats", type=int, default=5, help="recording: interleaved runs of each kind")
+    parser.add_argument("--repeats", type=int, default=5, help="recording: interleaved runs of each kind; class: "
+                        "interleaved pairs of reading and compare")
     parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
     parser.add_argument("--arms", type=int, default=1, help="live: arms side by side (controllers 1..ARMS), 1-8")
     parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
@@ -61,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.what == "runs":
         return _runs(args)
+    if args.what == "class":
+        return _class(args)
     if args.what == "guests":
         return _guests()
     if args.what in ("flood", "churn"):
@@ -89,6 +94,19 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--arms takes 1 to 8, got {args.arms}")
         return _live(args)
     return _recording(args)
+
+
+def _class(args) -> int:
+    from .compare import class_compare
+
+    r = class_compare(args.minutes or 10.0, repeats=args.repeats)
+    (rw, rm, rc), (cw, cm, cc) = r["runs"]["read once"], r["runs"]["compare"]
+    print(f"{r['arms']} arms x {r['minutes']:g} min of live session (orientation task, 1080 Hz, synthetic rows): "
+          f"{r['session_GB']:.3f} GB, written in {r['write_s']:.0f} s")
+    print(f"reading its files once     {rw:6.1f} s, peak RSS {rm:5.0f} MB (exit {rc})")
+    print(f"opspace-lab compare -o     {cw:6.1f} s, peak RSS {cm:5.0f} MB (exit {cc}): {r['ratio']:.2f} x reading "
+          f"once; merged file {r['merged_MB']:.1f} MB (medians of {r['repeats']} interleaved pairs)")
+    return 0
 
 
 def _recording(args) -> int:

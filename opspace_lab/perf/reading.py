@@ -21,10 +21,12 @@ class ReadersReport(TypedDict):
     merged_GB: float
 
 
-def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict:
+def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0, controller: int = 5,
+              arm: int | None = None, seed: int = 0) -> dict:
     """Write the recording one `minutes`-long live segment makes (an orientation task, the lab's series, rates
     and sends: SEND_PERIOD of rows at a time on a clock that runs at real time, the 3D scene included) from
-    synthetic rows, as fast as the recorder takes them: what the reader benchmarks read. Returns its size."""
+    synthetic rows, as fast as the recorder takes them: what the reader benchmarks read. `controller` and `arm`
+    (side by side, 1-8) are what its settings say. Returns its size."""
     import numpy as np
 
     from ..control.gains import paper_gains
@@ -38,14 +40,16 @@ def hour_file(path, minutes: float = 60.0, control_rate: float = 1080.0) -> dict
 
     robot = load_robot()
     task, knobs = get_task("figure8_orient_slow"), Knobs(control_rate=control_rate).set()
-    runner = Runner(robot, get_preset("ideal").with_knobs(**knobs), 5, paper_gains(5, task.setting, robot), task)
+    runner = Runner(robot, get_preset("ideal").with_knobs(**knobs), controller,
+                    paper_gains(controller, task.setting, robot), task)
     sim = runner.sim  # at the default posture
     n = robot.n
     settings = run_settings(runner, preset="ideal", seed=0, setting=task.setting, knobs=knobs, window=[0.0, 1e9],
-                            extra={"live": True, "segment": "synthetic/001", "started_by": "start", "t_origin": 0.0})
+                            extra={"live": True, "segment": f"synthetic/{arm or 1:03d}", "started_by": "start",
+                                   "t_origin": 0.0, **({"arm": arm} if arm else {})})
     now = [0.0]
     rec = open_recorder(path, runner, settings, robot=robot, target_path=None, clock=lambda: now[0])
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     block = int(round(SEND_PERIOD * control_rate))  # the rows of one send, as the live lab sends them
     widths = {name: n if w == "n" else w for name, w in LOG_FIELDS}
     xpos, xquat = sim.body_poses()

@@ -13,7 +13,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.components import MarkerShapeLike
 
-from .reader import METRICS, NORM, Recording, cut_note, read_recording
+from .reader import METRICS, NORM, Recording, cut_note, read_recording, read_settings
 from .writer import check_output, open_stream, plane_eye, release_streams
 
 # Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
@@ -35,7 +35,7 @@ def gather(inputs: list[str | Path], task: str | None = None) -> list[Path]:
             segs = sorted(p.glob("*.rrd"))
             if not segs:
                 raise ValueError(f"{p}: a folder with no .rrd recordings")
-            tasks = {f: read_recording(f, entities=(), views=False).settings["task"] for f in segs}
+            tasks = {f: read_settings(f)["task"] for f in segs}
             names = sorted(set(tasks.values()))
             if task is None and len(names) > 1:
                 raise ValueError(f"{p}: its segments are of several tasks ({', '.join(names)}); choose one with "
@@ -284,20 +284,18 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
             raise ValueError(f"-o {out}: the merged recording must be a .rrd file")
         if any(f.resolve() == out.resolve() for f in files):
             raise ValueError(f"-o {out} is one of the inputs: compare never overwrites a recording it reads")
-    heads = [read_recording(f, entities=(), views=False) for f in files]
-    tasks = {r.settings["task"] for r in heads}
-    if len(tasks) > 1:
-        which = ", ".join(f"{r.path.name} is {r.settings['task']}" for r in heads)
+    settings = [read_settings(f) for f in files]  # each file's start: its whole is read once, below
+    if len({s["task"] for s in settings}) > 1:
+        which = ", ".join(f"{f.name} is {s['task']}" for f, s in zip(files, settings))
         raise ValueError(f"cannot compare runs of different tasks ({which}): their errors are not comparable")
     if out is not None:
         check_output(out, "-o")  # a folder, or where no file can be created: said here, not at the first write
-    settings = [h.settings for h in heads]
     short = short_labels(settings)
     rows, brief, labels, lines = list(HEAD), list(SHORT_HEAD), [], []
     notes: list[str] = []  # the runs that are not whole: truncated (torn) or not finalised, up to when they read
     for i, f in enumerate(files):
         entities = METRICS + ("/hand/position",) + (("/world/target_path",) if i == 0 else ())
-        rec = read_recording(f, entities=entities, views=False, norms_only=True)
+        rec = read_recording(f, entities=entities, views=False, norms_only=True, one_pass=True)
         labels.append(run_label(rec))
         full, row = table_row(f"run{i:02d}", short[i], rec)
         rows.append(full)
@@ -307,7 +305,7 @@ def compare(inputs: list[str | Path], out: str | Path | None = None, task: str |
         if out is not None:
             lines.append(Lines(rec, i == 0))
         del rec
-    task_name = heads[0].settings["task"]
+    task_name = settings[0]["task"]
     table = f"task: {task_name}\n" + "\n".join(rows + notes)
     if out is not None:
         marks = "" if not any(x.pushes for x in lines) else "; marks: ▼ push, ◆ drag"
@@ -323,9 +321,10 @@ def _write_merged(out: Path, files: list[Path], settings: list[dict], short: lis
     out.parent.mkdir(parents=True, exist_ok=True)
     center = settings[0].get("task_center") or [0.404, 0.363, 0.011]
     keys = [f"run{i:02d}" for i in range(len(files))]
-    top = 1.15 * max(x.top for x in lines) if any(x.pushes for x in lines) else None
-    top = top if top else None
     groups = plot_groups(settings)
+    # the plots' top (y_top): where there are pushes, or several plots (one scale, so that they compare)
+    top = 1.15 * max(x.top for x in lines) if any(x.pushes for x in lines) or len(groups) > 1 else None
+    top = top if top else None
     titles = [_group_title(settings, g, len(groups) > 1) for g in groups]
     orientation = any(s.get("orientation", False) for s in settings)
     merged = open_stream(out, f"compare_{out.stem}", compare_blueprint(keys, orientation, center, top, groups,

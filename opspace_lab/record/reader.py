@@ -142,12 +142,15 @@ def _open(path: Path) -> tuple[RrdReader, list, bool, Path | None]:
 
 
 def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views: bool = True,
-                   wall: bool = False, norms_only: bool = False) -> Recording:
+                   wall: bool = False, norms_only: bool = False, one_pass: bool = False) -> Recording:
     """Read a lab recording: its settings, events and the named entities (entity-path filter expressions), chunk
     by chunk, so that memory holds only what was asked for (and each series once: chunks come in time order, so
     they are joined without sorting copies where they are). `wall`: also the wall clock of the position-error
     rows. norms_only: of the error series keep only their norms (what the RMS errors need: a quarter of the
-    memory). ValueError if the file is not a readable rerun file or not the lab's."""
+    memory). one_pass: one pass over the file, not two, each series' chunks kept as they come and joined at the
+    end (twice the series' memory while joining: for compare, which reads norms and the 60 Hz hand, a few MB a
+    run; rerun's reader scans the whole file in each pass). ValueError if the file is not a readable rerun file or
+    not the lab's."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
@@ -156,7 +159,8 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
     try:
         # two passes: count each series' rows, then fill arrays of that size chunk by chunk (no per-chunk arrays
         # kept, so the memory a series takes is the series, 8 bytes a row and column and 8 for its time)
-        rows = _row_counts(reader, stores[0], [c for c in content if c not in ("/events", "/__properties/**")])
+        rows = None if one_pass else _row_counts(reader, stores[0], [c for c in content
+                                                                     if c not in ("/events", "/__properties/**")])
         series, walls, events, props = _fill(reader, stores[0], content, rows, wall, norms_only)
         blueprint_views = [v for bp in reader.blueprints() for v in _views(reader, bp)] if views else []
     except Exception as err:
@@ -166,14 +170,47 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
         if copy is not None:
             copy.unlink(missing_ok=True)
     if "settings" not in props or "json" not in props["settings"]:
-        raise ValueError(f"{path}: a rerun file, but not an opspace-lab recording (no settings property); "
-                         "inspect and compare read the files that `opspace-lab run --record` and `serve` write")
+        raise _not_ours(path)
     for entity, old in OLD_NORMS.items():  # a recording of the earlier layout: its norms are the error series
         if entity not in series and old in series:
             series[entity] = series.pop(old)
     events.sort(key=lambda e: e[0])
     return Recording(path, _settings(path, props["settings"]["json"]), props.get("summary", {}), series, walls,
                      events, blueprint_views, finalised, {"torn": copy is not None})
+
+
+def read_settings(path: str | Path) -> dict:
+    """A lab recording's settings alone, read from the file's start (the writer sends them first): a small
+    fraction of a pass over the file, which any other entity needs (rerun's reader scans the whole file whatever
+    the filter: measured, the events alone take as long as every chunk). The same errors as read_recording."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    reader, stores, _, copy = _open(path)
+    try:
+        text = _settings_text(reader, stores[0])
+    except Exception as err:
+        raise ValueError(f"{path}: not a readable rerun recording ({err})") from None
+    finally:
+        if copy is not None:
+            copy.unlink(missing_ok=True)
+    if text is None:
+        raise _not_ours(path)
+    return _settings(path, text)
+
+
+def _settings_text(reader, store) -> str | None:
+    """The settings' JSON, from the first chunk of the settings property; None if there is none."""
+    for ch in reader.stream(store=store).filter(content=["/__properties/**"]):
+        if ch.entity_path.endswith("/settings"):
+            batch = ch.to_record_batch()
+            return batch.column("json").to_pylist()[0][0] if "json" in batch.schema.names else None
+    return None
+
+
+def _not_ours(path: Path) -> ValueError:
+    return ValueError(f"{path}: a rerun file, but not an opspace-lab recording (no settings property); "
+                      "inspect and compare read the files that `opspace-lab run --record` and `serve` write")
 
 
 SETTINGS_KEYS = ("task", "controller", "preset", "seed")  # what inspect and compare read of every recording
@@ -210,6 +247,28 @@ def _num(v) -> float:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else 0.0
 
 
+class _Parts:
+    """One pass's series: each entity's chunks as they come (times, values, the errors' wall clock), joined."""
+
+    def __init__(self):
+        self.t: dict[str, list] = {}
+        self.v: dict[str, list] = {}
+        self.walls: list[np.ndarray] = []
+
+    def add(self, entity: str, t: np.ndarray, v: np.ndarray, batch, wall: bool) -> None:
+        self.t.setdefault(entity, []).append(t)
+        self.v.setdefault(entity, []).append(np.array(v))
+        if wall and "wall_time" in batch.schema.names and entity in ("/errors/position", OLD_NORMS["/errors/position"]):
+            self.walls.append(_ns_to_s(batch.column("wall_time")))
+
+    def joined(self):
+        """(times, values, rows) of each entity and the wall clock, as _fill's arrays."""
+        t = {e: np.concatenate(x) for e, x in self.t.items()}
+        v = {e: np.concatenate(x) for e, x in self.v.items()}
+        walls = np.concatenate(self.walls) if self.walls else np.zeros(0)
+        return t, v, {e: len(x) for e, x in t.items()}, walls
+
+
 def _row_counts(reader, store, entities) -> dict[str, int]:
     """Rows of each named entity's temporal chunks, from a pass over them (the footer's manifest would be quicker,
     but holds a row and some 80 columns per chunk: 270 MB for an hour of live session)."""
@@ -220,8 +279,13 @@ def _row_counts(reader, store, entities) -> dict[str, int]:
     return rows
 
 
-def _fill(reader, store, content, rows: dict[str, int], wall: bool, norms_only: bool = False):
-    """The second pass: scalar series into preallocated arrays; events, properties and static paths as found."""
+def _fill(reader, store, content, rows: dict[str, int] | None, wall: bool, norms_only: bool = False):
+    """The second pass: scalar series into preallocated arrays (rows None: the only pass, their chunks joined at
+    the end); events, properties and static paths as found."""
+    if rows is None:
+        rows, parts = {}, _Parts()
+    else:
+        parts = None
     t_of: dict[str, np.ndarray] = {}
     v_of: dict[str, np.ndarray] = {}
     at: dict[str, int] = {}
@@ -241,6 +305,9 @@ def _fill(reader, store, content, rows: dict[str, int], wall: bool, norms_only: 
             v = _values(batch.column("Scalars:scalars"), k)
             if norms_only and entity.startswith("/errors/"):
                 v = v[:, NORM:]
+            if parts is not None:
+                parts.add(entity, _ns_to_s(batch.column("sim_time")), v, batch, wall)
+                continue
             if entity not in t_of:
                 t_of[entity], v_of[entity], at[entity] = np.empty(rows[entity]), np.empty((rows[entity], v.shape[1])), 0
             i = at[entity]
@@ -257,6 +324,8 @@ def _fill(reader, store, content, rows: dict[str, int], wall: bool, norms_only: 
         elif "LineStrips3D:strips" in names and "sim_time" not in names:  # a static path
             statics[entity] = (np.zeros(1), np.asarray(batch.column("LineStrips3D:strips").to_pylist()[0][0], float))
         del batch, ch
+    if parts is not None:
+        t_of, v_of, at, walls = parts.joined()
     series = dict(statics)
     shared = None
     for entity in t_of:
