@@ -216,3 +216,24 @@ def test_compare_reads_a_file_in_one_pass_what_the_two_pass_reader_reads(session
                                                                                         b.series[e][1]), e
             assert np.array_equal(a.wall_time, b.wall_time) and a.events == b.events and a.metrics() == b.metrics()
         assert read_settings(f) == read_recording(f, entities=(), views=False).settings
+
+
+def test_the_default_budget_holds_a_two_hour_lecture_of_eight_arms(tmp_path):
+    """A live segment on an orientation task (a push in it) written at the lab's rates: its bytes per arm-hour
+    (the file over its sim time, the statics counted in: an overestimate) times eight arms and two hours fit
+    under the default --max-recording-gb."""
+    from opspace_lab.record.writer import MAX_RECORDING_GB
+
+    clock = Clock()
+    lab = Lab(osl.load_robot(), 1, recordings=tmp_path, clock=clock)
+    lab.post(commands.SetTask("figure8_orient_slow"))
+    tick(lab, clock, 1.0)
+    lab.post(commands.Push(arm=0))
+    tick(lab, clock, 9.0)
+    lab.stop()
+    f = max(lab.session.dir.glob("*.rrd"), key=lambda p: p.stat().st_size)
+    rec = read_recording(f, entities=("/errors/position",), views=False, norms_only=True)
+    assert rec.settings["task"] == "figure8_orient_slow" and rec.settings["orientation"]
+    t = rec.series["/errors/position"][0]
+    per_arm_hour = f.stat().st_size / (t[-1] - t[0]) * 3600.0 / 1e9
+    assert 0.2 < per_arm_hour and 8 * 2 * per_arm_hour <= MAX_RECORDING_GB, per_arm_hour

@@ -103,6 +103,8 @@ def _class(args) -> int:
     (rw, rm, rc), (cw, cm, cc) = r["runs"]["read once"], r["runs"]["compare"]
     print(f"{r['arms']} arms x {r['minutes']:g} min of live session (orientation task, 1080 Hz, synthetic rows): "
           f"{r['session_GB']:.3f} GB, written in {r['write_s']:.0f} s")
+    print(f"{r['GB_per_arm_hour']:.3f} GB per arm-hour; of a segment's bytes: " + ", ".join(
+        f"{e} {100 * x:.1f} %" for e, x in list(r["shares"].items())[:4]))
     print(f"reading its files once     {rw:6.1f} s, peak RSS {rm:5.0f} MB (exit {rc})")
     print(f"opspace-lab compare -o     {cw:6.1f} s, peak RSS {cm:5.0f} MB (exit {cc}): {r['ratio']:.2f} x reading "
           f"once; merged file {r['merged_MB']:.1f} MB (medians of {r['repeats']} interleaved pairs)")

@@ -26,6 +26,8 @@ class ClassCompareReport(TypedDict):
     ratio: float
     merged_MB: float
     repeats: int
+    GB_per_arm_hour: float  # the session's bytes per arm and hour of it
+    shares: dict[str, float]  # each entity's share of a segment's bytes, largest first
 
 
 READ_ONCE = """import sys
@@ -81,6 +83,18 @@ def write_session(folder: Path, minutes: float, arms: int = 8, workers: int = 2)
     return time.monotonic() - t0
 
 
+def entity_bytes(path: str | Path) -> dict[str, int]:
+    """The bytes each entity of a recording takes (its chunks' Arrow size; the file, with rerun's compression of
+    the time columns, is about 0.7 of their sum), largest first."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    sizes: dict[str, int] = {}
+    for chunk in reader.stream(store=reader.recordings()[0]):
+        sizes[chunk.entity_path] = sizes.get(chunk.entity_path, 0) + chunk.to_record_batch().nbytes
+    return dict(sorted(sizes.items(), key=lambda kv: -kv[1]))
+
+
 def _median(runs: list[Run]) -> Run:
     """(median wall, median peak, the worst exit code) of runs of one kind."""
     import statistics
@@ -99,6 +113,7 @@ def class_compare(minutes: float = 10.0, arms: int = 8, repeats: int = 3) -> Cla
         write_s = write_session(session, minutes, arms)
         files = sorted(str(f) for f in session.glob("*.rrd"))
         size = sum(Path(f).stat().st_size for f in files)
+        shares = entity_bytes(files[0])
         merged = Path(tmp) / "merged.rrd"
         pairs = [(_child(READ_ONCE, files), _child(COMPARE, ["compare", str(session), "-o", str(merged)]))
                  for _ in range(repeats)]
@@ -106,4 +121,6 @@ def class_compare(minutes: float = 10.0, arms: int = 8, repeats: int = 3) -> Cla
         merged_MB = merged.stat().st_size / 1e6 if merged.exists() else 0.0
     return {"arms": arms, "minutes": minutes, "session_GB": size / 1e9, "write_s": write_s,
             "runs": {"read once": read_once, "compare": compare},
-            "ratio": statistics.median(c[0] / r[0] for r, c in pairs), "merged_MB": merged_MB, "repeats": repeats}
+            "ratio": statistics.median(c[0] / r[0] for r, c in pairs), "merged_MB": merged_MB, "repeats": repeats,
+            "GB_per_arm_hour": size / 1e9 / (arms * minutes / 60.0),
+            "shares": {e: b / sum(shares.values()) for e, b in shares.items()}}

@@ -64,7 +64,8 @@ SERIES_RATE = 60.0  # [Hz] sim time, joints, hand and null-space series (the err
 POSE_RATE = 60.0  # [Hz] sim time, link poses and 3D markers
 TRACE_RATE = 10.0  # [Hz] sim time, hand-trace strips
 TRACE_WINDOW = 8.0  # [s] of hand trace drawn behind the hand
-MAX_RECORDING_GB = 5.0  # the default disk budget of a live session's recordings (an hour: about 0.66 GB)
+MAX_RECORDING_GB = 15.0  # the default disk budget of a live session's recordings: an arm-hour on an orientation
+#                         task is about 0.70 GB (measured, issue 43), so a two-hour lecture of eight arms, 11 GB
 TRACE_COLOR = (230, 90, 30)
 AXIS_COLORS = [(214, 39, 40), (44, 160, 44), (31, 119, 180), (20, 20, 20)]  # x, y, z red green blue; the norm black
 JOINT_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
