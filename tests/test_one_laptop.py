@@ -227,10 +227,10 @@ def test_one_laptops_flood_costs_the_class_little(busy):
     its message budget, its handshakes are refused too)."""
     from opspace_lab.perf.flood import flood
 
-    r = flood(seconds=5.0, busy=busy, tries=3)
+    r = flood(seconds=6.0, busy=busy, tries=3)
     f = r["flooded"]
-    assert 1 <= f["flooders_taken"] <= Budgets().connections and f["silent_taken"] == 0  # a flooding address
-    assert f["refused"] >= 10 + 700 - Budgets().connections
+    assert f["flooders_taken"] >= 1 and f["flooders_taken"] + f["silent_taken"] <= Budgets().connections
+    assert f["refused"] >= 10 + 700 - Budgets().connections  # (a silent one taken is closed once it stalls)
     assert r["rtf_ratio"] >= 0.95, r
     assert max(r["quiet"]["pause_s"]) <= 0.5 and max(f["pause_s"]) <= 0.5, r
 

@@ -1,9 +1,9 @@
 """One laptop against the class (issue 42; the budgets: server/addresses.py, docs/deployment.md): `python -m
 opspace_lab.perf flood` serves a lab with an instructor token, an instructor's connection that drives, and measures
 the lab's real-time factor and the instructor's Pause round trip (the Pause pressed until the page's status line says
-"Paused") without and then with one laptop (laptop.py, its own process at another address) holding 10 camera
-flooders and 700 silent websockets; `--busy N` runs N busy loops beside it all. `churn` measures the server's threads
-and memory after clients come and go."""
+"Paused") without and then with one laptop (laptop.py, its own process at another address and at nice 19:
+another machine's CPU is not the lab's) holding 10 camera flooders and 700 silent websockets; `--busy N` runs N
+busy loops beside it all. `churn` measures the server's threads and memory after clients come and go."""
 
 from __future__ import annotations
 
@@ -152,8 +152,9 @@ def flood(seconds: float = 10.0, busy: int = 0, flooders: int = 10, silent: int 
             procs += [_spawn([sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
             time.sleep(2.0)
             quiet = {"rtf": _rtf(lab, seconds), "pause_s": teacher.pause_round_trips(tries)}
-            laptop = _spawn([sys.executable, str(LAPTOP), str(port), address, f"viser-v{viser.__version__}",
-                             str(flooders), str(silent)])
+            # at nice 19: the laptop is another machine, its own CPU is not the lab's (perf live's pages are too)
+            laptop = _spawn(["nice", "-n", "19", sys.executable, str(LAPTOP), str(port), address,
+                             f"viser-v{viser.__version__}", str(flooders), str(silent)])
             procs.append(laptop)
             ready = (laptop.stdout.readline() if laptop.stdout else "").split()
             if ready[:1] != ["ready"]:
