@@ -140,9 +140,10 @@ def _flood(args) -> int:
     q, f = r["quiet"], r["flooded"]
     print(f"one laptop ({r['flooders']} camera flooders, {r['silent']} silent websockets; the lab took "
           f"{f['flooders_taken']} and {f['silent_taken']}, refused {f['refused']}, closed {f['closed']}) beside "
-          f"{r['busy']} busy loops, {r['seconds']:g} s each: real-time factor {q['rtf']:.3f} -> {f['rtf']:.3f} "
-          f"(ratio {r['rtf_ratio']:.3f}); the instructor's Pause shown in {max(q['pause_s']):.3f} s -> "
-          f"{max(f['pause_s']):.3f} s at most (of {len(f['pause_s'])} tries)")
+          f"{r['busy']} busy loops, {r['seconds']:g} s each: real-time factor {q['rtf']:.3f} -> {f['rtf']:.3f} -> "
+          f"{r['after']:.3f} once it left (ratio {r['rtf_ratio']:.3f} to the mean without it); the instructor's "
+          f"Pause shown in {max(q['pause_s']):.3f} s -> {max(f['pause_s']):.3f} s at most (of {len(f['pause_s'])} "
+          "tries)")
     return 0
 
 

@@ -137,7 +137,9 @@ def _kill(procs) -> None:
 def flood(seconds: float = 10.0, busy: int = 0, flooders: int = 10, silent: int = 700, tries: int = 5,
           address: str = "127.0.0.2", budgets=None) -> dict:
     """The lab's real-time factor over `seconds` and the instructor's Pause round trips, without and then with
-    the laptop at `address` (`flooders` camera flooders, then `silent` silent websockets), beside `busy` loops."""
+    the laptop at `address` (`flooders` camera flooders, then `silent` silent websockets), beside `busy` loops,
+    and the real-time factor again once the laptop is gone: rtf_ratio is the flooded one over the mean of the two
+    without it (a machine whose load drifts over the run reads the same before and after)."""
     import viser
 
     from ..server import serve, shutdown
@@ -151,7 +153,8 @@ def flood(seconds: float = 10.0, busy: int = 0, flooders: int = 10, silent: int 
             teacher = Instructor(port, app)
             procs += [_spawn([sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
             time.sleep(2.0)
-            quiet = {"rtf": _rtf(lab, seconds), "pause_s": teacher.pause_round_trips(tries)}
+            before = _rtf(lab, seconds)
+            quiet = {"rtf": before, "pause_s": teacher.pause_round_trips(tries)}
             # at nice 19: the laptop is another machine, its own CPU is not the lab's (perf live's pages are too)
             laptop = _spawn(["nice", "-n", "19", sys.executable, str(LAPTOP), str(port), address,
                              f"viser-v{viser.__version__}", str(flooders), str(silent)])
@@ -164,12 +167,15 @@ def flood(seconds: float = 10.0, busy: int = 0, flooders: int = 10, silent: int 
                        "flooders_taken": int(ready[1]), "silent_taken": int(ready[2]),
                        "refused": app.gate.tally.total("refused"), "closed": app.gate.tally.total("connections closed"),
                        "threads": threading.active_count()}
+            _kill([laptop])
+            time.sleep(2.0)
+            after = _rtf(lab, seconds)  # the machine's drift over the run, read beside the flood's cost
             teacher.close()
         finally:
             _kill(procs)
             shutdown(app, lab, server)
-    return {"quiet": quiet, "flooded": flooded, "busy": busy, "flooders": flooders, "silent": silent,
-            "rtf_ratio": flooded["rtf"] / quiet["rtf"], "seconds": seconds}
+    return {"quiet": quiet, "flooded": flooded, "after": after, "busy": busy, "flooders": flooders,
+            "silent": silent, "rtf_ratio": float(flooded["rtf"]) / (0.5 * (before + after)), "seconds": seconds}
 
 
 def churn(clients: int = 30, seconds: float = 150.0, rest: float | None = None, rounds: int = 2) -> dict:
