@@ -82,6 +82,3 @@ class Addresses:
         if bucket is None:
             bucket = self.buckets[address] = Throttle(self.budgets.rate, self.budgets.burst, self.clock)
         return bucket.take()
-
-    def open_count(self, address: str) -> int:
-        return len(self.sockets.get(address, ()))
