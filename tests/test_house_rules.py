@@ -33,9 +33,11 @@ def _lab_uses(fn: ast.FunctionDef) -> set[str]:
 
 
 def test_the_scene_thread_reads_only_snapshots():
-    tree = ast.parse((PKG / "server" / "app.py").read_text())
-    app = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "LabApp")
-    methods = {f.name: f for f in app.body if isinstance(f, ast.FunctionDef)}
+    methods = {}  # LabApp's (app.py) and its base's that draws the snapshots (mirror.py)
+    for module, cls in (("app.py", "LabApp"), ("mirror.py", "Mirror")):
+        tree = ast.parse((PKG / "server" / module).read_text())
+        app = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == cls)
+        methods.update({f.name: f for f in app.body if isinstance(f, ast.FunctionDef)})
     assert set(SCENE_THREAD) <= set(methods)
     for name in SCENE_THREAD:
         assert _lab_uses(methods[name]) <= {"snapshot", "fresh_snapshot"}, (name, _lab_uses(methods[name]))

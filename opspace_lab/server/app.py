@@ -1,6 +1,6 @@
 """The browser lab's page: viser shows the arms and the GUI (built from controls.CONTROLS); every GUI callback only
-posts a command to the lab's mailbox; a scene thread mirrors the lab's snapshots into the browser at the rate the
-lab's Pacing publishes, batched. The scene thread reads snapshots only."""
+posts a command to the lab's mailbox; a scene thread (mirror.Mirror, LabApp's base) mirrors the lab's snapshots into
+the browser at the rate the lab's Pacing publishes, batched. The scene thread reads snapshots only."""
 
 from __future__ import annotations
 
@@ -11,11 +11,10 @@ from typing import Any
 import viser
 
 from ..live import commands as cmd
-from ..live.lab import Lab, LabSnapshot
+from ..live.lab import Lab
 from ..model.dynamics import param_sets
 from ._viser_compat import handle_uuid
 from .controls import (
-    BY_KEY,
     CONTROLS,
     GAINS,
     NO_LESSON,
@@ -27,15 +26,15 @@ from .controls import (
     with_options,
 )
 from .gate import Gate, remote_address
-from .instructor import Instructor, Refusal, escape_markdown, literal
-from .layout import camera
-from .panel import INTRO, PANEL_CSS, REALISTIC, Handles, add_control, course_card, expectation, gain_label, leaderboard
+from .instructor import Instructor, Refusal, literal
+from .mirror import PANEL_NOTICE_LIFETIME, Mirror
+from .panel import INTRO, PANEL_CSS, add_control, expectation
 from .plots import LivePlots
 from .pointer import Pointer
 from .scene import ArmRow
 
-PANEL_NOTICE_LIFETIME = 10.0  # [s] a refusal's or a clicked link's notice, or to the next accepted change
-class LabApp(Handles):
+
+class LabApp(Mirror):
     """The viser server around a Lab: scene, GUI, drag-to-perturb, and the gate every incoming message passes.
     Each control's handle is the attribute its row's key names (`self.arm`, `self.Kp`, ...: _folder); those the
     app reads itself are declared in panel.Handles."""
@@ -92,10 +91,6 @@ class LabApp(Handles):
         """The arms' row (every arm's links as batched meshes, one instance per arm), its links under the pointer."""
         self.row = ArmRow(self.server, [self._sim] * len(controllers), controllers)
         self.pointer.wire(self.row)
-
-    @property
-    def scenes(self):
-        return self.row.arms
 
     def _say(self, text: str) -> None:
         self.notice.content, self._notice_time = text, time.monotonic()
@@ -189,111 +184,3 @@ class LabApp(Handles):
                 client, self.server.get_clients().get(client), text, PANEL_NOTICE_LIFETIME), time.monotonic())
             return
         self._say(f"**Refused:** {literal(text)}")  # it may echo a client's value: shown as text
-
-    # -- the scene thread ---------------------------------------------------------------------------------------
-    def start(self) -> None:
-        self._scene_thread = threading.Thread(target=self._scene_loop, name="opspace-lab-scene", daemon=True)
-        self._scene_thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._scene_thread is not None:
-            self._scene_thread.join(timeout=2)
-
-    def _scene_loop(self) -> None:
-        frame = 0
-        while not self._stop.is_set():
-            t0 = time.monotonic()
-            watched = bool(self.server.get_clients())
-            snap = self.lab.fresh_snapshot() if watched else self.lab.snapshot()
-            try:
-                self.update_scene(snap, frame, watched)
-            except Exception as err:  # a glitch in drawing must never stop the lab
-                self.notice.content = f"scene update failed: {type(err).__name__}: {err}"
-            if self._notice_time and time.monotonic() - self._notice_time > PANEL_NOTICE_LIFETIME:
-                self.clear_notice()
-            for client, (toast, at) in list(self._toasts.items()):  # a watcher's refusal: its line back to
-                if time.monotonic() - at > PANEL_NOTICE_LIFETIME:  # "watching" (instructor.Refusal)
-                    self._toasts.pop(client, None)
-                    toast.remove()
-            frame += 1
-            self._stop.wait(max(0.0, 1.0 / snap.status.scene_rate - (time.monotonic() - t0)))
-
-    def update_scene(self, snap: LabSnapshot, frame: int = 0, watched: bool = True) -> None:
-        """Mirror one snapshot of the lab into the browser, in one batched message. The arms and the plots are
-        sent only when they changed (a paused lab sends neither: each message costs every page a frame, and a
-        page without a GPU seconds of it), and only while a page is connected (`watched`: the next page's first
-        frame comes 1 / scene_rate after it joins); the status and the controls at about 5 Hz."""
-        every = max(1, round(snap.status.scene_rate / 5))  # the panel at about 5 Hz
-        shown = (snap.status.generation, tuple((s.t, s.status.controller, s.status.task,
-                                                   s.force.tobytes()) for s in snap.arms))
-        with self.server.atomic():
-            if snap.status.generation != self._generation:
-                self.rearm(snap)
-            if watched and shown != self._arms_shown:
-                trace = frame % 2 == 0
-                self.row.update(snap.arms, trace=trace)  # the links, each arm's nodes and its label
-                if trace:  # the trace drawn to this pose too: nothing left to send until the arms change
-                    self._arms_shown = shown
-            if frame % every == 0:
-                if watched and shown != self._plots_shown:
-                    self.plots.draw(snap.arms)
-                    self._plots_shown = shown
-                self.show_status(snap)
-
-    def rearm(self, snap: LabSnapshot) -> None:
-        """The lab's arms were set anew (a lesson's step): the arms' row, the arm menu (and the gate's check of it)
-        for them, every page's camera framing them if their number changed; the plots follow from their names
-        (plots.name)."""
-        n, self._generation = len(snap.arms), snap.status.generation
-        if n != len(self.scenes):
-            position, look_at = camera(n)
-            for client in self.server.get_clients().values():
-                client.camera.position, client.camera.look_at = position, look_at  # (a new page: ArmRow)
-        self.row.remove()
-        self._new_row([s.status.controller for s in snap.arms])
-        choices = [arm_choice(i) for i in range(n)]
-        self.arm.options = choices
-        self.gate.controls[handle_uuid(self.arm)] = (with_options(BY_KEY["arm"], choices), self.arm)
-        self.arm.visible = self.mirror.visible = n > 1
-        self._shown = {}  # every control shows the new arms' state
-
-    def show_status(self, snap: LabSnapshot) -> None:
-        """The status, the lesson, the leaderboard, and the controls whose values the lab changed itself."""
-        st = snap.status
-        notice = st.notice
-        self.status.content = st.text + (f"  \n{escape_markdown(notice)}" if notice else "")
-        self._show(snap)
-        self.leaderboard.content = leaderboard(st.leaderboard)
-        card = course_card(st.course)
-        if card != self.course_card.content:  # a lesson's step on every page; Back and Next under it
-            self.course_card.content = card
-            self.lesson_folder.order = self.course_card.order + 0.5 if card else self._lesson_order
-        path = snap.arms[st.selected].status.recording  # its session folder and name (the log has all)
-        shown = "/".join(path.split("/")[-2:]) if path else "(not recording)"
-        self.record_file.value = shown  # type: ignore[misc]  # viser's GuiTextProps re-declares value read-only
-
-    def _show(self, snap: LabSnapshot) -> None:
-        """Set a control where the lab's state changed (a selection, a switch, a slowed clock, a recording that
-        stopped): each compared with what the panel last showed, so a user's own change is never fought."""
-        st = snap.status
-        arm = snap.arms[st.selected].status
-        now = {"arm": arm_choice(st.selected), "controller": controller_choice(arm.controller),
-               "setting": arm.setting, "task": arm.task, "preset": arm.preset, "speed": st.speed,
-               "record": st.recording,
-               "course": st.course.lesson if st.course else NO_LESSON}
-        key = (st.selected, arm.controller, arm.setting, arm.task, arm.runs)
-        for name, value in now.items():
-            if self._shown.get(name) != value:
-                getattr(self, name).value = value
-        if self._shown.get("gains") != key:  # the selected arm's gains, once per switch
-            for name, handle in self.gains.items():
-                c = BY_KEY[name]
-                handle.value = min(max(arm.gains[name], c.lo), c.hi)
-            self.kqd_scale.value = arm.gains["Kqd_scale"]
-            self.lesson.content = arm.lesson  # the controller's, or an own law's (laws.LawTable.lesson)
-            for name, handle in self.gains.items():  # the units of the selected controller's gains
-                handle.label = gain_label(name, arm.controller)
-            self.expect.content, self.realistic.visible = expectation(arm.preset), arm.preset != REALISTIC
-            self.plots.name(snap.arms)
-        self._shown = dict(now, gains=key)
