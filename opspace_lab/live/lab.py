@@ -21,7 +21,6 @@ from pathlib import Path
 
 from ..control.external import tag_of
 from ..control.guest import keep_warm
-from ..model import compiled
 from ..model.robot import Robot
 from ..record.writer import MAX_RECORDING_GB
 from ..run.step import Builder
@@ -31,10 +30,9 @@ from .drags import Drags
 from .intake import Intake
 from .laws import MAX_ARMS, LawTable, parse_controllers
 from .pacing import Pacing
-from .published import Published
-from .scoring import leaderboard
+from .published import Published, lab_snapshot
 from .session import Session
-from .status import LabSnapshot, LabStatus, Teaching
+from .status import LabSnapshot, Teaching
 from .stepping import Stepping
 
 MAX_CATCH_UP = 0.1  # [s] of sim time run in one tick at most; beyond it the lab falls behind and says so
@@ -231,18 +229,7 @@ class Lab:
         self.pacing.restart(self._anchor[0], self._anchor[1])
 
     def _publish(self) -> None:
-        p, arm = self.pacing, self.arm
-        dragging = any(a.drag_owner is not None for a in self.arms)
-        status = LabStatus(
-            t=self.t, rtf=p.rtf, speed=p.speed, slowed=p.slowed, scene_rate=p.scene_rate,
-            text=p.status(self.t, self.paused, dragging, sum(a.saturated for a in self.arms), self.stepping.text()),
-            paused=self.paused, step=compiled.running(),
-            selected=self.selected, mirror=self.drags.mirror, controller=arm.settings.controller,
-            setting=arm.settings.setting, recording=any(a.recording.on for a in self.arms),
-            session_dir=str(self.session.dir) if self.session.dir else None, messages=tuple(self.messages),
-            notice=self.notice(), leaderboard=leaderboard(self.arms),
-            course=self.course.status() if self.course is not None else None, generation=self.generation)
-        self.published.put(LabSnapshot(self.t, tuple(a.snapshot() for a in self.arms), status), self.clock())
+        self.published.put(lab_snapshot(self), self.clock())
 
     def snapshot(self) -> LabSnapshot:  # the latest published state
         return self.published.latest()

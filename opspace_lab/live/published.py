@@ -1,9 +1,13 @@
 """The only channel from the simulation thread to its readers (the scene thread, the CLI, tests): the latest
-LabSnapshot, made when one is wanted (mailbox.py is the channel the other way)."""
+LabSnapshot, made when one is wanted (lab_snapshot: what it holds; mailbox.py is the channel the other way)."""
 
 from __future__ import annotations
 
 import threading
+
+from ..model import compiled
+from .scoring import leaderboard
+from .status import LabSnapshot, LabStatus
 
 PUBLISH_PERIOD = 0.25  # [s] of wall time: a snapshot at least this often when nobody asks for one (fresh)
 
@@ -42,3 +46,19 @@ class Published:
         self._wanted.set()
         self._made.wait(timeout)
         return self.latest()
+
+
+def lab_snapshot(lab) -> LabSnapshot:
+    """What the lab publishes (live.lab.Lab, in its own thread): its status line and every arm's snapshot."""
+    p, arm = lab.pacing, lab.arm
+    dragging = any(a.drag_owner is not None for a in lab.arms)
+    status = LabStatus(
+        t=lab.t, rtf=p.rtf, speed=p.speed, slowed=p.slowed, scene_rate=p.scene_rate,
+        text=p.status(lab.t, lab.paused, dragging, sum(a.saturated for a in lab.arms), lab.stepping.text()),
+        paused=lab.paused, step=compiled.running(),
+        selected=lab.selected, mirror=lab.drags.mirror, controller=arm.settings.controller,
+        setting=arm.settings.setting, recording=any(a.recording.on for a in lab.arms),
+        session_dir=str(lab.session.dir) if lab.session.dir else None, messages=tuple(lab.messages),
+        notice=lab.notice(), leaderboard=leaderboard(lab.arms),
+        course=lab.course.status() if lab.course is not None else None, generation=lab.generation)
+    return LabSnapshot(lab.t, tuple(a.snapshot() for a in lab.arms), status)
