@@ -105,60 +105,6 @@ def _qdd(number, exact, q, qd, t, target):
     return np.linalg.solve(t.M, tau - t.h), ctrl.gains
 
 
-@pytest.mark.parametrize("number", [4, 6, 7, 8])
-def test_task_and_null_space_dynamics_are_each_laws_own(number, robot, exact, rng):
-    """Eqs. (41)/(39), (57)/(55), (61)/(62), (67)/(68): the hand's acceleration is x_r-ddot (so e'' + Kd e' + Kp e
-    = 0), and the law's own null-space form holds, at random states, for position and pose targets; every other
-    law's null-space form fails there (so two laws exchanged, or a projector changed, are seen)."""
-    for q, qd, t, target in _states(robot, exact, rng):
-        m = target.m
-        qdd, g = _qdd(number, exact, q, qd, t, target)
-        np.testing.assert_allclose(t.J[:m] @ qdd + t.dJdq[:m], _xdd_r(t, target, g), rtol=0, atol=ATOL)
-        res = _null_residuals(t, q, qd, qdd, m, g)
-        np.testing.assert_allclose(res.pop(number), 0, rtol=0, atol=ATOL)
-        for other, r in res.items():
-            assert np.abs(r).max() > 1e-3, (number, other)
-
-
-def test_controller5_task_error_is_driven_by_its_null_space_torque(robot, exact, rng):
-    """Eqs. (47)-(48): controller 5's hand acceleration is x_r-ddot plus J M^-1 (I - J^+ J) xi_2, which is not
-    zero: its null-space torque interferes with the task (the M the paper leaves out of its null space)."""
-    for q, qd, t, target in _states(robot, exact, rng):
-        m = target.m
-        qdd, g = _qdd(5, exact, q, qd, t, target)
-        J = t.J[:m]
-        interference = J @ np.linalg.solve(t.M, (np.eye(7) - _pinv(J) @ J) @ _xi2(q, qd, g))
-        np.testing.assert_allclose(J @ qdd + t.dJdq[:m] - _xdd_r(t, target, g), interference, rtol=0, atol=ATOL)
-        assert np.linalg.norm(interference) > 1e-3
-        np.testing.assert_allclose(np.linalg.solve(t.M, (np.eye(7) - _pinv(J) @ J) @ _xi2(q, qd, g)),
-                                   qdd - _pinv(J) @ (_xdd_r(t, target, g) - t.dJdq[:m]), rtol=0, atol=ATOL)
-
-
-def test_controller3_null_space_follows_eq35(robot, exact, rng):
-    """Eqs. (30), (34)-(35): on its second step (J^+-dot the backward difference of J^+ over the step), controller
-    3's hand acceleration is x_r-ddot and its null-space acceleration (I - J^+ J) q-ddot is (I - J^+ J) xi_2 with
-    xi_2 = J^+-dot J (q-dot - xi_1) + xi_1-dot - K_N (I - J^+ J)(q-dot - xi_1), xi_1 = -alpha grad g."""
-    dt = 1 / 1080
-    for _ in range(6):
-        q0, qd = random_state(robot, rng, 1.0)
-        q = q0 + qd * dt
-        t0, t = exact.terms(q0, qd), exact.terms(q, qd)
-        for target in _targets(t, rng):
-            m = target.m
-            ctrl = osl.make_controller(3, exact)
-            ctrl.reset(q0, qd)
-            ctrl.torque(q0, qd, target, dt)
-            qdd = np.linalg.solve(t.M, ctrl.torque(q, qd, target, dt) - t.h)
-            g, J = ctrl.gains, t.J[:m]
-            Jp, N = _pinv(J), np.eye(7) - _pinv(J) @ J
-            np.testing.assert_allclose(J @ qdd + t.dJdq[:m], _xdd_r(t, target, g), rtol=0, atol=1e-7)
-            xi1, xi1_dot = -g.alpha * g.Kw * (q - g.q_rest), -g.alpha * g.Kw * qd
-            Jp_dot = (Jp - _pinv(t0.J[:m])) / dt
-            xi2 = Jp_dot @ J @ (qd - xi1) + xi1_dot - g.KN * (N @ (qd - xi1))
-            np.testing.assert_allclose(N @ qdd, N @ xi2, rtol=0, atol=1e-6)
-            assert np.abs(N @ (g.KN * (N @ (qd - xi1)))).max() > 1e-2  # K_N's term is there to be seen
-
-
 def _turned(quat_d, axis, phi):
     """quat_d turned by phi about the world axis `axis` (applied after quat_d: a world-frame rotation)."""
     return spatial.quat_mul(spatial.quat_from_axis_angle(axis, phi), quat_d)
@@ -228,6 +174,60 @@ def test_eq11_maps_into_the_task_and_descends_the_cost_in_the_null_space(robot, 
         N, grad = np.eye(7) - _pinv(J) @ J, g.Kw * (q - g.q_rest)
         np.testing.assert_allclose(N @ qd_r, -g.alpha * N @ grad, rtol=0, atol=1e-9)
         assert grad @ (N @ qd_r) < 0
+
+
+@pytest.mark.parametrize("number", [4, 6, 7, 8])
+def test_task_and_null_space_dynamics_are_each_laws_own(number, robot, exact, rng):
+    """Eqs. (41)/(39), (57)/(55), (61)/(62), (67)/(68): the hand's acceleration is x_r-ddot (so e'' + Kd e' + Kp e
+    = 0), and the law's own null-space form holds, at random states, for position and pose targets; every other
+    law's null-space form fails there (so two laws exchanged, or a projector changed, are seen)."""
+    for q, qd, t, target in _states(robot, exact, rng):
+        m = target.m
+        qdd, g = _qdd(number, exact, q, qd, t, target)
+        np.testing.assert_allclose(t.J[:m] @ qdd + t.dJdq[:m], _xdd_r(t, target, g), rtol=0, atol=ATOL)
+        res = _null_residuals(t, q, qd, qdd, m, g)
+        np.testing.assert_allclose(res.pop(number), 0, rtol=0, atol=ATOL)
+        for other, r in res.items():
+            assert np.abs(r).max() > 1e-3, (number, other)
+
+
+def test_controller5_task_error_is_driven_by_its_null_space_torque(robot, exact, rng):
+    """Eqs. (47)-(48): controller 5's hand acceleration is x_r-ddot plus J M^-1 (I - J^+ J) xi_2, which is not
+    zero: its null-space torque interferes with the task (the M the paper leaves out of its null space)."""
+    for q, qd, t, target in _states(robot, exact, rng):
+        m = target.m
+        qdd, g = _qdd(5, exact, q, qd, t, target)
+        J = t.J[:m]
+        interference = J @ np.linalg.solve(t.M, (np.eye(7) - _pinv(J) @ J) @ _xi2(q, qd, g))
+        np.testing.assert_allclose(J @ qdd + t.dJdq[:m] - _xdd_r(t, target, g), interference, rtol=0, atol=ATOL)
+        assert np.linalg.norm(interference) > 1e-3
+        np.testing.assert_allclose(np.linalg.solve(t.M, (np.eye(7) - _pinv(J) @ J) @ _xi2(q, qd, g)),
+                                   qdd - _pinv(J) @ (_xdd_r(t, target, g) - t.dJdq[:m]), rtol=0, atol=ATOL)
+
+
+def test_controller3_null_space_follows_eq35(robot, exact, rng):
+    """Eqs. (30), (34)-(35): on its second step (J^+-dot the backward difference of J^+ over the step), controller
+    3's hand acceleration is x_r-ddot and its null-space acceleration (I - J^+ J) q-ddot is (I - J^+ J) xi_2 with
+    xi_2 = J^+-dot J (q-dot - xi_1) + xi_1-dot - K_N (I - J^+ J)(q-dot - xi_1), xi_1 = -alpha grad g."""
+    dt = 1 / 1080
+    for _ in range(6):
+        q0, qd = random_state(robot, rng, 1.0)
+        q = q0 + qd * dt
+        t0, t = exact.terms(q0, qd), exact.terms(q, qd)
+        for target in _targets(t, rng):
+            m = target.m
+            ctrl = osl.make_controller(3, exact)
+            ctrl.reset(q0, qd)
+            ctrl.torque(q0, qd, target, dt)
+            qdd = np.linalg.solve(t.M, ctrl.torque(q, qd, target, dt) - t.h)
+            g, J = ctrl.gains, t.J[:m]
+            Jp, N = _pinv(J), np.eye(7) - _pinv(J) @ J
+            np.testing.assert_allclose(J @ qdd + t.dJdq[:m], _xdd_r(t, target, g), rtol=0, atol=1e-7)
+            xi1, xi1_dot = -g.alpha * g.Kw * (q - g.q_rest), -g.alpha * g.Kw * qd
+            Jp_dot = (Jp - _pinv(t0.J[:m])) / dt
+            xi2 = Jp_dot @ J @ (qd - xi1) + xi1_dot - g.KN * (N @ (qd - xi1))
+            np.testing.assert_allclose(N @ qdd, N @ xi2, rtol=0, atol=1e-6)
+            assert np.abs(N @ (g.KN * (N @ (qd - xi1)))).max() > 1e-2  # K_N's term is there to be seen
 
 
 def test_controller1_winds_up_when_the_arm_is_held(robot, exact):
