@@ -370,9 +370,13 @@ def _add_lesson_commands(sub) -> None:
     les = sub.add_parser("lesson", help="the paper taught in steps: list the lessons, run one headless with every "
                                         "claim measured, or write the lecturer's guide")
     lsub = les.add_subparsers(dest="lesson_command", required=True)
-    lsub.add_parser("list", help="the lessons, one a line").set_defaults(func=cmd_lesson_list)
-    lr = lsub.add_parser("run", help="every step in sim time: each claim with its number, PASS or FAIL (exit 0 "
-                                     "only when all hold)")
+    ll = lsub.add_parser("list", help="the lessons, one a line")
+    ll.add_argument("--json", action="store_true", help="every lesson with its steps, each step's question, its "
+                                                        "choices (as the Predict buttons letter them) and the "
+                                                        "rule by which its run decides the answer, as JSON")
+    ll.set_defaults(func=cmd_lesson_list)
+    lr = lsub.add_parser("run", help="every step in sim time: each claim with its number, PASS or FAIL, and the "
+                                     "answer its run decides (exit 0 only when all claims hold)")
     lr.add_argument("name", help="a lesson (opspace-lab lesson list), or all")
     lr.set_defaults(func=cmd_lesson_run)
     lg = lsub.add_parser("guide", help="the lecturer's guide from the definitions, with the numbers of a run")
@@ -801,7 +805,7 @@ def cmd_serve(args) -> int:
                       burst=max(1, round(2 * rate)))
     serve(args.host, args.port, None if args.no_record else args.recordings, models=args.params, token=token,
           allow_origins=args.allow_origin, allow_inconsistent=args.allow_inconsistent,
-          max_recording_gb=args.max_recording_gb, controllers=controllers, syllabus=syllabus(LESSONS),
+          max_recording_gb=args.max_recording_gb, controllers=controllers, syllabus=syllabus(LESSONS, measure=True),
           lesson=args.lesson, budgets=budgets)
     return 0
 
@@ -891,7 +895,11 @@ def cmd_identify_report(args) -> int:
 
 def cmd_lesson_list(args) -> int:
     from .lessons import LESSONS
+    from .lessons.guide import lessons_json
 
+    if getattr(args, "json", False):
+        print(json.dumps(lessons_json(LESSONS), indent=1, ensure_ascii=False))
+        return 0
     for lesson in LESSONS:
         print(f"{lesson.name:24s} {lesson.title} ({len(lesson.steps)} step{'s' if len(lesson.steps) > 1 else ''}; "
               f"{lesson.section})")

@@ -83,3 +83,23 @@ def test_sweep_of_a_gain_and_bad_parameters(capsys):
     assert "| step | 6 | 25 |" in out and "| step | 6 | 50 |" in out
     assert main(["sweep", "--param", "gravity", "--values", "1"]) == 2
     assert "unknown sweep parameter 'gravity'" in capsys.readouterr().err
+
+
+def test_bench_json_carries_every_baseline_and_the_margin_with_the_seed_spread(tmp_path, capsys):
+    """Issue 39, item 2: beside each rho the split, the paper's figure8_slow column and the leave-one-out mean of
+    its other tasks, margin = rho - max(baselines), and the per-seed rho's spread (docs/criteria.md)."""
+    out = tmp_path / "m.json"
+    assert main(["bench", "--preset", "sarcos", "--tasks", "figure8_fast", "step", "--controllers", "2", "4", "5",
+                 "7", "--seeds", "0", "1", "--workers", "2", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "paper's other tasks' mean" in text and "margin > seed spread on" in text
+    js = json.loads(out.read_text())["evidence"]
+    for task in ("figure8_fast", "step"):
+        e = js["evidence"]["table1"]["tasks"][task]
+        base = [e["baseline_split"], e["baseline_f8"], e["baseline_loo"]]
+        assert all(np.isfinite(base)) and e["margin"] == pytest.approx(e["rho"] - max(base))
+        a = js["agreement"]["table1"]["tasks"][task]
+        per_seed = js["per_seed_rho"]["table1"][task]
+        assert len(per_seed) == 2 and a["seed_spread"] == pytest.approx(np.std(per_seed, ddof=1))
+        assert a["counts"] == (e["margin"] > a["seed_spread"])
+    assert js["agreement"]["table1"]["held_out"] == ["figure8_fast", "step"]

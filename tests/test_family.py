@@ -15,7 +15,16 @@ from opspace_lab.plant import family
 from opspace_lab.plant.presets import PRESETS
 from opspace_lab.plant.simulation import Simulation
 from opspace_lab.studies.bench import PAPER_TABLE1
-from opspace_lab.studies.evidence import fast_slow, mean_of, task_evidence
+from opspace_lab.studies.evidence import (
+    agreement,
+    baselines,
+    fast_slow,
+    loo_column,
+    margin,
+    mean_of,
+    seed_spread,
+    task_evidence,
+)
 from opspace_lab.studies.family import add_steady_offsets, static_prediction
 
 ROBOT = PRESETS["robot"]
@@ -134,6 +143,49 @@ def test_the_baselines_are_the_papers_own_numbers():
                 e["baseline_f8_within"])
     fs = fast_slow(paper)["figure8_fast/figure8_slow"]
     assert fs[5]["paper"] == pytest.approx(0.0258 / 0.0080) and fs[5]["ours"] == fs[5]["paper"]
+
+
+def test_the_leave_one_out_predictor_and_the_margin_by_hand():
+    toy = {"a": {1: 1.0, 2: 2.0}, "b": {1: 3.0, 2: 6.0}, "c": {1: 5.0, 2: 4.0}}
+    assert loo_column(toy, "a") == {1: 4.0, 2: 5.0} and loo_column(toy, "b") == {1: 3.0, 2: 3.0}
+    assert margin(0.9, {"split": 0.85, "f8": float("nan"), "loo": 0.95}) == pytest.approx(-0.05)
+    assert margin(0.9, [0.5, 0.7]) == pytest.approx(0.2)
+    assert np.isnan(margin(float("nan"), [0.5])) and np.isnan(margin(0.5, {"f8": float("nan")}))
+    assert seed_spread([0.5, 0.7]) == pytest.approx(np.sqrt(0.02)) and np.isnan(seed_spread([0.5]))
+    # eight controllers: a task whose column is the mean of the others' has loo rho 1, and the split's rho is
+    # the point-biserial of ranks 1-8 against the tied split (5 of 8 bad, {1, 2, 5} ranked first)
+    col = {c: float(r) for c, r in zip((1, 2, 5, 3, 4, 6, 7, 8), range(1, 9))}
+    paper = {"x": col, "y": {c: 2 * v for c, v in col.items()}, "z": {c: 0.0 for c in col}}
+    b = baselines(paper, "x")
+    assert b["loo"] == pytest.approx(1.0) and b["split"] == pytest.approx(np.sqrt(15 / 21))  # 0.845
+    assert baselines(paper, "x", within=True)["loo"] == pytest.approx(1.0)  # f8: Table 1's figure8_slow column
+    ev = task_evidence({"x": col}, paper)["x"]  # the paper's own column as the measurement: rho 1, margin 0
+    assert ev["rho"] == pytest.approx(1.0) and ev["margin"] == pytest.approx(0.0)
+    assert ev["margin"] == pytest.approx(ev["rho"] - max(ev["baseline_split"], ev["baseline_loo"]))
+    reversed_ = {c: -v for c, v in col.items()}
+    assert task_evidence({"x": reversed_}, paper)["x"]["margin"] == pytest.approx(-2.0)  # rho -1, loo 1
+
+
+def test_the_papers_own_leave_one_out_scores_above_the_other_baselines():
+    ev = task_evidence({t: dict(row) for t, row in PAPER_TABLE1.items()})
+    held = [t for t in ev if t != "figure8_slow"]
+    assert mean_of([ev[t]["baseline_loo"] for t in held]) == pytest.approx(0.85, abs=0.005)  # the issue's +0.85
+    assert all(ev[t]["margin"] == pytest.approx(1.0 - max(ev[t]["baseline_split"], ev[t]["baseline_loo"],
+                                                         ev[t]["baseline_f8"] if t != "figure8_slow" else -1))
+               for t in ev)
+    assert ev["star_fast_high"]["baseline_loo"] > max(ev["star_fast_high"]["baseline_f8"],
+                                                      ev["star_fast_high"]["baseline_split"])
+    # the criterion: margin above the seed spread, counted over the held-out tasks
+    tasks = {"figure8_slow": {"margin": 0.5, "margin_within": 0.5}, "a": {"margin": 0.10, "margin_within": -0.1},
+             "b": {"margin": 0.10, "margin_within": 0.3}, "c": {"margin": -0.01, "margin_within": 0.3}}
+    a = agreement(tasks, {"a": [0.1, 0.3], "b": [0.8, 0.8], "c": [0.9]}, {"b": [0.1, 0.5]})
+    assert a["held_out"] == ["a", "b", "c"] and a["counts"] == 1 and a["counts_within"] == 2
+    assert a["tasks"]["a"]["seed_spread"] == pytest.approx(np.sqrt(0.02)) and not a["tasks"]["a"]["counts"]
+    assert a["tasks"]["b"]["counts"] and not a["tasks"]["c"]["counts"]  # equal seeds: spread 0; a loss
+    assert a["tasks"]["b"]["counts_within"]  # 0.3 > std(0.1, 0.5) = 0.283
+    assert np.isnan(a["tasks"]["c"]["seed_spread_within"]) and a["tasks"]["c"]["counts_within"]  # no seeds: 0
+    a = agreement(tasks, {"b": [0.0, 0.3]})  # std 0.212 > 0.10: b no longer counts; a, without seeds, does
+    assert a["counts"] == 1 and not a["tasks"]["b"]["counts"] and a["tasks"]["a"]["counts"]
 
 
 def test_steady_offset_and_the_static_prediction(robot, exact):

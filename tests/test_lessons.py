@@ -10,7 +10,7 @@ import opspace_lab as osl
 from opspace_lab.cli import main
 from opspace_lab.lessons import LESSONS, get_lesson
 from opspace_lab.lessons.guide import guide_markdown
-from opspace_lab.lessons.model import Action, Claim, Step, measure, ratio, worst
+from opspace_lab.lessons.model import Action, Choices, Claim, Step, first, if_claims, measure, most, ratio, worst
 from opspace_lab.lessons.runner import StepResult, run_lesson
 from opspace_lab.live.commands import EVERY_ARM, Push
 from opspace_lab.live.lab import Lab
@@ -143,3 +143,78 @@ def test_lesson_run_exits_1_when_a_claim_fails(monkeypatch, capsys):
     assert main(["lesson", "run", "impossible"]) == 1
     out = capsys.readouterr().out
     assert "FAIL  tracks to a nanometre" in out and "0 of 1 claims hold" in out
+
+
+ANSWERS = {  # lesson -> the letter its run decides for each step's question (docs/lessons.md says why, with numbers)
+    "all_equal": "C", "robot_separates": "AAA", "null_space_compliance": "BC", "integrator_windup": "B",
+    "gauss_gravity": "A", "coupled_gains": "BB", "orientation": "B", "model_error": "CAB"}
+
+
+def test_every_step_offers_two_to_four_choices_and_its_run_decides_the_answer(measured):
+    """Issue 40, item 1: every step's question has 2-4 choices, and the step's own run (lesson run's, the
+    module's fixture) decides one of them by its rule: controller 5 tracks worst (C of 1, 4, 5, 8: 1.53 mm against
+    0.06), the pushed elbow gives way most under 5 and the replayed drag under 6, only 1's hand is thrown off by
+    the release (191x), 4 is the faster step at both gains (1.42x, 1.81x), 5's cup tilts most, and the model
+    error splits 2 and 5 from 4, 6 and 8 on sarcos (2.19x) while on sarcos as identified all are alike."""
+    assert set(ANSWERS) == {lesson.name for lesson in LESSONS}
+    for lesson in LESSONS:
+        got = ""
+        for step, claims in zip(lesson.steps, measured[lesson.name]):
+            assert step.choices is not None and 2 <= len(step.choices.labels) <= 4, step.title
+            answer = claims.answer
+            assert answer is not None and answer.labels == step.choices.labels and answer.why
+            got += "ABCD"[answer.index]
+        assert got == ANSWERS[lesson.name], (lesson.name, got)
+
+
+def test_an_answer_follows_what_the_run_measured():
+    """The same choices decide differently on different runs: the elbow pushed 10 mm under 5 and 2 mm under 1
+    makes 5 the most compliant, swapped 1; 'first' takes the first choice whose claims hold; 'claims' the first
+    choice while the step's claims hold."""
+    pushed = most(("1", "5"), [measure("elbow_pushed", c) for c in (1, 5)])
+    result = StepResult({5: _series(0.010), 1: _series(0.002)}, {5: _series(0.0), 1: _series(0.0)})
+    swapped = StepResult({5: _series(0.002), 1: _series(0.010)}, {5: _series(0.0), 1: _series(0.0)})
+    assert pushed.answer(result)[0] == 1 and pushed.answer(swapped)[0] == 0
+    assert "1 2 mm, 5 10 mm" in pushed.answer(result)[1]
+    apart = Claim("5 moved 3x", ratio(measure("elbow_pushed", 5), measure("elbow_pushed", 1)), ">", 3.0)
+    rule = first(("5 gives way", "they are alike"), (apart,))
+    assert rule.answer(result)[0] == 0 and rule.answer(swapped)[0] == 1
+    assert if_claims(("yes", "no")).answer(result, (apart,))[0] == 0
+    assert if_claims(("yes", "no")).answer(swapped, (apart,))[0] == 1
+
+
+def test_choices_are_checked_when_they_are_written():
+    m = measure("rms_position", 5)
+    with pytest.raises(ValueError, match="2 to 4 choices"):
+        most(("5",), [m])
+    with pytest.raises(ValueError, match="2 to 4 choices"):
+        most(tuple("abcde"), [m] * 5)
+    with pytest.raises(ValueError, match="each label once"):
+        most(("5", " 5"), [m, m])
+    with pytest.raises(ValueError, match="1 to 40 characters"):
+        most(("5", ""), [m, m])
+    with pytest.raises(ValueError, match="one entry of `by` per label"):
+        most(("1", "5"), [m])
+    with pytest.raises(ValueError, match="rule 'wobble'"):
+        Choices(("1", "5"), "wobble", (m, m))
+    with pytest.raises(ValueError, match="one unit"):
+        most(("1", "5"), [m, measure("rms_orientation", 5)])
+    with pytest.raises(ValueError, match="two labels"):
+        if_claims(("a", "b", "c"))
+    with pytest.raises(ValueError, match="last one empty"):
+        Choices(("a", "b"), "first", ((), (Claim("x", m, "<", 1.0),)))
+    with pytest.raises(ValueError, match="must be a Choices"):
+        Step("s", "q", "l", (5,), (Claim("x", m, "<", 1.0),), choices=("a", "b"))
+
+
+def test_lesson_list_json_gives_every_step_its_question_and_lettered_choices(capsys):
+    import json
+
+    assert main(["lesson", "list", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [d["name"] for d in data] == [lesson.name for lesson in LESSONS]
+    for d, lesson in zip(data, LESSONS):
+        assert len(d["steps"]) == len(lesson.steps)
+        for s, step in zip(d["steps"], lesson.steps):
+            assert s["question"] == step.question and s["decided_by"]
+            assert [(c["letter"], c["label"]) for c in s["choices"]] == list(zip("ABCD", step.choices.labels))

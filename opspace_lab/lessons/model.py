@@ -2,7 +2,9 @@
 
     Lesson   a name, a title, the goal, the paper's section and its steps
     Step     what the lab runs (controllers side by side, preset, task, knobs, gains per controller, how long),
-             the actions it schedules, the question for the class, what to look at, and the claims
+             the actions it schedules, the question for the class and its choices, what to look at, and the claims
+    Choices  the question's two to four answers (the class votes on them before the step runs) and the rule by
+             which the step's own measurement decides the right one (most, least, first, claims)
     Action   a lab command (live.commands) at a sim time of the step, for one controller's arm or all
     Claim    the expected observation, written so that it can fail: a Measure, a comparison and a bound
     Measure  a number the lab measures from the step's run: per controller, or a ratio of two
@@ -170,6 +172,106 @@ class Claim:
         return value, bool(OPS[self.op](value, self.bound))
 
 
+MIN_CHOICES, MAX_CHOICES = 2, 4  # answers a step's question offers the class
+MAX_CHOICE_TEXT = 40  # [characters] of one answer (the page shows them as A, B, C, D beside the Predict buttons)
+RULES = ("most", "least", "first", "claims")
+LETTERS = "ABCD"  # each choice's button on the page, in order
+
+
+@dataclass(frozen=True)
+class Choices:
+    """The answers the class chooses between, and how the step's run decides which is right (`answer`):
+
+        most / least  `by[i]`: choice i's Measure; the choice with the largest (smallest) number is right
+        first         `by[i]`: a tuple of Claims; the first choice whose claims all hold is right (the last
+                      choice's tuple is empty: it is right when none before it is)
+        claims        two choices: the first is right when every claim of the step holds, else the second
+    """
+
+    labels: tuple[str, ...]
+    rule: str
+    by: tuple = ()
+
+    def __post_init__(self):
+        labels = self.labels
+        if not (isinstance(labels, tuple) and MIN_CHOICES <= len(labels) <= MAX_CHOICES):
+            raise ValueError(f"choices {labels!r}: a question offers {MIN_CHOICES} to {MAX_CHOICES} choices "
+                             f"(a tuple of labels)")
+        for label in labels:
+            if not isinstance(label, str) or not 0 < len(label.strip()) <= MAX_CHOICE_TEXT:
+                raise ValueError(f"choice {label!r}: a label is text of 1 to {MAX_CHOICE_TEXT} characters")
+        folded = [label.strip().casefold() for label in labels]
+        if len(set(folded)) != len(folded):
+            raise ValueError(f"choices {labels!r}: each label once (two read alike)")
+        if self.rule not in RULES:
+            raise ValueError(f"choices {labels!r}: rule {self.rule!r}; allowed: {', '.join(RULES)}")
+        if self.rule == "claims":
+            if len(labels) != 2 or self.by:
+                raise ValueError(f"choices {labels!r}: the rule 'claims' takes two labels and nothing in `by` "
+                                 "(the first is right when the step's claims hold)")
+            return
+        if len(self.by) != len(labels):
+            raise ValueError(f"choices {labels!r}: rule {self.rule!r} needs one entry of `by` per label, "
+                             f"got {len(self.by)}")
+        if self.rule in ("most", "least"):
+            if not all(isinstance(m, Measure) for m in self.by):
+                raise ValueError(f"choices {labels!r}: rule {self.rule!r} takes one Measure per label")
+            if len({m.unit for m in self.by}) != 1:
+                raise ValueError(f"choices {labels!r}: rule {self.rule!r} compares measures of one unit, got "
+                                 f"{sorted({m.unit for m in self.by})}")
+        elif not (all(isinstance(c, tuple) and all(isinstance(x, Claim) for x in c) for c in self.by)
+                  and self.by[-1] == ()):
+            raise ValueError(f"choices {labels!r}: rule 'first' takes a tuple of Claims per label, the last one "
+                             "empty (right when no choice before it is)")
+
+    def answer(self, result, claims=()) -> tuple[int, str]:
+        """(the index of the right choice, what decided it) from the step's run; `claims`: the step's."""
+        if self.rule == "claims":
+            values = [c.check(result) for c in claims]
+            held = all(ok for _, ok in values)
+            why = "; ".join(f"{c.measure.label()} = {v:.3g} {c.measure.unit} ({c.op} {c.bound:g}: "
+                            f"{'holds' if ok else 'fails'})" for c, (v, ok) in zip(claims, values))
+            return (0 if held else 1), why
+        if self.rule == "first":
+            for i, tests in enumerate(self.by):
+                checked = [(c, *c.check(result)) for c in tests]
+                if all(ok for _, _, ok in checked):
+                    why = "; ".join(f"{c.measure.label()} = {v:.3g} {c.measure.unit} {c.op} {c.bound:g}"
+                                    for c, v, _ in checked) or "no choice before it holds"
+                    return i, why
+            raise AssertionError("unreachable: the last choice of rule 'first' always holds")
+        values = [m.of(result) for m in self.by]
+        pick = max if self.rule == "most" else min
+        best = values.index(pick(values))
+        why = f"{self.by[0].label().split(' under ')[0]}: " + ", ".join(
+            f"{label} {v:.3g} {self.by[0].unit}" for label, v in zip(self.labels, values))
+        return best, why
+
+    def lettered(self) -> tuple[str, ...]:
+        """"A: label", "B: label", ... as the page lists them beside its Predict buttons."""
+        return tuple(f"{LETTERS[i]}: {label}" for i, label in enumerate(self.labels))
+
+
+def most(labels, measures) -> Choices:
+    """The choice whose measure is largest is right."""
+    return Choices(tuple(labels), "most", tuple(measures))
+
+
+def least(labels, measures) -> Choices:
+    """The choice whose measure is smallest is right."""
+    return Choices(tuple(labels), "least", tuple(measures))
+
+
+def first(labels, *tests) -> Choices:
+    """The first choice whose claims all hold is right; the last label needs none (its tuple is added)."""
+    return Choices(tuple(labels), "first", (*(tuple(t) for t in tests), ()))
+
+
+def if_claims(labels) -> Choices:
+    """Two choices: the first is right when the step's claims hold, else the second."""
+    return Choices(tuple(labels), "claims")
+
+
 @dataclass(frozen=True)
 class Action:
     """A lab command at sim time `at` [s] of the step; `controller`: the arm it is for, by the controller that arm
@@ -194,6 +296,8 @@ class Step:
     knobs: dict[str, float] = field(default_factory=dict)
     gains: dict[int, dict[str, float]] = field(default_factory=dict)  # controller -> {gain: value} on the paper's
     actions: tuple[Action, ...] = ()
+    choices: Choices | None = None  # the question's answers and the rule that decides them (every lesson's
+    #                                 step has them: tests/test_lessons.py)
 
     def __post_init__(self):
         if not self.claims:
@@ -201,6 +305,13 @@ class Step:
         for c in [*self.gains, *(a.controller for a in self.actions if a.controller is not None)]:
             if c not in self.controllers:
                 raise ValueError(f"step {self.title!r}: controller {c} is not one of its arms {self.controllers}")
+        if self.choices is not None and not isinstance(self.choices, Choices):
+            raise ValueError(f"step {self.title!r}: choices must be a Choices (most, least, first, if_claims), "
+                             f"not {type(self.choices).__name__}")
+
+    def answer(self, result) -> tuple[int, str] | None:
+        """(the index of the right choice, what decided it) from the step's run (None: the step has no choices)."""
+        return None if self.choices is None else self.choices.answer(result, self.claims)
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """A lesson run headless, in sim time: each step on the live lab's own `Lab` (the same arms, commands and clock as
 in the browser), beside its twin without the step's actions where a claim needs one, every claim measured.
 
-    opspace-lab lesson run NAME     each claim with its number and PASS or FAIL; exit 0 only when all hold
+    opspace-lab lesson run NAME     each claim with its number and PASS or FAIL, and the answer of the step's
+                                    question that the run decides; exit 0 only when all claims hold
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from ..live.arm import RING, ArmSettings
 from ..live.lab import Lab
 from ..model.robot import Robot, load_robot
 from ..plant.presets import PushReplay
-from .model import Action, Lesson, Pull, Release, Replay, Step
+from .model import LETTERS, Action, Lesson, Pull, Release, Replay, Step
 
 HERE = Path(__file__).resolve().parent
 
@@ -49,6 +50,40 @@ class ClaimResult:
     def line(self) -> str:
         verdict = "PASS" if self.holds else "FAIL"
         return f"  {verdict}  {self.text}: {self.value:.3g} {self.unit} ({self.op} {self.bound:g}; {self.measure})"
+
+
+@dataclass
+class AnswerResult:
+    """The step's question answered by its run: the right choice's index among `labels` and what decided it."""
+
+    labels: tuple[str, ...]
+    index: int
+    why: str
+
+    @property
+    def label(self) -> str:
+        return self.labels[self.index]
+
+    def text(self) -> str:
+        """"B: 4 (offset ...)": the right choice by its letter, as the page's Predict buttons name it."""
+        return f"{LETTERS[self.index]}: {self.label} ({self.why})"
+
+    def line(self) -> str:
+        return f"  ANSWER  {self.text()}"
+
+
+class StepClaims(list):
+    """A step's ClaimResults (a list, as before) with the answer its run decides (None: no choices)."""
+
+    answer: AnswerResult | None = None
+
+
+def decide(step: Step, result: StepResult) -> AnswerResult | None:
+    """The right choice of the step's question, by its Choices' rule, from the step's run (None: no choices)."""
+    decided = step.answer(result)
+    if decided is None or step.choices is None:
+        return None
+    return AnswerResult(step.choices.labels, *decided)
 
 
 def act(lab: Lab, a: Action) -> None:
@@ -135,18 +170,20 @@ def run_step(robot: Robot, step: Step, actions: bool = True) -> dict[int, dict[s
     return {c: {name: np.concatenate(v) for name, v in series.items()} for c, series in rows.items()}
 
 
-def run_lesson_step(robot: Robot, step: Step) -> tuple[StepResult, list[ClaimResult]]:
+def run_lesson_step(robot: Robot, step: Step) -> tuple[StepResult, StepClaims]:
+    """The step's run (beside its twin where it has actions), every claim measured and its question answered."""
     result = StepResult(run_step(robot, step), run_step(robot, step, actions=False) if step.actions else {})
-    claims = []
+    claims = StepClaims()
     for claim in step.claims:
         value, holds = claim.check(result)
         claims.append(ClaimResult(claim.text, claim.measure.label(), value, claim.measure.unit, claim.op,
                                   claim.bound, holds))
+    claims.answer = decide(step, result)
     return result, claims
 
 
-def run_lesson(lesson: Lesson, robot: Robot | None = None, out=print) -> list[list[ClaimResult]]:
-    """Every step in sim time; each claim printed with its number and PASS or FAIL."""
+def run_lesson(lesson: Lesson, robot: Robot | None = None, out=print) -> list[StepClaims]:
+    """Every step in sim time; each claim printed with its number and PASS or FAIL, then the question's answer."""
     robot = robot or load_robot()
     out(f"{lesson.title} ({lesson.section})")
     results = []
@@ -156,5 +193,7 @@ def run_lesson(lesson: Lesson, robot: Robot | None = None, out=print) -> list[li
         _, claims = run_lesson_step(robot, step)
         for c in claims:
             out(c.line())
+        if claims.answer is not None:
+            out(claims.answer.line())
         results.append(claims)
     return results

@@ -7,6 +7,10 @@ two groups reproduces. So beside each rho:
     baseline_f8   rho of the paper's own figure8_slow column used as the prediction of another task's column
                   (what a lab that got only figure8_slow right, and said nothing else, would score)
     baseline_split  rho of the binary prediction {1, 2, 5} = 0, {3, ..., 8} = 1 (tied within each group)
+    baseline_loo  rho of the mean of the paper's other tasks' columns (leave one out: for task k the mean over
+                  j != k of the same table's columns, controller by controller)
+    margin        rho - max(the defined baselines): an agreement counts on a task when it exceeds the seed
+                  spread (the standard deviation of the per-seed rho; docs/criteria.md)
     rho_within    rho over {3, 4, 6, 7, 8} only: the order inside the bad group, which the split cannot predict
     fast/slow     per controller, the fast task's error over the slow one's (the paper's speed dependence)
     ours/paper    every cell's ratio
@@ -38,11 +42,43 @@ def paper_column(paper: dict, task: str) -> dict[int, float]:
     return dict(paper[task])
 
 
+def loo_column(paper: dict, task: str) -> dict[int, float]:
+    """controller -> the mean of the paper's other tasks' values (every task of `paper` but `task` that has the
+    controller): the leave-one-out predictor of `task`'s column."""
+    others = [row for t, row in paper.items() if t != task]
+    cs = sorted({c for row in others for c in row})
+    return {c: float(np.mean([row[c] for row in others if c in row])) for c in cs}
+
+
+def baselines(paper: dict, task: str, controllers=PAPER_CONTROLLERS, within: bool = False) -> dict[str, float]:
+    """The trivial predictors' rho against the paper's column of `task`, over `controllers` (within: over those
+    in BAD, where the split is tied and left out): split, f8 (Table 1's figure8_slow column; nan for that task of
+    Table 1, its own column) and loo (loo_column). Pure: the paper's numbers alone."""
+    ref = paper_column(paper, task)
+    cs = [c for c in controllers if c in ref and (c in BAD or not within)]
+    own = task == "figure8_slow" and paper is PAPER_TABLE1
+    out = {} if within else {"split": _rho(SPLIT, ref, cs)}
+    out["f8"] = float("nan") if own else _rho(paper_column(PAPER_TABLE1, "figure8_slow"), ref, cs)
+    out["loo"] = _rho(loo_column(paper, task), ref, cs)
+    return out
+
+
+def margin(rho: float, base: dict | list) -> float:
+    """rho - max(the defined baselines); nan where rho or every baseline is undefined."""
+    vals = [v for v in (base.values() if isinstance(base, dict) else base) if np.isfinite(v)]
+    return float(rho - max(vals)) if vals and np.isfinite(rho) else float("nan")
+
+
+def seed_spread(values) -> float:
+    """The standard deviation (ddof 1) of the per-seed values; nan for fewer than two."""
+    v = [x for x in values if np.isfinite(x)]
+    return float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")
+
+
 def task_evidence(measured: dict, paper: dict = PAPER_TABLE1, controllers=PAPER_CONTROLLERS) -> dict:
-    """task -> {rho, rho_within, baseline_f8, baseline_split, baseline_f8_within}: each over the `controllers`
-    the task's row and the paper's have (the within-group ones over those in BAD); nan where undefined (fewer than
-    three, a tie)."""
-    f8 = paper_column(PAPER_TABLE1, "figure8_slow")
+    """task -> {rho, rho_within, baseline_f8, baseline_split, baseline_loo, margin, and the within ones}: each over
+    the `controllers` the task's row and the paper's have (the within-group ones over those in BAD); nan where
+    undefined (fewer than three, a tie)."""
     out = {}
     for task, row in measured.items():
         if task not in paper:
@@ -50,17 +86,38 @@ def task_evidence(measured: dict, paper: dict = PAPER_TABLE1, controllers=PAPER_
         ref = paper_column(paper, task)
         cs = [c for c in controllers if c in row and c in ref]
         within = [c for c in cs if c in BAD]
-        own = task == "figure8_slow" and paper is PAPER_TABLE1  # the predictor's own column: no baseline
+        base, base_w = baselines(paper, task, cs), baselines(paper, task, cs, within=True)
+        rho, rho_w = _rho(row, ref, cs), _rho(row, ref, within)
         out[task] = {
-            "rho": _rho(row, ref, cs),
-            "rho_within": _rho(row, ref, within),
-            "baseline_f8": float("nan") if own else _rho(f8, ref, cs),
-            "baseline_split": _rho(SPLIT, ref, cs),
-            "baseline_f8_within": float("nan") if own else _rho(f8, ref, within),
+            "rho": rho, "rho_within": rho_w,
+            "baseline_f8": base["f8"], "baseline_split": base["split"], "baseline_loo": base["loo"],
+            "baseline_f8_within": base_w["f8"], "baseline_loo_within": base_w["loo"],
+            "margin": margin(rho, base), "margin_within": margin(rho_w, base_w),
             "split_held": _below([row[c] for c in cs if c in GOOD], [row[c] for c in within]),
             "five_beats_bad": _below([row[5]] if 5 in row else [], [row[c] for c in within]),
         }
     return out
+
+
+def agreement(tasks: dict, per_seed: dict, per_seed_within: dict | None = None, held: tuple = ()) -> dict:
+    """The criterion of docs/criteria.md over task_evidence's `tasks` and the per-seed rhos (task -> list): per
+    task its margin, seed spread and whether it counts (margin > spread), and the count over the `held` tasks
+    (default: all but figure8_slow), for the whole table and within BAD."""
+    held = held or tuple(t for t in tasks if t != "figure8_slow")
+    out: dict = {"tasks": {}, "held_out": list(held)}
+    for t, e in tasks.items():
+        s, sw = seed_spread(per_seed.get(t, [])), seed_spread((per_seed_within or {}).get(t, []))
+        out["tasks"][t] = {"margin": e["margin"], "seed_spread": s, "counts": _counts(e["margin"], s),
+                           "margin_within": e["margin_within"], "seed_spread_within": sw,
+                           "counts_within": _counts(e["margin_within"], sw)}
+    for key in ("counts", "counts_within"):
+        out[key] = sum(bool(out["tasks"][t][key]) for t in held if t in out["tasks"])
+    return out
+
+
+def _counts(m: float, s: float) -> bool:
+    """margin > seed spread (one seed: spread 0)."""
+    return bool(np.isfinite(m) and m > (s if np.isfinite(s) else 0.0))
 
 
 def _below(a: list, b: list) -> bool | None:
@@ -100,19 +157,19 @@ def _f(x: float, fmt: str = "+.2f") -> str:
 def evidence_markdown(ev: dict, title: str) -> str:
     """The per-task evidence table and the means over tasks."""
     lines = [f"### {title}: rank agreement beside the trivial baselines", "",
-             "| task | rho | paper's figure8_slow as predictor | binary split | rho within {3,4,6,7,8} | "
-             "figure8_slow within | {1,2,5} all below {3,...,8} | 5 below {3,...,8} |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| task | rho | paper's figure8_slow as predictor | binary split | paper's other tasks' mean | "
+             "margin | rho within {3,4,6,7,8} | figure8_slow within | others' mean within | margin within | "
+             "{1,2,5} all below {3,...,8} | 5 below {3,...,8} |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    keys = ("rho", "baseline_f8", "baseline_split", "baseline_loo", "margin", "rho_within", "baseline_f8_within",
+            "baseline_loo_within", "margin_within")
     for task, e in ev.items():
-        lines.append(f"| {task} | {_f(e['rho'])} | {_f(e['baseline_f8'])} | {_f(e['baseline_split'])} | "
-                     f"{_f(e['rho_within'])} | {_f(e['baseline_f8_within'])} | {_yes(e['split_held'])} | "
+        lines.append(f"| {task} | " + " | ".join(_f(e[k]) for k in keys) + f" | {_yes(e['split_held'])} | "
                      f"{_yes(e['five_beats_bad'])} |")
     held = [t for t in ev if t != "figure8_slow"]
-    m = {k: mean_of([ev[t][k] for t in held]) for k in ("rho", "baseline_f8", "baseline_split", "rho_within",
-                                                         "baseline_f8_within")}
+    m = {k: mean_of([ev[t][k] for t in held]) for k in keys}
     count = {k: f"{sum(bool(e[k]) for e in ev.values())} of {len(ev)} tasks" for k in ("split_held", "five_beats_bad")}
-    lines.append(f"| mean over the other tasks | {_f(m['rho'])} | {_f(m['baseline_f8'])} | "
-                 f"{_f(m['baseline_split'])} | {_f(m['rho_within'])} | {_f(m['baseline_f8_within'])} | "
+    lines.append("| mean over the other tasks | " + " | ".join(_f(m[k]) for k in keys) + f" | "
                  f"{count['split_held']} | {count['five_beats_bad']} |")
     return "\n".join(lines)
 

@@ -22,7 +22,7 @@ from ..plant.family import draw, is_family
 from ..plant.presets import Preset, get_preset
 from ..run.parallel import grid_specs
 from .bench import PAPER_TABLE1, PAPER_TABLE2, spearman
-from .evidence import BAD, evidence, evidence_markdown, fast_slow_markdown, mean_of, ratio_markdown
+from .evidence import BAD, agreement, evidence, evidence_markdown, fast_slow_markdown, mean_of, ratio_markdown
 from .static import static_prediction
 
 STEADY_WINDOW = 0.5  # [s] the end of the step task (2 s after the step) over which the steady offset is taken
@@ -101,12 +101,13 @@ def spread(values) -> dict:
             "diverged": int(np.sum(~np.isfinite(v)))}
 
 
-def seed_rhos(rows: list[dict], key: str, paper: dict) -> dict:
+def seed_rhos(rows: list[dict], key: str, paper: dict, within: bool = False) -> dict:
     """task -> the per-seed rho over the controllers the paper ran (each seed's own ordering against the
-    paper's); a controller the paper has no value for is left out."""
+    paper's; within: over those of BAD only); a controller the paper has no value for is left out."""
     by_task: dict = {}
     for r in rows:
-        if r["task"] in paper and column(r) != "1a" and r["controller"] in paper[r["task"]]:
+        if r["task"] in paper and column(r) != "1a" and r["controller"] in paper[r["task"]] \
+                and (r["controller"] in BAD or not within):
             v = np.inf if r["diverged"] or r.get(key) is None else r[key]
             by_task.setdefault(r["task"], {}).setdefault(r["seed"], {})[r["controller"]] = v
     out = {}
@@ -203,6 +204,18 @@ def fig6_markdown(f6: dict) -> str:
     return "\n".join(lines)
 
 
+def agreement_line(agree: dict) -> str:
+    """The criterion of docs/criteria.md, counted: on how many held-out tasks the margin over the strongest
+    trivial predictor exceeds the seed spread."""
+    parts = []
+    for table, a in agree.items():
+        n = len(a["held_out"])
+        parts.append(f"{table.replace('table', 'Table ')}: margin > seed spread on {a['counts']} of {n} held-out "
+                     f"tasks ({a['counts_within']} of {n} within 3-8)")
+    return ("Agreement beyond the strongest trivial predictor (docs/criteria.md: it counts on at least 6 of 8 "
+            "held-out tasks of Table 1, both of Table 2): " + "; ".join(parts) + ".")
+
+
 def group_report(rows: list[dict], label: str) -> tuple[str, dict]:
     """Text and JSON of one group of rows (a member, or the family pooled)."""
     t1, t2 = cells(rows, "rms_position_m"), cells([r for r in rows if r["task"] in PAPER_TABLE2], "rms_orientation")
@@ -210,18 +223,22 @@ def group_report(rows: list[dict], label: str) -> tuple[str, dict]:
     m2 = {t: {c: v for c, v in row.items() if c != "1a"} for t, row in medians(t2).items()}
     ev = evidence(m1, m2 or None)
     r1, r2 = seed_rhos(rows, "rms_position_m", PAPER_TABLE1), seed_rhos(rows, "rms_orientation", PAPER_TABLE2)
+    agree = {"table1": agreement(ev["table1"]["tasks"], r1, seed_rhos(rows, "rms_position_m", PAPER_TABLE1, True))}
+    if "table2" in ev:
+        agree["table2"] = agreement(ev["table2"]["tasks"], r2, seed_rhos(rows, "rms_orientation", PAPER_TABLE2, True),
+                                    held=tuple(ev["table2"]["tasks"]))
     seeds = sorted({r["seed"] for r in rows})
     text = [f"## Table 1 over {label} ({len(seeds)} seeds): RMS position error [mm], median [min-max] (paper)", "",
             spread_table(t1, PAPER_TABLE1, "task", r1, invalid_counts(rows))]
     if t2:
         text += ["", f"## Table 2 over {label}: RMS |e_o| (eq. (72)) x 1000, median [min-max] (paper x 1000)", "",
                  spread_table(t2, PAPER_TABLE2, "task", r2, invalid_counts(rows))]
-    text += ["", evidence_markdown(ev["table1"]["tasks"], f"Table 1, {label}"),
+    text += ["", evidence_markdown(ev["table1"]["tasks"], f"Table 1, {label}"), "", agreement_line(agree),
              "", fast_slow_markdown(ev["table1"]["fast_slow"])]
     js = {"seeds": seeds, "invalid": {f"{t}/{c}": k for (t, c), k in invalid_counts(rows).items()},
           "table1": {t: {str(c): spread(v) for c, v in row.items()} for t, row in t1.items()},
           "table2": {t: {str(c): spread(v) for c, v in row.items()} for t, row in t2.items()},
-          "per_seed_rho": {"table1": r1, "table2": r2}, "evidence": ev,
+          "per_seed_rho": {"table1": r1, "table2": r2}, "evidence": ev, "agreement": agree,
           "mean_rho": mean_of([e["rho"] for t, e in ev["table1"]["tasks"].items() if t != "figure8_slow"])}
     return "\n".join(text), js
 
