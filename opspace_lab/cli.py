@@ -243,6 +243,22 @@ def build_parser() -> argparse.ArgumentParser:
     eff.add_argument("--plot", type=_out_file, default=None, metavar="PATH")
     eff.set_defaults(func=cmd_effects)
 
+    abl = sub.add_parser("ablate", help="the family's error removed part by part (plant's g, plant's M, no "
+                                        "friction, ideal sensing): every variant's Table 1 agreement, split, "
+                                        "speed dependence and Fig. 6 against docs/criteria.md")
+    abl.add_argument("--preset", default="robot", choices=list(PRESETS), help="the preset taken apart")
+    abl.add_argument("--variants", nargs="+", default=None, metavar="VARIANT",
+                     help="family (the preset as it is), plant_g, plant_M, plant_rigid_body, no_friction, "
+                          "ideal_sensing (default: all)")
+    abl.add_argument("--controllers", nargs="+", default=None, help="controllers by number or name (default: 1-8)")
+    abl.add_argument("--tasks", nargs="+", default=None, choices=list(TASKS), help="tasks (default: all)")
+    abl.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default: each member once)")
+    abl.add_argument("--duration", type=_duration, default=None, help="seconds of sim time a run (default: the task's)")
+    abl.add_argument("--workers", default=None, type=_positive_int, help="processes (default: the cores)")
+    abl.add_argument("--json", type=_out_file, default=None, metavar="PATH", help="write every variant's numbers "
+                     "and the rows as JSON")
+    abl.set_defaults(func=cmd_ablate)
+
     fit = sub.add_parser("fit-preset", help="reproduce sarcos_fit: a wrist torque bias fitted to Table 1 on "
                                             "figure8_slow, and its result on the eight held-out tasks")
     fit.add_argument("--levels", type=float, nargs="+", default=None, help="biases to try [N m] (default 0-0.5)")
@@ -644,6 +660,22 @@ def cmd_effects(args) -> int:
     if args.plot:
         effects_plot(result, args.plot)
         print(f"figure: {args.plot}")
+    return 0
+
+
+def cmd_ablate(args) -> int:
+    from .control.catalog import controller_info
+    from .studies.ablate import ablate, markdown, summary
+
+    controllers = [controller_info(c).number for c in args.controllers or range(1, 9)]
+    _compiled_first()
+    rows = ablate(args.preset, args.variants, controllers, args.tasks, args.seeds, args.duration, args.workers)
+    summ = summary(rows)
+    print(markdown(summ))
+    if args.json:
+        settings = {k: getattr(args, k) for k in ("preset", "variants", "tasks", "seeds", "duration")}
+        Path(args.json).write_text(json.dumps({"settings": settings | {"controllers": controllers},
+                                               "variants": summ, "rows": rows}, indent=1))
     return 0
 
 

@@ -47,6 +47,7 @@ SLOW = {
     "test_guest.py::test_a_law_that_hangs_or_exits_at_its_first_call_is_refused_at_load",  # 12 s
     "test_bench.py::test_sweep_is_identical_on_a_process_pool_and_a_dask_cluster",  # 12 s
     "test_family.py::test_the_family_grid_is_identical_on_a_process_pool_and_a_dask_cluster",  # 10 s
+    "test_ablate.py::test_ablate_small_the_plants_g_removes_the_static_offset",  # 12 s: 60 runs, six variants
     "test_classroom.py::test_a_watchers_refusal_is_said_in_its_one_line_and_over_its_view_for_the_notices_lifetime",
 }
 

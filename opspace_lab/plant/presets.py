@@ -52,6 +52,8 @@ class Preset:
     #                                   not SL_go_cart_task.c's (the printed law); False in every preset
     plant_members: tuple = ()  # a family of plants (plant.family): the sets of params/ a seed draws the plant from
     unknown_physics: float = 0.0  # a family: how far the plant moves from its member into the sets' hull [0, 1]
+    model_from_plant: str = ""  # an ablation (studies.ablate, run.plant_terms): "g", "M" or "all" of the controller's
+    #                             model from the plant's own inertials; "" in every preset
 
     def with_knobs(self, **knobs) -> Preset:
         """This preset with some knobs set (None = keep; `with_knobs(**Knobs(...).set())`). Unknown knobs are an

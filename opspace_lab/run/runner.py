@@ -42,6 +42,7 @@ from .kernel import (
     finish_stage,  # the step's flags as names of this module: no lookup per step
     sense_stage,
 )
+from .plant_terms import from_plant
 from .step import prepare
 
 BLEND = 0.2  # [s] cross-fade of a controller switch
@@ -112,6 +113,8 @@ class Runner:
         self.decim = decimation(preset.control_rate, self.sim.dt)
         self.model = controller_model(robot, params or preset.model_params, preset.model_error, seed,
                                       preset.mass_matrix_error, preset.gravity_error)
+        if preset.model_from_plant:  # an ablation (studies.ablate): some of the model's terms are the plant's
+            from_plant(self.model, self.sim, preset.model_from_plant)
         self.controller, self.gains = controller, gains
         self.ctrl = build_controller(controller, self.model, gains, preset.derivative_cutoff,
                                      preset.anchored_reference, self._clock)
