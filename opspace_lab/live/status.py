@@ -74,6 +74,11 @@ class CourseStatus:
     look_at: str
     claims: tuple[str, ...]
     actions: tuple[tuple[float, str], ...]  # (sim time [s], the command's name)
+    choices: tuple[str, ...] = ()  # the question's answers, in the order of the page's Predict buttons (A, B, ...)
+    state: str = "waiting"  # "waiting" (held at t = 0: the class votes), "running", "ran" (held at its end)
+    entry: int = 0  # how many times a step was entered (Back, Again, Next): a new one is a new vote
+    answer: str | None = None  # the right choice and what decided it ("B: 4 (...)"), once measured
+    duration: float = 0.0  # [s] of sim time the step runs
 
 
 @dataclass(frozen=True)
@@ -114,5 +119,7 @@ class Teaching(Protocol):
     def enter(self, lab: Lab, index: int) -> None: ...
 
     def go(self, lab: Lab, delta: int) -> None: ...
+
+    def run(self, lab: Lab) -> None: ...
 
     def status(self) -> CourseStatus: ...
