@@ -147,3 +147,23 @@ def rerun_web(spawn, path) -> str:
             assert proc.poll() is None and time.monotonic() < deadline, "rerun --serve-web did not start"
             time.sleep(0.2)
     return f"http://127.0.0.1:{web}/?url=rerun%2Bhttp://127.0.0.1:{grpc}/proxy"
+
+
+def instructor(app, port: int, token: str, timeout: float = 120.0) -> tuple["Client", int]:
+    """A client (keeping what it receives) that enters the instructor token in its own field and presses Drive,
+    once it drives: (the client, its client id)."""
+    import time
+
+    before = set(app.instructor.fields)
+    client = Client(port, keep=True)
+    deadline = time.monotonic() + timeout
+    while not set(app.instructor.fields) - before and time.monotonic() < deadline:
+        time.sleep(0.02)
+    (cid,) = set(app.instructor.fields) - before
+    field, button, _ = app.instructor.fields[cid]
+    client.gui(field, token)
+    client.gui(button, True)
+    while cid not in app.gate.drivers and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert cid in app.gate.drivers, "the instructor's token was not taken"
+    return client, cid

@@ -1,6 +1,6 @@
 """A lesson taught in Debian's Chromium (issue 26, item 3): `serve --lesson model_error` at 1366x768, two pages.
-The step's question, what to look at and what the class should see are on both pages, on screen with the Lesson
-controls; Next on one page moves both to the next step, the lab to that step's arms (five, then four: the scene,
+The step's question and what to look at are on both pages, on screen with the Lesson controls, the step held at
+its start until Run the step (then what the class should see); Next on one page moves both to the next step, the lab to that step's arms (five, then four: the scene,
 the arm menu and the plots follow without an error in either page's console), and each step is its own
 recording segments, named after the lesson and the step. Needs /usr/bin/chromium (CI installs it)."""
 
@@ -72,9 +72,13 @@ def test_a_lesson_steps_through_on_every_page_and_each_step_is_its_own_segments(
                 for page in pages:
                     await _shows(page, f"step {i + 1} of {len(lesson.steps)}")
                     await _shows(page, step.question)
-                    await _shows(page, step.claims[0].text)
-                lab.post(commands.Pause(False))
+                    await _shows(page, "held at its start")  # the step waits for the class (issue 40)
+                    assert step.claims[0].text not in await page.evaluate(PANEL_TEXT)  # predicted first
+                assert lab.t == 0.0 and lab.paused
+                await teacher.get_by_role("button", name="Run the step", exact=True).click()
                 assert await until(lambda: len(app.scenes) == len(step.controllers) and lab.t > 1.0, 120)
+                for page in pages:
+                    await _shows(page, step.claims[0].text)  # what the class should see, once it runs
                 question = await student.get_by_text(step.question, exact=False).first.bounding_box()
                 nxt = await teacher.get_by_role("button", name="Next", exact=True).bounding_box()
                 seen[i] = (question, nxt, len(lab.arms), len(app.gate.controls[handle_uuid(app.arm)][0].options))

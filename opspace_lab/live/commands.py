@@ -365,7 +365,32 @@ class LessonStep(LabCommand):
         lab.course.go(lab, self.delta)
 
 
+@dataclass(frozen=True)
+class RunStep(LabCommand):
+    """Run the lesson's step held at its start (lessons.live.Course.run): the class has voted."""
+
+    def apply(self, lab: Lab) -> None:
+        if lab.course is None:
+            raise ValueError("no lesson is taught: choose one in the Lesson menu")
+        lab.course.run(lab)
+
+
+MAX_NOTE = 2000  # [characters] of one note for the recordings
+
+
+@dataclass(frozen=True)
+class Note(LabCommand):
+    """A line for every arm's recording segment, in its events at the lab's sim time now (a vote's question, its
+    tally and the measured answer: server.vote)."""
+    text: str
+
+    def apply(self, lab: Lab) -> None:
+        text = " ".join(str(self.text).split())[:MAX_NOTE]
+        for a in lab.arms:
+            a.event(text)
+
+
 COMMANDS = (SetController, SetSetting, SetGain, Push, ReplayPushes, SetTask, SetDragStiffness, SetPreset, SetParams,
             SetKnob, SetC1Reference, Reset, SetSpeed, Pause, SetRecording, SelectArm, SetMirror, DragStart,
-            DragUpdate, DragEnd, ClientJoined, StartLesson, LessonStep)
+            DragUpdate, DragEnd, ClientJoined, StartLesson, LessonStep, RunStep, Note)
 KINDS = (LabCommand, EveryArmCommand, ArmCommand)  # what a command acts on: each command is one of them

@@ -32,6 +32,7 @@ from .panel import INTRO, PANEL_CSS, add_control, expectation
 from .plots import LivePlots
 from .pointer import Pointer
 from .scene import ArmRow
+from .vote import ClassVote
 
 
 class LabApp(Mirror):
@@ -65,6 +66,8 @@ class LabApp(Mirror):
         if door is not None:  # door.Door: from now on it admits what the gate allows (until then: nothing)
             door.judge, door.exempt = self._judge, lambda cid: cid in self.gate.drivers  # a driver: no budget
         self.instructor = Instructor(self.gate, watch_urls, self.pointer)  # each page's token field, Students connect
+        self.votes = ClassVote(server, self.gate, lab, self.course_card.order,  # Predict, the tally, the reveal
+                               [handle_uuid(h) for c, h in self._handles if c.kind != "button"])
         server.on_client_connect(self._client_connected)
         server.on_client_disconnect(self._client_gone)
 

@@ -154,6 +154,7 @@ CONTROLS: tuple[Control, ...] = (
             (NO_LESSON,), initial=NO_LESSON),  # options: serve's syllabus (lessons.live)
     Control("course_steps", "Lesson", "Step", "buttons", lambda v, arm: cmd.LessonStep(LESSON_STEPS[v]),
             tuple(LESSON_STEPS)),
+    Control("course_run", "Lesson", "Run the step", "button", lambda v, arm: cmd.RunStep()),  # held: the class votes
 )
 BY_KEY = {c.key: c for c in CONTROLS}
 

@@ -4,8 +4,10 @@ as one of the page's four kinds, well formed. Deny by default: what is not named
     camera   ViewerCameraMessage: anyone (it is what makes a connection a viser client)
     controls GuiUpdateMessage of one of the lab's controls: its value only, from a driver, passing
              controls.check; of one of the sender's own controls (gate.own: its instructor-token field and
-             button): a text of at most MAX_TEXT characters, a press. Any other uuid (the shared File field, ...)
-             is dropped
+             button, a button group of its own): a text of at most MAX_TEXT characters, a press, one of the
+             group's options; of one of its own vote buttons (server.vote: Predict): what `ballot` allows (one of
+             the open question's letters, for that question only, one press per interval), a refusal said. Any
+             other uuid (the shared File field, ...) is dropped
     drags    SceneNodeDragMessage and SceneNodeClickMessage on one of the arms' links, from a driver, with
              finite positions within reach
     drivers  with an instructor token set, only the client that presented it last (its field, then its Drive
@@ -65,7 +67,9 @@ class Gate:
         self.controls, self.draggable, self.on_refuse = controls, draggable, on_refuse
         self.token = token or None
         self.drivers: set[int] = set()  # the one client that drives (empty: none yet, or it left)
-        self.own: dict[int, dict[str, str]] = {}  # client id -> {uuid: "text" | "button"} of its own controls
+        self.own: dict[int, dict[str, str | tuple]] = {}  # client id -> {uuid: "text" | "button" | "vote" | the
+        #                                                   options of a button group} of its own controls
+        self.ballot: Callable[[int, str, object], str | None] | None = None  # a vote's check (server.vote)
         self.tally, self.clock, self.address_of = tally or Tally(), clock, address_of
         self._last_try: dict[int, float] = {}  # client id -> its last checked attempt
         self._address_try: dict[str, float] = {}  # address -> its last checked attempt (with address_of)
@@ -128,6 +132,14 @@ class Gate:
         value = message.updates["value"]
         if kind == "text":
             return isinstance(value, str) and len(value) <= MAX_TEXT
+        if kind == "vote":
+            reason = "Predict: no vote is open" if self.ballot is None else self.ballot(client_id, message.uuid, value)
+            if reason is not None:
+                self.tally.count(f"client {client_id}", "votes refused")
+                self.on_refuse(reason)
+            return reason is None
+        if isinstance(kind, tuple):
+            return isinstance(value, str) and value in kind
         return kind == "button"
 
     def _gui_update(self, client_id, message) -> bool:

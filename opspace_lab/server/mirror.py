@@ -28,6 +28,7 @@ class Mirror(Handles):
     row: Any  # scene.ArmRow
     plots: Any  # plots.LivePlots
     gate: Any  # gate.Gate (the arm menu's check follows the arms)
+    votes: Any  # vote.ClassVote (each page's Predict or tally, as the lesson's step says)
     gains: dict[str, Any]
     status: Any
     notice: Any
@@ -131,6 +132,7 @@ class Mirror(Handles):
         self.status.content = st.text + (f"  \n{escape_markdown(notice)}" if notice else "")
         self._show(snap)
         self.leaderboard.content = leaderboard(st.leaderboard)
+        self.votes.show(snap)
         card = course_card(st.course)
         if card != self.course_card.content:  # a lesson's step on every page; Back and Next under it
             self.course_card.content = card

@@ -71,15 +71,21 @@ def leaderboard(rows) -> str:
             '<table style="width:100%">' + "".join(cells) + "</table></div>")
 
 
+STATES = {"waiting": "held at its start: predict, then the instructor presses *Run the step*",
+          "running": "running", "ran": "ran: held at its end"}  # a lesson step's state (lessons.live.Course)
+
+
 def course_card(course: CourseStatus | None) -> str:
     """The step of the lesson being taught (lessons.live.Course.status), for every page; "" without a lesson."""
     if not course:
         return ""
-    claims = "".join(f"\n- {c}" for c in course.claims)
+    claims = "".join(f"\n- {c}" for c in course.claims) if course.state != "waiting" else (
+        "\n- (shown once the step runs: the class predicts first)")
     actions = "; ".join(f"{what} at {at:g} s" for at, what in course.actions)
     return (f"**Lesson: {course.title}** ({course.section}), step {course.step} of {course.steps}: "
             f"*{course.step_title}*  \n**Question:** {course.question}  \n**Look at:** {course.look_at}"
             + (f"  \n**Scheduled:** {actions}" if actions else "")
+            + f"  \n**Now:** {STATES.get(course.state, course.state)}"
             + f"\n\n**What the class should see** (`opspace-lab lesson run {course.lesson}` measures it):"
             + claims)
 
