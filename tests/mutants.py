@@ -49,6 +49,12 @@ class Mutant:
     what: str  # what it breaks, with the paper's equation
     subs: tuple[tuple[str, str, str], ...]  # (file, old, new), applied in order
 
+    @property
+    def part(self) -> str:
+        """laws, tasks or presets: which tests run first (FIRST) and which copy is compared (COPIES)."""
+        files = {f for f, _, _ in self.subs}
+        return "tasks" if files == {TASKS} else "presets" if files == {PRESETS} else "laws"
+
 
 def _swap(a: int, fa: str, b: int, fb: str) -> tuple[tuple[str, str, str], ...]:
     """The dispatch of law_on_pass_in with controllers a and b exchanged (a's number runs b's law and back)."""
@@ -139,7 +145,20 @@ PROPERTY_TESTS = (
     "tests/test_lessons.py::test_every_claim_of_every_lesson_holds",
     "tests/test_plant.py",  # the presets' documented sources: after the paper's properties
 )
-COPY_TESTS = ("tests/test_kernels.py",)  # stage 2: the kernels against the project's numpy copies of the laws
+# A task's or a preset's mutant first runs the tests of its part (they do not wait for the laws to compile)
+FIRST = {"laws": (), "tasks": ("tests/test_tasks.py",),
+         "presets": ("tests/test_closed_loop.py", "tests/test_lessons.py::test_every_claim_of_every_lesson_holds")}
+# Stage 2, the comparisons with the code's own copies: the kernels against the project's numpy copies of the laws;
+# a preset's runs against the stored tables (tests/data/reference_tables.json)
+COPIES = {"laws": ("tests/test_kernels.py",), "tasks": ("tests/test_kernels.py",),
+          "presets": ("tests/test_speed_invariance.py",)}
+COPY_TESTS = tuple(dict.fromkeys(t for tests in COPIES.values() for t in tests))
+
+
+def selection(mutant: Mutant) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(stage 1, stage 2) for a mutant: its part's tests first, then every property test; then its copies."""
+    first = FIRST[mutant.part]
+    return (*first, *(t for t in PROPERTY_TESTS if t not in first)), COPIES[mutant.part]
 
 # What each test checks: paper (identity, closed form, bound or lesson claim of the paper), source (a value against
 # its documented, non-paper source), generic (a contract of any law), copy (against the code's own copy/output).
@@ -159,6 +178,7 @@ KINDS = {
     "tests/test_closed_loop.py::test_unstable_gains": "generic",
     "tests/test_lessons.py": "paper",
     "tests/test_kernels.py": "copy",
+    "tests/test_speed_invariance.py": "copy",
 }
 
 
@@ -209,7 +229,7 @@ def run_mutant(mutant: Mutant, out: Path) -> dict:
             raise RuntimeError(f"the clone's package was not imported: {where}")
         t0 = time.monotonic()
         result = {"name": mutant.name, "what": mutant.what, "head": head, "killer": None, "kind": None}
-        for stage, tests in ((1, PROPERTY_TESTS), (2, COPY_TESTS)):
+        for stage, tests in enumerate(selection(mutant), start=1):
             rc, output = _pytest(clone, cache, tests)
             killer = _killer(output)
             if rc != 0:
