@@ -167,3 +167,15 @@ def instructor(app, port: int, token: str, timeout: float = 120.0) -> tuple["Cli
         time.sleep(0.02)
     assert cid in app.gate.drivers, "the instructor's token was not taken"
     return client, cid
+
+
+def mujoco_m_j(model, data, site_id: int):
+    """MuJoCo's own M (nv, nv) and the site's Jacobian (6, nv), rows [linear; angular], at data's present state (the
+    caller set qpos and ran mj_forward)."""
+    import mujoco
+
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jp, jr, site_id)
+    return M, np.vstack((jp, jr))
