@@ -25,9 +25,11 @@ from ..run.runner import Runner, StepLog
 from .commands import MAX_DRAG_REACH, drag_point_ok
 from .drags import PULL_GRACE, far_text
 from .laws import FALLBACK, LawTable, display, is_law
+from .physics import Observer, Shown
 from .scoring import CycleScore, PlotHistory
 from .session import ArmRecording, Session
 from .status import ArmStatus, Snapshot
+from .twin import Twin
 
 RING = 8192  # rows of the run's log kept for the recorder (7.6 s at 1080 Hz; sent every 0.15 s)
 SCORE_ROWS = 108  # log rows between two updates of the leaderboard (0.1 s)
@@ -57,10 +59,13 @@ class ArmSettings:
 
 class Arm:
     def __init__(self, robot: Robot, index: int, settings: ArmSettings, session: Session, record: bool, clock,
-                 notify, laws: LawTable | None = None):
+                 notify, laws: LawTable | None = None, shown: Shown | None = None):
         """index: 0-based, in the lab's row; notify(text): the lab's notice; clock: the lab's wall clock; laws:
-        the laws the operator loaded (serve --law), which settings.controller may name by tag."""
+        the laws the operator loaded (serve --law), which settings.controller may name by tag; shown: the lab's
+        physics views (live/physics.py), shared by its arms."""
         self.robot, self.index, self.settings, self.clock, self._notify = robot, index, settings, clock, notify
+        self.shown, self.observer = shown or Shown(), Observer()
+        self.twin: Twin | None = None  # the ghost twin while Shown.twin is on (a built-in law's arm)
         self.laws = laws or LawTable()
         self.initial_controller = settings.controller
         self.events: list[tuple[float, str]] = []  # what the current run's recording was told (tests read it)
@@ -105,6 +110,7 @@ class Arm:
         runner = self._runner(at)  # raises before anything of the present run is touched
         self.recording.close(f"end: {reason}")  # the previous run, with its own log
         self.runner = runner
+        self.twin = Twin(self._runner(at)) if self._twinned() else None  # one run with its arm's, step for step
         self.log, self.wall = StepLog(RING, self.robot.n), np.zeros(RING)
         self.saturated = 0
         self.plots = PlotHistory()
@@ -155,7 +161,7 @@ class Arm:
         c = self.laws.choose(key)
         s = self.settings
         s.controller, s.gain_overrides, self.replaced = c, {}, None
-        self.runner.set_controller(self.laws.key(c), self.gains(c))
+        self._set_law(self.laws.key(c), self.gains(c))
         self._bumpless(f"controller -> {c}", f"controller -> {self.laws.title(c)}")
 
     def set_setting(self, setting: str) -> None:
@@ -163,7 +169,7 @@ class Arm:
             raise ValueError(f"unknown gain setting {setting!r}; allowed: {', '.join(SETTINGS)}")
         s = self.settings
         s.setting, s.gain_overrides = setting, {}
-        self.runner.set_controller(self.laws.key(s.controller), self.gains(s.controller))
+        self._set_law(self.laws.key(s.controller), self.gains(s.controller))
         self._bumpless(f"gain setting -> {setting}")
 
     def set_gain(self, name: str, value: float) -> None:
@@ -174,7 +180,7 @@ class Arm:
         except (ValueError, TypeError) as err:
             s.gain_overrides = old
             raise ValueError(str(err)) from None
-        self.runner.set_controller(self.laws.key(s.controller), gains)
+        self._set_law(self.laws.key(s.controller), gains)
         self.plots.elbow.changed()
         self.event(f"gain {name} -> {value}")
 
@@ -183,11 +189,38 @@ class Arm:
         s = self.settings
         s.task, s.gain_overrides = task.name, {}
         s.setting = task.setting if task.name != "hold" else s.setting
-        self.runner.set_controller(self.laws.key(s.controller), self.gains(s.controller))
+        self._set_law(self.laws.key(s.controller), self.gains(s.controller))
         self.runner.set_task(task)
+        if self.twin is not None:
+            self.twin.runner.set_task(task)
         self.plots.clear_trace()  # the previous task's trace goes with it
         self.path = self._task_path()
         self._bumpless(f"task -> {task.name}")
+
+    def _set_law(self, key, gains: Gains) -> None:
+        """A bumpless switch of law or gains, on the arm and, in the same call, its twin (which goes on unpushed)."""
+        self.runner.set_controller(key, gains)
+        if self.twin is not None:
+            self.twin.runner.set_controller(key, gains)
+        self._twin_for_law()
+
+    def _twinned(self) -> bool:
+        """Whether the arm has a twin: while Shown.twin is on, under a built-in law (an own law's guest is a process
+        of its own: no second one is started for a twin)."""
+        return self.shown.twin and isinstance(self.settings.controller, int)
+
+    def _twin_for_law(self) -> None:
+        """A twin forked from the arm's present state where it should have one and has none (the checkbox turned
+        on, a switch from an own law to a built-in), none where it should not."""
+        if not self._twinned():
+            self.twin = None
+        elif self.twin is None:
+            self.twin = Twin(self._runner(None))
+            self.twin.fork(self.runner)
+
+    def shown_changed(self) -> None:
+        """A physics checkbox changed (ShowPhysics): the twin made or dropped."""
+        self._twin_for_law()
 
     def _bumpless(self, reason: str, text: str | None = None) -> None:
         """After a bumpless change: the leaderboard starts over, a new segment from here, the elbow's push
@@ -240,7 +273,7 @@ class Arm:
         """Up to `steps` physics steps in one go (the tick's, or one under a mirrored drag): (the steps taken, the
         divergence message of the last one or None). The run stops at a divergence (reported in the recording),
         and, in real time, where a law's guest takes longer than real time (too_slow)."""
-        r, plots, log, wall = self.runner, self.plots, self.log, self.wall
+        r, plots, log, wall, twin = self.runner, self.plots, self.log, self.wall, self.twin
         guest = r.ctrl if realtime and isinstance(r.ctrl, ExternalController) else None
         budget = SLOW_SHARE * ExternalController.WINDOW * r.sim.dt * r.decim  # [s] of its answers in a window
         sim, step, dt, clock = r.sim, r.step, r.sim.dt, time.time
@@ -255,6 +288,8 @@ class Arm:
             if (t > self._pulled_until) is not far:
                 r.far_is_divergence = far = t > self._pulled_until
             bad, message = step(log, row)
+            if twin is not None:  # the same step of the unpushed twin (twin.py)
+                twin.step(r)
             if bad:
                 self.event(f"diverged: {message}", "ERROR")
                 return i + 1, message
@@ -267,6 +302,8 @@ class Arm:
             t_next = (k + 1) * dt  # r.t after the step
             if t_next >= plots.next_t:  # plots.due(r.t)
                 plots.sample(log, row, t_next, r.task, r.task_start)
+                if twin is not None:
+                    twin.sample(t_next, log["elbow"][row])
             if t_next >= pose_at - 1e-12:  # the recorder's pose_due(r.t)
                 self.recording.pose()
                 pose_at = self.recording.next_pose()
@@ -355,6 +392,10 @@ class Arm:
             runs=self.runs, saturated=self.saturated,
             far=far_text(float(np.linalg.norm(target.p - sim.hand_position())), bool(force.any())),
             gains=self._shown_gains(r.gains))
+        twin, seen = self.twin, self.observer.observe(r, self.shown)  # the physics views: None where off
+        twin_xpos, twin_xquat = twin.runner.sim.body_poses() if twin is not None else (None, None)
         return Snapshot(r.t, xpos, xquat, sim.hand_position(), sim.hand_quat(), target.p,
                         target.quat if target.quat is not None else r.quat0, sim.elbow_position(), force, point,
-                        self.plots.trace_points(), self.path, self.plots.history(), status)
+                        self.plots.trace_points(), self.path, self.plots.history(), status, twin_xpos=twin_xpos,
+                        twin_xquat=twin_xquat, twin_gap=twin.gap() if twin is not None else None,
+                        inertia=seen.inertia, inertia_axes=seen.axes, leak=seen.leak)

@@ -366,6 +366,23 @@ class LessonStep(LabCommand):
 
 
 @dataclass(frozen=True)
+class ShowPhysics(LabCommand):
+    """One physics view on or off on every arm (live/physics.py Shown): "twin" (a ghost twin per arm; the elbow
+    plot then shows the elbow's distance from it), "inertia" (the hand's task-space inertia, eq. (50)) or "leak"
+    (controller 5's null-space leak into the task, eq. (48))."""
+    what: str
+    on: bool
+
+    def coalesce_key(self) -> tuple:
+        return (ShowPhysics, self.what)
+
+    def apply(self, lab: Lab) -> None:
+        lab.shown.set(self.what, self.on)
+        for a in lab.arms:
+            a.shown_changed()
+
+
+@dataclass(frozen=True)
 class RunStep(LabCommand):
     """Run the lesson's step held at its start (lessons.live.Course.run): the class has voted."""
 
@@ -392,5 +409,5 @@ class Note(LabCommand):
 
 COMMANDS = (SetController, SetSetting, SetGain, Push, ReplayPushes, SetTask, SetDragStiffness, SetPreset, SetParams,
             SetKnob, SetC1Reference, Reset, SetSpeed, Pause, SetRecording, SelectArm, SetMirror, DragStart,
-            DragUpdate, DragEnd, ClientJoined, StartLesson, LessonStep, RunStep, Note)
+            DragUpdate, DragEnd, ClientJoined, StartLesson, LessonStep, ShowPhysics, RunStep, Note)
 KINDS = (LabCommand, EveryArmCommand, ArmCommand)  # what a command acts on: each command is one of them

@@ -30,6 +30,7 @@ from .drags import Drags
 from .intake import Intake
 from .laws import MAX_ARMS, LawTable, parse_controllers
 from .pacing import Pacing
+from .physics import Shown
 from .published import Published, lab_snapshot
 from .session import Session
 from .status import LabSnapshot, Teaching
@@ -64,7 +65,7 @@ class Lab:
         self.session = Session(None if recordings is None else Path(recordings), max_recording_gb)
         self.messages: deque = deque(maxlen=5)  # notices for the page, the latest last
         self._notice_at = -1e9
-        self.paused = False
+        self.paused, self.shown = False, Shown()  # shown: the physics views, on every arm (live/physics.py)
         self.course: Teaching | None = None  # the lesson taught
         self.syllabus: dict[str, Teaching] = dict(syllabus or {})
         self.schedule: list[tuple[float, Callable[[Lab], None]]] = []  # (sim time, fn(lab)): a lesson's actions
@@ -84,7 +85,7 @@ class Lab:
         """One arm per controller, each from `base` (its controller its own), at t = 0."""
         self.arms = [Arm(self.robot, i, replace(base, controller=tag_of(c), gain_overrides={},
                                                 knobs=dict(base.knobs)),
-                         self.session, record, self.clock, self.notify, self.laws)
+                         self.session, record, self.clock, self.notify, self.laws, self.shown)
                      for i, c in enumerate(controllers)]
         self.controllers, self.selected = tuple(controllers), 0
         self.generation = getattr(self, "generation", 0) + 1  # the page draws these arms anew (app.rearm)

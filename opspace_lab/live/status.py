@@ -60,6 +60,13 @@ class Snapshot:
     path: np.ndarray  # (M, 3) the task's desired path
     history: History
     status: ArmStatus
+    # the physics views (live/physics.py), each None while its checkbox is off (or where it does not apply)
+    twin_xpos: np.ndarray | None = None  # (bodies, 3) the ghost twin's links (live/twin.py), as xpos
+    twin_xquat: np.ndarray | None = None  # (bodies, 4) w x y z
+    twin_gap: np.ndarray | None = None  # (2, H) sample times [s] and the elbow's distance from the twin's [m]
+    inertia: np.ndarray | None = None  # (3,) [kg] the hand's task-space inertia's principal values, eq. (50)
+    inertia_axes: np.ndarray | None = None  # (3, 3) their directions as columns (world frame), a rotation
+    leak: np.ndarray | None = None  # (3,) [m/s^2] the hand acceleration controller 5's null torque adds, eq. (48)
 
 
 @dataclass(frozen=True)
