@@ -15,9 +15,11 @@ first on PYTHONPATH (the venv holds the working tree in editable mode; the run c
 
 Stage 1 runs the tests that check a property of the paper or of its sources (PROPERTY_TESTS, fastest first,
 `-x`: the first failing test is the killer); a mutant that survives them runs stage 2, the comparisons with the
-project's own copies (COPY_TESTS: the kernels against tests/numpy_laws.py), which do not count as a property.
+project's own copies (COPIES: an equation restated in a test, the kernels against tests/numpy_laws.py, a preset's
+runs against the stored tables), which do not count as a property.
 Each test is labelled (KINDS): paper (an identity, a closed form, a bound or a lesson claim of the paper), source
-(a value checked against its documented source, not the paper) or generic (a contract any law must meet). The score
+(a value checked against its documented source, not the paper), generic (a contract any law must meet), restated
+(an equation written again in the test: run in stage 2) or copy. The score
 is the share of mutants killed by a paper test. Each mutant recompiles the laws (2-4 min on a busy two-core
 machine): the whole run takes 1.5-2 hours (docs/mutations.md has the table and the score).
 """
@@ -150,7 +152,10 @@ FIRST = {"laws": (), "tasks": ("tests/test_tasks.py",),
          "presets": ("tests/test_closed_loop.py", "tests/test_lessons.py::test_every_claim_of_every_lesson_holds")}
 # Stage 2, the comparisons with the code's own copies: the kernels against the project's numpy copies of the laws;
 # a preset's runs against the stored tables (tests/data/reference_tables.json)
-COPIES = {"laws": ("tests/test_kernels.py",), "tasks": ("tests/test_kernels.py",),
+# Tests that restate an equation (the expected value written from the paper's equation in the test) are no
+# property of the paper either: stage 1 leaves them out, stage 2 runs them with the copies.
+RESTATED = ("tests/test_closed_form.py::test_the_task_references_are_eqs_74_to_79",)
+COPIES = {"laws": (*RESTATED, "tests/test_kernels.py"), "tasks": ("tests/test_kernels.py",),
           "presets": ("tests/test_speed_invariance.py",)}
 COPY_TESTS = tuple(dict.fromkeys(t for tests in COPIES.values() for t in tests))
 
@@ -161,10 +166,12 @@ def selection(mutant: Mutant) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return (*first, *(t for t in PROPERTY_TESTS if t not in first)), COPIES[mutant.part]
 
 # What each test checks: paper (identity, closed form, bound or lesson claim of the paper), source (a value against
-# its documented, non-paper source), generic (a contract of any law), copy (against the code's own copy/output).
+# its documented, non-paper source), generic (a contract of any law), restated (an equation written again in the
+# test), copy (against the code's own copy or stored output).
 # The longest matching prefix of a test's id wins.
 KINDS = {
     "tests/test_closed_form.py": "paper",
+    "tests/test_closed_form.py::test_the_task_references": "restated",
     "tests/test_spatial.py": "paper",
     "tests/test_tasks.py": "paper",
     "tests/test_controllers.py": "paper",
@@ -199,10 +206,10 @@ def mutated(mutant: Mutant, read=lambda f: (ROOT / f).read_text()) -> dict[str, 
     return texts
 
 
-def _pytest(clone: Path, cache: Path, tests) -> tuple[int, str]:
+def _pytest(clone: Path, cache: Path, tests, deselect=()) -> tuple[int, str]:
     env = dict(os.environ, PYTHONPATH=str(clone), NUMBA_CACHE_DIR=str(cache), PYTHONDONTWRITEBYTECODE="1")
     cmd = ["nice", "-n", "10", sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-x", "-q", "-rfE",
-           *[t for t in tests if (clone / t.split("::")[0]).exists()]]
+           *[t for t in tests if (clone / t.split("::")[0]).exists()], *(f"--deselect={d}" for d in deselect)]
     proc = subprocess.run(cmd, cwd=clone, env=env, capture_output=True, text=True)
     return proc.returncode, proc.stdout + proc.stderr
 
@@ -230,7 +237,7 @@ def run_mutant(mutant: Mutant, out: Path) -> dict:
         t0 = time.monotonic()
         result = {"name": mutant.name, "what": mutant.what, "head": head, "killer": None, "kind": None}
         for stage, tests in enumerate(selection(mutant), start=1):
-            rc, output = _pytest(clone, cache, tests)
+            rc, output = _pytest(clone, cache, tests, RESTATED if stage == 1 else ())
             killer = _killer(output)
             if rc != 0:
                 result.update(killer=killer or f"pytest exit {rc}", stage=stage,

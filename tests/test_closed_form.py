@@ -150,6 +150,84 @@ def test_eq75_turns_the_hand_back_about_its_own_world_axis(rng):
         np.testing.assert_allclose(e[1:] / np.linalg.norm(e[1:]), r, atol=1e-6)  # about the same world axis
 
 
+def _moving_target(t, c, quat0, axis, rate):
+    """A target that moves: p_d = c + A sin(w t) per axis, and turns about `axis` at `rate` [rad/s] (omega_d)."""
+    A, w = np.array([0.05, 0.03, -0.04]), 2 * np.pi / np.array([2.0, 1.5, 2.5])
+    p, v, a = c + A * np.sin(w * t), A * w * np.cos(w * t), -A * w**2 * np.sin(w * t)
+    quat = spatial.quat_mul(spatial.quat_from_axis_angle(axis, rate * t), quat0)
+    return osl.Target(p, v, a, quat=quat, omega=rate * axis, omegadot=np.zeros(3))
+
+
+def _angle_about(quat, quat_d, axis):
+    """The signed angle of quat from quat_d about `axis` (the rotation quat * conj(quat_d), taken about it)."""
+    e = spatial.quat_mul(quat, spatial.quat_conj(quat_d))
+    e = e if e[0] >= 0 else -e
+    return 2 * np.arctan2(e[1:] @ axis, e[0])
+
+
+def _spin(quat, omega, dt):
+    """quat turned by the world angular velocity omega for dt."""
+    return spatial.quat_mul(spatial.quat_from_axis_angle(omega, np.linalg.norm(omega) * dt), quat)
+
+
+def test_the_acceleration_reference_closes_the_loop_as_eq41(rng):
+    """Eqs. (41), (77)-(79) in closed loop: a hand that accelerates as x_r-ddot (what every law 3, 4, 6-8 makes
+    it do with a perfect model) tracks a moving, turning target with the error of e'' + Kd e' + Kp e = 0 along
+    each axis, from 2 cm off at the target's speed, whatever the target does (the feed-forward cancels it), and
+    turns back about the target's own axis as phi'' = -Ka phi' - Ko sin(phi/2) (e_o of eq. (72))."""
+    g = osl.paper_gains(5)
+    gv, Kp, Kd, Ko, Ka = K.gain_vector(g), g.Kp[0], g.Kd[0], g.Ko[0], g.Ka[0]
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    c, quat0, rate, dt = np.array([0.3, 0.2, -0.1]), spatial.quat_from_axis_angle(rng.normal(size=3), 1.0), 0.8, 1e-4
+    x = _moving_target(0.0, c, quat0, axis, rate)
+    e0 = np.array([0.02, -0.01, 0.015])
+    p, v = x.p - e0, x.v.copy()
+    quat, omega, phi, phid = _turned(x.quat, axis, 0.3), x.omega.copy(), 0.3, 0.0
+    for k in range(int(1.0 / dt)):
+        x = _moving_target(k * dt, c, quat0, axis, rate)
+        xdd = K.acceleration_reference(p, np.concatenate((v, omega)), quat, x.vector(), gv, 6)
+        v += xdd[:3] * dt
+        p += v * dt
+        omega += xdd[3:] * dt
+        quat = _spin(quat, omega, dt)
+        phid += (-Ka * phid - Ko * np.sin(phi / 2)) * dt
+        phi += phid * dt
+    x = _moving_target(int(1.0 / dt) * dt, c, quat0, axis, rate)
+    s = int(1.0 / dt) * dt
+    wn, z = np.sqrt(Kp), Kd / (2 * np.sqrt(Kp))
+    wd = wn * np.sqrt(1 - z**2)
+    closed = e0 * np.exp(-z * wn * s) * (np.cos(wd * s) + z * wn / wd * np.sin(wd * s))
+    np.testing.assert_allclose(x.p - p, closed, rtol=0, atol=2e-5)
+    assert _angle_about(quat, x.quat, axis) == pytest.approx(phi, abs=2e-4)
+    assert abs(phi) < 0.3 * 0.05  # and it did turn back
+
+
+def test_the_velocity_reference_closes_the_loop_as_eq10(rng):
+    """Eqs. (10), (74)-(76) in closed loop: a hand that moves at x_r-dot (what the velocity laws 1 and 2 servo it
+    to) follows a moving, turning target with e' = -Kp e, e = e0 exp(-Kp t), and turns back about the target's
+    axis as phi' = -Ko sin(phi/2), whatever the target's own motion (the feed-forward p_d-dot, omega_d)."""
+    g = osl.paper_gains(1)
+    gv, Kp, Ko = K.gain_vector(g), g.Kp[0], g.Ko[0]
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    c, quat0, rate, dt = np.array([0.3, 0.2, -0.1]), spatial.quat_from_axis_angle(rng.normal(size=3), 1.0), 0.8, 1e-4
+    x = _moving_target(0.0, c, quat0, axis, rate)
+    e0 = np.array([0.02, -0.01, 0.015])
+    p, quat, phi = x.p - e0, _turned(x.quat, axis, 0.3), 0.3
+    steps = int(0.2 / dt)
+    for k in range(steps):
+        x = _moving_target(k * dt, c, quat0, axis, rate)
+        xd = K.velocity_reference(p, quat, x.vector(), gv, 6)
+        p = p + xd[:3] * dt
+        quat = _spin(quat, xd[3:], dt)
+        phi += -Ko * np.sin(phi / 2) * dt
+    x = _moving_target(steps * dt, c, quat0, axis, rate)
+    np.testing.assert_allclose(x.p - p, e0 * np.exp(-Kp * steps * dt), rtol=0, atol=2e-5)
+    assert _angle_about(quat, x.quat, axis) == pytest.approx(phi, abs=2e-3)
+    assert abs(phi) < 0.3 * 0.05
+
+
 def test_the_task_references_are_eqs_74_to_79(exact, robot, rng):
     """x_r-dot (74)-(76) and x_r-ddot (77)-(79) as the laws compute them, with target velocities, accelerations
     and angular velocities not zero (the feed-forward terms), against the paper's equations written here."""
@@ -170,10 +248,10 @@ def test_eq11_maps_into_the_task_and_descends_the_cost_in_the_null_space(robot, 
         m = target.m
         J = t.J[:m]
         qd_r = K.velocity_reference_joint(J, t.p, t.quat, target.vector(), K.gain_vector(g), q)
-        np.testing.assert_allclose(J @ qd_r, _xd_r(t, target, g), rtol=0, atol=1e-9)
         N, grad = np.eye(7) - _pinv(J) @ J, g.Kw * (q - g.q_rest)
+        assert grad @ (N @ qd_r) < 0  # the null-space motion descends the cost
+        np.testing.assert_allclose(J @ qd_r, _xd_r(t, target, g), rtol=0, atol=1e-9)
         np.testing.assert_allclose(N @ qd_r, -g.alpha * N @ grad, rtol=0, atol=1e-9)
-        assert grad @ (N @ qd_r) < 0
 
 
 @pytest.mark.parametrize("number", [4, 6, 7, 8])

@@ -28,6 +28,10 @@ def test_a_substitution_that_does_not_apply_is_refused():
 def test_every_selected_test_file_exists_and_has_a_kind():
     for test in (*mutants.PROPERTY_TESTS, *mutants.COPY_TESTS):
         assert (mutants.ROOT / test.split("::")[0]).exists(), test
-        assert mutants.kind_of(test) in ("paper", "source", "generic", "copy"), test
+        assert mutants.kind_of(test) in ("paper", "source", "generic", "restated", "copy"), test
     assert mutants.kind_of("tests/test_kernels.py::test_each_law_4_to_8_equals_its_numpy_form[4]") == "copy"
     assert mutants.kind_of("tests/test_controllers.py::test_contract_finite_shape_deterministic[1]") == "generic"
+    for test in mutants.RESTATED:  # left out of stage 1, and a real test's id
+        assert mutants.kind_of(test) == "restated" and test not in mutants.PROPERTY_TESTS
+        file, name = test.split("::")
+        assert f"def {name}(" in (mutants.ROOT / file).read_text(), test
