@@ -45,6 +45,9 @@ NO_RUN = {
         "exits 1 by design (its card has FAILs); tests/test_own_controller.py runs it and reads the card",
     "python -m opspace_lab.perf flood --busy 4":
         "the measurement above it (which runs) beside four busy loops; tests/test_one_laptop.py runs flood(busy=4)",
+    ".venv/bin/python -m tests.mutants --out /tmp/mutants && .venv/bin/python -m tests.mutants --report /tmp/mutants":
+        "31 mutants, each compiling the laws afresh in its own clone: 2-3 hours on two busy cores "
+        "(docs/mutations.md); tests/test_mutation_list.py checks that every mutant applies to the sources",
 }
 
 
@@ -145,6 +148,7 @@ def test_the_docs_give_the_commands_we_expect():
 SMALL = {
     "opspace-lab serve": {"--host": ["127.0.0.1"]},  # the lecture example binds every interface; here, loopback
     "opspace-lab bench": {"--tasks": ["step", "figure8_slow"], "--controllers": ["2", "5"], "--seeds": ["0"]},
+    "opspace-lab ablate": {"--tasks": ["step"], "--controllers": ["4", "5"], "--seeds": ["0"], "--duration": ["1"]},
     "opspace-lab push": {"--controllers": ["5", "7"]},
     "opspace-lab fit-preset": {"--levels": ["0.1", "0.15"], "--controllers": ["1", "7"], "--no-held-out": []},
     "opspace-lab effects": {"--effects": ["torque_bias"], "--levels": ["0", "0.1"], "--controllers": ["1", "7"]},

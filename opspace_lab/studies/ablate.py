@@ -175,9 +175,12 @@ def _f(x, fmt="+.2f") -> str:
 
 def markdown(summ: dict) -> str:
     """The variant table: mean rho and margin, agreement counts, the split, the speed dependence, Fig. 6."""
-    lines = ["| variant | mean rho (8 held-out) | mean margin | counts (of 8) | rho within 3-8 | counts within | "
-             "split held (of 9) | median group ratio | fast/slow S of 3-8 | cells > 1.05 | Fig. 6's five smallest | "
-             "split / speed verdict |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    first = next(iter(summ.values()), None)
+    n = len(first["agreement"]["table1"]["held_out"]) if first else 0
+    k = len(first["rho"]) if first else 0
+    lines = [f"| variant | mean rho ({n} held-out) | mean margin | counts (of {n}) | rho within 3-8 | counts within | "
+             f"split held (of {k}) | median group ratio | fast/slow S of 3-8 | cells > 1.05 | Fig. 6's five smallest "
+             "| split / speed verdict |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, v in summ.items():
         a, s, sp = v["agreement"]["table1"], v["split"], v["speed"]
         verdict = v.get("verdict", {})
