@@ -45,6 +45,9 @@ NO_RUN = {
         "exits 1 by design (its card has FAILs); tests/test_own_controller.py runs it and reads the card",
     "python -m opspace_lab.perf flood --busy 4":
         "the measurement above it (which runs) beside four busy loops; tests/test_one_laptop.py runs flood(busy=4)",
+    ".venv/bin/python -m tests.mutants --out /tmp/mutants && .venv/bin/python -m tests.mutants --report /tmp/mutants":
+        "31 mutants, each compiling the laws afresh in its own clone: 2-3 hours on two busy cores "
+        "(docs/mutations.md); tests/test_mutation_list.py checks that every mutant applies to the sources",
 }
 
 
