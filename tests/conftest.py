@@ -49,6 +49,7 @@ SLOW = {
     "test_family.py::test_the_family_grid_is_identical_on_a_process_pool_and_a_dask_cluster",  # 10 s
     "test_ablate.py::test_ablate_small_the_plants_g_removes_the_static_offset",  # 12 s: 60 runs, six variants
     "test_classroom.py::test_a_watchers_refusal_is_said_in_its_one_line_and_over_its_view_for_the_notices_lifetime",
+    "test_drag_push.py::test_a_50_px_drag_on_the_elbow_is_the_labs_push_and_does_what_the_readme_says",  # 8-10 s each
 }
 
 

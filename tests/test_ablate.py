@@ -141,3 +141,21 @@ def test_ablate_small_the_plants_g_removes_the_static_offset(tmp_path, capsys):
         for name in ("no_friction", "ideal_sensing"):
             assert offset[name][c] == pytest.approx(offset["family"][c], rel=0.05), (name, c)
     assert js["variants"]["plant_g"]["verdict"]["split"] in ("makes", "contributes")
+
+
+def test_with_the_plants_m_the_closed_form_predicts_the_offset(robot):
+    """plant_M leaves d = g_plant - g_model: the step settles |J M^-1 d| / Kp off with M the plant's (now the
+    controller's own), measured 0.85-0.93 of it for 4 on seeds 1 and 2 (the Oct 2011 members; the family's model
+    M predicts 51-60 mm for offsets of 29-32 mm)."""
+    from opspace_lab.studies.ablate import ablate
+    from opspace_lab.studies.static import static_offset, static_prediction
+
+    rows = ablate(tasks=["step"], controllers=[4], seeds=[1, 2], variants=["plant_M"], workers=1, progress=False)
+    Kp = paper_gains(4, "high").Kp[0]
+    for r in rows:
+        model = _runner(robot, variant("robot", "plant_M"), r["seed"]).model
+        t = model.terms(robot.q_default, np.zeros(robot.n))
+        d = np.array(static_prediction(ROBOT, r["seed"])["d"])
+        predicted = static_offset(t.J, t.M, d, Kp)
+        assert 0.75 < r["steady_offset_m"] / predicted < 1.05, (r["seed"], r["steady_offset_m"], predicted)
+        assert static_prediction(ROBOT, r["seed"])["response"] / Kp > 2.5 * predicted  # the model's M: 3.6x, 5.4x

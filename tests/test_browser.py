@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from opspace_lab.live import commands
+from opspace_lab.server.pointer import N_PER_PX
 from tests.support import until
 
 pytestmark = pytest.mark.browser  # run alone, after the rest (pyproject.toml: markers)
@@ -208,7 +209,7 @@ def _outline_pixels(png: bytes) -> int:
 def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size):
     """At a laptop's window size: the plot canvases lie inside the viewport, not blank, their legends read the newest
     sample; the forearm is outlined under the pointer; a real mouse drag on it, at its projected screen position,
-    pushes the arm (a drag force in the recording, on that link)."""
+    pushes the arm (a drag force in the recording, on that link) with the force its pixels mean: 0.2 N a pixel."""
     from playwright.async_api import async_playwright
 
     from opspace_lab.record.reader import read_recording, recorded_pushes
@@ -296,6 +297,10 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
     pushes = recorded_pushes(rec)
     on = np.array([name == link for name in pushes["link"]])
     assert on.sum() > 50 and np.abs(pushes["force"][on]).max() > 0.5
+    # the mouse's 60 px pull a spring of 60 x 2/3 mm (server/pointer.py, from this page's own camera and window):
+    # 12 N at 300 N/m, less as the link gives way, a few newtons more from the spring's damping as it moves
+    peak = float(np.linalg.norm(pushes["force"][on], axis=1).max())
+    assert 60 * N_PER_PX / 2 <= peak <= 60 * N_PER_PX * 1.6, peak
 
 
 def test_the_page_says_which_law_was_replaced_and_why(tmp_path, monkeypatch):

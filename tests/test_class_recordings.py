@@ -84,7 +84,7 @@ def test_compare_colours_each_run_by_its_controller_as_the_lab_colours_its_arm(s
     """In the merged file each line has its controller's colour: the colour the lab gives the arm that runs that
     controller in the eight-arm row (arm k, controller k), so controller 6 on arm 8 after the switch is drawn in
     arm 6's colour, not in a colour of its run's index."""
-    from opspace_lab.server.plots import arm_color
+    from opspace_lab.server.plots import series_color
 
     files, out = session
     _, styles = merged_series(out)
@@ -93,7 +93,7 @@ def test_compare_colours_each_run_by_its_controller_as_the_lab_colours_its_arm(s
     for i, c in enumerate(controllers):
         rgba = styles[f"/position_error/run{i:02d}"][1]  # 0xRRGGBBAA
         colour = (rgba >> 24 & 255, rgba >> 16 & 255, rgba >> 8 & 255)
-        assert colour == controller_color(c) == arm_color(c - 1), (i, c, colour)
+        assert colour == controller_color(c) == series_color(c), (i, c, colour)
     assert len({controller_color(c) for c in range(1, 9)}) == 8  # eight controllers, eight colours
 
 

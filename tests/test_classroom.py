@@ -1,5 +1,5 @@
 """A lecture with the lab (issue 25), on the lab's side: eight arms laid out to be read at a distance, a drag that
-pulls at the arm's own scale, a pulled arm shown as pulled (never reset), a reset arm's plot history started over,
+pulls 0.2 N a pixel in every view, a pulled arm shown as pulled (never reset), a reset arm's plot history started over,
 the page's words (units, the preset and what to expect, one speed message). The browser's side, measured in
 Chromium at 1366x768 and 1920x1080, is in tests/test_classroom_browser.py."""
 
@@ -12,7 +12,7 @@ import opspace_lab as osl
 from opspace_lab.live import commands
 from opspace_lab.server import layout
 from opspace_lab.live.drags import far_text
-from opspace_lab.server.pointer import VIEW_DISTANCE, scaled_pointer, view_scale
+from opspace_lab.server.pointer import DEFAULT_STIFFNESS, M_PER_PX, N_PER_PX, drag_scale, pixel_size, scaled_pointer
 from opspace_lab.live.lab import Lab
 from opspace_lab.server.labels import MAX_WIDTH, card, label_text
 from opspace_lab.server.panel import expectation, gain_label
@@ -53,26 +53,25 @@ def test_labels_are_one_numbering_in_the_arms_colour_never_wider_than_an_arms_sp
     assert MAX_WIDTH < layout.SPACING
 
 
-def test_a_typical_drag_in_the_eight_arm_view_pulls_with_10_to_40_newtons():
-    """A 50 x 30 px drag at 1366x768 from the eight-arm camera: its pointer moves 0.25 m at the arms, three times
-    what the same pixels are in the one-arm view; scaled to the arm's own scale (drags.view_scale) the spring pulls
-    the forearm with a peak force of 10-40 N over 1 s (unscaled it would be the 40 N cap)."""
-    lab = Lab(osl.load_robot(), "all", recordings=None, clock=Clock())
-    lab.tick(108)
-    sim = lab.arms[4].runner.sim
-    grab = 0.5 * (sim.data.xpos[sim.model.body("R_EB").id] + sim.data.xpos[sim.model.body("R_WR").id])
-    scene_grab = grab + layout.offsets(8)[4]
-    metres = math.hypot(50, 30) / _px_per_m(8)
-    scale = view_scale(layout.camera(8)[0], scene_grab)
-    assert metres > 0.2 and scale == pytest.approx(VIEW_DISTANCE / np.linalg.norm(layout.camera(8)[0] - scene_grab))
-    pointer = scaled_pointer(grab, grab + np.array([50.0, 0.0, 30.0]) / math.hypot(50, 30) * metres, scale)
-    lab.post(commands.DragStart(1, "R_WR", tuple(grab), pointer, 4))
-    peak = 0.0
-    for _ in range(10):
-        lab.tick(108)
-        peak = max(peak, float(np.linalg.norm(sim.push_state()[0])))
-    assert 10.0 < peak < 40.0, peak  # measured 23 N
-    assert view_scale((0.5, 1.2, 0.18), grab) == 1.0  # the one-arm view: the pointer as it goes
+@pytest.mark.parametrize("arms", [1, 8])
+@pytest.mark.parametrize("height", [768, 1080])
+def test_a_pixel_of_drag_is_two_thirds_of_a_millimetre_of_spring_in_every_view(arms, height):
+    """A 50 x 30 px drag from the camera at load (one arm close, eight far), on a 768 or 1080 px tall window: its
+    pointer moves 58.3 px x the pixel's size at the grabbed point (2.5 mm a pixel in the eight-arm view at 768);
+    scaled (pointer.drag_scale) the spring's end moves 58.3 x 2/3 mm = 38.9 mm, 11.7 N at 300 N/m, whatever the
+    view: a pixel is N_PER_PX = 0.2 N."""
+    position, look = layout.camera(arms)
+    grab = np.asarray(look, float) + (0.0, 0.25, 0.0)  # a link between the task plane and the camera
+    size = pixel_size(position, grab, math.radians(layout.FOV), height)
+    if arms == 8 and height == 768:
+        assert size == pytest.approx(1 / _px_per_m(8), rel=0.1) and size > 2e-3  # a far view: big pixels
+    move = np.array([50.0, 0.0, 30.0]) * size  # on the screen's plane at the grab
+    end = scaled_pointer(grab, grab + move, drag_scale(position, grab, math.radians(layout.FOV), height))
+    stretch = np.linalg.norm(np.subtract(end, grab))
+    assert stretch == pytest.approx(math.hypot(50, 30) * M_PER_PX, rel=1e-9)
+    assert DEFAULT_STIFFNESS * stretch == pytest.approx(math.hypot(50, 30) * N_PER_PX) and N_PER_PX == pytest.approx(0.2)
+    with pytest.raises(ValueError, match="height"):
+        pixel_size(position, grab, math.radians(layout.FOV), 0)
 
 
 def test_an_arm_pulled_far_is_shown_so_and_not_reset():
@@ -120,8 +119,8 @@ def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it(m
     class Plot:
         visible, data, series, removed = True, None, (), False
 
-        def __init__(self, order):
-            self.order = order
+        def __init__(self, order, title):
+            self.order, self.title = order, title
 
         def remove(self):
             self.removed = True
@@ -130,8 +129,8 @@ def test_a_reset_arms_history_starts_over_and_the_plots_draw_nothing_before_it(m
         def add_html(self, _):
             return None
 
-        def add_uplot(self, order=None, **_):
-            return Plot(order if order is not None else 7.0)
+        def add_uplot(self, order=None, title=None, **_):
+            return Plot(order if order is not None else 7.0, title)
 
     plots = LivePlots(Gui(), 2, (5, 6))
     plots.draw(snaps)

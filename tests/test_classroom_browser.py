@@ -17,9 +17,11 @@ import numpy as np
 import pytest
 
 from opspace_lab.live import commands
+from opspace_lab.record.palette import CONTROLLERS, controller_color
 from opspace_lab.server import layout
 from opspace_lab.server.instructor import FOLDER
-from opspace_lab.server.plots import arm_color
+from opspace_lab.server.panel import SOFTWARE_NOTE
+from opspace_lab.server.plots import number
 from opspace_lab.server.scene import tint
 from tests.support import free_port, until
 
@@ -121,13 +123,19 @@ async def _still(page, box, timeout_s: float = WAIT_S):
     return False, last
 
 
-async def _close_notes(page) -> None:
-    """Close headless Chromium's software-WebGL note (it would cover arm 1's label): viser shows it as the page
-    mounts, before its panel, so it is there once the panel is."""
-    note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
-    if await note.count():
-        await note.first.locator(".mantine-Notification-closeButton").click()
-        await note.first.wait_for(state="detached")
+async def _software_note(page):
+    """The box of viser's software-WebGL note on a page (headless Chromium renders in software, so viser shows it as
+    the page mounts, before its panel: it is there once the panel is), or None; left open, as a lecturer's laptop
+    without a GPU shows it (panel.PANEL_CSS moves it off the labels)."""
+    note = page.locator(f"#{SOFTWARE_NOTE}")
+    return await note.first.bounding_box() if await note.count() else None
+
+
+# Each shown plot's title, its y axis's tick labels as uPlot drew them and its y scale's top (viser's testpoint)
+TICKS = ("() => Object.values((window.__viserTestpoints || {}).uplots || {}).filter(p => p.chart.root.isConnected)"
+         ".map(p => [p.chart.root.querySelector('.u-title').textContent, p.chart.axes[1]._values, "
+         "p.chart.scales.y.max])")
+READOUT = "() => (document.querySelector('.opspace-readout') || {}).textContent || ''"
 
 
 async def _controls(page, kp: str) -> dict:
@@ -190,7 +198,7 @@ def lecture():
                 page.set_default_timeout(TIMEOUT_MS)
                 await page.goto(f"http://127.0.0.1:{server.get_port()}")
                 await page.get_by_text("You are watching", exact=False).first.wait_for(state="visible")
-                await _close_notes(page)
+                m.setdefault("notes", []).append(await _software_note(page))
             m["student_id"] = max(app.instructor.fields)  # the later page
             # the instructor opens the folded token folder, types the token, drives
             await teacher.get_by_text(FOLDER, exact=True).click()
@@ -208,6 +216,8 @@ def lecture():
             assert held, "the paused scene never held still on the instructor's page"
             m["camera_1366"] = next(c for i, c in server.get_clients().items() if i != m["student_id"]).camera
             m["boxes_1366"] = _boxes(lab, app, m["camera_1366"], (1366, 768))
+            m["controllers_1366"] = [a.settings.controller for a in lab.arms]
+            m["note_1366"] = await _software_note(teacher)
             m["controls_1366"] = await _controls(teacher, "Kp [1/s]")  # the selected arm runs 1: velocity units
             m["plots_1366"] = await _plots(teacher)
             # the watcher's page: one line at the top, the plots and the demo's controls on its screen
@@ -240,6 +250,23 @@ def lecture():
             assert held, "the elbow plot never drew 3 s past the push"
             m["elbow"] = next(x for title, x, _ in drawn if title.startswith("elbow"))
             m["truth"] = 1000 * lab.snapshot().arms[4].history.elbow_displacement.max()  # the lab's own samples
+            # the push's readout on the page once its peaks are final, and the y ticks drawn then
+            assert await until(lambda: all(s.history.push is not None and s.history.push.done
+                                           for s in lab.snapshot().arms), WAIT_S)
+            m["peaks"] = [(s.status.controller, s.history.push) for s in lab.snapshot().arms]
+            want = [f"{number(1000 * p.hand)} / {number(1000 * p.elbow)}" for _, p in m["peaks"]]
+            loop = asyncio.get_running_loop()
+            deadline = loop.time() + WAIT_S
+            text = await teacher.evaluate(READOUT)
+            while not all(w in text for w in want):
+                assert loop.time() < deadline, (text, want)
+                await teacher.wait_for_timeout(250)
+                text = await teacher.evaluate(READOUT)
+            m["readout"] = text
+            m["readout_box"] = await teacher.locator(".opspace-readout").bounding_box()
+            m["ticks"] = await teacher.evaluate(TICKS)
+            m["controls_push"] = await _controls(teacher, "Kp [1/s]")
+            m["shot_push"] = await teacher.screenshot()
             # a switch on the page (arm 1 to 6: its lines renamed): every plot goes on showing its newest samples
             await teacher.get_by_label("Controller", exact=True).click()
             await teacher.get_by_role("option", name="6: gauss").click()
@@ -258,6 +285,8 @@ def lecture():
             assert held, "the paused scene never held still at 1920x1080"
             m["camera_1920"] = next(c for i, c in server.get_clients().items() if i != m["student_id"]).camera
             m["boxes_1920"] = _boxes(lab, app, m["camera_1920"], (1920, 1080))
+            m["controllers_1920"] = [a.settings.controller for a in lab.arms]  # arm 1 runs 6 now: 6's colour
+            m["note_1920"] = await _software_note(teacher)
             m["controls_1920"] = await _controls(teacher, "Kp [1/s²]")  # arm 1 now runs 6
             m["plots_1920"] = await _plots(teacher)
             await browser.close()
@@ -267,7 +296,7 @@ def lecture():
     finally:
         shutdown(app, lab, server)
     ARTIFACTS.mkdir(exist_ok=True)
-    for name in ("shot_1366", "shot_1920", "w_shot"):
+    for name in ("shot_1366", "shot_1920", "w_shot", "shot_push"):
         if name in m:
             (ARTIFACTS / f"classroom_{name}.png").write_bytes(m[name])
     return m
@@ -276,29 +305,42 @@ def lecture():
 @pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)], ids=["1366x768", "1920x1080"])
 def test_eight_arms_read_at_a_distance_with_the_plots_and_controls_on_one_screen(lecture, size):
     """serve --controllers all on the instructor's page: every arm at least 150 px tall and inside the view left of
-    the panel, its links drawn in its tint; every label box at least 20 px tall, centred over its own arm, inside
-    the view, overlapping no other, its text in the arm's colour; the plots and the demo's controls (controller,
-    task, preset, the realistic preset, Kp, Kd, the push) inside the window together."""
+    the panel, its links drawn in its controller's tint; every label box at least 20 px tall, centred over its own
+    arm, inside the view, overlapping no other, drawn in its controller's colour (at 1920 arm 1 runs 6 and is
+    drawn in 6's colour) more than in any other controller's; viser's software-WebGL note over no label; the plots
+    and the demo's controls (controller, task, preset, the realistic preset, Kp, Kd, the push) inside the window
+    together."""
     from PIL import Image
 
     width, height = size
     img = np.asarray(Image.open(io.BytesIO(lecture[f"shot_{width}"])).convert("RGB"))
     arms, labels = lecture[f"boxes_{width}"]
     right = PANEL_LEFT[width]
+    controllers = lecture[f"controllers_{width}"]
+    assert controllers == ([1, 2, 3, 4, 5, 6, 7, 8] if width == 1366 else [6, 2, 3, 4, 5, 6, 7, 8])
     for i, (x0, y0, x1, y1) in enumerate(arms):
         assert y1 - y0 >= 150, (i, y1 - y0)
         assert 0 <= x0 and x1 <= right and 0 <= y0 and y1 <= height, (i, (x0, y0, x1, y1))
-        if len(set(arm_color(i))) > 1:  # its links in its tint (arm 8's, tab10's grey, has no hue to find)
-            assert _hued(img, tint(i), (x0, y0, x1, y1)) > 150, i
+        assert _hued(img, tint(controllers[i]), (x0, y0, x1, y1)) > 150, i  # its links in its controller's tint
     for i, (x0, y0, x1, y1) in enumerate(labels):
         assert y1 - y0 >= 20 and 0 <= x0 and x1 <= right and 0 <= y0, (i, (x0, y0, x1, y1))
         a = arms[i]
         assert abs((x0 + x1) / 2 - (a[0] + a[2]) / 2) < 0.1 * (a[2] - a[0]), i  # over its own arm
         assert a[1] > y1 - 0.05 * (y1 - y0)  # above its arm
-        assert _near(img, arm_color(i), (x0, y0, x1, y1)) > 100, i  # its text in the arm's colour, unlit
+        # its card (text and border) in its controller's colour, unlit: counted by hue in the card's box (a pixel's
+        # colour less its grey; the card's edges blend with white and the scene as the picture is filtered, which
+        # an exact-colour count within 40 missed: 90 of 100 pixels once), and more than any other controller's
+        hues = {k: _hued(img, c, (x0, y0, x1, y1)) for k, c in CONTROLLERS.items()}
+        own = hues[controllers[i]]
+        assert own > 150 and all(own > 3 * n for k, n in hues.items() if k != controllers[i]), (i, hues)
+        assert _near(img, controller_color(controllers[i]), (x0, y0, x1, y1), tol=60) > 50, i  # and its very colour
         for j in range(i):
             b = labels[j]
             assert x1 <= b[0] or b[2] <= x0 or y1 <= b[1] or b[3] <= y0, (i, j)  # never over another
+        note = lecture[f"note_{width}"]
+        assert note is not None  # headless Chromium renders in software: viser's note is on the page
+        nx0, ny0, nx1, ny1 = note["x"], note["y"], note["x"] + note["width"], note["y"] + note["height"]
+        assert nx1 <= x0 or x1 <= nx0 or ny1 <= y0 or y1 <= ny0, (i, note)  # over no label
     for name, box in lecture[f"controls_{width}"].items():
         assert box is not None and box["y"] + box["height"] <= height and box["x"] >= right, (name, box)
     shown = [b for b in lecture[f"plots_{width}"] if b is not None and b["height"] > 0]
@@ -342,3 +384,32 @@ def test_a_watcher_sees_one_line_that_it_watches_its_refusal_there_and_the_demo_
     assert 0 <= refused["y"] < status["y"] and refused["y"] + refused["height"] <= status["y"] + 30, refused
     assert 0 <= toast["y"] and toast["y"] + toast["height"] <= 768 and toast["x"] + toast["width"] <= PANEL_LEFT[1366]
     assert lecture["on_teacher"] == 0 and not lecture["pushed_by_watcher"]
+
+
+def test_after_a_push_each_plot_reads_its_top_with_its_unit_and_a_readout_holds_each_arms_peaks(lecture):
+    """After the push on the instructor's page at 1366x768: each shown plot's y axis as uPlot drew it reads "0",
+    the half and the top with its unit ("50 mm"), its top at least the plot's span (hand 1 mm, elbow 5 mm); the
+    readout under the plots reads every arm's peak hand error and elbow displacement as the lab measured them
+    (the fixture waits for them on the page), inside the panel with the demo's controls still on the screen;
+    viser's software-WebGL note, on both pages at load, over no arm's label."""
+    ticks = lecture["ticks"]
+    assert sorted(title.split()[0] for title, _, _ in ticks) == ["elbow", "hand"], ticks
+    for title, values, top in ticks:
+        assert values is not None and len(values) == 3 and values[0] == "0", (title, values)
+        assert values[1] == number(top / 2) and values[-1] == f"{number(top)} mm", (title, values, top)
+        assert top >= (5.0 if title.startswith("elbow") else 1.0), (title, top)
+    peaks = lecture["peaks"]
+    assert [c for c, _ in peaks] == [6, 2, 3, 4, 5, 6, 7, 8] or [c for c, _ in peaks] == list(range(1, 9))
+    text = lecture["readout"]
+    assert f"t = {max(p.t for _, p in peaks):.1f} s" in text
+    assert all(f"{number(1000 * p.hand)} / {number(1000 * p.elbow)}" in text for _, p in peaks), text
+    box = lecture["readout_box"]
+    assert box["x"] >= PANEL_LEFT[1366] and box["y"] + box["height"] <= 768, box
+    for name, b in lecture["controls_push"].items():
+        assert b is not None and b["y"] + b["height"] <= 768, (name, b)
+    _, labels = lecture["boxes_1366"]
+    notes = lecture["notes"]
+    assert len(notes) == 2 and all(n is not None for n in notes), notes
+    for n in notes:
+        for x0, y0, x1, y1 in labels:
+            assert n["x"] + n["width"] <= x0 or x1 <= n["x"] or n["y"] + n["height"] <= y0 or y1 <= n["y"], n

@@ -8,11 +8,12 @@ from pathlib import Path
 
 import msgpack
 import numpy as np
+import pytest
 import zstandard
 from PIL import Image
 
 from opspace_lab.cli import main
-from opspace_lab.record.compare import PALETTE
+from opspace_lab.record.palette import controller_color
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "static_scenes"
@@ -24,6 +25,20 @@ def parse_viser(data: bytes) -> dict:
     inner = zstandard.ZstdDecompressor().decompress(data[8:], max_output_size=size)
     n = int.from_bytes(inner[:8], "little")
     return msgpack.unpackb(inner[8:8 + n], strict_map_key=False)
+
+
+def binary_buffers(data: bytes) -> list[bytes]:
+    """viser's recording's binary buffers (numpy arrays a message holds as {"__binary_index": i}): after the
+    msgpack, each 8-byte aligned, of the lengths its "binaryBufferLengths" lists."""
+    size = int.from_bytes(data[:8], "little")
+    inner = zstandard.ZstdDecompressor().decompress(data[8:], max_output_size=size)
+    n = int.from_bytes(inner[:8], "little")
+    out, at = [], 8 + n
+    for length in msgpack.unpackb(inner[8:8 + n], strict_map_key=False)["binaryBufferLengths"]:
+        at += (8 - at % 8) % 8
+        out.append(inner[at:at + length])
+        at += length
+    return out
 
 
 def test_export_scene_records_the_arm_frame_by_frame(tmp_path, capsys):
@@ -56,9 +71,9 @@ def test_export_scene_side_by_side_records_a_labelled_arm_per_controller(tmp_pat
     assert bases == {f"/arm{i}/base" for i in (1, 2, 3)}  # the fixed parts, one per arm
     labels = {m["name"]: m for _, m in msgs if m["type"] == "ImageMessage" and m["name"].endswith("/label")}
     assert sorted(labels) == ["/arm1/label", "/arm2/label", "/arm3/label"]  # a card per arm in its colour
-    for i, name in enumerate(sorted(labels)):
+    for c, name in zip((1, 5, 6), sorted(labels)):  # each in its controller's colour, not its place's
         card = np.asarray(Image.open(io.BytesIO(labels[name]["props"]["_data"])).convert("RGBA")).astype(int)
-        ink = (card[..., 3] == 255) & (np.abs(card[..., :3] - PALETTE[i]).sum(axis=-1) < 10)
+        ink = (card[..., 3] == 255) & (np.abs(card[..., :3] - controller_color(c)).sum(axis=-1) < 10)
         assert ink.mean() > 0.05, name
     frames = {m["name"]: m for _, m in msgs if m["type"] == "FrameMessage" and m["name"] in ("/arm1", "/arm2", "/arm3")}
     assert len(frames) == 3
@@ -106,3 +121,30 @@ def test_static_scenes_folder_is_small_and_indexed():
     for needed in ("figure8_slow_c1", "figure8_slow_c5", "figure8_slow_c6", "star_fast_high_c1", "star_fast_high_c5",
                    "star_fast_high_c6", "push_figure8_slow_c5"):
         assert f"{needed}.html" in pages
+
+
+def _label_ink(message, colour) -> float:
+    card = np.asarray(Image.open(io.BytesIO(message["props"]["_data"])).convert("RGBA")).astype(int)
+    return float(((card[..., 3] == 255) & (np.abs(card[..., :3] - colour).sum(axis=-1) < 10)).mean())
+
+
+@pytest.mark.parametrize("scene, controllers", [("side_by_side_figure8_slow", range(1, 9)),
+                                                ("lesson_null_space_compliance", (1, 5, 6))])
+def test_the_stored_scenes_colour_each_arm_by_its_controller(scene, controllers):
+    """The folder's scenes were exported with the palette (record.palette): each arm's label card in its
+    controller's colour and its links' instances in its controller's tint, so 5 is the same colour in the row of
+    eight and in the lesson of 1, 5 and 6 (regenerate them after a palette change: static_scenes/README.md)."""
+    from opspace_lab.server.scene import instance_colors, tint
+
+    data = (SCENES / f"{scene}.viser").read_bytes()
+    msgs, buffers = parse_viser(data)["messages"], binary_buffers(data)
+    labels = {}
+    for _, m in msgs:  # each arm's first card (a lesson's later steps come after)
+        if m["type"] == "ImageMessage" and m["name"].endswith("/label"):
+            labels.setdefault(m["name"], m)
+    meshes = [m for _, m in msgs if m["type"] == "BatchedMeshesMessage" and m["name"] == "/arms/R_EB"]
+    assert meshes, scene
+    colours = np.frombuffer(buffers[meshes[0]["props"]["batched_colors"]["__binary_index"]], np.uint8).reshape(-1, 3)
+    for i, c in enumerate(controllers):
+        assert _label_ink(labels[f"/arm{i + 1}/label"], controller_color(c)) > 0.05, (scene, i, c)
+        np.testing.assert_array_equal(colours[i], instance_colors(tint(c), 1)[0])

@@ -2,7 +2,7 @@
 pushes every other arm with the dragged arm's spring force of that same step, the same force in world
 coordinates, at the same point of the same link in that link's coordinates: one push, N laws' answers.
 
-(The page scales a pointer to the arm's own scale before it posts a drag: server.pointer.view_scale.) An arm
+(The page scales a pointer before it posts a drag, 2/3 mm of the spring a pixel: server.pointer.drag_scale.) An arm
 pulled far from its target is shown so (far_text), not reset: only a law that blows up resets, or one that leaves
 the hand beyond FAR with nothing pulling it (arm.py)."""
 

@@ -2,14 +2,15 @@
 
     CycleScore   the RMS of |p_d - p| over each whole task cycle (task_cycle), from the arm's ring log
     PlotHistory  samples at PLOT_RATE of the hand's position error, orientation error and how far a push moved
-                 the elbow (PushDisplacement), as named fields, and the hand's trace
+                 the elbow (PushDisplacement), as named fields, and the hand's trace; the latest push's peaks
+                 (PushPeaks), which the page's readout shows until the next push
 Pure bookkeeping over arrays: no threads, no clock.
 """
 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from ..record.metrics import RunningRms
 HISTORY = 10.0  # [s] of the live plots
 PLOT_RATE = 30.0  # [Hz] samples of the live plots
 TRACE = 4 * 60  # hand positions in the trace (8 s at PLOT_RATE)
+SETTLE = 2.0  # [s] after a push or drag ends, its peaks still count: the arm's answer to it (PushPeaks)
 
 
 def task_cycle(task) -> tuple[float, float] | None:
@@ -74,9 +76,21 @@ class History:
     orientation_error: np.ndarray  # (H,) |e_o| of eq. (72) (0 for position-only tasks)
     elbow_displacement: np.ndarray  # (H,) [m] how far the latest push or drag moved the elbow (PushDisplacement;
     #                                 0 before any)
+    push: PushPeaks | None = None  # the latest push's peaks (None: no push since the last change)
 
     def __len__(self) -> int:
         return len(self.t)
+
+
+@dataclass(frozen=True)
+class PushPeaks:
+    """What the latest push or drag did: the largest hand error |p_d - p| and elbow displacement (PushDisplacement)
+    sampled from its first sample under a force to SETTLE after its last (a longer drag: all of it)."""
+
+    t: float  # [s] the push's first sample under a force
+    hand: float  # [m] the peak hand position error
+    elbow: float  # [m] the peak elbow displacement the push caused
+    done: bool = False  # SETTLE has passed since the push ended: the figures are final
 
 
 class PushDisplacement:
@@ -94,11 +108,14 @@ class PushDisplacement:
         self._ref = None  # (cycle start [s], length [s], sample times (K,), elbows (K, 3)) or None: constant
         self._t0 = None  # (elbow at t0, r(t0)) of the present push; None: no push measured
         self._pushing = False
+        self.peaks: PushPeaks | None = None  # the latest push's (None: none since the last change)
+        self._ended = None  # sim time [s] the latest push ended (None: it goes on, or none)
 
     def changed(self, t: float | None = None) -> None:
         """A change of the unpushed motion (controller, gains, task): the measurement ends, a new cycle is needed;
-        t: when (None: from the next sample without a force)."""
-        self._quiet_from, self._ref, self._t0 = t, None, None
+        t: when (None: from the next sample without a force). The readout's peaks go too: they were another
+        law's (or task's) answer."""
+        self._quiet_from, self._ref, self._t0, self.peaks = t, None, None, None
 
     def _r(self, t: float) -> np.ndarray:
         if self._ref is None:
@@ -119,13 +136,17 @@ class PushDisplacement:
         a = np.array([(s, *e) for s, e in self._seen if s >= c0 - 1e-9])
         return (c0, T, a[:, 0], a[:, 1:]) if len(a) >= 0.9 * T * PLOT_RATE else None
 
-    def sample(self, t: float, elbow: np.ndarray, pushed: bool, task, task_start: float) -> float:
-        """The plotted value [m] at this sample; pushed: a force acts on the arm now."""
-        if pushed and not self._pushing:  # a push begins: measured from the last sample before it
+    def sample(self, t: float, elbow: np.ndarray, pushed: bool, task, task_start: float, hand: float = 0.0) -> float:
+        """The plotted value [m] at this sample; pushed: a force acts on the arm now; hand: the hand's position
+        error now [m] (for the push's peaks)."""
+        begins = pushed and not self._pushing
+        if begins:  # a push begins: measured from the last sample before it
             if self._ref is None:
                 self._ref = self._cycle(t, task, task_start)
             t_prev, e_prev = self._seen[-1] if self._seen else (t, elbow)
             self._t0 = (e_prev, self._r(t_prev))
+        elif self._pushing and not pushed:
+            self._ended = t
         self._pushing = pushed
         if pushed:
             self._quiet_from = None
@@ -135,7 +156,21 @@ class PushDisplacement:
         if self._t0 is None:
             return 0.0
         e0, r0 = self._t0
-        return float(np.linalg.norm(elbow - e0 - (self._r(t) - r0)))
+        d = float(np.linalg.norm(elbow - e0 - (self._r(t) - r0)))
+        self._peak(t, d, float(hand), begins, pushed)
+        return d
+
+    def _peak(self, t: float, elbow: float, hand: float, begins: bool, pushed: bool) -> None:
+        """The latest push's peaks, from its first sample under a force to SETTLE after its last."""
+        if begins:
+            self.peaks, self._ended = PushPeaks(t, hand, elbow), None
+        p = self.peaks
+        if p is None or p.done:
+            return
+        if not pushed and self._ended is not None and t > self._ended + SETTLE:
+            self.peaks = replace(p, done=True)
+        elif hand > p.hand or elbow > p.elbow:
+            self.peaks = replace(p, hand=max(p.hand, hand), elbow=max(p.elbow, elbow))
 
 
 class Ring:
@@ -181,13 +216,14 @@ class PlotHistory:
         self.next_t = t + 1.0 / PLOT_RATE
         p = log["p"][row]
         e_o = orientation_error(log["quat_target"][row], log["quat"][row]) if task.orientation else np.zeros(3)
-        elbow = self.elbow.sample(t, log["elbow"][row], log["link"][row, 0] >= 0, task, task_start)
-        self._rows.append((t, np.linalg.norm(log["p_target"][row] - p), np.linalg.norm(e_o), elbow))
+        err = float(np.linalg.norm(log["p_target"][row] - p))
+        elbow = self.elbow.sample(t, log["elbow"][row], log["link"][row, 0] >= 0, task, task_start, err)
+        self._rows.append((t, err, np.linalg.norm(e_o), elbow))
         self.trace.append(p)
 
     def history(self) -> History:
         a = self._rows.array()
-        return History(a[:, 0], a[:, 1], a[:, 2], a[:, 3])
+        return History(a[:, 0], a[:, 1], a[:, 2], a[:, 3], self.elbow.peaks)
 
     def trace_points(self) -> np.ndarray:
         return self.trace.array()

@@ -13,12 +13,11 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.components import MarkerShapeLike
 
+from .palette import PALETTE as PALETTE  # noqa: F401  (compare's legend colours, read by the tests)
+from .palette import controller_color
 from .reader import METRICS, NORM, Recording, cut_note, read_recording, read_settings
 from .writer import check_output, open_stream, plane_eye, release_streams
 
-# Distinct colours, one per run (tab10, then a few more); a ninth run and beyond cycle
-PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
-           (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
 TRACE_POINTS = 20000  # the most points of one run's hand trace in the merged file
 PLOT_POINTS = 4000  # the most samples of one run's error series in the merged file (envelope)
 LEGEND_ROWS = 9  # the most runs one position-error plot lists: rerun's legend box holds 13 rows at 1366x768
@@ -102,17 +101,6 @@ def y_top(files: list[Path], heads: list[Recording]) -> float | None:
             top = max(top, run_top(t, 1e3 * v[:, NORM], perturbations(head)))
         del rec
     return 1.15 * top if top > 0 else None
-
-
-def controller_color(controller) -> tuple[int, int, int]:
-    """A controller's colour, the same in the lab and in compare: the lab gives arm a (1-8) the colour
-    PALETTE[a - 1] (server.plots.arm_color), and its eight-arm row (`serve --controllers all`) puts controller k on
-    arm k, so controller k is PALETTE[k - 1]; an own law (a name, not a number) takes one of the last two."""
-    try:
-        k = int(controller)
-    except (TypeError, ValueError):
-        return PALETTE[8 + sum(map(ord, str(controller))) % 2]
-    return PALETTE[(k - 1) % len(PALETTE)]
 
 
 def envelope(t: np.ndarray, y: np.ndarray, points: int = PLOT_POINTS) -> tuple[np.ndarray, np.ndarray]:

@@ -1,9 +1,9 @@
 """The arms' labels in the scene: each a picture of its text, the controller's number and short name ("5 simplified
-accel", one numbering: the arm itself is told by its colour), in the arm's plot colour on a light card, standing
-centred over its arm and facing the camera at load (layout.camera). viser's own labels are black on white at one
-screen size whatever the view; a picture takes the arm's colour and scales with the scene, so that it is as wide
-as its arm at most and never reaches over a neighbour (layout.SPACING). An arm pulled far (drags.far_text) says
-so on a second line. Pure pictures (numpy, Pillow) and one scene node per arm."""
+accel", one numbering: the arm itself is told by its colour), in its controller's colour (record.palette) on a
+light card, standing centred over its arm and facing the camera at load (layout.camera). viser's own labels are
+black on white at one screen size whatever the view; a picture takes the arm's colour and scales with the scene,
+so that it is as wide as its arm at most and never reaches over a neighbour (layout.SPACING). An arm pulled far
+(drags.far_text) says so on a second line. Pure pictures (numpy, Pillow) and one scene node per arm."""
 
 from __future__ import annotations
 
@@ -82,6 +82,12 @@ class ArmLabel:
             return
         h0 = self.handle  # the same node, its picture, size and place anew (call inside server.atomic())
         h0.image, h0.render_width, h0.render_height, h0.position = img, w, h, (LABEL_X, MID_Y, LABEL_Z + h / 2)
+
+    def recolor(self, color: tuple[int, int, int]) -> None:
+        """Another colour (the arm's controller switched): the next `show` draws the picture anew in it."""
+        r, g, b = (int(c) for c in color)
+        if (r, g, b) != self.color:
+            self.color, self.lines = (r, g, b), ()
 
     @property
     def text(self) -> str:

@@ -1,7 +1,8 @@
 """What the panel says, as pure functions of the lab's snapshot: the preset that runs and what a class should see
 under it, the gains' units for the selected controller, the leaderboard in the arms' colours, the lesson's
 step (its question, what to look at, what the class should see), and the styles that keep the plots and the
-demo's controls on one 1366x768 screen. app.py puts them on the page (add_control: a row's widget)."""
+demo's controls on one 1366x768 screen and viser's software-rendering note off the arms' labels. app.py puts them
+on the page (add_control: a row's widget)."""
 
 from __future__ import annotations
 
@@ -10,13 +11,15 @@ from typing import Any
 
 from ..control.external import display, is_law
 from ..live.status import CourseStatus
-from .plots import arm_color
+from .plots import series_color
+from .pointer import DEFAULT_STIFFNESS, N_PER_PX
 
 REALISTIC = "sarcos"  # the realistic preset the page offers in one click (plant.presets)
 WATCHING = "You are watching: the instructor drives the lab."  # instructor.Instructor's note, with a refusal
 INTRO = ("**opspace-lab**: Nakanishi et al. (IJRR 2008) on the Sarcos Master Arm. **Drag a link of an arm** (its "
-         "coloured parts; the grey pedestal is fixed) to push it. Scene: *grey band* the desired path, *orange* the "
-         "hand's trace (last 8 s), *green ball* the target, *red arrow* a push.")
+         f"coloured parts; the grey pedestal is fixed) to push it: a pixel of drag pulls {N_PER_PX:.1f} N at "
+         f"{DEFAULT_STIFFNESS:g} N/m, 50 px the 10 N of *Push the elbow*. Scene: *grey band* the desired path, "
+         "*orange* the hand's trace (last 8 s), *green ball* the target, *red arrow* a push.")
 EXPECT = {  # docs/results.md (the tables) and docs/lab.md (the Kp runs: run_experiment, figure8_slow, seed 0)
     "ideal": ("**Preset `ideal`**: the controllers' model is the plant itself. As the paper says of its simulator, "
               "every controller does excellently (about 0.05 mm on the slow figure 8) and the gains barely matter "
@@ -29,8 +32,15 @@ EXPECT = {  # docs/results.md (the tables) and docs/lab.md (the Kp runs: run_exp
                    "several mm, and the gains show."),
 }
 # The plots' legends in a grid and smaller type, the folders' rows closer: the plots and the demo's controls
-# (controller, task, preset, gains, push) on one 1366x768 screen with eight arms.
-PANEL_CSS = ("<style>.uplot .u-title { font-size: 13px; } "
+# (controller, task, preset, gains, push) on one 1366x768 screen with eight arms. viser 1.1.1's note on a page
+# without a GPU (client/src/BrowserWarning.tsx: a Mantine notification of id "webgl-software-rendering", shown
+# top-left over arm 1's label on every load, never closing itself) is moved to the view's bottom-left corner, right
+# of the axes' gizmo, as its title alone on one line (SOFTWARE_NOTE: under the arms' labels in every layout).
+SOFTWARE_NOTE = "webgl-software-rendering"
+PANEL_CSS = (f"<style>#{SOFTWARE_NOTE} {{ position: fixed; left: 72px; bottom: 8px; width: 19em; "
+             "padding-top: 4px; padding-bottom: 4px; } "
+             f"#{SOFTWARE_NOTE} .mantine-Notification-description {{ display: none; }} "
+             ".uplot .u-title { font-size: 13px; } "
              ".uplot .u-legend { font-size: 12px; line-height: 1.15; } "
              ".uplot .u-legend.u-inline tr { margin-right: 5px; } "
              ".uplot .u-legend th, .uplot .u-legend td { padding: 0 1px; } "
@@ -59,10 +69,10 @@ def gain_label(name: str, controller) -> str:
 
 
 def leaderboard(rows) -> str:
-    """HTML: (arm, controller, RMS [m] or None) best first, each row in its arm's colour."""
+    """HTML: (arm, controller, RMS [m] or None) best first, each row in its controller's colour."""
     cells = []
-    for i, c, rms in rows:
-        r, g, b = arm_color(i)
+    for _, c, rms in rows:
+        r, g, b = series_color(c)
         value = "-" if rms is None else f"{1000 * rms:.2f}"
         name = html.escape(display(c).replace("_", " "))
         cells.append(f'<tr><td style="color:rgb({r},{g},{b});font-weight:700">&#9632; {name}</td>'

@@ -9,12 +9,12 @@ import viser
 from ..model.geometry import visual_geoms
 from ..model.spatial import quat_conj, quat_mul
 from ..plant.simulation import Simulation
+from ..record.palette import PEDESTAL, controller_color, lighten
 from .labels import HEIGHT, ArmLabel, label_text
 from .layout import ROW, ROW_HEIGHT, SPACING, camera, offsets
 from .meshes import body_mesh, cylinder, sphere
-from .plots import arm_color
 
-FIXED = (175, 175, 180)  # the pedestal and shoulder strut: fixed, neutral
+FIXED = PEDESTAL  # the pedestal and shoulder strut: fixed, neutral (no controller's colour is near it)
 TARGET = (30, 190, 60)
 CUP = (90, 150, 230)
 CUP_Z = 0.05  # [m] the cup's centre along the hand's z axis
@@ -22,7 +22,7 @@ GOAL_Z = 0.12  # [m] the cup's goal frame above the hand (in the world's z)
 LABEL_UP = 0.09  # [m] the tilt label along the goal frame's z axis
 PATH = (185, 185, 185)
 TRACE = (235, 90, 0)
-TINT = 0.75  # an arm's links: this much of its plot colour, the rest white (light enough to show their shading)
+TINT = 0.8  # an arm's links: this much of its controller's colour, the rest white (light enough to show shading)
 
 
 def arm_label(arm: int, controller) -> str:
@@ -31,18 +31,18 @@ def arm_label(arm: int, controller) -> str:
     return label_text(controller)
 
 
-def tint(arm: int) -> tuple[int, int, int]:
-    """Arm `arm`'s links: its plot colour (plots.arm_color), lightened."""
-    r, g, b = (int(round(TINT * c + (1 - TINT) * 255)) for c in arm_color(arm))
-    return r, g, b
+def tint(controller) -> tuple[int, int, int]:
+    """The links of an arm under `controller`: its colour (palette.controller_color), lightened, as drawn."""
+    return lighten(controller_color(controller), TINT)
 
 
 class ArmRow:
     """The lab's scene: the arms in rows of four (layout.offsets), the first on the left as the camera sees them
-    (frame_arms), each tinted in its plot colour and labelled centred over it in that colour (labels.ArmLabel);
-    one ArmScene per arm for its base, path, trace, push and cup label; the links of all the arms as one batched
-    mesh per body with one instance per arm (`links`, instance i = arm i), and so their hand frames, targets and
-    cups (`hands`, `targets`, `cups`, `cup_goals`).
+    (frame_arms), each tinted in its controller's colour (palette.controller_color: the same controller the same
+    colour in every row, lesson and view; a switch recolours the arm) and labelled centred over it in that colour
+    (labels.ArmLabel); one ArmScene per arm for its base, path, trace, push and cup label; the links of all the
+    arms as one batched mesh per body with one instance per arm (`links`, instance i = arm i), and so their hand
+    frames, targets and cups (`hands`, `targets`, `cups`, `cup_goals`).
     Two messages per body and frame move every arm's link, where a node per link and arm would send two per link
     and arm: the scene's messages are what each browser costs the server (and each node's update costs the
     scene thread about 60 us of viser's checks)."""
@@ -53,8 +53,9 @@ class ArmRow:
         self.arms = [ArmScene(server, sim, f"/arm{i + 1}", o, floor=n == 1)
                      for i, (sim, o) in enumerate(zip(sims, offsets(n)))]
         self.offsets = np.array([a.offset for a in self.arms])
+        self.controllers = list(controllers)  # each arm's controller as its colour shows it
         for i, (scene, c) in enumerate(zip(self.arms, controllers)):
-            scene.label = ArmLabel(server.scene, scene.prefix, arm_color(i), HEIGHT if n > 1 else HEIGHT / 2)
+            scene.label = ArmLabel(server.scene, scene.prefix, controller_color(c), HEIGHT if n > 1 else HEIGHT / 2)
             scene.label.show((arm_label(i, c),))
         self.floors = []
         for z in sorted(set(self.offsets[:, 2])) if n > 1 else ():  # a floor under each row
@@ -68,7 +69,7 @@ class ArmRow:
             v, f, c = body_mesh([g for g in geoms if g.body == body])
             self.links[body] = sc.add_batched_meshes_simple(
                 f"/arms/{body}", v, f, batched_wxyzs=rest, batched_positions=self.offsets.copy(),
-                batched_colors=np.array([tint(i) for i in range(n)]), lod="off")
+                batched_colors=self.link_colors(), lod="off")
         # every arm's hand frame, target and cup as one node each, one instance per arm (as the links)
         self.hands = sc.add_batched_axes("/arms/hands", rest, self.offsets.copy(), axes_length=0.07,
                                          axes_radius=0.004)
@@ -82,6 +83,22 @@ class ArmRow:
         self.cup_goals = sc.add_batched_axes("/arms/cup_goals", rest, self.offsets.copy(), np.zeros(n),
                                              axes_length=0.05, axes_radius=0.002, visible=False)
 
+    def link_colors(self) -> np.ndarray:
+        """(arms, 3) uint8: each arm's tint as a single node shows it (instance_colors)."""
+        return np.concatenate([instance_colors(tint(c), 1) for c in self.controllers])
+
+    def recolor(self, controllers) -> None:
+        """The arms whose controller changed (a switch) in their new controller's colour: links and label."""
+        if list(controllers) == self.controllers:
+            return
+        self.controllers = list(controllers)
+        colors = self.link_colors()
+        for h in self.links.values():
+            h.batched_colors = colors
+        for scene, c in zip(self.arms, controllers):
+            assert scene.label is not None  # every arm of a row has its label
+            scene.label.recolor(controller_color(c))
+
     def remove(self) -> None:
         """Every node of the row, for a row of another number of arms (a lesson's step: app.LabApp.rearm)."""
         for h in [*self.links.values(), *self.floors, self.hands, self.targets, self.cups, self.cup_goals]:
@@ -91,6 +108,7 @@ class ArmRow:
 
     def update(self, snaps, trace: bool = True) -> None:
         """Every arm from its Snapshot (call inside `server.atomic()` to send one message)."""
+        self.recolor([s.status.controller for s in snaps])
         xpos = np.stack([s.xpos for s in snaps])  # (arms, bodies, 3) in each arm's own frame
         xquat = np.stack([s.xquat for s in snaps])
         for j, h in enumerate(self.links.values()):
