@@ -103,3 +103,22 @@ def test_bench_json_carries_every_baseline_and_the_margin_with_the_seed_spread(t
         assert len(per_seed) == 2 and a["seed_spread"] == pytest.approx(np.std(per_seed, ddof=1))
         assert a["counts"] == (e["margin"] > a["seed_spread"])
     assert js["agreement"]["table1"]["held_out"] == ["figure8_fast", "step"]
+
+
+def test_fit_presets_held_out_report_carries_the_margins(monkeypatch):
+    """fit-preset's held-out tasks: each rho beside the strongest trivial predictor and its margin. Rows equal to
+    the paper's own columns give rho 1 and margin 1 - max(split, f8, loo) on every task."""
+    from opspace_lab.studies import fit_preset
+    from opspace_lab.studies.evidence import baselines
+
+    def paper_rows(specs, **_):
+        return [{"task": s["task"], "controller": s["controller"], "rms_position_m": PAPER_TABLE1[s["task"]][
+            s["controller"]], "diverged": False} for s in specs]
+
+    monkeypatch.setattr(fit_preset, "run_all", paper_rows)
+    held = fit_preset.held_out(progress=False)
+    for t, d in held["per_task"].items():
+        assert d["rho"] == pytest.approx(1.0) and d["baselines"] == baselines(PAPER_TABLE1, t)
+        assert d["margin"] == pytest.approx(1.0 - max(v for v in d["baselines"].values() if np.isfinite(v)))
+    text = fit_preset.fit_report({"task": "figure8_slow", "table": [], "chosen": 0.15, "stored": 0.15}, held)
+    assert "| star_fast_high | +1.00 | loo +0.98 | +0.02 |" in text and "mean margin over the strongest" in text

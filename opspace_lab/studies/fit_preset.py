@@ -23,6 +23,7 @@ from ..plant.presets import SARCOS_FIT_WRIST_BIAS
 from ..run.parallel import run_all
 from .bench import PAPER_CONTROLLERS, PAPER_TABLE1, spearman
 from .effects import knob_value
+from .evidence import baselines, margin
 
 FIT_TASK = "figure8_slow"
 LEVELS = tuple(round(0.05 * k, 2) for k in range(11))  # [N m] 0 ... 0.5
@@ -60,6 +61,8 @@ class HeldOutTask(TypedDict):
     """One held-out task under `sarcos_fit`: rho, the RMS position errors [m] (None: diverged), the invalid runs."""
 
     rho: float
+    baselines: dict[str, float]  # the trivial predictors' rho (studies.evidence.baselines): split, f8, loo
+    margin: float  # rho - max(baselines) (docs/criteria.md; one seed: no seed spread)
     rms_position_m: dict[int, float | None]
     invalid: list[int]
 
@@ -100,7 +103,9 @@ def held_out(controllers=PAPER_CONTROLLERS, workers: int | None = None, progress
     for t in tasks:
         rms = _rms([r for r in rows if r["task"] == t])
         vals = [rms[c] if rms[c] is not None else math.inf for c in controllers]
-        per_task[t] = {"rho": spearman(vals, [PAPER_TABLE1[t][c] for c in controllers]), "rms_position_m": rms,
+        rho = spearman(vals, [PAPER_TABLE1[t][c] for c in controllers])
+        base = baselines(PAPER_TABLE1, t, controllers)
+        per_task[t] = {"rho": rho, "baselines": base, "margin": margin(rho, base), "rms_position_m": rms,
                        "invalid": [r["controller"] for r in rows if r["task"] == t and r.get("invalid")]}
         for c in controllers:
             if rms[c] is not None:
@@ -127,11 +132,17 @@ def fit_report(found: dict, held: dict | None) -> str:
                   f"{found['stored']:g} N m"]
     if held:
         lines += ["", "Held out (`sarcos_fit`, the eight other tasks, seed 0):", "",
-                  "| task | rho | diverged | invalid |", "|---|---|---|---|"]
+                  "| task | rho | strongest trivial predictor | margin | diverged | invalid |",
+                  "|---|---|---|---|---|---|"]
         for t, d in held["per_task"].items():
-            lines.append(f"| {t} | {d['rho']:+.2f} | {d.get('diverged', held['diverged'][t]) or '-'} | "
+            defined = {k: v for k, v in d["baselines"].items() if np.isfinite(v)}
+            best = max(defined, key=lambda k: defined[k]) if defined else None
+            lines.append(f"| {t} | {d['rho']:+.2f} | {f'{best} {defined[best]:+.2f}' if best else 'n/a'} | "
+                         f"{d['margin']:+.2f} | {d.get('diverged', held['diverged'][t]) or '-'} | "
                          f"{d['invalid'] or '-'} |")
-        lines += ["", f"mean rho over the held-out tasks {held['mean_rho']:+.2f}; ours / paper per controller: "
+        lines += ["", f"mean rho over the held-out tasks {held['mean_rho']:+.2f} (mean margin over the strongest "
+                  f"trivial predictor {np.nanmean([d['margin'] for d in held['per_task'].values()]):+.2f}, "
+                  "docs/criteria.md); ours / paper per controller: "
                   + ", ".join(f"({c}) {v:.2f}" if v is not None else f"({c}) -"
                               for c, v in held["ratio_ours_over_paper"].items())]
     return "\n".join(lines)
