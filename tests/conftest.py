@@ -32,6 +32,8 @@ SLOW = {
     "test_threats.py::test_every_message_type_viser_defines_sent_by_a_watcher_leaves_the_lab_untouched",  # 21 s
     "test_threats.py::test_a_flood_of_switches_then_sigterm_leaves_index_and_files_consistent",  # 11 s
     "test_threats.py::test_markdown_in_a_refused_value_or_a_notice_is_shown_as_text_in_the_page",  # 11 s
+    "test_threats.py::test_a_watchers_vote_is_a_listed_choice_of_the_open_question_at_a_bounded_rate",  # 13 s
+    "test_vote.py::test_a_served_lesson_step_waits_for_the_class_votes_runs_reveals_and_records",  # 12 s
     "test_viewer.py::",  # 47-49 s each: rerun's web viewer in Chromium
     "test_class_recordings.py::test_the_compare_view_at_1366x768_shows_each_controller_in_its_plot_and_colour",  # 60 s
     "test_lessons.py::test_every_claim_of_every_lesson_holds",  # 24 s: every lesson's every step

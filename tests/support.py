@@ -179,3 +179,17 @@ def mujoco_m_j(model, data, site_id: int):
     jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     mujoco.mj_jacSite(model, data, jp, jr, site_id)
     return M, np.vstack((jp, jr))
+
+
+async def shows(page, text: str, seconds: float = 120.0) -> None:
+    """In a browser test: wait until the page's text holds `text` (the panel's markdown is rendered in pieces)."""
+    import asyncio
+
+    loop = asyncio.get_running_loop()
+    end = loop.time() + seconds
+    while loop.time() < end:
+        if text in await page.evaluate("() => document.body.innerText"):
+            return
+        await page.wait_for_timeout(250)
+    shown = (await page.evaluate("() => document.body.innerText"))[:1500]
+    raise AssertionError(f"the page never showed {text!r}; it shows {shown!r}")

@@ -37,7 +37,9 @@ from opspace_lab.server.instructor import FOLDER
 from opspace_lab.live.lab import REBUILD_INTERVAL, Lab
 from opspace_lab.server.reach import interface_addresses
 from tests.conftest import LineReader, wait_for
-from tests.support import Client, free_port
+from opspace_lab.lessons import LESSONS
+from opspace_lab.lessons.live import syllabus
+from tests.support import Client, free_port, instructor
 
 TOKEN = "lecture-7-token"
 
@@ -451,6 +453,59 @@ def test_a_driving_page_shows_the_watchers_url_and_its_qr_code():
                            default=str)
         assert url in texts and "Students connect" in json.dumps(c.received, default=str)
         c.close()
+    finally:
+        shutdown(app, lab, server)
+
+
+def _predict(app, cid):
+    """The uuid of client `cid`'s own Predict group, once it has one (server.vote.ClassVote)."""
+    page = app.votes.pages.get(cid)
+    return handle_uuid(page.parts[1]) if page is not None and len(page.parts) == 2 else None
+
+
+def test_a_watchers_vote_is_a_listed_choice_of_the_open_question_at_a_bounded_rate(tmp_path):
+    """Issue 40: the vote is the one message besides its camera that a watcher may send. Choices not listed
+    (a fourth letter, a number, a long text), a flood of 300 presses and a press of step 1's Predict once step 2
+    is open are each refused, told on that page, and counted: the tally holds one vote for the page, the lab's
+    state and its recordings are as they were, the step still held at t = 0, and another watcher's vote
+    counts after the flood."""
+    app, lab, server = serve("127.0.0.1", free_port(), recordings=tmp_path, block=False, token=TOKEN,
+                             syllabus=syllabus(LESSONS), lesson="coupled_gains")
+    try:
+        port = server.get_port()
+        teacher, _ = instructor(app, port, TOKEN)
+        watcher, other = Client(port, address="127.0.0.2"), Client(port, address="127.0.0.3")
+        assert wait_for(lambda: len(app.instructor.fields) == 3)
+        wid, oid = sorted(c for c in app.instructor.fields if c not in app.gate.drivers)
+        assert wait_for(lambda: _predict(app, wid) and _predict(app, oid))
+        first, poll = _predict(app, wid), app.votes.ballots.poll
+        before, files = _state(lab), set(lab.session.dir.glob("*.rrd"))
+
+        def press(uuid, value):
+            watcher.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
+
+        for value in ("D", "a", 3, "A" * 1000):
+            press(first, value)
+        assert wait_for(lambda: app.gate.tally.total("votes refused") == 4)
+        assert _refused(app, "not one of A, B, C") and poll.votes == {}
+        for k in range(300):
+            press(first, "AB"[k % 2])
+        assert wait_for(lambda: app.gate.tally.total("votes refused") + app.votes.ballots.counted == 304, 120)
+        assert 1 <= app.votes.ballots.counted <= 10 and set(poll.votes) == {wid}  # one vote, whatever the flood
+        assert _refused(app, "one vote per")
+        other.send({"type": "GuiUpdateMessage", "uuid": _predict(app, oid), "updates": {"value": "C"}})
+        assert wait_for(lambda: poll.votes.get(oid) == "C")
+        assert _state(lab) == before and set(lab.session.dir.glob("*.rrd")) == files
+        assert lab.t == 0.0 and lab.paused and lab._thread.is_alive()
+        teacher.gui(app.course_steps, "Next")  # step 2 opens its own vote
+        assert wait_for(lambda: app.votes.ballots.poll is not poll and _predict(app, wid) not in (None, first))
+        refused = app.gate.tally.total("votes refused")
+        press(first, "A")  # step 1's button
+        assert wait_for(lambda: app.gate.tally.total("votes refused") == refused + 1)
+        assert _refused(app, "another question") and app.votes.ballots.poll.votes == {}
+        assert watcher.ws.close_code is None  # still connected: nothing it sent broke its connection
+        for c in (teacher, watcher, other):
+            c.close()
     finally:
         shutdown(app, lab, server)
 

@@ -2,7 +2,8 @@
 served lesson with websocket clients: a step is held at t = 0 while the class votes, each watcher votes once (a
 second press changes its vote), the driver sees the tally, Run starts the step and closes the vote, the step holds
 at its end, Reveal shows every page the tally beside the measured answer, and the step's recording holds the
-question, the tally and the answer; Again sets the step up anew and holds it (a new vote)."""
+question, the tally and the answer; an ad-hoc question with the arms as choices is asked and revealed; Again sets
+the step up anew and holds it (a new vote)."""
 
 import pytest
 
@@ -105,6 +106,18 @@ def test_a_served_lesson_step_waits_for_the_class_votes_runs_reveals_and_records
         assert wait_for(lambda: "Measured:" in app.votes.reveal.content, timeout=120)
         shown = app.votes.reveal.content
         assert "3 votes: A 0, B 3, C 0" in shown and "B: 4" in shown  # the run decides B: 4 (lesson run says so)
+        ask = next(u for u, kind in app.gate.own[tid].items() if isinstance(kind, tuple))  # Ask the class
+        teacher.send({"type": "GuiUpdateMessage", "uuid": ask, "updates": {"value": "closest to the path"}})
+        assert wait_for(lambda: app.votes.ballots.poll.key[0] == "ask" and all(
+            app.votes.pages[c].key == app.votes.ballots.poll.key for c in wids))
+        poll = app.votes.ballots.poll
+        assert poll.labels == ("arm 1 (2 velocity)", "arm 2 (4 simplified accel m)") and app.votes.reveal.content == ""
+        assert wait_for(lambda: app.gate.clock() - app.votes.ballots._last[first] > VOTE_INTERVAL)
+        _press(watchers[0], _predict_uuid(None, app, first), "B")
+        assert wait_for(lambda: poll.votes == {first: "B"})
+        teacher.send({"type": "GuiUpdateMessage", "uuid": reveal, "updates": {"value": True}})
+        assert wait_for(lambda: "hand to target now" in app.votes.reveal.content)
+        assert "1 vote: A 0, B 1" in app.votes.reveal.content
         segment = lab.arms[0].recording.path
         teacher.gui(app.course_steps, "Again")  # set up anew and held: a new vote
         assert wait_for(lambda: lab.snapshot().status.course.entry == 2 and lab.t == 0.0 and lab.paused)
@@ -118,8 +131,9 @@ def test_a_served_lesson_step_waits_for_the_class_votes_runs_reveals_and_records
     closed = [e for e in events if e.startswith("vote closed:")]
     revealed = [e for e in events if e.startswith("vote revealed:")]
     assert len(closed) == 1 and step.question in closed[0] and "3 votes: A 0, B 3, C 0" in closed[0]
-    assert len(revealed) == 1 and "A: 2; B: 4; C: about the same" in revealed[0]
+    assert "A: 2; B: 4; C: about the same" in revealed[0]
     assert "measured answer: B: 4" in revealed[0] and "3 votes: A 0, B 3, C 0" in revealed[0]
+    assert len(revealed) == 2 and "Which arm ends closest to the path?" in revealed[1]  # the ad-hoc question
 
 
 def test_a_run_step_press_outside_a_lesson_or_after_the_step_ran_is_refused_with_what_to_do():

@@ -65,8 +65,9 @@ class AnswerResult:
         return self.labels[self.index]
 
     def text(self) -> str:
-        """"B: 4 (offset ...)": the right choice by its letter, as the page's Predict buttons name it."""
-        return f"{LETTERS[self.index]}: {self.label} ({self.why})"
+        """"B: 4; (offset ...) = 1.42 x > 1.1": the right choice by its letter (as the page's Predict buttons name
+        it) and what decided it."""
+        return f"{LETTERS[self.index]}: {self.label}; {self.why}"
 
     def line(self) -> str:
         return f"  ANSWER  {self.text()}"

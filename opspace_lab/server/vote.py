@@ -97,6 +97,7 @@ class Ballots:
         self.clock = clock
         self.buttons: dict[str, tuple[int, tuple]] = {}
         self._last: dict[int, float] = {}  # voter -> its last counted press
+        self.counted = 0  # presses the gate let through (the rest were refused)
         self._lock = threading.Lock()
 
     def open(self, poll: Poll) -> Poll:
@@ -133,6 +134,7 @@ class Ballots:
             if now - self._last.get(voter, -1e9) < VOTE_INTERVAL:
                 return f"Predict: one vote per {VOTE_INTERVAL:g} s; this press was not counted"
             self._last[voter] = now
+            self.counted += 1
             return None
 
     def cast(self, voter: int, uuid: str, letter) -> str | None:
