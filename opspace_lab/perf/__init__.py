@@ -2,7 +2,8 @@
 
     python -m opspace_lab.perf        the cost of recording, as a fraction of a closed-loop step
     python -m opspace_lab.perf live   the browser lab's real-time factor and CPU with 1 and 3 browsers (--twins:
-                                      each arm also steps an unpushed copy of itself)
+                                      each arm also steps an unpushed copy of itself; --physics: the page's
+                                      ghost twins, inertia ellipsoids and 5's leak arrow on)
     python -m opspace_lab.perf load   the same with 25 websocket clients changing a gain 5 times a second each
     python -m opspace_lab.perf soak   a 10-minute live session with recording on: RSS, threads, disk per minute
     python -m opspace_lab.perf recordings   200 recorded runs in one process: threads and RSS

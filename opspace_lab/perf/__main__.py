@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
     parser.add_argument("--twins", action="store_true",
                         help="live: each arm also steps an unpushed copy of itself (16 plants for 8 arms)")
+    parser.add_argument("--physics", action="store_true", help="live: the page's physics views on (docs/lab.md)")
     parser.add_argument("--law", default=None, metavar="FILE.py:CLASS",
                         help="live: one arm of this own law (docs/own-controller.md) beside one arm of controller 5, "
                              "each measured alone with the same browsers")
@@ -186,9 +187,10 @@ def _live(args) -> int:
         runs = [([5], "controller 5: "), ([law], f"{law.class_name}: ")]
     for n, (controllers, who) in ((n, run) for n in args.browsers for run in runs):
         r = live_rtf(n, args.seconds, arms=args.arms, browser_priority=args.browser_priority,
-                     controllers=controllers, twins=args.twins)
+                     controllers=controllers, twins=args.twins, physics=args.physics)
         slowed = "" if r["speed"] >= 1.0 else f" (the lab slowed its clock to {r['speed']:.2f}x to keep up)"
-        print(f"{who}{r['arms']} arm(s){' and their twins' if r['twins'] else ''}, {r['browsers']} browser(s) "
+        views = " with the physics views on" if r["physics"] else ""
+        print(f"{who}{r['arms']} arm(s){' and their twins' if r['twins'] else ''}{views}, {r['browsers']} browser(s) "
               f"({r['clients']} clients, priority {r['browser_priority']}), recording on: real-time factor "
               f"{r['rtf']:.3f}{slowed}, server process CPU {100 * r['cpu_cores']:.0f} % of one core, the pages "
               f"{100 * r['browser_cores']:.0f} %, 3D view at {r['scene_rate']:.0f} Hz at the end, over "

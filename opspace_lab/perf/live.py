@@ -105,7 +105,8 @@ def add_probe(lab) -> list[float]:
 
 
 def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms: int = 1,
-             browser_priority: str = "low", warmup: float = 10.0, controllers=None, twins: bool = False) -> dict:
+             browser_priority: str = "low", warmup: float = 10.0, controllers=None, twins: bool = False,
+             physics: bool = False) -> dict:
     """The browser lab's real-time factor and the server process's CPU use with `browsers` headless Chromium
     pages connected (Debian's /usr/bin/chromium through playwright, driven from a process of their own, as a
     class's browsers would be) and recording on; arms > 1: side by side, one arm per controller 1..arms. rtf: sim
@@ -114,7 +115,9 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
     browser_cores: the pages' CPU over the window; controllers: the arms' controllers in place of 1..arms (an own
     law as a control.external.LawSpec); bare_us: a bare mj_step in the simulation thread over the window (median
     of add_probe's); per_plant_step: the server's CPU per plant-step (each arm and each twin a plant) in those bare
-    steps."""
+    steps. physics: the page's three physics views on (live/physics.py: a ghost twin per arm, stepped in its arm's
+    loop, the inertia ellipsoid and 5's leak in every snapshot, and their drawing), by the commands their
+    checkboxes post."""
     import subprocess
 
     from ..server import serve, shutdown
@@ -125,6 +128,12 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
                                  controllers=list(controllers or range(1, arms + 1)))
         if twins:
             add_twins(lab)
+        if physics:
+            from ..live.commands import ShowPhysics
+            from ..live.physics import Shown
+
+            for what in Shown.names():
+                lab.post(ShowPhysics(what, True))
         probe = add_probe(lab)
         pages = subprocess.Popen(browser_command(browsers, port, browser_priority), stdout=subprocess.PIPE,
                                  text=True, start_new_session=True)
@@ -147,11 +156,11 @@ def live_rtf(browsers: int = 1, seconds: float = 15.0, record: bool = True, arms
         finally:
             _stop_pages(pages)
             shutdown(app, lab, server)
-    cpu, plants = (c1 - c0) / (w1 - w0), len(lab.arms) * (2 if twins else 1)
+    cpu, plants = (c1 - c0) / (w1 - w0), len(lab.arms) * (2 if twins or physics else 1)
     bare_s = bare[len(bare) // 2] if bare else float("nan")
     plant_steps = plants * (s1 - s0) / lab.arms[0].runner.sim.dt / (w1 - w0)  # per second of wall
     return {"browsers": browsers, "clients": clients, "rtf": (s1 - s0) / (w1 - w0), "cpu_cores": cpu,
-            "seconds": seconds, "arms": len(lab.arms), "twins": twins, "speed": speed,
+            "seconds": seconds, "arms": len(lab.arms), "twins": twins, "physics": physics, "speed": speed,
             "browser_priority": browser_priority, "browser_cores": (b1 - b0) / os.sysconf("SC_CLK_TCK") / (w1 - w0),
             "scene_rate": scene_rate, "plants": plants, "bare_us": 1e6 * bare_s,
             "per_plant_step": cpu / (plant_steps * bare_s)}

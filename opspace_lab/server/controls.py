@@ -150,6 +150,12 @@ CONTROLS: tuple[Control, ...] = (
             lambda v, arm: cmd.SetC1Reference(v == C1_REFERENCES[1]), C1_REFERENCES, initial=C1_REFERENCES[0]),
     *knob_controls(),
     Control("record", "Recording", "Record (.rrd)", "checkbox", lambda v, arm: cmd.SetRecording(v), initial=True),
+    Control("physics_twin", "Physics", "Ghost twin (the elbow plot: its distance from it)", "checkbox",
+            lambda v, arm: cmd.ShowPhysics("twin", v), initial=False),
+    Control("physics_inertia", "Physics", "Hand's inertia ellipsoid (eq. 50)", "checkbox",
+            lambda v, arm: cmd.ShowPhysics("inertia", v), initial=False),
+    Control("physics_leak", "Physics", "5's null-space leak (eq. 48)", "checkbox",
+            lambda v, arm: cmd.ShowPhysics("leak", v), initial=False),
     Control("course", "Lesson", "Lesson", "dropdown", lambda v, arm: cmd.StartLesson(None if v == NO_LESSON else v),
             (NO_LESSON,), initial=NO_LESSON),  # options: serve's syllabus (lessons.live)
     Control("course_steps", "Lesson", "Step", "buttons", lambda v, arm: cmd.LessonStep(LESSON_STEPS[v]),

@@ -92,8 +92,9 @@ class Mirror(Handles):
         page without a GPU seconds of it), and only while a page is connected (`watched`: the next page's first
         frame comes 1 / scene_rate after it joins); the status and the controls at about 5 Hz."""
         every = max(1, round(snap.status.scene_rate / 5))  # the panel at about 5 Hz
-        shown = (snap.status.generation, tuple((s.t, s.status.controller, s.status.task,
-                                                   s.force.tobytes()) for s in snap.arms))
+        shown = (snap.status.generation, tuple((s.t, s.status.controller, s.status.task, s.force.tobytes(),
+                                                   s.twin_xpos is None, s.inertia is None, s.leak is None)
+                                                  for s in snap.arms))  # (a physics view turned on, paused)
         with self.server.atomic():
             if snap.status.generation != self._generation:
                 self.rearm(snap)

@@ -30,6 +30,7 @@ from ..record.palette import controller_color, hex_color
 PLOTS = (("hand position error [mm]", "position_error", 1000.0, "mm", 1.0),
          ("orientation error [deg]", "orientation_error", None, "deg", 1.0),
          ("elbow moved by the push [mm]", "elbow_displacement", 1000.0, "mm", 5.0))  # scoring.PushDisplacement
+TWIN_TITLE = "elbow's distance from its twin [mm]"  # the elbow plot while the ghost twins are on (live/twin.py)
 HEADROOM = 1.1  # the top is at least this much over the largest value drawn
 FALL = 0.8  # a top comes down only with the lines this far under the lower one (next_top)
 PADDING = (12, 24, 0, 0)  # [px] uPlot's padding (top, right, bottom, left): room for the top tick's number
@@ -185,12 +186,17 @@ class LivePlots:
         for _, name, scale, _, _ in PLOTS:
             lines = []
             for s in arms:
-                y = np.interp(t, s.history.t, getattr(s.history, name))
+                gap = s.twin_gap if name == "elbow_displacement" else None  # (2, H): the twin's, while it is on
+                y = (np.interp(t, *gap) if gap is not None and gap.shape[1] else
+                     np.interp(t, s.history.t, getattr(s.history, name)))
                 lines.append(scale * y if scale else np.degrees(2 * np.arcsin(np.clip(y, 0.0, 1.0))))
             drawn.append(lines)
         self._rescale(drawn)
         for plot, lines in zip(self.plots, drawn):
             plot.data = (t, *lines)
+        title = TWIN_TITLE if any(s.twin_gap is not None for s in arms) else PLOTS[2][0]
+        if self.plots[2].title != title:
+            self.plots[2].title = title
         orient = arms[0].status.orientation
         if self.plots[1].visible != orient:
             self.plots[1].visible = orient

@@ -13,6 +13,7 @@ from ..record.palette import PEDESTAL, controller_color, lighten
 from .labels import HEIGHT, ArmLabel, label_text
 from .layout import ROW, ROW_HEIGHT, SPACING, camera, offsets
 from .meshes import body_mesh, cylinder, sphere
+from .physics import PhysicsView
 
 FIXED = PEDESTAL  # the pedestal and shoulder strut: fixed, neutral (no controller's colour is near it)
 TARGET = (30, 190, 60)
@@ -82,6 +83,7 @@ class ArmRow:
                                                  batched_colors=instance_colors(CUP, n), lod="off", visible=False)
         self.cup_goals = sc.add_batched_axes("/arms/cup_goals", rest, self.offsets.copy(), np.zeros(n),
                                              axes_length=0.05, axes_radius=0.002, visible=False)
+        self.physics = PhysicsView(server, sims[0], self.offsets, instance_colors)  # made when shown
 
     def link_colors(self) -> np.ndarray:
         """(arms, 3) uint8: each arm's tint as a single node shows it (instance_colors)."""
@@ -103,6 +105,7 @@ class ArmRow:
         """Every node of the row, for a row of another number of arms (a lesson's step: app.LabApp.rearm)."""
         for h in [*self.links.values(), *self.floors, self.hands, self.targets, self.cups, self.cup_goals]:
             h.remove()
+        self.physics.remove()
         for a in self.arms:
             a.remove()
 
@@ -126,6 +129,7 @@ class ArmRow:
             self.cups.batched_scales = self.cup_goals.batched_scales = shown
         if self.cups.visible != orient.any():
             self.cups.visible = self.cup_goals.visible = bool(orient.any())
+        self.physics.update(snaps)
         for i, (scene, snap) in enumerate(zip(self.arms, snaps)):
             scene.update(snap, trace)
             far = snap.status.far
