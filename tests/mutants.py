@@ -50,6 +50,7 @@ class Mutant:
     name: str
     what: str  # what it breaks, with the paper's equation
     subs: tuple[tuple[str, str, str], ...]  # (file, old, new), applied in order
+    first: tuple[str, ...] = ()  # tests to run before the rest: the cheapest that should kill it
 
     @property
     def part(self) -> str:
@@ -64,6 +65,8 @@ def _swap(a: int, fa: str, b: int, fb: str) -> tuple[tuple[str, str, str], ...]:
             (K, f"number == {b}:\n        tau = {fb}(", f"number == {a}:\n        tau = {fb}("))
 
 
+C1, C3 = ("tests/test_closed_form.py::test_controller1_winds_up_when_the_arm_is_held",
+          "tests/test_closed_form.py::test_controller3_null_space_follows_eq35")  # 1's and 3's own tests
 _CROSS = ("(dy * ez - dz * ey)", "(dz * ex - dx * ez)", "(dx * ey - dy * ex)")
 
 MUTANTS = (
@@ -108,20 +111,25 @@ MUTANTS = (
     Mutant("eq58_projection_dropped", "controller 7's null torque not projected: (I - J^T J-bar^T) dropped",
            ((K, "w.h[i] + JtF[i] + tau_null[i] - removed[i]", "w.h[i] + JtF[i] + tau_null[i]"),)),
     Mutant("eq35_kn_sign", "controller 3's null-space velocity feedback K_N with the wrong sign (eq. (35))",
-           ((K, "- alpha * Kw[i] * qd[i] - KN[i] * null_v[i]", "- alpha * Kw[i] * qd[i] + KN[i] * null_v[i]"),)),
+           ((K, "- alpha * Kw[i] * qd[i] - KN[i] * null_v[i]", "- alpha * Kw[i] * qd[i] + KN[i] * null_v[i]"),),
+           first=(C3,)),
     Mutant("eq35_jplus_dot_dropped", "controller 3's xi_2 without J^+-dot J (q-dot - xi_1) (eq. (35))",
-           ((K, "xi2[i] = xi2[i] - alpha * Kw[i] * qd[i]", "xi2[i] = 0.0 * xi2[i] - alpha * Kw[i] * qd[i]"),)),
+           ((K, "xi2[i] = xi2[i] - alpha * Kw[i] * qd[i]", "xi2[i] = 0.0 * xi2[i] - alpha * Kw[i] * qd[i]"),),
+           first=(C3,)),
     Mutant("eq11_null_sign", "eq. (11)'s null-space term climbs the cost: + alpha (I - J^+ J) grad g",
            ((K, "out[i] = out[i] - alpha * null[i]", "out[i] = out[i] + alpha * null[i]"),)),
     Mutant("eq13_not_integrated", "controller 1's q_r never integrated (eq. (13) dropped)",
-           ((K, "q_r[i] += qd_r[i] * dt", "q_r[i] += 0.0 * qd_r[i] * dt"),)),
+           ((K, "q_r[i] += qd_r[i] * dt", "q_r[i] += 0.0 * qd_r[i] * dt"),),
+           first=(C1,)),
     Mutant("eq14_kqp_dropped", "controller 1's joint stiffness K_qp (q_r - q) dropped (eq. (14))",
-           ((K, " + Kqp[i] * (q_r[i] - q[i])", ""),)),
+           ((K, " + Kqp[i] * (q_r[i] - q[i])", ""),),
+           first=(C1,)),
     Mutant("eq23_kqd_dropped", "controller 2's joint damping K_qd (q_r-dot - q-dot) dropped (eq. (23))",
            ((K, "tau[i] += Kqd[i] * (qd_r[i] - qd[i])", "tau[i] += 0.0 * Kqd[i] * (qd_r[i] - qd[i])"),)),
     Mutant("anchored_always", "controller 1's reference anchored at the measured q every tick in every preset "
            "(eq. (13) as printed undone)",
-           ((LAW, "self.anchored_reference = bool(anchored_reference)", "self.anchored_reference = True"),)),
+           ((LAW, "self.anchored_reference = bool(anchored_reference)", "self.anchored_reference = True"),),
+           first=(C1,)),
     Mutant("figure8_wide", "the figure 8 twice as wide as tall (Section 6.1: 0.225 m each)",
            ((TASKS, "a, b = FIGURE8_SIZE / 2.0, FIGURE8_SIZE / 2.0", "a, b = FIGURE8_SIZE, FIGURE8_SIZE / 2.0"),)),
     Mutant("star_four_directions", "the star's movements 90 deg apart (Section 6.1: eight directions)",
@@ -154,7 +162,11 @@ FIRST = {"laws": (), "tasks": ("tests/test_tasks.py",),
 # a preset's runs against the stored tables (tests/data/reference_tables.json)
 # Tests that restate an equation (the expected value written from the paper's equation in the test) are no
 # property of the paper either: stage 1 leaves them out, stage 2 runs them with the copies.
-RESTATED = ("tests/test_closed_form.py::test_the_task_references_are_eqs_74_to_79",)
+RESTATED = ("tests/test_closed_form.py::test_the_task_references_are_eqs_74_to_79",
+            "tests/test_closed_form.py::test_controller1_held_torque_is_eq14_written_out",
+            "tests/test_controllers.py::test_velocity_controllers_follow_their_reference",  # eqs. (11), (23)
+            "tests/test_controllers.py::test_controller1_integrates_its_reference",  # eqs. (13), (14)
+            "tests/test_controllers.py::test_controller1_anchored_starts_every_integration_at_the_measured_q")
 COPIES = {"laws": (*RESTATED, "tests/test_kernels.py"), "tasks": ("tests/test_kernels.py",),
           "presets": ("tests/test_speed_invariance.py",)}
 COPY_TESTS = tuple(dict.fromkeys(t for tests in COPIES.values() for t in tests))
@@ -162,7 +174,7 @@ COPY_TESTS = tuple(dict.fromkeys(t for tests in COPIES.values() for t in tests))
 
 def selection(mutant: Mutant) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(stage 1, stage 2) for a mutant: its part's tests first, then every property test; then its copies."""
-    first = FIRST[mutant.part]
+    first = (*mutant.first, *FIRST[mutant.part])
     return (*first, *(t for t in PROPERTY_TESTS if t not in first)), COPIES[mutant.part]
 
 # What each test checks: paper (identity, closed form, bound or lesson claim of the paper), source (a value against
@@ -172,6 +184,10 @@ def selection(mutant: Mutant) -> tuple[tuple[str, ...], tuple[str, ...]]:
 KINDS = {
     "tests/test_closed_form.py": "paper",
     "tests/test_closed_form.py::test_the_task_references": "restated",
+    "tests/test_closed_form.py::test_controller1_held_torque": "restated",
+    "tests/test_controllers.py::test_velocity_controllers_follow": "restated",
+    "tests/test_controllers.py::test_controller1_integrates": "restated",
+    "tests/test_controllers.py::test_controller1_anchored": "restated",
     "tests/test_spatial.py": "paper",
     "tests/test_tasks.py": "paper",
     "tests/test_controllers.py": "paper",

@@ -310,7 +310,7 @@ def test_controller3_null_space_follows_eq35(robot, exact, rng):
 
 def test_controller1_winds_up_when_the_arm_is_held(robot, exact):
     """Section 3.1.1: eq. (13) integrates q_r-dot, so with the arm held still (constrained) away from its target
-    q_r runs away from q step by step, and eq. (14)'s K_qp (q_r - q) makes the torque grow with it: windup."""
+    q_r runs away from q step by step, and the torque grows with it, step by step: windup."""
     q, qd = robot.q_default.copy(), np.zeros(7)
     t = exact.terms(q, qd)
     ctrl = osl.make_controller(1, exact)
@@ -325,6 +325,18 @@ def test_controller1_winds_up_when_the_arm_is_held(robot, exact):
     np.testing.assert_allclose(np.diff(gaps), np.diff(gaps)[0], rtol=1e-6)  # q_r-dot the same each step, held
     assert gaps[0] > 1e-4 and gaps[-1] == pytest.approx(60 * gaps[0], rel=1e-6)
     assert np.all(np.diff(pulls) > 0)
+
+
+def test_controller1_held_torque_is_eq14_written_out(robot, exact):
+    """Eq. (14) written out, held as above: tau = M(q_r) q_r-ddot + C + g at q_r + K_qd (q_r-dot - q-dot) +
+    K_qp (q_r - q), q_r-ddot = 0 once q_r-dot repeats (a restated equation: tests/mutants.py runs it with the
+    copies, not as a property)."""
+    q, qd = robot.q_default.copy(), np.zeros(7)
+    ctrl = osl.make_controller(1, exact)
+    ctrl.reset(q, qd)
+    target = osl.Target(exact.terms(q, qd).p + np.array([0.02, 0.0, 0.0]))
+    for _ in range(10):
+        tau = ctrl.torque(q, qd, target, 1 / 540)
     g = ctrl.gains
     np.testing.assert_allclose(tau - exact.inverse_dynamics(ctrl.q_r, ctrl.qd_r, np.zeros(7)),
                                g.Kqd * ctrl.qd_r + g.Kqp * (ctrl.q_r - q), rtol=0, atol=1e-9)
