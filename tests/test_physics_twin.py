@@ -169,3 +169,28 @@ def test_show_physics_refuses_an_unknown_view():
     lab.post(commands.ShowPhysics("gravity", True))
     lab.tick(1)
     assert "physics view 'gravity': allowed twin, inertia, leak" in lab.messages[-1]
+
+
+def test_a_singular_jacobian_shows_no_ellipsoid_and_the_lab_goes_on():
+    """Where J loses rank (Lambda unbounded), the snapshot carries no ellipsoid or leak rather than failing the tick:
+    the observer's model pass returning a rank-2 J gives None for both, and the next ticks run."""
+    lab = _lab(controllers=(5,))
+    for what in ("inertia", "leak"):
+        lab.post(commands.ShowPhysics(what, True))
+    _run(lab, 0.2)
+    arm = lab.arms[0]
+    assert lab.snapshot().arms[0].inertia is not None
+    hand = arm.observer._hand
+    terms = hand.terms
+
+    def singular(q):
+        M, J = terms(q)
+        J[2] = J[0]  # two equal rows: J J^T and J M^-1 J^T singular
+        return M, J
+
+    hand.terms = singular
+    seen = arm.observer.observe(arm.runner, lab.shown)
+    assert seen.inertia is None and seen.axes is None and seen.leak is None
+    t = lab.t
+    _run(lab, 0.2)
+    assert lab.t > t and lab.snapshot().arms[0].inertia is None and not lab.messages

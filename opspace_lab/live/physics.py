@@ -58,12 +58,16 @@ class Observer:
             self._model, self._hand = model, HandModel(model.model, model.frame_id)
         assert self._hand is not None  # made with _model
         q, qd = runner.sim.q(), runner.sim.qd()
-        M, J = self._hand.terms(q)
         values = axes = acc = None
-        if shown.inertia:
-            values, axes = ellipsoid(task_inertia(M, J[:3]))
-        if shown.leak and runner.controller == LEAKING:
-            g, m = runner.gains, runner.task.m
-            xi2 = null_command(q, qd, g.Kqd, g.alpha, g.Kw, g.q_rest)  # eq. (46)
-            acc = leak(M, J[:m], xi2)[:3]  # eq. (48) in the task's m dimensions; the arrow: its position part
-        return Observed(values, axes, acc)
+        try:  # at a singular posture (J losing rank) nothing is shown: the snapshot, and the lab, go on
+            M, J = self._hand.terms(q)
+            if shown.inertia:
+                values, axes = ellipsoid(task_inertia(M, J[:3]))
+            if shown.leak and runner.controller == LEAKING:
+                g, m = runner.gains, runner.task.m
+                xi2 = null_command(q, qd, g.Kqd, g.alpha, g.Kw, g.q_rest)  # eq. (46)
+                acc = leak(M, J[:m], xi2)[:3]  # eq. (48) in the task's m dimensions; the arrow: its position part
+        except (ValueError, np.linalg.LinAlgError):
+            return Observed(None, None, None)
+        ok = lambda a: a is None or bool(np.all(np.isfinite(a)))  # noqa: E731
+        return Observed(values, axes, acc) if ok(values) and ok(acc) else Observed(None, None, None)

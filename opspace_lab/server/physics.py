@@ -30,6 +30,7 @@ GHOST_SCALE = 1.03  # the ghost's links a little larger than the arm's about eac
 ELLIPSOID = (240, 170, 0)  # gold: no controller's colour (record.palette)
 ELLIPSOID_OPACITY = 0.4
 INERTIA_SCALE = 0.03  # [m per kg] of the ellipsoid's semi-axes
+INERTIA_MAX = 0.4  # [m] the longest semi-axis drawn (13 kg): near a singular posture Lambda grows without bound
 LEAK = (20, 20, 20)  # the leak's arrow: near black (a push's arrow is red)
 LEAK_SCALE = 0.5  # [m per m/s^2]
 LEAK_MAX = 0.3  # [m] the longest arrow drawn
@@ -118,7 +119,7 @@ class PhysicsView:
         scales, wxyz = np.zeros((n, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         for i, s in enumerate(snaps):
             if s.inertia is not None:
-                scales[i], wxyz[i] = INERTIA_SCALE * s.inertia, rotation_wxyz(s.inertia_axes)
+                scales[i], wxyz[i] = np.minimum(INERTIA_SCALE * s.inertia, INERTIA_MAX), rotation_wxyz(s.inertia_axes)
         h.batched_positions = np.stack([s.hand for s in snaps]) + self.offsets
         h.batched_wxyzs, h.batched_scales = wxyz, scales
         if not h.visible:
