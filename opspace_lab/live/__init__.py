@@ -12,6 +12,7 @@ examples step it in sim time).
     scoring    the live leaderboard (RMS over each whole task cycle) and the plots' history
     pacing     Pacing: the real-time factor, the 3D view's rate, the clock's speed, the status line
     drags      a drag on one arm and its mirrors; published: the latest snapshot behind a lock
+    physics    the page's physics views (Shown, the per-arm Observer); twin: each arm's unpushed ghost twin
 May import: model, control, plant, record, run, studies. Never viser, server, lessons or cli
 (tests/test_layout.py: importing it loads no viser).
 """
