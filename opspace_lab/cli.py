@@ -276,7 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--no-record", action="store_true", help="start with recording off")
     srv.add_argument("--max-recording-gb", type=float, default=MAX_RECORDING_GB, metavar="GB",
                      help="disk budget of the session's recordings; when reached, recording stops with a notice "
-                          "and nothing written is deleted (an arm-hour is about 0.70 GB: the default holds a two-hour "
+                          "and nothing written is deleted (an arm-hour is about 0.17 GB: the default holds a two-hour "
                           "lecture of eight arms)")
     srv.add_argument("--params", nargs="+", default=[], metavar="FILE",
                      help="parameter files (e.g. identify fit's) to offer in the GUI's model menu")

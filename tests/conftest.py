@@ -36,6 +36,7 @@ SLOW = {
     "test_vote.py::test_a_served_lesson_step_waits_for_the_class_votes_runs_reveals_and_records",  # 12 s
     "test_viewer.py::",  # 47-49 s each: rerun's web viewer in Chromium
     "test_class_recordings.py::test_the_compare_view_at_1366x768_shows_each_controller_in_its_plot_and_colour",  # 60 s
+    "test_class_recordings.py::test_the_default_budget_holds_a_two_hour_lecture_of_eight_arms",  # 14 s at load 20
     "test_lessons.py::test_every_claim_of_every_lesson_holds",  # 24 s: every lesson's every step
     "test_own_controller.py::test_check_law_passes_example_07_with_the_numbers_of_controller_5",  # 24 s
     "test_own_controller.py::test_push_sweep_and_effects_take_a_law",  # 23 s

@@ -98,7 +98,9 @@ def check_03(spawn, tmp_path, duration: float = 2.0):
     path = tmp_path / "elbow_push_c7.rrd"
     rec = read_recording(path, entities=("/errors/position", "/perturbation/force"))
     rows = len(rec.series["/errors/position"][0])
-    assert rows == round(duration * PHYSICS_RATE) + 1 and rec.finalised  # one row a control step, closed
+    assert rec.steps() == round(duration * PHYSICS_RATE) + 1 and rec.finalised  # every control step, closed
+    grid = -(-rec.steps() // 18)  # rows at 60 Hz (blocks of 18 steps), and one more at an event or window bound
+    assert grid <= rows <= grid + len(rec.events) + 2
     assert len(rec.series["/perturbation/force"][0]) == round(0.5 * PHYSICS_RATE) + 1  # the push and its end
     assert [round(t, 3) for t, _, text in rec.events if text.startswith("push")] == [0.5, 1.0]
     assert f"recorded    {rows} rows of /errors/position" in out
@@ -109,8 +111,8 @@ def check_03(spawn, tmp_path, duration: float = 2.0):
 
 def check_04(spawn, tmp_path):
     check_03(spawn, tmp_path)
-    out = run(spawn, tmp_path, "04_fork_a_recording.py", "elbow_push_c7.rrd", "--at", "0.25", "--controller", "5")
-    assert "from elbow_push_c7.rrd@0.250000 to 2.00 s" in out
+    out = run(spawn, tmp_path, "04_fork_a_recording.py", "elbow_push_c7.rrd", "--at", "0.5", "--controller", "5")
+    assert "from elbow_push_c7.rrd@0.500000 to 2.00 s" in out  # a joints row (30 Hz) at 0.5 s
     recorded = number(r"recorded, controller 7\s+RMS ([\d.]+) mm", out)
     own = number(r"fork under controller 7\s+RMS ([\d.]+) mm", out)
     other = number(r"fork under controller 5\s+RMS ([\d.]+) mm", out)

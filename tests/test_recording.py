@@ -11,8 +11,8 @@ import pytest
 
 import opspace_lab as osl
 from opspace_lab.cli import main
-from opspace_lab.record.reader import read_recording
-from opspace_lab.record.writer import SEND_PERIOD, SERIES_RATE
+from opspace_lab.record.reader import read_recording, stats_key
+from opspace_lab.record.writer import ERROR_RATE, POSE_RATE, SEND_PERIOD, SERIES_RATE
 from tests.conftest import wait_for
 from tests.support import merged_series as _merged_series
 
@@ -25,15 +25,35 @@ def recorded(tmp_path_factory):
 
 
 def test_errors_in_the_file_equal_the_run_at_every_step(recorded):
+    """The errors at ERROR_RATE keep every control step's information that a comparison reads: each row is a
+    block of control steps (every 18th step, and one more start at each event and window bound), holding the
+    block's first sample (x, y, z, norm) as the run had it, and the block's smallest and largest norm, sum of
+    squared norms and steps equal to the run's own over those steps; so the RMS read back is the run's."""
     res, rec = recorded
-    t, e_p = rec.series["/errors/position"]  # x, y, z, norm at every control step
-    np.testing.assert_allclose(t, res.t, atol=1e-9)
-    np.testing.assert_allclose(e_p[:, 3], res.position_error, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(e_p[:, :3], res.p_target - res.p, atol=1e-15)
-    _, e_o = rec.series["/errors/orientation"]
-    np.testing.assert_allclose(e_o[:, :3], res.orientation_error, atol=1e-14)
-    np.testing.assert_allclose(e_o[:, 3], np.linalg.norm(res.orientation_error, axis=1), atol=1e-14)
-    every = int(round(1080 / SERIES_RATE))  # the joints, hand and null space at the series rate, the errors at all
+    rate = rec.settings["series_rates"]
+    every = rate["error blocks"]
+    assert every == 18 and rate["errors"] == pytest.approx(1080 / every) == ERROR_RATE
+    window = rec.settings["window"]
+    cuts = [t for t, _, text in rec.events if not text.startswith("end")] + [w for w in window if w < 1e8]
+    for entity, norm, parts in (("/errors/position", res.position_error, res.p_target - res.p),
+                                ("/errors/orientation", np.linalg.norm(res.orientation_error, axis=1),
+                                 res.orientation_error)):
+        t, first = rec.series[entity]
+        _, stats = rec.series[stats_key(entity)]
+        idx = np.searchsorted(res.t, t - 1e-9)
+        np.testing.assert_allclose(res.t[idx], t, atol=1e-9)
+        regular = set(range(0, len(res.t), every))
+        assert regular <= set(idx.tolist()), entity  # a row at every 18th step ...
+        extra = [res.t[i] for i in set(idx.tolist()) - regular]  # ... and at a cut
+        assert all(min(abs(x - c) for c in cuts) < 1.5 / 1080 for x in extra), (extra, cuts)
+        np.testing.assert_allclose(first[:, 3], norm[idx], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(first[:, :3], parts[idx], atol=1e-14)
+        np.testing.assert_array_equal(stats[:, 3], np.diff(np.append(idx, len(res.t))))
+        np.testing.assert_allclose(stats[:, 0], np.minimum.reduceat(norm, idx), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(stats[:, 1], np.maximum.reduceat(norm, idx), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(stats[:, 2], np.add.reduceat(norm**2, idx), rtol=1e-12, atol=1e-30)
+    assert rec.span() == pytest.approx((res.t[0], res.t[-1]), abs=1e-9) and rec.steps() == len(res.t)
+    every = int(round(1080 / SERIES_RATE))  # the joints, hand and null space at the series rate
     t_q, q = rec.series["/joints/q"]
     np.testing.assert_allclose(t_q, res.t[::every], atol=1e-9)
     np.testing.assert_array_equal(q, res.q[::every])
@@ -44,8 +64,8 @@ def test_errors_in_the_file_equal_the_run_at_every_step(recorded):
     _, post = rec.series["/nullspace/posture_error"]
     np.testing.assert_allclose(post, res.q[::every] - osl.load_robot().q_rest, atol=1e-15)
     assert rec.metrics()["rms_position_m"] == pytest.approx(res.rms_position, rel=1e-12)
-    assert rec.settings["series_rates"]["errors"] == 1080 and rec.settings["series_rates"]["joints, hand, nullspace"] \
-        == pytest.approx(1080 / every)
+    assert rec.metrics()["rms_orientation"] == pytest.approx(res.rms_orientation, rel=1e-12)
+    assert rec.settings["series_rates"]["joints, hand, nullspace"] == pytest.approx(1080 / every)
 
 
 def test_settings_blueprint_and_3d_scene_are_stored(recorded):
@@ -133,9 +153,10 @@ def test_sigterm_finalises_the_file(tmp_path, spawn):
     t_end, _, text = rec.events[-1]
     assert text == "interrupted: SystemExit"
     t = rec.series["/errors/position"][0]
-    assert len(t) >= seen and t_end - t.max() <= 2 / 540 + 1e-9  # the last row is within a control step or two
+    last = rec.span()[1]  # the last control step the errors' blocks cover
+    assert len(t) >= seen and t_end - last <= 2 / 540 + 1e-9  # the last step is within a control step or two
     rec = read_recording(path, entities=("/errors/position", "/joints/q", "/joints/tau", "/nullspace/elbow"))
-    n = -(-len(rec.series["/errors/position"][0]) // int(round(1080 / SERIES_RATE)))
+    n = -(-rec.steps() // int(round(1080 / SERIES_RATE)))
     assert all(len(rec.series[e][0]) == n for e in ("/joints/q", "/joints/tau", "/nullspace/elbow"))
 
 
@@ -148,10 +169,16 @@ def test_compare_overlays_labelled_runs_in_mm_each_in_its_colour(tmp_path, capsy
     assert "| run00 | c6 | 6 gauss | ideal |" in table and "| run01 | c2 | 2 velocity | ideal |" in table
     assert f"{1e3 * a.rms_position:.3f}" in table
     series, styles = _merged_series(out)
-    for key, res in (("run00", a), ("run01", b)):
+    for key, res in (("run00", a), ("run01", b)):  # each line: every block's least and largest error, in mm
         t, mm = series[f"/position_error/{key}"]
-        np.testing.assert_allclose(t, res.t, atol=1e-9)
-        np.testing.assert_allclose(mm, 1e3 * res.position_error, rtol=1e-12)  # in mm
+        starts = np.unique(np.searchsorted(res.t, t - 1e-9))
+        np.testing.assert_allclose(res.t[starts], np.unique(np.round(t, 9)), atol=1e-9)
+        e = 1e3 * res.position_error
+        lo, hi = np.minimum.reduceat(e, starts), np.maximum.reduceat(e, starts)
+        block = np.searchsorted(res.t[starts], t - 1e-9)
+        assert np.all(np.isclose(mm, lo[block], rtol=1e-12) | np.isclose(mm, hi[block], rtol=1e-12))
+        assert len(starts) >= 0.9 * ERROR_RATE * 1.0 and mm.max() == pytest.approx(e.max(), rel=1e-12)
+        assert mm.min() == pytest.approx(e.min(), rel=1e-12, abs=1e-12)
     assert styles["/position_error/run00"][0] == "c6"  # short: compare.short_labels
     assert styles["/position_error/run00"][1] != styles["/position_error/run01"][1]  # distinct colours
     views = read_views(out)
@@ -233,7 +260,7 @@ def test_link_poses_in_the_file_are_the_plant_kinematics(recorded):
             mujoco.mj_kinematics(m, d)
             np.testing.assert_allclose(p, d.body("R_WAA").xpos, atol=1e-6)
             found += 1
-    assert found >= 1.5 * 60 * 0.9  # 60 Hz over the 1.5 s run
+    assert found >= 1.5 * POSE_RATE * 0.9  # POSE_RATE over the 1.5 s run
     _, hand = rec.series["/hand/position"]
     np.testing.assert_array_equal(hand, res.p[::int(round(1080 / SERIES_RATE))])
 
@@ -250,14 +277,15 @@ def test_a_torn_file_reads_up_to_its_last_whole_message_and_is_left_as_it_is(rec
     _, rec = recorded
     data = rec.path.read_bytes()
     torn = tmp_path / "torn.rrd"
-    torn.write_bytes(data[: int(0.7 * len(data))])
+    cut = int(0.5 * len(data))  # the footer (a manifest row per chunk) is 40 % of this short file: cut before it
+    torn.write_bytes(data[:cut])
     back = read_recording(torn)
     assert back.extra["torn"] and not back.finalised
     t = back.series["/errors/position"][0]
     full = rec.series["/errors/position"][0]
     assert 0 < len(t) <= len(full) and np.array_equal(t, full[: len(t)])
     assert rec.summary and not back.summary  # the tail (the summary written at close) is what was lost
-    assert torn.read_bytes() == data[: int(0.7 * len(data))]  # never changed
+    assert torn.read_bytes() == data[:cut]  # never changed
     assert main(["inspect", str(torn)]) == 0 and "(torn: its last write was cut off" in capsys.readouterr().out
 
 

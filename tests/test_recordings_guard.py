@@ -12,7 +12,7 @@ import pytest
 import opspace_lab as osl
 from opspace_lab.cli import main
 from opspace_lab.live.lab import Lab
-from opspace_lab.record.reader import read_recording
+from opspace_lab.record.reader import read_recording, stats_key
 from tests.support import Clock, tick
 
 
@@ -45,23 +45,24 @@ def test_a_segment_cut_to_a_fraction_of_its_bytes_says_it_is_truncated_and_up_to
         session, tmp_path, capsys, fraction):
     """inspect of the file and of its folder, and compare, say "truncated" and the sim time of the last control
     step the cut file holds; the errors up to then are the whole file's, and the RMS shown is the whole file's
-    over that part only (at 50 % and 75 % well short of its end, not the whole segment's figure)."""
+    over that part only (at 50 % well short of its end, not the whole segment's figure)."""
     _, _, whole = session
     copy, cut = _cut_copy(session, tmp_path, fraction)
-    t_all, e_all = whole.series["/errors/position"]
+    t_all = whole.series["/errors/position"][0]
+    stats = whole.series[stats_key("/errors/position")][1]  # each block's min, max, sum of squares, steps
+    end = whole.span()[1]
     back = read_recording(cut, norms_only=True)
     t = back.series["/errors/position"][0]
-    upto = float(t[-1])
+    upto = back.span()[1]  # the last control step of its last whole block
     assert np.array_equal(t, t_all[: len(t)])
-    if fraction < 0.9:
-        assert upto < t_all[-1] - 0.1  # the cut lost control steps: a figure of the whole would be wrong
-    part = e_all[: len(t), -1]
-    rms = float(np.sqrt(np.mean(part**2)))
+    if fraction < 0.6:  # (the file's last third is its footer and closing scene chunk, since issue 43's rates)
+        assert upto < end - 0.1  # the cut lost control steps: a figure of the whole would be wrong
+    rms = float(np.sqrt(stats[: len(t), 2].sum() / stats[: len(t), 3].sum()))  # of the part's control steps
     said = f"the file is truncated; it reads up to {upto:.3f} s of sim time"
     assert main(["inspect", str(cut)]) == 0
     out = capsys.readouterr().out
     assert said in out and f"RMS position error     {rms:.6f} m" in out
-    assert (f"(the run went to {t_all[-1]:.3f} s)" in out) == (upto < t_all[-1])  # the end its index gives
+    assert (f"(the run went to {end:.3f} s)" in out) == (upto < end)  # the end its index gives
     assert main(["inspect", str(copy)]) == 0
     out = capsys.readouterr().out
     row = next(line for line in out.splitlines() if line.startswith(f"| {cut.name} |"))
@@ -76,7 +77,7 @@ def test_a_whole_segment_and_its_folder_say_nothing_of_truncation(session, capsy
     assert main(["inspect", str(segment)]) == 0 and "truncated" not in capsys.readouterr().out
     assert main(["inspect", str(folder)]) == 0
     out = capsys.readouterr().out
-    assert "note" not in out and f"| {whole.series['/errors/position'][0][-1]:.3f} |" in out
+    assert "note" not in out and f"| {whole.span()[1]:.3f} |" in out
 
 
 def _with_entry(session, tmp_path, entry: str):

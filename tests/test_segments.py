@@ -15,7 +15,7 @@ import pytest
 
 import opspace_lab as osl
 from opspace_lab.cli import main
-from opspace_lab.record.reader import read_recording
+from opspace_lab.record.reader import read_recording, stats_key
 from opspace_lab.record.writer import SERIES_RATE
 from opspace_lab.live import commands
 from opspace_lab.live.commands import REBUILD_INTERVAL
@@ -86,9 +86,14 @@ def test_each_setting_is_a_segment_and_the_index_lists_them(tmp_path):
     assert [text.split(":")[0] for _, _, text in spans] == ["start", "gain Kp -> 80.0", "drag start",
                                                              "drag end (released)"]
     t, e = first.series["/errors/position"]
-    a, b, _ = spans[2]  # the drag's interval: its RMS from the raw series
-    w = (t >= a - 1e-9) & (t <= b + 1e-9)
-    assert first.metrics(a, b)["rms_position_m"] == pytest.approx(np.sqrt(np.mean(e[w, 3] ** 2)), rel=1e-12)
+    _, stats = first.series[stats_key("/errors/position")]
+    a, b, _ = spans[2]  # the drag's interval: each bound an event, so a block starts there (blocks.py) ...
+    assert np.isclose(t, a, atol=1e-9).any() and np.isclose(t, b, atol=1e-9).any()
+    w = (t >= a - 1e-9) & (t < b - 1e-9)  # ... and its RMS is its whole blocks' and the first step at b
+    at_b = e[np.isclose(t, b, atol=1e-9), 3]
+    exact = np.sqrt((stats[w, 2].sum() + at_b[0] ** 2) / (stats[w, 3].sum() + 1))
+    assert first.metrics(a, b)["rms_position_m"] == pytest.approx(exact, rel=1e-12)
+    assert first.metrics(a, b)["samples"] == round((b - a) * 1080) + 1  # every control step of [a, b]
     assert first.metrics(a, b)["rms_position_m"] > 2 * first.metrics(*spans[1][:2])["rms_position_m"]
     second = read_recording(lab.session.dir / segs[1]["file"])
     assert second.settings["controller"] == 1 and second.settings["t_origin"] == pytest.approx(segs[1]["t_start"])
@@ -171,8 +176,8 @@ def test_a_full_disk_stops_recording_with_a_notice_and_the_simulation_goes_on(sm
     assert lab.arm.runs == 2
     lab.stop()
     files = sorted(lab.session.dir.glob("*.rrd"))
-    rows = [len(read_recording(f).series.get("/errors/position", ([],))[0]) for f in files]
-    assert rows[0] > 1000, rows  # what was written before the disk filled reads back
+    rows = [read_recording(f).steps() for f in files]
+    assert rows[0] > 1000, rows  # what was written before the disk filled reads back (control steps)
 
 
 def test_serve_on_a_full_disk_exits_0_on_sigterm(small_disk, spawn):
@@ -273,7 +278,7 @@ def test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_rea
     assert lab.arm.recording.on and lab.arm.recording.path.name.startswith("002_")
     lab.stop()
     rec = read_recording(lab.session.dir / "001_a1_figure8_slow_c5.rrd")
-    assert len(rec.series["/errors/position"][0]) >= 1000  # the first second at least
+    assert rec.steps() >= 1000  # the first second at least (control steps)
     assert read_recording(lab.session.dir / lab.session.segments[-1]["file"]).finalised
 
 

@@ -31,7 +31,7 @@ from .session import ArmRecording, Session
 from .status import ArmStatus, Snapshot
 from .twin import Twin
 
-RING = 8192  # rows of the run's log kept for the recorder (7.6 s at 1080 Hz; sent every 0.15 s)
+RING = 8192  # rows of the run's log kept for the recorder (7.6 s at 1080 Hz; sent every 1 s, SEND_PERIOD)
 SCORE_ROWS = 108  # log rows between two updates of the leaderboard (0.1 s)
 DIVERGE_AGAIN = 2.0  # [s] of sim time: an arm that diverges this soon after its divergence reset asks the lab for
 #                      its defaults (the gains were not it: the plant or the model is)

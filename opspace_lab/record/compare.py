@@ -13,9 +13,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.components import MarkerShapeLike
 
+from .blocks import MAX, MIN
 from .palette import PALETTE as PALETTE  # noqa: F401  (compare's legend colours, read by the tests)
 from .palette import controller_color
-from .reader import METRICS, NORM, Recording, cut_note, read_recording, read_settings
+from .reader import METRICS, NORM, Recording, cut_note, read_recording, read_settings, stats_key
 from .writer import check_output, open_stream, plane_eye, release_streams
 
 TRACE_POINTS = 20000  # the most points of one run's hand trace in the merged file
@@ -97,8 +98,8 @@ def y_top(files: list[Path], heads: list[Recording]) -> float | None:
     for f, head in zip(files, heads):
         rec = read_recording(f, entities=("/errors/position",), views=False, norms_only=True)
         if "/errors/position" in rec.series:
-            t, v = rec.series["/errors/position"]
-            top = max(top, run_top(t, 1e3 * v[:, NORM], perturbations(head)))
+            t, mm = extremes(rec, "/errors/position")
+            top = max(top, run_top(t, 1e3 * mm, perturbations(head)))
         del rec
     return 1.15 * top if top > 0 else None
 
@@ -120,6 +121,17 @@ def envelope(t: np.ndarray, y: np.ndarray, points: int = PLOT_POINTS) -> tuple[n
         keep = np.concatenate([keep, [m + int(tail.argmin()), m + int(tail.argmax())]])
     keep = np.unique(keep)
     return t[keep], y[keep]
+
+
+def extremes(rec: Recording, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """An error series' norms as envelope() takes them: each block's smallest and largest |e| at the block's
+    time, in turn (the file's block statistics: every control step's peak), or the samples of a file before
+    them."""
+    t, v = rec.series[entity]
+    stats = rec.series.get(stats_key(entity))
+    if stats is None:
+        return t, v[:, NORM]
+    return np.repeat(t, 2), stats[1][:, [MIN, MAX]].ravel()
 
 
 def run_label(rec: Recording) -> str:
@@ -219,13 +231,12 @@ class Lines:
         self.top = 0.0
         self.pushes = [(t - t0, kind) for t, kind in perturbations(rec)]
         if "/errors/position" in rec.series:
-            t, v = rec.series["/errors/position"]
-            mm = 1e3 * v[:, NORM]
-            self.top = run_top(t - t0, mm, self.pushes)
-            self.position = envelope(t - t0, mm)
+            t, mm = extremes(rec, "/errors/position")
+            self.top = run_top(t - t0, 1e3 * mm, self.pushes)
+            self.position = envelope(t - t0, 1e3 * mm)
         if "/errors/orientation" in rec.series:
-            t, v = rec.series["/errors/orientation"]
-            self.orientation = envelope(t - t0, np.degrees(2.0 * np.arcsin(np.clip(v[:, NORM], 0.0, 1.0))))
+            t, v = extremes(rec, "/errors/orientation")
+            self.orientation = envelope(t - t0, np.degrees(2.0 * np.arcsin(np.clip(v, 0.0, 1.0))))
         if "/hand/position" in rec.series:
             p = rec.series["/hand/position"][1]
             self.trace = p[np.linspace(0, len(p) - 1, min(len(p), TRACE_POINTS)).astype(int)]
@@ -237,7 +248,7 @@ def table_row(key: str, label: str, rec: Recording) -> tuple[str, str]:
     """A run's row in the printed table (every column) and in the merged file's (seven, to fit the left third of
     a 1366-pixel screen: the label, controller, preset and model, span, RMS errors and what went wrong)."""
     s, m = rec.settings, rec.metrics()
-    t = rec.series.get("/errors/position", (np.zeros(1),))[0]
+    t = rec.span() or (0.0, 0.0)
     o = "-" if m["rms_orientation"] is None else f"{m['rms_orientation']:.6f}"
     full = (f"| {key} | {label} | {s['controller']} {s.get('controller_name', '')} | {s['preset']} "
             f"| {s.get('params')} | {t[0]:.3f} | {t[-1]:.3f} | {1e3 * m['rms_position_m']:.3f} | {o} "

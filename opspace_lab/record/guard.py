@@ -29,8 +29,8 @@ def _inside(folder: Path, entry) -> bool:
 
 def reads_to(rec) -> float | None:
     """The sim time [s] of a recording's last control step read (its position errors); None: none read."""
-    t = rec.series.get("/errors/position", (None,))[0]
-    return float(t[-1]) if t is not None and len(t) else None
+    span = rec.span()
+    return None if span is None else span[1]
 
 
 def cut_short(rec, end: float | None = None) -> str:
@@ -41,7 +41,7 @@ def cut_short(rec, end: float | None = None) -> str:
         return ""
     last = reads_to(rec)
     if end is None and not rec.settings.get("live") and last is not None and "duration" in rec.settings:
-        first = float(rec.series["/errors/position"][0][0])
+        first = rec.span()[0]
         end = first + float(rec.settings["duration"])
     upto = "no control step" if last is None else f"{last:.3f} s of sim time"
     step = 0.5 / float(rec.settings.get("control_rate") or 1080.0)  # [s] half a control step: the same time

@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 from rerun.chunk import RrdReader
 
+from . import blocks as _blocks
 from ._rerun_compat import torn_prefix, warned_no_footer
 from .guard import cut_short, segment_file
 
@@ -23,6 +24,12 @@ METRICS = ("/errors/position", "/errors/orientation", "/flags/saturated")
 # The layout before segments (opspace-lab 0.1 of the first round) kept each error's norm apart: read as the norm
 OLD_NORMS = {"/errors/position": "/errors/position/norm", "/errors/orientation": "/errors/orientation/norm"}
 NORM = -1  # the column of an error series that holds its norm: (x, y, z, norm), or (norm,) read with norms_only
+ERROR_STATS = "ErrorBlock:stats"  # the errors' block statistics (blocks.py), beside their samples since issue 43
+
+
+def stats_key(entity: str) -> str:
+    """Where Recording.series keeps an error series' block statistics (blocks.STATS, one row per sample row)."""
+    return f"{entity}:stats"
 
 
 @dataclass
@@ -51,23 +58,65 @@ class Recording:
         start (so that segments overlay from their starts)."""
         return float(self.settings.get("t_origin", 0.0))
 
+    @property
+    def rate(self) -> float:
+        return float(self.settings.get("control_rate") or 1080.0)
+
+    def span(self, entity: str = "/errors/position") -> tuple[float, float] | None:
+        """(first, last) sim time [s] of the control steps an error series covers (its blocks' last steps
+        counted); None: none recorded."""
+        t = self.series.get(entity, (np.zeros(0),))[0]
+        if not len(t):
+            return None
+        stats = self.series.get(stats_key(entity))
+        return float(t[0]), float(_blocks.ends(t, stats[1], self.rate)[-1] if stats is not None else t[-1])
+
+    def extent(self) -> tuple[float, float]:
+        """span() of the position errors, or a ValueError naming the file where it holds none (a fork or a
+        replay starts from a recorded run)."""
+        span = self.span()
+        if span is None:
+            raise ValueError(f"{self.path}: no control steps recorded (no /errors/position rows)")
+        return span
+
+    def steps(self, entity: str = "/errors/position") -> int:
+        """The control steps an error series covers (its rows, or its blocks' steps)."""
+        stats = self.series.get(stats_key(entity))
+        if stats is not None:
+            return int(np.sum(stats[1][:, _blocks.STEPS]))
+        return len(self.series.get(entity, ((),))[0])
+
+    def _rms_of(self, entity: str, lo: float, hi: float, whole: bool) -> tuple[float, int]:
+        """(RMS of |e|, control steps) of an error series over [lo, hi] (whole: all of it); from the blocks'
+        statistics where the file has them (exact at block starts: blocks.sums), else its samples."""
+        t, e = self.series[entity]
+        stats = self.series.get(stats_key(entity))
+        if stats is not None:
+            lo, hi = (-np.inf, np.inf) if whole else (lo, hi)
+            total, n = _blocks.sums(t, stats[1], e[:, NORM], self.rate, lo, hi)
+            return (float(np.sqrt(total / n)) if n else float("nan")), n
+        a, b = (0, len(t)) if whole else _span(t, lo, hi)
+        return _rms(e[a:b, NORM]), b - a
+
     def metrics(self, lo: float | None = None, hi: float | None = None) -> dict:
         """RMS errors recomputed from the recorded errors over the task's window (Tables 1 and 2), or over
-        [lo, hi] of sim time (the series are sorted in time: a window is a slice, no copy)."""
+        [lo, hi] of sim time (the series are sorted in time: a window is a slice, no copy); of every control
+        step, from the errors' block statistics (blocks.py) or, in a file before them, the samples."""
         w_lo, w_hi = self.settings.get("window", [0.0, np.inf])
         lo, hi = (w_lo if lo is None else lo), (w_hi if hi is None else hi)
-        t, e = self.series.get("/errors/position", (np.zeros(0), np.zeros((0, 4))))
-        a, b = _span(t, lo, hi)
-        if a == b and (lo, hi) == (w_lo, w_hi):  # a run cut shorter than its window: all of it
-            a, b = 0, len(t)
-        out = {"samples": b - a, "sim_time_s": float(t[-1]) if len(t) else 0.0,
-               "rms_position_m": _rms(e[a:b, NORM]), "rms_orientation": None}
+        window = (lo, hi) == (w_lo, w_hi)
+        span = self.span()
+        out = {"samples": 0, "sim_time_s": span[1] if span else 0.0, "rms_position_m": float("nan"),
+               "rms_orientation": None}
+        if span is not None:
+            out["rms_position_m"], out["samples"] = self._rms_of("/errors/position", lo, hi, False)
+            if out["samples"] == 0 and window:  # a run cut shorter than its window: all of it
+                out["rms_position_m"], out["samples"] = self._rms_of("/errors/position", lo, hi, True)
         if "/errors/orientation" in self.series:
-            t_o, e_o = self.series["/errors/orientation"]
-            a, b = _span(t_o, lo, hi)
-            if a == b and (lo, hi) == (w_lo, w_hi):
-                a, b = 0, len(t_o)
-            out["rms_orientation"] = _rms(e_o[a:b, NORM])
+            rms_o, n_o = self._rms_of("/errors/orientation", lo, hi, False)
+            if n_o == 0 and window:
+                rms_o, n_o = self._rms_of("/errors/orientation", lo, hi, True)
+            out["rms_orientation"] = rms_o
         sat_t, _ = self.series.get("/flags/saturated", (np.zeros(0), np.zeros((0, 1))))
         a, b = _span(sat_t, lo, hi)
         out["saturated"] = b - a  # sparse rows: one per control step with a clipped torque
@@ -77,10 +126,10 @@ class Recording:
 
     def intervals(self) -> list[tuple[float, float, str]]:
         """The run split at its events (gain edits, drags, pushes...): (start, end, the event that opened it)."""
-        t = self.series.get("/errors/position", (np.zeros(1),))[0]
-        if not len(t):
+        span = self.span()
+        if span is None:
             return []
-        t0, t1 = float(t[0]), float(t[-1])
+        t0, t1 = span
         marks = [(ti, text) for ti, _, text in self.events if t0 < ti < t1 and not text.startswith("end")]
         starts = [(t0, "start")] + marks
         return [(a, starts[i + 1][0] if i + 1 < len(starts) else t1, text) for i, (a, text) in enumerate(starts)]
@@ -100,8 +149,13 @@ def _ns_to_s(col: pa.Array) -> np.ndarray:
 
 
 def _values(col: pa.Array, rows: int) -> np.ndarray:
-    """A list column of equal-width rows as a (rows, width) float array, without Python objects."""
+    """A list column of equal-width rows as a (rows, width) float array, without Python objects (a list of
+    fixed-size binary values, the errors' block statistics: little-endian float64s)."""
     flat = col.flatten()
+    if pa.types.is_fixed_size_binary(flat.type):
+        w = flat.type.byte_width
+        raw = np.frombuffer(flat.buffers()[1], dtype=np.uint8)[flat.offset * w:(flat.offset + len(flat)) * w]
+        return np.frombuffer(raw.tobytes(), dtype="<f8").astype(float).reshape(rows, -1)
     while pa.types.is_list(flat.type) or pa.types.is_fixed_size_list(flat.type):
         flat = flat.flatten()
     # a copy: a zero-copy view would keep the chunk's whole Arrow memory alive for as long as the series
@@ -264,7 +318,7 @@ class _Parts:
     def joined(self):
         """(times, values, rows) of each entity and the wall clock, as _fill's arrays."""
         t = {e: np.concatenate(x) for e, x in self.t.items()}
-        v = {e: np.concatenate(x) for e, x in self.v.items()}
+        v = {e: np.concatenate(x) for e, x in self.v.items()}  # with the errors' statistics (stats_key)
         walls = np.concatenate(self.walls) if self.walls else np.zeros(0)
         return t, v, {e: len(x) for e, x in t.items()}, walls
 
@@ -305,14 +359,19 @@ def _fill(reader, store, content, rows: dict[str, int] | None, wall: bool, norms
             v = _values(batch.column("Scalars:scalars"), k)
             if norms_only and entity.startswith("/errors/"):
                 v = v[:, NORM:]
+            st = _values(batch.column(ERROR_STATS), k) if ERROR_STATS in names else None
             if parts is not None:
                 parts.add(entity, _ns_to_s(batch.column("sim_time")), v, batch, wall)
+                if st is not None:
+                    parts.v.setdefault(stats_key(entity), []).append(st)
                 continue
             if entity not in t_of:
                 t_of[entity], v_of[entity], at[entity] = np.empty(rows[entity]), np.empty((rows[entity], v.shape[1])), 0
             i = at[entity]
             t_of[entity][i:i + k] = _ns_to_s(batch.column("sim_time"))
             v_of[entity][i:i + k] = v
+            if st is not None:
+                v_of.setdefault(stats_key(entity), np.empty((rows[entity], st.shape[1])))[i:i + k] = st
             if wall and "wall_time" in names and entity in ("/errors/position", OLD_NORMS["/errors/position"]):
                 walls[i:i + k] = _ns_to_s(batch.column("wall_time"))
             at[entity] = i + k
@@ -330,13 +389,16 @@ def _fill(reader, store, content, rows: dict[str, int] | None, wall: bool, norms
     shared = None
     for entity in t_of:
         t, v = t_of[entity][:at[entity]], v_of[entity][:at[entity]]
+        st = v_of[stats_key(entity)][:at[entity]] if stats_key(entity) in v_of else None
         if len(t) > 1 and not np.all(t[1:] >= t[:-1]):
             order = np.argsort(t, kind="stable")
-            t, v = t[order], v[order]
+            t, v, st = t[order], v[order], (None if st is None else st[order])
         if shared is not None and len(shared) == len(t) and np.array_equal(shared, t):
             t = shared  # the error series share their rows: one time array for them
         shared = t if entity.startswith("/errors/") else shared
         series[entity] = (t, v)
+        if st is not None:
+            series[stats_key(entity)] = (t, st)
     return series, (np.sort(walls) if len(walls) else walls), events, props
 
 
@@ -397,7 +459,7 @@ def inspect_text(rec: Recording) -> str:
         + (f"   knobs: {s['knobs']}" if s.get("knobs") else ""),
         f"rates       control {s.get('control_rate')} Hz, physics {_num(s.get('physics_rate')):.0f} Hz",
         "gains       " + ", ".join(f"{k}={_fmt(g[k])}" for k in ("Kp", "Kd", "Ko", "Ka", "alpha") if k in g),
-        f"samples     {len(rec.series.get('/errors/position', ([],))[0])} control steps to {m['sim_time_s']:.3f} s of "
+        f"samples     {rec.steps()} control steps to {m['sim_time_s']:.3f} s of "
         f"sim time, {m['samples']} in the RMS window" + (f"   ({short})" if short else ""),
         f"RMS position error     {m['rms_position_m']:.6f} m  ({1e3 * m['rms_position_m']:.3f} mm)" + _window(s),
     ]
@@ -487,14 +549,14 @@ def _indexed_segment(folder: Path, index: Path, g: dict, notes: list[str]) -> di
 def _file_segment(f: Path, notes: list[str], end: float | None = None) -> dict:
     """A segment's row from its file's own settings and errors (a note for one that is not whole)."""
     rec = read_recording(f, views=False, norms_only=True)
-    t = rec.series.get("/errors/position", (np.zeros(1),))[0]
+    span = rec.span()
     short = cut_short(rec, end)
     if short:
         notes.append(f"note        {f.name}: {short}")
     return {"file": f.name, "task": rec.settings["task"], "controller": rec.settings["controller"],
             "controller_name": rec.settings.get("controller_name", ""), "preset": rec.settings["preset"],
-            "t_start": float(t[0]) if len(t) else 0.0, "t_end": float(t[-1]) if len(t) else 0.0,
-            "rms_position_m": rec.metrics()["rms_position_m"] if len(t) else None,
+            "t_start": span[0] if span else 0.0, "t_end": span[1] if span else 0.0,
+            "rms_position_m": rec.metrics()["rms_position_m"] if span else None,
             "started_by": rec.settings.get("started_by", "?")}
 
 

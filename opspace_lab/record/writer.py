@@ -6,15 +6,21 @@ loop keeps every row in its own log anyway; every SEND_PERIOD of wall time it ha
 which sends them as Arrow batches (one chunk per entity) and flushes the file, so a killed process loses at most
 that much. The 3D scene (link poses, hand trace) is buffered at POSE_RATE and sent with the same batches.
 
-Rates, so that an hour of live session stays under 1 GB: the errors at every control step, sent every
-SEND_PERIOD; joints, hand and null space at SERIES_RATE, link poses at POSE_RATE, pushes and torque saturation
-at every control step where they happen (sparse rows), all sent every SCENE_PERIOD (each chunk costs about 1 kB
-of framing, so the slow series go in fewer, longer chunks). The file's settings say the rates.
+Rates (issue 43: an arm-hour of live session about 0.2 GB, a third of what the errors at the control rate took):
+the errors at ERROR_RATE, each row a block of control steps with its first sample and the block's statistics
+(blocks.py: min, max, sum of squares and steps of |e|, so that the RMS errors and compare's peaks are those of
+every control step), sent every SEND_PERIOD; joints, hand and null space at SERIES_RATE, link poses at POSE_RATE
+(the lab's own 3D view's rate), pushes and torque saturation at every control step where they happen (sparse
+rows), all sent every SCENE_PERIOD (each chunk costs about 1 kB of framing, so the slow series go in fewer, longer
+chunks). The file's settings say the rates.
 
 Entity layout (all vectors in world coordinates, SI units):
 
-    /errors/position                       (4,) p_d - p [m] and |p_d - p|      every control step, wall_time
-    /errors/orientation                    (4,) e_o of eq. (72) and |e_o|      every control step (orientation tasks)
+    /errors/position                       (4,) p_d - p [m] and |p_d - p| of a block's first step, and
+                                           ErrorBlock:stats (4,) its min, max, sum of squares, steps of |p_d - p|
+                                                                                 ERROR_RATE and at each cut, wall_time
+    /errors/orientation                    (4,) e_o of eq. (72) and |e_o|, and its ErrorBlock:stats
+                                                                                 the same rows (orientation tasks)
     /joints/{q, qd, tau_cmd, tau}          (n,)                                  SERIES_RATE
     /hand/{position, target}               (3,)                                  SERIES_RATE
     /nullspace/{posture_error, elbow}      q - q_rest [rad], elbow position [m]  SERIES_RATE
@@ -47,25 +53,27 @@ import rerun.blueprint as rrb
 
 from ._rerun_compat import save_with_blueprint, sweep_orphaned_streams
 from ._rerun_compat import set_aside as _set_aside
+from .blocks import STATS, Blocks
 from .metrics import RunningRms
 
 if TYPE_CHECKING:
     from ..model.geometry import VisualGeom
 
 APP_ID = "opspace_lab"
-SEND_PERIOD = 0.15  # [s] wall: the errors are sent and the file flushed at least this often. Each send costs
-#                    ~0.2 ms whatever its length, so batches are made as long as the 0.25 s loss bound allows:
-#                    a killed run loses at most SEND_PERIOD of errors plus one send.
-SCENE_PERIOD = 1.0  # [s] wall: the slower series (joints, hand, null space, pushes, saturation, 3D scene) are
-#                    sent this often: a killed run loses at most this much of them
+SEND_PERIOD = 1.0  # [s] wall: the errors are sent and the file flushed at least this often: a killed run loses at
+#                   most this much of them. Each chunk costs about 1.2 kB of framing whatever its rows (measured,
+#                   issue 43): at 0.15 s the errors' framing alone was 0.1 GB an arm-hour
+SCENE_PERIOD = 3.0  # [s] wall: the slower series (joints, hand, null space, pushes, saturation, 3D scene: some 25
+#                    entities, a chunk each) are sent this often: a killed run loses at most this much of them
 FLUSH_TIMEOUT = 10.0  # [s] the longest a flush may wait on the file: a disk that fails (full, gone) can wedge
 #                     rerun's file writer, and a flush without a limit would then block the run forever
-SERIES_RATE = 60.0  # [Hz] sim time, joints, hand and null-space series (the errors keep the control rate)
-POSE_RATE = 60.0  # [Hz] sim time, link poses and 3D markers
+ERROR_RATE = 60.0  # [Hz] sim time, the errors' rows (blocks of control steps: nothing the RMS or a peak needs lost)
+SERIES_RATE = 30.0  # [Hz] sim time, joints, hand and null-space series: forks start from a row of them
+POSE_RATE = 30.0  # [Hz] sim time, link poses and 3D markers: the lab's own 3D view of one arm (live.pacing)
 TRACE_RATE = 10.0  # [Hz] sim time, hand-trace strips
 TRACE_WINDOW = 8.0  # [s] of hand trace drawn behind the hand
 MAX_RECORDING_GB = 15.0  # the default disk budget of a live session's recordings: an arm-hour on an orientation
-#                         task is about 0.70 GB (measured, issue 43), so a two-hour lecture of eight arms, 11 GB
+#                         task is about 0.17 GB (measured, issue 43), so a two-hour lecture of eight arms, 3 GB
 TRACE_COLOR = (230, 90, 30)
 AXIS_COLORS = [(214, 39, 40), (44, 160, 44), (31, 119, 180), (20, 20, 20)]  # x, y, z red green blue; the norm black
 JOINT_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
@@ -224,6 +232,9 @@ def arrow_batch(t: np.ndarray, columns, wall: np.ndarray | None = None) -> pa.Re
     if wall is not None:
         arrays.append(pa.Array.from_buffers(next(fields).type, k, [None, pa.py_buffer(_ns(wall))]))
     for (_, _, _, _, values, vector), field in zip(columns, fields):
+        if vector == "stats":  # one struct of the named statistics per row (_error_stats)
+            arrays.append(_stats_array(field.type, values))
+            continue
         w = values.shape[1]
         flat = np.ascontiguousarray(values, dtype=np.float32 if vector else np.float64).ravel()
         inner = pa.Array.from_buffers(field.type.value_type if not vector else field.type.value_type.value_type,
@@ -246,17 +257,42 @@ def _schema(columns: tuple, wall: bool) -> pa.Schema:
     if wall:
         fields.append(pa.field("wall_time", pa.timestamp("ns"), metadata={**idx, b"rerun:index_name": b"wall_time"}))
     for entity, archetype, component, ctype, w, vector in columns:
-        kind = (pa.list_(pa.list_(pa.field("item", pa.float32(), nullable=False), w)) if vector
+        kind = (pa.list_(pa.binary(8 * len(STATS))) if vector == "stats"
+                else pa.list_(pa.list_(pa.field("item", pa.float32(), nullable=False), w)) if vector
                 else pa.list_(pa.float64()))
         fields.append(pa.field(f"/{entity}:{component}", kind, metadata={
-            b"rerun:kind": b"data", b"rerun:archetype": f"rerun.archetypes.{archetype}".encode(),
-            b"rerun:component": component.encode(), b"rerun:component_type": f"rerun.components.{ctype}".encode(),
+            b"rerun:kind": b"data", b"rerun:archetype": _qualified("archetypes", archetype),
+            b"rerun:component": component.encode(), b"rerun:component_type": _qualified("components", ctype),
             b"rerun:entity_path": f"/{entity}".encode()}))
     return pa.schema(fields)
 
 
+def _qualified(kind: str, name: str) -> bytes:
+    """rerun's own archetype or component type ("Scalars": rerun.archetypes.Scalars), or the lab's own, named in
+    full ("opspace_lab.ErrorBlock")."""
+    return (name if "." in name else f"rerun.{kind}.{name}").encode()
+
+
 def _scalars(entity: str, values: np.ndarray):
     return (entity, "Scalars", "Scalars:scalars", "Scalar", values, False)
+
+
+ERROR_STATS = "ErrorBlock:stats"  # the errors' block statistics (blocks.STATS), a component of the lab's own
+
+
+def _error_stats(entity: str, stats: np.ndarray):
+    """The errors' block statistics (blocks.STATS, float64 little-endian, in that order) as one 32-byte value a
+    row: a type rerun's viewer does not plot (it drew a list of floats, and even a struct's fields, as more lines
+    in the error plot, measured: the steps, 18, set its scale)."""
+    return (entity, "opspace_lab.ErrorBlock", ERROR_STATS, "opspace_lab.ErrorStats", stats, "stats")
+
+
+def _stats_array(kind: pa.DataType, values: np.ndarray) -> pa.Array:
+    """(K, 4) statistics as rerun's list column of one fixed-size binary value per row."""
+    k = len(values)
+    raw = np.ascontiguousarray(values, dtype="<f8")
+    inner = pa.Array.from_buffers(kind.value_type, k, [None, pa.py_buffer(raw)])
+    return pa.Array.from_buffers(kind, k, [None, pa.py_buffer(np.arange(k + 1, dtype=np.int32))], children=[inner])
 
 
 def _log_geoms(rec: rr.RecordingStream, path: str, geoms: list[VisualGeom]) -> None:
@@ -300,9 +336,15 @@ class RunRecorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.every = max(1, int(round(control_rate / SERIES_RATE)))  # control rows per SERIES_RATE row
+        every_error = max(1, int(round(control_rate / ERROR_RATE)))  # control rows per block of the errors
+        window = [float(w) for w in settings.get("window", [])[:2] if abs(float(w)) < 1e8]
+        self._blocks = Blocks(every_error, control_rate, cuts=window)  # blocks start at the window's bounds
         self.bodies = list(bodies)
         settings = dict(settings, bodies=self.bodies, orientation=orientation, series_rates={
-            "errors": control_rate, "joints, hand, nullspace": control_rate / self.every, "world": POSE_RATE,
+            "errors": control_rate / every_error, "error blocks": every_error,
+            "error stats": f"{ERROR_STATS}: {', '.join(STATS)} of the norm over each row's control steps",
+            "error cuts": "a row also starts at each event and at the window's bounds",
+            "joints, hand, nullspace": control_rate / self.every, "world": POSE_RATE,
             "perturbation, flags": "every control step where a push acts or a torque is clipped"})
         center = settings.get("task_center")
         if center is None and target_path is not None:
@@ -378,14 +420,15 @@ class RunRecorder:
         self._rms_p.add(e_p)
         self._t0 = float(t[0]) if self._t0 is None else self._t0
         self._t1 = float(t[-1])
-        self.rec.send_record_batch(arrow_batch(t, [_scalars("errors/position", np.c_[e_p, n_p])], wall=wall))
+        errors = [np.c_[e_p, n_p]]
         if self.orientation:
             from ..model.spatial import orientation_errors
 
             e_o = orientation_errors(rows["quat_target"], rows["quat"])  # eq. (72)
             n_o = np.sqrt(np.sum(e_o**2, axis=1))
             self._rms_o.add(e_o)
-            self.rec.send_record_batch(arrow_batch(t, [_scalars("errors/orientation", np.c_[e_o, n_o])]))
+            errors.append(np.c_[e_o, n_o])
+        self._send_blocks(self._blocks.add(t, np.asarray(wall, float), errors))
         dec = np.nonzero((self._rows + np.arange(K)) % self.every == 0)[0]
         self._rows += K
         if len(dec):
@@ -410,6 +453,16 @@ class RunRecorder:
         else:
             self._flush()
         self._last_send = self._clock()
+
+    def _send_blocks(self, blocks: tuple | None) -> None:
+        """The errors' whole blocks (blocks.Blocks): each row its first sample (what the viewer plots) and its
+        statistics, the position's with the wall clock of its first step."""
+        if blocks is None:
+            return
+        t, wall, series = blocks
+        for entity, (first, stats), clock in zip(("errors/position", "errors/orientation"), series, (wall, None)):
+            self.rec.send_record_batch(arrow_batch(t, [_scalars(entity, first), _error_stats(entity, stats)],
+                                                   wall=clock))
 
     def pose_due(self, t: float) -> bool:
         return t >= self.next_pose - 1e-12
@@ -439,7 +492,9 @@ class RunRecorder:
             self.rec.log("world/push", rr.Arrows3D(origins=[point], vectors=[force * 0.005], colors=[[220, 30, 30]]))
 
     def event(self, t: float, text: str, level: str = "INFO") -> None:
-        """A text log entry at sim time t (controller or gain change, push, divergence, reset, ...)."""
+        """A text log entry at sim time t (controller or gain change, push, divergence, reset, ...); the errors'
+        next block starts there (the RMS between events is exact)."""
+        self._blocks.cut(t)
         self.rec.set_time("sim_time", duration=t)
         self.rec.log("events", rr.TextLog(text, level=level))
 
@@ -503,6 +558,7 @@ class RunRecorder:
         rec = self.rec
         try:
             if not self.failed:
+                self._send_blocks(self._blocks.flush())
                 self._send_scene()
                 if summary is not None:
                     rec.send_property("summary", rr.AnyValues(**_flat(summary)))

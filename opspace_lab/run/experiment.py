@@ -305,7 +305,7 @@ def fork_start(spec: str, task: str | None = None) -> tuple[dict, dict, PushRepl
                          views=False, norms_only=True)
     start = state_at(rec, t)
     s = rec.settings
-    t_end = float(rec.series["/errors/position"][0][-1])
+    t_end = rec.extent()[1]  # the last control step recorded
     if task is not None and task != s["task"]:
         start["task_start"] = start["t"]
     start.update({"from": f"{Path(path).name}@{start['t']:.6f}", "t_origin": rec.t_origin, "t_end": t_end,
@@ -329,9 +329,9 @@ def push_replay(path: str | Path) -> tuple[PushReplay, dict, dict]:
     p = recorded_pushes(rec)
     if not len(p["t"]):
         raise ValueError(f"{path}: no pushes or drags recorded to replay")
-    t = rec.series["/errors/position"][0]
-    start = state_at(rec, float(t[0]))
-    start.update({"t_origin": rec.t_origin, "t_end": float(t[-1]),
+    t = rec.extent()  # the first and last control steps recorded
+    start = state_at(rec, t[0])
+    start.update({"t_origin": rec.t_origin, "t_end": t[1],
                   "window": rec.settings.get("window", [0.0, 1e9])})
     replay = PushReplay(p["t"], p["link"], p["local"], p["force"], p["dt"], source=Path(path).name)
     return replay, start, rec.settings
