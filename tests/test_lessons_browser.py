@@ -16,7 +16,7 @@ from opspace_lab.lessons import LESSONS, get_lesson
 from opspace_lab.lessons.live import syllabus
 from opspace_lab.live import commands
 from opspace_lab.server._viser_compat import handle_uuid
-from tests.support import free_port, until
+from tests.support import free_port, shows, until
 
 pytestmark = pytest.mark.browser  # run alone, after the rest (pyproject.toml: markers)
 
@@ -32,17 +32,6 @@ if not (shutil.which(CHROMIUM) and __import__("importlib").util.find_spec("playw
     pytest.skip(f"no {CHROMIUM} or playwright here (CI installs both)", allow_module_level=True)
 
 PANEL_TEXT = "() => document.body.innerText"
-
-
-async def _shows(page, text: str, seconds: float = 120.0) -> None:
-    """Wait until the page's text holds `text` (the panel's markdown is rendered in pieces)."""
-    loop = asyncio.get_running_loop()
-    end = loop.time() + seconds
-    while loop.time() < end:
-        if text in await page.evaluate(PANEL_TEXT):
-            return
-        await page.wait_for_timeout(250)
-    raise AssertionError(f"the page never showed {text!r}")
 
 
 def test_a_lesson_steps_through_on_every_page_and_each_step_is_its_own_segments(tmp_path):
@@ -70,15 +59,15 @@ def test_a_lesson_steps_through_on_every_page_and_each_step_is_its_own_segments(
                     await teacher.get_by_role("button", name="Next", exact=True).click()
                     assert await until(lambda: lab.snapshot().status.course.step == i + 1, 120)
                 for page in pages:
-                    await _shows(page, f"step {i + 1} of {len(lesson.steps)}")
-                    await _shows(page, step.question)
-                    await _shows(page, "held at its start")  # the step waits for the class (issue 40)
+                    await shows(page, f"step {i + 1} of {len(lesson.steps)}")
+                    await shows(page, step.question)
+                    await shows(page, "held at its start")  # the step waits for the class (issue 40)
                     assert step.claims[0].text not in await page.evaluate(PANEL_TEXT)  # predicted first
                 assert lab.t == 0.0 and lab.paused
                 await teacher.get_by_role("button", name="Run the step", exact=True).click()
                 assert await until(lambda: len(app.scenes) == len(step.controllers) and lab.t > 1.0, 120)
                 for page in pages:
-                    await _shows(page, step.claims[0].text)  # what the class should see, once it runs
+                    await shows(page, step.claims[0].text)  # what the class should see, once it runs
                 question = await student.get_by_text(step.question, exact=False).first.bounding_box()
                 nxt = await teacher.get_by_role("button", name="Next", exact=True).bounding_box()
                 seen[i] = (question, nxt, len(lab.arms), len(app.gate.controls[handle_uuid(app.arm)][0].options))

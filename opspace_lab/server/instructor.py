@@ -93,7 +93,8 @@ class Instructor:
             gui.add_html(masked(handle_uuid(field)))  # discs for what is typed (a style, nothing shown)
         self.fields[client.client_id] = (field, button, note)
         self.folders[client.client_id] = folder
-        self.gate.own[client.client_id] = {handle_uuid(field): "text", handle_uuid(button): "button"}
+        own = self.gate.own.setdefault(client.client_id, {})  # beside the page's vote buttons (server.vote)
+        own.update({handle_uuid(field): "text", handle_uuid(button): "button"})
 
         @button.on_click
         def _(event) -> None:
