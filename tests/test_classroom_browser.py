@@ -72,6 +72,25 @@ def _hued(img: np.ndarray, colour, box) -> int:
     return int(((size > 12) & (cos > 0.95)).sum())
 
 
+def _palette_counts(img: np.ndarray, box, tol: float = 25.0) -> dict:
+    """Per controller, the coloured pixels inside box (max - min channel over 40: not the white card, the grey
+    pedestals or the sky) nearest its colour's blend with white (the segment from the colour to white, within `tol`
+    in RGB): a card's text and border, drawn in its colour and blended with white at their edges as the picture is
+    filtered, count for their own controller (orange and brown share a hue, not a segment)."""
+    x0, y0, x1, y1 = (int(round(v)) for v in box)
+    px = img[max(0, y0):max(0, y1), max(0, x0):max(0, x1)].astype(float).reshape(-1, 3)
+    px = px[px.max(axis=1) - px.min(axis=1) > 40]
+    dist = []
+    for c in CONTROLLERS.values():
+        c = np.asarray(c, float)
+        v = 255.0 - c
+        t = np.clip((px - c) @ v / (v @ v), 0.0, 1.0)
+        dist.append(np.linalg.norm(px - (c + t[:, None] * v), axis=1))
+    d = np.array(dist).reshape(len(CONTROLLERS), -1)
+    best, near = d.argmin(axis=0), d.min(axis=0) < tol
+    return {k: int(((best == i) & near).sum()) for i, k in enumerate(CONTROLLERS)}
+
+
 # What each live plot draws, read from viser's client through its E2E testpoint (window.__viserTestpoints, which the
 # client registers for tests: each chart and its data arrays): [(title, [t, line 1, line 2, ...]), ...]
 DRAWN = ("() => Object.values((window.__viserTestpoints || {}).uplots || {}).filter(p => p.chart.root.isConnected)"
@@ -136,6 +155,20 @@ TICKS = ("() => Object.values((window.__viserTestpoints || {}).uplots || {}).fil
          ".map(p => [p.chart.root.querySelector('.u-title').textContent, p.chart.axes[1]._values, "
          "p.chart.scales.y.max])")
 READOUT = "() => (document.querySelector('.opspace-readout') || {}).textContent || ''"
+
+
+async def _readout(page, peaks) -> str:
+    """The readout's text under the plots once it reads every arm's peaks [(controller, scoring.PushPeaks)] as
+    the page formats them (plots.number, in mm), waited for (asserted within WAIT_S)."""
+    want = [f"{number(1000 * p.hand)} / {number(1000 * p.elbow)}" for _, p in peaks]
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + WAIT_S
+    text = await page.evaluate(READOUT)
+    while not all(w in text for w in want):
+        assert loop.time() < deadline, (text, want)
+        await page.wait_for_timeout(250)
+        text = await page.evaluate(READOUT)
+    return text
 
 
 async def _controls(page, kp: str) -> dict:
@@ -254,15 +287,7 @@ def lecture():
             assert await until(lambda: all(s.history.push is not None and s.history.push.done
                                            for s in lab.snapshot().arms), WAIT_S)
             m["peaks"] = [(s.status.controller, s.history.push) for s in lab.snapshot().arms]
-            want = [f"{number(1000 * p.hand)} / {number(1000 * p.elbow)}" for _, p in m["peaks"]]
-            loop = asyncio.get_running_loop()
-            deadline = loop.time() + WAIT_S
-            text = await teacher.evaluate(READOUT)
-            while not all(w in text for w in want):
-                assert loop.time() < deadline, (text, want)
-                await teacher.wait_for_timeout(250)
-                text = await teacher.evaluate(READOUT)
-            m["readout"] = text
+            m["readout"] = await _readout(teacher, m["peaks"])
             m["readout_box"] = await teacher.locator(".opspace-readout").bounding_box()
             m["ticks"] = await teacher.evaluate(TICKS)
             m["controls_push"] = await _controls(teacher, "Kp [1/s]")
@@ -327,13 +352,14 @@ def test_eight_arms_read_at_a_distance_with_the_plots_and_controls_on_one_screen
         a = arms[i]
         assert abs((x0 + x1) / 2 - (a[0] + a[2]) / 2) < 0.1 * (a[2] - a[0]), i  # over its own arm
         assert a[1] > y1 - 0.05 * (y1 - y0)  # above its arm
-        # its card (text and border) in its controller's colour, unlit: counted by hue in the card's box (a pixel's
-        # colour less its grey; the card's edges blend with white and the scene as the picture is filtered, which
-        # an exact-colour count within 40 missed: 90 of 100 pixels once), and more than any other controller's
-        hues = {k: _hued(img, c, (x0, y0, x1, y1)) for k, c in CONTROLLERS.items()}
-        own = hues[controllers[i]]
-        assert own > 150 and all(own > 3 * n for k, n in hues.items() if k != controllers[i]), (i, hues)
-        assert _near(img, controller_color(controllers[i]), (x0, y0, x1, y1), tol=60) > 50, i  # and its very colour
+        # its card (text and border) in its controller's colour, unlit: its pixels nearest that colour's blend with
+        # white (the card's edges blend with white as the picture is filtered, which an exact-colour count within
+        # 40 missed: 90 of 100 pixels once), over 200 and 4x any other controller's (measured at 1366x768: 581-1801
+        # against at most 118), and of that very colour too
+        counts = _palette_counts(img, (x0, y0, x1, y1))
+        own = counts[controllers[i]]
+        assert own > 200 and all(own > 4 * n for k, n in counts.items() if k != controllers[i]), (i, counts)
+        assert _near(img, controller_color(controllers[i]), (x0, y0, x1, y1), tol=60) > 50, i
         for j in range(i):
             b = labels[j]
             assert x1 <= b[0] or b[2] <= x0 or y1 <= b[1] or b[3] <= y0, (i, j)  # never over another
@@ -387,16 +413,16 @@ def test_a_watcher_sees_one_line_that_it_watches_its_refusal_there_and_the_demo_
 
 
 def test_after_a_push_each_plot_reads_its_top_with_its_unit_and_a_readout_holds_each_arms_peaks(lecture):
-    """After the push on the instructor's page at 1366x768: each shown plot's y axis as uPlot drew it reads "0",
-    the half and the top with its unit ("50 mm"), its top at least the plot's span (hand 1 mm, elbow 5 mm); the
+    """After the push on the instructor's page at 1366x768: each shown plot's y axis as uPlot drew it reads "0"
+    and the top with its unit ("50 mm"), its top at least the plot's span (hand 1 mm, elbow 5 mm); the
     readout under the plots reads every arm's peak hand error and elbow displacement as the lab measured them
     (the fixture waits for them on the page), inside the panel with the demo's controls still on the screen;
     viser's software-WebGL note, on both pages at load, over no arm's label."""
     ticks = lecture["ticks"]
     assert sorted(title.split()[0] for title, _, _ in ticks) == ["elbow", "hand"], ticks
     for title, values, top in ticks:
-        assert values is not None and len(values) == 3 and values[0] == "0", (title, values)
-        assert values[1] == number(top / 2) and values[-1] == f"{number(top)} mm", (title, values, top)
+        assert values is not None and len(values) == 2 and values[0] == "0", (title, values)
+        assert values[-1] == f"{number(top)} mm", (title, values, top)
         assert top >= (5.0 if title.startswith("elbow") else 1.0), (title, top)
     peaks = lecture["peaks"]
     assert [c for c, _ in peaks] == [6, 2, 3, 4, 5, 6, 7, 8] or [c for c, _ in peaks] == list(range(1, 9))

@@ -1,5 +1,5 @@
 """Plots a room can read (issue 40, item 4), on synthetic histories: each plot's y axis from 0 to a round top at
-least its minimum span (hand error 1 mm, orientation 1 deg, elbow 5 mm), ticked with numbers and the top's unit,
+least its minimum span (hand error 1 mm, orientation 1 deg, elbow 5 mm), ticked at 0 and the top with its unit,
 so a 0.007-0.06 mm ripple is drawn near the bottom and never at full height; and after a push a readout per arm of
 the peak hand error and elbow displacement it caused, which stays until the next push."""
 
@@ -53,8 +53,8 @@ def test_a_round_top_at_least_the_span_and_ten_percent_over_the_peak():
     assert next_top(5.0, 4.6, 5.0) == 10.0
     assert next_top(10.0, 4.4, 5.0) == 10.0  # 1.1 x 4.4 = 4.84 > 0.8 x 5
     assert next_top(10.0, 3.6, 5.0) == 5.0  # 3.96 <= 4
-    assert y_axis(5.0, "mm")[1]["values"] == ("0", "2.5", "5 mm") and y_axis(5.0, "mm")[1]["splits"] == (0, 2.5, 5)
-    assert y_axis(0.5, "deg")[1]["values"] == ("0", "0.25", "0.5 deg")
+    assert y_axis(5.0, "mm")[1]["values"] == ("0", "5 mm") and y_axis(5.0, "mm")[1]["splits"] == (0, 5)
+    assert y_axis(0.5, "deg")[1]["values"] == ("0", "0.5 deg")
 
 
 def test_a_ripple_is_drawn_near_the_bottom_and_a_push_raises_the_top_with_its_number():
@@ -75,7 +75,7 @@ def test_a_ripple_is_drawn_near_the_bottom_and_a_push_raises_the_top_with_its_nu
     plots.draw([snap(1, t, 5e-5 * np.ones_like(t), ripple), snap(5, t + 0.0, 2e-3 * np.ones_like(t), pushed)])
     new_elbow = plots.plots[2]
     assert new_elbow is not elbow and not elbow.visible  # made anew with its top (a scale set anew breaks x)
-    assert new_elbow.scales["y"]["range"] == (0, 50.0) and new_elbow.axes[1]["values"] == ("0", "25", "50 mm")
+    assert new_elbow.scales["y"]["range"] == (0, 50.0) and new_elbow.axes[1]["values"] == ("0", "50 mm")
     assert plots.plots[0].axes[1]["values"][-1] == "5 mm"  # 2 mm x 1.1 -> 5
     made = len(gui.made)
     plots.draw([snap(1, t, 5e-5 * np.ones_like(t), ripple), snap(5, t, 2e-3 * np.ones_like(t), pushed)])

@@ -4,7 +4,7 @@ the same colour in every view) named by its controller's number (one numbering: 
 same), the newest values in the legend.
 
 Readable from the back of a room: each plot's y axis runs from 0 to a round top (top_of: 1, 2 or 5 times a power
-of ten) at least its MIN_SPAN, ticked at 0, half and the top, the top's number with its unit ("5 mm"), so a
+of ten) at least its MIN_SPAN, ticked at 0 and the top, the top's number with its unit ("5 mm"), so a
 0.05 mm ripple is drawn as the flat line it is and a push's size is read off the axis; and under the plots, after
 each push or drag, a readout per arm of the peak hand error and the peak elbow displacement it caused
 (scoring.PushPeaks), which stays until the next push.
@@ -33,15 +33,15 @@ PLOTS = (("hand position error [mm]", "position_error", 1000.0, "mm", 1.0),
 TWIN_TITLE = "elbow's distance from its twin [mm]"  # the elbow plot while the ghost twins are on (live/twin.py)
 HEADROOM = 1.1  # the top is at least this much over the largest value drawn
 FALL = 0.8  # a top comes down only with the lines this far under the lower one (next_top)
-PADDING = (12, 24, 0, 0)  # [px] uPlot's padding (top, right, bottom, left): room for the top tick's number
+PADDING = (8, 24, 0, 0)  # [px] uPlot's padding (top, right, bottom, left): room for the top tick's number
 AXIS_WIDTH = 62  # [px] the y axis's values ("12.5 mm" in 12 px type)
 # A plot made anew is hidden at once and removed this long [s] after: viser drops a pending create and its remove
 # together but not a pending update (data, visibility), which then reaches a page that lags as an update of a
 # component it never had (measured in Chromium: a lesson's step changing the arms' number; 5 s was too short for a
 # page software-rendered beside another test, which lagged up to 48 s)
 RETIRE_AFTER = 60.0
-ASPECT = 4.8  # width / height of a plot: two plots, the push's readout and the demo's controls on one 1366x768
-#              screen (4.2 before the readout)
+ASPECT = 4.2  # width / height of a plot: two plots and the demo's controls on one 1366x768 screen (4.8 left a
+#              plot area 15 px tall with eight arms' two-line legends: measured in Chromium)
 # A live plot's legend shows its newest sample: uPlot's cursor starts far right of the plot (so on every data push
 # the legend reads the last index), and the plot area takes no pointer events, since a hover would move the cursor
 # and leaving the plot would blank the legend ("--") until the chart is made anew.
@@ -80,9 +80,9 @@ def number(v: float) -> str:
 
 
 def y_axis(top: float, unit: str) -> tuple:
-    """uPlot's axes (x, y) for a y axis from 0 to `top`: ticks at 0, top / 2 and top, the top's number with unit."""
-    return ({}, {"size": AXIS_WIDTH, "splits": (0.0, top / 2, top),
-                 "values": ("0", number(top / 2), f"{number(top)} {unit}")})
+    """uPlot's axes (x, y) for a y axis from 0 to `top`: ticks at 0 and the top, the top's number with its unit (a
+    plot area about 30 px tall at 1366x768 holds two labels of 12 px type, not three)."""
+    return ({}, {"size": AXIS_WIDTH, "splits": (0.0, top), "values": ("0", f"{number(top)} {unit}")})
 
 
 def readout(arms) -> str:
