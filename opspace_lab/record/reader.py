@@ -202,9 +202,9 @@ def read_recording(path: str | Path, entities: tuple[str, ...] = METRICS, views:
     they are joined without sorting copies where they are). `wall`: also the wall clock of the position-error
     rows. norms_only: of the error series keep only their norms (what the RMS errors need: a quarter of the
     memory). one_pass: one pass over the file, not two, each series' chunks kept as they come and joined at the
-    end (twice the series' memory while joining: for compare, which reads norms and the 60 Hz hand, a few MB a
-    run; rerun's reader scans the whole file in each pass). ValueError if the file is not a readable rerun file or
-    not the lab's."""
+    end (twice the series' memory while joining: for compare, which reads the errors' 60 Hz blocks and the 30 Hz
+    hand, a few MB a run; rerun's reader scans the whole file in each pass). ValueError if the file is not a
+    readable rerun file or not the lab's."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
