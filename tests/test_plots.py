@@ -1,6 +1,6 @@
-"""Plots a room can read (issue 40, item 4), on synthetic histories: each plot's y axis from 0 to a round top at
-least its minimum span (hand error 1 mm, orientation 1 deg, elbow 5 mm), ticked at 0 and the top with its unit,
-so a 0.007-0.06 mm ripple is drawn near the bottom and never at full height; and after a push a readout per arm of
+"""Plots a room can read (issue 40, item 4), on synthetic histories: each plot's y axis from 0 and at least its
+minimum span (hand error 1 mm, orientation 1 deg, elbow 5 mm), so a 0.007-0.06 mm ripple is drawn near the bottom
+and never at full height; and after a push a readout per arm of
 the peak hand error and elbow displacement it caused, which stays until the next push."""
 
 from types import SimpleNamespace
@@ -10,7 +10,7 @@ import pytest
 
 from opspace_lab.control.tasks import get_task
 from opspace_lab.live.scoring import SETTLE, History, PushDisplacement, PushPeaks
-from opspace_lab.server.plots import PLOTS, LivePlots, next_top, readout, top_of, y_axis
+from opspace_lab.server.plots import PLOTS, LivePlots, readout, y_range
 
 SPANS = {"position_error": 1.0, "orientation_error": 1.0, "elbow_displacement": 5.0}  # [mm], [deg], [mm]
 
@@ -42,44 +42,30 @@ def test_the_spans_are_the_stated_ones():
     assert {name: span for _, name, _, _, span in PLOTS} == SPANS
 
 
-def test_a_round_top_at_least_the_span_and_ten_percent_over_the_peak():
-    assert top_of(0.06, 5.0) == 5.0 and top_of(0.0, 1.0) == 1.0 and top_of(np.nan, 1.0) == 1.0
-    assert top_of(4.5, 5.0) == 5.0 and top_of(4.6, 5.0) == 10.0  # 1.1 x 4.6 = 5.06
-    assert top_of(12.3, 5.0) == 20.0 and top_of(37.0, 5.0) == 50.0 and top_of(0.95, 0.1) == 2.0
-    assert top_of(0.3, 0.1) == 0.5 and top_of(180.0, 1.0) == 200.0
+def test_each_y_range_starts_at_0_and_spans_at_least_its_span():
+    assert y_range(5.0) == {"min": {"soft": 0.0, "mode": 1, "pad": 0.0}, "max": {"soft": 5.0, "mode": 1, "pad": 0.1}}
     with pytest.raises(ValueError, match="span"):
-        top_of(1.0, 0.0)
-    # up at once, down only well under the lower top (no flicker at a boundary)
-    assert next_top(5.0, 4.6, 5.0) == 10.0
-    assert next_top(10.0, 4.4, 5.0) == 10.0  # 1.1 x 4.4 = 4.84 > 0.8 x 5
-    assert next_top(10.0, 3.6, 5.0) == 5.0  # 3.96 <= 4
-    assert y_axis(5.0, "mm")[1]["values"] == ("0", "5 mm") and y_axis(5.0, "mm")[1]["splits"] == (0, 5)
-    assert y_axis(0.5, "deg")[1]["values"] == ("0", "0.5 deg")
+        y_range(0.0)
 
 
-def test_a_ripple_is_drawn_near_the_bottom_and_a_push_raises_the_top_with_its_number():
-    """The elbow's 0.007-0.06 mm ripple before a push: the elbow plot's top stays 5 mm (the ripple at most 1.2 %
-    of its height), the hand's 0.05 mm at most 5 % of 1 mm; a 37 mm push: the elbow plot made anew at 50 mm, its
-    top tick reading "50 mm"."""
+def test_a_ripple_is_drawn_near_the_bottom_and_a_push_makes_no_plot_anew():
+    """The elbow's 0.007-0.06 mm ripple before a push: every plot's y range from 0 to at least its span (the elbow
+    5 mm: the ripple at most 1.2 % of its height, the hand's 0.05 mm at most 5 % of 1 mm); a 37 mm push changes the
+    data only (uPlot ranges over it): no plot made anew, no scale set anew (either lost a page's x range or legend)."""
     t = np.linspace(0.0, 10.0, 301)
     ripple = 1e-3 * (0.007 + 0.053 * (0.5 + 0.5 * np.sin(2 * np.pi * t)))  # [m]
     gui = Gui()
     plots = LivePlots(gui, 2, (1, 5))
     plots.draw([snap(1, t, 5e-5 * np.ones_like(t), ripple), snap(5, t, 5e-5 * np.ones_like(t), ripple)])
     hand, _, elbow = plots.plots
-    assert elbow.scales["y"]["range"] == (0, 5.0) and elbow.axes[1]["values"][-1] == "5 mm"
-    assert hand.scales["y"]["range"] == (0, 1.0) and hand.axes[1]["values"][-1] == "1 mm"
+    assert elbow.scales["y"]["range"] == y_range(5.0) and hand.scales["y"]["range"] == y_range(1.0)
     assert max(np.max(y) for y in elbow.data[1:]) / 5.0 <= 0.012
     assert max(np.max(y) for y in hand.data[1:]) / 1.0 <= 0.05
-    pushed = ripple + 0.037 * np.exp(-((t - 8.0) / 0.3) ** 2)
-    plots.draw([snap(1, t, 5e-5 * np.ones_like(t), ripple), snap(5, t + 0.0, 2e-3 * np.ones_like(t), pushed)])
-    new_elbow = plots.plots[2]
-    assert new_elbow is not elbow and not elbow.visible  # made anew with its top (a scale set anew breaks x)
-    assert new_elbow.scales["y"]["range"] == (0, 50.0) and new_elbow.axes[1]["values"] == ("0", "50 mm")
-    assert plots.plots[0].axes[1]["values"][-1] == "5 mm"  # 2 mm x 1.1 -> 5
     made = len(gui.made)
+    pushed = ripple + 0.037 * np.exp(-((t - 8.0) / 0.3) ** 2)
     plots.draw([snap(1, t, 5e-5 * np.ones_like(t), ripple), snap(5, t, 2e-3 * np.ones_like(t), pushed)])
-    assert len(gui.made) == made  # the same tops: nothing made anew
+    assert len(gui.made) == made and plots.plots[2] is elbow and elbow.visible
+    assert np.max(elbow.data[2]) == pytest.approx(37.0 + 1e3 * ripple[np.argmin(abs(t - 8.0))], rel=0.01)
 
 
 def _push_run(starts, duration=0.5, rate=30.0, until=12.0):

@@ -3,20 +3,19 @@ the elbow), each on its own axis, one line per arm in its controller's colour (r
 the same colour in every view) named by its controller's number (one numbering: the label over the arm says the
 same), the newest values in the legend.
 
-Readable from the back of a room: each plot's y axis runs from 0 to a round top (top_of: 1, 2 or 5 times a power
-of ten) at least its MIN_SPAN, ticked at 0 and the top, the top's number with its unit ("5 mm"), so a
-0.05 mm ripple is drawn as the flat line it is and a push's size is read off the axis; and under the plots, after
-each push or drag, a readout per arm of the peak hand error and the peak elbow displacement it caused
-(scoring.PushPeaks), which stays until the next push.
+Readable from the back of a room: each plot's y axis runs from 0 and spans at least its MIN_SPAN (uPlot's own
+range config, Y_RANGE: a soft maximum), so a 0.05 mm ripple is drawn as the flat line it is, and a push's size is
+read off uPlot's numbered ticks; and under the plots, after each push or drag, a readout per arm of the peak hand
+error and the peak elbow displacement it caused (scoring.PushPeaks), which stays until the next push.
 
-A new top makes the plots anew (as a rename does: _anew), their y scale fixed at (0, top) from their start: a
-plot's scale or axes set anew throws off viser's client's x range (measured in Chromium: a 1 s window near t = 1 s
-at t = 100 s); the round tops change a few times a push (its rise and its leaving the plots' 10 s)."""
+The range is fixed at the plot's creation and uPlot scales within it from the data: a plot's scale or axes set
+anew throws off viser's client's x range (measured in Chromium: a 1 s window near t = 1 s at t = 100 s), and a plot
+made anew for a new top while a page was still loading left that page's legend frozen (tests/test_browser.py:
+t = 1.782 s read at t = 116 s)"""
 
 from __future__ import annotations
 
 import html
-import math
 import time
 
 import numpy as np
@@ -31,10 +30,7 @@ PLOTS = (("hand position error [mm]", "position_error", 1000.0, "mm", 1.0),
          ("orientation error [deg]", "orientation_error", None, "deg", 1.0),
          ("elbow moved by the push [mm]", "elbow_displacement", 1000.0, "mm", 5.0))  # scoring.PushDisplacement
 TWIN_TITLE = "elbow's distance from its twin [mm]"  # the elbow plot while the ghost twins are on (live/twin.py)
-HEADROOM = 1.1  # the top is at least this much over the largest value drawn
-FALL = 0.8  # a top comes down only with the lines this far under the lower one (next_top)
-PADDING = (8, 24, 0, 0)  # [px] uPlot's padding (top, right, bottom, left): room for the top tick's number
-AXIS_WIDTH = 62  # [px] the y axis's values ("12.5 mm" in 12 px type)
+PAD = 0.1  # uPlot's padding of the range over the largest value drawn (a share of it)
 # A plot made anew is hidden at once and removed this long [s] after: viser drops a pending create and its remove
 # together but not a pending update (data, visibility), which then reaches a page that lags as an update of a
 # component it never had (measured in Chromium: a lesson's step changing the arms' number; 5 s was too short for a
@@ -55,34 +51,17 @@ def series_color(controller) -> tuple[int, int, int]:
     return controller_color(controller)
 
 
-def top_of(peak: float, span: float) -> float:
-    """The y axis's top: the least of 1, 2, 5 x 10^k at or above HEADROOM x peak and at or above span (> 0)."""
+def y_range(span: float) -> dict:
+    """uPlot's y range config: from 0 (a soft minimum, always taken), to the larger of `span` and the largest value
+    drawn plus PAD (a soft maximum, always taken: uPlot's mode 1)."""
     if not span > 0:
         raise ValueError(f"span must be > 0, got {span!r}")
-    need = max(HEADROOM * float(peak), float(span)) if np.isfinite(peak) else float(span)
-    k = math.floor(math.log10(need))
-    for m in (1.0, 2.0, 5.0, 10.0):
-        if m * 10.0 ** k >= need * (1 - 1e-12):
-            return float(m * 10.0 ** k)
-    return float(10.0 ** (k + 1))  # (not reached: 10 x 10^k >= need)
-
-
-def next_top(top: float, peak: float, span: float) -> float:
-    """The top after `top` for lines of largest value `peak`: up to top_of as soon as HEADROOM x peak passes it; down
-    only once HEADROOM x peak is below FALL of the lower top (no top flickering between two at a boundary)."""
-    new = top_of(peak, span)
-    return new if new > top or (new < top and HEADROOM * peak <= FALL * new) else top
+    return {"min": {"soft": 0.0, "mode": 1, "pad": 0.0}, "max": {"soft": float(span), "mode": 1, "pad": PAD}}
 
 
 def number(v: float) -> str:
-    """A tick's or readout's number: at most three significant digits, no trailing zeros ("0.05", "2.5", "100")."""
+    """A readout's number: at most three significant digits, no trailing zeros ("0.05", "2.5", "100")."""
     return f"{v:.3g}"
-
-
-def y_axis(top: float, unit: str) -> tuple:
-    """uPlot's axes (x, y) for a y axis from 0 to `top`: ticks at 0 and the top, the top's number with its unit (a
-    plot area about 30 px tall at 1366x768 holds two labels of 12 px type, not three)."""
-    return ({}, {"size": AXIS_WIDTH, "splits": (0.0, top), "values": ("0", f"{number(top)} {unit}")})
 
 
 def readout(arms) -> str:
@@ -113,18 +92,17 @@ class LivePlots:
         self.gui, self.arms = gui, arms
         self.controllers = tuple(controllers) or tuple(range(1, arms + 1))
         self.names = tuple(series_name(c) for c in self.controllers)
-        self.tops = [span for *_, span in PLOTS]  # each plot's y axis top, as drawn (top_of)
         self.plots = [self._plot(i) for i in range(len(PLOTS))]
         self.readout = gui.add_html("")  # under the plots: the latest push's peaks (readout)
         self._t_last = -np.inf  # the newest time drawn
         self._retired: list = []  # (plot, when) made anew: removed RETIRE_AFTER later
 
     def _plot(self, i: int, order: float | None = None, title: str | None = None):
-        unit, top, title = PLOTS[i][3], self.tops[i], title or PLOTS[i][0]
         return self.gui.add_uplot(
             data=tuple(np.zeros(2) for _ in range(self.arms + 1)), series=self._series(),
-            scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=False, range=(0, top))},
-            axes=y_axis(top, unit), cursor=LIVE_CURSOR, title=title, aspect=ASPECT, padding=PADDING, order=order)
+            scales={"x": viser.uplot.Scale(time=False, auto=True),
+                    "y": viser.uplot.Scale(auto=True, range=y_range(PLOTS[i][4]))},
+            cursor=LIVE_CURSOR, title=title or PLOTS[i][0], aspect=ASPECT, order=order)
 
     def _anew(self) -> None:
         """Every plot made anew in its place: the lab's clock went back (a rebuild starts at t = 0) or the lines were
@@ -151,15 +129,6 @@ class LivePlots:
         if controllers != self.controllers:  # made anew: viser's client loses a live plot's x range when its
             self.controllers, self.arms = controllers, len(controllers)  # series change
             self.names = tuple(series_name(c) for c in controllers)
-            self._anew()
-
-    def _rescale(self, drawn) -> None:
-        """Each plot's top to what its lines (drawn: one tuple of lines per plot) need (next_top); where one
-        changes, the plots made anew with it."""
-        tops = [next_top(top, max((float(np.max(y)) for y in lines if len(y)), default=0.0), plot[4])
-                for top, plot, lines in zip(self.tops, PLOTS, drawn)]
-        if tops != self.tops:
-            self.tops = tops
             self._anew()
 
     def draw(self, arms) -> None:
@@ -191,7 +160,6 @@ class LivePlots:
                      np.interp(t, s.history.t, getattr(s.history, name)))
                 lines.append(scale * y if scale else np.degrees(2 * np.arcsin(np.clip(y, 0.0, 1.0))))
             drawn.append(lines)
-        self._rescale(drawn)
         for plot, lines in zip(self.plots, drawn):
             plot.data = (t, *lines)
         title = TWIN_TITLE if any(s.twin_gap is not None for s in arms) else PLOTS[2][0]
