@@ -140,7 +140,8 @@ MUTANTS = (
            ((PRESETS, 'Preset("ideal", model_params="exact")',
              'Preset("ideal", model_params="exact", model_error=0.1)'),)),
     Mutant("sarcos_model_is_plant", "the sarcos preset's controller model equal to its plant (no model error)",
-           ((PRESETS, 'model_params="sl_identified",  # what', 'model_params="sl_jan2012_constrained",  # what'),)),
+           ((PRESETS, 'model_params="sl_identified",  # what', 'model_params="exact",  # what'),
+            (PRESETS, 'plant_params="sl_jan2012_constrained",  # SL', 'plant_params=None,  # SL'))),
     Mutant("sarcos_no_delay", "the sarcos preset without its one-tick delay",
            ((PRESETS, "delay=1,  # one task-servo tick", "delay=0,  # one task-servo tick"),)),
 )
@@ -230,9 +231,10 @@ def _pytest(clone: Path, cache: Path, tests, deselect=()) -> tuple[int, str]:
     return proc.returncode, proc.stdout + proc.stderr
 
 
-def _killer(output: str) -> str | None:
-    m = re.search(r"^(?:FAILED|ERROR) (\S+)", output, re.M)
-    return m.group(1) if m else None
+def _killer(output: str) -> tuple[str | None, bool]:
+    """The first failing test's id, and whether it erred (at setup: the mutant refused, not a property seen)."""
+    m = re.search(r"^(FAILED|ERROR) (\S+)", output, re.M)
+    return (m.group(2), m.group(1) == "ERROR") if m else (None, False)
 
 
 def run_mutant(mutant: Mutant, out: Path) -> dict:
@@ -254,10 +256,10 @@ def run_mutant(mutant: Mutant, out: Path) -> dict:
         result = {"name": mutant.name, "what": mutant.what, "head": head, "killer": None, "kind": None}
         for stage, tests in enumerate(selection(mutant), start=1):
             rc, output = _pytest(clone, cache, tests, RESTATED if stage == 1 else ())
-            killer = _killer(output)
+            killer, erred = _killer(output)
             if rc != 0:
                 result.update(killer=killer or f"pytest exit {rc}", stage=stage,
-                              kind=kind_of(killer) if killer else "error", tail=output[-1500:])
+                              kind=kind_of(killer) if killer and not erred else "error", tail=output[-1500:])
                 break
         result["seconds"] = round(time.monotonic() - t0)
     finally:
