@@ -9,6 +9,7 @@ import opspace_lab as osl
 from opspace_lab.live import commands
 from opspace_lab.server import serve, shutdown
 from opspace_lab.server._viser_compat import click_callbacks
+from opspace_lab.server.pointer import scaled_pointer
 from tests.conftest import LineReader, wait_for
 from tests.support import Client, free_port as _free_port
 
@@ -131,7 +132,11 @@ def test_drag_applies_a_spring_force_at_the_grabbed_point_and_release_removes_it
     np.testing.assert_allclose(sim.data.xfrc_applied[b, 3:], np.cross(point - sim.data.xipos[b], force), atol=5e-3)
     lab.post(commands.Pause(False))
     c.drag("update", "/arms/R_WR", grab, grab + np.array([0.0, 0.1, 0.0]), instance=0)
-    assert _wait(lambda: lab.arm.runner.sim._spring is not None and lab.arm.runner.sim._spring[0][1] > grab[1] + 0.05)
+    (_, _, scale), = app.pointer.drags.values()  # the spring's end moves M_PER_PX a pixel of the pointer (pointer.py)
+    end = scaled_pointer(grab, grab + np.array([0.0, 0.1, 0.0]), scale)
+    assert 0.1 < scale < 1.0 and end[1] > grab[1] + 0.01
+    assert _wait(lambda: lab.arm.runner.sim._spring is not None
+                 and np.allclose(lab.arm.runner.sim._spring[0], end, atol=1e-9))
     c.drag("end", "/arms/R_WR", grab, grab, instance=0)
     assert _wait(lambda: not sim.data.xfrc_applied.any())
     assert any(text.startswith("drag start: R_WR") for _, text in lab.arm.events)
