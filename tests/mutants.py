@@ -283,7 +283,7 @@ def report(out: Path) -> str:
     paper = sum(r["kind"] == "paper" for r in ran)
     lines.append("")
     lines.append(f"{paper} of {len(ran)} mutants run are killed by a test of a property of the paper "
-                 f"({100 * paper / max(len(ran), 1):.0f} %); {len(MUTANTS)} mutants defined.")
+                 f"({100 * paper / max(len(ran), 1):.1f} %); {len(MUTANTS)} mutants defined.")
     return "\n".join(lines)
 
 
