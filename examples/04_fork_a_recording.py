@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         other = fork(args.recording, args.at, args.controller, args.duration)
     except ValueError as err:  # not a lab recording, T outside it, an unknown controller: named
         parser.error(str(err))
-    t_rec, e_rec = rec.series["/errors/position"]  # (K,), (K, 4): x, y, z, |p_d - p| at each block's first control step (60 Hz)
+    t_rec, e_rec = rec.series["/errors/position"]  # (K,), (K, 4): x, y, z, |p_d - p|, a block's first step (60 Hz)
     t0, t1 = same.t[0], min(same.t[-1], t_rec[-1])  # where the forks and the recording overlap
     on = (t_rec >= t0 - 1e-7) & (t_rec <= t1 + 1e-7)  # the recorded rows the forks run through
     k = np.rint((t_rec[on] - t0) * same.settings["physics_rate"]).astype(int)  # their rows in a fork's log
