@@ -157,8 +157,9 @@ CONTROLLERS: dict[int, ControllerInfo] = catalog(
         "acceleration", "eqs. (43)-(46)", _TORQUE,
         does="Eqs. (43)-(46), the paper's recommendation: task feedback through M J^+, the null-space term a "
              "torque.",
-        tries="push the elbow: the hand stays on the figure 8 and the elbow gives way (a compliant null space); "
-              "under 1 it springs back stiffly."),
+        tries="push the elbow: it gives way (a compliant null space) and the hand is knocked a few cm off the "
+              "figure 8 too (eq. (48): the null space leaks into the task), back within a second; under 1 the "
+              "elbow springs back stiffly."),
     ControllerInfo(
         6, "gauss", "Gauss control (Khatib 1987)", "force", "eqs. (50)-(56)", _TORQUE,
         does="Eqs. (50)-(56): the inertia-weighted pseudo-inverse decouples the task dynamics; C + g are "
