@@ -194,6 +194,10 @@ TOKEN = "lecture-7"
 # page rendering at a tenth of its pace may spend before a test's next look): the boxes of its top line saying
 # "Refused", of the note over its view, of the status and of the Push button, each when it first appears (a
 # MutationObserver)
+SHOWN = """names => names.map(n => [...document.querySelectorAll('label, button')].some(e => e.textContent.trim()
+    === n && e.offsetParent !== null))"""  # whether each control's label or button is drawn on the page
+UNHIDE = """() => [...document.querySelectorAll('style')].filter(s => s.textContent.includes('data-with-border')
+    && s.textContent.includes('display: none')).forEach(s => s.remove())"""  # server.watching's style, removed
 SEEN = """() => { const box = e => { const r = e.getBoundingClientRect();
     return {x: r.x, y: r.y, width: r.width, height: r.height}; };
   window.__refusal = {};
@@ -256,11 +260,12 @@ def lecture():
             # the watcher's page: one line at the top, the plots and the demo's controls on its screen
             m["w_note"] = await student.get_by_text("You are watching", exact=False).first.bounding_box()
             m["w_status"] = await student.get_by_text("t = ", exact=False).first.bounding_box()
-            m["w_controls"] = await _controls(student, "Kp [1/s]")
+            m["w_controls"] = await student.evaluate(SHOWN, ["Controller", "Task", "Preset", PUSH])  # (issue 40)
             m["w_plots"] = await _plots(student)
             m["w_field"] = await student.get_by_text("Instructor token", exact=True).is_visible()
             lab.post(commands.Pause(False))
             await student.evaluate(SEEN)  # what the page shows of the refusal, as it first shows it
+            await student.evaluate(UNHIDE)  # a curious student removes the page's hiding style (issue 40)
             await student.get_by_role("button", name=PUSH).click()  # a watcher's push: refused, on its page
             seen = await (await student.wait_for_function("window.__refusal.line && window.__refusal.note && "
                                                           "window.__refusal", polling=250)).json_value()
@@ -389,14 +394,14 @@ def test_a_push_pressed_on_the_page_shows_in_the_elbow_plot_and_a_switch_keeps_t
 
 def test_a_watcher_sees_one_line_that_it_watches_its_refusal_there_and_the_demo_on_one_screen(lecture):
     """At 1366x768 with eight arms, a watcher's page: "You are watching" in one line at the top of its panel, above
-    the status; the plots and the demo's controls inside its window, as on the instructor's (the token field
-    folded below them); its press of Push is refused, said in that line and over its view on the same screen
+    the status; the plots inside its window and none of the lab's controls (issue 40: hidden on a watching page;
+    the token field folded below); with the hiding style removed by hand, its press of Push is refused, said in
+    that line and over its view on the same screen
     (nothing scrolled), on its page only, pushes nothing, and the line says "watching" again after the refusal's
     lifetime."""
     note, status = lecture["w_note"], lecture["w_status"]
     assert note["y"] < status["y"] and note["height"] < 30, note  # one line, above the status and the plots
-    for name, box in lecture["w_controls"].items():
-        assert box is not None and box["y"] + box["height"] <= 768 and box["x"] >= PANEL_LEFT[1366], (name, box)
+    assert lecture["w_controls"] == [False] * 4, lecture["w_controls"]  # none shown (issue 40)
     shown = [b for b in lecture["w_plots"] if b is not None and b["height"] > 0]
     assert len(shown) == 2 and all(status["y"] < b["y"] and b["y"] + b["height"] <= 768 for b in shown), shown
     assert not lecture["w_field"]  # folded: not in the way

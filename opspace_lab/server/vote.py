@@ -32,6 +32,7 @@ from .watching import hide_controls
 LETTERS = "ABCDEFGH"  # a choice's button: A-D for a lesson's step, up to one per arm (8) for an ad-hoc question
 VOTE_INTERVAL = 0.5  # [s] one counted press per page at most this often (a faster one is refused)
 MAX_VOTERS = 1000  # pages one question counts at most
+END = 1e6  # the order of the panel's end
 SAID_FOR = 6.0  # [s] a line under the tally (why Reveal waits) stays
 ASK = {  # an ad-hoc question's button -> (its question, how the lab's state at the reveal decides it)
     "closest to the path": ("Which arm ends closest to the path?", "closest"),
@@ -200,7 +201,7 @@ class ClassVote:
             self.lab.post(cmd.Note(f"vote closed: {poll.describe()} | {poll.tally()}"))
         if self._reveal_asked:
             self._try_reveal(snap)
-        self._pages()
+        self._pages(course is not None)
 
     def _open(self, poll: Poll) -> None:
         self.ballots.open(poll)
@@ -267,7 +268,7 @@ class ClassVote:
                 f"{poll.choices_text()}"
                 + (f"  \n*{said}*" if said and time.monotonic() < until else ""))
 
-    def _pages(self) -> None:
+    def _pages(self, lesson: bool = False) -> None:
         clients = self.server.get_clients()
         for gone in set(self.pages) - set(clients):
             self.pages.pop(gone)
@@ -277,7 +278,7 @@ class ClassVote:
             page = self.pages.setdefault(client_id, Page())
             token = self.gate.token is not None
             drives, votes = self.gate.may_drive(client_id), not (token and client_id in self.gate.drivers)
-            self._role(client, page, drives, token and not drives)
+            self._role(client, page, drives, token and not drives, lesson)
             want = poll.key if (votes and poll is not None and poll.open) else None
             if page.key != want or page.votes != votes:
                 self._predict(client, page, poll if want is not None else None)
@@ -287,8 +288,10 @@ class ClassVote:
             if page.tally is not None:
                 _set(page.tally, self._tally_text())
 
-    def _role(self, client, page: Page, drives: bool, watches: bool) -> None:
-        """A watching page's controls hidden; a driving page's tally, Reveal and ad-hoc questions."""
+    def _role(self, client, page: Page, drives: bool, watches: bool, lesson: bool) -> None:
+        """A watching page's controls hidden; a driving page's tally, Reveal and ad-hoc questions (unfolded while
+        a lesson is taught, under the lesson's card; otherwise folded at the panel's end, below the demo's controls,
+        which stay on a 1366x768 screen)."""
         gui = client.gui
         if watches and page.hidden is None:
             page.hidden = gui.add_html(hide_controls(self.controls))
@@ -296,7 +299,8 @@ class ClassVote:
             page.hidden.remove()
             page.hidden = None
         if drives and page.folder is None:
-            page.folder = gui.add_folder("Class vote", order=self.order + 0.4, expand_by_default=True)
+            page.folder = gui.add_folder("Class vote", order=self.order + 0.4 if lesson else END,
+                                         expand_by_default=lesson)
             with page.folder:
                 page.tally = gui.add_markdown(self._tally_text())
                 reveal = gui.add_button("Reveal the vote and the answer")
