@@ -36,8 +36,9 @@ PAD = 0.1  # uPlot's padding of the range over the largest value drawn (a share 
 # component it never had (measured in Chromium: a lesson's step changing the arms' number; 5 s was too short for a
 # page software-rendered beside another test, which lagged up to 48 s)
 RETIRE_AFTER = 60.0
-ASPECT = 4.2  # width / height of a plot: two plots and the demo's controls on one 1366x768 screen (4.8 left a
-#              plot area 15 px tall with eight arms' two-line legends: measured in Chromium)
+ASPECT = 4.5  # width / height of a plot: two plots, the push's readout and the demo's controls on one 1366x768
+#              screen (4.2 put Push 19 px below it once the readout showed; 4.8 left a plot area 15 px tall with
+#              eight arms' two-line legends: measured in Chromium)
 # A live plot's legend shows its newest sample: uPlot's cursor starts far right of the plot (so on every data push
 # the legend reads the last index), and the plot area takes no pointer events, since a hover would move the cursor
 # and leaving the plot would blank the legend ("--") until the chart is made anew.
@@ -77,7 +78,7 @@ def readout(arms) -> str:
         name = html.escape(series_name(c))
         cells.append(f'<span style="white-space:nowrap"><b style="color:{hex_color(series_color(c))}">&#9632; '
                      f'{name}</b> {value}</span>')
-    return (f'<div class="opspace-readout" style="font-size:12px;line-height:1.3;padding:0 10px">Push at t = {t:.1f}'
+    return (f'<div class="opspace-readout" style="font-size:11px;line-height:1.15;padding:0 10px">Push at t = {t:.1f}'
             ' s, peak hand error / elbow moved [mm]: ' + " &nbsp;".join(cells) + "</div>")
 
 
