@@ -218,7 +218,8 @@ def test_a_deeply_nested_frame_is_dropped_counted_and_never_a_traceback(lab, cap
     assert wait_for(lambda: any("only the instructor" in note.content for _, _, note in app.instructor.fields.values()))
 
 
-@pytest.mark.browser  # run alone, after the rest: a real-time factor measured beside another test worker measures it
+@pytest.mark.browser  # after the rest, and alone (realtime): a real-time factor measured beside another test
+@pytest.mark.realtime  # worker measures that worker
 @pytest.mark.parametrize("busy", [0, 4])
 def test_one_laptops_flood_costs_the_class_little(busy):
     """The issue's measure: 10 camera flooders then 700 silent websockets from one address. Quiet, the real-time
