@@ -14,8 +14,7 @@ import pytest
 from opspace_lab.live import commands
 from opspace_lab.record.palette import controller_color
 from opspace_lab.server.scene import tint
-from tests.support import free_port, until
-from tests.test_classroom_browser import (
+from tests.pages import (
     ARGS,
     ARTIFACTS,
     CHROMIUM,
@@ -32,6 +31,7 @@ from tests.test_classroom_browser import (
     _software_note,
     _still,
 )
+from tests.support import free_port, until
 
 pytestmark = pytest.mark.browser  # run alone, after the rest (pyproject.toml: markers)
 SHOTS = ("colours_1366_paused.png", "colours_1366_after_push.png")
