@@ -28,6 +28,7 @@ from websockets.exceptions import ConnectionClosed
 
 import opspace_lab as osl
 from opspace_lab.record.reader import read_recording
+from opspace_lab.record.writer import SEND_PERIOD
 from opspace_lab.live import commands
 from opspace_lab.server import serve, shutdown
 from opspace_lab.server._viser_compat import handle_uuid, live_connection, message_types
@@ -396,7 +397,7 @@ def test_a_failed_rebuild_keeps_the_run_and_its_recording_going_and_says_why(tmp
     lab.tick(100)
     params.unlink()
     runs, path = lab.arm.runs, lab.arm.recording.path
-    clock[0] += REBUILD_INTERVAL
+    clock[0] += SEND_PERIOD + REBUILD_INTERVAL  # a rebuild allowed, and the segment's rows due to be sent
     lab.post(commands.SetParams(str(params)))
     lab.tick(100)
     assert "does not exist" in lab.messages[-1] and "the run goes on as it was" in lab.messages[-1]
