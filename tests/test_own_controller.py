@@ -311,6 +311,7 @@ def test_serve_runs_a_law_arm_beside_controller_5_and_records_it(tmp_path):
     """serve --controllers 5 --law: a second arm labelled with the class name; over viser's websocket the scripted
     push lands on both; the law arm's segment records the same motion as controller 5's (07 is controller 5)."""
     from opspace_lab.record.reader import read_recording
+    from opspace_lab.record.writer import SERIES_RATE
     from opspace_lab.server import serve, shutdown
 
     app, lab, server = serve("127.0.0.1", free_port(), recordings=tmp_path, block=False,
@@ -338,7 +339,8 @@ def test_serve_runs_a_law_arm_beside_controller_5_and_records_it(tmp_path):
     assert mine.settings["law"]["class"] == "SimplifiedAcceleration" and mine.finalised
     n = min(len(five.series["/joints/q"][0]), len(mine.series["/joints/q"][0]))
     q5, q = five.series["/joints/q"][1][:n], mine.series["/joints/q"][1][:n]
-    assert n > 100 and np.ptp(q, axis=0).max() > 0.05 and np.abs(q5 - q).max() < 1e-9
+    assert n > 1.5 * SERIES_RATE  # more than 1.5 s of the joints' rows (the run is over 2 s long)
+    assert np.ptp(q, axis=0).max() > 0.05 and np.abs(q5 - q).max() < 1e-9
     assert [t for t, _, x in mine.events if x.startswith("push start")] == \
         [t for t, _, x in five.events if x.startswith("push start")]
 
