@@ -260,10 +260,12 @@ def test_a_push_given_by_hand_replays_under_the_same_controller_within_1_mm(tmp_
 
 
 def test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_reads(small_disk):
-    """Another program takes the last bytes while a segment is written: the write fails, recording stops with a
-    notice, the run goes on, and the torn file reads back up to its last whole message."""
+    """Another program takes the last bytes while a segment is written: recording stops with a notice before its
+    next send (or, should that send not fit, when it fails), the run goes on, and the file reads back all it was
+    sent before the disk filled, up to its last whole message where the file's end did not fit either."""
     lab, clock = _lab(small_disk)
     _run(lab, clock, 1.0)
+    sent, every = lab.arm.recording.k_sent, lab.arm.recording.recorder._blocks.every
     free = shutil.disk_usage(small_disk).free
     with open(small_disk / "filler", "wb") as f:  # leave about one send's room
         f.write(b"\0" * max(0, free - 20_000))
@@ -278,7 +280,7 @@ def test_a_disk_filled_by_another_program_stops_recording_and_the_file_still_rea
     assert lab.arm.recording.on and lab.arm.recording.path.name.startswith("002_")
     lab.stop()
     rec = read_recording(lab.session.dir / "001_a1_figure8_slow_c5.rrd")
-    assert rec.steps() >= 1000  # the first second at least (control steps)
+    assert sent >= 900 and rec.steps() >= sent - every  # what was sent before the disk filled (less the held block)
     assert read_recording(lab.session.dir / lab.session.segments[-1]["file"]).finalised
 
 

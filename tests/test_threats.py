@@ -756,6 +756,18 @@ def _pixels(png: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 
+async def _steady_shot(element, tries: int = 20) -> bytes:
+    """The element's picture once two in a row are the same: the focus ring's colour is still easing in when the
+    field is first filled (one CI run saw its edge pixels 2 levels apart between two fills)."""
+    last = await element.screenshot(animations="disabled", caret="hide")
+    for _ in range(tries):
+        shot = await element.screenshot(animations="disabled", caret="hide")
+        if shot == last:
+            return shot
+        last = shot
+    raise AssertionError(f"the element's picture did not settle in {tries + 1} screenshots")
+
+
 def test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_students_qr_code():
     """On a lab bound to every interface with a token: the page watches until its Instructor token field holds
     the token and Drive is pressed; then it drives, shows the watchers' URL and QR code, the field is empty, and
@@ -784,13 +796,13 @@ def test_in_chromium_the_instructor_types_the_token_presses_drive_and_sees_the_s
                 await field.fill(typed)
                 await page.wait_for_function("v => document.activeElement && document.activeElement.value === v",
                                              arg=typed)
-                shots[typed] = await field.screenshot(animations="disabled", caret="hide")
+                shots[typed] = await _steady_shot(field)
             styles = await page.eval_on_selector_all(
                 "input", "els => els.map(e => getComputedStyle(e).webkitTextSecurity)")
             mine = await field.evaluate("e => getComputedStyle(e).webkitTextSecurity")
             held = wait_for(lambda: [f.value for f, _, _ in app.instructor.fields.values()] == [TOKEN], 60)
             await field.evaluate("e => e.style.webkitTextSecurity = 'none'")
-            plain = await field.screenshot(animations="disabled", caret="hide")
+            plain = await _steady_shot(field)
             await field.evaluate("e => e.style.webkitTextSecurity = ''")
             await page.get_by_role("button", name="Drive (instructor)").click()
             await page.wait_for_function("document.body.innerText.includes('This browser drives the lab')")

@@ -159,12 +159,15 @@ class ArmRecording:
             if self.on:
                 self.open(reason)
 
-    def close(self, text: str) -> None:
+    def close(self, text: str, last_rows: bool = True) -> None:
+        """End the open segment with an event; last_rows=False leaves the rows not yet sent out (a disk nearly
+        full: the file closes whole rather than torn by a write that does not fit)."""
         rec = self.recorder
         if rec is None:
             return
         try:
-            self.send(self.arm.runner.k)
+            if last_rows:
+                self._write(self.arm.runner.k)
             if self.recorder is None:  # sending failed
                 return
             rec.event(self.arm.runner.t, text)
@@ -229,7 +232,15 @@ class ArmRecording:
         return self.recorder is not None and self.recorder.due()
 
     def send(self, k1: int) -> None:
-        """The ring log's control-step rows up to step k1; then the budget and the disk are checked."""
+        """The ring log's control-step rows up to step k1, between two checks of the budget and the disk: the one
+        before stops the recording whole when another program filled the disk since the last send (a send of 1 s
+        of rows can be larger than what is left), the one after when this send reached the budget."""
+        if self.recorder is not None and k1 > self.k_sent and self._room():
+            self._write(k1)
+            if self.recorder is not None:
+                self._room()
+
+    def _write(self, k1: int) -> None:
         arm = self.arm
         if self.recorder is None or k1 <= self.k_sent:
             return
@@ -239,8 +250,9 @@ class ArmRecording:
         except Exception as err:
             self.failed(err)
         self.k_sent = k1
-        if self.recorder is None:
-            return
+
+    def _room(self) -> bool:
+        """Whether the recording may go on: it stops, closed whole, at the session's budget or near a full disk."""
         sess = self.session
         if sess.full():
             sess.over_budget = True
@@ -249,16 +261,17 @@ class ArmRecording:
             self._stop("end: the disk is almost full",
                        f"Recording stopped: less than {MIN_FREE_BYTES / 1e6:g} MB free on the disk of {sess.dir}; "
                        "what was recorded is kept and readable. Free some space and switch recording on again.")
+        return self.recorder is not None
 
     def _stop(self, text: str, notice: str) -> None:
-        self.close(text)
+        self.close(text, last_rows=False)
         self.on, self.path = False, None
         log.warning(notice)
         self.arm.notify(notice)
 
     def failed(self, err: Exception) -> None:
         """A recorder that raised: recording stops with a notice, the run goes on; what was written stays."""
-        log.error("recording stopped: %s\n%s", err, traceback.format_exc())
+        log.error("Recording stopped: %s\n%s", err, traceback.format_exc())
         self.arm.notify(f"Recording stopped ({type(err).__name__}: {err}); the simulation goes on. "
                         "Switch recording on again to retry.")
         rec, self.recorder, self.on, self.path = self.recorder, None, False, None
