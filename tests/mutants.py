@@ -139,9 +139,10 @@ MUTANTS = (
     Mutant("ideal_model_error", "the ideal preset's model 10 % off its plant (the perfect model of Section 3 gone)",
            ((PRESETS, 'Preset("ideal", model_params="exact")',
              'Preset("ideal", model_params="exact", model_error=0.1)'),)),
-    Mutant("sarcos_model_is_plant", "the sarcos preset's controller model equal to its plant (no model error)",
-           ((PRESETS, 'model_params="sl_identified",  # what', 'model_params="exact",  # what'),
-            (PRESETS, 'plant_params="sl_jan2012_constrained",  # SL', 'plant_params=None,  # SL'))),
+    Mutant("sarcos_model_is_plant", "the sarcos preset's controller model equal to its plant (no model error: "
+           "model_from_plant='all', M, C and g from the plant's own inertials; the preset stays valid)",
+           ((PRESETS, "control_rate=540.0,  # SL_user.h: task servo at 540 Hz",
+             'control_rate=540.0,  # SL_user.h: task servo at 540 Hz\n        model_from_plant="all",'),)),
     Mutant("sarcos_no_delay", "the sarcos preset without its one-tick delay",
            ((PRESETS, "delay=1,  # one task-servo tick", "delay=0,  # one task-servo tick"),)),
 )
