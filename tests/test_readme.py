@@ -144,7 +144,7 @@ def test_the_docs_give_the_commands_we_expect():
 
 
 # The smallest arguments that exercise each command: at most 2 tasks x 2 controllers x 1 seed, 2 values of a
-# sweep, 10 s of excitation, 50 postures, 1 browser for 2 s. The full grids are benchmarks (docs), not tests.
+# sweep, 10 s of excitation, 50 postures, 1 browser for 2 s after 2 s. The full grids are benchmarks (docs), not tests.
 SMALL = {
     "opspace-lab serve": {"--host": ["127.0.0.1"]},  # the lecture example binds every interface; here, loopback
     "opspace-lab bench": {"--tasks": ["step", "figure8_slow"], "--controllers": ["2", "5"], "--seeds": ["0"]},
@@ -159,7 +159,7 @@ SMALL = {
     "python -m opspace_lab.perf readers": {"--minutes": ["1"]},
     "python -m opspace_lab.perf class": {"--minutes": ["0.2"], "--repeats": ["1"]},
     "opspace-lab identify report": {"--tasks": 1, "--controllers": 2, "--postures": ["50"]},
-    "python -m opspace_lab.perf live": {"--browsers": ["1"], "--seconds": ["2"]},
+    "python -m opspace_lab.perf live": {"--browsers": ["1"], "--seconds": ["2"], "--warmup": ["2"]},
     "python -m opspace_lab.perf load": {"--clients": ["3"], "--seconds": ["2"]},
     "python -m opspace_lab.perf flood": {"--seconds": ["1"]},
     "python -m opspace_lab.perf churn": {"--clients": ["3"], "--seconds": ["2"]},
@@ -193,7 +193,8 @@ def test_shrink_keeps_the_command_and_cuts_its_grid():
     assert shrink("opspace-lab sweep --param Kp --values 25 50 100 --tasks step --controllers 6 --dask A") == (
         "opspace-lab sweep --param Kp --values 25 50 --tasks step --controllers 6 --dask A --seeds 0")
     assert shrink("opspace-lab bench --perf") == "opspace-lab bench --perf"
-    assert shrink("python -m opspace_lab.perf live") == "python -m opspace_lab.perf live --browsers 1 --seconds 2"
+    assert shrink("python -m opspace_lab.perf live") == (
+        "python -m opspace_lab.perf live --browsers 1 --seconds 2 --warmup 2")
 
 
 def test_commands_are_found_by_the_rules():
