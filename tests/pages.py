@@ -141,7 +141,23 @@ async def _software_note(page):
 # Each shown plot's title, its y axis's tick labels as uPlot drew them and its y scale's top (viser's testpoint)
 TICKS = ("() => Object.values((window.__viserTestpoints || {}).uplots || {}).filter(p => p.chart.root.isConnected)"
          ".map(p => [p.chart.root.querySelector('.u-title').textContent, p.chart.axes[1]._values, "
-         "p.chart.scales.y.max])")
+         "p.chart.scales.y.max, p.chart.axes[1].label])")
+
+
+def check_ticks(ticks) -> None:
+    """The shown plots' y axes as uPlot drew them (TICKS): the hand's and the elbow's, each numbered from "0", its
+    range at least the plot's span (plots.PLOTS: 1 mm, 5 mm), its highest number at least the span and half its
+    top, its ticks labelled with the plot's unit."""
+    from opspace_lab.server.plots import PLOTS
+
+    assert sorted(title.split()[0] for title, *_ in ticks) == ["elbow", "hand"], ticks
+    for title, values, top, label in ticks:
+        _, _, _, unit, span = next(p for p in PLOTS if p[0] == title)
+        assert values and float(values[0]) == 0 and all(float(v.replace(",", "")) >= 0 for v in values), values
+        highest = float(values[-1].replace(",", ""))
+        assert top >= span and highest >= span and highest >= top / 2 and label == unit, (title, values, top, label)
+
+
 READOUT = "() => (document.querySelector('.opspace-readout') || {}).textContent || ''"
 
 

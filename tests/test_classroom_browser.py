@@ -37,6 +37,7 @@ from tests.pages import (
     _readout,
     _software_note,
     _still,
+    check_ticks,
 )
 from tests.support import free_port, until
 
@@ -250,7 +251,7 @@ def test_a_watcher_sees_one_line_that_it_watches_its_refusal_there_and_the_demo_
     the status; the plots inside its window and none of the lab's controls (issue 40: hidden on a watching page;
     the token field folded below); with the hiding style removed by hand, its press of Push is refused, said in
     that line and over its view on the same screen
-    (nothing scrolled), on its page only, pushes nothing, and the line says "watching" again after the refusal's
+    (nothing scrolled), over no arm's label, on its page only, pushes nothing, and the line says "watching" again after the refusal's
     lifetime."""
     note, status = lecture["w_note"], lecture["w_status"]
     assert note["y"] < status["y"] and note["height"] < 30, note  # one line, above the status and the plots
@@ -267,20 +268,19 @@ def test_a_watcher_sees_one_line_that_it_watches_its_refusal_there_and_the_demo_
     assert abs(running["height"] - status["height"]) < 1 and 30 < status["height"] < 50, (status, running)
     assert 0 <= refused["y"] < status["y"] and refused["y"] + refused["height"] <= status["y"] + 30, refused
     assert 0 <= toast["y"] and toast["y"] + toast["height"] <= 768 and toast["x"] + toast["width"] <= PANEL_LEFT[1366]
+    for x0, y0, x1, y1 in lecture["boxes_1366"][1]:  # the note covers no arm's label (it sat over arm 1's)
+        assert toast["x"] + toast["width"] <= x0 or x1 <= toast["x"] or toast["y"] + toast["height"] <= y0 or (
+            y1 <= toast["y"]), (toast, (x0, y0, x1, y1))
     assert lecture["on_teacher"] == 0 and not lecture["pushed_by_watcher"]
 
 
 def test_after_a_push_each_plot_reads_its_top_with_its_unit_and_a_readout_holds_each_arms_peaks(lecture):
     """After the push on the instructor's page at 1366x768: each shown plot's y axis as uPlot drew it numbered
-    from "0", its range at least the plot's span (hand 1 mm, elbow 5 mm); the
+    from "0" and labelled with its unit, its range at least the plot's span (hand 1 mm, elbow 5 mm); the
     readout under the plots reads every arm's peak hand error and elbow displacement as the lab measured them
     (the fixture waits for them on the page), inside the panel with the demo's controls still on the screen;
     viser's software-WebGL note, on both pages at load, over no arm's label."""
-    ticks = lecture["ticks"]
-    assert sorted(title.split()[0] for title, _, _ in ticks) == ["elbow", "hand"], ticks
-    for title, values, top in ticks:  # uPlot's numbered ticks from 0, the range at least the span
-        assert values and float(values[0]) == 0 and all(float(v.replace(",", "")) >= 0 for v in values), values
-        assert top >= (5.0 if title.startswith("elbow") else 1.0), (title, top)
+    check_ticks(lecture["ticks"])
     peaks = lecture["peaks"]
     assert [c for c, _ in peaks] == [6, 2, 3, 4, 5, 6, 7, 8] or [c for c, _ in peaks] == list(range(1, 9))
     text = lecture["readout"]

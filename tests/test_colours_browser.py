@@ -30,6 +30,7 @@ from tests.pages import (
     _readout,
     _software_note,
     _still,
+    check_ticks,
 )
 from tests.support import free_port, until
 
@@ -110,14 +111,11 @@ def test_each_arm_is_drawn_in_its_controllers_colour_and_the_note_covers_no_labe
 
 
 def test_after_a_push_the_ticks_read_their_unit_and_the_readout_each_arms_peaks(page_of_eight):
-    """Each shown plot's y axis as uPlot drew it: numbered ticks from "0", its range at least the plot's
-    span; the readout reads every arm's peaks as the lab measured them, inside the panel, the push button on the
+    """Each shown plot's y axis as uPlot drew it: numbered ticks from "0" labelled with the plot's unit, its
+    range at least the plot's span; the readout reads every arm's peaks as the lab measured them, inside the panel, the push button on the
     screen under it."""
     m = page_of_eight
-    assert sorted(title.split()[0] for title, _, _ in m["ticks"]) == ["elbow", "hand"], m["ticks"]
-    for title, values, top in m["ticks"]:  # uPlot's numbered ticks from 0, the range at least the span
-        assert values and float(values[0]) == 0 and all(float(v.replace(",", "")) >= 0 for v in values), values
-        assert top >= (5.0 if title.startswith("elbow") else 1.0), (title, top)
+    check_ticks(m["ticks"])
     assert f"t = {max(p.t for _, p in m['peaks']):.1f} s" in m["readout"]
     five, one = dict(m["peaks"])[5], dict(m["peaks"])[1]
     assert five.elbow > 3 * one.elbow  # the push's physics in the readout: 5's null space gives way

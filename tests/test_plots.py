@@ -59,6 +59,7 @@ def test_a_ripple_is_drawn_near_the_bottom_and_a_push_makes_no_plot_anew():
     plots.draw([snap(1, t, 5e-5 * np.ones_like(t), ripple), snap(5, t, 5e-5 * np.ones_like(t), ripple)])
     hand, _, elbow = plots.plots
     assert elbow.scales["y"]["range"] == y_range(5.0) and hand.scales["y"]["range"] == y_range(1.0)
+    assert [p.axes[1]["label"] for p in plots.plots] == ["mm", "deg", "mm"]  # the ticks' unit beside them
     assert max(np.max(y) for y in elbow.data[1:]) / 5.0 <= 0.012
     assert max(np.max(y) for y in hand.data[1:]) / 1.0 <= 0.05
     made = len(gui.made)

@@ -35,10 +35,12 @@ EXPECT = {  # docs/results.md (the tables) and docs/lab.md (the Kp runs: run_exp
 # (controller, task, preset, gains, push) on one 1366x768 screen with eight arms. viser 1.1.1's note on a page
 # without a GPU (client/src/BrowserWarning.tsx: a Mantine notification of id "webgl-software-rendering", shown
 # top-left over arm 1's label on every load, never closing itself) is moved to the view's bottom-left corner, right
-# of the axes' gizmo, as its title alone on one line (SOFTWARE_NOTE: under the arms' labels in every layout).
+# of the axes' gizmo, as its title alone on one line (SOFTWARE_NOTE: under the arms' labels in every layout); the
+# other notifications (a watcher's refusal, 10 s: it sat top-left over arm 1's label) just above it.
 SOFTWARE_NOTE = "webgl-software-rendering"
 PANEL_CSS = (f"<style>#{SOFTWARE_NOTE} {{ position: fixed; left: 72px; bottom: 8px; width: 19em; "
              "padding-top: 4px; padding-bottom: 4px; } "
+             ".mantine-Notifications-root { top: auto !important; bottom: 44px !important; } "
              f"#{SOFTWARE_NOTE} .mantine-Notification-description {{ display: none; }} "
              ".uplot .u-title { font-size: 13px; } "
              ".uplot .u-legend { font-size: 12px; line-height: 1.15; } "

@@ -5,7 +5,7 @@ same), the newest values in the legend.
 
 Readable from the back of a room: each plot's y axis runs from 0 and spans at least its MIN_SPAN (uPlot's own
 range config, Y_RANGE: a soft maximum), so a 0.05 mm ripple is drawn as the flat line it is, and a push's size is
-read off uPlot's numbered ticks; and under the plots, after each push or drag, a readout per arm of the peak hand
+read off uPlot's numbered ticks, labelled with their unit (y_axis); and under the plots, after each push or drag, a readout per arm of the peak hand
 error and the peak elbow displacement it caused (scoring.PushPeaks), which stays until the next push.
 
 The range is fixed at the plot's creation and uPlot scales within it from the data: a plot's scale or axes set
@@ -60,6 +60,23 @@ def y_range(span: float) -> dict:
     return {"min": {"soft": 0.0, "mode": 1, "pad": 0.0}, "max": {"soft": float(span), "mode": 1, "pad": PAD}}
 
 
+# The y ticks: steps of 1, 2, 2.5 and 5 times a power of ten (each span among them), at least Y_TICK_SPACE apart, so
+# that the highest number is at least half the plot's top whatever the data (no two steps more than 2x apart, and a
+# plot area at least 2 * Y_TICK_SPACE tall: about 20 px at 1366x768 with eight arms), and the span itself at the
+# top while nothing exceeds it. uPlot's default (1-2-5 steps, 30 px apart) numbered only the 0 of a 1 mm plot, and
+# only the 0 of the elbow's after a 48 mm push (measured in Chromium).
+Y_STEPS = tuple(m * 10.0**e for e in range(-2, 4) for m in (1.0, 2.0, 2.5, 5.0))
+Y_TICK_SPACE = 10  # [px] the least distance between two y ticks (uPlot's axis space)
+PADDING = (10, 12, 0, 0)  # [px] top, right, bottom, left around a plot: the top tick's number drawn whole
+
+
+def y_axis(unit: str) -> tuple:
+    """uPlot's axes: x as uPlot draws it; y numbered at Y_STEPS, its numbers labelled with their unit beside them
+    (uPlot's axis label, 14 px across: "5" read beside "mm" from the back of a room, not only in the title)."""
+    return ({}, {"label": unit, "labelSize": 14, "labelGap": 0, "space": Y_TICK_SPACE, "incrs": Y_STEPS,
+                 "font": "11px system-ui, sans-serif"})  # a point under uPlot's 12 px: two numbers 10 px apart
+
+
 def number(v: float) -> str:
     """A readout's number: at most three significant digits, no trailing zeros ("0.05", "2.5", "100")."""
     return f"{v:.3g}"
@@ -103,7 +120,8 @@ class LivePlots:
             data=tuple(np.zeros(2) for _ in range(self.arms + 1)), series=self._series(),
             scales={"x": viser.uplot.Scale(time=False, auto=True),
                     "y": viser.uplot.Scale(auto=True, range=y_range(PLOTS[i][4]))},
-            cursor=LIVE_CURSOR, title=title or PLOTS[i][0], aspect=ASPECT, order=order)
+            axes=y_axis(PLOTS[i][3]), cursor=LIVE_CURSOR, title=title or PLOTS[i][0], aspect=ASPECT, order=order,
+            padding=PADDING)
 
     def _anew(self) -> None:
         """Every plot made anew in its place: the lab's clock went back (a rebuild starts at t = 0) or the lines were
