@@ -188,3 +188,24 @@ def test_gravity_compensation_holds_the_panda_still(panda):
         sim.step(model.gravity(sim.q()))
     assert np.abs(sim.q() - panda.q_default).max() < 1e-6
     assert np.abs(sim.qd()).max() < 1e-5
+
+
+def test_under_ideal_the_runs_plant_and_controller_model_agree_at_random_postures(panda):
+    """Issue 41, item 3 (first half): a run of the Panda under the `ideal` preset builds, and its plant (MuJoCo,
+    the scene) and its controller's model (pinocchio) agree on M(q), g(q) and the hand Jacobian to 1e-8 at 30
+    random postures within the limits."""
+    from opspace_lab.plant.presets import PRESETS
+    from opspace_lab.run.runner import Runner
+
+    run = Runner(panda, PRESETS["ideal"], 5, osl.paper_gains(5), osl.get_task("figure8_slow"))
+    np.testing.assert_array_equal(run.center, panda.task_center)
+    m = run.sim.model
+    d = mujoco.MjData(m)
+    sid = m.site(panda.hand_site).id
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        q = rng.uniform(panda.q_min, panda.q_max)
+        ref = _mujoco_terms(m, d, q, np.zeros(7), sid)
+        t = run.model.terms(q, np.zeros(7))
+        for key in ("M", "g", "J"):
+            np.testing.assert_allclose(getattr(t, key), ref[key], atol=1e-8, rtol=0, err_msg=key)
