@@ -42,8 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--browsers", type=int, nargs="+", default=[1, 3], help="live: browsers per measurement")
     parser.add_argument("--arms", type=int, default=1, help="live: arms side by side (controllers 1..ARMS), 1-8")
     parser.add_argument("--seconds", type=float, default=15.0, help="live: the measured window [s]")
-    parser.add_argument("--warmup", type=float, default=10.0,
-                        help="live: seconds with the pages connected and rendering before the window [s], >= 0")
+    parser.add_argument("--warmup", type=float, default=10.0, help="live: seconds the pages render before it [s]")
     parser.add_argument("--twins", action="store_true",
                         help="live: each arm also steps an unpushed copy of itself (16 plants for 8 arms)")
     parser.add_argument("--physics", action="store_true", help="live: the page's physics views on (docs/lab.md)")
@@ -55,10 +54,7 @@ def main(argv: list[str] | None = None) -> int:
                              "a class's own machines) or as Chromium sets itself (its GPU threads at nice -8 when run "
                              "as root: one machine serving and rendering)")
     args = parser.parse_args(argv)
-    if min([args.repeats, args.clients, *args.browsers]) < 1 or not args.seconds > 0 or not args.warmup >= 0:
-        parser.error(f"--repeats, --clients and --browsers take integers >= 1, --seconds a time > 0 and --warmup a "
-                     f"time >= 0; got --repeats {args.repeats}, --clients {args.clients}, --browsers "
-                     f"{' '.join(map(str, args.browsers))}, --seconds {args.seconds:g}, --warmup {args.warmup:g}")
+    _check(parser, args)
     if args.what == "soak":
         r = soak(args.minutes or 10.0)
         print(f"live session on {r['task']}, recording on, {r['minutes']:g} min "
@@ -179,6 +175,14 @@ def _runs(args) -> int:
         print(f"  {r['short_runs']} runs of {r['short']:g} s ({r['short_steps']} steps): "
               f"{r['short_whole_ms']:.1f} ms each (median), {r['short_over_steps']:.2f} x their steps")
     return 0
+
+
+def _check(parser, args) -> None:
+    """The counts >= 1 and the times in range, else argparse's error (exit 2) naming every value given."""
+    if min([args.repeats, args.clients, *args.browsers]) < 1 or not args.seconds > 0 or not args.warmup >= 0:
+        parser.error(f"--repeats, --clients and --browsers take integers >= 1, --seconds a time > 0 and --warmup a "
+                     f"time >= 0; got --repeats {args.repeats}, --clients {args.clients}, --browsers "
+                     f"{' '.join(map(str, args.browsers))}, --seconds {args.seconds:g}, --warmup {args.warmup:g}")
 
 
 def _live(args) -> int:
