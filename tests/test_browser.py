@@ -40,6 +40,26 @@ def _drawn(png: bytes) -> bool:
     return (np.abs(img - background).sum(axis=2) > 40).mean() > 0.02
 
 
+# The hover outline's yellow pixels more than with the pointer away: 233-274 px more in some paused poses (the
+# forearm seen end-on: the bound was 300, and the test failed 1 run in 5 waiting 60 s for them), 300-700 in others
+OUTLINE_PX = 150
+
+
+def _outlined(over: bytes, away: bytes) -> bool:
+    """Whether the picture with the pointer over the link shows its outline: OUTLINE_PX more yellow pixels than the
+    picture with the pointer away, and at least twice as many."""
+    n_over, n_away = _outline_pixels(over), _outline_pixels(away)
+    return n_over > max(2 * n_away, n_away + OUTLINE_PX)
+
+
+def _legends_at(legend, t: float) -> bool:
+    """Whether every plot legend (its values' texts, t first) reads sim time t, as the page rounds it."""
+    try:
+        return bool(legend) and all(abs(float(values[0].replace(",", "")) - t) <= 2e-3 for values in legend)
+    except (ValueError, IndexError):  # "--" or no values yet
+        return False
+
+
 async def _until_drawn(page, timeout_s: float = 180.0) -> bytes:
     """The first canvas's screenshot, once it shows a drawing (polled; never a fixed wait)."""
     loop = asyncio.get_running_loop()
@@ -238,11 +258,18 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
             shot = await page.screenshot()
             lab.post(commands.Pause(True))  # a still arm to aim at
             await until(lambda: lab.paused)
-            await page.wait_for_timeout(1000)
             h = lab.snapshot().arms[0].history  # paused: the newest sample, which every legend shows
             last = (h.t[-1], h.position_error[-1], h.orientation_error[-1], h.elbow_displacement[-1])
-            legend = await page.eval_on_selector_all(".uplot .u-legend", "ls => ls.map(l => Array.from("
-                                                     "l.querySelectorAll('.u-value'), v => v.textContent))")
+            # once the page has drawn it: a page software-rendered beside another test draws a second or more
+            # behind (CI: the elbow plot's legend still read its first sample 1 s after the pause)
+            loop = asyncio.get_running_loop()
+            deadline = loop.time() + 60
+            while True:
+                legend = await page.eval_on_selector_all(".uplot .u-legend", "ls => ls.map(l => Array.from("
+                                                         "l.querySelectorAll('.u-value'), v => v.textContent))")
+                if _legends_at(legend, last[0]) or loop.time() > deadline:
+                    break
+                await page.wait_for_timeout(250)
             camera = next(iter(server.get_clients().values())).camera
             sim = lab.arm.runner.sim
             forearm = 0.5 * (sim.data.xpos[sim.model.body("R_EB").id] + sim.data.xpos[sim.model.body("R_WR").id])
@@ -251,9 +278,8 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
             await page.mouse.move(5, height - 5)
             away = await canvas.screenshot()
             await page.mouse.move(u, v)  # hovering: viser outlines a clickable link
-            loop = asyncio.get_running_loop()
-            deadline, over = loop.time() + 60, away
-            while _outline_pixels(over) <= _outline_pixels(away) + 100 and loop.time() < deadline:
+            deadline, over = loop.time() + 60, away  # until it is drawn (OUTLINE_PX more than away)
+            while not _outlined(over, away) and loop.time() < deadline:
                 await page.wait_for_timeout(250)
                 over = await canvas.screenshot()
             await page.mouse.down()
@@ -265,10 +291,10 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
             await page.mouse.up()
             await until(lambda: lab.arm.drag_owner is None, 30)
             await browser.close()
-            return boxes, pngs, shot, (u, v), last, legend, away, over
+            return boxes, pngs, shot, (u, v), last, legend, away, over, t_grab
 
     try:
-        boxes, pngs, shot, aim, last, legend, away, over = asyncio.run(session())
+        boxes, pngs, shot, aim, last, legend, away, over, t_grab = asyncio.run(session())
         events = [text for _, text in lab.arm.events]
     finally:
         shutdown(app, lab, server)
@@ -289,7 +315,7 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
     assert shown[1][1] == pytest.approx(1000 * last[3], abs=2e-3)
     # the grabbable link is outlined under the pointer (yellow pixels that are not there with the pointer away)
     (ARTIFACTS / f"hover_{width}x{height}.png").write_bytes(over)
-    assert _outline_pixels(over) > _outline_pixels(away) + 300, (_outline_pixels(away), _outline_pixels(over))
+    assert _outlined(over, away), (_outline_pixels(away), _outline_pixels(over))
     starts = [e for e in events if e.startswith("drag start:")]
     assert starts, f"no drag from the mouse at {aim} (events: {events[-5:]})"
     link = starts[0].split()[2]
@@ -298,8 +324,11 @@ def test_a_teacher_sees_the_plots_and_a_mouse_drag_pushes_the_arm(tmp_path, size
     on = np.array([name == link for name in pushes["link"]])
     assert on.sum() > 50 and np.abs(pushes["force"][on]).max() > 0.5
     # the mouse's 60 px pull a spring of 60 x 2/3 mm (server/pointer.py, from this page's own camera and window):
-    # 12 N at 300 N/m, less as the link gives way, a few newtons more from the spring's damping as it moves
-    peak = float(np.linalg.norm(pushes["force"][on], axis=1).max())
+    # 12 N at 300 N/m, less as the link gives way, a few newtons more from the spring's damping as it moves; over
+    # the drag's first 0.2 s of sim time: held longer, the task carries the elbow on and stretches the spring (12.6
+    # and 11.8 N at the start, 18-23 N 0.6 s later, measured; the whole hold's peak failed the bound 2 runs in 10)
+    early = on & (pushes["t"] <= t_grab + 0.2)
+    peak = float(np.linalg.norm(pushes["force"][early], axis=1).max())
     assert 60 * N_PER_PX / 2 <= peak <= 60 * N_PER_PX * 1.6, peak
 
 
