@@ -3,8 +3,8 @@ the elbow), each on its own axis, one line per arm in its controller's colour (r
 the same colour in every view) named by its controller's number (one numbering: the label over the arm says the
 same), the newest values in the legend.
 
-Readable from the back of a room: each plot's y axis runs from 0 and spans at least its MIN_SPAN (uPlot's own
-range config, Y_RANGE: a soft maximum), so a 0.05 mm ripple is drawn as the flat line it is, and a push's size is
+Readable from the back of a room: each plot's y axis runs from 0 and spans at least its span (PLOTS' last column;
+uPlot's own range config, y_range: a soft maximum), so a 0.05 mm ripple is drawn as the flat line it is, and a push's size is
 read off uPlot's numbered ticks, labelled with their unit (y_axis); and under the plots, after each push or drag,
 a readout per arm of the peak hand error and the peak elbow displacement it caused (scoring.PushPeaks), which
 stays until the next push.
