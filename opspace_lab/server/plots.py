@@ -4,10 +4,10 @@ the same colour in every view) named by its controller's number (one numbering: 
 same), the newest values in the legend.
 
 Readable from the back of a room: each plot's y axis runs from 0 and spans at least its span (PLOTS' last column;
-uPlot's own range config, y_range: a soft maximum), so a 0.05 mm ripple is drawn as the flat line it is, and a push's size is
-read off uPlot's numbered ticks, labelled with their unit (y_axis); and under the plots, after each push or drag,
-a readout per arm of the peak hand error and the peak elbow displacement it caused (scoring.PushPeaks), which
-stays until the next push.
+uPlot's own range config, y_range: a soft maximum), so a 0.05 mm ripple is drawn as the flat line it is, and a
+push's size is read off uPlot's numbered ticks, labelled with their unit (y_axis); and under the plots, after each
+push or drag, a readout per arm of the peak hand error and the peak elbow displacement it caused
+(scoring.PushPeaks), which stays until the next push.
 
 The range is fixed at the plot's creation and uPlot scales within it from the data: a plot's scale or axes set
 anew throws off viser's client's x range (measured in Chromium: a 1 s window near t = 1 s at t = 100 s), and a plot
